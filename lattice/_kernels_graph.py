@@ -1,7 +1,9 @@
 """Graph kernels: connected components of the bond graph and whether each wraps around the box."""
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+from ._config import PARALLEL
 
 
 @njit(cache=True)
@@ -67,3 +69,31 @@ def components(n, bi, bj, bs):
     wraps = np.zeros(n, dtype=np.bool_)
     nc = _components(n, bi, bj, bs, comp, wraps, offset, ptr, nbr, sft)
     return comp, wraps[:nc]
+
+
+@njit(cache=True, parallel=PARALLEL)
+def star_openness(particles, inc_ptr, inc_bond, inc_end, nvec, dirs, out):
+    """``out[i] = min over dirs v of max over bonds b at p of (n_b . v)``, ``p = particles[i]``
+    (``n_b`` pointing away from ``p``).
+
+    Negative or zero: every bond of ``p`` lies in a closed half-space (``p`` sits on the face of a
+    gap); small: the star barely surrounds ``p``. ``dirs`` samples the unit sphere (or circle).
+    """
+    d = nvec.shape[1]
+    for i in prange(particles.shape[0]):
+        p = particles[i]
+        best = np.inf
+        for s in range(dirs.shape[0]):
+            mx = -np.inf
+            for t in range(inc_ptr[p], inc_ptr[p + 1]):
+                b = inc_bond[t]
+                sg = 1.0 if inc_end[t] == 0 else -1.0
+                dot = 0.0
+                for a in range(d):
+                    dot += sg * nvec[b, a] * dirs[s, a]
+                if dot > mx:
+                    mx = dot
+            if mx < best:
+                best = mx
+        out[i] = best
+

@@ -187,10 +187,12 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
     gb_threshold, gb_rule : grain-boundary options of scenes that carry one lattice per grain
         (polycrystals; see ``lattice.grains``): overlap distance in particle radii (default 1.2)
         and the rule for bonds across a boundary ('mean', 'min' or 'max').
-    gb_compensation : polycrystals only: 'energy' (default in 3D) scales the parameters of every
-        particle with an irregular bond set so that its affine hydrostatic energy is the
-        crystal's (``lattice.grains``); 'none' (default in 2D) keeps the raw overlap-deletion
-        boundaries.
+    gb_compensation : polycrystals only (``lattice.grains``, item 6): 'auto' (default) is
+        'balance' for crystals whose hydrostatic stress is hydrostatic (cubic, square-symmetric
+        2D) and 'none' otherwise; 'balance' re-weights the boundary springs so that a uniform
+        hydrostatic strain is an exact equilibrium with the crystal's energy (``K`` exact,
+        ``lattice.gb_balance``); 'energy' scales the irregular particles' parameters to the
+        crystal's affine hydrostatic energy; 'none' keeps the raw overlap-deletion boundaries.
 
     Raises
     ------
@@ -208,7 +210,7 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
         from .grains import discretize_grains
 
         if gb_compensation is None:
-            gb_compensation = "energy" if scene.dim == 3 else "none"
+            gb_compensation = "auto"
         return discretize_grains(scene, structure, cells, shells=shells, max_memory=max_memory,
                                  check_stability=check_stability, gb_threshold=gb_threshold, gb_rule=gb_rule,
                                  gb_compensation=gb_compensation)

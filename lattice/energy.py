@@ -13,11 +13,12 @@ elongations, ``A_b = l_b (n1^2, n2^2, n3^2, n2 n3, n1 n3, n1 n2)``, ``l_b = |d_b
 from __future__ import annotations
 
 import numpy as np
+import scipy.sparse as sp
 
 from . import _kernels
 from .model import ParticleModel
 
-__all__ = ["Evaluator", "affine_matrix", "voigt_size"]
+__all__ = ["Evaluator", "affine_matrix", "elongation_matrix", "voigt_size"]
 
 
 def voigt_size(dim: int) -> int:
@@ -36,6 +37,17 @@ def affine_matrix(model: ParticleModel) -> np.ndarray:
     else:
         c = np.stack([n[:, 0] ** 2, n[:, 1] ** 2, n[:, 0] * n[:, 1]], axis=1)
     return c * lb[:, None]
+
+
+def elongation_matrix(model: ParticleModel) -> sp.csr_array:
+    """Sparse ``B`` (m, n d): ``dl = B u`` for the fluctuation ``u`` (flattened)."""
+    m, n, d = model.n_bonds, model.n_particles, model.dim
+    nv = model.unit_vectors
+    rows = np.repeat(np.arange(m), 2 * d)
+    i, j = model.bonds[:, 0], model.bonds[:, 1]
+    cols = np.concatenate([(i[:, None] * d + np.arange(d)), (j[:, None] * d + np.arange(d))], axis=1).ravel()
+    vals = np.concatenate([-0.5 * nv, 0.5 * nv], axis=1).ravel()
+    return sp.csr_array(sp.coo_array((vals, (rows, cols)), shape=(m, n * d)))
 
 
 class Evaluator:

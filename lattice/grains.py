@@ -44,25 +44,31 @@ does not sit on one global lattice:
    fewer bonds per shell than the perfect lattice and bonds of irregular length. Its volumetric
    term ``1/2 (sum_b tau_b dl_b)(sum_b dl_b)`` sums over the bonds it has in each cell; nothing
    is renormalized (as everywhere in ``lattice.model``).
-6. **Boundary compensation** (``gb_compensation``, default ``'none'``, the behaviour above).
-   ``'energy'``: every irregular particle (``irregular_mask``) multiplies its spring ends and its
-   volumetric weights by one common factor ``s`` (a bond's spring becomes
-   ``k (s_i + s_j) / 2``, each end's ``tau`` ``s_e tau``), chosen so that the affine energy of
-   a uniform hydrostatic strain ``eps0`` equals ``9/2 K V eps0^2`` with ``K = (C11 + 2 C12)/3``
-   and ``V`` the box volume: it restores the energy the missing boundary particles and the
-   shorter, irregular boundary bonds lose (about 20 % per boundary particle, ``s ~ 1.2``).
-   Particles with the perfect bond set keep ``s = 1``, so grains of one orientation without a
-   seam stay a perfect lattice. It does *not* make the hydrostatic affine state an equilibrium:
-   the disordered boundary network still relaxes. Measured (Cu, bcc, seed 0, hard core 0.3,
-   full C, Voigt projections; HS bounds of G [45.96, 49.45] GPa)::
+6. **Boundary compensation** (``gb_compensation``). The raw boundaries of items 1-5 (``'none'``)
+   are soft: an irregular particle misses bonds (its affine energy is low) and its bond star is
+   not balanced (a uniform strain is not an equilibrium, the boundary relaxes). For a crystal
+   whose stress under a hydrostatic strain is hydrostatic (cubic; square-symmetric or isotropic
+   in 2D), a uniform hydrostatic strain is the exact solution of any polycrystal with perfect
+   boundaries, so ``K = (C11 + 2 C12) / 3`` exactly (2D: ``(C11 + C12) / 2``). ``'balance'`` makes
+   the lattice pass this patch test: the springs of the bonds at irregular particles are
+   re-weighted, positively and as little as possible, so that the affine hydrostatic state is an
+   equilibrium with the crystal's energy ``1/2 e_h . C e_h V`` (``lattice.gb_balance``; particles on
+   the face of a gap wider than the cutoff cannot be balanced and are counted in
+   ``info['gb_balance']['one_sided_particles']``). ``'auto'`` (the default) is ``'balance'`` for
+   such crystals and ``'none'`` otherwise. ``'energy'`` (the earlier scheme) multiplies the
+   parameters of every irregular particle by one factor that only restores the affine
+   hydrostatic energy. Measured (Cu, bcc, 4 grains, seed 0, hard core 0.3, cells 12, ``only='KG'``;
+   HS bounds of G [45.96, 49.45] GPa)::
 
-       cells grains | none: K err  G GPa | energy: K err  G GPa
-          12      4 |      -16.3 %  41.11 |         -6.5 %  45.75
-          20      8 |      -12.8 %  45.57*|         -4.9 %  46.45
+       compensation   K err      G GPa
+       none          -16.3 %     41.11
+       energy         -6.5 %     42.41
+       balance        0.000 %    44.74
 
-   (* two-case ``only="KG"`` value.) A least-norm correction of the boundary springs that also
-   zeroes the affine hydrostatic forces (which would make K exact) produced negative springs and
-   an unstable model and is not offered.
+   The shear response is not a patch test of an anisotropic polycrystal (grains interact) and
+   is left alone: in shear the disordered boundary network still relaxes non-affinely, only
+   through its springs (the volumetric term adds < 0.01 % of the relaxation, measured on W),
+   and ``G`` converges from below at first order in ``1 / cells`` (``studies.polycrystal``).
 7. **Floating clusters** (particles not connected around the periodic box) are removed as in
    ``lattice.build.discretize``.
 
@@ -85,13 +91,14 @@ from scipy.spatial import cKDTree
 from . import _kernels_graph
 from .build import check_memory
 from .calibration import calibrate
+from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
 from .model import ParticleModel
 from .structures import get_structure
 
 __all__ = ["discretize_grains", "estimate_grain_memory", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "bond_cutoffs"]
 
 GB_RULES = ("mean", "min", "max")
-GB_COMPENSATIONS = ("none", "energy")
+GB_COMPENSATIONS = ("auto", "balance", "energy", "none")
 #: Overlap threshold in particle radii (Chen 2015, Sec. 3.3.4).
 DEFAULT_GB_THRESHOLD = 1.2
 DEFAULT_CELLS = 32
@@ -333,7 +340,7 @@ def _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, n_
 def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
                       max_memory: float | None = None, check_stability: bool = True,
                       gb_threshold: float | None = None, gb_rule: str = "mean",
-                      gb_compensation: str = "none") -> ParticleModel:
+                      gb_compensation: str = "auto") -> ParticleModel:
     """Particle model of a polycrystal with one rotated lattice per grain (module docstring).
 
     Parameters
@@ -355,9 +362,12 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         Overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2.
     gb_rule : {'mean', 'min', 'max'}
         Spring of a bond across a grain boundary from the two grains' springs.
-    gb_compensation : {'none', 'energy'}
-        Boundary compensation of the module docstring (item 6); ``'energy'`` needs a cubic
-        crystal (3D) and records the factor in ``info['gb_compensation_factor']``.
+    gb_compensation : {'auto', 'balance', 'energy', 'none'}
+        Boundary compensation of the module docstring (item 6). ``'auto'`` (default) is
+        ``'balance'`` when the crystal's hydrostatic stress is hydrostatic (cubic, isotropic,
+        square-symmetric 2D) and ``'none'`` otherwise. ``'balance'`` records the Newton
+        diagnostics in ``info['gb_balance']``; ``'energy'`` needs a cubic 3D crystal and records
+        its factor in ``info['gb_compensation_factor']``.
 
     Returns
     -------
@@ -544,9 +554,19 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         "scheme": bp.scheme,
         "calibration": bp,
     }
+    if gb_compensation == "auto":
+        gb_compensation = "balance" if is_hydrostatically_isotropic(bp.stiffness) else "none"
     info["gb_compensation"] = gb_compensation
     info["gb_compensation_factor"] = 1.0
-    if gb_compensation == "energy":
+    if gb_compensation == "balance":
+        model = ParticleModel(
+            positions=X, cell=np.diag(box), bonds=bonds, shifts=shift, vectors=vec, k=k, tau=tau,
+            vcell=shell.astype(np.int64), group=grp_i, phase=grain, n_vcells=st.n_shells, pinned=first,
+            component=comp_new, structure=st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
+            thickness=1.0,
+        )
+        k, info["gb_balance"] = hydrostatic_balance(model, bp.stiffness, irregular)
+    elif gb_compensation == "energy":
         s_irr = _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, st.n_shells)
         s_p = np.where(irregular, s_irr, 1.0)
         k = k * 0.5 * (s_p[bonds[:, 0]] + s_p[bonds[:, 1]])

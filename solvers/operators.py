@@ -12,7 +12,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator
 
-from lattice.energy import Evaluator
+from lattice.energy import Evaluator, elongation_matrix
 from lattice.model import ParticleModel
 
 __all__ = ["StiffnessOperator", "assemble_stiffness", "elongation_matrix", "bond_hessian"]
@@ -43,17 +43,6 @@ class StiffnessOperator(LinearOperator):
 
     def _adjoint(self):
         return self
-
-
-def elongation_matrix(model: ParticleModel) -> sp.csr_array:
-    """Sparse ``B`` (m, n d): ``dl = B u`` for the fluctuation ``u`` (flattened)."""
-    m, n, d = model.n_bonds, model.n_particles, model.dim
-    nv = model.unit_vectors
-    rows = np.repeat(np.arange(m), 2 * d)
-    i, j = model.bonds[:, 0], model.bonds[:, 1]
-    cols = np.concatenate([(i[:, None] * d + np.arange(d)), (j[:, None] * d + np.arange(d))], axis=1).ravel()
-    vals = np.concatenate([-0.5 * nv, 0.5 * nv], axis=1).ravel()
-    return sp.csr_array(sp.coo_array((vals, (rows, cols)), shape=(m, n * d)))
 
 
 def bond_hessian(model: ParticleModel) -> sp.csr_array:

@@ -1,0 +1,283 @@
+"""Hydrostatic balance of grain-boundary springs (the patch test of a cubic polycrystal).
+
+Why. In a polycrystal of a cubic crystal (or of a square-symmetric 2D crystal) a uniform
+hydrostatic strain ``eps0 I`` produces the same stress ``3 K eps0 I`` in every grain, whatever the
+orientation, so the uniform strain is the exact solution of the periodic cell problem and the
+effective bulk modulus is exactly the crystal's ``K = (C11 + 2 C12) / 3``. A lattice built by
+overlap deletion (``lattice.grains``) fails this patch test twice: the irregular boundary
+particles miss bonds (the affine energy is too low) and their bond stars are not balanced (the
+affine state is not an equilibrium, the boundary relaxes and softens further).
+
+What. ``hydrostatic_balance`` changes only the springs of the bonds ``M`` that touch an
+irregular particle, positively and as little as possible in the Kullback-Leibler sense, so that
+
+* the residual forces ``F = B^T g(k)`` of the affine hydrostatic state (``g = H A e_h``, the bond
+  gradient of the hydrostatic Voigt strain ``e_h``, ``lattice.energy``) are driven towards zero;
+* its energy is exactly the crystal's: ``U(e_h) = 1/2 e_h . C e_h V``.
+
+The relaxed hydrostatic response then differs from the affine one only by the relaxation of the
+remaining residual, which is of *second* order in it. The problem is
+
+    min_k  sum_{b in M} l_b^2 (k_b log(k_b / k0_b) - k_b + k0_b) + |F(k)|^2 / (2 eps)
+    s.t.   U(k) = U*
+
+(``l_b`` the half bond length, ``eps = _REG x median(k0)``). Its dual solution is
+``k_b = k0_b exp(-mu - 2 (B lam)_b / l_b)``: the springs are scaled by the exponential of the
+bond strain of a virtual displacement field ``lam`` plus one common log-factor ``mu``, so they
+stay *positive*, and the residual left is ``F = eps lam``. The dual is strongly concave (the
+``eps`` term); Newton's method with a backtracking line search solves it, each step two
+Jacobi-preconditioned CG solves with ``B_M^T diag(4 k) B_M + eps I`` (the spring network of the
+boundary zone, bordered by the energy constraint). The ``eps`` term keeps the matrix well
+conditioned and lets the balance give way where no positive balance exists (a particle whose
+bonds all lie in a half-space, on the face of a gap wider than the cutoff: its equations are
+left out and it is counted as ``one_sided_particles``). ``eps`` trades the residual (and so the
+``K`` error) against the cost; measured on 100-grain Cu at 24 cells (K error, balance time)::
+
+    _REG    0.01: -0.05 %, 4.5 s    0.1: -0.18 %, 3.4 s    0.3: -0.56 %, 2.6 s    1: -1.8 %
+
+and ``_REG = 0.03`` gives -0.10 % at 32 cells. (Without ``eps`` the same model needs thousands of
+CG iterations: the springs of near-one-sided stars go to zero.)
+
+The volumetric weights ``tau`` are not changed (in the measured shear relaxation the volumetric
+term plays no part, see ``lattice.grains``). A failed line search or Newton iteration raises
+:class:`BalanceError`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import _kernels_graph
+from .energy import Evaluator, affine_matrix, elongation_matrix
+from .model import ParticleModel
+
+__all__ = ["BalanceError", "hydrostatic_balance", "hydrostatic_voigt", "is_hydrostatically_isotropic"]
+
+_MAX_CG = 500
+#: Relative tolerance of the inexact Newton solves (the line search guards the steps).
+_CG_RTOL = 1e-2
+#: Dual regularization relative to the median boundary spring: residual forces ~ _REG x bond force.
+_REG = 0.03
+#: A particle whose residual exceeds this fraction of the largest bond force counts as unbalanced.
+_UNBALANCED = 1e-2
+
+
+#: Stars whose bonds lie within ``_OPEN_STAR`` of a half-space (min_v max_b n_b . v) are not balanced.
+_OPEN_STAR = 0.1
+
+
+def _sphere_directions(d: int, n: int = 400) -> np.ndarray:
+    """Quasi-uniform unit vectors (Fibonacci sphere in 3D, equal angles in 2D)."""
+    if d == 2:
+        t = np.linspace(0.0, 2.0 * np.pi, 90, endpoint=False)
+        return np.stack([np.cos(t), np.sin(t)], axis=1)
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+class BalanceError(ValueError):
+    """The boundary springs could not be balanced (see the message for the residual and the fix)."""
+
+
+def hydrostatic_voigt(dim: int) -> np.ndarray:
+    """Voigt vector of a unit hydrostatic strain (engineering shear): (1, 1, 1, 0, 0, 0) or (1, 1, 0)."""
+    return np.r_[np.ones(dim), np.zeros(3 if dim == 3 else 1)]
+
+
+def is_hydrostatically_isotropic(C: np.ndarray, rtol: float = 1e-8) -> bool:
+    """True when ``C e_h`` is hydrostatic (cubic, isotropic, square-symmetric 2D crystals)."""
+    C = np.asarray(C, float)
+    d = 3 if C.shape == (6, 6) else 2
+    s = C @ hydrostatic_voigt(d)
+    scale = float(np.abs(C).max())
+    return bool(np.ptp(s[:d]) <= rtol * scale and np.all(np.abs(s[d:]) <= rtol * scale))
+
+
+class _Solver:
+    """Jacobi-preconditioned CG with the regularized Newton matrix (well conditioned by ``eps``)."""
+
+    def __init__(self):
+        self.iterations = 0
+
+    def solve(self, J, rhs, rtol):
+        J = sp.csr_array(J)
+        dinv = 1.0 / J.diagonal()
+        M = spla.LinearOperator(J.shape, matvec=lambda v: dinv * v, dtype=np.float64)
+        out = []
+        for r in rhs:
+            count = [0]
+
+            def cb(_):
+                count[0] += 1
+
+            x, _ = spla.cg(J, r, M=M, rtol=rtol, maxiter=_MAX_CG, callback=cb)
+            self.iterations += count[0]
+            out.append(x)
+        return out
+
+
+def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-6,
+                        max_iter: int = 40) -> tuple[np.ndarray, dict]:
+    """Springs of the bonds touching ``active`` particles balanced for the hydrostatic patch test.
+
+    Parameters
+    ----------
+    model : ParticleModel
+        The model to balance (only its ``k`` changes).
+    stiffness : array (6, 6) or (3, 3)
+        The crystal stiffness the lattice reproduces (Voigt, Pa); ``C e_h`` must be hydrostatic.
+    active : (n,) bool
+        Particles whose bonds may change (the irregular particles of ``lattice.grains``).
+    tol : float
+        Stop when the largest residual force is below ``tol`` times the largest bond gradient
+        and the energy is exact to ``tol``.
+
+    Returns
+    -------
+    k : (m,) new springs
+    info : dict with ``iterations``, ``force_residual``, ``energy_residual``, ``k_ratio_min``,
+        ``k_ratio_max``, ``bonds_changed``, ``unknowns``.
+
+    Raises
+    ------
+    BalanceError
+        When ``C e_h`` is not hydrostatic, or Newton does not converge (no positive balance).
+    """
+    C = np.asarray(stiffness, float)
+    d = model.dim
+    if not is_hydrostatically_isotropic(C):
+        raise BalanceError(
+            "the hydrostatic balance needs a crystal whose stress under a hydrostatic strain is hydrostatic "
+            "(cubic in 3D, square-symmetric or isotropic in 2D); this crystal's C e_h = "
+            f"{np.round(C @ hydrostatic_voigt(d) / 1e9, 3).tolist()} GPa is not. Use gb_compensation='none'."
+        )
+    active = np.asarray(active, dtype=bool)
+    k0 = np.asarray(model.k, float)
+    info = {"iterations": 0, "force_residual": 0.0, "unbalanced_particles": 0, "null_residual": 0.0,
+            "energy_residual": 0.0, "k_ratio_min": 1.0,
+            "k_ratio_max": 1.0, "bonds_changed": 0, "unknowns": 0, "cg_iterations": 0}
+    eh = hydrostatic_voigt(d)
+    dl = affine_matrix(model) @ eh
+    ev = Evaluator(model)
+    g0 = ev.bond_gradient(dl[None])[0]
+    E0 = float(ev.energy_of(dl[None])[0])
+    Estar = 0.5 * float(eh @ C @ eh) * model.volume
+    Mi = np.flatnonzero(active[model.bonds[:, 0]] | active[model.bonds[:, 1]])
+    if Mi.size == 0:
+        return k0.copy(), info
+    l = 0.5 * np.linalg.norm(model.vectors, axis=1)
+    lM, kM0 = l[Mi], k0[Mi]
+    if np.any(kM0 <= 0.0):
+        raise BalanceError("the hydrostatic balance keeps springs positive and needs positive springs to start "
+                           f"from; {int((kM0 <= 0).sum())} boundary bond(s) have k <= 0. Use gb_compensation='none'.")
+    touched = np.zeros(model.n_particles, dtype=bool)
+    touched[model.bonds[Mi].ravel()] = True
+    dofs = (np.flatnonzero(touched)[:, None] * d + np.arange(d)).ravel()
+    B = elongation_matrix(model)
+    BM = sp.csr_array(B[Mi][:, dofs])
+    g_fix = g0.copy()
+    g_fix[Mi] -= 2.0 * lM * kM0
+    E_fix = E0 - float(np.sum(kM0 * lM**2))
+    scale = float(np.abs(g0).max())
+    outside = np.ones(model.n_dof, dtype=bool)
+    outside[dofs] = False
+    r_out = float(np.abs((B.T @ g0)[outside]).max(initial=0.0)) / scale
+    if r_out > 1e-8:
+        raise BalanceError(f"particles outside the boundary zone are not balanced (residual {r_out:.2e}); "
+                           "the irregular-particle mask misses some particles.")
+    r_fix = (B.T @ g_fix)[dofs]
+    # Directions a particle's boundary bonds cannot push (a border particle with one or two
+    # boundary bonds): exact zero modes of the Newton matrix. Each particle keeps the range of
+    # its boundary-bond star sum_b n_b n_b^T; the residual must already vanish outside it.
+    nt = dofs.size // d
+    star = np.zeros((nt, d, d))
+    loc = -np.ones(model.n_particles, dtype=np.int64)
+    loc[touched] = np.arange(nt)
+    nv = model.vectors[Mi] / (2.0 * lM[:, None])
+    nn = nv[:, :, None] * nv[:, None, :]
+    for e in (0, 1):
+        np.add.at(star, loc[model.bonds[Mi, e]], nn)
+    ev_s, ec_s = np.linalg.eigh(star)
+    keep = ev_s > 1e-9 * ev_s[:, -1:]
+    # Particles on the face of a gap (all bonds in a half-space, e.g. where a rotated grain meets
+    # its own periodic image with a gap wider than the cutoff) cannot be balanced with positive
+    # springs: their equations are left out, they relax, and they are counted in the info.
+    openness = np.empty(nt)
+    _kernels_graph.star_openness(np.flatnonzero(touched), ev.inc_ptr, ev.inc_bond, ev.inc_end, ev.nvec,
+                                 _sphere_directions(d), openness)
+    one_sided = openness < _OPEN_STAR
+    keep[one_sided] = False
+    rows = (np.arange(nt)[:, None, None] * d + np.arange(d)[None, :, None]).repeat(d, axis=2)
+    colid = -np.ones((nt, d), dtype=np.int64)
+    colid[keep] = np.arange(int(keep.sum()))
+    cols = np.broadcast_to(colid[:, None, :], (nt, d, d))
+    sel = np.broadcast_to(keep[:, None, :], (nt, d, d))
+    Q = sp.csr_array(sp.coo_array((ec_s[sel], (rows[sel], cols[sel])), shape=(dofs.size, int(keep.sum()))))
+    r_null = float(np.abs(r_fix - Q @ (Q.T @ r_fix)).max(initial=0.0)) / scale
+    BQ = sp.csr_array(BM @ Q)
+    nq = Q.shape[1]
+    eps = _REG * float(np.median(kM0))
+
+    def state(alpha, mu):
+        z = -mu - 2.0 * (BQ @ alpha) / lM
+        if z.max() > 30.0:  # exp overflow guard: treated as an infeasible trial point
+            return None
+        kM = kM0 * np.exp(z)
+        F1 = r_fix + BM.T @ (2.0 * lM * kM)
+        F2 = E_fix + float(np.sum(kM * lM**2)) - Estar
+        q = (float(np.sum(lM**2 * (kM0 - kM))) + float(alpha @ (Q.T @ r_fix)) + mu * (E_fix - Estar)
+             - 0.5 * eps * float(alpha @ alpha))
+        return kM, F1, F2, q, Q.T @ F1 - eps * alpha
+
+    alpha = np.zeros(nq)
+    mu = 0.0
+    st = state(alpha, mu)
+    solver = _Solver()
+    it = 0
+    for it in range(max_iter + 1):
+        kM, F1, F2, q, grad = st
+        res_g = float(np.abs(grad).max(initial=0.0)) / scale
+        res_e = abs(F2) / Estar
+        if res_g < tol and res_e < tol:
+            break
+        if it == max_iter:
+            raise BalanceError(
+                f"the hydrostatic balance of the boundary springs did not converge in {max_iter} Newton steps "
+                f"(dual gradient {res_g:.2e}, energy residual {res_e:.2e}). Lower `gb_threshold` or use "
+                "gb_compensation='none'."
+            )
+        J = (BQ.T @ sp.diags_array(4.0 * kM) @ BQ).tocsr() + eps * sp.identity(nq, format="csr")
+        c = 2.0 * (BQ.T @ (kM * lM))
+        aa = float(np.sum(kM * lM**2))
+        x1, x2 = solver.solve(J, [grad, c], rtol=_CG_RTOL)
+        dmu = (F2 - c @ x1) / (aa - c @ x2)
+        dalpha = x1 - x2 * dmu
+        slope = float(grad @ dalpha) + F2 * dmu  # derivative of the dual along the (ascent) step
+        t = 1.0
+        for _ in range(40):
+            trial = state(alpha + t * dalpha, mu + t * dmu)
+            if trial is not None and trial[3] >= q + 1e-4 * t * slope:
+                break
+            t *= 0.5
+        else:
+            raise BalanceError("the hydrostatic balance line search failed (no ascent of the dual); "
+                               "lower `gb_threshold` or use gb_compensation='none'.")
+        alpha, mu, st = alpha + t * dalpha, mu + t * dmu, trial
+    F1 = st[1]
+    fp = np.linalg.norm(F1.reshape(-1, d), axis=1) / scale
+    res_f = float(fp.max(initial=0.0))
+    n_unbalanced = int((fp > _UNBALANCED).sum())
+    kM = st[0]
+    k = k0.copy()
+    k[Mi] = kM
+    ratio = kM / kM0
+    info.update(iterations=it, force_residual=res_f, one_sided_particles=int(one_sided.sum()), unbalanced_particles=n_unbalanced, null_residual=r_null,
+                energy_residual=res_e, k_ratio_min=float(ratio.min()),
+                k_ratio_max=float(ratio.max()), bonds_changed=int(Mi.size), unknowns=int(dofs.size),
+                cg_iterations=solver.iterations, log_factor=float(mu))
+    return k, info

@@ -1,0 +1,168 @@
+"""Hydrostatic balance of grain-boundary springs (lattice.gb_balance).
+
+The balance is a construction (springs re-weighted so that the affine hydrostatic state is an
+equilibrium with the crystal's energy); the tests check it by independent routes: the force
+kernels at the affine state, the energy kernel, and the homogenization, which *solves* for the
+relaxed state and so would find any residual the construction left.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import lattice
+import rve
+import solvers
+from lattice import _kernels_graph
+from lattice.energy import Evaluator, affine_matrix
+from lattice.gb_balance import _OPEN_STAR as gbb_open
+from lattice.gb_balance import BalanceError, _sphere_directions, hydrostatic_balance, hydrostatic_voigt
+from rve import Anisotropic, Cubic
+from rve.polycrystal import polycrystal
+from solvers.grain_preconditioner import GrainAMGPreconditioner
+from tests.conftest import METALS
+
+AL_2D = np.array([[108.24, 62.16, 0.0], [62.16, 108.24, 0.0], [0.0, 0.0, 28.41]]) * 1e9
+ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
+
+
+def _build(scene, structure, cells, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return lattice.discretize(scene, structure, cells, **kw)
+
+
+@pytest.fixture(scope="module")
+def cu_pair():
+    p = polycrystal(4, METALS["Cu"], seed=0, hard_core=0.3)
+    return p, _build(p, "bcc", 10, gb_compensation="none"), _build(p, "bcc", 10, gb_compensation="balance")
+
+
+def test_affine_hydrostatic_state_is_an_equilibrium_with_the_crystal_energy(cu_pair):
+    p, raw, bal = cu_pair
+    eh = hydrostatic_voigt(3)
+    rms_of = {}
+    for m, balanced in ((raw, False), (bal, True)):
+        ev = Evaluator(m)
+        dl = (affine_matrix(m) @ eh)[None]
+        f = ev.forces_from_gradient(ev.bond_gradient(dl))[0]
+        g = np.abs(ev.bond_gradient(dl)).max()
+        U = ev.energy_of(dl)[0]
+        U_exact = 4.5 * rve.bounds(p)["K_exact_cubic"] * m.volume
+        rms_of[balanced] = float(np.sqrt(np.mean(np.sum(f**2, axis=1)))) / g
+        if balanced:
+            assert U == pytest.approx(U_exact, rel=1e-9)
+        else:  # the raw boundaries miss energy (so the check above can fail)
+            assert U < 0.95 * U_exact
+    print("rms residual force / max bond gradient: raw %.3g, balanced %.3g" % (rms_of[False], rms_of[True]))
+    assert rms_of[True] < 0.2 * rms_of[False]
+
+
+def test_balance_keeps_springs_positive_and_touches_only_the_boundary(cu_pair):
+    _, raw, bal = cu_pair
+    assert np.array_equal(raw.bonds, bal.bonds) and np.array_equal(raw.tau, bal.tau)
+    irr = bal.info["irregular_mask"]
+    zone = irr[bal.bonds[:, 0]] | irr[bal.bonds[:, 1]]
+    assert np.array_equal(raw.k[~zone], bal.k[~zone])
+    assert bal.k.min() > 0.0
+    info = bal.info["gb_balance"]
+    assert info["bonds_changed"] == int(zone.sum())
+    assert 0.0 < info["k_ratio_min"] < 1.0 < info["k_ratio_max"]
+    assert bal.info["gb_compensation"] == "balance"
+
+
+def test_smaller_regularization_leaves_a_smaller_K_error(monkeypatch):
+    """The documented trade-off: the K error is set by _REG and vanishes with it."""
+    import lattice.gb_balance as gbb
+
+    p = polycrystal(6, METALS["Cu"], seed=4, hard_core=0.3)
+    K0 = rve.bounds(p)["K_exact_cubic"]
+    errs = []
+    for reg in (0.3, 0.03, 0.003):
+        monkeypatch.setattr(gbb, "_REG", reg)
+        m = _build(p, "bcc", 10)
+        h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
+        errs.append(abs(h.K / K0 - 1))
+    print("K error at _REG 0.3 / 0.03 / 0.003:", errs)
+    assert errs[0] > errs[1] > errs[2]
+    assert errs[1] < 1e-3
+
+
+def test_balance_is_deterministic(cu_pair):
+    p, _, bal = cu_pair
+    again = _build(p, "bcc", 10, gb_compensation="balance")
+    assert np.array_equal(again.k, bal.k)
+
+
+@pytest.mark.parametrize("crystal", ["Cu", "Al", "Fe", "W", "Zener8"])
+def test_homogenized_K_is_the_exact_polycrystal_value(crystal):
+    c = ZENER8 if crystal == "Zener8" else METALS[crystal]
+    p = polycrystal(4, c, seed=3, hard_core=0.3)
+    m = _build(p, "bcc", 8)
+    assert m.info["gb_compensation"] == "balance"  # the default for cubic crystals
+    h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
+    K0 = rve.bounds(p)["K_exact_cubic"]
+    assert h.K == pytest.approx(K0, rel=5e-3)  # cells 8: the _REG residual of a thick boundary zone
+    raw = _build(p, "bcc", 8, gb_compensation="none")
+    h0 = solvers.homogenize(raw, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(raw), rtol=1e-9)
+    assert h0.K < 0.95 * K0  # without the balance the same scene is far off
+
+
+def test_tiny_grains_are_still_balanced():
+    p = polycrystal(20, METALS["Cu"], seed=1, hard_core=0.3)
+    with pytest.warns(UserWarning, match="lattice spacings across"):
+        m = lattice.discretize(p, "bcc", 6)
+    h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
+    assert h.K == pytest.approx(rve.bounds(p)["K_exact_cubic"], rel=5e-3)
+
+
+def test_2d_square_symmetric_aluminium_on_hex_approaches_the_exact_2d_bulk_modulus():
+    """2D (cluster replacement) leaves more one-sided particles at gaps than 3D: K is within 2 %
+    at 16 cells (measured -1.1 %), against -14 % for the raw boundaries of the same scene."""
+    p = polycrystal(6, AL_2D, dim=2, seed=0, hard_core=0.4)
+    K2 = 0.5 * (AL_2D[0, 0] + AL_2D[0, 1])
+    assert rve.bounds(p)["K_exact_cubic"] == pytest.approx(K2)
+    Ks = {}
+    for comp in ("auto", "none"):
+        m = _build(p, "hex", 16, gb_compensation=comp)
+        h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
+        Ks[m.info["gb_compensation"]] = h.K
+    assert Ks["balance"] == pytest.approx(K2, rel=0.02)
+    assert Ks["none"] < 0.9 * K2
+
+
+def test_balance_is_refused_for_a_crystal_without_hydrostatic_symmetry():
+    C = np.array([[281e9, 133e9, 9e9], [133e9, 200e9, -7e9], [9e9, -7e9, 114e9]])  # eq. 3.3.5 test crystal
+    p = polycrystal(4, Anisotropic(C), dim=2, seed=0, hard_core=0.3)
+    with pytest.raises(BalanceError, match="hydrostatic strain is hydrostatic"):
+        _build(p, "hex", 10, shells=1, gb_compensation="balance")
+    m = _build(p, "hex", 10, shells=1)
+    assert m.info["gb_compensation"] == "none"
+    assert issubclass(BalanceError, ValueError)
+
+
+def test_balance_refuses_non_positive_starting_springs(cu_pair):
+    _, raw, _ = cu_pair
+    import dataclasses
+
+    bad = dataclasses.replace(raw, k=-np.abs(raw.k))
+    with pytest.raises(BalanceError, match="positive springs"):
+        hydrostatic_balance(bad, np.asarray(METALS["Cu"].stiffness), raw.info["irregular_mask"])
+
+
+def test_star_openness_separates_full_and_one_sided_stars():
+    st = lattice.structures.get_structure("bcc", 2)
+    U = st.vectors / np.linalg.norm(st.vectors, axis=1)[:, None]
+    dirs = _sphere_directions(3)
+    half = U[U[:, 2] <= 1e-12]  # a particle on a (001) free face: no bond points up
+    for star, lo, hi in ((U, 0.7, 0.85), (half, -1.0, gbb_open)):
+        m = star.shape[0]
+        inc_ptr = np.array([0, m], dtype=np.int64)
+        args = (inc_ptr, np.arange(m, dtype=np.int64), np.zeros(m, dtype=np.int64), np.ascontiguousarray(star), dirs)
+        out, ref = np.empty(1), np.empty(1)
+        args = (np.zeros(1, dtype=np.int64),) + args
+        _kernels_graph.star_openness(*args, out)
+        _kernels_graph.star_openness.py_func(*args, ref)
+        assert out[0] == ref[0]
+        assert lo < out[0] < hi
