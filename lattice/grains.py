@@ -61,9 +61,15 @@ does not sit on one global lattice:
    HS bounds of G [45.96, 49.45] GPa)::
 
        compensation   K err      G GPa
-       none          -16.3 %     41.11
-       energy         -6.5 %     42.41
-       balance        0.000 %    44.74
+       none          -16.3 %     37.38
+       energy         -6.5 %     41.69
+       balance       -0.02 %     44.78
+
+   (100 grains at 24 / 32 / 48 / 64 cells: K -0.07 / -0.10 / -0.04 / -0.04 %, G 47.67 / 47.82 /
+   48.00 / 48.08 GPa, inside the HS bounds; BENCHMARKS.md.) The balance keeps each grain of one
+   orientation without a seam a perfect lattice (no irregular particle, nothing changes), and it
+   makes the grain-boundary rule nearly irrelevant for elasticity (the re-weighting starts from
+   the rule's springs; the 2D Fig. 3.3.6 spread is 0.03 %).
 
    The shear response is not a patch test of an anisotropic polycrystal (grains interact) and
    is left alone: in shear the disordered boundary network still relaxes non-affinely, only

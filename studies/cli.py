@@ -85,8 +85,8 @@ def _demo(args) -> int:
         if "K_exact_cubic" in b:
             err = res.K / b["K_exact_cubic"] - 1
             print(f"    K exact for any cubic polycrystal: {b['K_exact_cubic'] / 1e9:.3f} GPa "
-                  f"(lattice {100 * err:+.1f} %: grain boundaries built by overlap deletion are softer "
-                  "than the crystal; the deficit shrinks with resolution, see README 'Known limits')")
+                  f"(lattice {100 * err:+.2f} %; the boundary springs are balanced for this hydrostatic "
+                  "patch test, G converges from below, see README 'Known limits')")
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")
     return 0
 

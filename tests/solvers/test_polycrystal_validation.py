@@ -1,11 +1,13 @@
 """Physics validation of polycrystal RVEs (rve.polycrystal + lattice.grains + solvers).
 
-Measured behaviour (see the lead's report and ``studies.polycrystal``): grain boundaries and the
-periodic seam built by overlap deletion are *softer* than the crystal. Bonds across them have
-irregular lengths and directions, and the disordered central-force network relaxes non-affinely,
-so K falls below the exact (C11 + 2 C12) / 3 by roughly (boundary-zone volume fraction) x 50 %.
-The issue's targets (K within 1 %, W within 0.5 %) are therefore not reached at affordable
-resolutions; they are kept as strict xfail tests so that a better boundary model shows up.
+Measured behaviour (``studies.polycrystal.validation``, BENCHMARKS.md): with the default
+hydrostatic balance of the boundary springs (``lattice.gb_balance``) K is within 0.15 % of the
+exact (C11 + 2 C12) / 3 at every resolution tried. Shear is not a patch test of an anisotropic
+polycrystal, so the boundary springs are not tuned for it: the disordered boundary network still
+relaxes non-affinely in shear and G converges from below, by roughly the boundary-zone fraction
+times 5-10 %. Copper sits inside the HS bounds from 12 cells on; W (isotropic grains, where any
+deficit is the boundary's) is 2.8 % low at 24 cells with 8 grains: the issue's 0.5 % for W's G
+is kept as a strict xfail so that a better boundary model shows up.
 """
 
 import warnings
@@ -43,13 +45,32 @@ def test_fully_textured_polycrystal_is_the_rotated_crystal(name):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["Cu", "Al", "Fe", "W"])
-def test_random_polycrystal_moduli_are_below_the_perfect_boundary_values(name):
-    """K deficit and G within a wide, measured band: the boundary zone is soft (module docstring)."""
+def test_random_polycrystal_K_is_exact_and_G_near_the_hs_bounds(name):
+    """K within the issue's 1 % (measured <= 0.13 %); G below the HS upper bound and at most 6 %
+    under the lower one at 12 cells (measured: Cu inside, Al -1.0 %, Fe -3.1 %, W -5.5 %)."""
     p = polycrystal(8, METALS[name], seed=1, hard_core=0.3)
     m, h = _kg(p, 12)
     b = rve.bounds(p)
-    assert 0.6 < h.K / b["K_exact_cubic"] < 1.0
-    assert 0.6 * b["G_hs_lower"] < h.G < b["G_voigt"]
+    assert h.K == pytest.approx(b["K_exact_cubic"], rel=0.01)
+    assert 0.94 * b["G_hs_lower"] < h.G < b["G_hs_upper"] * (1 + 1e-3)
+
+
+@pytest.mark.slow
+def test_copper_G_is_inside_the_hs_bounds():
+    p = polycrystal(8, METALS["Cu"], seed=1, hard_core=0.3)
+    _, h = _kg(p, 16)
+    b = rve.bounds(p)
+    assert b["G_hs_lower"] < h.G < b["G_hs_upper"]
+
+
+@pytest.mark.slow
+def test_tungsten_G_converges_from_below():
+    """Isotropic grains: the whole G deficit is the boundary's, and it shrinks with resolution."""
+    p = polycrystal(8, METALS["W"], seed=1, hard_core=0.3)
+    G_iso = rve.bounds(p)["G_hill"]
+    errs = [1 - _kg(p, c)[1].G / G_iso for c in (12, 16, 24)]
+    print("W G deficit at cells 12 / 16 / 24 [%]:", np.round(100 * np.array(errs), 3))
+    assert errs[0] > errs[1] > errs[2] > 0
 
 
 @pytest.mark.slow
@@ -59,24 +80,28 @@ def test_zener_ratio_8_crystal_on_bcc():
     m, h = _kg(p, 12)
     b = rve.bounds(p)
     assert m.info["calibration"].k.min() > 0
-    assert 0.5 < h.K / b["K_exact_cubic"] < 1.0
-    assert b["G_reuss"] * 0.5 < h.G < b["G_voigt"]
+    assert h.K == pytest.approx(b["K_exact_cubic"], rel=0.01)
+    assert b["G_reuss"] < h.G < b["G_voigt"]
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="overlap-deletion boundaries are soft: K is ~10-25 % low at 12-20 cells")
-def test_issue_target_K_within_1_percent():
-    p = polycrystal(4, METALS["Cu"], seed=0, hard_core=0.3)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_issue_target_K_within_1_percent(seed):
+    p = polycrystal(4, METALS["Cu"], seed=seed, hard_core=0.3)
     _, h = _kg(p, 20)
     assert h.K == pytest.approx(rve.bounds(p)["K_exact_cubic"], rel=0.01)
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="overlap-deletion boundaries are soft: W moduli are ~10-25 % low")
-def test_issue_target_W_within_half_percent_of_isotropic():
-    W = METALS["W"]
-    p = polycrystal(4, W, seed=0, hard_core=0.3)
+def test_issue_target_W_K_within_half_percent():
+    p = polycrystal(8, METALS["W"], seed=0, hard_core=0.3)
     _, h = _kg(p, 16)
-    b = rve.bounds(p)
-    assert h.K == pytest.approx(b["K_exact_cubic"], rel=0.005)
-    assert h.G == pytest.approx(b["G_hill"], rel=0.005)
+    assert h.K == pytest.approx(rve.bounds(p)["K_exact_cubic"], rel=0.005)
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="shear relaxation of the boundary network: W's G is ~3-4 % low at 16 cells")
+def test_issue_target_W_G_within_half_percent_of_isotropic():
+    p = polycrystal(8, METALS["W"], seed=0, hard_core=0.3)
+    _, h = _kg(p, 16)
+    assert h.G == pytest.approx(rve.bounds(p)["G_hill"], rel=0.005)
