@@ -99,29 +99,36 @@ def is_hydrostatically_isotropic(C: np.ndarray, rtol: float = 1e-8) -> bool:
 
 
 class _Solver:
-    """Jacobi-preconditioned CG with the regularized Newton matrix (well conditioned by ``eps``)."""
+    """Jacobi-preconditioned CG with the regularized Newton matrix ``BQ^T diag(w) BQ + eps I``,
+    applied matrix-free (two sparse products per iteration, cheaper than assembling it)."""
 
-    def __init__(self):
+    def __init__(self, BQ, eps: float):
+        self.BQ = sp.csr_array(BQ)
+        self.BQT = sp.csr_array(self.BQ.T)
+        self.BQ2T = sp.csr_array(self.BQ.power(2).T)
+        self.eps = eps
         self.iterations = 0
 
-    def solve(self, J, rhs, rtol):
-        J = sp.csr_array(J)
-        dinv = 1.0 / J.diagonal()
-        M = spla.LinearOperator(J.shape, matvec=lambda v: dinv * v, dtype=np.float64)
+    def solve(self, w, rhs, rtol, x0=None):
+        BQ, BQT, eps = self.BQ, self.BQT, self.eps
+        n = BQ.shape[1]
+        dinv = 1.0 / (self.BQ2T @ w + eps)
+        J = spla.LinearOperator((n, n), matvec=lambda v: BQT @ (w * (BQ @ v)) + eps * v, dtype=np.float64)
+        M = spla.LinearOperator((n, n), matvec=lambda v: dinv * v, dtype=np.float64)
         out = []
-        for r in rhs:
+        for r, guess in zip(rhs, x0 or [None] * len(rhs)):
             count = [0]
 
             def cb(_):
                 count[0] += 1
 
-            x, _ = spla.cg(J, r, M=M, rtol=rtol, maxiter=_MAX_CG, callback=cb)
+            x, _ = spla.cg(J, r, x0=guess, M=M, rtol=rtol, maxiter=_MAX_CG, callback=cb)
             self.iterations += count[0]
             out.append(x)
         return out
 
 
-def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-6,
+def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-4,
                         max_iter: int = 40) -> tuple[np.ndarray, dict]:
     """Springs of the bonds touching ``active`` particles balanced for the hydrostatic patch test.
 
@@ -134,19 +141,24 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
     active : (n,) bool
         Particles whose bonds may change (the irregular particles of ``lattice.grains``).
     tol : float
-        Stop when the largest residual force is below ``tol`` times the largest bond gradient
-        and the energy is exact to ``tol``.
+        Stop when the gradient of the regularized dual (the residual force minus ``eps lam``) is
+        below ``tol`` times the largest bond gradient and the energy is exact to ``tol``.
+    max_iter : int
+        Newton steps before giving up.
 
     Returns
     -------
     k : (m,) new springs
-    info : dict with ``iterations``, ``force_residual``, ``energy_residual``, ``k_ratio_min``,
-        ``k_ratio_max``, ``bonds_changed``, ``unknowns``.
+    info : dict with ``iterations``, ``cg_iterations``, ``force_residual`` (largest residual
+        force left, over the largest bond gradient), ``unbalanced_particles`` (residual above
+        ``_UNBALANCED``), ``one_sided_particles``, ``null_residual``, ``energy_residual``,
+        ``k_ratio_min``, ``k_ratio_max``, ``bonds_changed``, ``unknowns``, ``log_factor``.
 
     Raises
     ------
     BalanceError
-        When ``C e_h`` is not hydrostatic, or Newton does not converge (no positive balance).
+        When ``C e_h`` is not hydrostatic, a boundary spring is not positive to start from, or
+        Newton (or its line search) fails.
     """
     C = np.asarray(stiffness, float)
     d = model.dim
@@ -218,7 +230,10 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
     cols = np.broadcast_to(colid[:, None, :], (nt, d, d))
     sel = np.broadcast_to(keep[:, None, :], (nt, d, d))
     Q = sp.csr_array(sp.coo_array((ec_s[sel], (rows[sel], cols[sel])), shape=(dofs.size, int(keep.sum()))))
-    r_null = float(np.abs(r_fix - Q @ (Q.T @ r_fix)).max(initial=0.0)) / scale
+    QT = sp.csr_array(Q.T)
+    BMT = sp.csr_array(BM.T)
+    r_null = float(np.abs(r_fix - Q @ (QT @ r_fix)).max(initial=0.0)) / scale
+    Qr_fix = QT @ r_fix
     BQ = sp.csr_array(BM @ Q)
     nq = Q.shape[1]
     eps = _REG * float(np.median(kM0))
@@ -228,16 +243,17 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
         if z.max() > 30.0:  # exp overflow guard: treated as an infeasible trial point
             return None
         kM = kM0 * np.exp(z)
-        F1 = r_fix + BM.T @ (2.0 * lM * kM)
+        F1 = r_fix + BMT @ (2.0 * lM * kM)
         F2 = E_fix + float(np.sum(kM * lM**2)) - Estar
-        q = (float(np.sum(lM**2 * (kM0 - kM))) + float(alpha @ (Q.T @ r_fix)) + mu * (E_fix - Estar)
+        q = (float(np.sum(lM**2 * (kM0 - kM))) + float(alpha @ Qr_fix) + mu * (E_fix - Estar)
              - 0.5 * eps * float(alpha @ alpha))
-        return kM, F1, F2, q, Q.T @ F1 - eps * alpha
+        return kM, F1, F2, q, QT @ F1 - eps * alpha
 
     alpha = np.zeros(nq)
     mu = 0.0
     st = state(alpha, mu)
-    solver = _Solver()
+    solver = _Solver(BQ, eps)
+    x2_prev = None  # warm start: the energy-constraint column changes slowly between steps
     it = 0
     for it in range(max_iter + 1):
         kM, F1, F2, q, grad = st
@@ -251,10 +267,10 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
                 f"(dual gradient {res_g:.2e}, energy residual {res_e:.2e}). Lower `gb_threshold` or use "
                 "gb_compensation='none'."
             )
-        J = (BQ.T @ sp.diags_array(4.0 * kM) @ BQ).tocsr() + eps * sp.identity(nq, format="csr")
-        c = 2.0 * (BQ.T @ (kM * lM))
+        c = 2.0 * (solver.BQT @ (kM * lM))
         aa = float(np.sum(kM * lM**2))
-        x1, x2 = solver.solve(J, [grad, c], rtol=_CG_RTOL)
+        x1, x2 = solver.solve(4.0 * kM, [grad, c], rtol=_CG_RTOL, x0=[None, x2_prev])
+        x2_prev = x2
         dmu = (F2 - c @ x1) / (aa - c @ x2)
         dalpha = x1 - x2 * dmu
         slope = float(grad @ dalpha) + F2 * dmu  # derivative of the dual along the (ascent) step
