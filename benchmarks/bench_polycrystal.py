@@ -28,14 +28,14 @@ from solvers.grain_preconditioner import GrainAMGPreconditioner
 CU = Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
 
 
-def run(cells: int, grains: int, seed: int, rtol: float) -> dict:
+def run(cells: int, grains: int, seed: int, rtol: float, smoother: str = "gauss_seidel") -> dict:
     scene = polycrystal(grains, CU, seed=seed, hard_core=0.3)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         model = lattice.discretize(scene, "bcc", cells)
     t1 = time.perf_counter()
-    M = GrainAMGPreconditioner(model)
+    M = GrainAMGPreconditioner(model, smoother=smoother)
     h = solvers.homogenize(model, method="cg", preconditioner=M, rtol=rtol)
     t2 = time.perf_counter()
     b = rve.bounds(scene)
@@ -54,11 +54,12 @@ def main(argv=None) -> None:
     ap.add_argument("--grains", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rtol", type=float, default=1e-6)
+    ap.add_argument("--smoother", default="gauss_seidel", choices=["gauss_seidel", "chebyshev"])
     ap.add_argument("--quick", action="store_true", help="cells 12 16 with 20 grains (smoke test)")
     args = ap.parse_args(argv)
     cells, grains = ([12, 16], 20) if args.quick else (args.cells, args.grains)
     run(8, 4, 0, args.rtol)  # numba JIT / cache load, not reported
-    rows = [run(c, grains, args.seed, args.rtol) for c in cells]
+    rows = [run(c, grains, args.seed, args.rtol, args.smoother) for c in cells]
     ref = rows[-1]
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {grains} grains, Cu, bcc")
     hdr = (f"{'cells':>5} {'particles':>9} {'GB frac':>7} {'build s':>7} {'AMG s':>6} {'homog s':>7} {'iters':>5} "
