@@ -86,6 +86,7 @@ periodic seam of a rotated single grain).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 
@@ -564,23 +565,19 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         gb_compensation = "balance" if is_hydrostatically_isotropic(bp.stiffness) else "none"
     info["gb_compensation"] = gb_compensation
     info["gb_compensation_factor"] = 1.0
-    if gb_compensation == "balance":
-        model = ParticleModel(
-            positions=X, cell=np.diag(box), bonds=bonds, shifts=shift, vectors=vec, k=k, tau=tau,
-            vcell=shell.astype(np.int64), group=grp_i, phase=grain, n_vcells=st.n_shells, pinned=first,
-            component=comp_new, structure=st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
-            thickness=1.0,
-        )
-        k, info["gb_balance"] = hydrostatic_balance(model, bp.stiffness, irregular)
-    elif gb_compensation == "energy":
+    if gb_compensation == "energy":
         s_irr = _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, st.n_shells)
         s_p = np.where(irregular, s_irr, 1.0)
         k = k * 0.5 * (s_p[bonds[:, 0]] + s_p[bonds[:, 1]])
         tau = tau * np.stack([s_p[bonds[:, 0]], s_p[bonds[:, 1]]], axis=1)
         info["gb_compensation_factor"] = float(s_irr)
-    return ParticleModel(
+    model = ParticleModel(
         positions=X, cell=np.diag(box), bonds=bonds, shifts=shift, vectors=vec, k=k, tau=tau,
         vcell=shell.astype(np.int64), group=grp_i, phase=grain, n_vcells=st.n_shells, pinned=first,
         component=comp_new, structure=st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
         thickness=1.0, info=info,
     )
+    if gb_compensation == "balance":
+        k, info["gb_balance"] = hydrostatic_balance(model, bp.stiffness, irregular)
+        model = dataclasses.replace(model, k=k)
+    return model

@@ -46,8 +46,24 @@ def test_fully_textured_polycrystal_is_one_lattice():
 def test_general_rotation_leaves_a_seam_but_no_grain_boundary():
     p, m = _one_grain((0.3, 0.7, 1.1), 6)
     assert m.info["gb_particles"] == 0 and m.info["irregular_particles"] > 0
-    h = solvers.homogenize(m, only="KG")
-    assert 0.5 < h.K / p.extra_bounds()["K_exact_cubic"] < 1.0  # the seam is softer
+    K0 = p.extra_bounds()["K_exact_cubic"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        raw = lattice.discretize(p, "bcc", 6, gb_compensation="none")
+    assert 0.5 < solvers.homogenize(raw, only="KG").K / K0 < 0.99  # the raw seam is softer
+    assert solvers.homogenize(m, only="KG").K == pytest.approx(K0, rel=5e-3)  # balanced like a boundary
+
+
+@pytest.mark.slow
+def test_seam_error_of_one_rotated_grain_falls_with_resolution():
+    """Measured (BENCHMARKS.md): 7.1 % at 8 cells, 1.9 % at 32; erratic in between (14.6 % at 24)."""
+    errs = []
+    for cells in (8, 32):
+        p, m = _one_grain((0.3, 0.7, 1.1), cells)
+        h = solvers.homogenize(m, method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-8)
+        errs.append(rel_err(h.C, p.phases[0].stiffness(3)))
+    print("seam C error at cells 8 / 32:", errs)
+    assert errs[1] < 0.025 < errs[0]
 
 
 @pytest.fixture(scope="module")
