@@ -11,7 +11,6 @@ import rve
 import solvers
 from lattice import ModelTooLargeError
 from lattice.grains import bond_cutoffs, discretize_grains
-from rve import tensors
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from solvers.operators import assemble_stiffness
