@@ -23,12 +23,12 @@ import rve
 import solvers
 from rve import Cubic
 from rve.polycrystal import polycrystal
-from solvers.grain_preconditioner import GrainAMGPreconditioner
+from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner
 
 CU = Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
 
 
-def run(cells: int, grains: int, seed: int, rtol: float, smoother: str = "gauss_seidel") -> dict:
+def run(cells: int, grains: int, seed: int, rtol: float, smoother: str = SMOOTHERS[0]) -> dict:
     scene = polycrystal(grains, CU, seed=seed, hard_core=0.3)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
@@ -54,7 +54,7 @@ def main(argv=None) -> None:
     ap.add_argument("--grains", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--rtol", type=float, default=1e-6)
-    ap.add_argument("--smoother", default="gauss_seidel", choices=["gauss_seidel", "chebyshev"])
+    ap.add_argument("--smoother", default=SMOOTHERS[0], choices=list(SMOOTHERS))
     ap.add_argument("--quick", action="store_true", help="cells 12 16 with 20 grains (smoke test)")
     args = ap.parse_args(argv)
     cells, grains = ([12, 16], 20) if args.quick else (args.cells, args.grains)

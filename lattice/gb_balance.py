@@ -38,6 +38,13 @@ left out and it is counted as ``one_sided_particles``). ``eps`` trades the resid
 and ``_REG = 0.03`` gives -0.10 % at 32 cells. (Without ``eps`` the same model needs thousands of
 CG iterations: the springs of near-one-sided stars go to zero.)
 
+``affine_balance`` puts the residual forces of all strain modes (hydrostatic first, then an
+orthonormal deviatoric basis scaled by ``_DEV_WEIGHT``) into the least-squares term, for
+(nearly) isotropic crystals, where every uniform strain is the exact solution. Each mode ``m``
+has bond strains ``s_mb = n_b . e_m . n_b`` (1 for the hydrostatic one), the springs become
+``k0 exp(-mu - 2 sum_m s_mb (B lam_m)_b / l_b)``, and the Newton matrix couples the mode fields
+through one bond product.
+
 The volumetric weights ``tau`` are not changed (in the measured shear relaxation the volumetric
 term plays no part, see ``lattice.grains``). A failed line search or Newton iteration raises
 :class:`BalanceError`.
@@ -53,7 +60,8 @@ from . import _kernels_graph
 from .energy import Evaluator, affine_matrix, elongation_matrix
 from .model import ParticleModel
 
-__all__ = ["BalanceError", "hydrostatic_balance", "hydrostatic_voigt", "is_hydrostatically_isotropic"]
+__all__ = ["BalanceError", "affine_balance", "hydrostatic_balance", "hydrostatic_voigt", "is_hydrostatically_isotropic",
+           "isotropic_modes"]
 
 _MAX_CG = 500
 #: Relative tolerance of the inexact Newton solves (the line search guards the steps).
@@ -63,6 +71,9 @@ _REG = 0.03
 #: A particle whose residual exceeds this fraction of the largest bond force counts as unbalanced.
 _UNBALANCED = 1e-2
 
+
+#: Scale of the deviatoric modes in the affine balance (their least-squares weight is its square).
+_DEV_WEIGHT = 0.25
 
 #: Stars whose bonds lie within ``_OPEN_STAR`` of a half-space (min_v max_b n_b . v) are not balanced.
 _OPEN_STAR = 0.1
@@ -98,22 +109,42 @@ def is_hydrostatically_isotropic(C: np.ndarray, rtol: float = 1e-8) -> bool:
     return bool(np.ptp(s[:d]) <= rtol * scale and np.all(np.abs(s[d:]) <= rtol * scale))
 
 
-class _Solver:
-    """Jacobi-preconditioned CG with the regularized Newton matrix ``BQ^T diag(w) BQ + eps I``,
-    applied matrix-free (two sparse products per iteration, cheaper than assembling it)."""
+def _rows(M, X):
+    """``(M @ X.T).T`` for a stack of row vectors X (nm, k) (a plain matvec for one row)."""
+    if len(X) == 1:
+        return (M @ X[0])[None]
+    return np.ascontiguousarray((M @ np.ascontiguousarray(X.T)).T)
 
-    def __init__(self, BQ, eps: float):
+
+class _Solver:
+    """Jacobi-preconditioned CG with the regularized Newton matrix
+    ``J = sum_b w_b (s_b s_b^T) (x) (BQ_b^T BQ_b) + eps I`` over the stacked mode fields
+    (``s`` the (nm, m) bond strains of the modes; one mode: ``BQ^T diag(w) BQ + eps I``), applied
+    matrix-free (two sparse block products per iteration, cheaper than assembling it)."""
+
+    def __init__(self, BQ, eps: float, s):
         self.BQ = sp.csr_array(BQ)
         self.BQT = sp.csr_array(self.BQ.T)
         self.BQ2T = sp.csr_array(self.BQ.power(2).T)
         self.eps = eps
+        self.s = np.asarray(s, float)
         self.iterations = 0
 
     def solve(self, w, rhs, rtol, x0=None):
-        BQ, BQT, eps = self.BQ, self.BQT, self.eps
-        n = BQ.shape[1]
-        dinv = 1.0 / (self.BQ2T @ w + eps)
-        J = spla.LinearOperator((n, n), matvec=lambda v: BQT @ (w * (BQ @ v)) + eps * v, dtype=np.float64)
+        """Solve ``J x = r`` for each (nm, nq) right-hand side in ``rhs``."""
+        BQ, BQT, eps, s = self.BQ, self.BQT, self.eps, self.s
+        nm, nq = s.shape[0], BQ.shape[1]
+        n = nm * nq
+        dinv = (1.0 / (_rows(self.BQ2T, w * s * s) + eps)).ravel()
+
+        ws = w * s
+
+        def matvec(v):
+            V = v.reshape(nm, nq)
+            t = np.einsum("mb,mb->b", s, _rows(BQ, V))
+            return (_rows(BQT, ws * t) + eps * V).ravel()
+
+        J = spla.LinearOperator((n, n), matvec=matvec, dtype=np.float64)
         M = spla.LinearOperator((n, n), matvec=lambda v: dinv * v, dtype=np.float64)
         out = []
         for r, guess in zip(rhs, x0 or [None] * len(rhs)):
@@ -122,9 +153,10 @@ class _Solver:
             def cb(_):
                 count[0] += 1
 
-            x, _ = spla.cg(J, r, x0=guess, M=M, rtol=rtol, maxiter=_MAX_CG, callback=cb)
+            x, _ = spla.cg(J, r.ravel(), x0=None if guess is None else guess.ravel(), M=M, rtol=rtol,
+                           maxiter=_MAX_CG, callback=cb)
             self.iterations += count[0]
-            out.append(x)
+            out.append(x.reshape(nm, nq))
         return out
 
 
@@ -168,24 +200,72 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
             "(cubic in 3D, square-symmetric or isotropic in 2D); this crystal's C e_h = "
             f"{np.round(C @ hydrostatic_voigt(d) / 1e9, 3).tolist()} GPa is not. Use gb_compensation='none'."
         )
+    return _balance(model, C, active, hydrostatic_voigt(d)[None], tol, max_iter, "hydrostatic")
+
+
+def isotropic_modes(dim: int) -> np.ndarray:
+    """Hydrostatic strain first, then an orthonormal deviatoric basis (Voigt, engineering shear)."""
+    if dim == 3:
+        return np.array([[1, 1, 1, 0, 0, 0], [1, -1, 0, 0, 0, 0], [1, 1, -2, 0, 0, 0],
+                         [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]], float)
+    return np.array([[1, 1, 0], [1, -1, 0], [0, 0, 1]], float)
+
+
+def affine_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-4,
+                   max_iter: int = 40) -> tuple[np.ndarray, dict]:
+    """Springs balanced for *every* uniform strain (the patch test of an isotropic polycrystal).
+
+    The same regularized problem as :func:`hydrostatic_balance`, with the residual forces of all
+    ``isotropic_modes`` (hydrostatic and the deviatoric basis) in the least-squares term and the
+    hydrostatic energy exact. The dual solution is
+    ``k_b = k0_b exp(-mu - 2 sum_m s_mb (B lam_m)_b / l_b)`` with ``s_mb = n_b . e_m . n_b``; the
+    Newton matrix ``sum_b 4 k_b (s_b s_b^T) (x) (B_b^T B_b) + eps I`` couples the modes through
+    one bond product, so a CG step costs two block products.
+
+    A uniform strain is the exact solution of a polycrystal only when the grains are isotropic:
+    use it for (nearly) isotropic crystals, where the anisotropic part of the traction jumps it
+    neglects is below the discretization error (``lattice.grains`` chooses it under
+    ``gb_compensation='auto'`` when the Voigt and Reuss shear moduli agree to ``AFFINE_GAP``).
+    Arguments, returns and errors as :func:`hydrostatic_balance`.
+    """
+    C = np.asarray(stiffness, float)
+    d = model.dim
+    if not is_hydrostatically_isotropic(C):
+        raise BalanceError(
+            "the affine balance needs a crystal whose stress under a hydrostatic strain is hydrostatic; this "
+            f"crystal's C e_h = {np.round(C @ hydrostatic_voigt(d) / 1e9, 3).tolist()} GPa is not. "
+            "Use gb_compensation='none'."
+        )
+    modes = isotropic_modes(d)
+    modes[1:] *= _DEV_WEIGHT
+    return _balance(model, C, active, modes, tol, max_iter, "affine")
+
+
+def _balance(model, C, active, modes, tol, max_iter, name):
+    """Regularized KL balance of the springs on bonds touching ``active`` for the strain ``modes``
+    (``modes[0]`` hydrostatic, its energy exact); see the module docstring."""
+    d = model.dim
+    nm = modes.shape[0]
     active = np.asarray(active, dtype=bool)
     k0 = np.asarray(model.k, float)
     info = {"iterations": 0, "force_residual": 0.0, "unbalanced_particles": 0, "null_residual": 0.0,
-            "energy_residual": 0.0, "k_ratio_min": 1.0,
+            "energy_residual": 0.0, "k_ratio_min": 1.0, "modes": nm,
             "k_ratio_max": 1.0, "bonds_changed": 0, "unknowns": 0, "cg_iterations": 0}
-    eh = hydrostatic_voigt(d)
-    dl = affine_matrix(model) @ eh
+    eh = modes[0]
+    A = affine_matrix(model)
+    dl = modes @ A.T  # (nm, m)
     ev = Evaluator(model)
-    g0 = ev.bond_gradient(dl[None])[0]
-    E0 = float(ev.energy_of(dl[None])[0])
+    g0 = ev.bond_gradient(dl)
+    E0 = float(ev.energy_of(dl[:1])[0])
     Estar = 0.5 * float(eh @ C @ eh) * model.volume
     Mi = np.flatnonzero(active[model.bonds[:, 0]] | active[model.bonds[:, 1]])
     if Mi.size == 0:
         return k0.copy(), info
     l = 0.5 * np.linalg.norm(model.vectors, axis=1)
     lM, kM0 = l[Mi], k0[Mi]
+    sM = dl[:, Mi] / lM  # (nm, |M|) bond strains n.e.n of the modes (1 for the hydrostatic one)
     if np.any(kM0 <= 0.0):
-        raise BalanceError("the hydrostatic balance keeps springs positive and needs positive springs to start "
+        raise BalanceError(f"the {name} balance keeps springs positive and needs positive springs to start "
                            f"from; {int((kM0 <= 0).sum())} boundary bond(s) have k <= 0. Use gb_compensation='none'.")
     touched = np.zeros(model.n_particles, dtype=bool)
     touched[model.bonds[Mi].ravel()] = True
@@ -193,16 +273,17 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
     B = elongation_matrix(model)
     BM = sp.csr_array(B[Mi][:, dofs])
     g_fix = g0.copy()
-    g_fix[Mi] -= 2.0 * lM * kM0
+    g_fix[:, Mi] -= 2.0 * lM * kM0 * sM
     E_fix = E0 - float(np.sum(kM0 * lM**2))
     scale = float(np.abs(g0).max())
     outside = np.ones(model.n_dof, dtype=bool)
     outside[dofs] = False
-    r_out = float(np.abs((B.T @ g0)[outside]).max(initial=0.0)) / scale
+    r_all = _rows(sp.csr_array(B.T), g_fix)  # (nm, n d): outside the zone equal to the full residual
+    r_out = float(np.abs(r_all[:, outside]).max(initial=0.0)) / scale
     if r_out > 1e-8:
         raise BalanceError(f"particles outside the boundary zone are not balanced (residual {r_out:.2e}); "
                            "the irregular-particle mask misses some particles.")
-    r_fix = (B.T @ g_fix)[dofs]
+    r_fix = r_all[:, dofs]
     # Directions a particle's boundary bonds cannot push (a border particle with one or two
     # boundary bonds): exact zero modes of the Newton matrix. Each particle keeps the range of
     # its boundary-bond star sum_b n_b n_b^T; the residual must already vanish outside it.
@@ -232,27 +313,27 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
     Q = sp.csr_array(sp.coo_array((ec_s[sel], (rows[sel], cols[sel])), shape=(dofs.size, int(keep.sum()))))
     QT = sp.csr_array(Q.T)
     BMT = sp.csr_array(BM.T)
-    r_null = float(np.abs(r_fix - Q @ (QT @ r_fix)).max(initial=0.0)) / scale
-    Qr_fix = QT @ r_fix
+    Qr_fix = _rows(QT, r_fix)  # (nm, nq)
+    r_null = float(np.abs(r_fix - _rows(Q, Qr_fix)).max(initial=0.0)) / scale
     BQ = sp.csr_array(BM @ Q)
     nq = Q.shape[1]
     eps = _REG * float(np.median(kM0))
 
     def state(alpha, mu):
-        z = -mu - 2.0 * (BQ @ alpha) / lM
+        z = -mu - 2.0 * np.einsum("mb,mb->b", sM, _rows(BQ, alpha)) / lM
         if z.max() > 30.0:  # exp overflow guard: treated as an infeasible trial point
             return None
         kM = kM0 * np.exp(z)
-        F1 = r_fix + BMT @ (2.0 * lM * kM)
+        F1 = r_fix + _rows(BMT, 2.0 * lM * kM * sM)
         F2 = E_fix + float(np.sum(kM * lM**2)) - Estar
-        q = (float(np.sum(lM**2 * (kM0 - kM))) + float(alpha @ Qr_fix) + mu * (E_fix - Estar)
-             - 0.5 * eps * float(alpha @ alpha))
-        return kM, F1, F2, q, QT @ F1 - eps * alpha
+        q = (float(np.sum(lM**2 * (kM0 - kM))) + float(np.sum(alpha * Qr_fix)) + mu * (E_fix - Estar)
+             - 0.5 * eps * float(np.sum(alpha * alpha)))
+        return kM, F1, F2, q, _rows(QT, F1) - eps * alpha
 
-    alpha = np.zeros(nq)
+    alpha = np.zeros((nm, nq))
     mu = 0.0
     st = state(alpha, mu)
-    solver = _Solver(BQ, eps)
+    solver = _Solver(BQ, eps, sM)
     x2_prev = None  # warm start: the energy-constraint column changes slowly between steps
     it = 0
     for it in range(max_iter + 1):
@@ -263,17 +344,17 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
             break
         if it == max_iter:
             raise BalanceError(
-                f"the hydrostatic balance of the boundary springs did not converge in {max_iter} Newton steps "
+                f"the {name} balance of the boundary springs did not converge in {max_iter} Newton steps "
                 f"(dual gradient {res_g:.2e}, energy residual {res_e:.2e}). Lower `gb_threshold` or use "
                 "gb_compensation='none'."
             )
-        c = 2.0 * (solver.BQT @ (kM * lM))
+        c = 2.0 * _rows(solver.BQT, kM * lM * sM)  # (nm, nq)
         aa = float(np.sum(kM * lM**2))
         x1, x2 = solver.solve(4.0 * kM, [grad, c], rtol=_CG_RTOL, x0=[None, x2_prev])
         x2_prev = x2
-        dmu = (F2 - c @ x1) / (aa - c @ x2)
+        dmu = (F2 - float(np.sum(c * x1))) / (aa - float(np.sum(c * x2)))
         dalpha = x1 - x2 * dmu
-        slope = float(grad @ dalpha) + F2 * dmu  # derivative of the dual along the (ascent) step
+        slope = float(np.sum(grad * dalpha)) + F2 * dmu  # derivative of the dual along the (ascent) step
         t = 1.0
         for _ in range(40):
             trial = state(alpha + t * dalpha, mu + t * dmu)
@@ -281,19 +362,19 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
                 break
             t *= 0.5
         else:
-            raise BalanceError("the hydrostatic balance line search failed (no ascent of the dual); "
+            raise BalanceError(f"the {name} balance line search failed (no ascent of the dual); "
                                "lower `gb_threshold` or use gb_compensation='none'.")
         alpha, mu, st = alpha + t * dalpha, mu + t * dmu, trial
     F1 = st[1]
-    fp = np.linalg.norm(F1.reshape(-1, d), axis=1) / scale
+    fp = np.linalg.norm(F1.reshape(nm, -1, d), axis=2).max(axis=0) / scale
     res_f = float(fp.max(initial=0.0))
     n_unbalanced = int((fp > _UNBALANCED).sum())
     kM = st[0]
     k = k0.copy()
     k[Mi] = kM
     ratio = kM / kM0
-    info.update(iterations=it, force_residual=res_f, one_sided_particles=int(one_sided.sum()), unbalanced_particles=n_unbalanced, null_residual=r_null,
-                energy_residual=res_e, k_ratio_min=float(ratio.min()),
-                k_ratio_max=float(ratio.max()), bonds_changed=int(Mi.size), unknowns=int(dofs.size),
-                cg_iterations=solver.iterations, log_factor=float(mu))
+    info.update(iterations=it, force_residual=res_f, one_sided_particles=int(one_sided.sum()),
+                unbalanced_particles=n_unbalanced, null_residual=r_null, energy_residual=res_e,
+                k_ratio_min=float(ratio.min()), k_ratio_max=float(ratio.max()), bonds_changed=int(Mi.size),
+                unknowns=int(dofs.size), cg_iterations=solver.iterations, log_factor=float(mu))
     return k, info

@@ -75,6 +75,21 @@ does not sit on one global lattice:
    is left alone: in shear the disordered boundary network still relaxes non-affinely, only
    through its springs (the volumetric term adds < 0.01 % of the relaxation, measured on W),
    and ``G`` converges from below at first order in ``1 / cells`` (``studies.polycrystal``).
+   Only when the grains are (nearly) isotropic is every uniform strain the exact solution;
+   ``'affine'`` then balances the residual forces of all six strain modes together
+   (``lattice.gb_balance.affine_balance``, deviatoric modes at a quarter of the hydrostatic
+   least-squares weight) and ``'auto'`` picks it when the crystal's Voigt and Reuss shear moduli
+   differ by less than ``AFFINE_GAP = 1e-3`` (W). With springs alone the six modes ask for ten
+   conditions per particle, more than its bonds can meet, so the shear residual is only reduced:
+   measured on W (8 grains, seed 1, hard core 0.3; K and G error against the isotropic moduli)::
+
+       cells  compensation   K err     G err
+          16  balance        -0.04 %   -3.79 %
+          16  affine         -0.09 %   -2.42 %
+          24  balance        -0.02 %   -2.50 %
+          24  affine         -0.06 %   -1.58 %
+
+   (a larger deviatoric weight trades K for G: 1.0 gives -0.89 % / -1.82 % at 16 cells).
 7. **Floating clusters** (particles not connected around the periodic box) are removed as in
    ``lattice.build.discretize``.
 
@@ -95,17 +110,20 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt
+
 from . import _kernels_graph
 from .build import check_memory
 from .calibration import calibrate
-from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
+from .gb_balance import affine_balance, hydrostatic_balance, is_hydrostatically_isotropic
 from .model import ParticleModel
 from .structures import get_structure
 
-__all__ = ["discretize_grains", "estimate_grain_memory", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "bond_cutoffs"]
+__all__ = ["discretize_grains", "estimate_grain_memory", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP",
+           "bond_cutoffs"]
 
 GB_RULES = ("mean", "min", "max")
-GB_COMPENSATIONS = ("auto", "balance", "energy", "none")
+GB_COMPENSATIONS = ("auto", "balance", "affine", "energy", "none")
 #: Overlap threshold in particle radii (Chen 2015, Sec. 3.3.4).
 DEFAULT_GB_THRESHOLD = 1.2
 DEFAULT_CELLS = 32
@@ -344,6 +362,20 @@ def _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, n_
     return s
 
 
+#: ``gb_compensation='auto'`` balances every uniform strain (``'affine'``) when the crystal's Voigt
+#: and Reuss shear moduli differ by less than this fraction (the polycrystal is then affine to
+#: that accuracy, e.g. W), and only the hydrostatic one (``'balance'``) otherwise.
+AFFINE_GAP = 1e-3
+
+
+def _auto_compensation(C) -> str:
+    if not is_hydrostatically_isotropic(C):
+        return "none"
+    G_V = isotropic_moduli_voigt(C)[1]
+    G_R = isotropic_moduli_reuss(C)[1]
+    return "affine" if G_V - G_R < AFFINE_GAP * G_R else "balance"
+
+
 def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
                       max_memory: float | None = None, check_stability: bool = True,
                       gb_threshold: float | None = None, gb_rule: str = "mean",
@@ -369,11 +401,12 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         Overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2.
     gb_rule : {'mean', 'min', 'max'}
         Spring of a bond across a grain boundary from the two grains' springs.
-    gb_compensation : {'auto', 'balance', 'energy', 'none'}
+    gb_compensation : {'auto', 'balance', 'affine', 'energy', 'none'}
         Boundary compensation of the module docstring (item 6). ``'auto'`` (default) is
-        ``'balance'`` when the crystal's hydrostatic stress is hydrostatic (cubic, isotropic,
-        square-symmetric 2D) and ``'none'`` otherwise. ``'balance'`` records the Newton
-        diagnostics in ``info['gb_balance']``; ``'energy'`` needs a cubic 3D crystal and records
+        ``'affine'`` for (nearly) isotropic crystals (Voigt and Reuss shear moduli within
+        ``AFFINE_GAP``), ``'balance'`` for other crystals whose hydrostatic stress is hydrostatic
+        (cubic, square-symmetric 2D) and ``'none'`` otherwise. ``'balance'`` and ``'affine'``
+        record the Newton diagnostics in ``info['gb_balance']``; ``'energy'`` needs a cubic 3D crystal and records
         its factor in ``info['gb_compensation_factor']``.
 
     Returns
@@ -562,7 +595,7 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         "calibration": bp,
     }
     if gb_compensation == "auto":
-        gb_compensation = "balance" if is_hydrostatically_isotropic(bp.stiffness) else "none"
+        gb_compensation = _auto_compensation(bp.stiffness)
     info["gb_compensation"] = gb_compensation
     info["gb_compensation_factor"] = 1.0
     if gb_compensation == "energy":
@@ -577,7 +610,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         component=comp_new, structure=st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
         thickness=1.0, info=info,
     )
-    if gb_compensation == "balance":
-        k, info["gb_balance"] = hydrostatic_balance(model, bp.stiffness, irregular)
+    if gb_compensation in ("balance", "affine"):
+        balance = hydrostatic_balance if gb_compensation == "balance" else affine_balance
+        k, info["gb_balance"] = balance(model, bp.stiffness, irregular)
         model = dataclasses.replace(model, k=k)
     return model

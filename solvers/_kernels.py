@@ -1,5 +1,6 @@
 """Numba kernels of the solvers (plain arrays; outputs written in place)."""
 
+import numpy as np
 from numba import njit, prange
 
 from lattice._config import FASTMATH, PARALLEL
@@ -49,3 +50,100 @@ def direction_update(P, Z, beta):
         b = beta[r]
         for i in range(P.shape[1]):
             P[r, i] = Z[r, i] + b * P[r, i]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def gauss_seidel_block(indptr, indices, data, X, B, start, stop, step):
+    """One Gauss-Seidel sweep over rows ``range(start, stop, step)`` of the CSR matrix, in place.
+
+    ``X``, ``B`` are C-ordered (N, nr) blocks: every column is relaxed exactly as a single-vector
+    sweep would relax it (``x_i = (b_i - sum_{j != i} a_ij x_j) / a_ii``), but the matrix row is read
+    once for all ``nr`` columns. Sequential by construction (Gauss-Seidel order).
+    """
+    nr = X.shape[1]
+    acc = np.empty(nr)
+    for i in range(start, stop, step):
+        diag = 0.0
+        for r in range(nr):
+            acc[r] = B[i, r]
+        for t in range(indptr[i], indptr[i + 1]):
+            j = indices[t]
+            a = data[t]
+            if j == i:
+                diag += a
+            else:
+                for r in range(nr):
+                    acc[r] -= a * X[j, r]
+        if diag != 0.0:
+            for r in range(nr):
+                X[i, r] = acc[r] / diag
+
+
+@njit(cache=True)
+def _row_neighbours(p, inc_ptr, inc_bond, inc_end, bonds, keep_id, buf):
+    """Sorted unique kept block columns of block row ``p`` (itself and its bond partners) in ``buf``."""
+    c = 0
+    buf[c] = keep_id[p]
+    c += 1
+    for t in range(inc_ptr[p], inc_ptr[p + 1]):
+        q = bonds[inc_bond[t], 1 - inc_end[t]]
+        if keep_id[q] >= 0:
+            buf[c] = keep_id[q]
+            c += 1
+    s = np.sort(buf[:c])
+    u = 0
+    for a in range(c):
+        if a == 0 or s[a] != s[a - 1]:
+            buf[u] = s[a]
+            u += 1
+    return u
+
+
+@njit(cache=True, parallel=PARALLEL)
+def pair_block_counts(inc_ptr, inc_bond, inc_end, bonds, keep, keep_id, max_deg, out_count):
+    """Number of 3x3 (or 2x2) blocks in each kept block row of ``B^T diag(h) B``."""
+    rows = keep.shape[0]
+    for r in prange(rows):
+        buf = np.empty(max_deg + 1, dtype=np.int64)
+        out_count[r] = _row_neighbours(keep[r], inc_ptr, inc_bond, inc_end, bonds, keep_id, buf)
+
+
+@njit(cache=True, parallel=PARALLEL)
+def pair_block_fill(inc_ptr, inc_bond, inc_end, bonds, nvec, h, keep, keep_id, max_deg, indptr, indices, data):
+    """Blocks of ``A = B^T diag(h) B`` (``B``: bond -> half elongation) for the kept particles.
+
+    Bond ``b = (i, j)`` adds ``h_b / 4 n n^T`` to blocks (i, i) and (j, j) and ``-h_b / 4 n n^T`` to
+    (i, j) and (j, i); fixed particles (``keep_id < 0``) are dropped. Each row sums its bonds in
+    incidence order, which is the bond order, so the matrix is exactly symmetric.
+    """
+    rows = keep.shape[0]
+    d = nvec.shape[1]
+    for r in prange(rows):
+        p = keep[r]
+        buf = np.empty(max_deg + 1, dtype=np.int64)
+        u = _row_neighbours(p, inc_ptr, inc_bond, inc_end, bonds, keep_id, buf)
+        s = indptr[r]
+        for a in range(u):
+            indices[s + a] = buf[a]
+            for x in range(d):
+                for y in range(d):
+                    data[s + a, x, y] = 0.0
+        for t in range(inc_ptr[p], inc_ptr[p + 1]):
+            b = inc_bond[t]
+            q = bonds[b, 1 - inc_end[t]]
+            c = 0.25 * h[b]
+            # the diagonal block
+            lo = 0
+            while indices[s + lo] != r:
+                lo += 1
+            for x in range(d):
+                for y in range(d):
+                    data[s + lo, x, y] += c * (nvec[b, x] * nvec[b, y])
+            if keep_id[q] >= 0:
+                col = 0
+                while indices[s + col] != keep_id[q]:
+                    col += 1
+                for x in range(d):
+                    for y in range(d):
+                        data[s + col, x, y] -= c * (nvec[b, x] * nvec[b, y])
+

@@ -14,16 +14,22 @@ coordination number blocks of ``d x d`` per block row: 15 x 3 = 45 nonzeros per 
 sixth of ``K``), is spectrally equivalent to ``K`` for smooth fields up to the Poisson-ratio
 dependence of the lumping, and costs one smoothed-aggregation hierarchy (pyamg, rigid
 translations as near-null space). One V-cycle of ``A`` preconditions CG on the exact matrix-free
-``K``.
+``K``. ``A`` is assembled block by block from the bond incidence lists (numba), without the
+sparse triple product, and pyamg's near-null-space improvement is skipped (the translations are
+exact); both are measured in BENCHMARKS.md.
 
 Block V-cycle: the load cases of a batch share the hierarchy *and* the cycle. The residuals of
 the ``nr`` load cases are gathered into one ``(N, nr)`` block and cycled together with the
 hierarchy's matrices (``A_l``, ``P_l``, ``R_l``): sparse-times-block products read each matrix
 once per level for all load cases, and the coarsest level applies a precomputed pseudo-inverse
-with one dense product. The smoother is the one pyamg's default cycle uses (one symmetric
-Gauss-Seidel sweep before and after the coarse correction), applied column by column in place
-(``smoother="gauss_seidel"``, the default), or a blocked Chebyshev polynomial of degree 2 on the
-Jacobi-scaled matrix (``smoother="chebyshev"``). With the Gauss-Seidel smoother the block cycle
+with one dense product. The default smoother (``smoother="gauss_seidel_fb"``) is one forward
+Gauss-Seidel sweep before and one backward sweep after the coarse correction (a symmetric
+cycle, half the smoothing work of pyamg's default; 23 instead of 19 CG iterations and 10-25 %
+faster on the 100-grain benchmark, BENCHMARKS.md); ``"gauss_seidel"`` is pyamg's default cycle
+(one symmetric sweep before and after). Both run in a numba kernel that relaxes all columns of
+the block in one pass over the matrix rows (each column exactly as pyamg's single-vector sweep,
+tested). ``"chebyshev"`` is a blocked Chebyshev polynomial of degree 2 on the
+Jacobi-scaled matrix. With ``smoother="gauss_seidel"`` the block cycle
 is pyamg's ``aspreconditioner(cycle="V")`` applied to each column (tested to 1e-6 relative on a
 small model; about 2e-4 at 32 cells, from the coarse pseudo-inverse, which only changes the
 preconditioner, not the converged solution).
@@ -39,24 +45,47 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
+from lattice.energy import Evaluator
 from lattice.model import ParticleModel
 
-from .operators import elongation_matrix
+from . import _kernels
 
 __all__ = ["GrainAMGPreconditioner", "auxiliary_matrix", "SMOOTHERS"]
 
-SMOOTHERS = ("gauss_seidel", "chebyshev")
+SMOOTHERS = ("gauss_seidel_fb", "gauss_seidel", "chebyshev")
 
 
-def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05) -> sp.csr_array:
-    """Pair-spring matrix with the lumped volumetric diagonal (module docstring), (n d, n d)."""
+def lumped_bond_diagonal(model: ParticleModel, eps: float = 0.05) -> np.ndarray:
+    """``h_b = max(2 k_b + tau_{b,i} + tau_{b,j}, eps * median(2 k))`` (module docstring)."""
     h = 2.0 * model.k + model.tau[:, 0] + model.tau[:, 1]
     floor = eps * float(np.median(np.abs(2.0 * model.k))) if model.n_bonds else 0.0
-    h = np.maximum(h, floor)
-    B = elongation_matrix(model)
-    A = B.T @ (sp.diags_array(h) @ B)
-    A = sp.csr_array(0.5 * (A + A.T))
-    A.sum_duplicates()
+    return np.maximum(h, floor)
+
+
+def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None) -> sp.csr_array:
+    """Pair-spring matrix with the lumped volumetric diagonal (module docstring), (n d, n d).
+
+    Assembled block by block from the bond incidence lists (numba, exactly symmetric); the rows
+    and columns of ``fixed`` particles are left out, so the result is (N, N) over the free DOFs.
+    """
+    n, d = model.n_particles, model.dim
+    fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    keep = np.flatnonzero(~fixed).astype(np.int64)
+    keep_id = -np.ones(n, dtype=np.int64)
+    keep_id[keep] = np.arange(keep.size)
+    ev = Evaluator(model)
+    deg = np.diff(ev.inc_ptr)
+    max_deg = int(deg.max(initial=0))
+    counts = np.empty(keep.size, dtype=np.int64)
+    _kernels.pair_block_counts(ev.inc_ptr, ev.inc_bond, ev.inc_end, model.bonds, keep, keep_id, max_deg, counts)
+    indptr = np.zeros(keep.size + 1, dtype=np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    indices = np.empty(int(indptr[-1]), dtype=np.int64)
+    data = np.empty((indices.size, d, d))
+    _kernels.pair_block_fill(ev.inc_ptr, ev.inc_bond, ev.inc_end, model.bonds, ev.nvec,
+                             lumped_bond_diagonal(model, eps), keep, keep_id, max_deg, indptr, indices, data)
+    A = sp.bsr_array((data, indices, indptr), shape=(keep.size * d, keep.size * d)).tocsr()
+    A.sort_indices()
     return A
 
 
@@ -90,14 +119,12 @@ class GrainAMGPreconditioner:
     name = "grain-amg"
 
     def __init__(self, model: ParticleModel, fixed=None, *, eps: float = 0.05, max_coarse: int = 500,
-                 smoother: str = "gauss_seidel"):
+                 smoother: str = "gauss_seidel_fb"):
         import pyamg
-        from pyamg.relaxation.relaxation import gauss_seidel
 
         if smoother not in SMOOTHERS:
             raise ValueError(f"`smoother` must be one of {', '.join(map(repr, SMOOTHERS))}; got {smoother!r}.")
         self.smoother = smoother
-        self._gs = gauss_seidel
 
         t0 = time.perf_counter()
         n, d = model.n_particles, model.dim
@@ -108,15 +135,17 @@ class GrainAMGPreconditioner:
         if fixed.shape != (n,):
             raise ValueError(f"`fixed` must have shape ({n},); got {fixed.shape}.")
         self.free = np.flatnonzero(np.repeat(~fixed, d))
-        A = auxiliary_matrix(model, eps=eps)
-        A = A[self.free][:, self.free].tocsr()
+        A = auxiliary_matrix(model, eps=eps, fixed=fixed)
         self.nnz = int(A.nnz)
         Bn = np.zeros((self.free.size, d))
         comp = self.free % d
         for k in range(d):
             Bn[comp == k, k] = 1.0
+        # The rigid translations are the exact null space of A before pinning, so pyamg's candidate
+        # improvement (4 Gauss-Seidel sweeps on them) is skipped: same iterations, 35 % less setup
+        # at 48 cells (BENCHMARKS.md).
         self.ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(A), B=Bn, strength="symmetric",
-                                                    max_coarse=max_coarse)
+                                                    max_coarse=max_coarse, improve_candidates=None)
         self._M = self.ml.aspreconditioner(cycle="V")
         self._levels = [(lv.A.tocsr(), getattr(lv, "P", None), getattr(lv, "R", None)) for lv in self.ml.levels]
         Ac = self.ml.levels[-1].A.toarray()
@@ -134,11 +163,18 @@ class GrainAMGPreconditioner:
         self.setup_time = time.perf_counter() - t0
 
     def _smooth(self, lvl: int, X: np.ndarray, B: np.ndarray, forward: bool) -> None:
-        """One smoothing step on level ``lvl`` for the (N_l, nr) Fortran-ordered block, in place."""
+        """One smoothing step on level ``lvl`` for the C-ordered (N_l, nr) block, in place."""
         A_l = self._levels[lvl][0]
-        if self.smoother == "gauss_seidel":
-            for r in range(X.shape[1]):  # columns of a Fortran array are contiguous: relaxed in place
-                self._gs(A_l, X[:, r], B[:, r], iterations=1, sweep="symmetric")
+        n = X.shape[0]
+        if self.smoother == "gauss_seidel":  # symmetric sweep: forward, then backward
+            _kernels.gauss_seidel_block(A_l.indptr, A_l.indices, A_l.data, X, B, 0, n, 1)
+            _kernels.gauss_seidel_block(A_l.indptr, A_l.indices, A_l.data, X, B, n - 1, -1, -1)
+            return
+        if self.smoother == "gauss_seidel_fb":  # forward before, backward after the coarse correction
+            if forward:
+                _kernels.gauss_seidel_block(A_l.indptr, A_l.indices, A_l.data, X, B, 0, n, 1)
+            else:
+                _kernels.gauss_seidel_block(A_l.indptr, A_l.indices, A_l.data, X, B, n - 1, -1, -1)
             return
         # Chebyshev polynomial of degree 2 on [rho/30, 1.1 rho] of D^-1 A (the interval of pyamg's
         # chebyshev relaxation), written as a three-term recurrence on the block
@@ -160,20 +196,20 @@ class GrainAMGPreconditioner:
 
     def _vcycle(self, lvl: int, B: np.ndarray) -> np.ndarray:
         if lvl == len(self._levels) - 1:
-            return np.asfortranarray(self._coarse_inv @ B)
+            return np.ascontiguousarray(self._coarse_inv @ B)
         A_l, P_l, R_l = self._levels[lvl]
-        X = np.zeros_like(B, order="F")
+        X = np.zeros_like(B, order="C")
         self._smooth(lvl, X, B, True)
-        Bc = np.asfortranarray(R_l @ (B - A_l @ X))
+        Bc = np.ascontiguousarray(R_l @ (B - A_l @ X))
         X += P_l @ self._vcycle(lvl + 1, Bc)
         self._smooth(lvl, X, B, False)
         return X
 
     def apply_block(self, B: np.ndarray) -> np.ndarray:
         """One block V-cycle on the free-DOF block ``B`` (N, nr); returns ``Z`` (N, nr)."""
-        B = np.asfortranarray(B, dtype=np.float64)
+        B = np.ascontiguousarray(B, dtype=np.float64)
         if len(self._levels) == 1:
-            return np.asfortranarray(self._coarse_inv @ B)
+            return np.ascontiguousarray(self._coarse_inv @ B)
         return self._vcycle(0, B)
 
     def __call__(self, R: np.ndarray) -> np.ndarray:

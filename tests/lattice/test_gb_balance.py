@@ -100,7 +100,8 @@ def test_homogenized_K_is_the_exact_polycrystal_value(crystal):
     c = ZENER8 if crystal == "Zener8" else METALS[crystal]
     p = polycrystal(4, c, seed=3, hard_core=0.3)
     m = _build(p, "bcc", 8)
-    assert m.info["gb_compensation"] == "balance"  # the default for cubic crystals
+    # the default: every uniform strain balanced for the nearly isotropic W, the hydrostatic one otherwise
+    assert m.info["gb_compensation"] == ("affine" if crystal == "W" else "balance")
     h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
     K0 = rve.bounds(p)["K_exact_cubic"]
     assert h.K == pytest.approx(K0, rel=5e-3)  # cells 8: the _REG residual of a thick boundary zone
@@ -166,3 +167,68 @@ def test_star_openness_separates_full_and_one_sided_stars():
         _kernels_graph.star_openness.py_func(*args, ref)
         assert out[0] == ref[0]
         assert lo < out[0] < hi
+
+
+# -- affine balance (all six strain modes, for nearly isotropic crystals) ------------------------
+
+
+@pytest.fixture(scope="module")
+def w_pair():
+    p = polycrystal(4, METALS["W"], seed=0, hard_core=0.3)
+    return p, _build(p, "bcc", 10, gb_compensation="balance"), _build(p, "bcc", 10, gb_compensation="affine")
+
+
+def _relaxation(m):
+    """Fraction of the affine energy of each Voigt unit strain that the relaxed solution releases."""
+    ev = Evaluator(m)
+    U_aff = ev.energy_of(np.eye(6) @ affine_matrix(m).T)
+    U_rel = 0.5 * np.diag(solvers.homogenize(m, method="direct").C) * m.volume
+    return 1.0 - U_rel / U_aff
+
+
+def test_affine_balance_reduces_the_shear_relaxation_and_keeps_the_hydrostatic_energy(w_pair):
+    """The boundary relaxation (affine energy minus the solved one) is what makes G soft; balancing
+    all six modes cuts it in shear (measured 0.07 / 0.064 / 0.069 -> 0.052 / 0.046 / 0.059)."""
+    p, hyd, aff = w_pair
+    r_h, r_a = _relaxation(hyd), _relaxation(aff)
+    print("relaxed fraction of the affine energy: hydrostatic balance", np.round(r_h, 4),
+          "affine balance", np.round(r_a, 4))
+    assert np.all(r_a[3:] < 0.9 * r_h[3:]) and r_a[3:].mean() < 0.8 * r_h[3:].mean()
+    ev = Evaluator(aff)
+    eh = hydrostatic_voigt(3)
+    U = ev.energy_of((affine_matrix(aff) @ eh)[None])[0]
+    assert U == pytest.approx(4.5 * rve.bounds(p)["K_exact_cubic"] * aff.volume, rel=1e-4)  # Newton's tol
+    assert np.all(aff.k > 0)
+    regular = ~np.asarray(aff.info["irregular_mask"])
+    both = regular[aff.bonds[:, 0]] & regular[aff.bonds[:, 1]]
+    assert np.array_equal(aff.k[both], hyd.k[both])
+    assert aff.info["gb_balance"]["modes"] == 6 and hyd.info["gb_balance"]["modes"] == 1
+
+
+def test_affine_balance_reduces_the_shear_deficit_of_an_isotropic_polycrystal():
+    """Isotropic grains: the exact polycrystal is the crystal, so every error is the boundary's
+    (measured at 12 cells: G -2.47 % with the hydrostatic balance, -1.75 % with the affine one)."""
+    iso = rve.Isotropic(E=200e9, nu=0.3)
+    p = polycrystal(6, iso, seed=3, hard_core=0.3)
+    K0, G0 = rve.bounds(p)["K_voigt"], rve.bounds(p)["G_voigt"]
+    err = {}
+    for comp in ("balance", "affine"):
+        m = _build(p, "bcc", 12, gb_compensation=comp)
+        h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-8)
+        err[comp] = (h.K / K0 - 1, h.G / G0 - 1)
+    print("K, G error [%]:", {c: np.round(100 * np.array(e), 3).tolist() for c, e in err.items()})
+    assert abs(err["affine"][0]) < 3e-3 and abs(err["balance"][0]) < 3e-3
+    assert err["balance"][1] < err["affine"][1] < 0
+    assert abs(err["affine"][1]) < 0.75 * abs(err["balance"][1])
+
+
+def test_auto_compensation_follows_the_crystal_anisotropy():
+    from lattice.grains import _auto_compensation
+
+    assert _auto_compensation(METALS["W"].stiffness) == "affine"  # Voigt-Reuss gap ~1e-6
+    assert _auto_compensation(rve.Isotropic(E=1e9, nu=-0.5).stiffness) == "affine"
+    for name in ("Cu", "Al", "Fe"):
+        assert _auto_compensation(METALS[name].stiffness) == "balance"
+    assert _auto_compensation(AL_2D) == "balance"
+    hexa = np.array([[100.0, 40.0, 10.0], [40.0, 60.0, 5.0], [10.0, 5.0, 20.0]]) * 1e9
+    assert _auto_compensation(hexa) == "none"

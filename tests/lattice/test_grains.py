@@ -3,6 +3,7 @@
 import warnings
 
 import numpy as np
+import scipy.sparse as sp
 import pytest
 from scipy.spatial import cKDTree
 
@@ -197,7 +198,66 @@ def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
     assert h1.solve_info.preconditioner == "grain-amg"
 
 
-@pytest.mark.parametrize("smoother", ["gauss_seidel", "chebyshev"])
+def test_auxiliary_matrix_assembly_equals_the_sparse_product(poly_model):
+    """The numba block assembly is ``B^T diag(h) B`` (scipy product), exactly symmetric, and its
+    ``fixed`` rows and columns are the ones dropped; the kernels' py_func give the same blocks."""
+    from solvers import _kernels
+    from solvers.grain_preconditioner import lumped_bond_diagonal
+    from solvers.operators import elongation_matrix
+
+    _, m = poly_model
+    B = elongation_matrix(m)
+    ref = (B.T @ (sp.diags_array(lumped_bond_diagonal(m)) @ B)).toarray()
+    A = auxiliary_matrix(m)
+    assert np.abs(A.toarray() - ref).max() < 1e-12 * np.abs(ref).max()
+    assert (A - A.T).count_nonzero() == 0
+    fixed = np.zeros(m.n_particles, bool)
+    fixed[[0, 7]] = True
+    free = np.flatnonzero(np.repeat(~fixed, 3))
+    Af = auxiliary_matrix(m, fixed=fixed).toarray()
+    assert np.abs(Af - ref[np.ix_(free, free)]).max() < 1e-12 * np.abs(ref).max()
+    from lattice.energy import Evaluator
+
+    ev = Evaluator(m)
+    keep = np.arange(m.n_particles, dtype=np.int64)
+    md = int(np.diff(ev.inc_ptr).max())
+    c1, c2 = np.empty(keep.size, np.int64), np.empty(keep.size, np.int64)
+    _kernels.pair_block_counts(ev.inc_ptr, ev.inc_bond, ev.inc_end, m.bonds, keep, keep, md, c1)
+    _kernels.pair_block_counts.py_func(ev.inc_ptr, ev.inc_bond, ev.inc_end, m.bonds, keep, keep, md, c2)
+    assert np.array_equal(c1, c2)
+    ptr = np.r_[0, np.cumsum(c1)]
+    out = [(np.empty(ptr[-1], np.int64), np.empty((ptr[-1], 3, 3))) for _ in range(2)]
+    h = lumped_bond_diagonal(m)
+    _kernels.pair_block_fill(ev.inc_ptr, ev.inc_bond, ev.inc_end, m.bonds, ev.nvec, h, keep, keep, md, ptr, *out[0])
+    _kernels.pair_block_fill.py_func(ev.inc_ptr, ev.inc_bond, ev.inc_end, m.bonds, ev.nvec, h, keep, keep, md, ptr,
+                                     *out[1])
+    assert np.array_equal(out[0][0], out[1][0]) and np.allclose(out[0][1], out[1][1], rtol=0, atol=1e-9 * h.max())
+
+
+def test_block_gauss_seidel_sweeps_each_column_like_pyamg(poly_model):
+    from pyamg.relaxation.relaxation import gauss_seidel
+
+    from solvers import _kernels
+
+    A = auxiliary_matrix(poly_model[1], fixed=np.r_[True, np.zeros(poly_model[1].n_particles - 1, bool)])
+    rng = np.random.default_rng(5)
+    X0, Bk = rng.standard_normal((A.shape[0], 4)), rng.standard_normal((A.shape[0], 4))
+    X = X0.copy()
+    n = A.shape[0]
+    _kernels.gauss_seidel_block(A.indptr, A.indices, A.data, X, Bk, 0, n, 1)
+    _kernels.gauss_seidel_block(A.indptr, A.indices, A.data, X, Bk, n - 1, -1, -1)
+    Xp = X0.copy()
+    _kernels.gauss_seidel_block.py_func(A.indptr, A.indices, A.data, Xp, Bk, 0, n, 1)
+    _kernels.gauss_seidel_block.py_func(A.indptr, A.indices, A.data, Xp, Bk, n - 1, -1, -1)
+    Ac = sp.csr_matrix(A)
+    for r in range(4):
+        x = X0[:, r].copy()
+        gauss_seidel(Ac, x, Bk[:, r].copy(), iterations=1, sweep="symmetric")
+        assert rel_err(X[:, r], x) < 1e-12
+    assert rel_err(X, Xp) < 1e-12
+
+
+@pytest.mark.parametrize("smoother", ["gauss_seidel_fb", "gauss_seidel", "chebyshev"])
 def test_block_v_cycle_matches_the_column_v_cycle(poly_model, smoother):
     _, m = poly_model
     M = GrainAMGPreconditioner(m, smoother=smoother)
