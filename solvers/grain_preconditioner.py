@@ -25,14 +25,15 @@ once per level for all load cases, and the coarsest level applies a precomputed 
 with one dense product. The default smoother (``smoother="gauss_seidel_fb"``) is one forward
 Gauss-Seidel sweep before and one backward sweep after the coarse correction (a symmetric
 cycle, half the smoothing work of pyamg's default; 23 instead of 19 CG iterations and 10-25 %
-faster on the 100-grain benchmark, BENCHMARKS.md); ``"gauss_seidel"`` is pyamg's default cycle
+faster on the 100-grain benchmark, BENCHMARKS.md); ``"gauss_seidel"`` has the sweeps of pyamg's default cycle
 (one symmetric sweep before and after). Both run in a numba kernel that relaxes all columns of
 the block in one pass over the matrix rows (each column exactly as pyamg's single-vector sweep,
 tested). ``"chebyshev"`` is a blocked Chebyshev polynomial of degree 2 on the
-Jacobi-scaled matrix. With ``smoother="gauss_seidel"`` the block cycle
-is pyamg's ``aspreconditioner(cycle="V")`` applied to each column (tested to 1e-6 relative on a
-small model; about 2e-4 at 32 cells, from the coarse pseudo-inverse, which only changes the
-preconditioner, not the converged solution).
+Jacobi-scaled matrix. The Gauss-Seidel cycles equal, column by column, the same V-cycle
+written with pyamg's single-vector pointwise sweeps on the hierarchy (tested to 1e-10; pyamg's
+own ``aspreconditioner`` would relax the block levels with block Gauss-Seidel instead, which
+measured 20 iterations instead of 19 and slower sweeps at 48 cells). The hierarchy is built
+from the block (BSR) form of ``A``.
 
 Use it with ``solvers.solve(..., method="cg", preconditioner=GrainAMGPreconditioner(model,
 fixed))`` or ``homogenize(model, method="cg", preconditioner=GrainAMGPreconditioner(model))``.
@@ -62,11 +63,12 @@ def lumped_bond_diagonal(model: ParticleModel, eps: float = 0.05) -> np.ndarray:
     return np.maximum(h, floor)
 
 
-def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None) -> sp.csr_array:
+def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt: str = "csr"):
     """Pair-spring matrix with the lumped volumetric diagonal (module docstring), (n d, n d).
 
     Assembled block by block from the bond incidence lists (numba, exactly symmetric); the rows
     and columns of ``fixed`` particles are left out, so the result is (N, N) over the free DOFs.
+    ``fmt="bsr"`` returns the (d x d)-block matrix as assembled (what the AMG setup takes).
     """
     n, d = model.n_particles, model.dim
     fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
@@ -84,7 +86,10 @@ def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None) -> 
     data = np.empty((indices.size, d, d))
     _kernels.pair_block_fill(ev.inc_ptr, ev.inc_bond, ev.inc_end, model.bonds, ev.nvec,
                              lumped_bond_diagonal(model, eps), keep, keep_id, max_deg, indptr, indices, data)
-    A = sp.bsr_array((data, indices, indptr), shape=(keep.size * d, keep.size * d)).tocsr()
+    A = sp.bsr_array((data, indices, indptr), shape=(keep.size * d, keep.size * d))
+    if fmt == "bsr":
+        return A
+    A = A.tocsr()
     A.sort_indices()
     return A
 
@@ -135,7 +140,7 @@ class GrainAMGPreconditioner:
         if fixed.shape != (n,):
             raise ValueError(f"`fixed` must have shape ({n},); got {fixed.shape}.")
         self.free = np.flatnonzero(np.repeat(~fixed, d))
-        A = auxiliary_matrix(model, eps=eps, fixed=fixed)
+        A = auxiliary_matrix(model, eps=eps, fixed=fixed, fmt="bsr")
         self.nnz = int(A.nnz)
         Bn = np.zeros((self.free.size, d))
         comp = self.free % d
@@ -144,9 +149,8 @@ class GrainAMGPreconditioner:
         # The rigid translations are the exact null space of A before pinning, so pyamg's candidate
         # improvement (4 Gauss-Seidel sweeps on them) is skipped: same iterations, 35 % less setup
         # at 48 cells (BENCHMARKS.md).
-        self.ml = pyamg.smoothed_aggregation_solver(sp.csr_matrix(A), B=Bn, strength="symmetric",
+        self.ml = pyamg.smoothed_aggregation_solver(sp.bsr_matrix(A), B=Bn, strength="symmetric",
                                                     max_coarse=max_coarse, improve_candidates=None)
-        self._M = self.ml.aspreconditioner(cycle="V")
         self._levels = [(lv.A.tocsr(), getattr(lv, "P", None), getattr(lv, "R", None)) for lv in self.ml.levels]
         Ac = self.ml.levels[-1].A.toarray()
         self._coarse_inv = np.linalg.pinv(Ac) if Ac.size else Ac

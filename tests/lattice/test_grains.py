@@ -257,17 +257,37 @@ def test_block_gauss_seidel_sweeps_each_column_like_pyamg(poly_model):
     assert rel_err(X, Xp) < 1e-12
 
 
+def _reference_v_cycle(M, b, smoother):
+    """V-cycle on M's hierarchy with pyamg's single-vector Gauss-Seidel (CSR, pointwise)."""
+    from pyamg.relaxation.relaxation import gauss_seidel
+
+    levels = M.ml.levels
+    pre, post = ("forward", "backward") if smoother == "gauss_seidel_fb" else ("symmetric", "symmetric")
+
+    def cycle(lvl, b):
+        if lvl == len(levels) - 1:
+            return M._coarse_inv @ b
+        A = sp.csr_matrix(levels[lvl].A)
+        x = np.zeros_like(b)
+        gauss_seidel(A, x, b, iterations=1, sweep=pre)
+        x += levels[lvl].P @ cycle(lvl + 1, levels[lvl].R @ (b - A @ x))
+        gauss_seidel(A, x, b, iterations=1, sweep=post)
+        return x
+
+    return cycle(0, b)
+
+
 @pytest.mark.parametrize("smoother", ["gauss_seidel_fb", "gauss_seidel", "chebyshev"])
 def test_block_v_cycle_matches_the_column_v_cycle(poly_model, smoother):
     _, m = poly_model
     M = GrainAMGPreconditioner(m, smoother=smoother)
     R = np.random.default_rng(1234).standard_normal((6, m.n_particles, m.dim))
     Z = M(R).reshape(6, -1)
-    if smoother == "gauss_seidel":  # same cycle as pyamg's, one load case at a time
+    if smoother != "chebyshev":  # the same cycle written with pyamg's pointwise sweeps, one case at a time
         Z1 = np.zeros_like(Z)
         for r in range(6):
-            Z1[r, M.free] = M._M @ R.reshape(6, -1)[r, M.free]
-        assert rel_err(Z, Z1) < 1e-6
+            Z1[r, M.free] = _reference_v_cycle(M, R.reshape(6, -1)[r, M.free], smoother)
+        assert rel_err(Z, Z1) < 1e-10
     # symmetric positive preconditioner on the free DOFs: r . M r > 0
     assert np.all(np.einsum("ri,ri->r", R.reshape(6, -1), Z) > 0)
     h = solvers.homogenize(m, only="KG", method="cg", preconditioner=M, rtol=1e-8)
@@ -322,3 +342,19 @@ def test_discretize_defaults_to_energy_compensation_in_3d():
     assert not np.allclose(m.k, raw.k)
     with pytest.raises(ValueError, match="apply only to scenes with one lattice per grain"):
         lattice.discretize(rve.homogeneous(CU), "bcc", gb_compensation="energy")
+
+
+def test_grain_amg_benchmark_script_runs(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_grain_amg.py"
+    spec = importlib.util.spec_from_file_location("bench_grain_amg", path)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    bench.main(["--cells", "8", "--grains", "4", "--smoothers", "gauss_seidel_fb", "gauss_seidel"])
+    lines = capsys.readouterr().out.strip().splitlines()
+    assert float(lines[1].rsplit(" ", 1)[1]) < 1e-12  # numba assembly = sparse triple product
+    rows = [line.split() for line in lines[3:]]
+    assert [r[0] for r in rows] == ["gauss_seidel_fb", "gauss_seidel"]
+    assert abs(float(rows[0][5]) / float(rows[1][5]) - 1) < 1e-6  # same K from both smoothers

@@ -1,0 +1,80 @@
+"""Benchmark: the pieces of the auxiliary-matrix AMG on the 100-grain Cu polycrystal.
+
+Run ``python benchmarks/bench_grain_amg.py --cells 48`` (``--cells 16`` for a quick look). It
+builds the scene of ``bench_polycrystal.py`` once and prints
+
+* the assembly of the auxiliary matrix: the numba block assembly (``auxiliary_matrix``) against
+  the sparse triple product ``B^T diag(h) B`` it replaced, and their largest difference;
+* one block V-cycle on 6 random residuals for each Gauss-Seidel smoother;
+* for each smoother (``--smoothers``): the preconditioner setup, the full-C homogenization
+  (setup included), the CG iterations, K and G.
+
+The numba kernels are warmed up on a tiny model first. Single runs: other processes sharing the
+CPU inflate the times (the load average is printed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+
+import lattice
+import solvers
+from rve import Cubic
+from rve.polycrystal import polycrystal
+from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner, auxiliary_matrix, lumped_bond_diagonal
+from solvers.operators import elongation_matrix
+
+CU = Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
+
+
+def _model(cells: int, grains: int, seed: int):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        return lattice.discretize(polycrystal(grains, CU, seed=seed, hard_core=0.3), "bcc", cells)
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cells", type=int, default=48)
+    ap.add_argument("--grains", type=int, default=100)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--smoothers", nargs="+", default=list(SMOOTHERS), choices=list(SMOOTHERS))
+    args = ap.parse_args(argv)
+    warm = _model(8, 4, 0)
+    GrainAMGPreconditioner(warm)(np.zeros((6, warm.n_particles, 3)))
+    auxiliary_matrix(warm)
+    m = _model(args.cells, args.grains, args.seed)
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {args.grains} grains, Cu, bcc, "
+          f"{args.cells} cells, {m.n_particles} particles")
+    t0 = time.perf_counter()
+    A = auxiliary_matrix(m)
+    t1 = time.perf_counter()
+    B = elongation_matrix(m)
+    A_ref = B.T @ (sp.diags_array(lumped_bond_diagonal(m)) @ B)
+    A_ref = sp.csr_array(0.5 * (A_ref + A_ref.T))
+    t2 = time.perf_counter()
+    diff = abs(A - A_ref).max() / abs(A_ref).max()
+    print(f"auxiliary matrix: numba blocks {t1 - t0:.2f} s, sparse triple product {t2 - t1:.2f} s, "
+          f"max difference {diff:.1e}")
+    R = np.random.default_rng(0).standard_normal((6, m.n_particles, 3))
+    print(f"{'smoother':>16} {'setup s':>8} {'V-cycle s':>10} {'homog s':>8} {'iters':>6} {'K GPa':>8} {'G GPa':>8}")
+    for name in args.smoothers:
+        t0 = time.perf_counter()
+        M = GrainAMGPreconditioner(m, smoother=name)
+        t1 = time.perf_counter()
+        M(R)
+        t2 = time.perf_counter()
+        h = solvers.homogenize(m, method="cg", preconditioner=M, rtol=1e-6)
+        t3 = time.perf_counter()
+        print(f"{name:>16} {t1 - t0:8.2f} {t2 - t1:10.2f} {t3 - t2 + t1 - t0:8.2f} {h.solve_info.n_iter:6d} "
+              f"{h.K / 1e9:8.3f} {h.G / 1e9:8.3f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
