@@ -24,6 +24,7 @@ import solvers
 from rve import Cubic
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner
+from studies.convergence import richardson
 
 CU = Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
 
@@ -71,6 +72,12 @@ def main(argv=None) -> None:
               f"{r['homogenize_s']:>7.1f} {r['iterations']:>5} {r['peak_rss_GiB']:>8.2f} {r['K_GPa']:>8.2f} "
               f"{100 * (r['K_GPa'] / ref['K_GPa'] - 1):>6.2f} {r['G_GPa']:>7.2f} {100 * (r['G_GPa'] / ref['G_GPa'] - 1):>6.2f}")
     print(f"K exact {ref['K_exact']:.2f} GPa; G HS bounds [{ref['G_hs'][0]:.2f}, {ref['G_hs'][1]:.2f}] GPa")
+    if len(rows) >= 2:
+        a, b = rows[-2], rows[-1]
+        K_lim, K_err = richardson(a["K_GPa"], b["K_GPa"], a["cells"], b["cells"])
+        G_lim, G_err = richardson(a["G_GPa"], b["G_GPa"], a["cells"], b["cells"])
+        print(f"first-order Richardson limit from cells {a['cells']} and {b['cells']}: K {K_lim:.2f} GPa, "
+              f"G {G_lim:.2f} GPa (error estimate of the finest run: {K_err:.2f}, {G_err:.2f} GPa)")
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ import rve
 import solvers
 from rve.composite import spheres
 
+from .convergence import richardson
 from .sweeps import grid, sweep
 
 __all__ = [
@@ -123,13 +124,6 @@ def run_composite_case(params: dict) -> dict:
         if k in b:
             out[f"{k}_GPa"] = b[k] / 1e9
     return out
-
-
-def richardson(coarse: float, fine: float, cells_coarse: int, cells_fine: int) -> tuple[float, float]:
-    """Limit and error estimate of the finer value for an O(h) error (module docstring)."""
-    h1, h2 = 1.0 / cells_coarse, 1.0 / cells_fine
-    limit = fine + (fine - coarse) * h2 / (h1 - h2)
-    return float(limit), float(abs(limit - fine))
 
 
 def validation_summary(df: pd.DataFrame) -> pd.DataFrame:

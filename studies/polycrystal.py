@@ -7,7 +7,10 @@ off-lattice models fills in badly).
 
 * :func:`validation` -- random 3D polycrystals: ``K`` against the exact ``(C11 + 2 C12) / 3`` and
   ``G`` against the Hashin-Shtrikman bounds, per crystal, resolution, grain count and seed, with
-  :func:`summarize` giving the mean and spread over seeds.
+  :func:`summarize` giving the mean and spread over seeds and :func:`summarize_limits` the
+  Richardson limits from the two finest resolutions.
+* :func:`resolution` -- one scene at several resolutions with the first-order Richardson limit of
+  ``K`` and ``G`` (the boundary zone's volume fraction falls as ``1 / cells``).
 * :func:`gb_rules_2d` -- the hex-lattice aluminium polycrystal of eq. 3.3.14, two-step ``K`` and
   ``G`` (``only="KG"``) normalized by the exact 2D ``K = (C11 + C12) / 2`` and the 2D HS bounds,
   for the three grain-boundary rules (Fig. 3.3.6).
@@ -30,9 +33,10 @@ from rve import Cubic
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
 
+from .convergence import observed_order, richardson
 from .sweeps import grid, sweep
 
-__all__ = ["CRYSTALS", "AL_2D", "validation", "summarize", "gb_rules_2d", "texture", "seam", "print_table"]
+__all__ = ["CRYSTALS", "AL_2D", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
 
 #: Single-crystal constants [Pa] (dissertation Table 3.5.3 sources; all on the bcc lattice).
 CRYSTALS = {
@@ -87,6 +91,108 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
         G_vs_hs_mean_pct=("G_vs_hs_pct", "mean"), gb_fraction=("gb_fraction", "mean"),
     )
     return agg.reset_index()
+
+
+def _run_resolution(p: dict) -> dict:
+    scene = p.pop("scene")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        model = lattice.discretize(scene, p["structure"], p["cells"], **p.pop("discretize_kw"))
+    h = _homogenize(model, only=p["only"], rtol=p["rtol"])
+    out = {"particles": model.n_particles, "gb_fraction": model.info.get("gb_fraction", 0.0),
+           "gb_compensation": model.info.get("gb_compensation", ""), "K_GPa": h.K / 1e9, "G_GPa": h.G / 1e9}
+    if h.C is not None:
+        out["C_GPa"] = (h.C / 1e9).tolist()
+    return out
+
+
+def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol: float = 1e-8,
+               progress: bool = False, **discretize_kw) -> pd.DataFrame:
+    """One scene at several resolutions, with the first-order Richardson limit of K and G.
+
+    The boundary zone of a polycrystal (and the seam of a rotated grain) is a layer of fixed
+    thickness in lattice spacings, so its volume fraction and the error it causes fall as
+    ``1 / cells``; ``studies.convergence`` removes that term.
+
+    Parameters
+    ----------
+    scene : rve scene
+        Usually ``rve.polycrystal(...)``; any scene ``lattice.discretize`` takes.
+    cells : sequence of int
+        Two or more resolutions (cells per box edge), sorted here.
+    structure, discretize_kw
+        Passed to ``lattice.discretize``.
+    only : None or 'KG'
+        Full C (K and G its isotropic projections) or the two loadings of eq. 4.5.4.
+    rtol : float
+        CG tolerance (tight by default: the limit amplifies solver noise by ``cells_fine /
+        (cells_fine - cells_coarse)``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per resolution: ``cells``, ``particles``, ``gb_fraction``, ``K_GPa``, ``G_GPa``
+        (``C_GPa`` as nested lists for the full C); from the second row on ``K_rich_GPa``,
+        ``G_rich_GPa`` (limit from this row and the one before) and ``K_err_GPa``, ``G_err_GPa``
+        (``|limit - this row|``); from the third on ``K_rich_change_GPa``, ``G_rich_change_GPa``
+        (change of the limit from the previous pair) and ``G_order`` (observed order of the last
+        three rows, 1 for a first-order error). The last row's ``*_rich_GPa`` is the estimate.
+
+    Raises
+    ------
+    ValueError
+        Fewer than two distinct resolutions.
+    """
+    cells = sorted({int(c) for c in cells})
+    if len(cells) < 2:
+        raise ValueError(f"`cells` needs at least two distinct resolutions for a limit; got {cells}.")
+    cases = [{"cells": c, "structure": structure, "only": only, "rtol": rtol, "scene": scene,
+              "discretize_kw": dict(discretize_kw)} for c in cells]
+    df = sweep(cases, _run_resolution, progress=progress).drop(columns=["scene", "discretize_kw"], errors="ignore")
+    for m in ("K", "G"):
+        x = df[f"{m}_GPa"].to_numpy()
+        lim = np.full(len(df), np.nan)
+        err = np.full(len(df), np.nan)
+        for i in range(1, len(df)):
+            lim[i], err[i] = richardson(x[i - 1], x[i], cells[i - 1], cells[i])
+        df[f"{m}_rich_GPa"] = lim
+        df[f"{m}_err_GPa"] = err
+        df[f"{m}_rich_change_GPa"] = np.r_[np.nan, np.nan, np.abs(np.diff(lim[1:]))] if len(df) > 2 else np.nan
+    order = np.full(len(df), np.nan)
+    for i in range(2, len(df)):
+        order[i] = observed_order(df["G_GPa"].to_numpy()[i - 2:i + 1], cells[i - 2:i + 1])
+    df["G_order"] = order
+    return df
+
+
+def summarize_limits(df: pd.DataFrame) -> pd.DataFrame:
+    """Richardson limits of a :func:`validation` table, per crystal and grain count.
+
+    For each seed the limit of K and G comes from the two finest resolutions in ``df``
+    (``studies.convergence.richardson``); the table gives their mean and spread over seeds, the K
+    error against the exact value and the distance of the mean G limit outside the HS bounds.
+    """
+    c1, c2 = sorted(df["cells"].unique())[-2:] if df["cells"].nunique() >= 2 else (None, None)
+    if c1 is None:
+        raise ValueError("`summarize_limits` needs a validation table with at least two resolutions.")
+    keys = ["crystal", "grains", "seed"]
+    piv = df.pivot_table(index=keys, columns="cells", values=["K_GPa", "G_GPa"])
+    first = df.groupby(keys)[["K_exact_GPa", "G_hs_lower_GPa", "G_hs_upper_GPa"]].first()
+    t = pd.DataFrame({
+        "K_lim": richardson(piv[("K_GPa", c1)], piv[("K_GPa", c2)], c1, c2)[0],
+        "G_lim": richardson(piv[("G_GPa", c1)], piv[("G_GPa", c2)], c1, c2)[0],
+        "G_fine": piv[("G_GPa", c2)],
+    }, index=piv.index).join(first).reset_index()
+    t["K_lim_err_pct"] = 100 * (t.K_lim / t.K_exact_GPa - 1)
+    agg = t.groupby(["crystal", "grains"]).agg(
+        K_lim_err_mean_pct=("K_lim_err_pct", "mean"), G_fine_mean_GPa=("G_fine", "mean"),
+        G_lim_mean_GPa=("G_lim", "mean"), G_lim_std_GPa=("G_lim", "std"),
+        G_hs_lower_GPa=("G_hs_lower_GPa", "first"), G_hs_upper_GPa=("G_hs_upper_GPa", "first"),
+    ).reset_index()
+    g, lo, hi = agg.G_lim_mean_GPa, agg.G_hs_lower_GPa, agg.G_hs_upper_GPa
+    agg["G_lim_vs_hs_pct"] = np.where(g < lo, 100 * (g / lo - 1), np.where(g > hi, 100 * (g / hi - 1), 0.0))
+    agg.insert(2, "cells", f"{c1}->{c2}")
+    return agg
 
 
 def _run_gb_2d(p: dict) -> dict:

@@ -100,8 +100,30 @@ def test_issue_target_W_K_within_half_percent():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="shear relaxation of the boundary network: W's G is ~3-4 % low at 16 cells")
-def test_issue_target_W_G_within_half_percent_of_isotropic():
+@pytest.mark.xfail(strict=True, reason="shear relaxation of the boundary network: one resolution's G is "
+                   "1.6-3.6 % low at 16-24 cells")
+def test_issue_target_W_G_within_half_percent_of_isotropic_at_one_resolution():
     p = polycrystal(8, METALS["W"], seed=0, hard_core=0.3)
-    _, h = _kg(p, 16)
+    _, h = _kg(p, 24)
     assert h.G == pytest.approx(rve.bounds(p)["G_hill"], rel=0.005)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_W_moduli_within_half_percent_after_richardson_extrapolation(seed):
+    """The boundary zone is a layer of fixed thickness in spacings, so the G deficit falls as
+    1 / cells (measured on seed 1: 40 h % within +-3 % from 12 to 40 cells); the first-order
+    limit from 12 and 24 cells (full C, isotropic projection) meets the issue's 0.5 % for W,
+    while the 24-cell run alone is 1.6-1.7 % low (measured limits +0.15 / +0.01 / -0.32 %)."""
+    from studies.polycrystal import resolution
+
+    p = polycrystal(8, METALS["W"], seed=seed, hard_core=0.3)
+    b = rve.bounds(p)
+    df = resolution(p, cells=(12, 24))
+    fine = df.iloc[-1]
+    print(f"seed {seed}: G 24 cells {100 * (fine.G_GPa * 1e9 / b['G_hill'] - 1):+.3f} %, "
+          f"limit {100 * (fine.G_rich_GPa * 1e9 / b['G_hill'] - 1):+.3f} %")
+    assert fine.gb_compensation == "affine"
+    assert fine.G_GPa * 1e9 < 0.99 * b["G_hill"]  # the single run misses the target ...
+    assert fine.G_rich_GPa * 1e9 == pytest.approx(b["G_hill"], rel=0.005)  # ... its limit meets it
+    assert fine.K_rich_GPa * 1e9 == pytest.approx(b["K_exact_cubic"], rel=0.005)

@@ -1,0 +1,54 @@
+"""Richardson extrapolation (studies.convergence) and the polycrystal resolution study."""
+
+import numpy as np
+import pytest
+
+import rve
+from studies.convergence import observed_order, richardson
+from tests.conftest import METALS
+
+
+def test_richardson_is_exact_for_a_first_order_error_and_works_elementwise():
+    X = lambda c: 3.0 - 7.0 / c  # noqa: E731
+    lim, err = richardson(X(12), X(24), 12, 24)
+    assert lim == pytest.approx(3.0, rel=1e-14) and err == pytest.approx(7.0 / 24, rel=1e-12)
+    C = np.array([[1.0, 2.0], [2.0, 5.0]])
+    limC, errC = richardson(C * (1 - 0.4 / 10), C * (1 - 0.4 / 30), 10, 30)
+    assert np.allclose(limC, C, rtol=1e-13) and np.allclose(errC, C * 0.4 / 30, rtol=1e-12)
+    # a second-order error is not removed: the limit overshoots by a known amount
+    Y = lambda c: 1.0 + 1.0 / c**2  # noqa: E731
+    assert richardson(Y(10), Y(20), 10, 20)[0] == pytest.approx(1.0 - 1.0 / 200, rel=1e-12)
+    with pytest.raises(ValueError, match="smaller than `cells_fine`"):
+        richardson(1.0, 1.0, 24, 12)
+
+
+@pytest.mark.parametrize("p", [0.5, 1.0, 2.0, 3.0])
+def test_observed_order_recovers_the_exponent_at_uneven_resolutions(p):
+    cells = [10, 14, 25]
+    vals = [2.0 + 0.8 * c ** (-p) for c in cells]
+    assert observed_order(vals, cells) == pytest.approx(p, abs=1e-9)
+
+
+def test_observed_order_of_non_monotone_data_is_nan_and_bad_input_raises():
+    assert np.isnan(observed_order([1.0, 0.9, 1.1], [8, 16, 32]))
+    with pytest.raises(ValueError, match="three values at three increasing resolutions"):
+        observed_order([1.0, 0.9], [8, 16])
+    with pytest.raises(ValueError, match="three values at three increasing resolutions"):
+        observed_order([1.0, 0.9, 0.8], [16, 8, 32])
+
+
+def test_resolution_study_columns_and_limits():
+    import studies.polycrystal as sp
+
+    p = rve.polycrystal(2, METALS["Cu"], seed=0, hard_core=0.3)
+    df = sp.resolution(p, cells=(8, 4, 6), only="KG", gb_compensation="none")
+    assert df.cells.tolist() == [4, 6, 8]
+    assert np.isnan(df.G_rich_GPa.iloc[0]) and np.isnan(df.G_rich_change_GPa.iloc[1])
+    for i in (1, 2):
+        c0, c1 = df.cells.iloc[i - 1], df.cells.iloc[i]
+        lim, err = richardson(df.G_GPa.iloc[i - 1], df.G_GPa.iloc[i], c0, c1)
+        assert df.G_rich_GPa.iloc[i] == pytest.approx(lim) and df.G_err_GPa.iloc[i] == pytest.approx(err)
+    assert df.G_rich_change_GPa.iloc[2] == pytest.approx(abs(df.G_rich_GPa.iloc[2] - df.G_rich_GPa.iloc[1]))
+    assert (df.gb_compensation == "none").all() and "C_GPa" not in df
+    with pytest.raises(ValueError, match="at least two distinct resolutions"):
+        sp.resolution(p, cells=(6, 6))
