@@ -5,7 +5,7 @@ from rve.materials import Anisotropic, Cubic, Isotropic, Material, MaterialError
 from .build import INTERFACE_RULES, ModelTooLargeError, discretize, estimate_memory
 from .calibration import BondParameters, CalibrationError, bloch_eigenvalues, calibrate, stiffness_from_bonds
 from .gb_balance import BalanceError, affine_balance, hydrostatic_balance
-from .grains import AFFINE_GAP, DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, bond_cutoffs, discretize_grains, estimate_grain_memory
+from .grains import AFFINE_GAP, AFFINE_MAX_POISSON, DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, bond_cutoffs, discretize_grains, estimate_grain_memory
 from .energy import Evaluator, affine_matrix
 from .model import ParticleModel
 from .structures import STRUCTURES, Structure, get_structure
@@ -15,5 +15,5 @@ __all__ = [
     "discretize", "estimate_memory", "ModelTooLargeError", "INTERFACE_RULES",
     "calibrate", "stiffness_from_bonds", "bloch_eigenvalues", "BondParameters", "CalibrationError",
     "discretize_grains", "estimate_grain_memory", "bond_cutoffs", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD",
-    "AFFINE_GAP", "BalanceError", "affine_balance", "hydrostatic_balance", "Evaluator", "affine_matrix", "ParticleModel", "STRUCTURES", "Structure", "get_structure",
+    "AFFINE_GAP", "AFFINE_MAX_POISSON", "BalanceError", "affine_balance", "hydrostatic_balance", "Evaluator", "affine_matrix", "ParticleModel", "STRUCTURES", "Structure", "get_structure",
 ]

@@ -45,6 +45,10 @@ has bond strains ``s_mb = n_b . e_m . n_b`` (1 for the hydrostatic one), the spr
 ``k0 exp(-mu - 2 sum_m s_mb (B lam_m)_b / l_b)``, and the Newton matrix couples the mode fields
 through one bond product.
 
+A converged state with ``|mu| > _MAX_LOG_FACTOR`` (all springs scaled by a huge common factor,
+seen for nearly incompressible grains) is degenerate and raises, as does a failed line search;
+both messages give the share of the hydrostatic energy the springs carry.
+
 The volumetric weights ``tau`` are not changed (in the measured shear relaxation the volumetric
 term plays no part, see ``lattice.grains``). A failed line search or Newton iteration raises
 :class:`BalanceError`.
@@ -71,6 +75,9 @@ _REG = 0.03
 #: A particle whose residual exceeds this fraction of the largest bond force counts as unbalanced.
 _UNBALANCED = 1e-2
 
+
+#: A converged balance whose common log-factor ``mu`` exceeds this is degenerate (raises).
+_MAX_LOG_FACTOR = 10.0
 
 #: Scale of the deviatoric modes in the affine balance (their least-squares weight is its square).
 _DEV_WEIGHT = 0.25
@@ -107,6 +114,15 @@ def is_hydrostatically_isotropic(C: np.ndarray, rtol: float = 1e-8) -> bool:
     s = C @ hydrostatic_voigt(d)
     scale = float(np.abs(C).max())
     return bool(np.ptp(s[:d]) <= rtol * scale and np.all(np.abs(s[d:]) <= rtol * scale))
+
+
+def _spring_share_hint(model, E0: float) -> str:
+    """Share of the affine hydrostatic energy the springs carry (small: nearly incompressible)."""
+    l = 0.5 * np.linalg.norm(model.vectors, axis=1)
+    share = float(np.sum(model.k * l**2)) / E0
+    return (f"the springs carry {100 * share:.0f} % of the hydrostatic energy (the rest is the volumetric "
+            "term; a small share, as for a Poisson's ratio near 0.5, leaves positive springs too weak to "
+            "balance the boundary's volumetric forces).")
 
 
 def _rows(M, X):
@@ -363,8 +379,15 @@ def _balance(model, C, active, modes, tol, max_iter, name):
             t *= 0.5
         else:
             raise BalanceError(f"the {name} balance line search failed (no ascent of the dual); "
-                               "lower `gb_threshold` or use gb_compensation='none'.")
+                               f"{_spring_share_hint(model, E0)} Lower `gb_threshold` or use "
+                               "gb_compensation='none'.")
         alpha, mu, st = alpha + t * dalpha, mu + t * dmu, trial
+    if abs(mu) > _MAX_LOG_FACTOR:
+        raise BalanceError(
+            f"the {name} balance ended with every boundary spring scaled by exp({-mu:.1f}), a degenerate "
+            f"solution; {_spring_share_hint(model, E0)} Use gb_compensation='none' (and expect K low) or a "
+            "crystal further from incompressibility."
+        )
     F1 = st[1]
     fp = np.linalg.norm(F1.reshape(nm, -1, d), axis=2).max(axis=0) / scale
     res_f = float(fp.max(initial=0.0))

@@ -77,9 +77,11 @@ does not sit on one global lattice:
    and ``G`` converges from below at first order in ``1 / cells`` (``studies.polycrystal``).
    Only when the grains are (nearly) isotropic is every uniform strain the exact solution;
    ``'affine'`` then balances the residual forces of all six strain modes together
-   (``lattice.gb_balance.affine_balance``, deviatoric modes at a quarter of the hydrostatic
-   least-squares weight) and ``'auto'`` picks it when the crystal's Voigt and Reuss shear moduli
-   differ by less than ``AFFINE_GAP = 1e-3`` (W). With springs alone the six modes ask for ten
+   (``lattice.gb_balance.affine_balance``, deviatoric modes scaled by 1/4, i.e. 1/16 of the
+   hydrostatic least-squares weight) and ``'auto'`` picks it when the crystal's Voigt and Reuss shear moduli
+   differ by less than ``AFFINE_GAP = 1e-3`` and the Poisson's ratio is at most
+   ``AFFINE_MAX_POISSON = 0.35`` (W; above it the affine balance over-stiffens shear). With
+   springs alone the six modes ask for ten
    conditions per particle, more than its bonds can meet, so the shear residual is only reduced:
    measured on W (8 grains, seed 1, hard core 0.3; K and G error against the isotropic moduli)::
 
@@ -89,7 +91,12 @@ does not sit on one global lattice:
           24  balance        -0.02 %   -2.50 %
           24  affine         -0.06 %   -1.58 %
 
-   (a larger deviatoric weight trades K for G: 1.0 gives -0.89 % / -1.82 % at 16 cells).
+   (a larger deviatoric weight trades K for G: scale 1.0 gives -0.89 % / -1.82 % at 16 cells).
+   The boundary error of G grows away from the Cauchy value nu = 1/4 (isotropic grains, 4
+   grains, 12 cells, two loadings: -15.6 % at nu = -0.5, -4.0 % at 0.3; BENCHMARKS.md), and for
+   nearly incompressible grains (nu = 0.49: the springs carry 3 % of the hydrostatic energy)
+   positive springs cannot balance the boundary's volumetric forces: the build raises
+   ``lattice.BalanceError`` rather than return a degenerate model.
 7. **Floating clusters** (particles not connected around the periodic box) are removed as in
    ``lattice.build.discretize``.
 
@@ -120,7 +127,7 @@ from .model import ParticleModel
 from .structures import get_structure
 
 __all__ = ["discretize_grains", "estimate_grain_memory", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP",
-           "bond_cutoffs"]
+           "AFFINE_MAX_POISSON", "bond_cutoffs"]
 
 GB_RULES = ("mean", "min", "max")
 GB_COMPENSATIONS = ("auto", "balance", "affine", "energy", "none")
@@ -364,16 +371,25 @@ def _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, n_
 
 #: ``gb_compensation='auto'`` balances every uniform strain (``'affine'``) when the crystal's Voigt
 #: and Reuss shear moduli differ by less than this fraction (the polycrystal is then affine to
-#: that accuracy, e.g. W), and only the hydrostatic one (``'balance'``) otherwise.
+#: that accuracy, e.g. W) and its Poisson's ratio is at most ``AFFINE_MAX_POISSON``, and only the
+#: hydrostatic one (``'balance'``) otherwise.
 AFFINE_GAP = 1e-3
+#: Above this Poisson's ratio the affine balance over-stiffens shear (isotropic grains, 4 grains,
+#: 12 cells, isotropic part of the full C: nu 0.3 -1.65 % against -3.26 % with 'balance', nu 0.45
+#: +8.1 % against +0.04 %; ``benchmarks/bench_grain_poisson.py``, BENCHMARKS.md).
+AFFINE_MAX_POISSON = 0.35
 
 
 def _auto_compensation(C) -> str:
     if not is_hydrostatically_isotropic(C):
         return "none"
-    G_V = isotropic_moduli_voigt(C)[1]
+    K_V, G_V = isotropic_moduli_voigt(C)
     G_R = isotropic_moduli_reuss(C)[1]
-    return "affine" if G_V - G_R < AFFINE_GAP * G_R else "balance"
+    d = 3 if np.shape(C) == (6, 6) else 2
+    nu = (3 * K_V - 2 * G_V) / (2 * (3 * K_V + G_V)) if d == 3 else (K_V - G_V) / (K_V + G_V)
+    if G_V - G_R < AFFINE_GAP * G_R and nu <= AFFINE_MAX_POISSON:
+        return "affine"
+    return "balance"
 
 
 def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
@@ -404,10 +420,11 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     gb_compensation : {'auto', 'balance', 'affine', 'energy', 'none'}
         Boundary compensation of the module docstring (item 6). ``'auto'`` (default) is
         ``'affine'`` for (nearly) isotropic crystals (Voigt and Reuss shear moduli within
-        ``AFFINE_GAP``), ``'balance'`` for other crystals whose hydrostatic stress is hydrostatic
+        ``AFFINE_GAP``, Poisson's ratio at most ``AFFINE_MAX_POISSON``), ``'balance'`` for other
+        crystals whose hydrostatic stress is hydrostatic
         (cubic, square-symmetric 2D) and ``'none'`` otherwise. ``'balance'`` and ``'affine'``
-        record the Newton diagnostics in ``info['gb_balance']``; ``'energy'`` needs a cubic 3D crystal and records
-        its factor in ``info['gb_compensation_factor']``.
+        record the Newton diagnostics in ``info['gb_balance']``; ``'energy'`` needs a cubic 3D
+        crystal and records its factor in ``info['gb_compensation_factor']``.
 
     Returns
     -------

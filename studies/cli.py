@@ -157,6 +157,48 @@ def _homogenize(args) -> int:
     return 0
 
 
+def _converge(args) -> int:
+    import rve
+
+    from .polycrystal import resolution
+    from .scenefile import load_scene_file
+
+    scene, disc, solve = load_scene_file(args.scene)
+    if len(set(args.cells)) < 2:
+        raise ValueError(f"`--cells` needs at least two distinct resolutions; got {args.cells}.")
+    unsupported = sorted(set(solve) - {"only", "rtol"})
+    if unsupported:
+        raise ValueError(f"`vcpm converge` uses periodic boundaries and the grain AMG; the [solve] keys "
+                         f"{unsupported} are not supported here (use `vcpm homogenize` for them).")
+    out = Path(args.output) if args.output else None
+    if out is not None and out.exists() and not args.force:
+        print(f"error: {out} exists; pass --force to overwrite it.", file=sys.stderr)
+        return 2
+    disc.pop("cells", None)
+    structure = disc.pop("structure", "bcc")
+    df = resolution(scene, args.cells, structure=structure, only=solve.get("only"),
+                    rtol=solve.get("rtol", 1e-8), progress=args.progress, **disc)
+    b = rve.bounds(scene)
+    cols = [c for c in ("cells", "particles", "gb_fraction", "K_GPa", "G_GPa", "K_rich_GPa", "K_err_GPa",
+                        "G_rich_GPa", "G_err_GPa", "G_rich_change_GPa", "G_order") if c in df]
+    print(f"{args.scene}: {structure}, first-order Richardson limits from successive resolutions (GPa)")
+    print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    refs = [f"{k} {b[k] / 1e9:.3f}" for k in ("K_exact_cubic", "K_hs_lower", "K_hs_upper", "G_hs_lower",
+                                               "G_hs_upper", "G_sc", "G_hill") if k in b and np.ndim(b[k]) == 0]
+    print("references [GPa]: " + ", ".join(refs))
+    if args.figure:
+        from .figures import plot_extrapolation, save
+
+        hs = (b["G_hs_lower"] / 1e9, b["G_hs_upper"] / 1e9) if "G_hs_lower" in b else None
+        save(plot_extrapolation(df, "G_GPa", band=hs, ylabel="G [GPa]"), args.figure)
+        print(f"wrote {args.figure}")
+    if out is not None:
+        text = df.drop(columns=["C_GPa"], errors="ignore").to_csv(index=False)
+        _atomic_write(out, text, args.force)
+        print(f"wrote {out}")
+    return 0
+
+
 def _info(args) -> int:
     from importlib.metadata import version
 
@@ -186,6 +228,14 @@ def main(argv=None) -> int:
     h.add_argument("--force", action="store_true", help="overwrite an existing output file")
     h.add_argument("--progress", action="store_true")
     h.set_defaults(func=_homogenize)
+    c = sub.add_parser("converge", help="homogenize a scene file at several resolutions with the Richardson limit")
+    c.add_argument("scene", help="scene file (.toml or .json)")
+    c.add_argument("--cells", type=int, nargs="+", required=True, help="two or more resolutions, e.g. 12 24")
+    c.add_argument("-o", "--output", help="write the table to this .csv file")
+    c.add_argument("--figure", help="also plot G against 1 / cells with the limit (.png, .pdf)")
+    c.add_argument("--force", action="store_true", help="overwrite an existing output file")
+    c.add_argument("--progress", action="store_true")
+    c.set_defaults(func=_converge)
     i = sub.add_parser("info", help="version, lattices and conventions")
     i.set_defaults(func=_info)
     args = p.parse_args(argv)

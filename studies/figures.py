@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["plot_bounds", "plot_convergence", "save"]
+__all__ = ["plot_bounds", "plot_convergence", "plot_extrapolation", "save"]
 
 
 def _plt():
@@ -57,6 +57,38 @@ def plot_convergence(df, x: str, error: str, *, group: str | None = None, ax=Non
         ax.loglog(xs, y0 * (xs / xs[0]) ** (-order), "k--", lw=0.8, label=f"slope -{order:g}")
     ax.set_xlabel(x)
     ax.set_ylabel(error)
+    ax.legend(frameon=False)
+    return ax
+
+
+def plot_extrapolation(df, value: str = "G_GPa", limit: str | None = None, *, band=None, reference=None,
+                       ax=None, ylabel: str | None = None):
+    """A modulus against ``1 / cells`` with the first-order line of the two finest runs to ``h = 0``.
+
+    ``df`` is a ``studies.polycrystal.resolution`` table; ``limit`` (default ``value`` with
+    ``_GPa`` -> ``_rich_GPa``) is its Richardson column, drawn at ``1 / cells = 0``. ``band``
+    ``(lo, hi)`` shades bounds (e.g. Hashin-Shtrikman), ``reference`` draws an exact value.
+    """
+    import numpy as np
+
+    plt = _plt()
+    if ax is None:
+        _, ax = plt.subplots(figsize=(4.8, 3.6))
+    limit = limit or value.replace("_GPa", "_rich_GPa")
+    sub = df.sort_values("cells")
+    h = 1.0 / sub["cells"].to_numpy(float)
+    y = sub[value].to_numpy(float)
+    ax.plot(h, y, "o", label="lattice")
+    lim = float(sub[limit].iloc[-1])
+    ax.plot([0.0, h[-2]], [lim, y[-2]], "k--", lw=0.8, label="first-order limit")
+    ax.plot([0.0], [lim], "ks")
+    if band is not None:
+        ax.axhspan(band[0], band[1], alpha=0.25, label="bounds")
+    if reference is not None:
+        ax.axhline(reference, color="gray", ls=":", label="exact")
+    ax.set_xlim(left=-0.05 * float(np.max(h)))
+    ax.set_xlabel("1 / cells")
+    ax.set_ylabel(ylabel or value)
     ax.legend(frameon=False)
     return ax
 

@@ -227,8 +227,43 @@ def test_auto_compensation_follows_the_crystal_anisotropy():
 
     assert _auto_compensation(METALS["W"].stiffness) == "affine"  # Voigt-Reuss gap ~1e-6
     assert _auto_compensation(rve.Isotropic(E=1e9, nu=-0.5).stiffness) == "affine"
+    assert _auto_compensation(rve.Isotropic(E=1e9, nu=0.35).stiffness) == "affine"
+    assert _auto_compensation(rve.Isotropic(E=1e9, nu=0.36).stiffness) == "balance"  # over-stiffens above
     for name in ("Cu", "Al", "Fe"):
         assert _auto_compensation(METALS[name].stiffness) == "balance"
     assert _auto_compensation(AL_2D) == "balance"
     hexa = np.array([[100.0, 40.0, 10.0], [40.0, 60.0, 5.0], [10.0, 5.0, 20.0]]) * 1e9
     assert _auto_compensation(hexa) == "none"
+
+
+# -- hard cases: Poisson's ratio of the grains ---------------------------------------------------
+
+
+@pytest.mark.parametrize("comp", ["balance", "affine"])
+def test_near_incompressible_grains_raise_a_balance_error_naming_the_spring_share(comp):
+    """nu = 0.49: the springs carry 3 % of the hydrostatic energy, positive springs cannot balance
+    the boundary's volumetric forces; the build refuses (at 8 cells the affine Newton would
+    otherwise end in a degenerate state with G 79 % too high)."""
+    p = polycrystal(4, rve.Isotropic(E=100e9, nu=0.49), seed=0, hard_core=0.3)
+    with pytest.raises(BalanceError, match=r"springs carry 3 % of the hydrostatic energy"):
+        _build(p, "bcc", 8, gb_compensation=comp)
+
+
+@pytest.mark.parametrize("nu, comp, measured", [(-0.5, "affine", (-24.2, -15.7)), (0.45, "balance", (10.6, -2.3))])
+def test_auxetic_and_high_poisson_grains_K_exact_and_G_error_shrinks(nu, comp, measured):
+    """Isotropic grains (exact answer: the crystal). K stays within 1 %; the boundary error of G,
+    large far from nu = 1/4 (measured G error at 8 / 12 cells: ``measured`` %), falls with
+    resolution."""
+    p = polycrystal(4, rve.Isotropic(E=100e9, nu=nu), seed=0, hard_core=0.3)
+    b = rve.bounds(p)
+    err = []
+    for cells in (8, 12):
+        m = _build(p, "bcc", cells)
+        assert m.info["gb_compensation"] == comp  # the 'auto' choice
+        h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-8)
+        err.append(100 * (h.G / b["G_voigt"] - 1))
+        if cells == 12:
+            assert h.K == pytest.approx(b["K_voigt"], rel=0.01)
+    print(f"nu {nu}: G error at 8 / 12 cells {err[0]:+.2f} / {err[1]:+.2f} %")
+    assert np.allclose(err, measured, atol=0.2)
+    assert abs(err[1]) < 0.7 * abs(err[0])

@@ -1,13 +1,15 @@
 """Physics validation of polycrystal RVEs (rve.polycrystal + lattice.grains + solvers).
 
 Measured behaviour (``studies.polycrystal.validation``, BENCHMARKS.md): with the default
-hydrostatic balance of the boundary springs (``lattice.gb_balance``) K is within 0.15 % of the
-exact (C11 + 2 C12) / 3 at every resolution tried. Shear is not a patch test of an anisotropic
-polycrystal, so the boundary springs are not tuned for it: the disordered boundary network still
-relaxes non-affinely in shear and G converges from below, by roughly the boundary-zone fraction
-times 5-10 %. Copper sits inside the HS bounds from 12 cells on; W (isotropic grains, where any
-deficit is the boundary's) is 2.8 % low at 24 cells with 8 grains: the issue's 0.5 % for W's G
-is kept as a strict xfail so that a better boundary model shows up.
+balance of the boundary springs (``lattice.gb_balance``) K is within 0.2 % of the exact
+(C11 + 2 C12) / 3 at every resolution tried. Shear is not a patch test of an anisotropic
+polycrystal, so the boundary springs are tuned for it only when the grains are nearly isotropic
+(W: ``'affine'``, all six strain modes, which springs alone can only partly balance): the
+disordered boundary network still relaxes non-affinely in shear and G converges from below at
+first order in 1 / cells. Copper sits inside the HS bounds from 12 cells on; W (isotropic
+grains, where any deficit is the boundary's) is 1.6 % low at 24 cells in one run, and the
+first-order Richardson limit from 12 and 24 cells is within the issue's 0.5 %. The single-run
+0.5 % stays a strict xfail so that a better boundary model shows up.
 """
 
 import warnings

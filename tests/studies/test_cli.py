@@ -74,3 +74,30 @@ def test_demo_runs_all_three_scenes(capsys):
     out = capsys.readouterr().out
     assert out.count("== ") == 3
     assert "HS low" in out and "exact C_ii" in out and "K exact for any cubic polycrystal" in out
+
+
+def test_converge_prints_limits_writes_csv_and_refuses_bad_input(tmp_path, capsys):
+    import pandas as pd
+    from pathlib import Path
+
+    from studies.convergence import richardson
+
+    example = Path(__file__).resolve().parents[2] / "examples" / "polycrystal.toml"
+    out = tmp_path / "conv.csv"
+    fig = tmp_path / "conv.png"
+    assert main(["converge", str(example), "--cells", "8", "6", "-o", str(out), "--figure", str(fig)]) == 0
+    assert fig.stat().st_size > 1000
+    text = capsys.readouterr().out
+    assert "Richardson" in text and "G_hill 159.958" in text
+    df = pd.read_csv(out)
+    assert df.cells.tolist() == [6, 8] and (df.gb_compensation == "affine").all()
+    assert df.G_rich_GPa.iloc[1] == pytest.approx(richardson(df.G_GPa.iloc[0], df.G_GPa.iloc[1], 6, 8)[0])
+    before = out.read_text()
+    assert main(["converge", str(example), "--cells", "6", "8", "-o", str(out)]) == 2  # no --force
+    assert out.read_text() == before
+    assert main(["converge", str(example), "--cells", "8"]) == 2
+    assert "at least two distinct resolutions" in capsys.readouterr().err
+    scene = tmp_path / "lam.toml"
+    scene.write_text(LAMINATE + '[solve]\nbc = "kubc"\n')
+    assert main(["converge", str(scene), "--cells", "4", "8"]) == 2
+    assert "not supported here" in capsys.readouterr().err

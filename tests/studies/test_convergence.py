@@ -52,3 +52,18 @@ def test_resolution_study_columns_and_limits():
     assert (df.gb_compensation == "none").all() and "C_GPa" not in df
     with pytest.raises(ValueError, match="at least two distinct resolutions"):
         sp.resolution(p, cells=(6, 6))
+
+
+def test_extrapolation_figure_draws_the_limit_from_the_table():
+    import pandas as pd
+
+    from studies.figures import plot_extrapolation
+
+    df = pd.DataFrame({"cells": [12, 24], "G_GPa": [90.0, 95.0], "G_rich_GPa": [np.nan, 100.0]})
+    ax = plot_extrapolation(df, band=(99.0, 101.0), reference=100.0)
+    pts, line = ax.lines[0], ax.lines[1]
+    assert np.allclose(pts.get_xdata(), [1 / 12, 1 / 24]) and np.allclose(pts.get_ydata(), [90.0, 95.0])
+    assert line.get_xdata()[0] == 0.0 and line.get_ydata()[0] == 100.0
+    import matplotlib.pyplot as plt
+
+    plt.close(ax.figure)
