@@ -190,7 +190,10 @@ def _converge(args) -> int:
         from .figures import plot_extrapolation, save
 
         hs = (b["G_hs_lower"] / 1e9, b["G_hs_upper"] / 1e9) if "G_hs_lower" in b else None
-        save(plot_extrapolation(df, "G_GPa", band=hs, ylabel="G [GPa]"), args.figure)
+        ref = None
+        if hs is not None and hs[1] - hs[0] < 1e-3 * hs[0]:  # bounds too close to shade: one line
+            hs, ref = None, 0.5 * (hs[0] + hs[1])
+        save(plot_extrapolation(df, "G_GPa", band=hs, reference=ref, ylabel="G [GPa]"), args.figure)
         print(f"wrote {args.figure}")
     if out is not None:
         text = df.drop(columns=["C_GPa"], errors="ignore").to_csv(index=False)

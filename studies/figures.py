@@ -85,7 +85,7 @@ def plot_extrapolation(df, value: str = "G_GPa", limit: str | None = None, *, ba
     if band is not None:
         ax.axhspan(band[0], band[1], alpha=0.25, label="bounds")
     if reference is not None:
-        ax.axhline(reference, color="gray", ls=":", label="exact")
+        ax.axhline(reference, color="gray", ls=":", label="exact / bounds")
     ax.set_xlim(left=-0.05 * float(np.max(h)))
     ax.set_xlabel("1 / cells")
     ax.set_ylabel(ylabel or value)
