@@ -170,7 +170,7 @@ def perfect_lattice(params: BondParameters, grid, rotation=None) -> ParticleMode
 def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
                interface: str = "series", max_memory: float | None = None, check_stability: bool = True,
                gb_threshold: float | None = None, gb_rule: str = "mean",
-               gb_compensation: str | None = None) -> ParticleModel:
+               gb_compensation: str | None = None, gb_fill_gaps: bool | None = None) -> ParticleModel:
     """Build the particle model of ``scene`` on a ``structure`` lattice with ``cells`` cells per box edge.
 
     Parameters
@@ -188,11 +188,16 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
         (polycrystals; see ``lattice.grains``): overlap distance in particle radii (default 1.2)
         and the rule for bonds across a boundary ('mean', 'min' or 'max').
     gb_compensation : polycrystals only (``lattice.grains``, item 6): 'auto' (default) is
-        'balance' for crystals whose hydrostatic stress is hydrostatic (cubic, square-symmetric
-        2D) and 'none' otherwise; 'balance' re-weights the boundary springs so that a uniform
-        hydrostatic strain is an exact equilibrium with the crystal's energy (``K`` exact,
-        ``lattice.gb_balance``); 'energy' scales the irregular particles' parameters to the
-        crystal's affine hydrostatic energy; 'none' keeps the raw overlap-deletion boundaries.
+        'affine' for nearly isotropic crystals, 'balance' for other crystals whose hydrostatic
+        stress is hydrostatic (cubic, square-symmetric 2D) and 'none' otherwise; 'balance'
+        re-weights the boundary springs so that a uniform hydrostatic strain is an exact
+        equilibrium with the crystal's energy (``K`` exact, ``lattice.gb_balance``), 'affine'
+        does so for all six strain modes at once (least squares); 'energy' scales the irregular
+        particles' parameters to the crystal's affine hydrostatic energy; 'none' keeps the raw
+        overlap-deletion boundaries.
+    gb_fill_gaps : polycrystals only (``lattice.grains``, item 2): refill the gaps that overlap
+        resolution leaves with each grain's own sites just outside its cell. Default: True in 2D
+        (cluster replacement), False in 3D.
 
     Raises
     ------
@@ -213,10 +218,10 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
             gb_compensation = "auto"
         return discretize_grains(scene, structure, cells, shells=shells, max_memory=max_memory,
                                  check_stability=check_stability, gb_threshold=gb_threshold, gb_rule=gb_rule,
-                                 gb_compensation=gb_compensation)
-    if gb_threshold is not None or gb_rule != "mean" or gb_compensation is not None:
+                                 gb_compensation=gb_compensation, gb_fill_gaps=gb_fill_gaps)
+    if gb_threshold is not None or gb_rule != "mean" or gb_compensation is not None or gb_fill_gaps is not None:
         raise ValueError(
-            "`gb_threshold`, `gb_rule` and `gb_compensation` apply only to scenes with one lattice per grain "
+            "`gb_threshold`, `gb_rule`, `gb_compensation` and `gb_fill_gaps` apply only to scenes with one lattice per grain "
             "(rve.polycrystal); "
             f"this is a {scene.kind} scene."
         )

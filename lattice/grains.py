@@ -23,6 +23,23 @@ does not sit on one global lattice:
    repeated until no overlap is left. Both are deterministic. With ``gb_threshold < 2`` only
    particles of different grains (or of different periodic images of one grain's lattice, the
    seam of a single rotated grain) can overlap, since lattice neighbours are ``2 R`` apart.
+   Cluster replacement collapses chains of overlaps into one particle and leaves gaps wider than
+   the cutoff, whose face particles have all their bonds in a half-space (they relax into the
+   gap, and no positive spring balance holds them). ``gb_fill_gaps`` (default: on in 2D, off in
+   3D) then adds each grain's own lattice sites up to one neighbour distance outside its cell
+   where no particle is closer than the threshold, deepest gap first, until the set is maximal.
+   Measured (hex aluminium of eq. 3.3.14, 20 grains, seed 0, ``only='KG'``; K over the exact 2D
+   value, G over the 2D HS lower bound; one-sided particles)::
+
+       cells  fill   K / K_exact   G / G_HS,lo   one-sided
+          24  off       0.936         0.842          11
+          24  on        0.987         0.857           3
+          48  off       0.981         0.918          17
+          48  on        0.997         0.928           2
+
+   In 3D overlap deletion leaves few gaps, and refilling them adds poorly bonded sites: K gains
+   (100-grain Cu, 24 cells: -0.067 % -> -0.016 %) but G drops (47.67 -> 41.49 GPa, below the HS
+   lower bound 45.96), so it stays off there.
 3. **Bonds.** A periodic neighbour search (``scipy.spatial.cKDTree`` with ``boxsize``) finds all
    pairs closer than the cutoff ``r_c``. A pair of length ``l`` belongs to shell ``s`` when
    ``m_{s-1} <= l < m_s`` with ``m_s = (l_s + l_{s+1}) / 2`` the midpoints of consecutive
@@ -230,8 +247,12 @@ def _grain_windows(scene, a, edge):
     return lo, hi, img
 
 
-def _fill_grains(scene, st, a):
-    """Candidate sites of every grain's rotated lattice kept where the tessellation says so."""
+def _fill_grains(scene, st, a, reserve_depth: float = 0.0):
+    """Candidate sites of every grain's rotated lattice kept where the tessellation says so
+    (and, with ``reserve_depth > 0``, the sites up to that distance outside their own cell)."""
+    rxs, rgs = [], []
+    w_ = getattr(scene.seeds, "weights", None)
+    wts = np.zeros(scene.n_grains) if w_ is None else np.asarray(w_, float)
     d = st.dim
     edge = np.diag(st.cell)
     box = scene.box
@@ -258,11 +279,25 @@ def _fill_grains(scene, st, a):
             delta = delta[inside]
             n_candidates += delta.shape[0]
             x = _wrap(seeds[g] + delta, box)
-            keep = scene.phase_at(x) == g
+            ph = scene.phase_at(x)
+            keep = ph == g
             xs.append(x[keep])
             gs.append(np.full(int(keep.sum()), g, dtype=np.int64))
+            if reserve_depth > 0.0:  # sites of g just outside its cell: candidates to fill gaps
+                out = np.flatnonzero(~keep)
+                h_ = ph[out]
+                sep = _min_image(seeds[h_] - seeds[g], box)
+                pg = np.sum(_min_image(x[out] - seeds[g], box) ** 2, axis=1) - wts[g]
+                ph_ = np.sum(_min_image(x[out] - seeds[h_], box) ** 2, axis=1) - wts[h_]
+                depth = (pg - ph_) / (2.0 * np.linalg.norm(sep, axis=1))
+                near = out[depth <= reserve_depth]
+                rxs.append(x[near])
+                rgs.append(np.full(near.size, g, dtype=np.int64))
     X = np.concatenate(xs) if xs else np.zeros((0, d))
     grain = np.concatenate(gs) if gs else np.zeros(0, dtype=np.int64)
+    if reserve_depth > 0.0:
+        reserve = (np.concatenate(rxs) if rxs else np.zeros((0, d)), np.concatenate(rgs) if rgs else np.zeros(0, np.int64))
+        return X, grain, n_candidates, img, reserve
     return X, grain, n_candidates, img
 
 
@@ -292,6 +327,32 @@ def _delete_overlaps(X, grain, box, thr):
         if al[v] and al[o]:
             al[v] = False
     return np.array(al, dtype=bool), int(pairs.shape[0])
+
+
+def _fill_gaps(X, grain, reserve, box, thr):
+    """Add reserve sites that overlap nothing (no particle closer than ``thr``), deepest gap first,
+    so that the particle set is maximal: no reserve site can be added afterwards."""
+    RX, Rg = reserve
+    if RX.shape[0] == 0 or X.shape[0] == 0:
+        return X, grain, 0
+    dist, _ = cKDTree(X, boxsize=box).query(RX)
+    ok = np.flatnonzero(dist >= thr)
+    if ok.size == 0:
+        return X, grain, 0
+    order = ok[np.argsort(-dist[ok], kind="stable")]
+    C = RX[order]
+    pairs = cKDTree(C, boxsize=box).query_pairs(thr, output_type="ndarray")
+    nbr = [[] for _ in range(C.shape[0])]
+    for i, j in pairs.tolist():
+        nbr[i].append(j)
+        nbr[j].append(i)
+    taken = np.zeros(C.shape[0], dtype=bool)
+    blocked = np.zeros(C.shape[0], dtype=bool)
+    for i in range(C.shape[0]):
+        if not blocked[i]:
+            taken[i] = True
+            blocked[nbr[i]] = True
+    return np.concatenate([X, C[taken]]), np.concatenate([grain, Rg[order][taken]]), int(taken.sum())
 
 
 def _replace_clusters(X, grain, box, thr):
@@ -395,7 +456,7 @@ def _auto_compensation(C) -> str:
 def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
                       max_memory: float | None = None, check_stability: bool = True,
                       gb_threshold: float | None = None, gb_rule: str = "mean",
-                      gb_compensation: str = "auto") -> ParticleModel:
+                      gb_compensation: str = "auto", gb_fill_gaps: bool | None = None) -> ParticleModel:
     """Particle model of a polycrystal with one rotated lattice per grain (module docstring).
 
     Parameters
@@ -417,6 +478,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         Overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2.
     gb_rule : {'mean', 'min', 'max'}
         Spring of a bond across a grain boundary from the two grains' springs.
+    gb_fill_gaps : bool, optional
+        Refill the gaps overlap resolution leaves (module docstring, item 2); default True in 2D,
+        False in 3D.
     gb_compensation : {'auto', 'balance', 'affine', 'energy', 'none'}
         Boundary compensation of the module docstring (item 6). ``'auto'`` (default) is
         ``'affine'`` for (nearly) isotropic crystals (Voigt and Reuss shear moduli within
@@ -431,7 +495,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     ParticleModel
         Off-lattice model (``site`` and ``grid`` empty); ``phase`` is the grain of each
         particle; ``info`` holds the diagnostics (``gb_mask``, ``gb_fraction``, ``irregular_mask``,
-        ``overlap_pairs``, ``removed_overlaps``, ``empty_grains``, ``grain_size_spacings`` ...).
+        ``overlap_pairs``, ``removed_overlaps``, ``gap_sites_added``, ``empty_grains``,
+        ``grain_size_spacings`` ...).
 
     Raises
     ------
@@ -494,7 +559,11 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     bp = calibrate(scene.crystal, st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
                    check_stability=check_stability)
     # -- 1. fill ----------------------------------------------------------------------------
-    X, grain, n_candidates, _ = _fill_grains(scene, st, a)
+    fill_gaps = (d == 2) if gb_fill_gaps is None else bool(gb_fill_gaps)
+    if fill_gaps:
+        X, grain, n_candidates, _, reserve = _fill_grains(scene, st, a, reserve_depth=st.nn_distance * a)
+    else:
+        X, grain, n_candidates, _ = _fill_grains(scene, st, a)
     n_filled = X.shape[0]
     # -- 2. grain boundaries ----------------------------------------------------------------------
     if d == 3:
@@ -504,6 +573,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     else:
         X, grain, n_overlap = _replace_clusters(X, grain, box, thr)
         removed = n_filled - X.shape[0]
+    n_gap_filled = 0
+    if fill_gaps:
+        X, grain, n_gap_filled = _fill_gaps(X, grain, reserve, box, thr)
     # -- 3. bonds ----------------------------------------------------------------------------------
     tree = cKDTree(X, boxsize=box)
     pairs = tree.query_pairs(r_cut, output_type="ndarray")
@@ -592,6 +664,7 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         "filled": int(n_filled),
         "overlap_pairs": int(n_overlap),
         "removed_overlaps": int(removed),
+        "gap_sites_added": int(n_gap_filled),
         "removed_floating": n_floating,
         "particles": int(n_p),
         "bonds": int(bonds.shape[0]),

@@ -119,18 +119,46 @@ def test_tiny_grains_are_still_balanced():
 
 
 def test_2d_square_symmetric_aluminium_on_hex_approaches_the_exact_2d_bulk_modulus():
-    """2D (cluster replacement) leaves more one-sided particles at gaps than 3D: K is within 2 %
-    at 16 cells (measured -1.1 %), against -14 % for the raw boundaries of the same scene."""
+    """2D (cluster replacement) leaves gaps whose face particles cannot be balanced; the default
+    gap filling removes them. Measured K / K_exact at 16 cells: balanced 0.9990 with the gaps
+    filled (0 one-sided particles), 0.9895 without (2); raw boundaries 0.947 and 0.858."""
     p = polycrystal(6, AL_2D, dim=2, seed=0, hard_core=0.4)
     K2 = 0.5 * (AL_2D[0, 0] + AL_2D[0, 1])
     assert rve.bounds(p)["K_exact_cubic"] == pytest.approx(K2)
-    Ks = {}
-    for comp in ("auto", "none"):
-        m = _build(p, "hex", 16, gb_compensation=comp)
-        h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
-        Ks[m.info["gb_compensation"]] = h.K
-    assert Ks["balance"] == pytest.approx(K2, rel=0.02)
-    assert Ks["none"] < 0.9 * K2
+    K = {}
+    for fill in (None, False):
+        for comp in ("auto", "none"):
+            m = _build(p, "hex", 16, gb_compensation=comp, gb_fill_gaps=fill)
+            h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
+            K[fill, m.info["gb_compensation"]] = h.K / K2
+            if fill is None:
+                assert m.info["gap_sites_added"] > 0
+    assert K[None, "balance"] == pytest.approx(1.0, abs=3e-3)
+    assert K[False, "balance"] == pytest.approx(1.0, abs=0.02) and K[False, "balance"] < K[None, "balance"]
+    assert K[False, "none"] < 0.9 < K[None, "none"] < 0.96
+
+
+def test_gap_filling_leaves_a_maximal_set_without_overlaps():
+    """After the filling no particle pair is closer than the threshold, and no reserve site
+    (a grain's own site up to one neighbour distance outside its cell) could still be added."""
+    from lattice.grains import _fill_gaps, _fill_grains, _replace_clusters
+    from lattice.structures import get_structure
+
+    p = polycrystal(6, AL_2D, dim=2, seed=0, hard_core=0.4)
+    st = get_structure("hex", 1)
+    a = float(p.box[0] / (16 * st.cell[0, 0]))
+    thr = 1.2 * 0.5 * st.nn_distance * a
+    X, g, _, _, reserve = _fill_grains(p, st, a, reserve_depth=st.nn_distance * a)
+    X, g, _ = _replace_clusters(X, g, p.box, thr)
+    X2, g2, added = _fill_gaps(X, g, reserve, p.box, thr)
+    assert added > 0 and X2.shape[0] == X.shape[0] + added
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(X2, boxsize=p.box)
+    assert tree.query_pairs(thr * (1 - 1e-12)).__len__() == 0
+    d, _ = tree.query(reserve[0])
+    assert np.all(d < thr)  # every reserve site now overlaps something: the set is maximal
+    assert np.array_equal(_fill_gaps(X, g, reserve, p.box, thr)[0], X2)  # deterministic
 
 
 def test_balance_is_refused_for_a_crystal_without_hydrostatic_symmetry():
