@@ -37,9 +37,21 @@ does not sit on one global lattice:
           48  off       0.981         0.918          17
           48  on        0.997         0.928           2
 
-   In 3D overlap deletion leaves few gaps, and refilling them adds poorly bonded sites: K gains
-   (100-grain Cu, 24 cells: -0.067 % -> -0.016 %) but G drops (47.67 -> 41.49 GPa, below the HS
-   lower bound 45.96), so it stays off there.
+   In 3D overlap deletion leaves few gaps, and refilling every spot the threshold allows adds
+   poorly bonded sites (100-grain Cu, 24 cells: G 47.67 -> 41.49 GPa, below the HS lower bound
+   45.96); a site is therefore added in 3D only where no particle is closer than
+   ``FILL_MIN_DISTANCE_3D = 0.8`` neighbour distances. Measured with ``gb_fill_gaps=True``
+   (K error, G; W: 8 grains, seed 1, 16 cells, G error against the isotropic value)::
+
+       minimum distance    W K err   W G err    Cu (100 grains, 24 cells) K err   G GPa
+       off                 -0.093 %  -2.42 %    -0.067 %                          47.67
+       0.7 r_nn            -0.034 %  -2.06 %    -0.013 %                          47.03
+       0.8 r_nn            -0.048 %  -2.21 %    -0.040 %                          47.73
+       0.9 r_nn            -0.092 %  -2.39 %    -0.054 %                          47.69
+
+   The gain at 0.8 is small, so 3D keeps it off by default (every 3D figure in BENCHMARKS.md is
+   without it). The seam of a single rotated grain gets no reserve sites (its one cell is the
+   whole box) and is unchanged.
 3. **Bonds.** A periodic neighbour search (``scipy.spatial.cKDTree`` with ``boxsize``) finds all
    pairs closer than the cutoff ``r_c``. A pair of length ``l`` belongs to shell ``s`` when
    ``m_{s-1} <= l < m_s`` with ``m_s = (l_s + l_{s+1}) / 2`` the midpoints of consecutive
@@ -435,6 +447,9 @@ def _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, n_
 #: that accuracy, e.g. W) and its Poisson's ratio is at most ``AFFINE_MAX_POISSON``, and only the
 #: hydrostatic one (``'balance'``) otherwise.
 AFFINE_GAP = 1e-3
+#: In 3D a gap site is added only where no particle is closer than this many neighbour distances
+#: (the 2D rule, the overlap threshold 0.6, adds poorly bonded sites there; measured in item 2).
+FILL_MIN_DISTANCE_3D = 0.8
 #: Above this Poisson's ratio the affine balance over-stiffens shear (isotropic grains, 4 grains,
 #: 12 cells, isotropic part of the full C: nu 0.3 -1.65 % against -3.26 % with 'balance', nu 0.45
 #: +8.1 % against +0.04 %; ``benchmarks/bench_grain_poisson.py``, BENCHMARKS.md).
@@ -575,7 +590,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         removed = n_filled - X.shape[0]
     n_gap_filled = 0
     if fill_gaps:
-        X, grain, n_gap_filled = _fill_gaps(X, grain, reserve, box, thr)
+        X, grain, n_gap_filled = _fill_gaps(X, grain, reserve, box,
+                                            thr if d == 2 else FILL_MIN_DISTANCE_3D * st.nn_distance * a)
     # -- 3. bonds ----------------------------------------------------------------------------------
     tree = cKDTree(X, boxsize=box)
     pairs = tree.query_pairs(r_cut, output_type="ndarray")

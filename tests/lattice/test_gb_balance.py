@@ -295,3 +295,23 @@ def test_auxetic_and_high_poisson_grains_K_exact_and_G_error_shrinks(nu, comp, m
     print(f"nu {nu}: G error at 8 / 12 cells {err[0]:+.2f} / {err[1]:+.2f} %")
     assert np.allclose(err, measured, atol=0.2)
     assert abs(err[1]) < 0.7 * abs(err[0])
+
+
+@pytest.mark.slow
+def test_optional_3d_gap_filling_adds_distant_sites_and_helps_K_and_G():
+    """gb_fill_gaps=True in 3D (off by default): sites only where nothing is within 0.8 r_nn;
+    measured on W at 16 cells: K error -0.093 -> -0.048 %, G error -2.42 -> -2.21 %."""
+    from scipy.spatial import cKDTree
+
+    p = polycrystal(8, METALS["W"], seed=1, hard_core=0.3)
+    b = rve.bounds(p)
+    res = {}
+    for fill in (False, True):
+        m = _build(p, "bcc", 16, gb_fill_gaps=fill)
+        h = solvers.homogenize(m, method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-8)
+        res[fill] = (h.K / b["K_exact_cubic"] - 1, h.G / b["G_hill"] - 1, m)
+    m = res[True][2]
+    assert res[False][2].info["gap_sites_added"] == 0 and m.info["gap_sites_added"] > 0
+    r_nn = np.sqrt(3) / 2 * m.spacing  # bcc nearest-neighbour distance
+    assert len(cKDTree(m.positions, boxsize=p.box).query_pairs(0.6 * r_nn * (1 - 1e-9))) == 0  # no overlap
+    assert abs(res[True][0]) < abs(res[False][0]) and res[True][1] > res[False][1]
