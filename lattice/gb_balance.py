@@ -39,7 +39,7 @@ and ``_REG = 0.03`` gives -0.10 % at 32 cells. (Without ``eps`` the same model n
 CG iterations: the springs of near-one-sided stars go to zero.)
 
 ``affine_balance`` puts the residual forces of all strain modes (hydrostatic first, then an
-orthonormal deviatoric basis scaled by ``_DEV_WEIGHT``) into the least-squares term, for
+orthogonal deviatoric basis scaled by ``_DEV_WEIGHT``) into the least-squares term, for
 (nearly) isotropic crystals, where every uniform strain is the exact solution. Each mode ``m``
 has bond strains ``s_mb = n_b . e_m . n_b`` (1 for the hydrostatic one), the springs become
 ``k0 exp(-mu - 2 sum_m s_mb (B lam_m)_b / l_b)``, and the Newton matrix couples the mode fields
@@ -208,19 +208,12 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
         When ``C e_h`` is not hydrostatic, a boundary spring is not positive to start from, or
         Newton (or its line search) fails.
     """
-    C = np.asarray(stiffness, float)
-    d = model.dim
-    if not is_hydrostatically_isotropic(C):
-        raise BalanceError(
-            "the hydrostatic balance needs a crystal whose stress under a hydrostatic strain is hydrostatic "
-            "(cubic in 3D, square-symmetric or isotropic in 2D); this crystal's C e_h = "
-            f"{np.round(C @ hydrostatic_voigt(d) / 1e9, 3).tolist()} GPa is not. Use gb_compensation='none'."
-        )
-    return _balance(model, C, active, hydrostatic_voigt(d)[None], tol, max_iter, "hydrostatic")
+    return _balance(model, stiffness, active, hydrostatic_voigt(model.dim)[None], tol, max_iter, "hydrostatic")
 
 
 def isotropic_modes(dim: int) -> np.ndarray:
-    """Hydrostatic strain first, then an orthonormal deviatoric basis (Voigt, engineering shear)."""
+    """Hydrostatic strain first, then an orthogonal (not normalized) deviatoric basis (Voigt,
+    engineering shear)."""
     if dim == 3:
         return np.array([[1, 1, 1, 0, 0, 0], [1, -1, 0, 0, 0, 0], [1, 1, -2, 0, 0, 0],
                          [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]], float)
@@ -244,23 +237,22 @@ def affine_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-4
     ``gb_compensation='auto'`` when the Voigt and Reuss shear moduli agree to ``AFFINE_GAP``).
     Arguments, returns and errors as :func:`hydrostatic_balance`.
     """
-    C = np.asarray(stiffness, float)
-    d = model.dim
-    if not is_hydrostatically_isotropic(C):
-        raise BalanceError(
-            "the affine balance needs a crystal whose stress under a hydrostatic strain is hydrostatic; this "
-            f"crystal's C e_h = {np.round(C @ hydrostatic_voigt(d) / 1e9, 3).tolist()} GPa is not. "
-            "Use gb_compensation='none'."
-        )
-    modes = isotropic_modes(d)
+    modes = isotropic_modes(model.dim)
     modes[1:] *= _DEV_WEIGHT
-    return _balance(model, C, active, modes, tol, max_iter, "affine")
+    return _balance(model, stiffness, active, modes, tol, max_iter, "affine")
 
 
 def _balance(model, C, active, modes, tol, max_iter, name):
     """Regularized KL balance of the springs on bonds touching ``active`` for the strain ``modes``
     (``modes[0]`` hydrostatic, its energy exact); see the module docstring."""
+    C = np.asarray(C, float)
     d = model.dim
+    if not is_hydrostatically_isotropic(C):
+        raise BalanceError(
+            f"the {name} balance needs a crystal whose stress under a hydrostatic strain is hydrostatic "
+            "(cubic in 3D, square-symmetric or isotropic in 2D); this crystal's C e_h = "
+            f"{np.round(C @ hydrostatic_voigt(d) / 1e9, 3).tolist()} GPa is not. Use gb_compensation='none'."
+        )
     nm = modes.shape[0]
     active = np.asarray(active, dtype=bool)
     k0 = np.asarray(model.k, float)

@@ -260,8 +260,8 @@ def _grain_windows(scene, a, edge):
 
 
 def _fill_grains(scene, st, a, reserve_depth: float = 0.0):
-    """Candidate sites of every grain's rotated lattice kept where the tessellation says so
-    (and, with ``reserve_depth > 0``, the sites up to that distance outside their own cell)."""
+    """Candidate sites of every grain's rotated lattice kept where the tessellation says so, and
+    the reserve ``(x, grain)`` of sites up to ``reserve_depth`` outside their own cell (empty for 0)."""
     rxs, rgs = [], []
     w_ = getattr(scene.seeds, "weights", None)
     wts = np.zeros(scene.n_grains) if w_ is None else np.asarray(w_, float)
@@ -307,10 +307,8 @@ def _fill_grains(scene, st, a, reserve_depth: float = 0.0):
                 rgs.append(np.full(near.size, g, dtype=np.int64))
     X = np.concatenate(xs) if xs else np.zeros((0, d))
     grain = np.concatenate(gs) if gs else np.zeros(0, dtype=np.int64)
-    if reserve_depth > 0.0:
-        reserve = (np.concatenate(rxs) if rxs else np.zeros((0, d)), np.concatenate(rgs) if rgs else np.zeros(0, np.int64))
-        return X, grain, n_candidates, img, reserve
-    return X, grain, n_candidates, img
+    reserve = (np.concatenate(rxs) if rxs else np.zeros((0, d)), np.concatenate(rgs) if rgs else np.zeros(0, np.int64))
+    return X, grain, n_candidates, img, reserve
 
 
 def _delete_overlaps(X, grain, box, thr):
@@ -447,13 +445,13 @@ def _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, n_
 #: that accuracy, e.g. W) and its Poisson's ratio is at most ``AFFINE_MAX_POISSON``, and only the
 #: hydrostatic one (``'balance'``) otherwise.
 AFFINE_GAP = 1e-3
-#: In 3D a gap site is added only where no particle is closer than this many neighbour distances
-#: (the 2D rule, the overlap threshold 0.6, adds poorly bonded sites there; measured in item 2).
-FILL_MIN_DISTANCE_3D = 0.8
 #: Above this Poisson's ratio the affine balance over-stiffens shear (isotropic grains, 4 grains,
 #: 12 cells, isotropic part of the full C: nu 0.3 -1.65 % against -3.26 % with 'balance', nu 0.45
 #: +8.1 % against +0.04 %; ``benchmarks/bench_grain_poisson.py``, BENCHMARKS.md).
 AFFINE_MAX_POISSON = 0.35
+#: In 3D a gap site is added only where no particle is closer than this many neighbour distances
+#: (the 2D rule, the overlap threshold 0.6, adds poorly bonded sites there; measured in item 2).
+FILL_MIN_DISTANCE_3D = 0.8
 
 
 def _auto_compensation(C) -> str:
@@ -575,10 +573,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
                    check_stability=check_stability)
     # -- 1. fill ----------------------------------------------------------------------------
     fill_gaps = (d == 2) if gb_fill_gaps is None else bool(gb_fill_gaps)
-    if fill_gaps:
-        X, grain, n_candidates, _, reserve = _fill_grains(scene, st, a, reserve_depth=st.nn_distance * a)
-    else:
-        X, grain, n_candidates, _ = _fill_grains(scene, st, a)
+    depth = st.nn_distance * a if fill_gaps else 0.0
+    X, grain, n_candidates, _, reserve = _fill_grains(scene, st, a, reserve_depth=depth)
     n_filled = X.shape[0]
     # -- 2. grain boundaries ----------------------------------------------------------------------
     if d == 3:

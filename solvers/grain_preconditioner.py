@@ -24,7 +24,7 @@ hierarchy's matrices (``A_l``, ``P_l``, ``R_l``): sparse-times-block products re
 once per level for all load cases, and the coarsest level applies a precomputed pseudo-inverse
 with one dense product. The default smoother (``smoother="gauss_seidel_fb"``) is one forward
 Gauss-Seidel sweep before and one backward sweep after the coarse correction (a symmetric
-cycle, half the smoothing work of pyamg's default; 23 instead of 19 CG iterations and 10-25 %
+cycle, half the smoothing work of pyamg's default; 23 instead of 19 CG iterations and 10-15 %
 faster on the 100-grain benchmark, BENCHMARKS.md); ``"gauss_seidel"`` has the sweeps of pyamg's default cycle
 (one symmetric sweep before and after). Both run in a numba kernel that relaxes all columns of
 the block in one pass over the matrix rows (each column exactly as pyamg's single-vector sweep,
@@ -70,8 +70,12 @@ def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt
     and columns of ``fixed`` particles are left out, so the result is (N, N) over the free DOFs.
     ``fmt="bsr"`` returns the (d x d)-block matrix as assembled (what the AMG setup takes).
     """
+    if fmt not in ("csr", "bsr"):
+        raise ValueError(f"`fmt` must be 'csr' or 'bsr'; got {fmt!r}.")
     n, d = model.n_particles, model.dim
     fixed = np.zeros(n, dtype=bool) if fixed is None else np.asarray(fixed, dtype=bool)
+    if fixed.shape != (n,):
+        raise ValueError(f"`fixed` must be a boolean mask of shape ({n},); got shape {fixed.shape}.")
     keep = np.flatnonzero(~fixed).astype(np.int64)
     keep_id = -np.ones(n, dtype=np.int64)
     keep_id[keep] = np.arange(keep.size)
