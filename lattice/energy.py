@@ -18,7 +18,7 @@ import scipy.sparse as sp
 from . import _kernels
 from .model import ParticleModel
 
-__all__ = ["Evaluator", "affine_matrix", "elongation_matrix", "voigt_size"]
+__all__ = ["Evaluator", "affine_matrix", "elongation_matrix", "incidence", "voigt_size"]
 
 
 def voigt_size(dim: int) -> int:
@@ -50,6 +50,19 @@ def elongation_matrix(model: ParticleModel) -> sp.csr_array:
     return sp.csr_array(sp.coo_array((vals, (rows, cols)), shape=(m, n * d)))
 
 
+def incidence(model: ParticleModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Bond incidence lists ``(inc_ptr, inc_bond, inc_end)``: particle ``p`` sees bonds
+    ``inc_bond[inc_ptr[p]:inc_ptr[p + 1]]``, at their end 0 or 1 (``inc_end``), in bond order."""
+    n, m = model.n_particles, model.n_bonds
+    ends = np.concatenate([model.bonds[:, 0], model.bonds[:, 1]])
+    order = np.argsort(ends, kind="stable")
+    inc_bond = np.ascontiguousarray(np.concatenate([np.arange(m), np.arange(m)])[order])
+    inc_end = np.ascontiguousarray(np.concatenate([np.zeros(m, np.int64), np.ones(m, np.int64)])[order])
+    inc_ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ends, minlength=n), out=inc_ptr[1:])
+    return inc_ptr, inc_bond, inc_end
+
+
 class Evaluator:
     """Shared setup (incidence lists, unit vectors, buffers) for repeated evaluations of one model.
 
@@ -58,13 +71,7 @@ class Evaluator:
 
     def __init__(self, model: ParticleModel):
         self.model = model
-        n, m = model.n_particles, model.n_bonds
-        ends = np.concatenate([model.bonds[:, 0], model.bonds[:, 1]])
-        order = np.argsort(ends, kind="stable")
-        self.inc_bond = np.ascontiguousarray(np.concatenate([np.arange(m), np.arange(m)])[order])
-        self.inc_end = np.ascontiguousarray(np.concatenate([np.zeros(m, np.int64), np.ones(m, np.int64)])[order])
-        self.inc_ptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(ends, minlength=n), out=self.inc_ptr[1:])
+        self.inc_ptr, self.inc_bond, self.inc_end = incidence(model)
         self.nvec = np.ascontiguousarray(model.unit_vectors)
         self.A = np.ascontiguousarray(affine_matrix(model))
         self.G = max(int(model.n_vcells), 1)

@@ -286,7 +286,7 @@ def _balance(model, C, active, modes, tol, max_iter, name):
     scale = float(np.abs(g0).max())
     outside = np.ones(model.n_dof, dtype=bool)
     outside[dofs] = False
-    r_all = _rows(sp.csr_array(B.T), g_fix)  # (nm, n d): outside the zone equal to the full residual
+    r_all = _rows(B.T, g_fix)  # (nm, n d): outside the zone equal to the full residual
     r_out = float(np.abs(r_all[:, outside]).max(initial=0.0)) / scale
     if r_out > 1e-8:
         raise BalanceError(f"particles outside the boundary zone are not balanced (residual {r_out:.2e}); "

@@ -147,6 +147,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt
+from rve.tensors import young_poisson_from_bulk_shear
 
 from . import _kernels_graph
 from .build import check_memory
@@ -459,8 +460,8 @@ def _auto_compensation(C) -> str:
         return "none"
     K_V, G_V = isotropic_moduli_voigt(C)
     G_R = isotropic_moduli_reuss(C)[1]
-    d = 3 if np.shape(C) == (6, 6) else 2
-    nu = (3 * K_V - 2 * G_V) / (2 * (3 * K_V + G_V)) if d == 3 else (K_V - G_V) / (K_V + G_V)
+    # 3D Poisson's ratio; in 2D the in-plane one of the area bulk and shear moduli
+    nu = young_poisson_from_bulk_shear(K_V, G_V)[1] if np.shape(C) == (6, 6) else (K_V - G_V) / (K_V + G_V)
     if G_V - G_R < AFFINE_GAP * G_R and nu <= AFFINE_MAX_POISSON:
         return "affine"
     return "balance"
@@ -528,6 +529,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         clusters are removed.
     """
     thr_R = _check_inputs(scene, gb_threshold, gb_rule)
+    if gb_fill_gaps is not None and not isinstance(gb_fill_gaps, (bool, np.bool_)):
+        raise TypeError(f"`gb_fill_gaps` must be True, False or None (default: on in 2D, off in 3D); "
+                        f"got {gb_fill_gaps!r}.")
     if gb_compensation not in GB_COMPENSATIONS:
         raise ValueError(f"`gb_compensation` must be one of {', '.join(map(repr, GB_COMPENSATIONS))}; "
                          f"got {gb_compensation!r}.")

@@ -46,7 +46,7 @@ import time
 import numpy as np
 import scipy.sparse as sp
 
-from lattice.energy import Evaluator
+from lattice.energy import incidence
 from lattice.model import ParticleModel
 
 from . import _kernels
@@ -79,16 +79,15 @@ def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt
     keep = np.flatnonzero(~fixed).astype(np.int64)
     keep_id = -np.ones(n, dtype=np.int64)
     keep_id[keep] = np.arange(keep.size)
-    ev = Evaluator(model)
-    deg = np.diff(ev.inc_ptr)
-    max_deg = int(deg.max(initial=0))
+    inc_ptr, inc_bond, inc_end = incidence(model)
+    max_deg = int(np.diff(inc_ptr).max(initial=0))
     counts = np.empty(keep.size, dtype=np.int64)
-    _kernels.pair_block_counts(ev.inc_ptr, ev.inc_bond, ev.inc_end, model.bonds, keep, keep_id, max_deg, counts)
+    _kernels.pair_block_counts(inc_ptr, inc_bond, inc_end, model.bonds, keep, keep_id, max_deg, counts)
     indptr = np.zeros(keep.size + 1, dtype=np.int64)
     np.cumsum(counts, out=indptr[1:])
     indices = np.empty(int(indptr[-1]), dtype=np.int64)
     data = np.empty((indices.size, d, d))
-    _kernels.pair_block_fill(ev.inc_ptr, ev.inc_bond, ev.inc_end, model.bonds, ev.nvec,
+    _kernels.pair_block_fill(inc_ptr, inc_bond, inc_end, model.bonds, np.ascontiguousarray(model.unit_vectors),
                              lumped_bond_diagonal(model, eps), keep, keep_id, max_deg, indptr, indices, data)
     A = sp.bsr_array((data, indices, indptr), shape=(keep.size * d, keep.size * d))
     if fmt == "bsr":

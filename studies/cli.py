@@ -105,6 +105,14 @@ def _atomic_write(path: Path, text: str, force: bool) -> None:
         raise
 
 
+def _refuses_to_clobber(out, force: bool) -> bool:
+    """True (and says why) when ``out`` exists and ``--force`` was not given."""
+    if out is not None and out.exists() and not force:
+        print(f"error: {out} exists; pass --force to overwrite it.", file=sys.stderr)
+        return True
+    return False
+
+
 def _homogenize(args) -> int:
     from .scenefile import load_scene_file
 
@@ -118,8 +126,7 @@ def _homogenize(args) -> int:
     if args.only is not None:
         solve["only"] = None if args.only == "full" else args.only
     out = Path(args.output) if args.output else None
-    if out is not None and out.exists() and not args.force:
-        print(f"error: {out} exists; pass --force to overwrite it.", file=sys.stderr)
+    if _refuses_to_clobber(out, args.force):
         return 2
     model, res, b = run_scene(scene, disc, solve, progress=args.progress)
     print(format_report(f"{args.scene}", res, b, b.get("C_exact")))
@@ -171,8 +178,7 @@ def _converge(args) -> int:
         raise ValueError(f"`vcpm converge` uses periodic boundaries and the grain AMG; the [solve] keys "
                          f"{unsupported} are not supported here (use `vcpm homogenize` for them).")
     out = Path(args.output) if args.output else None
-    if out is not None and out.exists() and not args.force:
-        print(f"error: {out} exists; pass --force to overwrite it.", file=sys.stderr)
+    if _refuses_to_clobber(out, args.force):
         return 2
     disc.pop("cells", None)
     structure = disc.pop("structure", "bcc")

@@ -125,8 +125,8 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
     only : None or 'KG'
         Full C (K and G its isotropic projections) or the two loadings of eq. 4.5.4.
     rtol : float
-        CG tolerance (tight by default: the limit amplifies solver noise by ``cells_fine /
-        (cells_fine - cells_coarse)``).
+        CG tolerance (tight by default: the limit ``(c2 X2 - c1 X1) / (c2 - c1)`` amplifies
+        solver noise by up to ``(c2 + c1) / (c2 - c1)``, 3 for 12 and 24 cells).
 
     Returns
     -------

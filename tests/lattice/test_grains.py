@@ -358,3 +358,11 @@ def test_grain_amg_benchmark_script_runs(capsys):
     rows = [line.split() for line in lines[3:]]
     assert [r[0] for r in rows] == ["gauss_seidel_fb", "gauss_seidel"]
     assert abs(float(rows[0][5]) / float(rows[1][5]) - 1) < 1e-6  # same K from both smoothers
+
+
+def test_gb_fill_gaps_must_be_a_bool(poly_model):
+    p, _ = poly_model
+    with pytest.raises(TypeError, match="`gb_fill_gaps` must be True, False or None"):
+        lattice.discretize(p, "bcc", 8, gb_fill_gaps="yes")
+    with pytest.raises(ValueError, match="apply only to scenes with one lattice per grain"):
+        lattice.discretize(rve.homogeneous(CU), "bcc", 2, gb_fill_gaps=True)
