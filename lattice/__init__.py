@@ -1,5 +1,6 @@
 """Lattice engine: structures, calibration of bond parameters, and discretization of scenes."""
 
+from rve.errors import ConvergenceError, InputError, VcpmError
 from rve.materials import Anisotropic, Cubic, Isotropic, Material, MaterialError, Orthotropic
 
 from .build import INTERFACE_RULES, ModelTooLargeError, discretize, estimate_memory
@@ -11,6 +12,7 @@ from .model import ParticleModel
 from .structures import STRUCTURES, Structure, get_structure
 
 __all__ = [
+    "VcpmError", "InputError", "ConvergenceError",
     "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "Material", "MaterialError",
     "discretize", "estimate_memory", "ModelTooLargeError", "INTERFACE_RULES",
     "calibrate", "stiffness_from_bonds", "bloch_eigenvalues", "BondParameters", "CalibrationError",

@@ -36,6 +36,7 @@ import warnings
 import numpy as np
 
 from rve.scene import Homogeneous, Laminate, Scene
+from rve.errors import InputError
 
 from . import _kernels_graph
 from .calibration import BondParameters, calibrate
@@ -48,7 +49,7 @@ INTERFACE_RULES = ("series", "arithmetic", "harmonic")
 DEFAULT_CELLS = 32
 
 
-class ModelTooLargeError(ValueError):
+class ModelTooLargeError(InputError):
     """The requested model would not fit in memory."""
 
 

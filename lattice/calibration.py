@@ -37,6 +37,7 @@ from functools import lru_cache
 import numpy as np
 
 from rve.materials import Material
+from rve.errors import InputError
 
 from .structures import STRUCTURES, Structure, get_structure
 
@@ -50,7 +51,7 @@ __all__ = [
 ]
 
 
-class CalibrationError(ValueError):
+class CalibrationError(InputError):
     """The target stiffness cannot be represented by, or is unstable on, the requested lattice."""
 
 

@@ -60,6 +60,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from rve.errors import ConvergenceError
+
 from . import _kernels_graph
 from .energy import Evaluator, affine_matrix, elongation_matrix
 from .model import ParticleModel
@@ -98,7 +100,7 @@ def _sphere_directions(d: int, n: int = 400) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-class BalanceError(ValueError):
+class BalanceError(ConvergenceError, ValueError):
     """The boundary springs could not be balanced (see the message for the residual and the fix)."""
 
 

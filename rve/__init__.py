@@ -5,6 +5,7 @@ particle models. Every function here is pure and deterministic for a given seed.
 """
 
 from . import estimates, orientations, tensors
+from .errors import ConvergenceError, GenerationError, InputError, VcpmError
 from .bounds import bounds, phase_stiffnesses
 from .composite import CompositeError, Spheres, nearest_neighbour_distance, spheres, two_point_correlation
 from .correlation import (
@@ -28,11 +29,14 @@ from .orientations import (
 )
 from .packing import Packing, PackingError, find_overlaps, pack_spheres, packing_from_arrays, voxelize_spheres
 from .polycrystal import TEXTURE_KEYS, Polycrystal, polycrystal
-from .voronoi import GenerationError, GrainStatistics, Seeds, grain_labels, grain_statistics, hard_core_seeds, label_image
+from .voronoi import GrainStatistics, Seeds, grain_labels, grain_statistics, hard_core_seeds, label_image
 from .materials import Anisotropic, Cubic, Isotropic, Material, MaterialError, Orthotropic
 from .scene import Homogeneous, Laminate, Phase, Scene, Voxels, homogeneous, laminate, voxels
 
 __all__ = [
+    "VcpmError",
+    "InputError",
+    "ConvergenceError",
     "tensors",
     "estimates",
     "Material",

@@ -67,6 +67,7 @@ from scipy.spatial import cKDTree
 
 from . import correlation as _corr
 from . import estimates
+from .errors import InputError
 from .materials import Material, as_material
 from .packing import Packing, _min_image, _wrap, pack_spheres, packing_from_arrays, sphere_volume, voxelize_spheres
 from .scene import Phase, Scene, _as_box, _check_dim, _check_material_dim, _check_plane
@@ -80,7 +81,7 @@ _STRUCTURE_DIM = {"sc": 3, "bcc": 3, "fcc": 3, "hex": 2, "square": 2}
 _DEFAULT_GRID = 64
 
 
-class CompositeError(ValueError):
+class CompositeError(InputError):
     """The arguments of :func:`spheres` do not describe a composite."""
 
 

@@ -75,6 +75,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import tensors
+from .errors import ConvergenceError
 from .materials import MaterialError
 
 __all__ = [
@@ -97,7 +98,7 @@ _FRACTION_ATOL = 1e-9
 _SYMMETRY_RTOL = 1e-10
 
 
-class SelfConsistentError(RuntimeError):
+class SelfConsistentError(ConvergenceError):
     """A self-consistent estimate did not converge."""
 
 

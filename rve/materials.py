@@ -22,11 +22,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import tensors
+from .errors import InputError
 
 __all__ = ["Material", "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "MaterialError", "as_material"]
 
 
-class MaterialError(ValueError):
+class MaterialError(InputError):
     """A material's constants are not admissible."""
 
 

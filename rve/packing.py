@@ -58,6 +58,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ._validation import as_box, as_dim, as_int, as_real
+from .errors import GenerationError
 from . import _packing_kernels as _k
 
 __all__ = [
@@ -80,7 +81,7 @@ _MC_SIGMA_SCALE = 1.0 + 1e-9  # MC contact slightly enlarged so rounding never c
 _MC_BLOCK = 20  # sweeps per block of pre-drawn random numbers; step size adapted between blocks
 
 
-class PackingError(ValueError):
+class PackingError(GenerationError):
     """A feasible volume fraction was not reached within the algorithm's budget.
 
     Attributes

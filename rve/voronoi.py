@@ -63,6 +63,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ._validation import as_box, as_dim, as_int, as_real
+from .errors import GenerationError
 from . import _voronoi_kernels as _kern
 
 __all__ = [
@@ -98,8 +99,6 @@ _OVERSHOOT = 1e-3
 _CHUNK = 1 << 17
 
 
-class GenerationError(ValueError):
-    """A requested microstructure cannot be generated (e.g. an unreachable packing fraction)."""
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,5 +1,7 @@
 """Solvers: stiffness operators, preconditioners, static solves and homogenization."""
 
+from rve.errors import InputError, VcpmError
+
 from .errors import ConvergenceError, SolverInputError
 from .homogenize import BOUNDARY_CONDITIONS, Homogenization, homogenize, isotropic_part, young_poisson
 from .grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
@@ -8,6 +10,7 @@ from .operators import StiffnessOperator, assemble_stiffness
 from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPreconditioner
 
 __all__ = [
+    "VcpmError", "InputError",
     "ConvergenceError", "SolverInputError", "homogenize", "Homogenization", "BOUNDARY_CONDITIONS",
     "isotropic_part", "young_poisson", "solve", "SolveInfo", "METHODS", "PRECONDITIONERS",
     "GrainAMGPreconditioner", "auxiliary_matrix", "StiffnessOperator", "assemble_stiffness", "FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner",

@@ -1,11 +1,9 @@
-"""Solver exceptions."""
+"""Solver exceptions (members of the one hierarchy of ``rve.errors``)."""
+
+from rve.errors import ConvergenceError, InputError
 
 __all__ = ["ConvergenceError", "SolverInputError"]
 
 
-class ConvergenceError(RuntimeError):
-    """An iterative solve did not reach its tolerance; the message gives the residual reached."""
-
-
-class SolverInputError(ValueError):
+class SolverInputError(InputError):
     """A solver option or input is not valid."""

@@ -39,11 +39,12 @@ from pathlib import Path
 import numpy as np
 
 import rve
+from rve.errors import InputError
 
 __all__ = ["load_scene_file", "material_from_dict", "SceneFileError"]
 
 
-class SceneFileError(ValueError):
+class SceneFileError(InputError):
     """The scene file is malformed; the message names the key."""
 
 
