@@ -10,7 +10,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["as_int", "as_real", "as_dim", "as_box", "as_seed"]
+__all__ = ["as_int", "as_real", "as_real_array", "as_dim", "as_box", "as_seed"]
 
 
 def as_int(value, name: str, minimum: int | None = None) -> int:
@@ -27,7 +27,10 @@ def as_real(value, name: str) -> float:
     """A finite real number (not a bool)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"`{name}` must be a real number; got {type(value).__name__} {value!r}.")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # a Python int beyond the float range
+        raise ValueError(f"`{name}` must be finite; got an integer of {len(str(abs(value)))} digits.") from None
     if not math.isfinite(v):
         raise ValueError(f"`{name}` must be finite; got {v}.")
     return v
@@ -40,15 +43,44 @@ def as_dim(dim) -> int:
     return int(dim)
 
 
+def as_real_array(value, name: str, *, finite: bool = True) -> np.ndarray:
+    """A float64 array from real numbers only: no strings, bools, objects or ragged nesting.
+
+    ``np.asarray(value, dtype=float)`` alone would accept ``"2"`` and ``True`` and raise numpy's
+    own messages for ragged lists; this names the argument instead.
+    """
+    try:
+        a = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
+        raise TypeError(f"`{name}` must be a number or a regular array of numbers; got {value!r}.") from None
+    if a.dtype.kind not in "iuf":
+        raise TypeError(
+            f"`{name}` must be a real number or an array of real numbers; got {type(value).__name__} {value!r}."
+        )
+    a = a.astype(np.float64)
+    if finite and not np.all(np.isfinite(a)):
+        raise ValueError(f"`{name}` must be finite; got {a.tolist()}.")
+    return a
+
+
 def as_box(value, dim: int, name: str = "box") -> np.ndarray:
-    """Positive finite edge lengths, a scalar broadcast to ``dim`` axes; read-only array."""
-    b = np.asarray(value, dtype=np.float64)
+    """Positive finite edge lengths, a scalar broadcast to ``dim`` axes; read-only array.
+
+    The volume (area) must be a finite positive float too: ``1e300`` edges would overflow it.
+    """
+    b = as_real_array(value, name, finite=False)
     if b.ndim == 0:
         b = np.full(dim, float(b))
     if b.shape != (dim,):
         raise ValueError(f"`{name}` must be a scalar or have shape ({dim},); got shape {b.shape}.")
     if not np.all(np.isfinite(b)) or np.any(b <= 0):
         raise ValueError(f"`{name}` edges must be finite and > 0; got {b.tolist()}.")
+    vol = math.prod(b.tolist())
+    if not (math.isfinite(vol) and vol > 0):
+        raise ValueError(
+            f"`{name}` edges {b.tolist()} give a volume of {vol} that is not a finite positive float; "
+            "give the edges in metres at a representable scale."
+        )
     b = b.copy()
     b.setflags(write=False)
     return b

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import tensors
+from ._validation import as_real_array
 from .errors import InputError
 
 __all__ = ["Material", "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "MaterialError", "as_material"]
@@ -31,16 +32,36 @@ class MaterialError(InputError):
     """A material's constants are not admissible."""
 
 
+#: Largest admissible modulus or stiffness entry [Pa] (diamond is about 1e12 Pa): a larger value
+#: is a units error, and products of moduli would overflow float64 in the bounds and calibration.
+MAX_MODULUS = 1e30
+
+
 def _check_real(name: str, value) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"`{name}` must be a real number; got {type(value).__name__} {value!r}.")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # a Python int beyond the float range
+        raise MaterialError(f"`{name}` must be at most {MAX_MODULUS:.0e} in magnitude; got {value}.") from None
     if not np.isfinite(v):
         raise MaterialError(f"`{name}` must be finite; got {v}.")
     return v
 
 
+def _check_modulus(name: str, value: float) -> None:
+    if abs(value) > MAX_MODULUS:
+        raise MaterialError(
+            f"`{name}` must be at most {MAX_MODULUS:.0e} Pa in magnitude; got {value:.4g}. Give moduli in Pa."
+        )
+
+
 def _check_pd(C: np.ndarray, what: str) -> None:
+    if not np.all(np.isfinite(C)):
+        raise MaterialError(
+            f"{what}: the stiffness matrix is not finite (a modulus too small or too large for float64); "
+            "give moduli in Pa."
+        )
     w = np.linalg.eigvalsh(C)
     if w.min() <= 1e-12 * np.abs(w).max():
         raise MaterialError(
@@ -106,6 +127,7 @@ class Isotropic(Material):
         nu = _check_real("nu", self.nu)
         if E <= 0:
             raise MaterialError(f"`E` must be > 0 Pa; got {E}.")
+        _check_modulus("E", E)
         if not (-1.0 < nu < 0.5):
             raise MaterialError(
                 f"`nu` must satisfy -1 < nu < 0.5 for a stable isotropic solid; got {nu}. "
@@ -149,6 +171,8 @@ class Cubic(Material):
 
     def __post_init__(self) -> None:
         c11, c12, c44 = (_check_real(n, getattr(self, n)) for n in ("C11", "C12", "C44"))
+        for n, v in zip(("C11", "C12", "C44"), (c11, c12, c44)):
+            _check_modulus(n, v)
         problems = []
         if c11 - c12 <= 0:
             problems.append(f"C11 - C12 = {c11 - c12:.4g} must be > 0")
@@ -203,9 +227,14 @@ class Orthotropic(Material):
         for n in ("E1", "E2", "E3", "G12", "G13", "G23"):
             if vals[n] <= 0:
                 raise MaterialError(f"`{n}` must be > 0 Pa; got {vals[n]}.")
+            _check_modulus(n, vals[n])
         for n, v in vals.items():
             object.__setattr__(self, n, v)
-        _check_pd(np.linalg.inv(self._compliance()), f"Orthotropic{tuple(vals.values())}")
+        what = "Orthotropic(" + ", ".join(f"{n}={v:.4g}" for n, v in vals.items()) + ")"
+        S = self._compliance()
+        if not np.all(np.isfinite(S)):
+            raise MaterialError(f"{what}: the compliance is not finite (a modulus too small for float64).")
+        _check_pd(np.linalg.inv(S), what)
 
     def _compliance(self) -> np.ndarray:
         S = np.zeros((6, 6))
@@ -235,12 +264,13 @@ class Anisotropic(Material):
     dim: int = field(default=3, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        C = np.array(self.C, dtype=float)
+        C = as_real_array(self.C, "C", finite=False)
         if C.shape not in ((6, 6), (3, 3)):
             hint = " Use `rve.tensors.voigt_from_tensor()` for full-index input." if C.ndim == 4 else ""
             raise MaterialError(f"`C` must be a (6, 6) or (3, 3) Voigt matrix; got shape {C.shape}.{hint}")
         if not np.all(np.isfinite(C)):
             raise MaterialError("`C` must contain only finite numbers.")
+        _check_modulus("C", float(np.abs(C).max()))
         asym = np.abs(C - C.T).max()
         if asym > 1e-10 * np.abs(C).max():
             raise MaterialError(
@@ -273,7 +303,12 @@ def as_material(value, name: str = "material") -> Material | None:
     if value is None or isinstance(value, Material):
         return value
     if isinstance(value, (np.ndarray, list, tuple)):
-        return Anisotropic(np.asarray(value, dtype=float))
+        try:
+            return Anisotropic(value)
+        except MaterialError as exc:
+            raise MaterialError(f"`{name}` as a Voigt matrix: {exc}") from None
+        except TypeError as exc:
+            raise TypeError(f"`{name}` as a Voigt matrix: {exc}") from None
     raise TypeError(
         f"`{name}` must be a material (Isotropic, Cubic, Orthotropic, Anisotropic), a Voigt "
         f"matrix, or None for a void; got {type(value).__name__}."

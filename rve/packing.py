@@ -63,6 +63,7 @@ from . import _packing_kernels as _k
 
 __all__ = [
     "MAX_VOLUME_FRACTION",
+    "MAX_SPHERES",
     "Packing",
     "PackingError",
     "pack_spheres",
@@ -74,6 +75,10 @@ __all__ = [
 
 #: Hard limits refused up front: random close packing of spheres (3D) and of disks (2D).
 MAX_VOLUME_FRACTION = {3: 0.64, 2: 0.84}
+
+#: Most spheres packed on request: a lattice that resolves each sphere by a few cells would need
+#: far more than the memory of a workstation beyond this (and the packer time grows with n).
+MAX_SPHERES = 100_000
 
 _LIMIT_NAMES = {3: "random close packing of spheres", 2: "random close packing of disks"}
 _MAX_INFLATION = 2e-3  # relative inflation of the soft contact distance in the FIRE stage
@@ -470,6 +475,9 @@ def _relative_radii(polydispersity, n, radius, phi, volume, dim, rng):
         if n_float < 0.5:
             raise ValueError(f"`radius` {radius:g} is too large: fewer than one sphere fits at "
                              f"volume fraction {phi:g} in box volume {volume:g}.")
+        if not n_float <= MAX_SPHERES:
+            raise ValueError(f"`radius` {radius:g} is too small: it gives {n_float:.3g} spheres at volume "
+                             f"fraction {phi:g} in box volume {volume:g}, more than {MAX_SPHERES}.")
         n = max(1, int(round(n_float)))
     if kind == "mono":
         return np.ones(n), n, kind
@@ -561,6 +569,8 @@ def pack_spheres(
         raise ValueError(f"`volume_fraction` must be < {limit} ({_LIMIT_NAMES[d]}, dim={d}); got {phi}.")
     if n is not None:
         n = as_int(n, "n", minimum=1)
+        if n > MAX_SPHERES:
+            raise ValueError(f"`n` must be <= {MAX_SPHERES} (rve.packing.MAX_SPHERES); got {n}.")
     if radius is not None:
         radius = as_real(radius, "radius")
         if radius <= 0:

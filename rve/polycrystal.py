@@ -57,7 +57,12 @@ from .orientations import (
 from .scene import Phase, Scene, _as_box, _check_dim, _check_plane
 from .voronoi import Seeds, grain_labels, grain_statistics, hard_core_seeds, label_image
 
-__all__ = ["Polycrystal", "polycrystal", "TEXTURE_KEYS"]
+__all__ = ["Polycrystal", "polycrystal", "TEXTURE_KEYS", "MAX_GRAINS"]
+
+#: Most grains: a lattice resolving each grain by a few cells would not fit in memory beyond this,
+#: and the default grain-volume image (12 voxels per grain edge) stays below
+#: ``rve.voronoi.MAX_IMAGE_VOXELS``.
+MAX_GRAINS = 50_000
 
 #: Keys of a texture specification (``orientations=`` as a mapping).
 TEXTURE_KEYS = ("fraction", "orientation", "spread_deg", "scatter")
@@ -263,8 +268,10 @@ def polycrystal(n_grains: int, crystal, dim: int = 3, seed: int = 0, hard_core: 
     """
     dim = _check_dim(dim)
     plane = _check_plane(plane)
-    if isinstance(n_grains, bool) or not isinstance(n_grains, (int, np.integer)) or n_grains < 1:
-        raise ValueError(f"`n_grains` must be a positive integer; got {n_grains!r}.")
+    if isinstance(n_grains, bool) or not isinstance(n_grains, (int, np.integer)):
+        raise TypeError(f"`n_grains` must be a positive integer; got {type(n_grains).__name__} {n_grains!r}.")
+    if not 1 <= n_grains <= MAX_GRAINS:
+        raise ValueError(f"`n_grains` must be in 1..{MAX_GRAINS} (rve.polycrystal.MAX_GRAINS); got {n_grains!r}.")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise TypeError(f"`seed` must be a non-negative integer; got {seed!r}.")
     n = int(n_grains)

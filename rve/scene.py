@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validation import as_box, as_dim
+from ._validation import as_box, as_dim, as_real, as_real_array
 
 # names kept for modules that import them from here
 _as_box = as_box
@@ -83,20 +83,22 @@ def _check_plane(plane: str) -> str:
 
 
 
-def _rotation_from(orientation, dim: int) -> np.ndarray:
+def _rotation_from(orientation, dim: int, name: str = "orientation") -> np.ndarray:
     if orientation is None:
         return np.eye(dim)
-    o = np.asarray(orientation, dtype=float)
+    o = as_real_array(orientation, name)
     if dim == 2:
         if o.ndim == 0:
             return tensors.rotation_matrix_2d(float(o))
-        raise ValueError(f"`orientation` of a 2D phase must be one in-plane angle in radians; got {orientation!r}.")
+        raise ValueError(f"`{name}` of a 2D phase must be one in-plane angle in radians; got {orientation!r}.")
     if o.shape == (3,):
         return tensors.rotation_matrix(o)
     if o.shape == (3, 3):
+        if not np.allclose(o @ o.T, np.eye(3), atol=1e-10) or np.linalg.det(o) < 0:
+            raise ValueError(f"`{name}` as a 3x3 matrix must be a proper rotation (R R^T = I, det R = 1); got {o.tolist()}.")
         return o
     raise ValueError(
-        f"`orientation` must be Bunge ZXZ angles (phi1, Phi, phi2) in radians or a 3x3 rotation; got {orientation!r}."
+        f"`{name}` must be Bunge ZXZ angles (phi1, Phi, phi2) in radians or a 3x3 rotation; got {orientation!r}."
     )
 
 
@@ -162,15 +164,15 @@ def laminate(plies, normal="z", *, box=1.0) -> Laminate:
     phases, fr, ang = [], [], []
     for i, ply in enumerate(plies):
         if not isinstance(ply, (list, tuple)) or len(ply) not in (2, 3):
-            raise ValueError(f"ply {i} must be (material, thickness_fraction[, angle_deg]); got {ply!r}.")
+            raise ValueError(f"`plies[{i}]` must be (material, thickness_fraction[, angle_deg]); got {ply!r}.")
         mat = as_material(ply[0], f"plies[{i}] material")
         if mat is None:
-            raise ValueError(f"ply {i}: a void ply would disconnect the laminate; give a material.")
+            raise ValueError(f"`plies[{i}]`: a void ply would disconnect the laminate; give a material.")
         _check_material_dim(mat, 3, f"plies[{i}] material")
-        t = float(ply[1])
+        t = as_real(ply[1], f"plies[{i}] thickness fraction")
         if not t > 0:
-            raise ValueError(f"ply {i}: thickness fraction must be > 0; got {t}.")
-        a = np.deg2rad(float(ply[2])) if len(ply) == 3 else 0.0
+            raise ValueError(f"`plies[{i}]` thickness fraction must be > 0; got {t}.")
+        a = np.deg2rad(as_real(ply[2], f"plies[{i}] angle_deg")) if len(ply) == 3 else 0.0
         axis = np.zeros(3)
         axis[ax] = 1.0
         from scipy.spatial.transform import Rotation
@@ -215,17 +217,32 @@ def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientat
     plane : 'strain' or 'stress' for 2D images.
     orientations : optional per-label orientation (Bunge angles / 2D angle).
     """
-    lab = np.asarray(labels)
+    try:
+        lab = np.asarray(labels)
+    except ValueError:  # ragged nesting
+        raise ValueError("`labels` must be a regular 2D or 3D integer array; got ragged nested lists.") from None
     if lab.ndim not in (2, 3):
         raise ValueError(f"`labels` must be a 2D or 3D integer image; got {lab.ndim} dimensions.")
     if not np.issubdtype(lab.dtype, np.integer):
-        if np.issubdtype(lab.dtype, np.floating) and np.all(lab == np.round(lab)):
+        if np.issubdtype(lab.dtype, np.floating) and np.all(lab == np.round(lab)) and np.all(np.abs(lab) < 2**53):
             lab = lab.astype(np.int64)
         else:
             raise TypeError(f"`labels` must be an integer array; got dtype {lab.dtype}.")
+    if lab.size == 0:
+        raise ValueError(f"`labels` must contain at least one voxel; got shape {lab.shape}.")
     lab = lab.astype(np.int64)
     dim = lab.ndim
-    mats = list(materials) if not isinstance(materials, Material) else [materials]
+    if isinstance(materials, Material):
+        mats = [materials]
+    elif isinstance(materials, (list, tuple)):
+        mats = list(materials)
+    else:
+        raise TypeError(
+            f"`materials` must be a list of materials (or None for a void) indexed by label; got "
+            f"{type(materials).__name__} {materials!r}."
+        )
+    if not mats:
+        raise ValueError("`materials` must hold at least one material (one per label).")
     if lab.min() < -1:
         raise ValueError(f"`labels` must be >= -1 (-1 = void); found {lab.min()}.")
     used = np.unique(lab[lab >= 0])
@@ -236,6 +253,8 @@ def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientat
             f"(labels 0..{len(mats) - 1}); add a material (or None for a void) for each label."
         )
     orients = orientations if orientations is not None else [None] * len(mats)
+    if not isinstance(orients, (list, tuple, np.ndarray)):
+        raise TypeError(f"`orientations` must be a list with one entry per material; got {type(orients).__name__}.")
     if len(orients) != len(mats):
         raise ValueError(f"`orientations` must have one entry per material ({len(mats)}); got {len(orients)}.")
     phases = []
@@ -245,13 +264,13 @@ def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientat
             phases.append(None)
             continue
         _check_material_dim(m, dim, f"materials[{i}]")
-        phases.append(Phase(m, _rotation_from(o, dim), name=f"label{i}"))
+        phases.append(Phase(m, _rotation_from(o, dim, f"orientations[{i}]"), name=f"label{i}"))
     void_labels = [i for i, p in enumerate(phases) if p is None]
     if void_labels:
         lab = np.where(np.isin(lab, void_labels), -1, lab)
     if not np.any(lab >= 0):
         raise ValueError("`labels` contains no solid voxel; nothing to homogenize.")
-    vs = as_box(voxel_size, dim)
+    vs = as_box(voxel_size, dim, "voxel_size")
     box = vs * np.array(lab.shape)
     box.setflags(write=False)
     lab.setflags(write=False)

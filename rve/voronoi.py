@@ -827,17 +827,27 @@ def grain_labels(points, seeds, box=None, weights=None) -> np.ndarray:
     return _Tessellation(s, b, w)(pts)
 
 
-def _as_shape(shape, dim: int) -> tuple[int, ...]:
+#: Largest voxel image for grain statistics (2**27 voxels, 1 GiB of int64 labels, about two
+#: minutes at one second per million voxels).
+MAX_IMAGE_VOXELS = 2**27
+
+
+def _as_shape(shape, dim: int, name: str = "shape") -> tuple[int, ...]:
     if isinstance(shape, (int, np.integer)) and not isinstance(shape, bool):
         shape = (int(shape),) * dim
     try:
         shp = tuple(shape)
     except TypeError:
-        raise TypeError(f"`shape` must be an int or a tuple of {dim} ints; got {shape!r}.") from None
+        raise TypeError(f"`{name}` must be an int or a tuple of {dim} ints; got {shape!r}.") from None
     if len(shp) != dim or not all(
         isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= 1 for v in shp
     ):
-        raise ValueError(f"`shape` must be an int or a tuple of {dim} ints >= 1; got {shape!r}.")
+        raise ValueError(f"`{name}` must be an int or a tuple of {dim} ints >= 1; got {shape!r}.")
+    if math.prod(int(v) for v in shp) > MAX_IMAGE_VOXELS:
+        raise ValueError(
+            f"`{name}` {tuple(int(v) for v in shp)} asks for more than {MAX_IMAGE_VOXELS} voxels "
+            "(rve.voronoi.MAX_IMAGE_VOXELS); use fewer voxels per axis."
+        )
     return tuple(int(v) for v in shp)
 
 
@@ -913,7 +923,7 @@ def grain_statistics(seeds: Seeds, resolution=None) -> GrainStatistics:
     """
     if not isinstance(seeds, Seeds):
         raise TypeError(f"`seeds` must be a Seeds; got {type(seeds).__name__}.")
-    shp = _default_resolution(seeds) if resolution is None else _as_shape(resolution, seeds.dim)
+    shp = _default_resolution(seeds) if resolution is None else _as_shape(resolution, seeds.dim, "resolution")
     img = label_image(seeds, shp)
     return _statistics_from_image(img, seeds.box, seeds.n)
 
