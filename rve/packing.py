@@ -163,8 +163,8 @@ def _check_fits(radii: np.ndarray, box: np.ndarray, min_gap: float) -> None:
     if contact > half:
         raise ValueError(
             f"radius too large for the box: 2 * max radius + `min_gap` must be <= half the smallest "
-            f"box edge ({half:.6g}); got {contact:.6g} (max radius {radii.max():.6g}). Use more, "
-            "smaller spheres or a larger box."
+            f"`box` edge ({half:.6g}); got {contact:.6g} (max radius {radii.max():.6g}). Use more, "
+            "smaller spheres (a larger `n`, a smaller `radius` or `volume_fraction`) or a larger `box`."
         )
 
 
