@@ -33,7 +33,7 @@ from rve.errors import InputError
 
 from .model import ParticleModel
 
-__all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "load_h5_arrays", "ModelFileError",
+__all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "load_h5_arrays", "ModelFileError", "vcpm_version",
            "H5_FORMAT", "H5_FORMAT_VERSION"]
 
 #: Value of the root attribute ``vcpm_format`` of files written by ``save_h5``.
@@ -87,7 +87,8 @@ def save_vtk(model: ParticleModel, path, point_data: dict | None = None, bonds: 
     return path
 
 
-def _vcpm_version() -> str:
+def vcpm_version() -> str:
+    """The installed version of vcpm ("unknown" in a source checkout that was never installed)."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
@@ -253,7 +254,7 @@ def save_h5(model: ParticleModel, path, extra: dict | None = None) -> Path:
         with h5py.File(tmp, "w", track_order=True) as f:
             f.attrs["vcpm_format"] = H5_FORMAT
             f.attrs["vcpm_format_version"] = H5_FORMAT_VERSION
-            f.attrs["vcpm_version"] = _vcpm_version()
+            f.attrs["vcpm_version"] = vcpm_version()
             _put(f, "model", model, "")
             g = f.create_group("extra")
             for k, v in (extra or {}).items():

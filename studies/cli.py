@@ -1,25 +1,131 @@
-"""Command line: ``vcpm demo``, ``vcpm homogenize SCENE``, ``vcpm info``.
+"""Command line ``vcpm``: ``demo``, ``homogenize SCENE``, ``converge SCENE``, ``info``, ``--version``.
 
 ``vcpm demo`` homogenizes built-in scenes (a 30-sphere composite, a 0/90 cross-ply laminate and a
 copper polycrystal) and prints C, K and G beside the bounds and exact values. ``vcpm homogenize``
-reads a TOML/JSON scene file (see ``studies.scenefile``) and writes JSON or CSV results; output
-files are written to a temporary name and renamed at the end, so an existing result is never
-clobbered by a failed run.
+reads a TOML/JSON scene file (``studies.scenefile``), prints the same report and writes a JSON or
+CSV record; ``vcpm converge`` runs a scene at several resolutions with the Richardson limit and
+writes the table as CSV.
+
+Errors and exit codes
+---------------------
+Every error is one line on stderr, ``error: <message>``, and a non-zero exit code:
+
+====  ==============================================================================================
+0     success
+1     the computation failed (``ConvergenceError``: a solver did not reach its tolerance; out of memory)
+2     invalid input: a bad option, scene file, value or output path (``ValueError``, ``TypeError``,
+      ``OSError``, argparse usage errors)
+3     internal error (a bug; ``vcpm --traceback ...`` shows the traceback)
+130   interrupted (Ctrl-C)
+====  ==============================================================================================
+
+Warnings are printed as one line each, ``warning: <message>``. Output files are checked before
+any work and written atomically (``studies.outputs``): no partial file is ever left, and an
+existing file is replaced only with ``--force``.
+
+Output records
+--------------
+``vcpm homogenize -o FILE.json`` writes one JSON object (only JSON-native values; a value that is
+not finite is written as ``null``). Units are in the key names: ``_Pa`` for moduli and stiffness
+entries, ``_m`` for lengths, ``_s`` for times, ``_N`` for forces; keys without a suffix are
+dimensionless, counts or text:
+
+==================  ============================================================================
+``vcpm_version``    version of vcpm that wrote the record
+``scene``           the scene file as given on the command line
+``scene_type``      homogeneous, laminate, voxels, spheres or polycrystal
+``dim``             2 or 3
+``structure``       lattice structure (sc, bcc, fcc, hex, square)
+``cells``           lattice cells per box edge (along the normal of a laminate, along x for voxels)
+``shells``          neighbour shells of the lattice
+``spacing_m``       conventional lattice cell edge
+``particles``       particles of the model
+``bonds``           bonds of the model
+``dof``             degrees of freedom (particles x dim)
+``bc``              boundary condition: periodic or kubc
+``only``            ``full`` (C from all load cases) or ``KG`` (two load cases)
+``K_Pa``, ``G_Pa``  bulk and shear modulus (isotropic projection of C; 2D: area bulk, in-plane shear)
+``E_Pa``, ``nu``    Young's modulus and Poisson's ratio from K and G
+``C_Pa``            effective stiffness, Voigt order 11,22,33,23,13,12 (2D: 11,22,12), engineering
+                    shear; only with ``only = full``
+``bounds``          the references of ``rve.bounds`` for the scene: every modulus or stiffness key
+                    (``K_*``, ``G_*``, ``E_*``, ``C_*``) gets ``_Pa`` (``K_voigt_Pa``,
+                    ``G_hs_lower_Pa``, ``C_exact_Pa``, ...); dimensionless keys keep their names:
+                    ``fractions`` (phase volume fractions), ``phi`` (sphere fraction),
+                    ``n_grains``, ``texture_fraction``
+``solver``          ``method``, ``preconditioner``, ``iterations``, ``converged``,
+                    ``residual_norm_N`` (largest final residual force over the load cases),
+                    ``setup_time_s``, ``solve_time_s``; with ``only = full`` also
+                    ``virial_mismatch``, ``virial_asymmetry`` and ``min_eigenvalue_ratio``
+                    (relative checks of C, see ``solvers.homogenize``)
+``wall_time_s``     time of discretization and homogenization
+==================  ============================================================================
+
+``-o FILE.csv`` writes one row with the same scalar keys: the scalars above, ``Cij_Pa`` for the
+upper triangle of C (Voigt indices 1-6, 2D 1-3; only with ``only = full``: there is no empty C
+column for ``KG``), every scalar bound under its JSON name (``K_voigt_Pa``, ``phi``, ...; the
+array-valued bounds ``C_voigt``, ``C_reuss``, ``C_exact`` and ``fractions`` are in the JSON only)
+and the solver entries as ``solver_<key>`` (``solver_method``, ``solver_residual_norm_N``, ...).
+
+``vcpm converge -o FILE.csv`` writes one row per resolution: ``cells``, ``particles``,
+``gb_fraction`` (fraction of particles at grain boundaries, 0 without grains),
+``gb_compensation``, ``K_GPa``, ``G_GPa``, and from the second row the first-order Richardson
+limits ``K_rich_GPa``, ``G_rich_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row
+from the limit), from the third ``K_rich_change_GPa``, ``G_rich_change_GPa`` and ``G_order``
+(observed order), plus the options of the run (``structure``, ``only``, ``rtol``); see
+``studies.polycrystal.resolution``.
+
+Adding subcommands
+------------------
+Each group of subcommands is a function ``register(subparsers)`` that adds its parsers, declares
+its output files with ``studies.outputs.add_output_argument`` (they are then checked before the
+command runs) and sets ``func``; append it to ``REGISTRARS``. The command function returns the exit
+code and raises on errors; ``main`` turns them into one line.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
+import math
 import sys
-import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["main", "run_scene", "format_report"]
+from rve.errors import ConvergenceError, VcpmError
+
+from .outputs import add_output_argument, atomic_output, check_outputs, write_text
+
+__all__ = ["main", "build_parser", "register", "REGISTRARS", "run_scene", "format_report",
+           "homogenization_record", "csv_row", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
+
+EXIT_FAILED = 1
+EXIT_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130
+
+#: Dimensionless (or count) keys of ``rve.bounds``; every other key is a modulus in Pa.
+DIMENSIONLESS_BOUNDS = ("fractions", "phi", "n_grains", "texture_fraction")
+VTK_SUFFIXES = (".vtp", ".vtk", ".vtu")
+
+
+def _version() -> str:
+    from lattice.io import vcpm_version
+
+    return vcpm_version()
+
+
+def _figure_suffixes() -> tuple[str, ...]:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(f".{s}" for s in sorted(FigureCanvasBase.get_supported_filetypes()))
+
+
+# ----------------------------------------------------------------------------------------------
+# report and records
 
 
 def _gpa(x):
@@ -36,7 +142,7 @@ def format_report(title: str, result, bounds: dict, exact_C=None) -> str:
             f"{name:4}{_gpa(val):>10}{_gpa(bounds.get(f'{key}_reuss')):>10}{_gpa(bounds.get(f'{key}_hs_lower')):>10}"
             f"{_gpa(bounds.get(f'{key}_hs_upper')):>10}{_gpa(bounds.get(f'{key}_voigt')):>10}"
         )
-    extra = [k for k in ("K_mt", "G_mt", "K_sc", "G_sc", "G_hs_lower", "K_exact_cubic") if k in bounds and k not in ("G_hs_lower",)]
+    extra = [k for k in ("K_mt", "G_mt", "K_sc", "G_sc", "K_exact_cubic") if k in bounds]
     if extra:
         lines.append("    estimates: " + ", ".join(f"{k} = {bounds[k] / 1e9:.3f} GPa" for k in extra))
     if exact_C is not None and result.C is not None:
@@ -51,11 +157,88 @@ def format_report(title: str, result, bounds: dict, exact_C=None) -> str:
     return "\n".join(lines)
 
 
+def _native(value, where: str):
+    """A JSON-native copy of ``value`` (numpy scalars and arrays to Python; non-finite to None)."""
+    if isinstance(value, np.ndarray):
+        return _native(value.tolist(), where)
+    if isinstance(value, (list, tuple)):
+        return [_native(v, where) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _native(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, str) or value is None:
+        return value
+    raise TypeError(f"`{where}` of type {type(value).__name__} has no JSON form (a bug: report it).")
+
+
+def _bound_name(key: str) -> str:
+    return key if key in DIMENSIONLESS_BOUNDS else f"{key}_Pa"
+
+
+def homogenization_record(scene_file, scene, model, result, bounds: dict, cells: int, wall_time: float) -> dict:
+    """The documented record of one ``vcpm homogenize`` run (keys and units: module docstring)."""
+    si = result.solve_info
+    solver = {"method": si.method, "preconditioner": si.preconditioner, "iterations": si.n_iter,
+              "converged": si.converged, "residual_norm_N": max(si.residual_norm, default=0.0),
+              "setup_time_s": si.setup_time, "solve_time_s": si.solve_time}
+    for k in ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio"):
+        if k in result.info:
+            solver[k] = result.info[k]
+    record = {
+        "vcpm_version": _version(),
+        "scene": str(scene_file),
+        "scene_type": scene.kind,
+        "dim": model.dim,
+        "structure": model.structure,
+        "cells": cells,
+        "shells": model.shells,
+        "spacing_m": model.spacing,
+        "particles": model.n_particles,
+        "bonds": model.n_bonds,
+        "dof": model.n_dof,
+        "bc": result.bc,
+        "only": "full" if result.C is not None else "KG",
+        "K_Pa": result.K, "G_Pa": result.G, "E_Pa": result.E, "nu": result.nu,
+    }
+    if result.C is not None:
+        record["C_Pa"] = result.C
+    record["bounds"] = {_bound_name(k): v for k, v in bounds.items()}
+    record["solver"] = solver
+    record["wall_time_s"] = wall_time
+    return _native(record, "record")
+
+
+def csv_row(record: dict) -> dict:
+    """One flat CSV row of a ``homogenization_record`` (scalars only; C as ``Cij_Pa``)."""
+    row = {k: v for k, v in record.items() if k not in ("C_Pa", "bounds", "solver", "wall_time_s")}
+    C = record.get("C_Pa")
+    if C is not None:
+        for i in range(len(C)):
+            for j in range(i, len(C)):
+                row[f"C{i + 1}{j + 1}_Pa"] = C[i][j]
+    row.update({k: v for k, v in record["bounds"].items() if not isinstance(v, list)})
+    row.update({f"solver_{k}": v for k, v in record["solver"].items()})
+    row["wall_time_s"] = record["wall_time_s"]
+    return row
+
+
+# ----------------------------------------------------------------------------------------------
+# commands
+
+
 def run_scene(scene, disc: dict, solve: dict, progress: bool = False):
+    """Discretize ``scene`` and homogenize it; return (model, result, bounds)."""
     import lattice
     import rve
     import solvers
 
+    solve = dict(solve)
+    progress = bool(solve.pop("progress", False)) or progress
     model = lattice.discretize(scene, **disc)
     res = solvers.homogenize(model, progress=progress, **solve)
     return model, res, rve.bounds(scene)
@@ -77,90 +260,57 @@ def _demo(args) -> int:
     lam = rve.laminate([(ply, 0.5, 0.0), (ply, 0.5, 90.0)], normal="z")
     _, res, b = run_scene(lam, {"structure": "sc", "cells": 2 * cells}, {})
     print("\n" + format_report("0/90 cross-ply laminate (one column of sc cells)", res, b, b["C_exact"]))
-    if hasattr(rve, "polycrystal"):
-        cu = rve.Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
-        pc = rve.polycrystal(20, cu, seed=0, hard_core=0.3)
-        _, res, b = run_scene(pc, {"structure": "bcc", "cells": cells}, {})
-        print("\n" + format_report("copper polycrystal, 20 grains, random texture, bcc", res, b))
-        if "K_exact_cubic" in b:
-            err = res.K / b["K_exact_cubic"] - 1
-            print(f"    K exact for any cubic polycrystal: {b['K_exact_cubic'] / 1e9:.3f} GPa "
-                  f"(lattice {100 * err:+.2f} %; the boundary springs are balanced for this hydrostatic "
-                  "patch test, G converges from below, see README 'Known limits')")
+    cu = rve.Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
+    pc = rve.polycrystal(20, cu, seed=0, hard_core=0.3)
+    _, res, b = run_scene(pc, {"structure": "bcc", "cells": cells}, {})
+    print("\n" + format_report("copper polycrystal, 20 grains, random texture, bcc", res, b))
+    err = res.K / b["K_exact_cubic"] - 1
+    print(f"    K exact for any cubic polycrystal: {b['K_exact_cubic'] / 1e9:.3f} GPa "
+          f"(lattice {100 * err:+.2f} %; the boundary springs are balanced for this hydrostatic "
+          "patch test, G converges from below, see README 'Known limits')")
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")
     return 0
 
 
-def _atomic_write(path: Path, text: str, force: bool) -> None:
-    if path.exists() and not force:
-        raise FileExistsError(f"{path} exists; pass --force to overwrite it.")
-    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+def _cells_used(scene, disc: dict, model) -> int:
+    if disc.get("cells") is not None:
+        return int(disc["cells"])
+    if "cells" in model.info:
+        return int(model.info["cells"])
+    from lattice.build import _resolve_cells  # the documented default of lattice.discretize
 
-
-def _refuses_to_clobber(out, force: bool) -> bool:
-    """True (and says why) when ``out`` exists and ``--force`` was not given."""
-    if out is not None and out.exists() and not force:
-        print(f"error: {out} exists; pass --force to overwrite it.", file=sys.stderr)
-        return True
-    return False
+    return _resolve_cells(scene, None)
 
 
 def _homogenize(args) -> int:
     from .scenefile import load_scene_file
 
     scene, disc, solve = load_scene_file(args.scene)
-    if args.cells is not None:
-        disc["cells"] = args.cells
-    if args.structure is not None:
-        disc["structure"] = args.structure
-    if args.bc is not None:
-        solve["bc"] = args.bc
+    for key in ("cells", "structure", "bc"):
+        if getattr(args, key) is not None:
+            (solve if key == "bc" else disc)[key] = getattr(args, key)
     if args.only is not None:
         solve["only"] = None if args.only == "full" else args.only
-    out = Path(args.output) if args.output else None
-    if _refuses_to_clobber(out, args.force):
-        return 2
+    t0 = time.perf_counter()
     model, res, b = run_scene(scene, disc, solve, progress=args.progress)
+    wall = time.perf_counter() - t0
     print(format_report(f"{args.scene}", res, b, b.get("C_exact")))
-    record = {
-        "scene": str(args.scene),
-        "K_Pa": res.K, "G_Pa": res.G, "E_Pa": res.E, "nu": res.nu,
-        "C_Pa": None if res.C is None else res.C.tolist(),
-        "bc": res.bc,
-        "bounds_Pa": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in b.items()},
-        "model": model.info,
-        "solver": {"method": res.solve_info.method, "preconditioner": res.solve_info.preconditioner,
-                   "iterations": res.solve_info.n_iter, "wall_time_s": res.info["wall_time"]},
-    }
+    record = homogenization_record(args.scene, scene, model, res, b, _cells_used(scene, disc, model), wall)
     if args.vtk:
         from lattice.io import save_vtk
 
-        save_vtk(model, args.vtk)
-    if out is not None:
-        if out.suffix.lower() == ".csv":
+        with atomic_output(args.vtk, force=args.force, option="--vtk") as tmp:
+            save_vtk(model, tmp)
+        print(f"wrote {args.vtk}")
+    if args.output:
+        if Path(args.output).suffix.lower() == ".csv":
             import pandas as pd
 
-            flat = {k: v for k, v in record.items() if not isinstance(v, (dict, list))}
-            if res.C is not None:
-                for i in range(res.C.shape[0]):
-                    for j in range(i, res.C.shape[1]):
-                        flat[f"C{i + 1}{j + 1}_Pa"] = res.C[i, j]
-            for k, v in b.items():
-                if np.ndim(v) == 0:
-                    flat[f"{k}_Pa"] = v
-            text = pd.DataFrame([flat]).to_csv(index=False)
+            text = pd.DataFrame([csv_row(record)]).to_csv(index=False)
         else:
-            text = json.dumps(record, indent=2, default=float)
-        _atomic_write(out, text, args.force)
-        print(f"wrote {out}")
+            text = json.dumps(record, indent=2, allow_nan=False) + "\n"
+        write_text(args.output, text, force=args.force, option="-o/--output")
+        print(f"wrote {args.output}")
     return 0
 
 
@@ -170,20 +320,18 @@ def _converge(args) -> int:
     from .polycrystal import resolution
     from .scenefile import load_scene_file
 
-    scene, disc, solve = load_scene_file(args.scene)
     if len(set(args.cells)) < 2:
         raise ValueError(f"`--cells` needs at least two distinct resolutions; got {args.cells}.")
-    unsupported = sorted(set(solve) - {"only", "rtol"})
+    scene, disc, solve = load_scene_file(args.scene)
+    unsupported = sorted(set(solve) - {"only", "rtol", "progress"})
     if unsupported:
         raise ValueError(f"`vcpm converge` uses periodic boundaries and the grain AMG; the [solve] keys "
                          f"{unsupported} are not supported here (use `vcpm homogenize` for them).")
-    out = Path(args.output) if args.output else None
-    if _refuses_to_clobber(out, args.force):
-        return 2
     disc.pop("cells", None)
     structure = disc.pop("structure", "bcc")
+    progress = args.progress or bool(solve.get("progress", False))
     df = resolution(scene, args.cells, structure=structure, only=solve.get("only"),
-                    rtol=solve.get("rtol", 1e-8), progress=args.progress, **disc)
+                    rtol=solve.get("rtol", 1e-8), progress=progress, **disc)
     b = rve.bounds(scene)
     cols = [c for c in ("cells", "particles", "gb_fraction", "K_GPa", "G_GPa", "K_rich_GPa", "K_err_GPa",
                         "G_rich_GPa", "G_err_GPa", "G_rich_change_GPa", "G_order") if c in df]
@@ -199,60 +347,129 @@ def _converge(args) -> int:
         ref = None
         if hs is not None and hs[1] - hs[0] < 1e-3 * hs[0]:  # bounds too close to shade: one line
             hs, ref = None, 0.5 * (hs[0] + hs[1])
-        save(plot_extrapolation(df, "G_GPa", band=hs, reference=ref, ylabel="G [GPa]"), args.figure)
+        ax = plot_extrapolation(df, "G_GPa", band=hs, reference=ref, ylabel="G [GPa]")
+        with atomic_output(args.figure, force=args.force, option="--figure") as tmp:
+            save(ax, tmp)
         print(f"wrote {args.figure}")
-    if out is not None:
+    if args.output:
         text = df.drop(columns=["C_GPa"], errors="ignore").to_csv(index=False)
-        _atomic_write(out, text, args.force)
-        print(f"wrote {out}")
+        write_text(args.output, text, force=args.force, option="-o/--output")
+        print(f"wrote {args.output}")
     return 0
 
 
 def _info(args) -> int:
-    from importlib.metadata import version
-
     import lattice
 
-    print(f"vcpm {version('vcpm')}")
+    print(f"vcpm {_version()}")
     print("lattices: " + ", ".join(f"{s} (default shells {lattice.structures.DEFAULT_SHELLS[s]})" for s in lattice.STRUCTURES))
     print("conventions: Voigt 11,22,33,23,13,12 with engineering shear; SI units; Bunge ZXZ Euler angles (rad)")
     return 0
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="vcpm", description="Effective elastic constants with the VCPM lattice particle model.")
-    sub = p.add_subparsers(dest="command", required=True)
-    d = sub.add_parser("demo", help="homogenize built-in scenes and print C, K, G beside the bounds")
+def register(subparsers) -> None:
+    """Add ``demo``, ``homogenize``, ``converge`` and ``info`` to the ``vcpm`` subparsers."""
+    d = subparsers.add_parser("demo", help="homogenize built-in scenes and print C, K, G beside the bounds")
     d.add_argument("--cells", type=int, default=16, help="lattice cells per box edge (default 16)")
     d.add_argument("--progress", action="store_true", help="show solver progress")
     d.set_defaults(func=_demo)
-    h = sub.add_parser("homogenize", help="homogenize a TOML/JSON scene file")
+
+    h = subparsers.add_parser("homogenize", help="homogenize a TOML/JSON scene file")
     h.add_argument("scene", help="scene file (.toml or .json)")
-    h.add_argument("-o", "--output", help="write results to this .json or .csv file")
-    h.add_argument("--cells", type=int)
+    add_output_argument(h, "-o", "--output", suffixes=(".json", ".csv"), help="write the result record to this file")
+    h.add_argument("--cells", type=int, help="lattice cells per box edge (overrides [lattice] cells)")
     h.add_argument("--structure", choices=["sc", "bcc", "fcc", "hex", "square"])
     h.add_argument("--bc", choices=["periodic", "kubc"])
     h.add_argument("--only", choices=["full", "KG"])
-    h.add_argument("--vtk", help="also write the particle model to this .vtp/.vtk file (pyvista)")
-    h.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    h.add_argument("--progress", action="store_true")
-    h.set_defaults(func=_homogenize)
-    c = sub.add_parser("converge", help="homogenize a scene file at several resolutions with the Richardson limit")
+    add_output_argument(h, "--vtk", suffixes=VTK_SUFFIXES, help="also write the particle model (pyvista)")
+    h.add_argument("--progress", action="store_true", help="show solver progress")
+    h.set_defaults(func=_homogenize, inputs=("scene",))
+
+    c = subparsers.add_parser("converge", help="homogenize a scene file at several resolutions with the Richardson limit")
     c.add_argument("scene", help="scene file (.toml or .json)")
     c.add_argument("--cells", type=int, nargs="+", required=True, help="two or more resolutions, e.g. 12 24")
-    c.add_argument("-o", "--output", help="write the table to this .csv file")
-    c.add_argument("--figure", help="also plot G against 1 / cells with the limit (.png, .pdf)")
-    c.add_argument("--force", action="store_true", help="overwrite an existing output file")
-    c.add_argument("--progress", action="store_true")
-    c.set_defaults(func=_converge)
-    i = sub.add_parser("info", help="version, lattices and conventions")
+    add_output_argument(c, "-o", "--output", suffixes=(".csv",), help="write the table to this file")
+    add_output_argument(c, "--figure", suffixes=_figure_suffixes, help="also plot G against 1 / cells with the limit (.png, .pdf, ...)")
+    c.add_argument("--progress", action="store_true", help="show solver progress")
+    c.set_defaults(func=_converge, inputs=("scene",))
+
+    i = subparsers.add_parser("info", help="version, lattices and conventions")
     i.set_defaults(func=_info)
-    args = p.parse_args(argv)
+
+
+#: Functions that add subcommands (``register(subparsers)``); other modules append theirs.
+REGISTRARS = [register]
+
+
+# ----------------------------------------------------------------------------------------------
+# entry point
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line usage errors (exit code 2)."""
+
+    def error(self, message):
+        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="vcpm", description="Effective elastic constants with the VCPM lattice particle model.")
+    p.add_argument("--version", action="version", version=f"vcpm {_version()}")
+    p.add_argument("--traceback", action="store_true", help="on an unexpected (internal) error, show the traceback")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
+    for add in REGISTRARS:
+        add(sub)
+    return p
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.strerror:
+        text = f"{exc.strerror}: {exc.filename}" if exc.filename else exc.strerror
+    else:
+        text = str(exc) or type(exc).__name__
+    return " ".join(text.split())
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"warning: {' '.join(str(message).split())}", file=sys.stderr)
+
+
+def _run(args) -> int:
     try:
+        check_outputs(args, tuple(getattr(args, k) for k in getattr(args, "inputs", ())))
         return args.func(args)
-    except (ValueError, TypeError, FileExistsError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except ConvergenceError as exc:
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+    except (ValueError, TypeError, OSError) as exc:
+        print(f"error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except (VcpmError, MemoryError) as exc:
+        print(f"error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_FAILED
+    except Exception as exc:
+        if args.traceback:
+            raise
+        print(f"error: internal error ({type(exc).__name__}: {_one_line(exc)}); rerun with "
+              "`vcpm --traceback ...` and report it", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def main(argv=None) -> int:
+    """Run ``vcpm`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help, --version and usage errors (already printed)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_INPUT)
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning
+        return _run(args)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -13,127 +13,360 @@ Format (TOML shown; JSON has the same structure)::
     volume_fraction = 0.3
     n = 30
     matrix = "matrix"
-    inclusion = "sphere"
+    inclusion = "sphere"        # "void" for pores
     seed = 0
 
-    [lattice]                   # arguments of lattice.discretize
+    [lattice]                   # keyword arguments of lattice.discretize
     structure = "bcc"
     cells = 24
 
-    [solve]                     # arguments of solvers.homogenize
+    [solve]                     # keyword arguments of solvers.homogenize
     bc = "periodic"
     only = "full"               # or "KG"
 
-Scene keys per type: homogeneous (material, orientation, dim, plane); laminate (plies =
-[[material, fraction, angle_deg], ...], normal); voxels (labels = path to .npy / .tif, materials =
-[names or "void"], voxel_size, plane); spheres (arguments of ``rve.spheres``, materials by name);
-polycrystal (arguments of ``rve.polycrystal``, crystal by name). Relative paths are relative to
-the scene file.
+Sections: ``[materials]`` and ``[scene]`` are required, ``[lattice]`` and ``[solve]`` optional;
+nothing else is allowed. Keys are checked against the functions they are passed to, so a
+misspelled key is refused (with the valid keys and a "did you mean") instead of silently falling
+back to a default:
+
+* ``[materials]``: every entry is a table with ``type`` (isotropic | cubic | orthotropic |
+  anisotropic) and exactly the constructor arguments of that class of ``rve`` (E, nu | C11, C12,
+  C44 | E1, E2, E3, nu12, nu13, nu23, G12, G13, G23 | C), in Pa. The name ``void`` is reserved.
+* ``[scene]``: ``type`` plus the arguments of the ``rve`` constructor of that name
+  (``rve.homogeneous``, ``rve.laminate``, ``rve.voxels``, ``rve.spheres``, ``rve.polycrystal``);
+  the arguments without a default are required. Materials are given by name: homogeneous
+  ``material``; laminate ``plies = [[material, fraction, angle_deg], ...]``; voxels ``materials =
+  [names or "void"]`` indexed by label and ``labels`` = path to a ``.npy``, ``.tif``/``.tiff`` or
+  ``.png`` label image (relative to the scene file); spheres ``matrix`` and ``inclusion`` (a name,
+  a list of names, or ``"void"`` for pores: ``inclusion`` is required, so a forgotten key never
+  turns a composite porous); polycrystal ``crystal``.
+* ``[lattice]``: the keyword arguments of ``lattice.discretize`` (structure, cells, shells,
+  interface, max_memory, check_stability, gb_threshold, gb_rule, gb_compensation, gb_fill_gaps).
+* ``[solve]``: the keyword arguments of ``solvers.homogenize`` (bc, only, method, preconditioner,
+  rtol, maxiter, strain, progress); ``only = "full"`` means the full C (``only=None``).
+
+Values of ``[lattice]`` and ``[solve]`` are type-checked against the annotations of those
+functions (an integer where a float is expected is fine; a bool is never a number); their ranges
+and choices are checked by the functions themselves, before any heavy work. JSON ``null`` is
+refused everywhere: leave the key out to get the default (TOML has no null either). Every problem
+raises one ``SceneFileError`` (a ``ValueError``) whose message names the file, section and key.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import difflib
+import inspect
 import json
+import typing
 from pathlib import Path
+from types import NoneType, UnionType
 
 import numpy as np
 
 import rve
-from rve.errors import InputError
+from rve.errors import GenerationError, InputError
 
-__all__ = ["load_scene_file", "material_from_dict", "SceneFileError"]
+__all__ = ["load_scene_file", "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES",
+           "MATERIAL_TYPES", "LABEL_SUFFIXES", "scene_keys", "lattice_keys", "solve_keys"]
 
 
 class SceneFileError(InputError):
-    """The scene file is malformed; the message names the key."""
+    """The scene file is malformed; the message names the file, section and key."""
 
 
-_MATERIALS = {
-    "isotropic": (rve.Isotropic, ("E", "nu")),
-    "cubic": (rve.Cubic, ("C11", "C12", "C44")),
-    "orthotropic": (rve.Orthotropic, ("E1", "E2", "E3", "nu12", "nu13", "nu23", "G12", "G13", "G23")),
-    "anisotropic": (rve.Anisotropic, ("C",)),
-}
+SECTIONS = ("materials", "scene", "lattice", "solve")
+#: [scene] types and the rve constructor each one calls.
+SCENE_TYPES = {"homogeneous": rve.homogeneous, "laminate": rve.laminate, "voxels": rve.voxels,
+               "spheres": rve.spheres, "polycrystal": rve.polycrystal}
+MATERIAL_TYPES = {"isotropic": rve.Isotropic, "cubic": rve.Cubic, "orthotropic": rve.Orthotropic,
+                  "anisotropic": rve.Anisotropic}
+LABEL_SUFFIXES = (".npy", ".tif", ".tiff", ".png")
+VOID = "void"
+
+
+# ----------------------------------------------------------------------------------------------
+# the valid keys come from the functions the values are passed to
+
+
+def _keywords(func, exclude: tuple[str, ...]) -> dict[str, inspect.Parameter]:
+    return {n: p for n, p in inspect.signature(func).parameters.items()
+            if n not in exclude and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)}
+
+
+def scene_keys(kind: str) -> dict[str, inspect.Parameter]:
+    """Arguments of the rve constructor of scene type ``kind`` (the valid [scene] keys besides ``type``)."""
+    return _keywords(SCENE_TYPES[kind], ())
+
+
+def lattice_keys() -> dict[str, inspect.Parameter]:
+    """Keyword arguments of ``lattice.discretize`` (the valid [lattice] keys)."""
+    import lattice
+
+    return _keywords(lattice.discretize, ("scene",))
+
+
+def solve_keys() -> dict[str, inspect.Parameter]:
+    """Keyword arguments of ``solvers.homogenize`` (the valid [solve] keys)."""
+    import solvers
+
+    return _keywords(solvers.homogenize, ("model",))
+
+
+def _unknown(where: str, keys, valid) -> None:
+    valid = list(valid)
+    bad = [k for k in keys if k not in valid]
+    if not bad:
+        return
+    k = bad[0]
+    close = difflib.get_close_matches(str(k), [str(v) for v in valid], n=1, cutoff=0.6)
+    hint = f" Did you mean `{close[0]}`?" if close else ""
+    raise SceneFileError(f"{where}: unknown key `{k}`.{hint} Valid keys: {', '.join(map(str, valid))}.")
+
+
+def _no_nulls(where: str, table: dict) -> None:
+    for k, v in table.items():
+        if v is None:
+            raise SceneFileError(f"{where}: `{k}` is null; leave the key out to use its default.")
+
+
+def _accepts(value, hint) -> bool:
+    """Does ``value`` (from TOML/JSON) fit the annotation ``hint``? Unknown hints accept anything."""
+    options = typing.get_args(hint) if isinstance(hint, UnionType) or typing.get_origin(hint) is typing.Union else (hint,)
+    for t in options:
+        if t is NoneType:
+            continue
+        if t is bool:
+            if isinstance(value, bool):
+                return True
+        elif t is int:
+            if isinstance(value, int) and not isinstance(value, bool):
+                return True
+        elif t is float:
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                return True
+        elif t is str:
+            if isinstance(value, str):
+                return True
+        else:
+            return True
+    return False
+
+
+def _type_name(hint) -> str:
+    args = [a for a in (typing.get_args(hint) or (hint,)) if a is not NoneType]
+    return " or ".join(getattr(a, "__name__", str(a)) for a in args)
+
+
+def _options(where: str, table, func, valid: dict) -> dict:
+    """Check a [lattice] / [solve] table against the signature and annotations of ``func``."""
+    if not isinstance(table, dict):
+        raise SceneFileError(f"{where} must be a table of options; got {type(table).__name__} {table!r}.")
+    _unknown(where, table, valid)
+    _no_nulls(where, table)
+    hints = typing.get_type_hints(func)
+    for k, v in table.items():
+        if k in hints and not _accepts(v, hints[k]):
+            raise SceneFileError(f"{where}: `{k}` must be {_type_name(hints[k])}; got {type(v).__name__} {v!r}.")
+    return dict(table)
+
+
+# ----------------------------------------------------------------------------------------------
+# materials
 
 
 def material_from_dict(name: str, spec: dict):
-    if not isinstance(spec, dict) or "type" not in spec:
-        raise SceneFileError(f"material `{name}` must be a table with a `type` key; got {spec!r}.")
-    kind = spec["type"]
-    if kind not in _MATERIALS:
-        raise SceneFileError(f"material `{name}`: `type` must be one of {', '.join(_MATERIALS)}; got {kind!r}.")
-    cls, keys = _MATERIALS[kind]
+    """A material from its scene-file table ``{type = ..., <constructor arguments>}``."""
+    where = f"[materials] `{name}`"
+    if not isinstance(spec, dict):
+        raise SceneFileError(f"{where} must be a table with a `type` key; got {type(spec).__name__} {spec!r}.")
+    kind = spec.get("type")
+    if not isinstance(kind, str) or kind not in MATERIAL_TYPES:
+        close = difflib.get_close_matches(str(kind), list(MATERIAL_TYPES), n=1) if isinstance(kind, str) else []
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise SceneFileError(f"{where}: `type` must be one of {', '.join(map(repr, MATERIAL_TYPES))}; got {kind!r}.{hint}")
+    cls = MATERIAL_TYPES[kind]
+    keys = [f.name for f in dataclasses.fields(cls) if f.init]
+    _unknown(f"{where} ({kind})", [k for k in spec if k != "type"], keys)
+    _no_nulls(where, spec)
     missing = [k for k in keys if k not in spec]
-    extra = [k for k in spec if k not in keys and k != "type"]
-    if missing or extra:
+    if missing:
+        raise SceneFileError(f"{where} ({kind}) needs the keys {keys}; missing {missing}.")
+    try:
+        return cls(**{k: spec[k] for k in keys})
+    except (ValueError, TypeError) as exc:
+        raise SceneFileError(f"{where} ({kind}): {exc}") from exc
+
+
+def _materials(section) -> dict:
+    if not isinstance(section, dict):
+        raise SceneFileError(f"[materials] must be a table of named materials; got {type(section).__name__} {section!r}.")
+    if not section:
+        raise SceneFileError("[materials] is empty; define at least one material.")
+    if VOID in section:
+        raise SceneFileError(f"[materials]: the name {VOID!r} is reserved for voids; rename that material.")
+    return {name: material_from_dict(name, spec) for name, spec in section.items()}
+
+
+def _material(materials: dict, name, key: str):
+    """The material called ``name`` (``"void"`` -> None) for the [scene] key ``key``."""
+    if not isinstance(name, str):
         raise SceneFileError(
-            f"material `{name}` ({kind}) needs keys {list(keys)}; missing {missing}, unknown {extra}."
+            f"[scene]: `{key}` must name a material of [materials] ({', '.join(materials)}) or {VOID!r}; got "
+            f"{type(name).__name__} {name!r}."
         )
-    args = {k: (np.asarray(spec[k], float) if k == "C" else spec[k]) for k in keys}
-    return cls(**args)
-
-
-def _read(path: Path) -> dict:
-    text = path.read_text()
-    if path.suffix.lower() == ".json":
-        return json.loads(text)
-    if path.suffix.lower() == ".toml":
-        import tomllib
-
-        return tomllib.loads(text)
-    raise SceneFileError(f"scene file must end in .toml or .json; got {path.name!r}.")
-
-
-def _mat(materials: dict, name, key: str):
-    if name in (None, "void"):
+    if name == VOID:
         return None
     if name not in materials:
-        raise SceneFileError(f"`{key}` names material {name!r}, which is not in [materials] ({', '.join(materials)}).")
+        close = difflib.get_close_matches(name, list(materials), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise SceneFileError(
+            f"[scene]: `{key}` names material {name!r}, which is not in [materials] ({', '.join(materials)}).{hint}"
+        )
     return materials[name]
 
 
+def _material_list(materials: dict, value, key: str) -> list:
+    if not isinstance(value, list) or not value:
+        raise SceneFileError(f"[scene]: `{key}` must be a non-empty list of material names; got {value!r}.")
+    return [_material(materials, m, f"{key}[{i}]") for i, m in enumerate(value)]
+
+
+# ----------------------------------------------------------------------------------------------
+# scene types with keys that need more than a material lookup
+
+
+def _plies(materials: dict, value) -> list:
+    if not isinstance(value, list) or not value:
+        raise SceneFileError(
+            f"[scene]: `plies` must be a non-empty list of [material, fraction, angle_deg]; got {value!r}."
+        )
+    plies = []
+    for i, ply in enumerate(value):
+        if not isinstance(ply, list) or len(ply) not in (2, 3):
+            raise SceneFileError(
+                f"[scene]: `plies[{i}]` must be [material, thickness_fraction] or [material, thickness_fraction, "
+                f"angle_deg]; got {ply!r}."
+            )
+        plies.append((_material(materials, ply[0], f"plies[{i}]"), *ply[1:]))
+    return plies
+
+
+def _labels(base: Path, value) -> np.ndarray:
+    if not isinstance(value, str) or not value:
+        raise SceneFileError(f"[scene]: `labels` must be the path of a label image ({', '.join(LABEL_SUFFIXES)}); got {value!r}.")
+    path = (base / value).resolve()
+    if path.suffix.lower() not in LABEL_SUFFIXES:
+        raise SceneFileError(f"[scene]: `labels` must end in {', '.join(LABEL_SUFFIXES)}; got {value!r}.")
+    if not path.exists():
+        raise SceneFileError(f"[scene]: `labels` file {str(path)!r} does not exist (relative paths start at the scene file).")
+    if path.is_dir():
+        raise SceneFileError(f"[scene]: `labels` {str(path)!r} is a directory, not a label image.")
+    try:
+        if path.suffix.lower() == ".npy":
+            return np.load(path, allow_pickle=False)
+        from skimage import io as skio
+
+        return skio.imread(str(path))
+    except (OSError, ValueError, TypeError) as exc:
+        raise SceneFileError(f"[scene]: `labels` file {str(path)!r} cannot be read as an image: {exc}") from None
+
+
+def _scene(spec, materials: dict, base: Path):
+    if not isinstance(spec, dict):
+        raise SceneFileError(f"[scene] must be a table; got {type(spec).__name__} {spec!r}.")
+    kind = spec.get("type")
+    if not isinstance(kind, str) or kind not in SCENE_TYPES:
+        close = difflib.get_close_matches(kind, list(SCENE_TYPES), n=1) if isinstance(kind, str) else []
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise SceneFileError(f"[scene]: `type` must be one of {', '.join(map(repr, SCENE_TYPES))}; got {kind!r}.{hint}")
+    params = scene_keys(kind)
+    args = {k: v for k, v in spec.items() if k != "type"}
+    _unknown(f"[scene] ({kind})", args, params)
+    _no_nulls(f"[scene] ({kind})", args)
+    missing = [n for n, p in params.items() if p.default is p.empty and n not in args]
+    if missing:
+        hint = f' (use inclusion = "{VOID}" for pores)' if "inclusion" in missing else ""
+        raise SceneFileError(f"[scene] ({kind}) needs the key(s) {', '.join(f'`{m}`' for m in missing)}{hint}.")
+    if kind == "homogeneous":
+        args["material"] = _material(materials, args["material"], "material")
+    elif kind == "laminate":
+        args["plies"] = _plies(materials, args["plies"])
+    elif kind == "voxels":
+        args["labels"] = _labels(base, args["labels"])
+        args["materials"] = _material_list(materials, args["materials"], "materials")
+    elif kind == "spheres":
+        args["matrix"] = _material(materials, args["matrix"], "matrix")
+        inc = args["inclusion"]
+        args["inclusion"] = _material_list(materials, inc, "inclusion") if isinstance(inc, list) else _material(materials, inc, "inclusion")
+    else:
+        args["crystal"] = _material(materials, args["crystal"], "crystal")
+    try:
+        return SCENE_TYPES[kind](**args)
+    except GenerationError:
+        raise  # a valid request that cannot be generated; its message names what to change
+    except (ValueError, TypeError) as exc:
+        raise SceneFileError(f"[scene] ({kind}): {exc}") from exc
+
+
+# ----------------------------------------------------------------------------------------------
+# the file
+
+
+def _read(path: Path) -> dict:
+    suffix = path.suffix.lower()
+    if suffix not in (".toml", ".json"):
+        raise SceneFileError(f"scene file must end in .toml or .json; got {path.name!r}.")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneFileError(f"is not UTF-8 text ({exc.reason} at byte {exc.start}).") from None
+    try:
+        if suffix == ".json":
+            data = json.loads(text)
+        else:
+            import tomllib
+
+            data = tomllib.loads(text)
+    except ValueError as exc:  # json.JSONDecodeError and tomllib.TOMLDecodeError
+        raise SceneFileError(f"is not valid {suffix[1:].upper()}: {exc}") from None
+    if not isinstance(data, dict):
+        raise SceneFileError(f"must hold a table of sections {SECTIONS}; got a {type(data).__name__}.")
+    return data
+
+
 def load_scene_file(path) -> tuple[object, dict, dict]:
-    """Read a scene file; return (scene, discretize_kwargs, homogenize_kwargs)."""
+    """Read a scene file; return (scene, discretize_kwargs, homogenize_kwargs).
+
+    Raises
+    ------
+    SceneFileError
+        Anything wrong with the file: missing or unknown sections and keys, wrong types, missing
+        label images, or a value the scene constructor refuses (its message is kept).
+    GenerationError
+        A valid request that cannot be generated (e.g. an unreachable packing fraction).
+    OSError
+        The file exists but cannot be read (permissions).
+    """
     path = Path(path)
     if not path.exists():
         raise SceneFileError(f"scene file {str(path)!r} does not exist.")
-    data = _read(path)
-    for section in ("materials", "scene"):
-        if section not in data:
-            raise SceneFileError(f"scene file needs a [{section}] section.")
-    materials = {k: material_from_dict(k, v) for k, v in data["materials"].items()}
-    spec = dict(data["scene"])
-    kind = spec.pop("type", None)
-    if kind == "homogeneous":
-        scene = rve.homogeneous(_mat(materials, spec.pop("material", None), "material"), **spec)
-    elif kind == "laminate":
-        plies = [(_mat(materials, p[0], "plies"), *p[1:]) for p in spec.pop("plies")]
-        scene = rve.laminate(plies, **spec)
-    elif kind == "voxels":
-        lab_path = (path.parent / spec.pop("labels")).resolve()
-        if lab_path.suffix == ".npy":
-            labels = np.load(lab_path)
-        else:
-            from skimage import io as skio
+    if path.is_dir():
+        raise SceneFileError(f"scene file {str(path)!r} is a directory; give a .toml or .json file.")
+    try:
+        data = _read(path)
+        _unknown("top level", data, SECTIONS)
+        for section in ("materials", "scene"):
+            if section not in data:
+                raise SceneFileError(f"needs a [{section}] section.")
+        import lattice
+        import solvers
 
-            labels = skio.imread(str(lab_path))
-        mats = [_mat(materials, m, "materials") for m in spec.pop("materials")]
-        scene = rve.voxels(labels, mats, **spec)
-    elif kind == "spheres":
-        spec["matrix"] = _mat(materials, spec.get("matrix"), "matrix")
-        inc = spec.get("inclusion")
-        spec["inclusion"] = [_mat(materials, i, "inclusion") for i in inc] if isinstance(inc, list) else _mat(materials, inc, "inclusion")
-        scene = rve.spheres(**spec)
-    elif kind == "polycrystal":
-        spec["crystal"] = _mat(materials, spec.get("crystal"), "crystal")
-        scene = rve.polycrystal(**spec)
-    else:
-        raise SceneFileError(
-            "[scene] `type` must be one of 'homogeneous', 'laminate', 'voxels', 'spheres', 'polycrystal'; "
-            f"got {kind!r}."
-        )
-    disc = dict(data.get("lattice", {}))
-    solve = dict(data.get("solve", {}))
-    if solve.get("only") == "full":
-        solve["only"] = None
+        disc = _options("[lattice]", data.get("lattice", {}), lattice.discretize, lattice_keys())
+        solve = _options("[solve]", data.get("solve", {}), solvers.homogenize, solve_keys())
+        if solve.get("only") == "full":
+            solve["only"] = None
+        scene = _scene(data["scene"], _materials(data["materials"]), path.parent)
+    except SceneFileError as exc:
+        raise SceneFileError(f"{path}: {exc}") from exc.__cause__
     return scene, disc, solve

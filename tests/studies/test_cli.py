@@ -33,7 +33,7 @@ def test_homogenize_writes_json_and_refuses_to_clobber(tmp_path, capsys):
     assert main(["homogenize", str(scene), "-o", str(out)]) == 0
     rec = json.loads(out.read_text())
     C = np.array(rec["C_Pa"])
-    C_exact = np.array(rec["bounds_Pa"]["C_exact"])
+    C_exact = np.array(rec["bounds"]["C_exact_Pa"])
     assert np.max(np.abs(np.diag(C) - np.diag(C_exact)) / np.diag(C_exact)) < 0.02
     before = out.read_text()
     assert main(["homogenize", str(scene), "-o", str(out)]) == 2  # exists, no --force
@@ -50,7 +50,7 @@ def test_homogenize_writes_json_and_refuses_to_clobber(tmp_path, capsys):
 def test_scene_file_errors(tmp_path):
     bad = tmp_path / "bad.toml"
     bad.write_text(LAMINATE.replace('"isotropic", E = 70e9', '"isotropic", Young = 70e9'))
-    with pytest.raises(SceneFileError, match="missing \\['E'\\]"):
+    with pytest.raises(SceneFileError, match="unknown key `Young`"):
         load_scene_file(bad)
     bad.write_text(LAMINATE.replace('type = "laminate"', 'type = "foam"'))
     with pytest.raises(SceneFileError, match="must be one of"):
