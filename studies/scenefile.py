@@ -113,15 +113,18 @@ def solve_keys() -> dict[str, inspect.Parameter]:
     return _keywords(solvers.homogenize, ("model",))
 
 
-def _unknown(where: str, keys, valid) -> None:
-    valid = list(valid)
+def _unknown(where: str, keys, valid, what: str = "key") -> None:
+    valid = [str(v) for v in valid]
     bad = [k for k in keys if k not in valid]
     if not bad:
         return
-    k = bad[0]
-    close = difflib.get_close_matches(str(k), [str(v) for v in valid], n=1, cutoff=0.6)
+    k = str(bad[0])
+    close = difflib.get_close_matches(k, valid, n=1, cutoff=0.6)
+    if what == "section":
+        hint = f" Did you mean [{close[0]}]?" if close else ""
+        raise SceneFileError(f"unknown section [{k}].{hint} Valid sections: {', '.join(f'[{v}]' for v in valid)}.")
     hint = f" Did you mean `{close[0]}`?" if close else ""
-    raise SceneFileError(f"{where}: unknown key `{k}`.{hint} Valid keys: {', '.join(map(str, valid))}.")
+    raise SceneFileError(f"{where}: unknown key `{k}`.{hint} Valid keys: {', '.join(valid)}.")
 
 
 def _no_nulls(where: str, table: dict) -> None:
@@ -355,7 +358,13 @@ def load_scene_file(path) -> tuple[object, dict, dict]:
         raise SceneFileError(f"scene file {str(path)!r} is a directory; give a .toml or .json file.")
     try:
         data = _read(path)
-        _unknown("top level", data, SECTIONS)
+        for k, v in data.items():
+            if k not in SECTIONS and not isinstance(v, dict):
+                home = [f"[{n}]" for n, keys in (("lattice", lattice_keys()), ("solve", solve_keys())) if k in keys]
+                where = f"it is a {home[0]} key" if home else "keys belong in a section"
+                raise SceneFileError(f"top-level key `{k}` is outside any section; {where} "
+                                     f"({', '.join(f'[{n}]' for n in SECTIONS)}).")
+        _unknown("top level", data, SECTIONS, "section")
         for section in ("materials", "scene"):
             if section not in data:
                 raise SceneFileError(f"needs a [{section}] section.")
