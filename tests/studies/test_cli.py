@@ -1,11 +1,16 @@
-"""Command line and scene files."""
+"""Command line (in-process): records, output checks, atomic writes, errors, subcommand registration."""
 
 import json
+import os
+import stat
+from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
-from studies.cli import main
+import studies.cli as cli
+from studies.cli import DIMENSIONLESS_BOUNDS, main
 from studies.scenefile import SceneFileError, load_scene_file
 
 LAMINATE = """
@@ -20,34 +25,228 @@ structure = "sc"
 cells = 8
 """
 
+TOP_KEYS = ["vcpm_version", "scene", "scene_type", "dim", "structure", "cells", "shells", "spacing_m", "particles",
+            "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "C_Pa", "bounds", "solver", "wall_time_s"]
+SOLVER_KEYS = ["method", "preconditioner", "iterations", "converged", "residual_norm_N", "setup_time_s",
+               "solve_time_s", "virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio"]
 
-def test_info(capsys):
+
+@pytest.fixture
+def laminate(tmp_path):
+    path = tmp_path / "lam.toml"
+    path.write_text(LAMINATE)
+    return path
+
+
+def _no_nan(text):
+    return json.loads(text, parse_constant=lambda c: pytest.fail(f"non-JSON constant {c} in the record"))
+
+
+def test_info_and_version(capsys):
     assert main(["info"]) == 0
     assert "Voigt 11,22,33,23,13,12" in capsys.readouterr().out
+    assert main(["--version"]) == 0
+    assert capsys.readouterr().out.startswith("vcpm ")
 
 
-def test_homogenize_writes_json_and_refuses_to_clobber(tmp_path, capsys):
-    scene = tmp_path / "lam.toml"
-    scene.write_text(LAMINATE)
+def test_homogenize_writes_json_and_refuses_to_clobber(laminate, tmp_path, capsys):
     out = tmp_path / "res.json"
-    assert main(["homogenize", str(scene), "-o", str(out)]) == 0
-    rec = json.loads(out.read_text())
+    assert main(["homogenize", str(laminate), "-o", str(out)]) == 0
+    rec = _no_nan(out.read_text())
     C = np.array(rec["C_Pa"])
     C_exact = np.array(rec["bounds"]["C_exact_Pa"])
     assert np.max(np.abs(np.diag(C) - np.diag(C_exact)) / np.diag(C_exact)) < 0.02
     before = out.read_text()
-    assert main(["homogenize", str(scene), "-o", str(out)]) == 2  # exists, no --force
+    capsys.readouterr()
+    assert main(["homogenize", str(laminate), "-o", str(out)]) == 2  # exists, no --force
     assert out.read_text() == before
-    assert "exists" in capsys.readouterr().err
-    csv = tmp_path / "res.csv"
-    assert main(["homogenize", str(scene), "-o", str(csv), "--only", "KG"]) == 0
-    import pandas as pd
-
-    row = pd.read_csv(csv).iloc[0]
-    assert row["K_Pa"] == pytest.approx(rec["K_Pa"], rel=0.05)
+    assert "exists; pass --force" in capsys.readouterr().err
+    assert main(["homogenize", str(laminate), "-o", str(out), "--force", "--only", "KG"]) == 0
+    assert "C_Pa" not in _no_nan(out.read_text())
 
 
-def test_scene_file_errors(tmp_path):
+def test_json_record_has_the_documented_keys_and_units(laminate, tmp_path):
+    out = tmp_path / "res.json"
+    assert main(["homogenize", str(laminate), "-o", str(out)]) == 0
+    rec = _no_nan(out.read_text())
+    assert list(rec) == TOP_KEYS
+    assert list(rec["solver"]) == SOLVER_KEYS
+    assert rec["scene_type"] == "laminate" and rec["cells"] == 8 and rec["particles"] == 8 and rec["dof"] == 24
+    assert rec["spacing_m"] == pytest.approx(1 / 8) and rec["only"] == "full" and rec["solver"]["converged"] is True
+    assert np.array(rec["C_Pa"]).shape == (6, 6)
+    for key, value in rec["bounds"].items():
+        assert key.endswith("_Pa") or key in DIMENSIONLESS_BOUNDS, key
+        assert not (key.endswith("_Pa") and key.split("_")[0] not in ("K", "G", "E", "C")), key
+    assert rec["bounds"]["fractions"] == [0.5, 0.5]
+    assert rec["nu"] == pytest.approx(rec["E_Pa"] / (2 * rec["G_Pa"]) - 1)
+
+
+def test_csv_row_has_cells_particles_and_no_empty_C_for_KG(laminate, tmp_path):
+    full, kg = tmp_path / "full.csv", tmp_path / "kg.csv"
+    assert main(["homogenize", str(laminate), "-o", str(full)]) == 0
+    assert main(["homogenize", str(laminate), "-o", str(kg), "--only", "KG"]) == 0
+    row = pd.read_csv(full).iloc[0]
+    assert row["cells"] == 8 and row["particles"] == 8 and row["scene_type"] == "laminate"
+    assert {f"C{i}{j}_Pa" for i in range(1, 7) for j in range(i, 7)} <= set(row.index)
+    assert "nu" in row.index and "nu_Pa" not in row.index and "fractions" not in row.index
+    assert row["solver_method"] == "direct" and row["K_voigt_Pa"] > row["K_reuss_Pa"]
+    cols = pd.read_csv(kg).columns
+    assert not [c for c in cols if c.startswith("C") and c.endswith("_Pa") and c[1].isdigit()]
+    assert "C_Pa" not in cols and pd.read_csv(kg).iloc[0]["only"] == "KG"
+    assert all(c.endswith("_Pa") for c in cols if c.split("_")[0] in ("K", "G", "E"))
+
+
+def test_spheres_and_polycrystal_bounds_keep_dimensionless_names(tmp_path):
+    from .scenefiles import valid_scene, write_scene
+
+    for kind, dimless in (("spheres", "phi"), ("polycrystal", "n_grains")):
+        path = write_scene(tmp_path, valid_scene(kind), name=kind)
+        out = tmp_path / f"{kind}.csv"
+        assert main(["homogenize", str(path), "-o", str(out), "--only", "KG"]) == 0
+        cols = set(pd.read_csv(out).columns)
+        assert dimless in cols and f"{dimless}_Pa" not in cols
+
+
+def _no_solve(monkeypatch):
+    import studies.scenefile
+
+    def boom(*a, **k):
+        raise AssertionError("work started although an output path was invalid")
+
+    monkeypatch.setattr(cli, "run_scene", boom)
+    monkeypatch.setattr(studies.scenefile, "load_scene_file", boom)
+
+
+def _unwritable_dir(tmp_path) -> Path:
+    if os.geteuid() == 0:  # root writes through permission bits; /sys is read-only for everyone
+        return Path("/sys")
+    d = tmp_path / "ro"
+    d.mkdir()
+    d.chmod(0o500)
+    return d
+
+
+@pytest.mark.parametrize("case", ["missing-dir", "unwritable-dir", "bad-suffix", "vtk-exists", "vtk-suffix", "is-dir"])
+def test_output_paths_are_checked_before_any_work(case, laminate, tmp_path, monkeypatch, capsys):
+    _no_solve(monkeypatch)
+    args = {
+        "missing-dir": ["-o", str(tmp_path / "nope" / "r.json")],
+        "unwritable-dir": ["-o", str(_unwritable_dir(tmp_path) / "r.json")],
+        "bad-suffix": ["-o", str(tmp_path / "r.txt")],
+        "vtk-exists": ["--vtk", str(tmp_path / "m.vtp")],
+        "vtk-suffix": ["--vtk", str(tmp_path / "m.json")],
+        "is-dir": ["-o", str(tmp_path)],
+    }[case]
+    (tmp_path / "m.vtp").write_text("keep")
+    assert main(["homogenize", str(laminate), *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("error: `")
+    assert (tmp_path / "m.vtp").read_text() == "keep"
+
+
+def test_an_output_that_is_the_scene_file_is_refused_even_with_force(tmp_path, monkeypatch, capsys):
+    from .scenefiles import valid_scene, write_scene
+
+    _no_solve(monkeypatch)
+    scene = write_scene(tmp_path, valid_scene("homogeneous"), "json")
+    assert main(["homogenize", str(scene), "-o", str(scene), "--force"]) == 2
+    assert "is also the input" in capsys.readouterr().err
+
+
+def test_converge_figure_and_output_are_checked_before_any_work(tmp_path, monkeypatch, capsys):
+    import studies.polycrystal
+
+    monkeypatch.setattr(studies.polycrystal, "resolution", lambda *a, **k: pytest.fail("resolution ran"))
+    example = Path(__file__).resolve().parents[2] / "examples" / "polycrystal.toml"
+    (tmp_path / "g.png").write_text("keep")
+    assert main(["converge", str(example), "--cells", "4", "6", "--figure", str(tmp_path / "g.png")]) == 2
+    assert "`--figure`" in capsys.readouterr().err and (tmp_path / "g.png").read_text() == "keep"
+    assert main(["converge", str(example), "--cells", "4", "6", "--figure", str(tmp_path / "g.docx")]) == 2
+    assert ".png" in capsys.readouterr().err
+    assert main(["converge", str(example), "--cells", "4", "6", "-o", str(tmp_path / "t.json")]) == 2
+    assert "must end in one of .csv" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o027])
+def test_created_files_get_the_umask_mode(umask, laminate, tmp_path):
+    old = os.umask(umask)
+    try:
+        out, vtk = tmp_path / "r.json", tmp_path / "m.vtp"
+        assert main(["homogenize", str(laminate), "-o", str(out), "--vtk", str(vtk)]) == 0
+        csv = tmp_path / "r.csv"
+        assert main(["homogenize", str(laminate), "-o", str(csv)]) == 0
+    finally:
+        os.umask(old)
+    for path in (out, vtk, csv):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~umask, path.name
+
+
+def test_interrupt_during_a_write_leaves_no_partial_file(laminate, tmp_path, monkeypatch, capsys):
+    import lattice.io
+
+    def partial(model, path, **kw):
+        Path(path).write_text("half a file")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(lattice.io, "save_vtk", partial)
+    (tmp_path / "m.vtp").write_text("old")
+    assert main(["homogenize", str(laminate), "--vtk", str(tmp_path / "m.vtp"), "--force"]) == 130
+    assert capsys.readouterr().err == "error: interrupted\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lam.toml", "m.vtp"]
+    assert (tmp_path / "m.vtp").read_text() == "old"
+
+
+def test_convergence_error_is_one_line_with_exit_1(laminate, tmp_path, capsys):
+    path = tmp_path / "cg.toml"
+    path.write_text(LAMINATE.replace("cells = 8", "cells = 16") + '[solve]\nmethod = "cg"\npreconditioner = "none"\nmaxiter = 1\nrtol = 1e-12\n')
+    assert main(["homogenize", str(path), "-o", str(tmp_path / "r.json")]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and not (tmp_path / "r.json").exists()
+
+
+def test_registered_subcommands_get_their_outputs_checked_and_errors_turned_into_one_line(tmp_path, monkeypatch, capsys):
+    import warnings
+
+    from studies.outputs import add_output_argument, write_text
+
+    calls = []
+
+    def run(args):
+        calls.append(args.kind)
+        if args.kind == "warn":
+            warnings.warn("a recoverable issue\nover two lines", UserWarning)
+        if args.kind == "bug":
+            [][1]
+        write_text(args.output, "x", force=args.force)
+        return 0
+
+    def register(sub):
+        p = sub.add_parser("extra")
+        p.add_argument("kind")
+        add_output_argument(p, "-o", "--output", suffixes=(".txt",), help="result")
+        p.set_defaults(func=run)
+
+    monkeypatch.setattr(cli, "REGISTRARS", [*cli.REGISTRARS, register])
+    (tmp_path / "a.txt").write_text("keep")
+    assert main(["extra", "ok", "-o", str(tmp_path / "a.txt")]) == 2 and calls == []
+    assert main(["extra", "warn", "-o", str(tmp_path / "b.txt")]) == 0
+    assert capsys.readouterr().err.splitlines()[-1] == "warning: a recoverable issue over two lines"
+    assert main(["extra", "bug", "-o", str(tmp_path / "c.txt")]) == 3
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "internal error (IndexError" in err and "--traceback" in err
+    with pytest.raises(IndexError):
+        main(["--traceback", "extra", "bug", "-o", str(tmp_path / "c.txt")])
+    assert not (tmp_path / "c.txt").exists()
+
+
+def test_usage_errors_are_one_line(capsys):
+    assert main(["homogenize"]) == 2
+    assert main(["nonsense"]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(e.startswith("error: vcpm") for e in err)
+
+
+def test_scene_file_errors(tmp_path, capsys):
     bad = tmp_path / "bad.toml"
     bad.write_text(LAMINATE.replace('"isotropic", E = 70e9', '"isotropic", Young = 70e9'))
     with pytest.raises(SceneFileError, match="unknown key `Young`"):
@@ -56,17 +255,19 @@ def test_scene_file_errors(tmp_path):
     with pytest.raises(SceneFileError, match="must be one of"):
         load_scene_file(bad)
     assert main(["homogenize", str(tmp_path / "missing.toml")]) == 2
+    assert capsys.readouterr().err.count("\n") == 1
 
 
-def test_vtk_export(tmp_path):
-    scene = tmp_path / "lam.toml"
-    scene.write_text(LAMINATE)
+def test_vtk_export_refuses_to_clobber(laminate, tmp_path, capsys):
     vtk = tmp_path / "model.vtp"
-    assert main(["homogenize", str(scene), "--vtk", str(vtk)]) == 0
+    assert main(["homogenize", str(laminate), "--vtk", str(vtk)]) == 0
     import pyvista as pv
 
     mesh = pv.read(str(vtk))
     assert mesh.n_points == 8 and "phase" in mesh.point_data
+    before = vtk.read_bytes()
+    assert main(["homogenize", str(laminate), "--vtk", str(vtk)]) == 2  # was overwritten without --force
+    assert vtk.read_bytes() == before
 
 
 def test_demo_runs_all_three_scenes(capsys):
@@ -77,9 +278,6 @@ def test_demo_runs_all_three_scenes(capsys):
 
 
 def test_converge_prints_limits_writes_csv_and_refuses_bad_input(tmp_path, capsys):
-    import pandas as pd
-    from pathlib import Path
-
     from studies.convergence import richardson
 
     example = Path(__file__).resolve().parents[2] / "examples" / "polycrystal.toml"

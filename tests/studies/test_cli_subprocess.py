@@ -1,0 +1,160 @@
+"""Every CLI failure through the real entry point: one stderr line, non-zero exit, no traceback, no file.
+
+Each test starts ``python -m studies.cli`` (and once the installed ``vcpm`` script) with
+``PYTHONPATH`` set to this checkout, so the code under test is the one in this tree.
+"""
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from .scenefiles import dump_toml, labels_file, valid_scene
+
+ROOT = Path(__file__).resolve().parents[2]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def vcpm(*args, cwd, timeout=300):
+    return subprocess.run([sys.executable, "-m", "studies.cli", *map(str, args)], cwd=cwd, env=ENV,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_one_line_error(proc, code: int, text: str) -> None:
+    assert proc.returncode == code, (proc.returncode, proc.stderr)
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    assert text in lines[0], lines[0]
+    assert "Traceback" not in proc.stderr + proc.stdout
+
+
+def _scene(tmp_path, kind, edit=None, name="scene.toml") -> Path:
+    data = valid_scene(kind)
+    if edit:
+        edit(data)
+    path = tmp_path / name
+    path.write_text(dump_toml(data))
+    return path
+
+
+def _drop(section, key):
+    return lambda d: d[section].pop(key)
+
+
+def _set(section, key, value):
+    return lambda d: d[section].__setitem__(key, value)
+
+
+FILE_ERRORS = {
+    "missing-plies": ("laminate", _drop("scene", "plies"), "needs the key(s) `plies`"),
+    "empty-ply": ("laminate", _set("scene", "plies", [[]]), "`plies[0]` must be [material, thickness_fraction]"),
+    "missing-labels": ("voxels", _drop("scene", "labels"), "needs the key(s) `labels`"),
+    "materials-5": ("voxels", _set("scene", "materials", 5), "`materials` must be a non-empty list"),
+    "missing-npy": ("voxels", _set("scene", "labels", "gone.npy"), "gone.npy' does not exist"),
+    "missing-tif": ("voxels", _set("scene", "labels", "gone.tif"), "gone.tif' does not exist"),
+    "section-typo": ("homogeneous", lambda d: d.__setitem__("latice", d.pop("lattice")), "Did you mean [lattice]?"),
+    "no-inclusion": ("spheres", _drop("scene", "inclusion"), 'use inclusion = "void" for pores'),
+}
+
+
+@pytest.mark.parametrize("case", list(FILE_ERRORS))
+def test_scene_file_errors(case, tmp_path):
+    kind, edit, text = FILE_ERRORS[case]
+    labels_file(tmp_path)
+    scene = _scene(tmp_path, kind, edit)
+    proc = vcpm("homogenize", scene, "-o", tmp_path / "r.json", cwd=tmp_path)
+    assert_one_line_error(proc, 2, text)
+    assert proc.stdout == "" and not (tmp_path / "r.json").exists()
+
+
+def test_directory_as_scene(tmp_path):
+    assert_one_line_error(vcpm("homogenize", tmp_path, cwd=tmp_path), 2, "is a directory")
+
+
+def test_convergence_error_exits_1_and_writes_nothing(tmp_path):
+    def cg(d):
+        d["lattice"]["cells"] = 6
+        d["solve"].update(method="cg", preconditioner="none", maxiter=1, rtol=1e-12)
+
+    scene = _scene(tmp_path, "spheres", cg)
+    proc = vcpm("homogenize", scene, "-o", tmp_path / "r.json", "--vtk", tmp_path / "m.vtp", cwd=tmp_path)
+    assert_one_line_error(proc, 1, "error: ")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]
+
+
+def _unwritable_dir(tmp_path) -> Path:
+    if os.geteuid() == 0:  # root writes through permission bits; /sys is read-only for everyone
+        return Path("/sys")
+    d = tmp_path / "ro"
+    d.mkdir()
+    d.chmod(0o500)
+    return d
+
+
+@pytest.mark.parametrize("case", ["missing-dir", "unwritable-dir", "vtk-exists", "figure-exists"])
+def test_output_paths_fail_before_the_solve(case, tmp_path):
+    scene = _scene(tmp_path, "polycrystal", _set("lattice", "cells", 12))
+    (tmp_path / "old.vtp").write_text("keep")
+    (tmp_path / "old.png").write_text("keep")
+    cmd, args, text = {
+        "missing-dir": ("homogenize", ["-o", tmp_path / "no" / "r.json"], "does not exist; create it first"),
+        "unwritable-dir": ("homogenize", ["-o", _unwritable_dir(tmp_path) / "r.json"], "is not writable"),
+        "vtk-exists": ("homogenize", ["--vtk", tmp_path / "old.vtp"], "exists; pass --force"),
+        "figure-exists": ("converge", ["--cells", 8, 12, "--figure", tmp_path / "old.png"], "exists; pass --force"),
+    }[case]
+    t0 = time.perf_counter()
+    proc = vcpm(cmd, scene, *args, cwd=tmp_path)
+    elapsed = time.perf_counter() - t0
+    assert_one_line_error(proc, 2, text)
+    assert proc.stdout == ""  # no report: nothing was solved (elapsed is shown on failure only)
+    assert (tmp_path / "old.vtp").read_text() == "keep" and (tmp_path / "old.png").read_text() == "keep", elapsed
+
+
+def test_ctrl_c_exits_130_with_one_line_and_no_partial_file(tmp_path):
+    """SIGINT while the model is solved. The scene file is a FIFO: the CLI blocks reading it, so the
+    signal is sent only once the CLI runs (never during interpreter start-up)."""
+    fifo = tmp_path / "scene.toml"
+    os.mkfifo(fifo)
+    data = valid_scene("spheres")
+    data["lattice"]["cells"] = 40
+    data["solve"].update(method="cg", preconditioner="jacobi", rtol=1e-14, maxiter=10**6)
+    out = tmp_path / "r.json"
+    proc = subprocess.Popen([sys.executable, "-m", "studies.cli", "homogenize", str(fifo), "-o", str(out)],
+                            cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        with open(fifo, "w") as fh:  # returns when the CLI has opened the scene file
+            fh.write(dump_toml(data))
+        time.sleep(2.0)  # into the discretization or the solve (CG at rtol 1e-14 runs for minutes)
+        assert proc.poll() is None, proc.stderr.read()
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130
+    assert stderr == "error: interrupted\n" and "Traceback" not in stdout
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]  # no output, no temporary file
+
+
+@pytest.mark.skipif(shutil.which("vcpm") is None, reason="the vcpm script is not installed")
+def test_the_installed_vcpm_script_gives_the_same_one_line_errors(tmp_path):
+    proc = subprocess.run(["vcpm", "homogenize", str(tmp_path)], env=ENV, capture_output=True, text=True, timeout=300)
+    assert_one_line_error(proc, 2, "is a directory")
+    proc = subprocess.run(["vcpm", "--version"], env=ENV, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.startswith("vcpm ")
+
+
+def test_voxels_labels_file_loads_through_the_cli(tmp_path):
+    """The happy path of the label-image branch (the error cases above all refuse before it)."""
+    labels_file(tmp_path)
+    np.save(tmp_path / "labels.npy", np.load(tmp_path / "labels.npy"))
+    scene = _scene(tmp_path, "voxels")
+    proc = vcpm("homogenize", scene, "-o", tmp_path / "r.csv", "--only", "KG", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "r.csv").exists() and "Traceback" not in proc.stderr
