@@ -67,13 +67,14 @@ column for ``KG``), every scalar bound under its JSON name (``K_voigt_Pa``, ``ph
 array-valued bounds ``C_voigt``, ``C_reuss``, ``C_exact`` and ``fractions`` are in the JSON only)
 and the solver entries as ``solver_<key>`` (``solver_method``, ``solver_residual_norm_N``, ...).
 
-``vcpm converge -o FILE.csv`` writes one row per resolution: ``cells``, ``particles``,
-``gb_fraction`` (fraction of particles at grain boundaries, 0 without grains),
-``gb_compensation``, ``K_GPa``, ``G_GPa``, and from the second row the first-order Richardson
-limits ``K_rich_GPa``, ``G_rich_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row
-from the limit), from the third ``K_rich_change_GPa``, ``G_rich_change_GPa`` and ``G_order``
-(observed order), plus the options of the run (``structure``, ``only``, ``rtol``); see
-``studies.polycrystal.resolution``.
+``vcpm converge -o FILE.csv`` writes one row per resolution (moduli in GPa, as in the printed
+table): ``cells``, ``structure``, ``only`` (empty for the full C, or ``KG``), ``rtol`` (CG
+tolerance), ``particles``, ``gb_fraction`` (fraction of particles at grain boundaries, 0 without
+grains), ``gb_compensation`` (empty without grains), ``K_GPa``, ``G_GPa``, ``wall_time_s``,
+``vcpm_version``, and from the second row the first-order Richardson limits ``K_rich_GPa``,
+``G_rich_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
+third ``K_rich_change_GPa``, ``G_rich_change_GPa`` and ``G_order`` (observed order); empty cells
+where a value is not defined. See ``studies.polycrystal.resolution``.
 
 Adding subcommands
 ------------------
@@ -323,6 +324,8 @@ def _converge(args) -> int:
     if len(set(args.cells)) < 2:
         raise ValueError(f"`--cells` needs at least two distinct resolutions; got {args.cells}.")
     scene, disc, solve = load_scene_file(args.scene)
+    if solve.get("bc", "periodic") == "periodic":  # what converge does anyway
+        solve.pop("bc", None)
     unsupported = sorted(set(solve) - {"only", "rtol", "progress"})
     if unsupported:
         raise ValueError(f"`vcpm converge` uses periodic boundaries and the grain AMG; the [solve] keys "

@@ -1,0 +1,81 @@
+"""Every shipped example runs through ``vcpm homogenize`` (JSON and CSV) and ``vcpm converge``.
+
+Small resolutions (8 cells; 8 and 12 for the limit) keep this quick; the outputs are read back
+with json / pandas and checked against the documented keys and units (``studies.cli``).
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from studies.cli import DIMENSIONLESS_BOUNDS, main
+from studies.scenefile import load_scene_file
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLES = sorted((ROOT / "examples").glob("*.toml")) + sorted((ROOT / "examples").glob("*.json"))
+RECORD_KEYS = ["vcpm_version", "scene", "scene_type", "dim", "structure", "cells", "shells", "spacing_m",
+               "particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "C_Pa", "bounds", "solver",
+               "wall_time_s"]
+CONVERGE_COLUMNS = ["cells", "structure", "only", "rtol", "particles", "gb_fraction", "gb_compensation", "K_GPa",
+                    "G_GPa", "wall_time_s", "vcpm_version", "K_rich_GPa", "K_err_GPa", "K_rich_change_GPa",
+                    "G_rich_GPa", "G_err_GPa", "G_rich_change_GPa", "G_order"]
+ids = [p.stem for p in EXAMPLES]
+
+
+def test_there_are_examples():
+    assert {"composite", "laminate", "polycrystal"} <= set(ids)
+
+
+def _unit_ok(key: str) -> bool:
+    """``_Pa`` exactly on moduli and stiffness entries; no unit on dimensionless keys."""
+    if key in DIMENSIONLESS_BOUNDS or key in ("nu", "dim", "cells", "particles", "bonds", "dof", "shells"):
+        return True
+    if key.endswith("_Pa"):
+        return key[0] in "KGEC"
+    return not key[0] in "KGE" or not key[1] == "_"
+
+
+@pytest.mark.parametrize("example", EXAMPLES, ids=ids)
+def test_example_homogenize_json(example, tmp_path):
+    out = tmp_path / "r.json"
+    assert main(["homogenize", str(example), "--cells", "8", "-o", str(out)]) == 0
+    rec = json.loads(out.read_text(), parse_constant=lambda c: pytest.fail(f"{c} is not JSON"))
+    assert list(rec) == RECORD_KEYS
+    scene, _, _ = load_scene_file(example)
+    assert rec["scene_type"] == scene.kind and rec["cells"] == 8 and rec["particles"] > 0
+    C = np.array(rec["C_Pa"])
+    assert C.shape == (6, 6) and np.allclose(C, C.T, rtol=0, atol=1e-9 * np.abs(C).max())
+    b = rec["bounds"]
+    assert all(_unit_ok(k) for k in b), sorted(b)
+    assert np.linalg.eigvalsh(C).min() > 0 and b["K_reuss_Pa"] <= b["K_voigt_Pa"] * (1 + 1e-12)
+    assert rec["solver"]["converged"] is True
+
+
+@pytest.mark.parametrize("example", EXAMPLES, ids=ids)
+def test_example_homogenize_csv(example, tmp_path):
+    out = tmp_path / "r.csv"
+    assert main(["homogenize", str(example), "--cells", "8", "-o", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert len(df) == 1
+    row = df.iloc[0]
+    for key in ("cells", "particles", "structure", "K_Pa", "G_Pa", "E_Pa", "nu", "C11_Pa", "C66_Pa",
+                "solver_iterations", "wall_time_s", "vcpm_version"):
+        assert key in row.index, key
+    assert row["cells"] == 8
+    assert all(_unit_ok(c) for c in df.columns), list(df.columns)
+    assert not any(c.endswith("_Pa") and c.split("_")[0] in DIMENSIONLESS_BOUNDS for c in df.columns)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("example", EXAMPLES, ids=ids)
+def test_example_converge(example, tmp_path, capsys):
+    out = tmp_path / "c.csv"
+    assert main(["converge", str(example), "--cells", "8", "12", "-o", str(out)]) == 0
+    df = pd.read_csv(out)
+    assert list(df.columns) == CONVERGE_COLUMNS
+    assert df.cells.tolist() == [8, 12] and df.particles.iloc[1] > df.particles.iloc[0]
+    assert np.isnan(df.G_rich_GPa.iloc[0]) and np.isfinite(df.G_rich_GPa.iloc[1])
+    assert "Richardson" in capsys.readouterr().out
