@@ -43,12 +43,19 @@ def as_dim(dim) -> int:
     return int(dim)
 
 
+def _holds_bool(seq) -> bool:
+    """True if a (nested) list holds a bool, which numpy would silently turn into 0.0 / 1.0."""
+    return any(isinstance(v, (bool, np.bool_)) or (isinstance(v, (list, tuple)) and _holds_bool(v)) for v in seq)
+
+
 def as_real_array(value, name: str, *, finite: bool = True) -> np.ndarray:
     """A float64 array from real numbers only: no strings, bools, objects or ragged nesting.
 
     ``np.asarray(value, dtype=float)`` alone would accept ``"2"`` and ``True`` and raise numpy's
     own messages for ragged lists; this names the argument instead.
     """
+    if isinstance(value, (list, tuple)) and _holds_bool(value):
+        raise TypeError(f"`{name}` must hold real numbers; got a bool in {value!r}.")
     try:
         a = np.asarray(value)
     except (TypeError, ValueError):  # ragged nesting

@@ -46,6 +46,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import estimates, tensors
+from ._validation import as_real, as_real_array
 from .materials import Material, MaterialError, as_material
 from .orientations import (
     misorientation_statistics,
@@ -202,15 +203,18 @@ def _orientations(spec, n: int, dim: int, seed: int):
         unknown = sorted(set(spec) - set(TEXTURE_KEYS))
         if unknown or "fraction" not in spec:
             raise ValueError(
-                f"a texture specification must have the key 'fraction' and only keys {TEXTURE_KEYS}; "
-                f"got {sorted(spec)}."
+                f"`orientations` as a texture specification must have the key 'fraction' and only keys "
+                f"{TEXTURE_KEYS}; got {sorted(spec)}."
             )
         kw = {"spread_deg": spec.get("spread_deg", 0.0), "scatter": spec.get("scatter", "uniform")}
-        if dim == 3:
-            o = spec.get("orientation", (0.0, 0.0, 0.0))
-            return textured_orientations(n, spec["fraction"], o, seed, return_mask=True, **kw)
-        o = spec.get("orientation", 0.0)
-        return textured_angles_2d(n, spec["fraction"], float(o), seed, return_mask=True, **kw)
+        try:
+            if dim == 3:
+                o = spec.get("orientation", (0.0, 0.0, 0.0))
+                return textured_orientations(n, spec["fraction"], o, seed, return_mask=True, **kw)
+            o = as_real(spec.get("orientation", 0.0), "orientation")
+            return textured_angles_2d(n, spec["fraction"], o, seed, return_mask=True, **kw)
+        except (TypeError, ValueError) as exc:  # name the argument the texture came in
+            raise type(exc)(f"`orientations` texture: {exc}") from None
     a = np.asarray(spec)
     if a.dtype.kind not in "iuf":
         raise TypeError(f"`orientations` must be 'random', a texture mapping or a real array; got {type(spec).__name__}.")
@@ -280,10 +284,12 @@ def polycrystal(n_grains: int, crystal, dim: int = 3, seed: int = 0, hard_core: 
         raise ValueError("`crystal` must be a material; got None.")
     if dim == 3 and mat.dim != 3:
         raise MaterialError("`crystal` is a 2D (3x3) material; a 3D polycrystal needs a 3D crystal.")
+    if not isinstance(laguerre, (bool, np.bool_)):
+        raise TypeError(f"`laguerre` must be True or False; got {type(laguerre).__name__} {laguerre!r}.")
     b = _as_box(box, dim)
     s_pos, s_ori = _child_seeds(int(seed))
     if points is not None:
-        pts = np.asarray(points, dtype=float)
+        pts = as_real_array(points, "points")
         if pts.shape != (n, dim):
             raise ValueError(f"`points` must have shape ({n}, {dim}); got {pts.shape}.")
         try:

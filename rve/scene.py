@@ -156,7 +156,7 @@ def laminate(plies, normal="z", *, box=1.0) -> Laminate:
     fractions must be positive and sum to 1. The scene is 3D; ``C_exact`` in ``rve.bounds`` is the
     exact effective stiffness.
     """
-    if normal not in _AXES:
+    if isinstance(normal, bool) or not isinstance(normal, (str, int, np.integer)) or normal not in _AXES:
         raise ValueError(f"`normal` must be one of 'x', 'y', 'z'; got {normal!r}.")
     ax = _AXES[normal]
     if not isinstance(plies, (list, tuple)) or len(plies) == 0:
@@ -183,7 +183,7 @@ def laminate(plies, normal="z", *, box=1.0) -> Laminate:
         ang.append(a)
     fr = np.array(fr)
     if abs(fr.sum() - 1.0) > 1e-9:
-        raise ValueError(f"ply thickness fractions must sum to 1; got {fr.sum():.12g}.")
+        raise ValueError(f"`plies` thickness fractions must sum to 1; got {fr.sum():.12g}.")
     edges = np.concatenate([[0.0], np.cumsum(fr)])
     edges[-1] = 1.0
     for a in (edges, fr, np.array(ang)):
