@@ -69,6 +69,16 @@ def _check_pd(C: np.ndarray, what: str) -> None:
             f"{w.min():.4g} Pa (largest {w.max():.4g} Pa). Check units (Pa) and signs; a material "
             "with a non-positive-definite stiffness is unstable and has no equilibrium."
         )
+    _check_compliance(C, what)
+
+
+def _check_compliance(C: np.ndarray, what: str) -> None:
+    """The compliance must be finite too: moduli near the float64 underflow (1e-308) have none."""
+    with np.errstate(all="ignore"):
+        S = np.linalg.inv(C)
+    if not np.all(np.isfinite(S)):
+        raise MaterialError(f"{what}: the compliance (inverse stiffness) is not finite; a modulus is too small for "
+                            "float64 (give moduli in Pa).")
 
 
 class Material:
@@ -136,6 +146,7 @@ class Isotropic(Material):
             )
         object.__setattr__(self, "E", E)
         object.__setattr__(self, "nu", nu)
+        _check_compliance(self.stiffness, f"Isotropic(`E`={E:.4g}, `nu`={nu:.4g})")
 
     @property
     def stiffness(self) -> np.ndarray:
@@ -186,6 +197,7 @@ class Cubic(Material):
             )
         for n, v in zip(("C11", "C12", "C44"), (c11, c12, c44)):
             object.__setattr__(self, n, v)
+        _check_compliance(self.stiffness, f"Cubic(`C11`={c11:.4g}, `C12`={c12:.4g}, `C44`={c44:.4g})")
 
     @property
     def stiffness(self) -> np.ndarray:
@@ -277,7 +289,7 @@ class Anisotropic(Material):
                 f"`C` must be symmetric (major symmetry); max |C - C.T| = {asym:.4g} Pa."
             )
         C = 0.5 * (C + C.T)
-        _check_pd(C, "Anisotropic")
+        _check_pd(C, "Anisotropic `C`")
         C.setflags(write=False)
         object.__setattr__(self, "C", C)
         object.__setattr__(self, "dim", 3 if C.shape == (6, 6) else 2)

@@ -74,7 +74,7 @@ class Scene:
 
 
 def _check_plane(plane: str) -> str:
-    if plane not in ("strain", "stress"):
+    if not isinstance(plane, str) or plane not in ("strain", "stress"):
         raise ValueError(f"`plane` must be 'strain' or 'stress'; got {plane!r}.")
     return plane
 
@@ -269,7 +269,8 @@ def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientat
     if void_labels:
         lab = np.where(np.isin(lab, void_labels), -1, lab)
     if not np.any(lab >= 0):
-        raise ValueError("`labels` contains no solid voxel; nothing to homogenize.")
+        raise ValueError("`labels` contains no solid voxel (every label used is -1 or a void in `materials`); "
+                         "nothing to homogenize.")
     vs = as_box(voxel_size, dim, "voxel_size")
     box = vs * np.array(lab.shape)
     box.setflags(write=False)

@@ -89,8 +89,9 @@ def angles(n=3):
     return st.one_of(wrong_len, with_bad, TEXT, st.booleans(), _DICT, NONFINITE)
 
 
-def plies(material: str):
-    """Invalid laminate ``plies`` lists for a file whose materials include ``material``."""
+def plies(material):
+    """Invalid laminate ``plies`` lists whose valid material is ``material`` (a name in files, a
+    Material object in Python)."""
     good = st.just([material, 0.5, 0.0])
     bad_fraction = real(lo=0.0, lo_open=True, hi=1.0)
     bad_angle = st.one_of(NONFINITE, TEXT, st.booleans(), _DICT)
