@@ -17,6 +17,7 @@ import scipy.sparse as sp
 
 from . import _kernels
 from .model import ParticleModel
+from .state import BondState, effective_parameters
 
 __all__ = ["Evaluator", "affine_matrix", "elongation_matrix", "incidence", "voigt_size"]
 
@@ -67,10 +68,15 @@ class Evaluator:
     """Shared setup (incidence lists, unit vectors, buffers) for repeated evaluations of one model.
 
     All methods take batches: ``u`` has shape (nr, n, d) and strains ``e`` shape (nr, nv).
+    ``bonds`` (a ``lattice.state.BondState``) leaves the broken bonds out of every quantity: the
+    evaluator works with the effective parameters ``(s k, s tau, s w)`` (``s_b`` = 1 intact, 0
+    broken), which is exactly the model without those bonds (``lattice.state``).
     """
 
-    def __init__(self, model: ParticleModel):
+    def __init__(self, model: ParticleModel, bonds: BondState | None = None):
         self.model = model
+        self.bonds = bonds
+        self.k, self.tau, self.w = effective_parameters(model, bonds)
         self.inc_ptr, self.inc_bond, self.inc_end = incidence(model)
         self.nvec = np.ascontiguousarray(model.unit_vectors)
         self.A = np.ascontiguousarray(affine_matrix(model))
@@ -90,13 +96,13 @@ class Evaluator:
         nr = dl.shape[0]
         S = np.empty((nr, self.model.n_particles, self.G))
         P = np.empty_like(S)
-        _kernels.cell_sums(dl, self.model.tau, self.model.w, self.model.vcell, self.inc_ptr, self.inc_bond, self.inc_end, S, P)
+        _kernels.cell_sums(dl, self.tau, self.w, self.model.vcell, self.inc_ptr, self.inc_bond, self.inc_end, S, P)
         return S, P
 
     def bond_gradient(self, dl: np.ndarray) -> np.ndarray:
         S, P = self.sums(dl)
         g = np.empty_like(dl)
-        _kernels.bond_gradient(dl, self.model.k, self.model.tau, self.model.w, self.model.vcell, self.model.bonds, S, P, g)
+        _kernels.bond_gradient(dl, self.k, self.tau, self.w, self.model.vcell, self.model.bonds, S, P, g)
         return g
 
     def forces_from_gradient(self, g: np.ndarray) -> np.ndarray:
@@ -113,7 +119,7 @@ class Evaluator:
     def energy_of(self, dl: np.ndarray) -> np.ndarray:
         S, P = self.sums(dl)
         out = np.empty(dl.shape[0])
-        _kernels.energies(dl, self.model.k, S, P, out)
+        _kernels.energies(dl, self.k, S, P, out)
         return out
 
     def forces(self, u: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
@@ -133,7 +139,7 @@ class Evaluator:
             self._buf = (np.empty((n, nr, self.G)), np.empty((n, nr, self.G)), np.empty((n, nr, d)))
         S, P, out = self._buf
         m = self.model
-        _kernels.hessian_apply_fused(vt, m.bonds, self.nvec, m.k, m.tau, m.w, m.vcell, self.inc_ptr,
+        _kernels.hessian_apply_fused(vt, m.bonds, self.nvec, self.k, self.tau, self.w, m.vcell, self.inc_ptr,
                                      self.inc_bond, self.inc_end, S, P, out)
         return np.ascontiguousarray(out.transpose(1, 0, 2))
 

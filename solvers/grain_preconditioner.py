@@ -48,6 +48,7 @@ import scipy.sparse as sp
 
 from lattice.energy import incidence
 from lattice.model import ParticleModel
+from lattice.state import BondState, effective_parameters
 
 from . import _kernels
 
@@ -56,14 +57,19 @@ __all__ = ["GrainAMGPreconditioner", "auxiliary_matrix", "SMOOTHERS"]
 SMOOTHERS = ("gauss_seidel_fb", "gauss_seidel", "chebyshev")
 
 
-def lumped_bond_diagonal(model: ParticleModel, eps: float = 0.05) -> np.ndarray:
-    """``h_b = max(2 k_b + tau_{b,i} + tau_{b,j}, eps * median(2 k))`` (module docstring)."""
-    h = 2.0 * model.k + model.tau[:, 0] + model.tau[:, 1]
+def lumped_bond_diagonal(model: ParticleModel, eps: float = 0.05, bonds: BondState | None = None) -> np.ndarray:
+    """``h_b = max(2 k_b + tau_{b,i} + tau_{b,j}, eps * median(2 k))`` (module docstring); 0 for broken bonds."""
+    k, tau, _ = effective_parameters(model, bonds)
+    h = 2.0 * k + tau[:, 0] + tau[:, 1]
     floor = eps * float(np.median(np.abs(2.0 * model.k))) if model.n_bonds else 0.0
-    return np.maximum(h, floor)
+    h = np.maximum(h, floor)
+    if bonds is not None:
+        h = np.where(bonds.intact, h, 0.0)
+    return h
 
 
-def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt: str = "csr"):
+def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt: str = "csr",
+                     bonds: BondState | None = None):
     """Pair-spring matrix with the lumped volumetric diagonal (module docstring), (n d, n d).
 
     Assembled block by block from the bond incidence lists (numba, exactly symmetric); the rows
@@ -88,7 +94,7 @@ def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt
     indices = np.empty(int(indptr[-1]), dtype=np.int64)
     data = np.empty((indices.size, d, d))
     _kernels.pair_block_fill(inc_ptr, inc_bond, inc_end, model.bonds, np.ascontiguousarray(model.unit_vectors),
-                             lumped_bond_diagonal(model, eps), keep, keep_id, max_deg, indptr, indices, data)
+                             lumped_bond_diagonal(model, eps, bonds), keep, keep_id, max_deg, indptr, indices, data)
     A = sp.bsr_array((data, indices, indptr), shape=(keep.size * d, keep.size * d))
     if fmt == "bsr":
         return A
@@ -127,7 +133,7 @@ class GrainAMGPreconditioner:
     name = "grain-amg"
 
     def __init__(self, model: ParticleModel, fixed=None, *, eps: float = 0.05, max_coarse: int = 500,
-                 smoother: str = "gauss_seidel_fb"):
+                 smoother: str = "gauss_seidel_fb", bonds: BondState | None = None):
         import pyamg
 
         if smoother not in SMOOTHERS:
@@ -143,7 +149,7 @@ class GrainAMGPreconditioner:
         if fixed.shape != (n,):
             raise ValueError(f"`fixed` must have shape ({n},); got {fixed.shape}.")
         self.free = np.flatnonzero(np.repeat(~fixed, d))
-        A = auxiliary_matrix(model, eps=eps, fixed=fixed, fmt="bsr")
+        A = auxiliary_matrix(model, eps=eps, fixed=fixed, fmt="bsr", bonds=bonds)
         self.nnz = int(A.nnz)
         Bn = np.zeros((self.free.size, d))
         comp = self.free % d

@@ -25,12 +25,14 @@ For the full ``C``, ``K`` and ``G`` are its Voigt (Euclidean-projection) isotrop
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from lattice.energy import Evaluator, voigt_size
 from lattice.model import ParticleModel
+from lattice.state import BondState, connectivity
 
 from .errors import SolverInputError
 from .implicit import SolveInfo, solve
@@ -109,7 +111,7 @@ def boundary_particles(model: ParticleModel) -> np.ndarray:
 
 def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = None, *, method: str = "auto",
                preconditioner: str = "auto", rtol: float = 1e-6, maxiter: int | None = None,
-               strain: float = 1e-3, progress: bool = False) -> Homogenization:
+               strain: float = 1e-3, progress: bool = False, bonds: BondState | None = None) -> Homogenization:
     """Effective elastic properties of ``model`` (see the module docstring for the method).
 
     Parameters
@@ -122,6 +124,8 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
         composite, far below the discretization error; use 1e-10 for reference values.
     strain : amplitude eps0 of the applied strains (the model is linear; it scales energies only).
     progress : show solver progress.
+    bonds : ``lattice.state.BondState`` of a damaged model (broken bonds left out; particles in
+        clusters that no longer wrap around the box are held fixed, they carry no load).
 
     Raises
     ------
@@ -140,21 +144,32 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
     dim = model.dim
     E_cases = _load_cases(dim, only) * strain
     nr = len(E_cases)
-    ev = Evaluator(model)
+    ev = Evaluator(model, bonds)
     zero = np.zeros((nr, model.n_particles, dim))
     dl_aff = ev.half_elongations(zero, E_cases)
     g_aff = ev.bond_gradient(dl_aff)
     F = ev.forces_from_gradient(g_aff)
     f_scale = float(np.sqrt(np.mean(np.einsum("rb,rb->r", g_aff, g_aff))))
-    if bc == "periodic":
-        fixed = np.zeros(model.n_particles, dtype=bool)
-        fixed[model.pinned] = True
+    if bonds is None or bonds.n_broken == 0:
+        component, pinned, floating = model.component, model.pinned, np.zeros(model.n_particles, dtype=bool)
     else:
-        fixed = boundary_particles(model)
-        comp_fixed = np.bincount(model.component[fixed], minlength=int(model.component.max()) + 1)
+        conn = connectivity(model, bonds)
+        component, pinned, floating = conn.component, conn.pinned, conn.floating
+    if bc == "periodic":
+        fixed = floating.copy()
+        fixed[pinned] = True
+    else:
+        fixed = boundary_particles(model) | floating
+        comp_fixed = np.bincount(component[fixed], minlength=int(component.max()) + 1)
         lonely = np.flatnonzero(comp_fixed == 0)
         for c in lonely:  # a cluster that never touches the boundary: pin it
-            fixed[model.pinned[c]] = True
+            fixed[pinned[c]] = True
+        if fixed.all():
+            warnings.warn(
+                "bc='kubc' fixes every particle of this model (each one has a bond across the box boundary), "
+                "so the result is the affine (Voigt-type) upper bound, not a relaxed stiffness; raise `cells`.",
+                UserWarning, stacklevel=2,
+            )
     t_setup = time.perf_counter() - t0
     U, sinfo = solve(model, F, fixed=fixed, method=method, preconditioner=preconditioner, rtol=rtol,
                      f_scale=f_scale, maxiter=maxiter, evaluator=ev, progress=progress)

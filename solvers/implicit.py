@@ -21,11 +21,13 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from lattice.energy import Evaluator
 from lattice.structures import get_structure
 from lattice.model import ParticleModel
+from lattice.state import BondState
 
 from . import _kernels
 from .errors import ConvergenceError, SolverInputError
@@ -42,6 +44,19 @@ DIRECT_MAX_DOF = 6_000
 
 @dataclass(frozen=True, slots=True)
 class SolveInfo:
+    """Diagnostics of one batched solve.
+
+    Attributes
+    ----------
+    converged : every load case met its tolerance
+    n_iter : CG iterations (direct: 1 + refinement steps)
+    residual_norm, tolerance : per load case, ``||f - K u||`` over the free DOFs and its bound
+    method, preconditioner : what ran ('direct' / 'cg'; preconditioner name or 'none')
+    setup_time, solve_time : seconds (setup: assembly / factorization / preconditioner)
+    regularization : tether added to a singular direct factorization (0 if none)
+    breakdown : ``(load case, p.K p)`` when CG met non-positive curvature, else None
+    """
+
     converged: bool
     n_iter: int
     residual_norm: tuple
@@ -49,6 +64,9 @@ class SolveInfo:
     preconditioner: str
     setup_time: float
     solve_time: float
+    tolerance: tuple = ()
+    regularization: float = 0.0
+    breakdown: tuple | None = None
 
 
 def _progress(total, enabled, desc):
@@ -56,14 +74,18 @@ def _progress(total, enabled, desc):
         return None
     from tqdm.auto import tqdm
 
-    return tqdm(total=total, desc=desc, leave=False)
+    return tqdm(total=total, desc=desc, leave=False, unit="it")
 
 
-def _pcg(apply_K, apply_M, F, free_mask, rtol, atol, f_scale, maxiter, progress=False):
-    """Batched preconditioned CG; every column has its own step lengths. Returns (U, iters, res, tol).
+def _pcg(apply_K, apply_M, F, free_mask, rtol, atol, f_scale, maxiter, progress=False, x0=None):
+    """Batched preconditioned CG; every column has its own step lengths.
 
-    Vector updates and dot products run in numba kernels over (nr, n d) views, one thread per load
-    case, so results do not depend on the thread count.
+    Returns ``(U, iters, res, tol, breakdown)``; ``breakdown`` is ``(case, curvature)`` when a
+    search direction with non-positive curvature ``p.K p <= 0`` was met (the operator is not
+    positive definite on the free DOFs, e.g. a loose fragment or a mechanism), else None; CG stops
+    at once then. Vector updates and dot products run in numba kernels over (nr, n d) views, one
+    thread per load case, so results do not depend on the thread count. ``x0`` (copied, never
+    written) is the initial guess.
     """
     nr = F.shape[0]
     shape = F.shape
@@ -77,30 +99,48 @@ def _pcg(apply_K, apply_M, F, free_mask, rtol, atol, f_scale, maxiter, progress=
             flat(X)[:, fixed] = 0.0
         return X
 
-    U = np.zeros_like(F)
-    R = zero_fixed(F.copy())
     bnorm = np.empty(nr)
-    _kernels.dot_rows(flat(R), flat(R), bnorm)
+    R0 = zero_fixed(F.copy())
+    _kernels.dot_rows(flat(R0), flat(R0), bnorm)
     bnorm = np.sqrt(bnorm)
     tol = rtol * np.maximum(bnorm, f_scale) + atol
+    if x0 is None:
+        U = np.zeros_like(F)
+        R = R0
+    else:
+        U = zero_fixed(np.array(x0, dtype=np.float64, copy=True).reshape(shape))
+        R = zero_fixed(F - np.ascontiguousarray(apply_K(U)))
+    res = np.empty(nr)
+    _kernels.dot_rows(flat(R), flat(R), res)
+    res = np.sqrt(res)
+    active = res > tol
+    it = 0
+    breakdown = None
+    if not np.any(active):
+        return U, it, res, tol, breakdown
     Z = zero_fixed(np.ascontiguousarray(apply_M(R)))
     P = Z.copy()
     rz = np.empty(nr)
     _kernels.dot_rows(flat(R), flat(Z), rz)
-    res = bnorm.copy()
     res2 = np.empty(nr)
     pAp = np.empty(nr)
-    active = res > tol
-    it = 0
-    bar = _progress(maxiter, progress, "CG")
+    bar = _progress(None, progress, "CG")
     while np.any(active) and it < maxiter:
         it += 1
         AP = zero_fixed(np.ascontiguousarray(apply_K(P)))
         _kernels.dot_rows(flat(P), flat(AP), pAp)
-        alpha = np.where(active & (pAp > 0), rz / np.where(pAp > 0, pAp, 1.0), 0.0)
+        bad = active & ~(pAp > 0)
+        if np.any(bad):
+            r = int(np.flatnonzero(bad)[0])
+            breakdown = (r, float(pAp[r]))
+            break
+        alpha = np.where(active, rz / np.where(pAp > 0, pAp, 1.0), 0.0)
         _kernels.cg_step(flat(U), flat(R), flat(P), flat(AP), alpha, res2)
         res = np.sqrt(res2)
         active = res > tol
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(res=f"{float(np.max(res / np.maximum(tol, 1e-300))):.3g}")
         if not np.any(active):
             break
         Z = zero_fixed(np.ascontiguousarray(apply_M(R)))
@@ -109,12 +149,9 @@ def _pcg(apply_K, apply_M, F, free_mask, rtol, atol, f_scale, maxiter, progress=
         beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
         _kernels.direction_update(flat(P), flat(Z), beta)
         rz = rz_new
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(res=float(np.max(res / np.maximum(tol, 1e-300))))
     if bar is not None:
         bar.close()
-    return U.reshape(shape), it, res, tol
+    return U.reshape(shape), it, res, tol, breakdown
 
 
 FFT_MAX_CONTRAST = 50.0
@@ -135,88 +172,184 @@ def auto_preconditioner(model: ParticleModel) -> str:
     return "fft" if full and contrast <= FFT_MAX_CONTRAST else "grain-amg"
 
 
-def _build_preconditioner(name: str, model: ParticleModel, free_dofs: np.ndarray, fixed: np.ndarray):
+def _build_preconditioner(name: str, model: ParticleModel, free_dofs: np.ndarray, fixed: np.ndarray,
+                          bonds: BondState | None = None):
     n, d = model.n_particles, model.dim
     if name == "fft":
         return FFTPreconditioner(model)
     if name == "grain-amg":
-        return GrainAMGPreconditioner(model, fixed)
+        return GrainAMGPreconditioner(model, fixed, bonds=bonds)
     if name in ("amg", "jacobi"):
-        K = assemble_stiffness(model)
+        K = assemble_stiffness(model, bonds)
         if name == "amg":
             return AMGPreconditioner(K[free_dofs][:, free_dofs], free_dofs, (n, d), d)
         return JacobiPreconditioner(K.diagonal(), (n, d))
     return lambda R: R  # 'none'
 
 
+#: Relative size of the tether ``delta = TETHER * mean(diag K)`` added to a direct factorization
+#: that is exactly singular (a mechanism: a particle held by too few bonds, e.g. at a pore).
+TETHER = 1e-10
+#: Residual a direct solve must reach, relative to ``max(||f||, f_scale)``, after refinement.
+DIRECT_RTOL = 1e-9
+_REFINE_STEPS = 8
+
+
+def _check_options(method, preconditioner, rtol, atol, f_scale, maxiter):
+    if method not in METHODS:
+        raise SolverInputError(f"`method` must be one of {', '.join(map(repr, METHODS))}; got {method!r}.")
+    if not callable(preconditioner) and preconditioner not in PRECONDITIONERS:
+        raise SolverInputError(
+            f"`preconditioner` must be one of {', '.join(map(repr, PRECONDITIONERS))} or a callable; "
+            f"got {preconditioner!r}."
+        )
+    for name, v in (("rtol", rtol), ("atol", atol), ("f_scale", f_scale)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v < 0:
+            raise SolverInputError(f"`{name}` must be a finite number >= 0; got {v!r}.")
+    if rtol >= 1:
+        raise SolverInputError(f"`rtol` must be < 1 (a relative residual reduction); got {rtol!r}. Typical: 1e-6 to 1e-10.")
+    if not (rtol > 0 or atol > 0):
+        raise SolverInputError(f"`rtol` or `atol` must be > 0; got rtol={rtol}, atol={atol}.")
+    if maxiter is not None and (isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1):
+        raise SolverInputError(f"`maxiter` must be None or an integer >= 1; got {maxiter!r}.")
+    cg_only = [name for name, given in (("preconditioner", callable(preconditioner) or preconditioner != "auto"),
+                                        ("maxiter", maxiter is not None)) if given]
+    if method == "direct" and cg_only:
+        raise SolverInputError(f"{' and '.join(f'`{c}`' for c in cg_only)} apply only to method='cg'; "
+                               "drop them or use method='cg' (or 'auto', which then picks CG).")
+    return cg_only
+
+
+def _solve_direct(model, F, free_dofs, bonds, f_scale, t0):
+    """Sparse LU of the free block; a singular factor (a mechanism) is tethered and refined."""
+    nr = F.shape[0]
+    n, d = model.n_particles, model.dim
+    K = assemble_stiffness(model, bonds)
+    Kff = sp.csc_array(K[free_dofs][:, free_dofs])
+    rhs = np.ascontiguousarray(F.reshape(nr, -1)[:, free_dofs].T)
+    delta = 0.0
+    try:
+        lu = spla.splu(Kff, permc_spec="MMD_AT_PLUS_A")
+    except RuntimeError:  # "Factor is exactly singular": zero-energy modes (mechanisms) on the free DOFs
+        delta = TETHER * float(np.abs(Kff.diagonal()).mean())
+        lu = spla.splu(sp.csc_array(Kff + delta * sp.eye_array(Kff.shape[0], format="csc")), permc_spec="MMD_AT_PLUS_A")
+    t1 = time.perf_counter()
+    x = lu.solve(rhs)
+    tol = DIRECT_RTOL * np.maximum(np.linalg.norm(rhs, axis=0), f_scale)
+    r = rhs - Kff @ x
+    res = np.linalg.norm(r, axis=0)
+    steps = 0
+    while np.any(res > tol) and steps < _REFINE_STEPS:  # iterative refinement against the exact K
+        x = x + lu.solve(np.ascontiguousarray(r))
+        r = rhs - Kff @ x
+        res = np.linalg.norm(r, axis=0)
+        steps += 1
+    if np.any(res > tol):
+        raise ConvergenceError(
+            f"the direct solve left a residual {np.max(res / np.maximum(tol, 1e-300)):.3g} times its tolerance "
+            f"after {steps} refinement steps (stiffness singular on the free DOFs, tether {delta:.3g}): the load "
+            "drives a mechanism. Check for particles held by too few bonds, or fix them."
+        )
+    U = np.zeros((nr, n * d))
+    U[:, free_dofs] = x.T
+    info = SolveInfo(True, 1 + steps, tuple(float(v) for v in res), "direct", "none", t1 - t0,
+                     time.perf_counter() - t1, tuple(float(v) for v in tol), delta)
+    return U.reshape(nr, n, d), info
+
+
 def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = None, method: str = "auto",
-          preconditioner: str = "auto", rtol: float = 1e-8, atol: float = 0.0, f_scale: float = 0.0,
+          preconditioner="auto", rtol: float = 1e-8, atol: float = 0.0, f_scale: float = 0.0,
           maxiter: int | None = None, evaluator: Evaluator | None = None, check: bool = True,
-          progress: bool = False) -> tuple[np.ndarray, SolveInfo]:
+          progress: bool = False, x0: np.ndarray | None = None,
+          bonds: BondState | None = None) -> tuple[np.ndarray, SolveInfo]:
     """Solve ``K U = F`` for a batch ``F`` (nr, n, d) with ``U = 0`` on ``fixed`` particles.
 
     Parameters
     ----------
     fixed : (n,) bool, particles whose displacement is held at zero (default: ``model.pinned``).
-    method : 'auto' (direct up to ``DIRECT_MAX_DOF`` free DOFs, else CG), 'direct' or 'cg'.
+    method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver up to ``DIRECT_MAX_DOF``
+        free DOFs and CG above, and CG whenever a CG-only option (``preconditioner`` other than
+        'auto', ``maxiter``) is given. A direct factorization that is exactly singular (a
+        mechanism, e.g. a particle held by one bond at a pore) gets a tether
+        ``TETHER * mean(diag K)`` on the free DOFs and iterative refinement against the exact
+        matrix; it must reach ``DIRECT_RTOL`` or ``ConvergenceError`` is raised.
     preconditioner : for CG: 'auto' ('fft' on a global lattice, else 'grain-amg'), 'fft',
         'grain-amg' (AMG on a sparse auxiliary matrix, memory-lean), 'amg' (AMG on the assembled
         matrix), 'jacobi', 'none', or a callable ``M(R) -> Z`` on (nr, n, d) batches (with an optional
         ``name`` attribute) built by the caller.
-    rtol, atol, f_scale, maxiter : CG stopping rule (module docstring); maxiter default 20 000.
-    check : raise ``ConvergenceError`` when CG does not converge (default True).
-    progress : show a tqdm bar for CG iterations.
+    rtol, atol, f_scale, maxiter : CG stopping rule (module docstring), ``0 <= rtol < 1``;
+        maxiter default 20 000.
+    check : raise ``ConvergenceError`` when CG does not converge or breaks down (default True).
+    progress : show a tqdm bar of CG iterations (with the residual over the tolerance).
+    x0 : (nr, n, d) initial guess for CG (warm start); not modified.
+    bonds : ``lattice.state.BondState``; broken bonds are left out of the stiffness. Particles
+        without an intact bond must be in ``fixed``.
+
+    Raises
+    ------
+    SolverInputError
+        Bad options or shapes, CG-only options with method='direct', free particles without bonds.
+    ConvergenceError
+        CG missed the tolerance within ``maxiter``, met non-positive curvature ``p.K p <= 0``
+        (reported at once: the stiffness is not positive definite on the free DOFs), or a
+        direct solve could not reach its residual.
     """
-    if method not in METHODS:
-        raise SolverInputError(f"`method` must be one of {', '.join(map(repr, METHODS))}; got {method!r}.")
-    if not callable(preconditioner) and preconditioner not in PRECONDITIONERS:
-        raise SolverInputError(
-            f"`preconditioner` must be one of {', '.join(map(repr, PRECONDITIONERS))}; got {preconditioner!r}."
-        )
-    if not (rtol > 0 or atol > 0):
-        raise SolverInputError(f"`rtol` or `atol` must be > 0; got rtol={rtol}, atol={atol}.")
+    cg_only = _check_options(method, preconditioner, rtol, atol, f_scale, maxiter)
     n, d = model.n_particles, model.dim
     F = np.ascontiguousarray(F, dtype=np.float64)
     if F.ndim != 3 or F.shape[1:] != (n, d):
         raise SolverInputError(f"`F` must have shape (nr, {n}, {d}); got {F.shape}.")
+    if x0 is not None and np.shape(x0) != F.shape:
+        raise SolverInputError(f"`x0` must have the shape of `F` {F.shape}; got {np.shape(x0)}.")
+    if evaluator is not None and bonds is not None and evaluator.bonds is not bonds:
+        raise SolverInputError("give `bonds` or an `evaluator` built with them, not both.")
+    if evaluator is not None:
+        bonds = evaluator.bonds
+    if bonds is not None:
+        bonds.check(model)
     if fixed is None:
         fixed = np.zeros(n, dtype=bool)
         fixed[model.pinned] = True
     fixed = np.asarray(fixed, dtype=bool)
+    if fixed.shape != (n,):
+        raise SolverInputError(f"`fixed` must be a boolean mask of shape ({n},); got {fixed.shape}.")
+    if bonds is not None and bonds.n_broken:
+        live = model.bonds[bonds.intact]
+        deg = np.bincount(live.ravel(), minlength=n)
+        loose = np.flatnonzero((deg == 0) & ~fixed)
+        if loose.size:
+            raise SolverInputError(
+                f"{loose.size} free particle(s) have no intact bond (e.g. particle {int(loose[0])}); fix them "
+                "(see lattice.state.connectivity(model, bonds).floating)."
+            )
     free_mask = np.repeat(~fixed[:, None], d, axis=1)
     free_dofs = np.flatnonzero(free_mask.ravel())
     if method == "auto":
-        method = "direct" if free_dofs.size <= DIRECT_MAX_DOF else "cg"
+        method = "cg" if cg_only or free_dofs.size > DIRECT_MAX_DOF else "direct"
     t0 = time.perf_counter()
-    nr = F.shape[0]
     if method == "direct":
-        K = assemble_stiffness(model)
-        Kff = K[free_dofs][:, free_dofs].tocsc()
-        lu = spla.splu(Kff, permc_spec="MMD_AT_PLUS_A")
-        t1 = time.perf_counter()
-        rhs = F.reshape(nr, -1)[:, free_dofs].T
-        x = lu.solve(np.ascontiguousarray(rhs))
-        U = np.zeros((nr, n * d))
-        U[:, free_dofs] = x.T
-        U = U.reshape(nr, n, d)
-        resid = (F.reshape(nr, -1)[:, free_dofs] - (Kff @ x).T)
-        res = tuple(float(v) for v in np.linalg.norm(resid, axis=1))
-        info = SolveInfo(True, 1, res, "direct", "none", t1 - t0, time.perf_counter() - t1)
-        return U, info
-    ev = evaluator or Evaluator(model)
+        return _solve_direct(model, F, free_dofs, bonds, f_scale, t0)
+    ev = evaluator or Evaluator(model, bonds)
     op = StiffnessOperator(model, ev)
     if callable(preconditioner):
         M, preconditioner = preconditioner, getattr(preconditioner, "name", type(preconditioner).__name__)
     else:
         if preconditioner == "auto":
             preconditioner = auto_preconditioner(model)
-        M = _build_preconditioner(preconditioner, model, free_dofs, fixed)
+        M = _build_preconditioner(preconditioner, model, free_dofs, fixed, bonds)
     maxiter = 20_000 if maxiter is None else int(maxiter)
     t1 = time.perf_counter()
-    U, it, res, tol = _pcg(op.apply, M, F, free_mask, rtol, atol, f_scale, maxiter, progress)
+    U, it, res, tol, breakdown = _pcg(op.apply, M, F, free_mask, rtol, atol, f_scale, maxiter, progress, x0)
     t2 = time.perf_counter()
-    converged = bool(np.all(res <= tol))
-    info = SolveInfo(converged, it, tuple(float(v) for v in res), "cg", preconditioner, t1 - t0, t2 - t1)
+    converged = breakdown is None and bool(np.all(res <= tol))
+    info = SolveInfo(converged, it, tuple(float(v) for v in res), "cg", preconditioner, t1 - t0, t2 - t1,
+                     tuple(float(v) for v in tol), 0.0, breakdown)
+    if check and breakdown is not None:
+        raise ConvergenceError(
+            f"CG ({preconditioner} preconditioner) broke down at iteration {it} of load case {breakdown[0]}: "
+            f"non-positive curvature p.K p = {breakdown[1]:.3g}, so the stiffness is not positive definite on "
+            "the free DOFs (a loose fragment or a mechanism). Fix the fragment's particles or check the bonds."
+        )
     if check and not converged:
         raise ConvergenceError(
             f"CG ({preconditioner} preconditioner) did not converge in {it} iterations: residual "
