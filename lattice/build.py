@@ -40,7 +40,7 @@ from rve.errors import InputError
 
 from . import _kernels_graph
 from .calibration import BondParameters, calibrate
-from .model import ParticleModel
+from .model import BOND_BULK, BOND_INTERFACE, ParticleModel
 from .structures import get_structure
 
 __all__ = ["discretize", "estimate_memory", "perfect_lattice", "ModelTooLargeError", "INTERFACE_RULES"]
@@ -296,6 +296,7 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
     Kp = np.zeros((n_ph, G))
     Tp = np.zeros((n_ph, G))
     params = [None] * n_ph
+    perms = np.zeros((n_ph, G), dtype=np.int64)
     for p, ph in enumerate(scene.phases):
         if ph is None:
             continue
@@ -317,6 +318,7 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
             )
         Kp[p] = bp.k[perm]
         Tp[p] = bp.tau[perm]
+        perms[p] = perm
         params[p] = bp
     pi, pj = phase[bi], phase[bj]
     ki, kj = Kp[pi, bg], Kp[pj, bg]
@@ -330,6 +332,8 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
     mid_phase = np.asarray(scene.phase_at((mid % model_box) * scale), dtype=np.int64) if not isinstance(scene, Homogeneous) else pi
     iface = (pi != pj) | (mid_phase != pi)
     n_iface = int(iface.sum())
+    kind = np.where(iface, BOND_INTERFACE, BOND_BULK).astype(np.int8)
+    end_groups = np.stack([perms[pi, bg], perms[pj, bg]], axis=1)
     removed_void_bonds = 0
     if n_iface:
         ib = np.flatnonzero(iface)
@@ -379,8 +383,9 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
             dead &= (tau[:, 0] == 0.0)
             removed_void_bonds = int(dead.sum())
             live = ~dead
-            bi, bj, bg, bs, k, tau, w, vec_lat = (bi[live], bj[live], bg[live], bs[live], k[live], tau[live],
-                                                  w[live], vec_lat[live])
+            bi, bj, bg, bs, k, tau, w, vec_lat, kind, end_groups = (
+                bi[live], bj[live], bg[live], bs[live], k[live], tau[live], w[live], vec_lat[live], kind[live],
+                end_groups[live])
             n_iface -= removed_void_bonds
     # -- connectivity: drop particles that do not wrap around the box ---------------------------------
     n_sites = len(frac)
@@ -406,8 +411,8 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
     new_index = -np.ones(n_sites, dtype=np.int64)
     new_index[keep_site] = np.arange(int(keep_site.sum()))
     live = keep_site[bi] & keep_site[bj]
-    bi, bj, bg, bs, k, tau, w, vec_lat = (bi[live], bj[live], bg[live], bs[live], k[live], tau[live], w[live],
-                                          vec_lat[live])
+    bi, bj, bg, bs, k, tau, w, vec_lat, kind, end_groups = (
+        bi[live], bj[live], bg[live], bs[live], k[live], tau[live], w[live], vec_lat[live], kind[live], end_groups[live])
     bonds = np.stack([new_index[bi], new_index[bj]], axis=1)
     comp_kept = comp[keep_site]
     uniq, first = np.unique(comp_kept, return_index=True)
@@ -451,5 +456,5 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
         vcell=vcell, group=bg, phase=ph_kept, n_vcells=st.n_vcells, pinned=first,
         component=comp_new, structure=st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
         thickness=thickness, grid=grid, site=np.flatnonzero(keep_site), lattice_rotation=R_lat,
-        reference=ref, info=info,
+        reference=ref, info=info, kind=kind, end_groups=end_groups,
     )

@@ -153,7 +153,7 @@ from . import _kernels_graph
 from .build import check_memory
 from .calibration import calibrate
 from .gb_balance import affine_balance, hydrostatic_balance, is_hydrostatically_isotropic
-from .model import ParticleModel
+from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, ParticleModel
 from .structures import get_structure
 
 __all__ = ["discretize_grains", "estimate_grain_memory", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP",
@@ -631,8 +631,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     new = -np.ones(n, dtype=np.int64)
     new[keep_p] = np.arange(int(keep_p.sum()))
     live = keep_p[bi] & keep_p[bj]
-    bi, bj, vec, L, shift, shell, k, tau, grp_i, cross = (
-        bi[live], bj[live], vec[live], L[live], shift[live], shell[live], k[live], tau[live], grp_i[live], cross[live])
+    bi, bj, vec, L, shift, shell, k, tau, grp_i, grp_j, cross = (
+        bi[live], bj[live], vec[live], L[live], shift[live], shell[live], k[live], tau[live], grp_i[live], grp_j[live],
+        cross[live])
     bonds = np.stack([new[bi], new[bj]], axis=1)
     X, grain, comp = X[keep_p], grain[keep_p], comp[keep_p]
     uniq, first = np.unique(comp, return_index=True)
@@ -714,7 +715,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         positions=X, cell=np.diag(box), bonds=bonds, shifts=shift, vectors=vec, k=k, tau=tau,
         vcell=shell.astype(np.int64), group=grp_i, phase=grain, n_vcells=st.n_shells, pinned=first,
         component=comp_new, structure=st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
-        thickness=1.0, info=info,
+        thickness=1.0, info=info, kind=np.where(cross, BOND_GRAIN_BOUNDARY, BOND_BULK).astype(np.int8),
+        end_groups=np.stack([grp_i, grp_j], axis=1),
     )
     if gb_compensation in ("balance", "affine"):
         balance = hydrostatic_balance if gb_compensation == "balance" else affine_balance

@@ -21,7 +21,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["ParticleModel"]
+__all__ = ["ParticleModel", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY"]
+
+#: Bond kinds (``ParticleModel.kind``): inside one phase, between two phases (or through a third
+#: one), across a grain boundary of a polycrystal.
+BOND_BULK, BOND_INTERFACE, BOND_GRAIN_BOUNDARY = 0, 1, 2
+BOND_KINDS = ("bulk", "interface", "grain boundary")
 
 
 def _freeze(obj, name, dtype, shape=None):
@@ -49,6 +54,9 @@ class ParticleModel:
     k : (m,) float64 per-end spring parameter [N/m]
     tau : (m, 2) float64 volumetric weight of the bond at its end 0 (i) and end 1 (j) [N/m]
     w : (m, 2) float64 weight of the bond's half elongation in the volumetric sum S of each end
+    kind : (m,) int8 ``BOND_BULK`` (0), ``BOND_INTERFACE`` (1) or ``BOND_GRAIN_BOUNDARY`` (2)
+    end_groups : (m, 2) int64 direction group of the bond in the material (crystal) frame of the
+        phase at each end (for per-direction parameters such as failure thresholds)
     vcell : (m,) int64 volumetric cell of the bond (same at both ends)
     group : (m,) int64 direction group of the bond in the global lattice frame
     phase : (n,) int64 phase index of each particle
@@ -85,6 +93,8 @@ class ParticleModel:
     reference: object = None  # BondParameters of the FFT reference medium (lattice frame)
     info: dict = field(default_factory=dict)
     w: np.ndarray | None = None  # (m, 2) weight of each bond end in its volumetric sum S (default 1)
+    kind: np.ndarray | None = None  # (m,) bond kind (default: bulk)
+    end_groups: np.ndarray | None = None  # (m, 2) group per end in its phase frame (default: group at both ends)
 
     def __post_init__(self) -> None:
         x = _freeze(self, "positions", np.float64)
@@ -101,8 +111,14 @@ class ParticleModel:
         if self.w is None:
             object.__setattr__(self, "w", np.ones((m, 2)))
         _freeze(self, "w", np.float64, (m, 2))
+        if self.kind is None:
+            object.__setattr__(self, "kind", np.zeros(m, dtype=np.int8))
+        _freeze(self, "kind", np.int8, (m,))
         _freeze(self, "vcell", np.int64, (m,))
         _freeze(self, "group", np.int64, (m,))
+        if self.end_groups is None:
+            object.__setattr__(self, "end_groups", np.stack([self.group, self.group], axis=1))
+        _freeze(self, "end_groups", np.int64, (m, 2))
         _freeze(self, "phase", np.int64, (n,))
         _freeze(self, "pinned", np.int64)
         _freeze(self, "component", np.int64, (n,))
