@@ -29,7 +29,7 @@ MODELS = dict(_models())
 
 def _without(model, keep):
     """The same model built without the bonds ``~keep`` (an independent route to a broken bond)."""
-    fields = {f: getattr(model, f)[keep] for f in ("bonds", "shifts", "vectors", "k", "tau", "w", "vcell", "group")}
+    fields = {f: getattr(model, f)[keep] for f in ("bonds", "shifts", "vectors", "k", "tau", "w", "vcell", "group", "kind", "end_groups")}
     return dataclasses.replace(model, **fields)
 
 
