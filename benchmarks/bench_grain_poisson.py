@@ -33,7 +33,7 @@ def main(argv=None) -> None:
                 try:
                     with warnings.catch_warnings():
                         warnings.simplefilter("ignore", UserWarning)
-                        m = lattice.discretize(p, "bcc", cells, gb_compensation=comp)
+                        m = lattice.discretize(p, "bcc", cells, boundaries={"compensation": comp})
                     h = solvers.homogenize(m, only="KG", method="cg",
                                            preconditioner=solvers.GrainAMGPreconditioner(m), rtol=1e-8)
                     cols += [f"{100 * (h.K / b['K_voigt'] - 1):12.2f}", f"{100 * (h.G / b['G_voigt'] - 1):12.2f}"]

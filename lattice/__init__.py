@@ -1,22 +1,36 @@
-"""Lattice engine: structures, calibration of bond parameters, and discretization of scenes."""
+"""Lattice engine: structures, calibration of bond parameters, and discretization of scenes.
+
+``discretize(scene, structure, cells)`` -> ``ParticleModel`` (immutable topology and parameters,
+with a typed ``report`` of the build and, on one global lattice, its ``embedding``); the state
+drivers change lives beside it (``BondState``, ``MechanicalState``; ``lattice.state``).
+"""
 
 from rve.errors import ConvergenceError, InputError, VcpmError
 from rve.materials import Anisotropic, Cubic, Isotropic, Material, MaterialError, Orthotropic
 
-from .build import INTERFACE_RULES, ModelTooLargeError, discretize, estimate_memory
+from .build import discretize, lattice_plan, perfect_lattice
 from .calibration import BondParameters, CalibrationError, bloch_eigenvalues, calibrate, stiffness_from_bonds
-from .gb_balance import BalanceError, affine_balance, hydrostatic_balance
-from .grains import AFFINE_GAP, AFFINE_MAX_POISSON, DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, bond_cutoffs, discretize_grains, estimate_grain_memory
 from .energy import Evaluator, affine_matrix
-from .model import ParticleModel
+from .gb_balance import BalanceError, affine_balance, hydrostatic_balance
+from .grains import AFFINE_GAP, AFFINE_MAX_POISSON, bond_cutoffs, discretize_grains
+from .memory import ModelTooLargeError, estimate_grain_memory, estimate_memory
+from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BOND_INTERFACE, BOND_KINDS, LatticeEmbedding, ParticleModel
+from .options import DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, INTERFACE_RULES, GrainBoundaries
+from .report import BuildReport, GrainBoundaryReport, InterfaceReport
 from .state import BondState, Connectivity, MechanicalState, connectivity, effective_parameters
 from .structures import STRUCTURES, Structure, get_structure
 
 __all__ = [
     "VcpmError", "InputError", "ConvergenceError",
     "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "Material", "MaterialError",
-    "discretize", "estimate_memory", "ModelTooLargeError", "INTERFACE_RULES",
+    "discretize", "discretize_grains", "lattice_plan", "perfect_lattice", "GrainBoundaries", "INTERFACE_RULES",
+    "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP", "AFFINE_MAX_POISSON", "bond_cutoffs",
+    "estimate_memory", "estimate_grain_memory", "ModelTooLargeError",
     "calibrate", "stiffness_from_bonds", "bloch_eigenvalues", "BondParameters", "CalibrationError",
-    "discretize_grains", "estimate_grain_memory", "bond_cutoffs", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD",
-    "AFFINE_GAP", "AFFINE_MAX_POISSON", "BalanceError", "affine_balance", "hydrostatic_balance", "Evaluator", "affine_matrix", "ParticleModel", "BondState", "MechanicalState", "Connectivity", "connectivity", "effective_parameters", "STRUCTURES", "Structure", "get_structure",
+    "BalanceError", "affine_balance", "hydrostatic_balance",
+    "Evaluator", "affine_matrix",
+    "ParticleModel", "LatticeEmbedding", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY",
+    "BuildReport", "InterfaceReport", "GrainBoundaryReport",
+    "BondState", "MechanicalState", "Connectivity", "connectivity", "effective_parameters",
+    "STRUCTURES", "Structure", "get_structure",
 ]

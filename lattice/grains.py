@@ -127,7 +127,7 @@ does not sit on one global lattice:
    positive springs cannot balance the boundary's volumetric forces: the build raises
    ``lattice.BalanceError`` rather than return a degenerate model.
 7. **Floating clusters** (particles not connected around the periodic box) are removed as in
-   ``lattice.build.discretize``.
+   ``lattice.build`` (the shared connectivity step of ``lattice.graph``).
 
 Grain-boundary particles (with a bond to another grain) are flagged in
 ``model.info['gb_mask']`` and counted (``gb_particles``, ``gb_fraction``); ``irregular_mask``
@@ -146,24 +146,24 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from rve.errors import InputError
 from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt
+from rve.polycrystal import Polycrystal
 from rve.tensors import young_poisson_from_bulk_shear
 
-from . import _kernels_graph
-from .build import check_memory
 from .calibration import calibrate
 from .gb_balance import affine_balance, hydrostatic_balance, is_hydrostatically_isotropic
+from .graph import BondGraph, assemble, remove_floating
+from .memory import check_memory, estimate_grain_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, ParticleModel
+from .options import (DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, GrainBoundaries, as_grain_boundaries,
+                      check_dimension, resolve_cells)
+from .report import BuildReport, GrainBoundaryReport
 from .structures import get_structure
 
 __all__ = ["discretize_grains", "estimate_grain_memory", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP",
            "AFFINE_MAX_POISSON", "bond_cutoffs"]
 
-GB_RULES = ("mean", "min", "max")
-GB_COMPENSATIONS = ("auto", "balance", "affine", "energy", "none")
-#: Overlap threshold in particle radii (Chen 2015, Sec. 3.3.4).
-DEFAULT_GB_THRESHOLD = 1.2
-DEFAULT_CELLS = 32
 #: Grains smaller than this many conventional cells (equivalent diameter) trigger a warning.
 MIN_GRAIN_SPACINGS = 3.0
 _ETA = 0.01  # window shift in cells: keeps exact lattice sites off the periodic window edges
@@ -189,41 +189,6 @@ def bond_cutoffs(structure: str, shells: int | None = None) -> np.ndarray:
     L = _lattice_lengths(st)
     S = st.n_shells
     return 0.5 * (L[:S] + L[1:S + 1])
-
-
-def estimate_grain_memory(structure: str, box, spacing: float, shells: int | None = None, n_rhs: int = 6) -> dict:
-    """Estimated peak bytes of building and homogenizing a per-grain model (no assembled matrix).
-
-    Counted: candidate sites of the fill (about 3 per particle, positions and labels), bond
-    arrays with their search temporaries (about 1.2 times the perfect lattice's bonds), the
-    incidence lists of the evaluator, and the CG work vectors for ``n_rhs`` load cases.
-    """
-    st = get_structure(structure, shells)
-    d = st.dim
-    vol = float(np.prod(np.asarray(box, float)))
-    n = int(vol / (st.particle_volume * spacing**d))
-    m = int(1.2 * n * st.n_groups)
-    G = st.n_vcells
-    build = 3 * n * (8 * d + 16) + n * 64 + m * (8 * (2 + 2 * d + 6) + 48)
-    solve = n * d * 8 * n_rhs * 8 + n * G * 8 * 2 * n_rhs + m * 8 * 4
-    return {"particles": n, "bonds": m, "bytes": int(build + solve)}
-
-
-def _check_inputs(scene, gb_threshold, gb_rule):
-    if not getattr(scene, "lattice_per_phase", False) or not hasattr(scene, "seeds"):
-        raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")
-    if gb_rule not in GB_RULES:
-        raise ValueError(f"`gb_rule` must be one of {', '.join(map(repr, GB_RULES))}; got {gb_rule!r}.")
-    thr = DEFAULT_GB_THRESHOLD if gb_threshold is None else gb_threshold
-    if isinstance(thr, bool) or not isinstance(thr, (int, float, np.integer, np.floating)):
-        raise TypeError(f"`gb_threshold` must be a real number of particle radii; got {gb_threshold!r}.")
-    thr = float(thr)
-    if not 0.0 < thr < 2.0:
-        raise ValueError(
-            f"`gb_threshold` must lie in (0, 2) particle radii; got {thr}. At 2 R or more, first "
-            "neighbours inside a grain would count as overlapping."
-        )
-    return thr
 
 
 def _wrap(x, box):
@@ -468,10 +433,11 @@ def _auto_compensation(C) -> str:
 
 
 def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
-                      max_memory: float | None = None, check_stability: bool = True,
-                      gb_threshold: float | None = None, gb_rule: str = "mean",
-                      gb_compensation: str = "auto", gb_fill_gaps: bool | None = None) -> ParticleModel:
+                      boundaries: GrainBoundaries | None = None, max_memory: float | None = None,
+                      check_stability: bool = True) -> ParticleModel:
     """Particle model of a polycrystal with one rotated lattice per grain (module docstring).
+
+    Usually called through ``lattice.discretize(polycrystal, ...)``.
 
     Parameters
     ----------
@@ -484,42 +450,36 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     shells : int, optional
         Neighbour shells (default of the structure). The hexagonal fourth shell (two chiral
         volumetric cells) is not supported.
+    boundaries : lattice.GrainBoundaries, optional
+        ``threshold`` (overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2),
+        ``rule`` ('mean', 'min', 'max': spring of a bond across a boundary), ``compensation``
+        (item 6: 'auto' is 'affine' for (nearly) isotropic crystals (Voigt and Reuss shear moduli
+        within ``AFFINE_GAP``, Poisson's ratio at most ``AFFINE_MAX_POISSON``), 'balance' for
+        other crystals whose hydrostatic stress is hydrostatic (cubic, square-symmetric 2D) and
+        'none' otherwise), ``fill_gaps`` (item 2; default on in 2D, off in 3D).
     max_memory : float, optional
         Refuse models estimated above this many bytes (default: available memory).
     check_stability : bool
         Passed to ``calibrate``.
-    gb_threshold : float, optional
-        Overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2.
-    gb_rule : {'mean', 'min', 'max'}
-        Spring of a bond across a grain boundary from the two grains' springs.
-    gb_fill_gaps : bool, optional
-        Refill the gaps overlap resolution leaves (module docstring, item 2); default True in 2D,
-        False in 3D.
-    gb_compensation : {'auto', 'balance', 'affine', 'energy', 'none'}
-        Boundary compensation of the module docstring (item 6). ``'auto'`` (default) is
-        ``'affine'`` for (nearly) isotropic crystals (Voigt and Reuss shear moduli within
-        ``AFFINE_GAP``, Poisson's ratio at most ``AFFINE_MAX_POISSON``), ``'balance'`` for other
-        crystals whose hydrostatic stress is hydrostatic
-        (cubic, square-symmetric 2D) and ``'none'`` otherwise. ``'balance'`` and ``'affine'``
-        record the Newton diagnostics in ``info['gb_balance']``; ``'energy'`` needs a cubic 3D
-        crystal and records its factor in ``info['gb_compensation_factor']``.
 
     Returns
     -------
     ParticleModel
-        Off-lattice model (``site`` and ``grid`` empty); ``phase`` is the grain of each
-        particle; ``info`` holds the diagnostics (``gb_mask``, ``gb_fraction``, ``irregular_mask``,
-        ``overlap_pairs``, ``removed_overlaps``, ``gap_sites_added``, ``empty_grains``,
-        ``grain_size_spacings`` ...).
+        Off-lattice model (no ``embedding``); ``phase`` is the grain of each particle, ``kind``
+        marks grain-boundary bonds; ``report.grain_boundaries`` holds the diagnostics (``gb_mask``,
+        ``irregular_mask``, ``overlap_pairs``, ``removed_overlaps``, ``gap_sites_added``,
+        ``empty_grains``, ``grain_size_spacings``, the balance's Newton record ...).
 
     Raises
     ------
-    ValueError
-        Bad rule or threshold, wrong dimension, a box shorter than twice the bond cutoff.
+    InputError (ValueError)
+        Wrong dimension, a box shorter than twice the bond cutoff, an unsupported shell count.
     ModelTooLargeError
         The memory estimate exceeds ``max_memory``.
     lattice.CalibrationError
         The crystal cannot be represented on (or is unstable on) the lattice.
+    lattice.BalanceError
+        The boundary springs cannot be balanced (e.g. nearly incompressible grains).
 
     Warns
     -----
@@ -528,59 +488,101 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         grain size in spacings), when grains end up without particles, and when floating
         clusters are removed.
     """
-    thr_R = _check_inputs(scene, gb_threshold, gb_rule)
-    if gb_fill_gaps is not None and not isinstance(gb_fill_gaps, (bool, np.bool_)):
-        raise TypeError(f"`gb_fill_gaps` must be True, False or None (default: on in 2D, off in 3D); "
-                        f"got {gb_fill_gaps!r}.")
-    if gb_compensation not in GB_COMPENSATIONS:
-        raise ValueError(f"`gb_compensation` must be one of {', '.join(map(repr, GB_COMPENSATIONS))}; "
-                         f"got {gb_compensation!r}.")
-    st = get_structure(structure, shells)
-    if st.dim != scene.dim:
-        lat = "'sc', 'bcc', 'fcc'" if scene.dim == 3 else "'hex', 'square'"
-        raise ValueError(f"`structure` {structure!r} is a {st.dim}D lattice but the scene is {scene.dim}D; use one of {lat}.")
+    if not isinstance(scene, Polycrystal):
+        raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")
+    opts = as_grain_boundaries(boundaries)
+    st, ncell, a = _grain_plan(scene, structure, shells, cells)
+    d = st.dim
+    box = np.asarray(scene.box, float)
+    R_particle = 0.5 * st.nn_distance * a
+    mids = bond_cutoffs(st.name, st.n_shells) * a
+    if np.any(box <= 2.0 * mids[-1]):
+        raise InputError(
+            f"the box {box.tolist()} must be longer than twice the bond cutoff {mids[-1]:.4g} m along every axis "
+            f"(periodic neighbour search); raise `cells` (got {ncell})."
+        )
+    est = estimate_grain_memory(st.name, box, a, st.n_shells)
+    check_memory(est, max_memory, f"a {st.name} polycrystal model with {ncell} cells per edge")
+    size = _grain_sizes(scene, st, a)
+    bp = calibrate(scene.crystal, st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
+                   check_stability=check_stability)
+    X, grain, sites = _grain_sites(scene, st, a, opts.threshold * R_particle, opts.fill_gaps)
+    graph = _neighbour_graph(X, grain, box, mids)
+    _grain_parameters(graph, st, bp, scene, opts.rule)
+    component, pinned = remove_floating(graph, stacklevel=5)
+    gb_mask, irregular = _boundary_masks(graph, st, a)
+    counts = _check_grains(graph.phase, scene.n_grains)
+    compensation = _auto_compensation(bp.stiffness) if opts.compensation == "auto" else opts.compensation
+    factor = 1.0
+    if compensation == "energy":
+        factor = _apply_energy_compensation(graph, scene, irregular, st.n_shells)
+    gbr = GrainBoundaryReport(
+        particle_radius=R_particle, threshold_R=opts.threshold, rule=opts.rule,
+        method="overlap deletion" if d == 3 else "cluster replacement", bond_cutoffs=tuple((mids / a).tolist()),
+        candidates=sites["candidates"], filled=sites["filled"], overlap_pairs=sites["overlap_pairs"],
+        removed_overlaps=sites["removed"], gap_sites_added=sites["gap_sites_added"],
+        gb_bonds=int(np.count_nonzero(graph.kind == BOND_GRAIN_BOUNDARY)), gb_mask=gb_mask, irregular_mask=irregular,
+        grain_particles=counts, empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)),
+        grain_size_spacings=float(size.mean()),
+        number_density_ratio=float(graph.n_particles * st.particle_volume * (a ** d) / np.prod(box)),
+        compensation=compensation, compensation_factor=factor, balance=None, calibration=bp,
+    )
+    report = BuildReport(
+        structure=st.name, shells=st.n_shells, cells=ncell, spacing=a, sites=sites["candidates"],
+        particles=graph.n_particles, bonds=graph.n_bonds, components=graph.counts["components"],
+        removed_floating=graph.counts["removed_floating"], memory_estimate_bytes=est["bytes"], schemes=(bp.scheme,),
+        grain_boundaries=gbr,
+    )
+    model = assemble(graph, component, pinned, structure=st.name, shells=st.n_shells, spacing=a,
+                     n_vcells=st.n_shells, plane=scene.plane, thickness=1.0, report=report, embedding=None)
+    if compensation in ("balance", "affine"):
+        balance = hydrostatic_balance if compensation == "balance" else affine_balance
+        k, record = balance(model, bp.stiffness, irregular)
+        report = dataclasses.replace(report, grain_boundaries=dataclasses.replace(gbr, balance=record))
+        model = dataclasses.replace(model, k=k, report=report)
+    return model
+
+
+# -- the steps ------------------------------------------------------------------------------------------
+
+
+def _grain_plan(scene, structure, shells, cells):
+    """Structure (dimension and volumetric cells checked), resolution and cell edge ``a``."""
+    st = check_dimension(structure, shells, scene)
     if not np.array_equal(st.vcell, st.shell):
-        raise ValueError(
+        raise InputError(
             f"{st.name!r} with {st.n_shells} shells has volumetric cells that are not whole shells (the chiral "
             "hexagonal fourth shell); a bond across a grain boundary would belong to different cells at its two "
             "ends. Use at most 3 shells."
         )
-    if cells is None:
-        cells = DEFAULT_CELLS
-    if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)) or cells < 1:
-        raise ValueError(f"`cells` must be a positive integer; got {cells!r}.")
+    ncell = resolve_cells(scene, cells)
+    return st, ncell, float(scene.box[0] / (ncell * np.diag(st.cell)[0]))
+
+
+def _grain_sizes(scene, st, a):
+    """Equivalent grain diameters in cell edges; warns when the grains are not resolved."""
     d = st.dim
-    edge = np.diag(st.cell)
-    box = np.asarray(scene.box, float)
-    a = float(box[0] / (int(cells) * edge[0]))
-    R_particle = 0.5 * st.nn_distance * a
-    thr = thr_R * R_particle
-    mids = bond_cutoffs(st.name, st.n_shells) * a
-    r_cut = float(mids[-1])
-    if np.any(box <= 2.0 * r_cut):
-        raise ValueError(
-            f"the box {box.tolist()} must be longer than twice the bond cutoff {r_cut:.4g} m along every axis "
-            f"(periodic neighbour search); raise `cells` (got {cells})."
-        )
-    est = estimate_grain_memory(st.name, box, a, st.n_shells)
-    check_memory(est, max_memory, f"a {st.name} polycrystal model with {cells} cells per edge")
-    size = (scene.volumes * (6.0 / math.pi if d == 3 else 4.0 / math.pi)) ** (1.0 / d) / (a * edge.max())
+    size = (scene.volumes * (6.0 / math.pi if d == 3 else 4.0 / math.pi)) ** (1.0 / d) / (a * np.diag(st.cell).max())
     if float(size.mean()) < MIN_GRAIN_SPACINGS:
         warnings.warn(
             f"grains are only {size.mean():.2f} lattice spacings across on average (smallest {size.min():.2f}; "
             f"equivalent diameter over the cell edge a = {a:.3g} m): grain boundaries dominate and the grains "
             f"are not resolved. Use at least {MIN_GRAIN_SPACINGS:g} spacings per grain (raise `cells` or lower "
             "the number of grains).",
-            UserWarning, stacklevel=3,
+            UserWarning, stacklevel=5,
         )
-    bp = calibrate(scene.crystal, st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
-                   check_stability=check_stability)
-    # -- 1. fill ----------------------------------------------------------------------------
-    fill_gaps = (d == 2) if gb_fill_gaps is None else bool(gb_fill_gaps)
-    depth = st.nn_distance * a if fill_gaps else 0.0
-    X, grain, n_candidates, _, reserve = _fill_grains(scene, st, a, reserve_depth=depth)
+    return size
+
+
+def _grain_sites(scene, st, a, thr, fill_gaps):
+    """Sites and phases steps: fill every grain with its lattice (item 1), resolve overlaps
+    (item 2: deletion in 3D, cluster replacement in 2D), refill gaps. Returns positions, grain of
+    each particle and the counts of the report."""
+    d = st.dim
+    box = np.asarray(scene.box, float)
+    fill = (d == 2) if fill_gaps is None else bool(fill_gaps)
+    X, grain, n_candidates, _, reserve = _fill_grains(scene, st, a, reserve_depth=st.nn_distance * a if fill else 0.0)
     n_filled = X.shape[0]
-    # -- 2. grain boundaries ----------------------------------------------------------------------
     if d == 3:
         keep, n_overlap = _delete_overlaps(X, grain, box, thr)
         X, grain = X[keep], grain[keep]
@@ -588,138 +590,86 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     else:
         X, grain, n_overlap = _replace_clusters(X, grain, box, thr)
         removed = n_filled - X.shape[0]
-    n_gap_filled = 0
-    if fill_gaps:
-        X, grain, n_gap_filled = _fill_gaps(X, grain, reserve, box,
-                                            thr if d == 2 else FILL_MIN_DISTANCE_3D * st.nn_distance * a)
-    # -- 3. bonds ----------------------------------------------------------------------------------
-    tree = cKDTree(X, boxsize=box)
-    pairs = tree.query_pairs(r_cut, output_type="ndarray")
+    n_gap = 0
+    if fill:
+        X, grain, n_gap = _fill_gaps(X, grain, reserve, box, thr if d == 2 else FILL_MIN_DISTANCE_3D * st.nn_distance * a)
+    return X, grain, {"candidates": int(n_candidates), "filled": int(n_filled), "overlap_pairs": int(n_overlap),
+                      "removed": int(removed), "gap_sites_added": int(n_gap)}
+
+
+def _neighbour_graph(X, grain, box, mids) -> BondGraph:
+    """Bonds step (item 3): all pairs closer than the cutoff, each in the shell of its length."""
+    r_cut = float(mids[-1])
+    pairs = cKDTree(X, boxsize=box).query_pairs(r_cut, output_type="ndarray")
     pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
     bi, bj = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
     vec = _min_image(X[bj] - X[bi], box)
-    L = np.linalg.norm(vec, axis=1)
-    ok = L < r_cut
-    bi, bj, vec, L = bi[ok], bj[ok], vec[ok], L[ok]
+    ok = np.linalg.norm(vec, axis=1) < r_cut
+    bi, bj, vec = bi[ok], bj[ok], vec[ok]
     shift = np.rint((X[bi] + vec - X[bj]) / box).astype(np.int64)
-    shell = np.searchsorted(mids, L, side="right")
-    nvec = vec / L[:, None]
+    shell = np.searchsorted(mids, np.linalg.norm(vec, axis=1), side="right").astype(np.int64)
+    return BondGraph(box=box, positions=X, phase=grain, i=bi, j=bj, shifts=shift, vectors=vec,
+                     group=np.zeros(bi.size, dtype=np.int64), vcell=shell)
+
+
+def _grain_parameters(graph: BondGraph, st, bp, scene, rule: str) -> None:
+    """Parameters and grain-boundary steps (item 4): per-end direction groups in each grain's
+    crystal frame, the crystal's springs and weights, ``rule`` across boundaries."""
+    d = st.dim
+    nvec = graph.vectors / np.linalg.norm(graph.vectors, axis=1)[:, None]
     Rs = np.array([p.rotation if p.rotation.shape[0] == d else p.rotation[:d, :d] for p in scene.phases])
-    gi, gj = grain[bi], grain[bj]
-    grp_i = _groups_per_end(st, nvec, Rs[gi], shell)
-    grp_j = _groups_per_end(st, nvec, Rs[gj], shell)
+    gi, gj = graph.phase[graph.i], graph.phase[graph.j]
+    grp_i = _groups_per_end(st, nvec, Rs[gi], graph.vcell)
+    grp_j = _groups_per_end(st, nvec, Rs[gj], graph.vcell)
     ki, kj = bp.k[grp_i], bp.k[grp_j]
     cross = gi != gj
-    if gb_rule == "mean":
-        k = np.where(cross, 0.5 * (ki + kj), ki)
-    elif gb_rule == "min":
-        k = np.where(cross, np.minimum(ki, kj), ki)
-    else:
-        k = np.where(cross, np.maximum(ki, kj), ki)
-    tau = np.stack([bp.tau[grp_i], bp.tau[grp_j]], axis=1)
-    # -- 4. floating clusters ---------------------------------------------------------------
-    n = X.shape[0]
-    comp, wraps = _kernels_graph.components(n, bi, bj, shift)
-    has_bond = np.zeros(n, dtype=bool)
-    has_bond[bi] = True
-    has_bond[bj] = True
-    floating = ~(wraps[comp] & has_bond)
-    n_floating = int(floating.sum())
-    if n_floating == n:
-        raise ValueError("no load-bearing particles are left (every cluster is floating); raise `cells`.")
-    keep_p = ~floating
-    new = -np.ones(n, dtype=np.int64)
-    new[keep_p] = np.arange(int(keep_p.sum()))
-    live = keep_p[bi] & keep_p[bj]
-    bi, bj, vec, L, shift, shell, k, tau, grp_i, grp_j, cross = (
-        bi[live], bj[live], vec[live], L[live], shift[live], shell[live], k[live], tau[live], grp_i[live], grp_j[live],
-        cross[live])
-    bonds = np.stack([new[bi], new[bj]], axis=1)
-    X, grain, comp = X[keep_p], grain[keep_p], comp[keep_p]
-    uniq, first = np.unique(comp, return_index=True)
-    comp_new = np.searchsorted(uniq, comp)
-    if n_floating:
-        warnings.warn(
-            f"removed {n_floating} particle(s) in floating clusters that are not connected around the periodic "
-            "box (they carry no load).", stacklevel=3,
-        )
-    # -- 5. diagnostics ------------------------------------------------------------------------
-    n_p = X.shape[0]
-    gb_mask = np.zeros(n_p, dtype=bool)
-    gb_mask[bonds[cross, 0]] = True
-    gb_mask[bonds[cross, 1]] = True
-    lengths = st.shell_lengths() * a
-    off = np.abs(L - lengths[shell]) > 1e-9 * a
+    combine = {"mean": lambda: 0.5 * (ki + kj), "min": lambda: np.minimum(ki, kj), "max": lambda: np.maximum(ki, kj)}
+    graph.k = np.where(cross, combine[rule](), ki)
+    graph.tau = np.stack([bp.tau[grp_i], bp.tau[grp_j]], axis=1)
+    graph.w = np.ones_like(graph.tau)
+    graph.group = grp_i
+    graph.end_groups = np.stack([grp_i, grp_j], axis=1)
+    graph.kind = np.where(cross, BOND_GRAIN_BOUNDARY, BOND_BULK).astype(np.int8)
+
+
+def _boundary_masks(graph: BondGraph, st, a):
+    """Particles with a bond across a boundary, and those whose bond set differs from the perfect
+    lattice's (missing or extra bonds, or a bond of irregular length; includes the seam)."""
+    n = graph.n_particles
+    cross = graph.kind == BOND_GRAIN_BOUNDARY
+    gb_mask = np.zeros(n, dtype=bool)
+    gb_mask[graph.i[cross]] = True
+    gb_mask[graph.j[cross]] = True
+    shell = graph.vcell
+    off = np.abs(np.linalg.norm(graph.vectors, axis=1) - (st.shell_lengths() * a)[shell]) > 1e-9 * a
     z_full = np.bincount(st.shell, minlength=st.n_shells)
-    coord = np.zeros((n_p, st.n_shells), dtype=np.int64)
-    np.add.at(coord, (bonds[:, 0], shell), 1)
-    np.add.at(coord, (bonds[:, 1], shell), 1)
+    coord = np.zeros((n, st.n_shells), dtype=np.int64)
+    np.add.at(coord, (graph.i, shell), 1)
+    np.add.at(coord, (graph.j, shell), 1)
     irregular = np.any(coord != z_full[None, :], axis=1)
-    irregular[bonds[off, 0]] = True
-    irregular[bonds[off, 1]] = True
-    irregular |= gb_mask
-    counts = np.bincount(grain, minlength=scene.n_grains)
+    irregular[graph.i[off]] = True
+    irregular[graph.j[off]] = True
+    return gb_mask, irregular | gb_mask
+
+
+def _check_grains(grain, n_grains):
+    """Particles per grain; warns when grains received none."""
+    counts = np.bincount(grain, minlength=n_grains)
     empty = np.flatnonzero(counts == 0)
     if empty.size:
         warnings.warn(
             f"{empty.size} grain(s) received no particle at this resolution (e.g. grain {int(empty[0])}); "
-            "they are absent from the model. Raise `cells`.", UserWarning, stacklevel=3,
+            "they are absent from the model. Raise `cells`.", UserWarning, stacklevel=5,
         )
-    gb_mask.setflags(write=False)
-    irregular.setflags(write=False)
-    info = {
-        "structure": st.name,
-        "shells": st.n_shells,
-        "cells": int(cells),
-        "spacing": a,
-        "particle_radius": R_particle,
-        "gb_threshold_R": thr_R,
-        "gb_rule": gb_rule,
-        "gb_method": "overlap deletion" if d == 3 else "cluster replacement",
-        "bond_cutoffs": (mids / a).tolist(),
-        "candidates": int(n_candidates),
-        "filled": int(n_filled),
-        "overlap_pairs": int(n_overlap),
-        "removed_overlaps": int(removed),
-        "gap_sites_added": int(n_gap_filled),
-        "removed_floating": n_floating,
-        "particles": int(n_p),
-        "bonds": int(bonds.shape[0]),
-        "gb_bonds": int(cross.sum()),
-        "gb_mask": gb_mask,
-        "gb_particles": int(gb_mask.sum()),
-        "gb_fraction": float(gb_mask.mean()),
-        "irregular_mask": irregular,
-        "irregular_particles": int(irregular.sum()),
-        "irregular_fraction": float(irregular.mean()),
-        "grain_particles": counts,
-        "empty_grains": empty.tolist(),
-        "grain_size_spacings": float(size.mean()),
-        "number_density_ratio": float(n_p * st.particle_volume * (a ** d) / np.prod(box)),
-        "components": int(len(uniq)),
-        "memory_estimate_bytes": est["bytes"],
-        "scheme": bp.scheme,
-        "calibration": bp,
-    }
-    if gb_compensation == "auto":
-        gb_compensation = _auto_compensation(bp.stiffness)
-    info["gb_compensation"] = gb_compensation
-    info["gb_compensation_factor"] = 1.0
-    if gb_compensation == "energy":
-        s_irr = _energy_compensation(scene, X, box, bonds, vec, k, tau, shell, irregular, st.n_shells)
-        s_p = np.where(irregular, s_irr, 1.0)
-        k = k * 0.5 * (s_p[bonds[:, 0]] + s_p[bonds[:, 1]])
-        tau = tau * np.stack([s_p[bonds[:, 0]], s_p[bonds[:, 1]]], axis=1)
-        info["gb_compensation_factor"] = float(s_irr)
-    model = ParticleModel(
-        positions=X, cell=np.diag(box), bonds=bonds, shifts=shift, vectors=vec, k=k, tau=tau,
-        vcell=shell.astype(np.int64), group=grp_i, phase=grain, n_vcells=st.n_shells, pinned=first,
-        component=comp_new, structure=st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
-        thickness=1.0, info=info, kind=np.where(cross, BOND_GRAIN_BOUNDARY, BOND_BULK).astype(np.int8),
-        end_groups=np.stack([grp_i, grp_j], axis=1),
-    )
-    if gb_compensation in ("balance", "affine"):
-        balance = hydrostatic_balance if gb_compensation == "balance" else affine_balance
-        k, info["gb_balance"] = balance(model, bp.stiffness, irregular)
-        model = dataclasses.replace(model, k=k)
-    return model
+    return counts
+
+
+def _apply_energy_compensation(graph: BondGraph, scene, irregular, n_cells) -> float:
+    """'energy' compensation: one factor on the irregular particles' parameters (item 6)."""
+    bonds = np.stack([graph.i, graph.j], axis=1)
+    s_irr = _energy_compensation(scene, graph.positions, graph.box, bonds, graph.vectors, graph.k, graph.tau,
+                                 graph.vcell, irregular, n_cells)
+    s_p = np.where(irregular, s_irr, 1.0)
+    graph.k = graph.k * 0.5 * (s_p[graph.i] + s_p[graph.j])
+    graph.tau = graph.tau * np.stack([s_p[graph.i], s_p[graph.j]], axis=1)
+    return float(s_irr)

@@ -17,11 +17,12 @@ its volumetric term over the bonds it has; nothing is renormalized.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
-__all__ = ["ParticleModel", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY"]
+__all__ = ["ParticleModel", "LatticeEmbedding", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY"]
 
 #: Bond kinds (``ParticleModel.kind``): inside one phase, between two phases (or through a third
 #: one), across a grain boundary of a polycrystal.
@@ -41,8 +42,39 @@ def _freeze(obj, name, dtype, shape=None):
 
 
 @dataclass(frozen=True, slots=True, eq=False)
+class LatticeEmbedding:
+    """How the particles of a model sit on one global lattice (what the FFT preconditioner needs).
+
+    Attributes
+    ----------
+    grid : (d,) int64 conventional cells per axis
+    site : (n,) int64 lattice-site index (cell-major, basis minor) of each particle
+    rotation : (d, d) float64 lattice frame -> sample frame
+    reference : BondParameters of the FFT reference medium (lattice frame), or None
+    n_sites : number of sites of the full lattice (``prod(grid) * n_basis``)
+    """
+
+    grid: np.ndarray
+    site: np.ndarray
+    rotation: np.ndarray
+    reference: object = None
+    n_sites: int = 0
+
+    def __post_init__(self) -> None:
+        g = _freeze(self, "grid", np.int64)
+        d = g.size
+        _freeze(self, "site", np.int64)
+        _freeze(self, "rotation", np.float64, (d, d))
+
+    @property
+    def complete(self) -> bool:
+        """Every site of the lattice holds a particle (no voids)."""
+        return int(self.site.size) == int(self.n_sites)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class ParticleModel:
-    """Lattice particle model in the reference configuration.
+    """Lattice particle model in the reference configuration: topology and parameters.
 
     Attributes
     ----------
@@ -53,20 +85,25 @@ class ParticleModel:
     vectors : (m, d) float64 reference bond vectors ``d_b`` [m]
     k : (m,) float64 per-end spring parameter [N/m]
     tau : (m, 2) float64 volumetric weight of the bond at its end 0 (i) and end 1 (j) [N/m]
-    w : (m, 2) float64 weight of the bond's half elongation in the volumetric sum S of each end
-    kind : (m,) int8 ``BOND_BULK`` (0), ``BOND_INTERFACE`` (1) or ``BOND_GRAIN_BOUNDARY`` (2)
-    end_groups : (m, 2) int64 direction group of the bond in the material (crystal) frame of the
-        phase at each end (for per-direction parameters such as failure thresholds)
     vcell : (m,) int64 volumetric cell of the bond (same at both ends)
-    group : (m,) int64 direction group of the bond in the global lattice frame
-    phase : (n,) int64 phase index of each particle
+    group : (m,) int64 direction group of the bond (global lattice frame; per-grain models: the
+        group seen from end 0)
+    phase : (n,) int64 phase index of each particle (the grain for polycrystals)
     n_vcells : number of volumetric cells per particle
     pinned : (c,) int64 one particle per connected component (fixes the rigid translations)
     component : (n,) int64 component index of each particle
+    structure, shells, spacing : lattice, neighbour shells, conventional cell edge a [m]
     plane, thickness : 2D assumptions (thickness multiplies the volume)
-    grid : (d,) int64 conventional cells per axis when the particles sit on one global lattice
-    site : (n,) int64 lattice-site index (cell-major, basis minor) of each particle, or empty
-    info : dict of build diagnostics
+    w : (m, 2) float64 weight of the bond's half elongation in the volumetric sum S of each end
+        (default 1)
+    kind : (m,) int8 ``BOND_BULK`` (0), ``BOND_INTERFACE`` (1) or ``BOND_GRAIN_BOUNDARY`` (2)
+    end_groups : (m, 2) int64 direction group of the bond in the material (crystal) frame of the
+        phase at each end (for per-direction parameters such as failure thresholds)
+    embedding : ``LatticeEmbedding`` when the particles sit on one global lattice, else None
+    report : ``lattice.report.BuildReport`` of the build (``info`` is its flat mapping)
+
+    The state that drivers change (intact bonds, displacements, strain) is not here: see
+    ``lattice.state``.
     """
 
     positions: np.ndarray
@@ -87,14 +124,11 @@ class ParticleModel:
     spacing: float
     plane: str = "strain"
     thickness: float = 1.0
-    grid: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    site: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
-    lattice_rotation: np.ndarray | None = None
-    reference: object = None  # BondParameters of the FFT reference medium (lattice frame)
-    info: dict = field(default_factory=dict)
-    w: np.ndarray | None = None  # (m, 2) weight of each bond end in its volumetric sum S (default 1)
-    kind: np.ndarray | None = None  # (m,) bond kind (default: bulk)
-    end_groups: np.ndarray | None = None  # (m, 2) group per end in its phase frame (default: group at both ends)
+    w: np.ndarray | None = None
+    kind: np.ndarray | None = None
+    end_groups: np.ndarray | None = None
+    embedding: LatticeEmbedding | None = None
+    report: object = None
 
     def __post_init__(self) -> None:
         x = _freeze(self, "positions", np.float64)
@@ -122,8 +156,8 @@ class ParticleModel:
         _freeze(self, "phase", np.int64, (n,))
         _freeze(self, "pinned", np.int64)
         _freeze(self, "component", np.int64, (n,))
-        _freeze(self, "grid", np.int64)
-        _freeze(self, "site", np.int64)
+        if self.embedding is not None and self.embedding.site.size != n:
+            raise ValueError(f"`embedding.site` must have one entry per particle ({n}); got {self.embedding.site.size}.")
         if m and (b.min() < 0 or b.max() >= n):
             raise ValueError("`bonds` must index particles 0..n-1.")
 
@@ -156,4 +190,26 @@ class ParticleModel:
     @property
     def on_lattice(self) -> bool:
         """True when every particle sits on a site of one global lattice (FFT preconditioning)."""
-        return self.site.size == self.n_particles and self.grid.size == self.dim
+        return self.embedding is not None
+
+    @property
+    def info(self):
+        """Read-only flat mapping of the build report (``lattice.report``); empty without one."""
+        return self.report.as_dict() if self.report is not None else MappingProxyType({})
+
+    # -- the lattice embedding, for callers of the earlier flat fields ---------------------------
+    @property
+    def grid(self) -> np.ndarray:
+        return self.embedding.grid if self.embedding is not None else np.zeros(0, dtype=np.int64)
+
+    @property
+    def site(self) -> np.ndarray:
+        return self.embedding.site if self.embedding is not None else np.zeros(0, dtype=np.int64)
+
+    @property
+    def lattice_rotation(self):
+        return None if self.embedding is None else self.embedding.rotation
+
+    @property
+    def reference(self):
+        return None if self.embedding is None else self.embedding.reference

@@ -41,7 +41,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 import numpy as np
 
@@ -95,9 +94,6 @@ class Polycrystal(Scene):
     volumes: np.ndarray = field(default_factory=lambda: np.zeros(0))
     textured: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     resolution: tuple = ()
-
-    #: ``lattice.discretize`` fills every grain with its own rotated lattice (``lattice.grains``).
-    lattice_per_phase: ClassVar[bool] = True
 
     @property
     def n_grains(self) -> int:

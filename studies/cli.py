@@ -136,7 +136,7 @@ def _homogenize(args) -> int:
         "C_Pa": None if res.C is None else res.C.tolist(),
         "bc": res.bc,
         "bounds_Pa": {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in b.items()},
-        "model": model.info,
+        "model": model.report.scalars(),
         "solver": {"method": res.solve_info.method, "preconditioner": res.solve_info.preconditioner,
                    "iterations": res.solve_info.n_iter, "wall_time_s": res.info["wall_time"]},
     }

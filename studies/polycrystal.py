@@ -199,7 +199,7 @@ def _run_gb_2d(p: dict) -> dict:
     scene = polycrystal(p["grains"], AL_2D, dim=2, seed=p["seed"], hard_core=0.4)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "hex", p["cells"], gb_rule=p["gb_rule"])
+        model = lattice.discretize(scene, "hex", p["cells"], boundaries={"rule": p["gb_rule"]})
     h = _homogenize(model, only="KG")
     b = rve.bounds(scene)
     return {
@@ -212,7 +212,7 @@ def _run_gb_2d(p: dict) -> dict:
 
 def gb_rules_2d(cells=(24, 48), grains=(20,), seeds=(0,), rules=("mean", "min", "max"), *, progress=False) -> pd.DataFrame:
     """2D hex aluminium (eq. 3.3.14): K, G normalized by the 2D bounds for the three GB rules."""
-    return sweep(grid(gb_rule=rules, cells=cells, grains=grains, seed=seeds), _run_gb_2d, progress=progress)
+    return sweep(grid(boundaries={"rule": rules}, cells=cells, grains=grains, seed=seeds), _run_gb_2d, progress=progress)
 
 
 def _run_texture(p: dict) -> dict:

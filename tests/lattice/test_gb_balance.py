@@ -36,7 +36,7 @@ def _build(scene, structure, cells, **kw):
 @pytest.fixture(scope="module")
 def cu_pair():
     p = polycrystal(4, METALS["Cu"], seed=0, hard_core=0.3)
-    return p, _build(p, "bcc", 10, gb_compensation="none"), _build(p, "bcc", 10, gb_compensation="balance")
+    return p, _build(p, "bcc", 10, boundaries={"compensation": "none"}), _build(p, "bcc", 10, boundaries={"compensation": "balance"})
 
 
 def test_affine_hydrostatic_state_is_an_equilibrium_with_the_crystal_energy(cu_pair):
@@ -91,7 +91,7 @@ def test_smaller_regularization_leaves_a_smaller_K_error(monkeypatch):
 
 def test_balance_is_deterministic(cu_pair):
     p, _, bal = cu_pair
-    again = _build(p, "bcc", 10, gb_compensation="balance")
+    again = _build(p, "bcc", 10, boundaries={"compensation": "balance"})
     assert np.array_equal(again.k, bal.k)
 
 
@@ -105,7 +105,7 @@ def test_homogenized_K_is_the_exact_polycrystal_value(crystal):
     h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
     K0 = rve.bounds(p)["K_exact_cubic"]
     assert h.K == pytest.approx(K0, rel=5e-3)  # cells 8: the _REG residual of a thick boundary zone
-    raw = _build(p, "bcc", 8, gb_compensation="none")
+    raw = _build(p, "bcc", 8, boundaries={"compensation": "none"})
     h0 = solvers.homogenize(raw, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(raw), rtol=1e-9)
     assert h0.K < 0.95 * K0  # without the balance the same scene is far off
 
@@ -128,7 +128,7 @@ def test_2d_square_symmetric_aluminium_on_hex_approaches_the_exact_2d_bulk_modul
     K = {}
     for fill in (None, False):
         for comp in ("auto", "none"):
-            m = _build(p, "hex", 16, gb_compensation=comp, gb_fill_gaps=fill)
+            m = _build(p, "hex", 16, boundaries={"compensation": comp, "fill_gaps": fill})
             h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
             K[fill, m.info["gb_compensation"]] = h.K / K2
             if fill is None:
@@ -165,7 +165,7 @@ def test_balance_is_refused_for_a_crystal_without_hydrostatic_symmetry():
     C = np.array([[281e9, 133e9, 9e9], [133e9, 200e9, -7e9], [9e9, -7e9, 114e9]])  # eq. 3.3.5 test crystal
     p = polycrystal(4, Anisotropic(C), dim=2, seed=0, hard_core=0.3)
     with pytest.raises(BalanceError, match="hydrostatic strain is hydrostatic"):
-        _build(p, "hex", 10, shells=1, gb_compensation="balance")
+        _build(p, "hex", 10, shells=1, boundaries={"compensation": "balance"})
     m = _build(p, "hex", 10, shells=1)
     assert m.info["gb_compensation"] == "none"
     assert issubclass(BalanceError, ValueError)
@@ -203,7 +203,7 @@ def test_star_openness_separates_full_and_one_sided_stars():
 @pytest.fixture(scope="module")
 def w_pair():
     p = polycrystal(4, METALS["W"], seed=0, hard_core=0.3)
-    return p, _build(p, "bcc", 10, gb_compensation="balance"), _build(p, "bcc", 10, gb_compensation="affine")
+    return p, _build(p, "bcc", 10, boundaries={"compensation": "balance"}), _build(p, "bcc", 10, boundaries={"compensation": "affine"})
 
 
 def _relaxation(m):
@@ -241,7 +241,7 @@ def test_affine_balance_reduces_the_shear_deficit_of_an_isotropic_polycrystal():
     K0, G0 = rve.bounds(p)["K_voigt"], rve.bounds(p)["G_voigt"]
     err = {}
     for comp in ("balance", "affine"):
-        m = _build(p, "bcc", 12, gb_compensation=comp)
+        m = _build(p, "bcc", 12, boundaries={"compensation": comp})
         h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-8)
         err[comp] = (h.K / K0 - 1, h.G / G0 - 1)
     print("K, G error [%]:", {c: np.round(100 * np.array(e), 3).tolist() for c, e in err.items()})
@@ -274,7 +274,7 @@ def test_near_incompressible_grains_raise_a_balance_error_naming_the_spring_shar
     otherwise end in a degenerate state with G 79 % too high)."""
     p = polycrystal(4, rve.Isotropic(E=100e9, nu=0.49), seed=0, hard_core=0.3)
     with pytest.raises(BalanceError, match=r"springs carry 3 % of the hydrostatic energy"):
-        _build(p, "bcc", 8, gb_compensation=comp)
+        _build(p, "bcc", 8, boundaries={"compensation": comp})
 
 
 @pytest.mark.parametrize("nu, comp, measured", [(-0.5, "affine", (-24.2, -15.7)), (0.45, "balance", (10.6, -2.3))])
@@ -299,7 +299,7 @@ def test_auxetic_and_high_poisson_grains_K_exact_and_G_error_shrinks(nu, comp, m
 
 @pytest.mark.slow
 def test_optional_3d_gap_filling_adds_distant_sites_and_helps_K_and_G():
-    """gb_fill_gaps=True in 3D (off by default): sites only where nothing is within 0.8 r_nn;
+    """boundaries={"fill_gaps": True} in 3D (off by default): sites only where nothing is within 0.8 r_nn;
     measured on W at 16 cells: K error -0.093 -> -0.048 %, G error -2.42 -> -2.21 %."""
     from scipy.spatial import cKDTree
 
@@ -307,7 +307,7 @@ def test_optional_3d_gap_filling_adds_distant_sites_and_helps_K_and_G():
     b = rve.bounds(p)
     res = {}
     for fill in (False, True):
-        m = _build(p, "bcc", 16, gb_fill_gaps=fill)
+        m = _build(p, "bcc", 16, boundaries={"fill_gaps": fill})
         h = solvers.homogenize(m, method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-8)
         res[fill] = (h.K / b["K_exact_cubic"] - 1, h.G / b["G_hill"] - 1, m)
     m = res[True][2]

@@ -49,7 +49,7 @@ def test_general_rotation_leaves_a_seam_but_no_grain_boundary():
     K0 = p.extra_bounds()["K_exact_cubic"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        raw = lattice.discretize(p, "bcc", 6, gb_compensation="none")
+        raw = lattice.discretize(p, "bcc", 6, boundaries={"compensation": "none"})
     assert 0.5 < solvers.homogenize(raw, only="KG").K / K0 < 0.99  # the raw seam is softer
     assert solvers.homogenize(m, only="KG").K == pytest.approx(K0, rel=5e-3)  # balanced like a boundary
 
@@ -71,7 +71,7 @@ def poly_model():
     p = polycrystal(8, CU, seed=2, hard_core=0.3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        m = lattice.discretize(p, "bcc", 8, gb_compensation="none")  # raw parameters are checked below
+        m = lattice.discretize(p, "bcc", 8, boundaries={"compensation": "none"})  # raw parameters are checked below
     return p, m
 
 
@@ -108,14 +108,14 @@ def test_parameters_follow_the_grain_frames_and_gb_rules(poly_model):
     assert cross.any()
     np.testing.assert_allclose(m.k[~cross], k0[~cross])
     np.testing.assert_allclose(m.k[cross], 0.5 * (k0 + k1)[cross])
-    lo = lattice.discretize(p, "bcc", 8, gb_rule="min", gb_compensation="none")
-    hi = lattice.discretize(p, "bcc", 8, gb_rule="max", gb_compensation="none")
+    lo = lattice.discretize(p, "bcc", 8, boundaries={"rule": "min", "compensation": "none"})
+    hi = lattice.discretize(p, "bcc", 8, boundaries={"rule": "max", "compensation": "none"})
     assert np.all(lo.k <= m.k + 1e-12) and np.all(hi.k >= m.k - 1e-12)
 
 
 def test_build_is_deterministic(poly_model):
     p, m = poly_model
-    m2 = lattice.discretize(p, "bcc", 8, gb_compensation="none")
+    m2 = lattice.discretize(p, "bcc", 8, boundaries={"compensation": "none"})
     np.testing.assert_array_equal(m.positions, m2.positions)
     np.testing.assert_array_equal(m.bonds, m2.bonds)
     np.testing.assert_array_equal(m.k, m2.k)
@@ -130,7 +130,7 @@ def test_gb_diagnostics(poly_model):
 
 def test_larger_threshold_deletes_more():
     p = polycrystal(4, CU, seed=3)
-    n = [lattice.discretize(p, "bcc", 8, gb_threshold=t).info["removed_overlaps"] for t in (0.8, 1.2, 1.6)]
+    n = [lattice.discretize(p, "bcc", 8, boundaries={"threshold": t}).info["removed_overlaps"] for t in (0.8, 1.2, 1.6)]
     assert n[0] < n[1] < n[2]
 
 
@@ -159,9 +159,12 @@ def test_coinciding_seeds_raise():
 @pytest.mark.parametrize(
     "kwargs, exc, match",
     [
-        ({"gb_rule": "avg"}, ValueError, r"`gb_rule` must be one of 'mean', 'min', 'max'; got 'avg'"),
-        ({"gb_threshold": 2.5}, ValueError, "gb_threshold"),
-        ({"gb_threshold": "1"}, TypeError, "gb_threshold"),
+        ({"boundaries": {"rule": "avg"}}, ValueError, r"`rule` must be one of 'mean', 'min', 'max'; got 'avg'"),
+        ({"boundaries": {"threshold": 2.5}}, ValueError, r"`threshold` must lie in \(0, 2\)"),
+        ({"boundaries": {"threshold": "1"}}, TypeError, "`threshold` must be a real number"),
+        ({"boundaries": {"rul": "min"}}, ValueError, "did you mean 'rule'"),
+        ({"boundaries": "min"}, TypeError, "`boundaries` must be a lattice.GrainBoundaries"),
+        ({"interface": "series"}, ValueError, "`interface` applies to bonds between phases on one global lattice"),
         ({"cells": 2}, ValueError, "twice the bond cutoff"),
         ({"max_memory": 1.0}, ModelTooLargeError, "GiB"),
         ({"structure": "hex"}, ValueError, "2D lattice"),
@@ -174,11 +177,17 @@ def test_bad_inputs(kwargs, exc, match):
         lattice.discretize(p, args.pop("structure"), args.pop("cells"), **args)
 
 
-def test_interface_options_are_rejected_for_global_lattice_scenes():
+def test_grain_boundary_options_are_rejected_for_global_lattice_scenes():
+    """Issue 10: an explicit default (rule 'mean') on a voxel scene was accepted while 'min' was refused."""
     import rve
 
-    with pytest.raises(ValueError, match="only to scenes with one lattice per grain"):
-        lattice.discretize(rve.homogeneous(CU), "bcc", 2, gb_rule="min")
+    for rule in ("min", "mean"):
+        with pytest.raises(ValueError, match="applies only to polycrystals"):
+            lattice.discretize(rve.homogeneous(CU), "bcc", 2, boundaries={"rule": rule})
+        with pytest.raises(ValueError, match="applies only to polycrystals"):
+            lattice.discretize(rve.voxels(np.zeros((4, 4, 4), int), [CU]), "bcc", 4, boundaries={"rule": rule})
+    with pytest.raises(ValueError, match="does not apply to a homogeneous scene"):
+        lattice.discretize(rve.homogeneous(CU), "bcc", 2, interface="series")
 
 
 def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
@@ -306,7 +315,7 @@ def test_energy_compensation_makes_the_hydrostatic_affine_energy_exact(poly_mode
     p, m0 = poly_model
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        m = discretize_grains(p, "bcc", m0.info["cells"], gb_compensation="energy")
+        m = discretize_grains(p, "bcc", m0.info["cells"], boundaries={"compensation": "energy"})
     ev = Evaluator(m)
     dl = ev.half_elongations(np.zeros((1, m.n_particles, 3)), np.array([[1.0, 1, 1, 0, 0, 0]]))
     K_aff = 2 * ev.energy_of(dl)[0] / (9 * m.volume)
@@ -322,26 +331,32 @@ def test_energy_compensation_leaves_a_perfect_lattice_unchanged():
     o = np.radians([0.0, 0.0, 90.0])
     p = polycrystal(4, CU, seed=0, orientations={"fraction": 1.0, "orientation": tuple(o)})
     m0 = discretize_grains(p, "bcc", 4)
-    m = discretize_grains(p, "bcc", 4, gb_compensation="energy")
+    m = discretize_grains(p, "bcc", 4, boundaries={"compensation": "energy"})
     assert m.info["gb_compensation_factor"] == 1.0
     assert np.array_equal(m.k, m0.k) and np.array_equal(m.tau, m0.tau)
 
 
 def test_unknown_gb_compensation_is_refused(poly_model):
-    with pytest.raises(ValueError, match="`gb_compensation` must be one of"):
-        discretize_grains(poly_model[0], "bcc", 6, gb_compensation="voronoi")
+    with pytest.raises(ValueError, match="`compensation` must be one of"):
+        discretize_grains(poly_model[0], "bcc", 6, boundaries={"compensation": "voronoi"})
 
 
-def test_discretize_defaults_to_energy_compensation_in_3d():
+def test_discretize_defaults_to_the_hydrostatic_balance_for_copper():
+    """The default compensation ('auto') is the balance for a cubic, anisotropic crystal: its Newton
+    record is there, only boundary springs changed, and every changed spring stays positive."""
     p = polycrystal(8, CU, seed=2, hard_core=0.3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         m = lattice.discretize(p, "bcc", 8)
-        raw = lattice.discretize(p, "bcc", 8, gb_compensation="none")
-    assert "gb_compensation_factor" in m.info
-    assert not np.allclose(m.k, raw.k)
-    with pytest.raises(ValueError, match="apply only to scenes with one lattice per grain"):
-        lattice.discretize(rve.homogeneous(CU), "bcc", gb_compensation="energy")
+        raw = lattice.discretize(p, "bcc", 8, boundaries={"compensation": "none"})
+    assert m.info["gb_compensation"] == "balance" and raw.info["gb_compensation"] == "none"
+    assert m.report.grain_boundaries.balance is not None and raw.report.grain_boundaries.balance is None
+    changed = m.k != raw.k
+    assert changed.any() and np.all(m.k[changed] > 0)
+    irregular = m.info["irregular_mask"]
+    assert np.all(irregular[m.bonds[changed]].any(axis=1))  # only bonds touching irregular particles
+    with pytest.raises(ValueError, match="applies only to polycrystals"):
+        lattice.discretize(rve.homogeneous(CU), "bcc", boundaries={"compensation": "energy"})
 
 
 def test_grain_amg_benchmark_script_runs(capsys):
@@ -362,7 +377,7 @@ def test_grain_amg_benchmark_script_runs(capsys):
 
 def test_gb_fill_gaps_must_be_a_bool(poly_model):
     p, _ = poly_model
-    with pytest.raises(TypeError, match="`gb_fill_gaps` must be True, False or None"):
-        lattice.discretize(p, "bcc", 8, gb_fill_gaps="yes")
-    with pytest.raises(ValueError, match="apply only to scenes with one lattice per grain"):
-        lattice.discretize(rve.homogeneous(CU), "bcc", 2, gb_fill_gaps=True)
+    with pytest.raises(TypeError, match="`fill_gaps` must be True, False or None"):
+        lattice.discretize(p, "bcc", 8, boundaries={"fill_gaps": "yes"})
+    with pytest.raises(ValueError, match="applies only to polycrystals"):
+        lattice.discretize(rve.homogeneous(CU), "bcc", 2, boundaries={"fill_gaps": True})

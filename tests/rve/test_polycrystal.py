@@ -11,7 +11,7 @@ from tests.conftest import METALS
 
 def test_scene_has_one_phase_per_grain_and_fractions_sum_to_one():
     p = polycrystal(12, METALS["Cu"], seed=3, hard_core=0.3)
-    assert isinstance(p, Polycrystal) and p.lattice_per_phase
+    assert isinstance(p, Polycrystal)
     assert len(p.phases) == 12 and p.angles.shape == (12, 3)
     assert p.phase_fractions().sum() == pytest.approx(1.0, abs=1e-12)
     assert np.all(p.phase_fractions() > 0)

@@ -130,7 +130,8 @@ def test_porous_composites_solve_with_the_default_solver(seed):
     """Issue 9 defect 3: pores leave particles held by too few bonds (mechanisms); the direct
     factorization was exactly singular. The tethered, refined direct solve equals CG."""
     scene = rve.spheres(0.45, n=8, matrix=MATS[0], inclusion=None, seed=seed)
-    model = lattice.discretize(scene, "bcc", cells=8)
+    with pytest.warns(UserWarning, match="lattice cells across"):  # 3.8 cells per diameter
+        model = lattice.discretize(scene, "bcc", cells=8)
     direct = solvers.homogenize(model, only="KG")
     assert direct.solve_info.method == "direct"
     cg = solvers.homogenize(model, only="KG", method="cg", rtol=1e-10)

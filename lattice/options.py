@@ -1,0 +1,120 @@
+"""Validated, frozen build options.
+
+``GrainBoundaries`` gathers the options of scenes with one lattice per grain (polycrystals,
+``lattice.grains``); ``discretize`` refuses it for other scenes, and refuses ``interface`` for
+scenes that have no interface between phases on one lattice (homogeneous blocks, polycrystals),
+so that an option never silently does nothing.
+"""
+
+from __future__ import annotations
+
+import numbers
+from dataclasses import dataclass, fields
+from difflib import get_close_matches
+
+import numpy as np
+
+from rve.errors import InputError
+from rve.scene import Homogeneous, Scene
+
+from .structures import Structure, get_structure
+
+__all__ = ["resolve_cells", "check_dimension", "DEFAULT_CELLS", "GrainBoundaries", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "INTERFACE_RULES",
+           "as_grain_boundaries", "check_interface_rule"]
+
+GB_RULES = ("mean", "min", "max")
+GB_COMPENSATIONS = ("auto", "balance", "affine", "energy", "none")
+#: Overlap threshold in particle radii (Chen 2015, Sec. 3.3.4).
+DEFAULT_GB_THRESHOLD = 1.2
+#: Conventional cells along the first box edge when ``cells`` is not given (heterogeneous scenes).
+DEFAULT_CELLS = 32
+#: Rules for the spring of a bond between two phases on one global lattice (``lattice.interfaces``).
+INTERFACE_RULES = ("series", "arithmetic", "harmonic")
+
+
+def _choice(value, name: str, options: tuple) -> str:
+    if not isinstance(value, str) or value not in options:
+        raise InputError(f"`{name}` must be one of {', '.join(map(repr, options))}; got {value!r}.")
+    return value
+
+
+@dataclass(frozen=True, slots=True)
+class GrainBoundaries:
+    """Grain-boundary options of a polycrystal build (``lattice.grains`` explains each one).
+
+    Parameters
+    ----------
+    threshold : float
+        Overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2 (Sec. 3.3.4).
+    rule : {'mean', 'min', 'max'}
+        Spring of a bond across a boundary from the two grains' springs (Fig. 3.3.6).
+    compensation : {'auto', 'balance', 'affine', 'energy', 'none'}
+        Boundary compensation (``lattice.grains`` item 6); 'auto' picks by the crystal.
+    fill_gaps : bool or None
+        Refill the gaps overlap resolution leaves; None: on in 2D, off in 3D.
+    """
+
+    threshold: float = DEFAULT_GB_THRESHOLD
+    rule: str = "mean"
+    compensation: str = "auto"
+    fill_gaps: bool | None = None
+
+    def __post_init__(self) -> None:
+        thr = self.threshold
+        if isinstance(thr, bool) or not isinstance(thr, numbers.Real):
+            raise TypeError(f"`threshold` must be a real number of particle radii; got {thr!r}.")
+        if not 0.0 < float(thr) < 2.0:
+            raise InputError(
+                f"`threshold` must lie in (0, 2) particle radii; got {thr}. At 2 R or more, first "
+                "neighbours inside a grain would count as overlapping."
+            )
+        object.__setattr__(self, "threshold", float(thr))
+        _choice(self.rule, "rule", GB_RULES)
+        _choice(self.compensation, "compensation", GB_COMPENSATIONS)
+        if self.fill_gaps is not None and not isinstance(self.fill_gaps, bool):
+            raise TypeError(f"`fill_gaps` must be True, False or None (default: on in 2D, off in 3D); "
+                            f"got {self.fill_gaps!r}.")
+
+
+def as_grain_boundaries(value) -> GrainBoundaries:
+    """``GrainBoundaries`` from None (defaults), an instance, or a mapping of its fields."""
+    if value is None:
+        return GrainBoundaries()
+    if isinstance(value, GrainBoundaries):
+        return value
+    if isinstance(value, dict):
+        valid = [f.name for f in fields(GrainBoundaries)]
+        unknown = [k for k in value if k not in valid]
+        if unknown:
+            hints = [f" (did you mean {m[0]!r}?)" if (m := get_close_matches(str(k), valid, 1)) else "" for k in unknown]
+            raise InputError(
+                "unknown grain-boundary option(s) " + ", ".join(f"{k!r}{h}" for k, h in zip(unknown, hints))
+                + f"; valid: {', '.join(valid)}."
+            )
+        return GrainBoundaries(**value)
+    raise TypeError(f"`boundaries` must be a lattice.GrainBoundaries, a dict of its fields or None; "
+                    f"got {type(value).__name__}.")
+
+
+def check_interface_rule(rule) -> str:
+    return _choice(rule, "interface", INTERFACE_RULES)
+
+
+def resolve_cells(scene: Scene, cells, default: int = DEFAULT_CELLS) -> int:
+    """The resolution: ``cells`` checked (a positive integer), or the scene's default."""
+    if cells is None:
+        return 1 if isinstance(scene, Homogeneous) else default
+    if isinstance(cells, bool) or not isinstance(cells, (int, np.integer)):
+        raise TypeError(f"`cells` must be a positive integer; got {type(cells).__name__} {cells!r}.")
+    if cells < 1:
+        raise InputError(f"`cells` must be >= 1; got {cells}.")
+    return int(cells)
+
+
+def check_dimension(structure: str, shells, scene: Scene) -> Structure:
+    """The structure, refused when its dimension is not the scene's."""
+    st = get_structure(structure, shells)
+    if st.dim != scene.dim:
+        lat = "'sc', 'bcc', 'fcc'" if scene.dim == 3 else "'hex', 'square'"
+        raise InputError(f"`structure` {structure!r} is a {st.dim}D lattice but the scene is {scene.dim}D; use one of {lat}.")
+    return st
