@@ -10,7 +10,8 @@ HDF5 layout (``save_h5`` / ``load_h5``, format version ``H5_FORMAT_VERSION``; no
                         bool, int, float, str -> attributes of the enclosing group
                         dataclasses       -> groups, attrs __vcpm_type__ = "dataclass" and
                                              __vcpm_class__ = "module:QualName" (vcpm modules only)
-                        dict              -> groups (__vcpm_type__ = "dict", key order kept)
+                        dict, MappingProxyType -> groups (__vcpm_type__ = "dict" / "mappingproxy",
+                                             key order kept)
                         list, tuple       -> groups (items "0", "1", ...)
                         None              -> an empty group (__vcpm_type__ = "none")
     /extra            user arrays given as ``save_h5(..., extra={name: array})``
@@ -26,6 +27,7 @@ import dataclasses
 import importlib
 import os
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 
@@ -119,9 +121,9 @@ def _put(group, name: str, value, where: str) -> None:
         g.attrs.create(_KEYS, names, dtype=h5py.string_dtype())
         for n in names:
             _put(g, n, getattr(value, n), where)
-    elif isinstance(value, dict):
+    elif isinstance(value, (dict, MappingProxyType)):
         g = group.create_group(name)
-        g.attrs[_TYPE] = "dict"
+        g.attrs[_TYPE] = "dict" if isinstance(value, dict) else "mappingproxy"
         keys = [_check_name(k, where) for k in value]
         g.attrs.create(_KEYS, keys, dtype=h5py.string_dtype())
         for k in keys:
@@ -208,6 +210,8 @@ def _get(group, name: str, where: str):
     values = {k: _get(node, k, where) for k in keys}
     if kind == "dict":
         return values
+    if kind == "mappingproxy":
+        return MappingProxyType(values)
     cls = _class(str(node.attrs[_CLASS]), where)
     wanted = {f.name for f in dataclasses.fields(cls) if f.init}
     required = {f.name for f in dataclasses.fields(cls) if f.init and f.default is dataclasses.MISSING

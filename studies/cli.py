@@ -273,14 +273,9 @@ def _demo(args) -> int:
     return 0
 
 
-def _cells_used(scene, disc: dict, model) -> int:
-    if disc.get("cells") is not None:
-        return int(disc["cells"])
-    if "cells" in model.info:
-        return int(model.info["cells"])
-    from lattice.build import _resolve_cells  # the documented default of lattice.discretize
-
-    return _resolve_cells(scene, None)
+def _cells_used(disc: dict, model) -> int:
+    """The resolution of the model: as asked for, else the default ``lattice.discretize`` chose."""
+    return int(disc["cells"]) if disc.get("cells") is not None else int(model.info["cells"])
 
 
 def _homogenize(args) -> int:
@@ -296,7 +291,7 @@ def _homogenize(args) -> int:
     model, res, b = run_scene(scene, disc, solve, progress=args.progress)
     wall = time.perf_counter() - t0
     print(format_report(f"{args.scene}", res, b, b.get("C_exact")))
-    record = homogenization_record(args.scene, scene, model, res, b, _cells_used(scene, disc, model), wall)
+    record = homogenization_record(args.scene, scene, model, res, b, _cells_used(disc, model), wall)
     if args.vtk:
         from lattice.io import save_vtk
 

@@ -151,6 +151,9 @@ def _accepts(value, hint) -> bool:
         elif t is str:
             if isinstance(value, str):
                 return True
+        elif isinstance(t, type):  # an object (e.g. BondState) that a TOML/JSON value never is
+            if isinstance(value, t):
+                return True
         else:
             return True
     return False

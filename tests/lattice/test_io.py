@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+from types import MappingProxyType
 
 import h5py
 import numpy as np
@@ -27,7 +28,7 @@ def _same(a, b, where="model"):
         for f in dataclasses.fields(a):
             if f.init:
                 _same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
-    elif isinstance(a, dict):
+    elif isinstance(a, (dict, MappingProxyType)):
         assert list(a) == list(b), f"{where}: keys {list(a)} != {list(b)}"
         for k in a:
             _same(a[k], b[k], f"{where}[{k!r}]")
@@ -42,8 +43,8 @@ def _same(a, b, where="model"):
 
 
 def _composite_bcc():
-    scene = rve.spheres(0.2, n=6, matrix=MATRIX, inclusion=SPHERE, seed=2, mc_sweeps=20)
-    return lattice.discretize(scene, "bcc", 6)
+    scene = rve.spheres(0.15, n=4, matrix=MATRIX, inclusion=SPHERE, seed=2, mc_sweeps=20)
+    return lattice.discretize(scene, "bcc", 11)  # 7986 DOF: CG (the direct solver is slow here)
 
 
 def _polycrystal_bcc():
@@ -52,7 +53,7 @@ def _polycrystal_bcc():
 
 def _composite_hex_2d():
     scene = rve.spheres(0.3, n=5, matrix=MATRIX, inclusion=SPHERE, seed=0, dim=2, mc_sweeps=20)
-    return lattice.discretize(scene, "hex", 12)
+    return lattice.discretize(scene, "hex", 16)
 
 
 @pytest.mark.parametrize("build", [_composite_bcc, _polycrystal_bcc, _composite_hex_2d],
@@ -64,31 +65,49 @@ def test_round_trip_is_lossless_and_gives_the_same_C(build, tmp_path):
     _same(model, back)
     # the fields the old writer dropped are really there (one-lattice models carry the FFT reference)
     if model.on_lattice:
-        assert isinstance(back.reference, lattice.BondParameters) and back.lattice_rotation.shape == (model.dim,) * 2
+        assert isinstance(back.embedding.reference, lattice.BondParameters)
+        assert back.embedding.rotation.shape == (model.dim,) * 2
     assert np.array_equal(back.w, model.w)
+    assert type(back.report) is type(model.report) and dict(back.info).keys() == dict(model.info).keys()
     C0 = solvers.homogenize(model, rtol=1e-10).C
     C1 = solvers.homogenize(back, rtol=1e-10).C
     assert np.abs(C1 - C0).max() <= 1e-12 * np.abs(C0).max()
     assert np.array_equal(load_h5_extra(path)["u"], np.arange(6.0).reshape(2, 3))
 
 
-def test_info_arrays_and_nested_dataclasses_are_stored_as_groups_and_datasets(tmp_path):
+def test_report_arrays_and_nested_dataclasses_are_stored_as_groups_and_datasets(tmp_path):
     model = _polycrystal_bcc()
-    assert isinstance(model.info["gb_mask"], np.ndarray)  # what the old writer turned into a repr
-    info = dict(model.info)
-    info["solve"] = solvers.SolveInfo(True, 3, (1e-9, 2e-9), "cg", "jacobi", 0.1, 0.2)
-    info["names"] = np.array(["a", "bc"])
-    info["nothing"] = None
-    model = dataclasses.replace(model, info=info)
+    gb = model.report.grain_boundaries
+    assert isinstance(gb.gb_mask, np.ndarray)  # what the old writer turned into a repr
     save_h5(model, tmp_path / "m.h5")
     with h5py.File(tmp_path / "m.h5", "r") as f:
-        assert isinstance(f["model/info/gb_mask"], h5py.Dataset) and f["model/info/gb_mask"].dtype == bool
-        assert isinstance(f["model/info/calibration/structure/vectors"], h5py.Dataset)
-        assert f["model/info/solve"].attrs["__vcpm_class__"] == "solvers.implicit:SolveInfo"
+        node = f["model/report/grain_boundaries"]
+        assert isinstance(node["gb_mask"], h5py.Dataset) and node["gb_mask"].dtype == bool
+        assert isinstance(node["calibration/structure/vectors"], h5py.Dataset)
+        assert node.attrs["__vcpm_class__"] == "lattice.report:GrainBoundaryReport"
+        assert node["balance"].attrs["__vcpm_type__"] == "mappingproxy"
         for name, obj in _walk(f):  # no opaque (pickled) blobs anywhere
             if isinstance(obj, h5py.Dataset):
                 assert obj.dtype.kind in "biufO", name
-    _same(model, load_h5(tmp_path / "m.h5"))
+    back = load_h5(tmp_path / "m.h5")
+    _same(model, back)
+    assert back.info["gb_fraction"] == model.info["gb_fraction"]
+
+
+def test_any_nested_vcpm_dataclass_str_arrays_and_none_round_trip(tmp_path):
+    """The walk is generic: a SolveInfo (solvers) in place of the report, str arrays, None, tuples."""
+    model = _composite_hex_2d()
+    extra = solvers.SolveInfo(True, 3, (1e-9, 2e-9), "cg", "jacobi", 0.1, 0.2)
+    odd = dataclasses.replace(model, report=extra)
+    save_h5(odd, tmp_path / "m.h5")
+    _same(odd, load_h5(tmp_path / "m.h5"))
+    from lattice.io import _get, _put
+
+    value = {"names": np.array(["a", "bc"]), "none": None, "t": (1, 2.5, "x", True), "empty": {}, "nested": [[1], []]}
+    with h5py.File(tmp_path / "v.h5", "w") as f:
+        _put(f, "v", value, "")
+    with h5py.File(tmp_path / "v.h5", "r") as f:
+        _same(value, _get(f, "v", ""))
 
 
 def _walk(f):
@@ -114,9 +133,9 @@ def test_other_format_versions_and_foreign_files_are_refused(tmp_path):
         load_h5(tmp_path)
 
 
-def test_unstorable_info_is_refused_and_leaves_no_file(tmp_path):
-    model = dataclasses.replace(_composite_hex_2d(), info={"callback": print})
-    with pytest.raises(TypeError, match="info.callback"):
+def test_unstorable_values_are_refused_and_leave_no_file(tmp_path):
+    model = dataclasses.replace(_composite_hex_2d(), report=print)
+    with pytest.raises(TypeError, match="model.report"):
         save_h5(model, tmp_path / "m.h5")
     assert list(tmp_path.iterdir()) == []
 

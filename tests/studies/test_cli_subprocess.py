@@ -79,10 +79,10 @@ def test_directory_as_scene(tmp_path):
 
 def test_convergence_error_exits_1_and_writes_nothing(tmp_path):
     def cg(d):
-        d["lattice"]["cells"] = 6
+        d["lattice"]["cells"] = 16
         d["solve"].update(method="cg", preconditioner="none", maxiter=1, rtol=1e-12)
 
-    scene = _scene(tmp_path, "spheres", cg)
+    scene = _scene(tmp_path, "laminate", cg)
     proc = vcpm("homogenize", scene, "-o", tmp_path / "r.json", "--vtk", tmp_path / "m.vtp", cwd=tmp_path)
     assert_one_line_error(proc, 1, "error: ")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]

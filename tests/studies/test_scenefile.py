@@ -43,7 +43,7 @@ def test_top_level_keys_outside_a_section_are_refused(tmp_path):
 
 @pytest.mark.parametrize("section, key, hint", [
     ("lattice", "cell", "cells"), ("lattice", "structur", "structure"), ("lattice", "maxiter", None),
-    ("solve", "rtl", "rtol"), ("solve", "boundary", None), ("solve", "cells", None),
+    ("solve", "rtl", "rtol"), ("solve", "zzz", None), ("solve", "cells", None),
 ])
 def test_unknown_lattice_and_solve_keys_are_refused(tmp_path, section, key, hint):
     data = valid_scene("homogeneous")
