@@ -248,3 +248,15 @@ def test_toml_and_json_give_the_same_scene(tmp_path):
     b, _, _ = load_scene_file(write_scene(tmp_path, json.loads(json.dumps(data)), "json"))
     assert np.array_equal(a.angles, b.angles) and np.array_equal(a.fractions, b.fractions)
     assert np.allclose(rve.bounds(a)["C_exact"], rve.bounds(b)["C_exact"], rtol=0, atol=0)
+
+
+def test_option_objects_pass_as_tables_and_state_objects_are_refused(tmp_path):
+    data = valid_scene("polycrystal")
+    data["lattice"]["boundaries"] = {"rule": "min"}
+    scene, disc, _ = load_scene_file(write_scene(tmp_path, data))
+    assert disc["boundaries"] == {"rule": "min"}
+    assert lattice.discretize(scene, **disc).info["gb_rule"] == "min"
+    data = valid_scene("homogeneous")
+    data["solve"]["bonds"] = [1, 2]
+    with pytest.raises(SceneFileError, match=r"\[solve\]: `bonds` must be BondState; got list"):
+        load_scene_file(write_scene(tmp_path, data))
