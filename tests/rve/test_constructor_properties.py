@@ -22,7 +22,7 @@ from rve.polycrystal import MAX_GRAINS
 
 from .. import corruptions as bad
 
-SETTINGS = settings(max_examples=500, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+SETTINGS = settings(max_examples=500, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 
 ISO = rve.Isotropic(E=70e9, nu=0.3)
 STIFF = rve.Isotropic(E=450e9, nu=0.17)

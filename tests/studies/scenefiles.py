@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import os
 import re
 from pathlib import Path
 
@@ -86,3 +87,13 @@ def valid_scene(kind: str) -> dict:
 
 
 SCENE_TYPES = ("homogeneous", "laminate", "voxels", "spheres", "polycrystal")
+
+
+def unwritable_dir(tmp_path: Path) -> Path:
+    """A directory where no file can be created (for root, whom permission bits do not stop: /sys)."""
+    if os.geteuid() == 0:
+        return Path("/sys")
+    d = Path(tmp_path) / "ro"
+    d.mkdir()
+    d.chmod(0o500)
+    return d

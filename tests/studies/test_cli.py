@@ -13,6 +13,8 @@ import studies.cli as cli
 from studies.cli import DIMENSIONLESS_BOUNDS, main
 from studies.scenefile import SceneFileError, load_scene_file
 
+from .scenefiles import unwritable_dir, valid_scene, write_scene
+
 LAMINATE = """
 [materials]
 a = { type = "isotropic", E = 70e9, nu = 0.3 }
@@ -97,8 +99,6 @@ def test_csv_row_has_cells_particles_and_no_empty_C_for_KG(laminate, tmp_path):
 
 
 def test_spheres_and_polycrystal_bounds_keep_dimensionless_names(tmp_path):
-    from .scenefiles import valid_scene, write_scene
-
     for kind, dimless in (("spheres", "phi"), ("polycrystal", "n_grains")):
         path = write_scene(tmp_path, valid_scene(kind), name=kind)
         out = tmp_path / f"{kind}.csv"
@@ -117,21 +117,12 @@ def _no_solve(monkeypatch):
     monkeypatch.setattr(studies.scenefile, "load_scene_file", boom)
 
 
-def _unwritable_dir(tmp_path) -> Path:
-    if os.geteuid() == 0:  # root writes through permission bits; /sys is read-only for everyone
-        return Path("/sys")
-    d = tmp_path / "ro"
-    d.mkdir()
-    d.chmod(0o500)
-    return d
-
-
 @pytest.mark.parametrize("case", ["missing-dir", "unwritable-dir", "bad-suffix", "vtk-exists", "vtk-suffix", "is-dir"])
 def test_output_paths_are_checked_before_any_work(case, laminate, tmp_path, monkeypatch, capsys):
     _no_solve(monkeypatch)
     args = {
         "missing-dir": ["-o", str(tmp_path / "nope" / "r.json")],
-        "unwritable-dir": ["-o", str(_unwritable_dir(tmp_path) / "r.json")],
+        "unwritable-dir": ["-o", str(unwritable_dir(tmp_path) / "r.json")],
         "bad-suffix": ["-o", str(tmp_path / "r.txt")],
         "vtk-exists": ["--vtk", str(tmp_path / "m.vtp")],
         "vtk-suffix": ["--vtk", str(tmp_path / "m.json")],
@@ -145,8 +136,6 @@ def test_output_paths_are_checked_before_any_work(case, laminate, tmp_path, monk
 
 
 def test_an_output_that_is_the_scene_file_is_refused_even_with_force(tmp_path, monkeypatch, capsys):
-    from .scenefiles import valid_scene, write_scene
-
     _no_solve(monkeypatch)
     scene = write_scene(tmp_path, valid_scene("homogeneous"), "json")
     assert main(["homogenize", str(scene), "-o", str(scene), "--force"]) == 2

@@ -12,10 +12,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from .scenefiles import dump_toml, labels_file, valid_scene
+from .scenefiles import dump_toml, labels_file, unwritable_dir, valid_scene
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -88,15 +87,6 @@ def test_convergence_error_exits_1_and_writes_nothing(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]
 
 
-def _unwritable_dir(tmp_path) -> Path:
-    if os.geteuid() == 0:  # root writes through permission bits; /sys is read-only for everyone
-        return Path("/sys")
-    d = tmp_path / "ro"
-    d.mkdir()
-    d.chmod(0o500)
-    return d
-
-
 @pytest.mark.parametrize("case", ["missing-dir", "unwritable-dir", "vtk-exists", "figure-exists"])
 def test_output_paths_fail_before_the_solve(case, tmp_path):
     scene = _scene(tmp_path, "polycrystal", _set("lattice", "cells", 12))
@@ -104,7 +94,7 @@ def test_output_paths_fail_before_the_solve(case, tmp_path):
     (tmp_path / "old.png").write_text("keep")
     cmd, args, text = {
         "missing-dir": ("homogenize", ["-o", tmp_path / "no" / "r.json"], "does not exist; create it first"),
-        "unwritable-dir": ("homogenize", ["-o", _unwritable_dir(tmp_path) / "r.json"], "is not writable"),
+        "unwritable-dir": ("homogenize", ["-o", unwritable_dir(tmp_path) / "r.json"], "is not writable"),
         "vtk-exists": ("homogenize", ["--vtk", tmp_path / "old.vtp"], "exists; pass --force"),
         "figure-exists": ("converge", ["--cells", 8, 12, "--figure", tmp_path / "old.png"], "exists; pass --force"),
     }[case]
@@ -153,7 +143,6 @@ def test_the_installed_vcpm_script_gives_the_same_one_line_errors(tmp_path):
 def test_voxels_labels_file_loads_through_the_cli(tmp_path):
     """The happy path of the label-image branch (the error cases above all refuse before it)."""
     labels_file(tmp_path)
-    np.save(tmp_path / "labels.npy", np.load(tmp_path / "labels.npy"))
     scene = _scene(tmp_path, "voxels")
     proc = vcpm("homogenize", scene, "-o", tmp_path / "r.csv", "--only", "KG", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
