@@ -115,8 +115,11 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_file(tmp_path):
     data["lattice"]["cells"] = 40
     data["solve"].update(method="cg", preconditioner="jacobi", rtol=1e-14, maxiter=10**6)
     out = tmp_path / "r.json"
+    # A shell without job control starts background jobs with SIGINT ignored, and Python then (rightly)
+    # installs no KeyboardInterrupt handler; give the child the disposition of an interactive Ctrl-C.
     proc = subprocess.Popen([sys.executable, "-m", "studies.cli", "homogenize", str(fifo), "-o", str(out)],
-                            cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            cwd=tmp_path, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         with open(fifo, "w") as fh:  # returns when the CLI has opened the scene file
             fh.write(dump_toml(data))
