@@ -48,6 +48,7 @@ __all__ = [
     "stiffness_from_bonds",
     "bloch_eigenvalues",
     "SCHEMES",
+    "bond_strain_rows",
 ]
 
 
@@ -118,8 +119,9 @@ class BondParameters:
                               None if self.target is None else self.target * factor)
 
 
-def _voigt_c(n: np.ndarray) -> np.ndarray:
-    """Rows c_b with n.eps.n = c_b . e_voigt (engineering shear)."""
+def bond_strain_rows(n: np.ndarray) -> np.ndarray:
+    """Rows ``c_b`` with ``n_b . eps . n_b = c_b . e`` for unit vectors ``n`` (m, d), Voigt ``e``
+    with engineering shear: ``(n1^2, n2^2, n3^2, n2 n3, n1 n3, n1 n2)``, in 2D ``(n1^2, n2^2, n1 n2)``."""
     if n.shape[1] == 3:
         return np.stack([n[:, 0] ** 2, n[:, 1] ** 2, n[:, 2] ** 2,
                          n[:, 1] * n[:, 2], n[:, 0] * n[:, 2], n[:, 0] * n[:, 1]], axis=1)
@@ -132,7 +134,7 @@ def _design(structure: Structure, spacing: float, thickness: float) -> tuple[np.
     L = np.linalg.norm(v, axis=1)
     n = v / L[:, None]
     lb = 0.5 * L
-    c = _voigt_c(n) * lb[:, None]  # l_b c_b
+    c = bond_strain_rows(n) * lb[:, None]  # l_b c_b
     Vp = structure.particle_volume * spacing**structure.dim * (thickness if structure.dim == 2 else 1.0)
     nv = c.shape[1]
     G = structure.n_groups

@@ -16,6 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from . import _kernels
+from .calibration import bond_strain_rows
 from .model import ParticleModel
 from .state import BondState, effective_parameters
 
@@ -27,17 +28,11 @@ def voigt_size(dim: int) -> int:
 
 
 def affine_matrix(model: ParticleModel) -> np.ndarray:
-    """(m, nv) matrix ``A`` with affine half elongations ``dl_aff = A @ e_voigt``."""
+    """(m, nv) matrix ``A`` with affine half elongations ``dl_aff = A @ e_voigt``: ``A_b = l_b c_b``
+    (``l_b`` half the bond length, ``c_b`` of ``lattice.calibration.bond_strain_rows``)."""
     d = model.vectors
     L = np.linalg.norm(d, axis=1)
-    n = d / L[:, None]
-    lb = 0.5 * L
-    if model.dim == 3:
-        c = np.stack([n[:, 0] ** 2, n[:, 1] ** 2, n[:, 2] ** 2,
-                      n[:, 1] * n[:, 2], n[:, 0] * n[:, 2], n[:, 0] * n[:, 1]], axis=1)
-    else:
-        c = np.stack([n[:, 0] ** 2, n[:, 1] ** 2, n[:, 0] * n[:, 1]], axis=1)
-    return c * lb[:, None]
+    return bond_strain_rows(d / L[:, None]) * (0.5 * L)[:, None]
 
 
 def elongation_matrix(model: ParticleModel) -> sp.csr_array:

@@ -67,7 +67,23 @@ def young_poisson(K: float, G: float, dim: int = 3, plane: str = "strain") -> tu
 
 @dataclass(frozen=True)
 class Homogenization:
-    """Effective properties of one model. Moduli in Pa; ``C`` is None when ``only="KG"``."""
+    """Effective properties of one model. Moduli in Pa; ``C`` is None when ``only="KG"``.
+
+    Attributes
+    ----------
+    C : (6, 6) or (3, 3) Voigt stiffness [Pa] (energy route), or None for ``only="KG"``
+    K, G, E, nu : isotropic moduli [Pa] (Voigt projection of C, or the two loadings of eq. 4.5.4);
+        2D: area bulk modulus, in-plane shear, and E, nu by the scene's plane relation
+    strains : (nr, nv) applied macroscopic strains; energies : (nr,) relaxed energies [J]
+    C_virial : the force route (volume-averaged virial stress per unit strain), or None
+    bc : 'periodic' or 'kubc'
+    solve_info : ``solvers.SolveInfo`` of the batched solve
+    info : dict with ``particles``, ``bonds``, ``dof``, ``load_cases``, ``n_fixed`` (counts),
+        ``setup_time`` and ``wall_time`` [s], and for the full C ``virial_mismatch`` (max
+        ``|C_virial - C|`` over max ``|C|``: zero at exact equilibrium), ``virial_asymmetry``
+        (max ``|C_virial - C_virial^T|`` over max ``|C|``) and ``min_eigenvalue_ratio``
+        (smallest over largest eigenvalue of C; positive for a stable material)
+    """
 
     C: np.ndarray | None
     K: float

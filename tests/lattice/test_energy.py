@@ -80,41 +80,56 @@ def test_hessian_positive_semidefinite_with_translation_nullspace(name):
     assert n_zero == m.dim * int(m.component.max() + 1)
 
 
-def test_kernels_python_twins_agree(rng):
-    """Each numba kernel's pure-Python body (``.py_func``) gives the compiled result."""
+def test_kernels_match_naive_loops_and_their_python_twins(rng):
+    """Each numba kernel against explicit loops written independently (``tests.reference``), and
+    its pure-Python body (``.py_func``, what a NUMBA_DISABLE_JIT coverage run executes) against both."""
     from lattice import _kernels
+    from tests.reference import bond_quantities_naive
 
     m = MODELS["hex-voxels"]
     ev = Evaluator(m)
     nr = 2
     u = rng.standard_normal((nr, m.n_particles, m.dim))
-    aff = rng.standard_normal((nr, m.n_bonds))
+    e = rng.standard_normal((nr, 3))
+    ref = [bond_quantities_naive(m, u[r], e[r]) for r in range(nr)]
+    dl_ref, S_ref, P_ref, g_ref, f_ref = (np.stack([q[k] for q in ref]) for k in range(5))
+    aff = np.ascontiguousarray(e @ ev.A.T)
     out_c, out_p = np.empty((nr, m.n_bonds)), np.empty((nr, m.n_bonds))
     _kernels.bond_dl(u, m.bonds, ev.nvec, aff, out_c)
     _kernels.bond_dl.py_func(u, m.bonds, ev.nvec, aff, out_p)
-    np.testing.assert_allclose(out_c, out_p, rtol=1e-13)
+    scale = np.abs(dl_ref).max()
+    np.testing.assert_allclose(out_c, dl_ref, rtol=1e-12, atol=1e-13 * scale)
+    np.testing.assert_allclose(out_p, dl_ref, rtol=1e-12, atol=1e-13 * scale)
     S, P = ev.sums(out_c)
     S2, P2 = np.empty_like(S), np.empty_like(P)
     _kernels.cell_sums.py_func(out_c, m.tau, m.w, m.vcell, ev.inc_ptr, ev.inc_bond, ev.inc_end, S2, P2)
-    np.testing.assert_allclose(S, S2, rtol=1e-13)
-    np.testing.assert_allclose(P, P2, rtol=1e-13)
+    for got in (S, S2):
+        np.testing.assert_allclose(got, S_ref, rtol=1e-11, atol=1e-12 * np.abs(S_ref).max())
+    for got in (P, P2):
+        np.testing.assert_allclose(got, P_ref, rtol=1e-11, atol=1e-12 * np.abs(P_ref).max())
     g = ev.bond_gradient(out_c)
     g2 = np.empty_like(g)
     _kernels.bond_gradient.py_func(out_c, m.k, m.tau, m.w, m.vcell, m.bonds, S, P, g2)
-    np.testing.assert_allclose(g, g2, rtol=1e-13)
+    for got in (g, g2):
+        np.testing.assert_allclose(got, g_ref, rtol=1e-11, atol=1e-12 * np.abs(g_ref).max())
     f = ev.forces_from_gradient(g)
     f2 = np.empty_like(f)
     _kernels.particle_forces.py_func(g, ev.nvec, ev.inc_ptr, ev.inc_bond, ev.inc_end, f2)
-    np.testing.assert_allclose(f, f2, rtol=1e-12, atol=1e-12 * np.abs(f).max())
+    for got in (f, f2):
+        np.testing.assert_allclose(got, f_ref, rtol=1e-11, atol=1e-12 * np.abs(f_ref).max())
+    # Hessian action: the energy is quadratic, so K v = -f(v) at zero strain (naive loops)
+    Kv_ref = -np.stack([bond_quantities_naive(m, u[r])[4] for r in range(nr)])
     vt = np.ascontiguousarray(u.transpose(1, 0, 2))
     Sb, Pb, out = np.empty((m.n_particles, nr, ev.G)), np.empty((m.n_particles, nr, ev.G)), np.empty_like(vt)
     _kernels.hessian_apply_fused.py_func(vt, m.bonds, ev.nvec, m.k, m.tau, m.w, m.vcell, ev.inc_ptr, ev.inc_bond,
                                          ev.inc_end, Sb, Pb, out)
-    np.testing.assert_allclose(out.transpose(1, 0, 2), ev.hessian_apply(u), rtol=1e-12,
-                               atol=1e-12 * np.abs(out).max())
-    e = np.empty(nr)
-    _kernels.energies.py_func(out_c, m.k, S, P, e)
-    np.testing.assert_allclose(e, ev.energy_of(out_c), rtol=1e-12)
+    for got in (out.transpose(1, 0, 2), ev.hessian_apply(u)):
+        np.testing.assert_allclose(got, Kv_ref, rtol=1e-11, atol=1e-12 * np.abs(Kv_ref).max())
+    e_out = np.empty(nr)
+    _kernels.energies.py_func(out_c, m.k, S, P, e_out)
+    U_ref = [energy_naive(m, u[r], e[r]) for r in range(nr)]
+    np.testing.assert_allclose(e_out, U_ref, rtol=1e-12)
+    np.testing.assert_allclose(ev.energy_of(out_c), U_ref, rtol=1e-12)
 
 
 def test_solver_kernels_python_twins_agree(rng):

@@ -359,7 +359,9 @@ def test_discretize_defaults_to_the_hydrostatic_balance_for_copper():
         lattice.discretize(rve.homogeneous(CU), "bcc", boundaries={"compensation": "energy"})
 
 
-def test_grain_amg_benchmark_script_runs(capsys):
+def test_grain_amg_benchmark_measures_what_it_prints():
+    """The benchmark's measurement function (its table is printed from these values): the numba
+    assembly equals the sparse triple product, and both smoothers give the same moduli."""
     import importlib.util
     from pathlib import Path
 
@@ -367,12 +369,12 @@ def test_grain_amg_benchmark_script_runs(capsys):
     spec = importlib.util.spec_from_file_location("bench_grain_amg", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    bench.main(["--cells", "8", "--grains", "4", "--smoothers", "gauss_seidel_fb", "gauss_seidel"])
-    lines = capsys.readouterr().out.strip().splitlines()
-    assert float(lines[1].rsplit(" ", 1)[1]) < 1e-12  # numba assembly = sparse triple product
-    rows = [line.split() for line in lines[3:]]
-    assert [r[0] for r in rows] == ["gauss_seidel_fb", "gauss_seidel"]
-    assert abs(float(rows[0][5]) / float(rows[1][5]) - 1) < 1e-6  # same K from both smoothers
+    r = bench.measure(8, 4, smoothers=("gauss_seidel_fb", "gauss_seidel"))
+    assert r["assembly_difference"] < 1e-12
+    assert [row["smoother"] for row in r["rows"]] == ["gauss_seidel_fb", "gauss_seidel"]
+    a, b = r["rows"]
+    assert a["K"] == pytest.approx(b["K"], rel=1e-6) and a["G"] == pytest.approx(b["G"], rel=1e-6)
+    assert 0 < a["iterations"] < 200 and 0 < b["iterations"] < 200
 
 
 def test_gb_fill_gaps_must_be_a_bool(poly_model):

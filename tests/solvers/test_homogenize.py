@@ -66,12 +66,20 @@ def test_2d_anisotropic_hex_in_plane_rotation():
 
 
 def test_C_symmetric_positive_definite_and_KG_consistent():
+    """The energy route fills C symmetrically by construction, so symmetry is tested on the force
+    route: the virial-stress stiffness (column a = stress of load case a, never symmetrized) is
+    symmetric and equals the energy C only at equilibrium; an unrelaxed (affine) state is not."""
     lab = two_phase_labels((8, 8, 8), seed=1)
     model = lattice.discretize(rve.voxels(lab, [MATRIX, SPHERE]), "bcc", cells=8)
-    h = homogenize(model)
-    assert np.abs(h.C - h.C.T).max() <= 1e-12 * np.abs(h.C).max()
+    h = homogenize(model, rtol=1e-9)
+    Cv = h.C_virial
+    assert np.abs(Cv - Cv.T).max() <= 1e-7 * np.abs(Cv).max() and h.info["virial_asymmetry"] < 1e-7
+    assert h.info["virial_mismatch"] < 1e-7
     assert np.linalg.eigvalsh(h.C).min() > 0
-    assert h.info["virial_mismatch"] < 1e-5
+    ev = lattice.Evaluator(model)
+    e = np.eye(6) * 1e-3
+    affine = ev.virial_stress(ev.half_elongations(np.zeros((6, model.n_particles, 3)), e)).T / 1e-3
+    assert np.abs(affine - h.C).max() > 1e-2 * np.abs(h.C).max()  # relaxation matters here
     kg = homogenize(model, only="KG")
     e1 = np.array([1.0, 1, 1, 0, 0, 0])
     e2 = np.array([-1.0, 1, 1, 0, 0, 0])
