@@ -3,6 +3,8 @@
 from rve.errors import InputError, VcpmError
 
 from .errors import ConvergenceError, SolverInputError
+from .explicit import (ExplicitState, RelaxInfo, adaptive_relaxation, kinetic_damping, particle_masses, relax,
+                       stable_time_step, verlet)
 from .homogenize import BOUNDARY_CONDITIONS, Homogenization, homogenize, isotropic_part, young_poisson
 from .grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from .implicit import METHODS, PRECONDITIONERS, SolveInfo, solve
@@ -11,6 +13,8 @@ from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPrecond
 
 __all__ = [
     "VcpmError", "InputError",
+    "verlet", "kinetic_damping", "adaptive_relaxation", "relax", "particle_masses", "stable_time_step",
+    "ExplicitState", "RelaxInfo",
     "ConvergenceError", "SolverInputError", "homogenize", "Homogenization", "BOUNDARY_CONDITIONS",
     "isotropic_part", "young_poisson", "solve", "SolveInfo", "METHODS", "PRECONDITIONERS",
     "GrainAMGPreconditioner", "auxiliary_matrix", "StiffnessOperator", "assemble_stiffness", "FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner",
