@@ -23,6 +23,8 @@ CONVERGE_COLUMNS = ["cells", "structure", "only", "rtol", "particles", "gb_fract
                     "G_GPa", "wall_time_s", "vcpm_version", "K_rich_GPa", "K_err_GPa", "K_rich_change_GPa",
                     "G_rich_GPa", "G_err_GPa", "G_rich_change_GPa", "G_order"]
 ids = [p.stem for p in EXAMPLES]
+#: the polycrystal example builds one lattice per grain and balances its boundaries: 2-10 s
+TIMED = [pytest.param(p, marks=pytest.mark.slow) if p.stem == "polycrystal" else p for p in EXAMPLES]
 
 
 def test_there_are_examples():
@@ -38,7 +40,7 @@ def _unit_ok(key: str) -> bool:
     return not key[0] in "KGE" or not key[1] == "_"
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=ids)
+@pytest.mark.parametrize("example", TIMED, ids=ids)
 def test_example_homogenize_json(example, tmp_path):
     out = tmp_path / "r.json"
     assert main(["homogenize", str(example), "--cells", "8", "-o", str(out)]) == 0
@@ -54,7 +56,7 @@ def test_example_homogenize_json(example, tmp_path):
     assert rec["solver"]["converged"] is True
 
 
-@pytest.mark.parametrize("example", EXAMPLES, ids=ids)
+@pytest.mark.parametrize("example", TIMED, ids=ids)
 def test_example_homogenize_csv(example, tmp_path):
     out = tmp_path / "r.csv"
     assert main(["homogenize", str(example), "--cells", "8", "-o", str(out)]) == 0
