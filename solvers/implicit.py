@@ -39,7 +39,12 @@ __all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF"]
 
 METHODS = ("auto", "direct", "cg")
 PRECONDITIONERS = ("auto", "fft", "grain-amg", "amg", "jacobi", "none")
-DIRECT_MAX_DOF = 6_000
+#: 'auto' uses the sparse direct solver up to this many free DOFs (per dimension), CG above.
+#: Measured (30-sphere composite on bcc, full C, load about 10, BENCHMARKS.md "Direct or CG"): 3D
+#: 1,296 DOF direct 0.62 s / CG 0.41 s, 3,072 DOF 2.9 s / 0.8 s, 6,000 DOF 16 s / 7.9 s (the
+#: volumetric term couples neighbours of neighbours: about 270 nonzeros per row and heavy fill);
+#: 2D hex 2,304 DOF 0.25 / 0.15 s, 5,376 DOF 0.8 / 0.24 s, 9,472 DOF 1.6 / 4.6 s.
+DIRECT_MAX_DOF = {2: 6_000, 3: 1_000}
 
 
 @dataclass(frozen=True, slots=True)
@@ -267,8 +272,8 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
     Parameters
     ----------
     fixed : (n,) bool, particles whose displacement is held at zero (default: ``model.pinned``).
-    method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver up to ``DIRECT_MAX_DOF``
-        free DOFs and CG above, and CG whenever a CG-only option (``preconditioner`` other than
+    method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver up to
+        ``DIRECT_MAX_DOF[dim]`` free DOFs (1,000 in 3D, 6,000 in 2D) and CG above, and CG whenever a CG-only option (``preconditioner`` other than
         'auto', ``maxiter``) is given. A direct factorization that is exactly singular (a
         mechanism, e.g. a particle held by one bond at a pore) gets a tether
         ``TETHER * mean(diag K)`` on the free DOFs and iterative refinement against the exact
@@ -325,7 +330,7 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
     free_mask = np.repeat(~fixed[:, None], d, axis=1)
     free_dofs = np.flatnonzero(free_mask.ravel())
     if method == "auto":
-        method = "cg" if cg_only or free_dofs.size > DIRECT_MAX_DOF else "direct"
+        method = "cg" if cg_only or free_dofs.size > DIRECT_MAX_DOF[d] else "direct"
     t0 = time.perf_counter()
     if method == "direct":
         return _solve_direct(model, F, free_dofs, bonds, f_scale, t0)

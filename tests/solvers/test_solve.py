@@ -130,10 +130,10 @@ def test_porous_composites_solve_with_the_default_solver(seed):
     """Issue 9 defect 3: pores leave particles held by too few bonds (mechanisms); the direct
     factorization was exactly singular. The tethered, refined direct solve equals CG."""
     scene = rve.spheres(0.45, n=8, matrix=MATS[0], inclusion=None, seed=seed)
-    with pytest.warns(UserWarning, match="lattice cells across"):  # 3.8 cells per diameter
-        model = lattice.discretize(scene, "bcc", cells=8)
+    with pytest.warns(UserWarning, match="lattice cells across"):  # 2.9 cells per diameter
+        model = lattice.discretize(scene, "bcc", cells=6)
     direct = solvers.homogenize(model, only="KG")
-    assert direct.solve_info.method == "direct"
+    assert direct.solve_info.method == "direct"  # what 'auto' picks at this size
     cg = solvers.homogenize(model, only="KG", method="cg", rtol=1e-10)
     assert direct.K == pytest.approx(cg.K, rel=1e-6) and direct.G == pytest.approx(cg.G, rel=1e-6)
     assert 0 < direct.K < MATS[0].bulk_modulus
