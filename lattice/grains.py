@@ -148,6 +148,7 @@ from scipy.spatial import cKDTree
 
 from rve.errors import InputError
 from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt
+from rve.periodic import min_image as _min_image, wrap as _wrap
 from rve.polycrystal import Polycrystal
 from rve.tensors import young_poisson_from_bulk_shear
 
@@ -189,15 +190,6 @@ def bond_cutoffs(structure: str, shells: int | None = None) -> np.ndarray:
     L = _lattice_lengths(st)
     S = st.n_shells
     return 0.5 * (L[:S] + L[1:S + 1])
-
-
-def _wrap(x, box):
-    y = np.mod(x, box)
-    return np.where(y >= box, 0.0, y)
-
-
-def _min_image(d, box):
-    return d - box * np.rint(d / box)
 
 
 def _grain_windows(scene, a, edge):

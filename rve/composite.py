@@ -69,7 +69,8 @@ from . import correlation as _corr
 from . import estimates
 from .errors import InputError
 from .materials import Material, as_material
-from .packing import Packing, _min_image, _wrap, pack_spheres, packing_from_arrays, sphere_volume, voxelize_spheres
+from .packing import Packing, pack_spheres, packing_from_arrays, sphere_volume, voxelize_spheres
+from .periodic import min_image as _min_image, wrap as _wrap
 from .scene import Phase, Scene, _as_box, _check_dim, _check_material_dim, _check_plane
 
 __all__ = ["Spheres", "spheres", "two_point_correlation", "nearest_neighbour_distance", "CompositeError"]

@@ -59,6 +59,7 @@ from scipy.spatial import cKDTree
 
 from ._validation import as_box, as_dim, as_int, as_real
 from .errors import GenerationError
+from .periodic import min_image, wrap
 from . import _packing_kernels as _k
 
 __all__ = [
@@ -161,16 +162,6 @@ def _check_fits(radii: np.ndarray, box: np.ndarray, min_gap: float) -> None:
             f"box edge ({half:.6g}); got {contact:.6g} (max radius {radii.max():.6g}). Use more, "
             "smaller spheres or a larger box."
         )
-
-
-def _wrap(centers: np.ndarray, box: np.ndarray) -> np.ndarray:
-    w = np.mod(centers, box)
-    w[w >= box] = 0.0  # np.mod can round a tiny negative coordinate up to exactly L
-    return w
-
-
-def _min_image(d: np.ndarray, box: np.ndarray) -> np.ndarray:
-    return d - box * np.rint(d / box)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -307,12 +298,12 @@ def find_overlaps(centers, radii, box, min_gap: float = 0.0) -> np.ndarray:
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
     _check_fits(r, b, g)
-    w = _wrap(c, b)
+    w = wrap(c, b)
     tree = cKDTree(w, boxsize=b)
     cand = tree.query_pairs(2.0 * float(r.max()) + g, output_type="ndarray").astype(np.int64)
     if cand.size == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    d = _min_image(w[cand[:, 1]] - w[cand[:, 0]], b)
+    d = min_image(w[cand[:, 1]] - w[cand[:, 0]], b)
     dist = np.sqrt(np.einsum("ij,ij->i", d, d))
     pairs = cand[dist < r[cand[:, 0]] + r[cand[:, 1]] + g]
     pairs = np.sort(pairs, axis=1)
@@ -372,7 +363,7 @@ def voxelize_spheres(centers, radii, box, shape, labels=None) -> np.ndarray:
             raise ValueError(f"`labels` must be >= 1 (0 is the matrix); got min {lab.min()}.")
     dtype = np.int32 if (n == 0 or lab.max() < 2**31) else np.int64
     c3 = np.zeros((n, 3))
-    c3[:, :dim] = _wrap(c, b)
+    c3[:, :dim] = wrap(c, b)
     b3 = np.ones(3)
     b3[:dim] = b
     s3 = np.ones(3, dtype=np.int64)
@@ -424,7 +415,7 @@ def packing_from_arrays(centers, radii, box, *, min_gap: float = 0.0) -> Packing
             f"{len(pairs)} overlapping pairs, e.g. {shown}."
         )
     phi = float(np.sum(sphere_volume(r, dim)) / np.prod(b))
-    return Packing(_wrap(c, b), r, b, phi, seed=None, min_gap=g, info={"stages": ("arrays",)})
+    return Packing(wrap(c, b), r, b, phi, seed=None, min_gap=g, info={"stages": ("arrays",)})
 
 
 # ----------------------------------------------------------------------------------------------
@@ -618,7 +609,7 @@ def pack_spheres(
     stage_times["fire"] = time.perf_counter() - t0
     info["relax_steps"] = int(stats[0])
     if status != _k.RELAX_CONVERGED:
-        centers = _wrap(x[:, :d] * unit, b)
+        centers = wrap(x[:, :d] * unit, b)
         reached = _reached_fraction(centers, radii, b, g, phi, d)
         why = "jammed (forces balanced with overlaps left)" if status == _k.RELAX_JAMMED else (
             f"ran out of `max_relax_steps` = {max_relax_steps}")
@@ -653,7 +644,7 @@ def pack_spheres(
     info["mc_acceptance"] = accepted / (mc_sweeps * n) if mc_sweeps else float("nan")
     info["mc_step"] = step
 
-    centers = _wrap(x[:, :d] * unit, b)
+    centers = wrap(x[:, :d] * unit, b)
     bad = find_overlaps(centers, radii, b, g)
     if len(bad):  # cannot happen unless a kernel is wrong; never return an overlapping packing
         raise PackingError(f"internal error: {len(bad)} overlapping pairs after packing; please report.",
@@ -673,12 +664,12 @@ def _cells(box3: np.ndarray, cutoff: float, dim: int) -> np.ndarray:
 
 def _reached_fraction(centers, radii, box, gap, phi, dim) -> float:
     """Fraction at which the configuration would be overlap free (radii scaled down)."""
-    w = _wrap(centers, box)
+    w = wrap(centers, box)
     tree = cKDTree(w, boxsize=box)
     cand = tree.query_pairs(2.0 * float(radii.max()) + gap, output_type="ndarray")
     if len(cand) == 0:
         return phi
-    dv = _min_image(w[cand[:, 1]] - w[cand[:, 0]], box)
+    dv = min_image(w[cand[:, 1]] - w[cand[:, 0]], box)
     dist = np.sqrt(np.einsum("ij,ij->i", dv, dv))
     ratio = np.min((dist - gap) / (radii[cand[:, 0]] + radii[cand[:, 1]]))
     return phi * float(np.clip(ratio, 0.0, 1.0)) ** dim

@@ -64,6 +64,7 @@ from scipy.spatial import cKDTree
 
 from ._validation import as_box, as_dim, as_int, as_real
 from .errors import GenerationError
+from .periodic import min_image, wrap
 from . import _voronoi_kernels as _kern
 
 __all__ = [
@@ -127,19 +128,9 @@ def _as_points(name: str, pts, dim: int | None = None) -> np.ndarray:
     return p
 
 
-def _wrap(p: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """Map coordinates into [0, box) (np.mod can round up to exactly box)."""
-    q = np.mod(p, box)
-    return np.where(q >= box, 0.0, q)
-
-
 def _ball_volume(d: np.ndarray, dim: int) -> np.ndarray:
     d = np.asarray(d, dtype=float)
     return math.pi * d**3 / 6.0 if dim == 3 else math.pi * d**2 / 4.0
-
-
-def _min_image(d: np.ndarray, box: np.ndarray) -> np.ndarray:
-    return d - box * np.floor(d / box + 0.5)
 
 
 def _coinciding_pair(points: np.ndarray, box: np.ndarray) -> tuple[int, int] | None:
@@ -255,7 +246,7 @@ class Seeds:
         """
         pts = _as_points("points", points)
         b = as_box(box, pts.shape[1])
-        return cls(points=_wrap(pts, b), box=b, weights=weights)
+        return cls(points=wrap(pts, b), box=b, weights=weights)
 
     @property
     def n(self) -> int:
@@ -381,7 +372,7 @@ class GrainStatistics:
 
 
 def _poisson_points(n: int, box: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    pts = _wrap(rng.random((n, box.shape[0])) * box, box)
+    pts = wrap(rng.random((n, box.shape[0])) * box, box)
     # Coinciding seeds would give an empty grain; redraw the second of any such pair (this has
     # probability ~0 but keeps the contract unconditional).
     for _ in range(100):
@@ -392,7 +383,7 @@ def _poisson_points(n: int, box: np.ndarray, rng: np.random.Generator) -> np.nda
         if pairs.shape[0] == 0:
             break
         redo = np.unique(pairs.max(axis=1))
-        pts[redo] = _wrap(rng.random((redo.size, box.shape[0])) * box, box)
+        pts[redo] = wrap(rng.random((redo.size, box.shape[0])) * box, box)
     return pts
 
 
@@ -429,7 +420,7 @@ def _verify_hard_core(points: np.ndarray, box: np.ndarray, diameters: np.ndarray
     pairs = tree.query_pairs(r=1.5 * float(diameters.max()), output_type="ndarray")
     if pairs.shape[0] == 0:
         return math.inf
-    d = _min_image(points[pairs[:, 0]] - points[pairs[:, 1]], box)
+    d = min_image(points[pairs[:, 0]] - points[pairs[:, 1]], box)
     r = np.sqrt(np.einsum("ij,ij->i", d, d))
     return float(np.min(r / (0.5 * (diameters[pairs[:, 0]] + diameters[pairs[:, 1]]))))
 
@@ -699,7 +690,7 @@ def hard_core_seeds(
         step = adapt(step, last_rate, scale)
 
     pts = np.ascontiguousarray(x3[:, :dim])
-    pts = _wrap(pts, b)
+    pts = wrap(pts, b)
     d_abs = scale * rel
     ratio = _verify_hard_core(pts, b, d_abs)
     if ratio < 1.0:  # pragma: no cover - guards the kernels, cannot be triggered by input
@@ -759,7 +750,7 @@ class _Tessellation:
             out[:] = 0
             return out
         for start in range(0, pts.shape[0], _CHUNK):
-            q = _wrap(pts[start : start + _CHUNK], self.box)
+            q = wrap(pts[start : start + _CHUNK], self.box)
             if self.lifted:
                 q = np.column_stack([q, np.zeros(q.shape[0])])
             _, idx = self.tree.query(q, k=1)
@@ -778,7 +769,7 @@ def _tessellation_args(seeds, box, weights):
         if box is None:
             raise ValueError("`box` is required when `seeds` is an array; got None.")
         b = as_box(box, s.shape[1])
-        s = _wrap(s, b)
+        s = wrap(s, b)
         w = weights
         pair = _coinciding_pair(s, b)
         if pair is not None:
@@ -945,9 +936,9 @@ def _statistics_from_image(img: np.ndarray, box: np.ndarray, n: int) -> GrainSta
         cs = np.bincount(flat, weights=np.cos(theta), minlength=n)
         sn = np.bincount(flat, weights=np.sin(theta), minlength=n)
         c0 = np.mod(np.arctan2(sn, cs), 2.0 * math.pi) * box[a] / (2.0 * math.pi)
-        dx = _min_image(x - c0[flat], box[a])
+        dx = min_image(x - c0[flat], box[a])
         c = c0 + np.bincount(flat, weights=dx, minlength=n) / safe
-        c = _wrap(c, box[a])
+        c = wrap(c, box[a])
         centroids[:, a] = np.where(empty, np.nan, c)
 
     keys, areas = [], []
