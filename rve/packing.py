@@ -60,7 +60,7 @@ from scipy.spatial import cKDTree
 from ._validation import as_box, as_dim, as_int, as_real
 from .errors import GenerationError
 from .periodic import min_image, wrap
-from . import _packing_kernels as _k
+from . import _hardsphere_kernels as _k
 
 __all__ = [
     "MAX_VOLUME_FRACTION",
@@ -78,7 +78,7 @@ MAX_VOLUME_FRACTION = {3: 0.64, 2: 0.84}
 
 _LIMIT_NAMES = {3: "random close packing of spheres", 2: "random close packing of disks"}
 _MAX_INFLATION = 2e-3  # relative inflation of the soft contact distance in the FIRE stage
-_MC_SIGMA_SCALE = 1.0 + 1e-9  # MC contact slightly enlarged so rounding never creates an overlap
+_MC_SIGMA_SCALE = 1.0 + 1e-9  # MC contact inflated (kernel `inflate`) so rounding never creates an overlap
 _MC_BLOCK = 20  # sweeps per block of pre-drawn random numbers; step size adapted between blocks
 
 
@@ -605,7 +605,8 @@ def pack_spheres(
     nc = _cells(box3, 2.0 * float(soft.max()), d)
     stats = np.zeros(4)
     check_scale = (1.0 + 0.5 * delta) / (1.0 + delta)
-    status = _k.fire_relax(x, box3, soft, nc, check_scale, max_relax_steps, 0.1, 1.0, 1e-9, stats)
+    status = _k.fire_relax(x, box3, soft, nc, _k.neighbour_cells(nc), check_scale, max_relax_steps, 0.1, 1.0, 1e-9,
+                           stats)
     stage_times["fire"] = time.perf_counter() - t0
     info["relax_steps"] = int(stats[0])
     if status != _k.RELAX_CONVERGED:
@@ -624,6 +625,7 @@ def pack_spheres(
     # --- hard-sphere Monte Carlo at the final radii -----------------------------------------
     t0 = time.perf_counter()
     nc = _cells(box3, 2.0 * float(core_u.max()) * _MC_SIGMA_SCALE * (1.0 + 1e-9), d)
+    nbr = _k.neighbour_cells(nc)
     step = min(0.05, 0.25 * float(box3[:d].min()))
     step_max = 0.25 * float(box3[:d].min())
     accepted = 0
@@ -634,7 +636,7 @@ def pack_spheres(
         idx = rng.integers(0, n, size=m, dtype=np.int64)
         disp = np.zeros((m, 3))
         disp[:, :d] = rng.uniform(-1.0, 1.0, size=(m, d))
-        acc = _k.hard_sphere_mc(x, box3, core_u, _MC_SIGMA_SCALE, nc, idx, disp, step)
+        acc = _k.hard_sphere_mc(x, box3, core_u, 1.0, _MC_SIGMA_SCALE, nc, nbr, idx, disp, step)
         accepted += acc
         done += sweeps
         rate = acc / m

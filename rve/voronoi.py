@@ -65,7 +65,7 @@ from scipy.spatial import cKDTree
 from ._validation import as_box, as_dim, as_int, as_real
 from .errors import GenerationError
 from .periodic import min_image, wrap
-from . import _voronoi_kernels as _kern
+from . import _hardsphere_kernels as _kern
 
 __all__ = [
     "GenerationError",
@@ -402,13 +402,25 @@ def _grid(box3: np.ndarray, width: float, dim: int, n: int) -> np.ndarray:
     return nc
 
 
-def _cells(x3, box3, width, dim):
-    n = x3.shape[0]
-    nc = _grid(box3, width, dim, n)
-    head = np.empty(int(np.prod(nc)), dtype=np.int64)
-    nxt = np.empty(n, dtype=np.int64)
-    _kern.build_cells(x3, n, box3, nc, head, nxt)
-    return nc, head, nxt
+class _CellGrids:
+    """Cell grids of one generation run with their neighbour tables, built once per grid."""
+
+    def __init__(self, box3: np.ndarray, dim: int, n: int) -> None:
+        self.box3, self.dim, self.n = box3, dim, n
+        self._tables: dict = {}
+
+    def __call__(self, width: float) -> tuple[np.ndarray, np.ndarray]:
+        """Grid ``nc`` with cells at least ``width`` wide and its table ``nbr``."""
+        nc = _grid(self.box3, width, self.dim, self.n)
+        key = tuple(nc.tolist())
+        if key not in self._tables:
+            self._tables[key] = _kern.neighbour_cells(nc)
+        return nc, self._tables[key]
+
+    def lists(self, nc: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Empty linked-cell arrays ``head`` (-1), ``nxt``, ``cell`` for grid ``nc``."""
+        return (np.full(int(np.prod(nc)), -1, dtype=np.int64), np.full(self.n, -1, dtype=np.int64),
+                np.full(self.n, -1, dtype=np.int64))
 
 
 def _verify_hard_core(points: np.ndarray, box: np.ndarray, diameters: np.ndarray) -> float:
@@ -590,14 +602,15 @@ def hard_core_seeds(
     box3 = np.ones(3)
     box3[:dim] = b
     x3 = np.zeros((n, 3))
+    # Contact rule of the kernels: r_ij < (s / 2) (rel_i + rel_j) (1 + margin) for size factor s.
+    grids = _CellGrids(box3, dim, n)
 
     # 1. Random sequential addition at a low fraction, largest cores first.
     phi0 = min(phi, phi_rsa)
     scale = scale_target * (phi0 / phi) ** (1.0 / dim)
     order = np.argsort(-rel, kind="stable").astype(np.int64)
-    nc = _grid(box3, scale * rmax * (1.0 + _TOL), dim, n)
-    head = np.full(int(np.prod(nc)), -1, dtype=np.int64)
-    nxt = np.full(n, -1, dtype=np.int64)
+    nc, nbr = grids(scale * rmax * (1.0 + _TOL))
+    head, nxt, cell = grids.lists(nc)
     placed, used_total = 0, 0
     budget = 2000 * n + 10000
     while placed < n:
@@ -606,7 +619,8 @@ def hard_core_seeds(
         cand = np.where(cand >= box3, 0.0, cand)
         if dim == 2:
             cand[:, 2] = 0.0
-        placed, used = _kern.rsa_place(x3, placed, order, rel, scale, _TOL, box3, nc, head, nxt, cand)
+        placed, used = _kern.rsa_place(x3, placed, order, rel, 0.5 * scale, 1.0 + _TOL, box3, nc, nbr, head, nxt,
+                                       cell, cand)
         used_total += used
         if placed < n and used_total >= budget:
             raise GenerationError(
@@ -620,19 +634,17 @@ def hard_core_seeds(
     # stage that cannot be relaxed is undone and retried with half the growth.
     mean_d = float(rel.mean())
     step = 0.25 * scale * mean_d
-    # moves longer than a core diameter are almost always rejected in dense packings and make
-    # the cell list coarse in dilute ones
+    # moves longer than a core diameter are almost always rejected in dense packings
     step_max = min(0.25 * float(b.min()), scale_target * rmax)
     last_rate = math.nan
 
     def sweep(scale: float, step: float) -> int:
-        width = scale * rmax * (1.0 + _TOL) + 2.0 * math.sqrt(3.0) * step
-        nc_, head_, nxt_ = _cells(x3, box3, width, dim)
+        nc_, nbr_ = grids(scale * rmax * (1.0 + _TOL))
         perm = rng.permutation(n).astype(np.int64)
         disp = rng.uniform(-1.0, 1.0, size=(n, 3))
         if dim == 2:
             disp[:, 2] = 0.0
-        return int(_kern.mc_sweep(x3, rel, scale, _TOL, box3, step, perm, disp, head_, nxt_, nc_))
+        return int(_kern.hard_sphere_mc(x3, box3, rel, 0.5 * scale, 1.0 + _TOL, nc_, nbr_, perm, disp, step))
 
     def adapt(step: float, rate: float, scale: float) -> float:
         if rate < 0.3:
@@ -655,11 +667,11 @@ def hard_core_seeds(
                 f"`hard_core` {phi} not reached within `sweeps`={sweeps} (reached {phi_good:.4f}); "
                 "raise `sweeps` or lower `hard_core`."
             )
-        nc = _grid(box3, s_next * rmax * (1.0 + _RELAX_MARGIN), dim, n)
-        head = np.empty(int(np.prod(nc)), dtype=np.int64)
-        nxt = np.empty(n, dtype=np.int64)
+        nc, nbr = grids(s_next * rmax * (1.0 + _RELAX_MARGIN))
+        head, nxt, cell = grids.lists(nc)
         budget = min(_RELAX_ITER, left)
-        it = int(_kern.relax_overlaps(x3, rel, s_next, _RELAX_MARGIN, _OVERSHOOT, box3, nc, head, nxt, budget))
+        it = int(_kern.relax_overlaps(x3, rel, 0.5 * s_next, 1.0 + _RELAX_MARGIN, _OVERSHOOT, box3, nc, nbr, head,
+                                      nxt, cell, budget))
         used += budget if it < 0 else it
         if it < 0:
             x3[:] = x_good

@@ -357,7 +357,7 @@ def _naive_soft(x, box, rad):
 
 @pytest.mark.parametrize("dim", [2, 3])
 def test_soft_forces_kernel_matches_naive_and_finite_differences(dim):
-    from rve import _packing_kernels as k
+    from rve import _hardsphere_kernels as k
 
     rng = np.random.default_rng(99)
     n = 60
@@ -368,7 +368,7 @@ def test_soft_forces_kernel_matches_naive_and_finite_differences(dim):
     nc = np.maximum(1, np.floor(box / (2 * rad.max()))).astype(np.int64)
     if dim == 2:
         nc[2] = 1
-    nbr = k._neighbour_cells(nc)
+    nbr = k.neighbour_cells(nc)
     head, nxt, cell = np.empty(nc.prod(), np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
     f = np.zeros((n, 3))
     energy, n_close, _ = k.soft_forces(x, box, rad, nc, nbr, 1.0, head, nxt, cell, f)
@@ -387,7 +387,7 @@ def test_soft_forces_kernel_matches_naive_and_finite_differences(dim):
 
 
 def test_hard_sphere_mc_kernel_matches_naive_loop():
-    from rve import _packing_kernels as k
+    from rve import _hardsphere_kernels as k
 
     p = pack_spheres(0.45, n=40, seed=8, mc_sweeps=0)
     unit = 2 * p.radii[0]
@@ -401,7 +401,7 @@ def test_hard_sphere_mc_kernel_matches_naive_loop():
     step = 0.08
     x = x0.copy()
     nc = np.floor(box / (2 * rad.max() * 1.001)).astype(np.int64)
-    accepted = k.hard_sphere_mc(x, box, rad, 1.0, nc, idx, disp, step)
+    accepted = k.hard_sphere_mc(x, box, rad, 1.0, 1.0, nc, k.neighbour_cells(nc), idx, disp, step)
     xr = x0.copy()
     acc_ref = 0
     for i, dv in zip(idx, disp):
@@ -416,3 +416,47 @@ def test_hard_sphere_mc_kernel_matches_naive_loop():
     assert 0.1 * m < accepted < 0.9 * m
     assert accepted == acc_ref
     np.testing.assert_allclose(x, xr, atol=1e-12)
+
+
+def _naive_fire(x, box, rad, steps, dt0=0.1, dt_max=1.0):
+    """FIRE (Bitzek et al. 2006) in array form on the naive soft forces; returns positions."""
+    x = x.copy()
+    v = np.zeros_like(x)
+    dt, alpha, n_pos = dt0, 0.1, 0
+    for _ in range(steps):
+        f = _naive_soft(x, box, rad)[1]
+        if np.sum(f * v) > 0.0:
+            v = (1 - alpha) * v + alpha * np.sqrt(np.sum(v * v) / np.sum(f * f)) * f
+            if n_pos > 5:
+                dt, alpha = min(1.1 * dt, dt_max), 0.99 * alpha
+            n_pos += 1
+        else:
+            dt, alpha, n_pos = 0.5 * dt, 0.1, 0
+            v[:] = 0.0
+        v += dt * f
+        x = np.mod(x + dt * v, box)
+    return x
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_fire_kernel_matches_naive_loop(dim):
+    from rve import _hardsphere_kernels as k
+
+    rng = np.random.default_rng(5)
+    n = 50
+    box = np.array([5.0, 4.0, 4.5 if dim == 3 else 1.0])
+    x = np.zeros((n, 3))
+    x[:, :dim] = rng.random((n, dim)) * box[:dim]
+    rad = rng.uniform(0.35, 0.55, n)
+    nc = np.maximum(1, np.floor(box / (2 * rad.max()))).astype(np.int64)
+    if dim == 2:
+        nc[2] = 1
+    stats = np.zeros(4)
+    y = x.copy()
+    status = k.fire_relax(y, box, rad, nc, k.neighbour_cells(nc), 1.0, 25, 0.1, 1.0, 1e-12, stats)
+    assert status == k.RELAX_MAX_STEPS and stats[0] == 25 and stats[2] > 0  # still overlapping
+    ref = _naive_fire(x, box, rad, 25)
+    d = y - ref
+    d -= box * np.rint(d / box)
+    assert np.abs(d).max() < 1e-10
+    assert np.abs(y - x).max() > 1e-2  # the particles did move

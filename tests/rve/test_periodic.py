@@ -48,3 +48,44 @@ def test_bad_box_is_refused(box):
         wrap([0.1, 0.2], box)
     with pytest.raises(ValueError, match="`box` must hold finite edge lengths > 0"):
         min_image([0.1, 0.2], box)
+
+
+# ---------------------------------------------------------------------------------------------
+# the numba twins used inside the hard-sphere kernels
+
+
+def _kernel_wrap_all(x, L):
+    from rve import _hardsphere_kernels as k
+
+    return np.array([k.wrap(float(v), L) for v in x])
+
+
+def test_kernel_wrap_equals_numpy_wrap_bitwise(rng):
+    L = 0.7
+    x = np.concatenate([rng.uniform(-3 * L, 3 * L, 500), [-1e-20, -0.0, 0.0, L, -L, 2 * L, L - 1e-17, -5e-17]])
+    got = _kernel_wrap_all(x, L)
+    ref = wrap(x, L)
+    assert got.tobytes() == ref.tobytes()
+    assert np.all((got >= 0.0) & (got < L))
+
+
+def test_kernel_wrap_positions_in_place(rng):
+    from rve import _hardsphere_kernels as k
+
+    box = np.array([1.0, 2.0, 0.5])
+    x = rng.uniform(-2, 3, (50, 3))
+    ref = wrap(x, box)
+    k.wrap_positions(x, box)
+    np.testing.assert_array_equal(x, ref)
+
+
+def test_kernel_min_image_matches_numpy_away_from_ties(rng):
+    from rve import _hardsphere_kernels as k
+
+    L = 1.3
+    a, b = rng.uniform(0, L, 2000), rng.uniform(0, L, 2000)  # differences of wrapped coordinates
+    d = np.concatenate([a - b, [1.4 * L, -1.4 * L]])
+    keep = np.abs(np.abs(d) - 0.5 * L) > 1e-12
+    got = np.array([k.min_image(float(v), L) for v in d[keep]])
+    np.testing.assert_array_equal(got, min_image(d[keep], L))
+    assert k.min_image(0.5 * L, L) == 0.5 * L and k.min_image(-0.5 * L, L) == -0.5 * L  # ties keep d

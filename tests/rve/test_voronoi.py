@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
-from rve import _voronoi_kernels as kern
+from rve import _hardsphere_kernels as kern
 from rve.voronoi import (
     DENSEST_PACKING,
     GenerationError,
@@ -412,11 +412,13 @@ def _ref_relax(x, rel, scale, margin, overshoot, box3, max_iter):
 
 
 def _kernel_setup(dim, width, n):
+    """Box, grid, neighbour table and empty cell-list arrays (head = -1)."""
     box3 = np.array([1.0, 0.8, 1.0])  # in 2D the third edge is the dummy 1 of the embedding
     nc = np.maximum(1, np.floor(box3 / width)).astype(np.int64)
     if dim == 2:
         nc[2] = 1
-    return box3, nc, np.empty(int(np.prod(nc)), np.int64), np.empty(n, np.int64)
+    lists = (np.full(int(np.prod(nc)), -1, np.int64), np.full(n, -1, np.int64), np.full(n, -1, np.int64))
+    return box3, nc, kern.neighbour_cells(nc), lists
 
 
 def _random_x3(rng, n, dim, box3):
@@ -426,15 +428,17 @@ def _random_x3(rng, n, dim, box3):
     return x
 
 
+@pytest.mark.parametrize("n", [40, 150])  # 3D: 40 gives two cells per axis (all visited), 150 the stencil
 @pytest.mark.parametrize("dim", [2, 3])
-def test_kernel_mc_sweep_matches_reference(dim):
+def test_kernel_mc_sweep_matches_reference(dim, n):
     rng = np.random.default_rng(3)
-    n = 40
     rel = rng.uniform(0.5, 1.5, n)
     s = hard_core_seeds(n, (1.0, 0.8, 1.0)[:dim], dim=dim, hard_core=0.35, diameters=rel, seed=1)
     scale = s.diameters[0] / rel[0]
     step = 0.3 * scale
-    box3, nc, head, nxt = _kernel_setup(dim, scale * rel.max() * 1.01 + 2 * np.sqrt(3) * step, n)
+    box3, nc, nbr, _ = _kernel_setup(dim, scale * rel.max() * 1.01, n)
+    if dim == 3:
+        assert (nc.min() >= 3) == (n == 150)  # both cell-visiting regimes are exercised
     x = np.zeros((n, 3))
     x[:, :dim] = s.points
     order = rng.permutation(n).astype(np.int64)
@@ -442,8 +446,7 @@ def test_kernel_mc_sweep_matches_reference(dim):
     if dim == 2:
         disp[:, 2] = 0.0
     x_ref, acc_ref = _ref_mc_sweep(x, rel, scale, 1e-9, box3, step, order, disp)
-    kern.build_cells(x, n, box3, nc, head, nxt)
-    acc = kern.mc_sweep(x, rel, scale, 1e-9, box3, step, order, disp, head, nxt, nc)
+    acc = kern.hard_sphere_mc(x, box3, rel, 0.5 * scale, 1.0 + 1e-9, nc, nbr, order, disp, step)
     assert acc == acc_ref and 0 < acc < n
     np.testing.assert_allclose(x, x_ref, atol=1e-15)
 
@@ -454,13 +457,12 @@ def test_kernel_rsa_matches_reference(dim):
     n = 40
     rel = rng.uniform(0.5, 1.5, n)
     scale = 0.12
-    box3, nc, head, nxt = _kernel_setup(dim, scale * rel.max() * (1 + 1e-9), n)
-    head[:] = -1
+    box3, nc, nbr, (head, nxt, cell) = _kernel_setup(dim, scale * rel.max() * (1 + 1e-9), n)
     order = np.argsort(-rel).astype(np.int64)
     cand = _random_x3(rng, 400, dim, box3)
     x = np.zeros((n, 3))
     x_ref, placed_ref, used_ref = _ref_rsa(x, order, rel, scale, 1e-9, box3, cand)
-    placed, used = kern.rsa_place(x, 0, order, rel, scale, 1e-9, box3, nc, head, nxt, cand)
+    placed, used = kern.rsa_place(x, 0, order, rel, 0.5 * scale, 1 + 1e-9, box3, nc, nbr, head, nxt, cell, cand)
     assert (placed, used) == (placed_ref, used_ref) and used > placed  # some rejections happened
     np.testing.assert_array_equal(x, x_ref)
 
@@ -471,9 +473,9 @@ def test_kernel_relax_matches_reference(dim):
     n = 30
     rel = rng.uniform(0.5, 1.5, n)
     scale = 0.15 if dim == 3 else 0.1
-    box3, nc, head, nxt = _kernel_setup(dim, scale * rel.max() * (1 + 1e-6), n)
+    box3, nc, nbr, (head, nxt, cell) = _kernel_setup(dim, scale * rel.max() * (1 + 1e-6), n)
     x = _random_x3(rng, n, dim, box3)
     x_ref, it_ref = _ref_relax(x, rel, scale, 1e-6, 1e-3, box3, 200)
-    it = kern.relax_overlaps(x, rel, scale, 1e-6, 1e-3, box3, nc, head, nxt, 200)
+    it = kern.relax_overlaps(x, rel, 0.5 * scale, 1 + 1e-6, 1e-3, box3, nc, nbr, head, nxt, cell, 200)
     assert it == it_ref and it > 0
     np.testing.assert_allclose(x, x_ref, atol=1e-9)
