@@ -45,3 +45,16 @@ def test_pyvista_and_h5py_only_in_io_modules():
                 continue
             mods = _imports(path)
             assert not mods & {"pyvista", "h5py"}, f"{path.relative_to(ROOT)} imports pyvista/h5py"
+
+
+def test_every_package_is_listed_for_installation():
+    """pyproject lists packages explicitly: a new subpackage must be added there or a wheel misses it."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for layer in LAYERS
+        for p in (ROOT / layer).rglob("__init__.py")
+    }
+    assert found <= listed, f"packages missing from pyproject.toml: {sorted(found - listed)}"
