@@ -86,10 +86,7 @@ class Material:
     @property
     def bulk_modulus(self) -> float:
         """Voigt-average bulk modulus (exact for isotropic and cubic symmetry), Pa."""
-        C = self.stiffness
-        if self.dim == 2:
-            return float((C[0, 0] + C[1, 1] + 2 * C[0, 1]) / 4.0)
-        return float((C[0, 0] + C[1, 1] + C[2, 2] + 2 * (C[0, 1] + C[0, 2] + C[1, 2])) / 9.0)
+        return tensors.bulk_shear_from_stiffness(self.stiffness)[0]
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,11 +118,11 @@ class Isotropic(Material):
 
     @property
     def K(self) -> float:
-        return self.E / (3.0 * (1.0 - 2.0 * self.nu))
+        return tensors.bulk_shear_from_young_poisson(self.E, self.nu)[0]
 
     @property
     def G(self) -> float:
-        return self.E / (2.0 * (1.0 + self.nu))
+        return tensors.bulk_shear_from_young_poisson(self.E, self.nu)[1]
 
     @classmethod
     def from_bulk_shear(cls, K: float, G: float) -> "Isotropic":

@@ -50,6 +50,7 @@ __all__ = [
     "plane_stiffness",
     "bulk_shear_from_young_poisson",
     "young_poisson_from_bulk_shear",
+    "bulk_shear_from_stiffness",
     "is_positive_definite",
 ]
 
@@ -173,14 +174,121 @@ def rotation_matrix_2d(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
-def bulk_shear_from_young_poisson(E: float, nu: float) -> tuple[float, float]:
-    """3D bulk and shear moduli from Young's modulus and Poisson's ratio."""
-    return E / (3.0 * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
+def _check_dim_plane(dim, plane) -> int:
+    if isinstance(dim, bool) or dim not in (2, 3):
+        raise ValueError(f"`dim` must be 2 or 3; got {dim!r}.")
+    if plane not in ("strain", "stress"):
+        raise ValueError(f"`plane` must be one of 'strain', 'stress'; got {plane!r}.")
+    return int(dim)
 
 
-def young_poisson_from_bulk_shear(K: float, G: float) -> tuple[float, float]:
-    """3D Young's modulus and Poisson's ratio from bulk and shear moduli."""
-    return 9.0 * K * G / (3.0 * K + G), (3.0 * K - 2.0 * G) / (2.0 * (3.0 * K + G))
+def bulk_shear_from_young_poisson(E: float, nu: float, dim: int = 3, plane: str = "strain") -> tuple[float, float]:
+    """Bulk and shear moduli of an isotropic solid from Young's modulus and Poisson's ratio.
+
+    Parameters
+    ----------
+    E, nu : float
+        Young's modulus [Pa] and Poisson's ratio of the 3D solid.
+    dim : {3, 2}
+        2 returns the in-plane (area) bulk modulus ``K2`` and shear modulus ``G2`` of the
+        ``plane`` reduction (the moduli of :func:`bulk_shear_from_stiffness` of a (3, 3) stiffness).
+    plane : {'strain', 'stress'}
+        2D assumption (ignored in 3D).
+
+    Returns
+    -------
+    K, G : float
+        ``3D: K = E / (3 (1 - 2 nu))``; plane strain ``K2 = E / (2 (1 + nu)(1 - 2 nu)) = K + G/3``;
+        plane stress ``K2 = E / (2 (1 - nu))``; always ``G = E / (2 (1 + nu))``.
+    """
+    dim = _check_dim_plane(dim, plane)
+    G = E / (2.0 * (1.0 + nu))
+    if dim == 3:
+        return E / (3.0 * (1.0 - 2.0 * nu)), G
+    if plane == "strain":
+        return E / (2.0 * (1.0 + nu) * (1.0 - 2.0 * nu)), G
+    return E / (2.0 * (1.0 - nu)), G
+
+
+def young_poisson_from_bulk_shear(K: float, G: float, dim: int = 3, plane: str = "strain") -> tuple[float, float]:
+    """Young's modulus and Poisson's ratio of the 3D isotropic solid with bulk and shear moduli K, G.
+
+    Parameters
+    ----------
+    K, G : float
+        Bulk and shear modulus [Pa]; for ``dim=2`` the in-plane (area) bulk modulus ``K2`` and
+        shear modulus ``G2`` of a plane-strain or plane-stress reduction.
+    dim : {3, 2}
+    plane : {'strain', 'stress'}
+        The 2D reduction ``K2, G2`` belong to (ignored in 3D).
+
+    Returns
+    -------
+    E, nu : float
+        The inverse of :func:`bulk_shear_from_young_poisson`::
+
+            3D:            E = 9 K G / (3 K + G),     nu = (3 K - 2 G) / (2 (3 K + G))
+            plane strain:  nu = (K2 - G2) / (2 K2),   E = 2 G2 (1 + nu)
+            plane stress:  nu = (K2 - G2) / (K2 + G2), E = 4 K2 G2 / (K2 + G2)
+
+    Examples
+    --------
+    >>> E, nu = young_poisson_from_bulk_shear(*bulk_shear_from_young_poisson(70e9, 0.3, 2, "stress"), 2, "stress")
+    >>> round(E / 1e9, 9), round(nu, 12)
+    (70.0, 0.3)
+    """
+    dim = _check_dim_plane(dim, plane)
+    if dim == 3:
+        return 9.0 * K * G / (3.0 * K + G), (3.0 * K - 2.0 * G) / (2.0 * (3.0 * K + G))
+    if plane == "strain":
+        nu = (K - G) / (2.0 * K)
+        return 2.0 * G * (1.0 + nu), nu
+    nu = (K - G) / (K + G)
+    return 4.0 * K * G / (K + G), nu
+
+
+def bulk_shear_from_stiffness(C: np.ndarray) -> tuple[float, float]:
+    """Voigt isotropic projection (K_V, G_V) of a Voigt stiffness, 3D or 2D.
+
+    Parameters
+    ----------
+    C : (6, 6) or (3, 3) array_like
+        Voigt stiffness [Pa] (no symmetry or definiteness check: this is the projection only; the
+        validating wrapper is ``rve.estimates.isotropic_moduli_voigt``).
+
+    Returns
+    -------
+    K, G : float
+        Bulk and shear modulus [Pa]; for a (3, 3) stiffness the area bulk modulus ``K2`` and the
+        in-plane shear modulus ``G2`` (``C11 = C22 = K2 + G2``, ``C12 = K2 - G2``, ``C66 = G2``).
+
+    Notes
+    -----
+    The isotropic tensor closest to ``C`` (its average over all rotations) has
+
+        3D:  K_V = (C11 + C22 + C33 + 2 (C12 + C13 + C23)) / 9
+             G_V = (C11 + C22 + C33 - (C12 + C13 + C23) + 3 (C44 + C55 + C66)) / 15
+        2D:  K2_V = (C11 + C22 + 2 C12) / 4,     G2_V = (C11 + C22 - 2 C12 + 4 C66) / 8
+
+    (derivation in ``rve.estimates.isotropic_moduli_voigt``). Rotations leave both unchanged.
+
+    Examples
+    --------
+    >>> K, G = bulk_shear_from_stiffness(isotropic_stiffness(70e9, 0.3))
+    >>> round(K / 1e9, 6), round(G / 1e9, 6)
+    (58.333333, 26.923077)
+    """
+    C = np.asarray(C, dtype=float)
+    if C.shape == (3, 3):
+        K = (C[0, 0] + C[1, 1] + 2.0 * C[0, 1]) / 4.0
+        G = (C[0, 0] + C[1, 1] - 2.0 * C[0, 1] + 4.0 * C[2, 2]) / 8.0
+        return float(K), float(G)
+    if C.shape != (6, 6):
+        raise ValueError(f"`C` must be a (6, 6) or (3, 3) Voigt matrix; got shape {C.shape}.")
+    d = C[0, 0] + C[1, 1] + C[2, 2]
+    o = C[0, 1] + C[0, 2] + C[1, 2]
+    s = C[3, 3] + C[4, 4] + C[5, 5]
+    return float((d + 2.0 * o) / 9.0), float((d - o + 3.0 * s) / 15.0)
 
 
 def isotropic_stiffness(E: float, nu: float) -> np.ndarray:

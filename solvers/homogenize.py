@@ -33,6 +33,7 @@ import numpy as np
 from lattice.energy import Evaluator, voigt_size
 from lattice.model import ParticleModel
 from lattice.state import BondState, connectivity
+from rve.tensors import bulk_shear_from_stiffness, young_poisson_from_bulk_shear
 
 from .errors import SolverInputError
 from .implicit import SolveInfo, solve
@@ -42,27 +43,9 @@ __all__ = ["Homogenization", "homogenize", "BOUNDARY_CONDITIONS", "isotropic_par
 BOUNDARY_CONDITIONS = ("periodic", "kubc")
 
 
-def isotropic_part(C: np.ndarray) -> tuple[float, float]:
-    """Voigt isotropic projection (K, G) of a stiffness; 2D: area bulk and in-plane shear moduli."""
-    C = np.asarray(C, float)
-    if C.shape == (6, 6):
-        K = (C[0, 0] + C[1, 1] + C[2, 2] + 2 * (C[0, 1] + C[0, 2] + C[1, 2])) / 9.0
-        G = (C[0, 0] + C[1, 1] + C[2, 2] - (C[0, 1] + C[0, 2] + C[1, 2]) + 3 * (C[3, 3] + C[4, 4] + C[5, 5])) / 15.0
-        return float(K), float(G)
-    K = (C[0, 0] + C[1, 1] + 2 * C[0, 1]) / 4.0
-    G = (C[0, 0] + C[1, 1] - 2 * C[0, 1] + 4 * C[2, 2]) / 8.0
-    return float(K), float(G)
-
-
-def young_poisson(K: float, G: float, dim: int = 3, plane: str = "strain") -> tuple[float, float]:
-    """E and nu from K and G (3D), or from 2D area moduli under plane strain / plane stress."""
-    if dim == 3:
-        return 9 * K * G / (3 * K + G), (3 * K - 2 * G) / (2 * (3 * K + G))
-    if plane == "strain":
-        nu = (K - G) / (2 * K)
-        return 2 * G * (1 + nu), nu
-    nu = (K - G) / (K + G)
-    return 4 * K * G / (K + G), nu
+# One implementation of each formula lives in rve.tensors; the solver names stay importable here.
+isotropic_part = bulk_shear_from_stiffness  # Voigt isotropic projection (K, G); 2D: area moduli
+young_poisson = young_poisson_from_bulk_shear  # (K, G, dim=3, plane="strain") -> (E, nu)
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,7 @@ import numbers
 
 import numpy as np
 
+from .. import tensors
 from ..errors import ConvergenceError
 
 _FRACTION_ATOL = 1e-9
@@ -206,7 +207,10 @@ def stiffness_from_bulk_shear(K: float, G: float, dim: int = 3) -> np.ndarray:
 
 
 def isotropic_moduli_voigt(C) -> tuple[float, float]:
-    """Voigt isotropic projection (K_V, G_V) of one stiffness.
+    """Voigt isotropic projection (K_V, G_V) of one stiffness, validated.
+
+    The input is checked (finite, symmetric, positive definite or the zero matrix of a void) and
+    projected by ``rve.tensors.bulk_shear_from_stiffness``, the one implementation.
 
     Parameters
     ----------
@@ -241,15 +245,7 @@ def isotropic_moduli_voigt(C) -> tuple[float, float]:
     >>> isotropic_moduli_voigt(stiffness_from_bulk_shear(5.0, 2.0))
     (5.0, 2.0)
     """
-    C = _as_stiffness(C, "C", allow_void=True)
-    if C.shape == (3, 3):
-        K = (C[0, 0] + C[1, 1] + 2.0 * C[0, 1]) / 4.0
-        G = (C[0, 0] + C[1, 1] - 2.0 * C[0, 1] + 4.0 * C[2, 2]) / 8.0
-        return float(K), float(G)
-    d = C[0, 0] + C[1, 1] + C[2, 2]
-    o = C[0, 1] + C[0, 2] + C[1, 2]
-    s = C[3, 3] + C[4, 4] + C[5, 5]
-    return float((d + 2.0 * o) / 9.0), float((d - o + 3.0 * s) / 15.0)
+    return tensors.bulk_shear_from_stiffness(_as_stiffness(C, "C", allow_void=True))
 
 
 def isotropic_moduli_reuss(C) -> tuple[float, float]:
