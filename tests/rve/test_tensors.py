@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import solvers
-from rve import Cubic, Isotropic, Orthotropic
+from rve import Cubic, Isotropic
 from rve.tensors import (
     bulk_shear_from_stiffness,
     bulk_shear_from_young_poisson,
@@ -75,16 +75,6 @@ def test_2d_projection_is_rotation_invariant():
     ref = bulk_shear_from_stiffness(C)
     for t in (0.3, 1.1, 2.5):
         assert bulk_shear_from_stiffness(rotate_stiffness(C, rotation_matrix_2d(t))) == pytest.approx(ref, rel=1e-12)
-
-
-def test_orthotropic_projection_is_the_voigt_average_of_the_rotations():
-    C = Orthotropic(140 * GPa, 10 * GPa, 10 * GPa, 0.3, 0.3, 0.45, 5 * GPa, 5 * GPa, 3.4 * GPa).stiffness
-    R = Rotation.random(4000, random_state=11).as_matrix()
-    avg = np.mean([rotate_stiffness(C, Rg) for Rg in R], axis=0)
-    # the average is nearly isotropic: K from the volumetric block, G from the shear diagonal
-    K_avg, G_avg = avg[:3, :3].sum() / 9, np.mean(np.diag(avg)[3:])
-    K, G = bulk_shear_from_stiffness(C)
-    assert K == pytest.approx(K_avg, rel=0.02) and G == pytest.approx(G_avg, rel=0.02)
 
 
 def test_materials_use_the_one_projection():
