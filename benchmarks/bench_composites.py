@@ -23,8 +23,8 @@ import rve
 import solvers
 from rve.composite import spheres
 
-MATRIX = rve.Isotropic(E=70e9, nu=0.3)
-SPHERE = rve.Isotropic(E=450e9, nu=0.17)
+MATRIX = rve.material("composite_matrix")  # Table 4.5.1
+SPHERE = rve.material("composite_particle")
 PACKING_CASES = [(0.55, 30), (0.60, 500)]
 
 

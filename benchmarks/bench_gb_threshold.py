@@ -14,9 +14,9 @@ import warnings
 import lattice
 import rve
 import solvers
-from rve import Cubic
+from rve import material
 
-W = Cubic(C11=522.4e9, C12=204.4e9, C44=160.6e9)
+W = material("W")
 
 
 def main(argv=None) -> None:

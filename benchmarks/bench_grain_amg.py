@@ -25,12 +25,12 @@ import scipy.sparse as sp
 
 import lattice
 import solvers
-from rve import Cubic
+from rve import material
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner, auxiliary_matrix, lumped_bond_diagonal
 from solvers.operators import elongation_matrix
 
-CU = Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
+CU = material("Cu")
 
 
 def _model(cells: int, grains: int, seed: int):

@@ -30,8 +30,8 @@ def run_one(cells: int) -> dict:
     import rve
     import solvers
 
-    matrix = rve.Isotropic(E=70e9, nu=0.3)
-    sphere = rve.Isotropic(E=450e9, nu=0.17)
+    matrix = rve.material("composite_matrix")  # Table 4.5.1
+    sphere = rve.material("composite_particle")
     pk = rve.pack_spheres(0.3, n=30, seed=0)
 
     def scene(n):

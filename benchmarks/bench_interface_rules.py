@@ -16,9 +16,9 @@ import lattice
 import rve
 import solvers
 
-PLY = rve.Orthotropic(E1=140e9, E2=10e9, E3=10e9, nu12=0.3, nu13=0.3, nu23=0.45, G12=5e9, G13=5e9, G23=3.4e9)
-MATRIX = rve.Isotropic(E=70e9, nu=0.3)
-SPHERE = rve.Isotropic(E=450e9, nu=0.17)
+PLY = rve.material("carbon_epoxy_ply")
+MATRIX = rve.material("composite_matrix")  # Table 4.5.1
+SPHERE = rve.material("composite_particle")
 SOFT = rve.Isotropic(E=70e6, nu=0.3)
 INCOMPRESSIBLE = rve.Isotropic(E=1e9, nu=0.4999)
 COMPRESSIBLE = rve.Isotropic(E=1e9, nu=0.3)

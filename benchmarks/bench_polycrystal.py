@@ -21,12 +21,12 @@ import warnings
 import lattice
 import rve
 import solvers
-from rve import Cubic
+from rve import material
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner
 from studies.convergence import richardson
 
-CU = Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9)
+CU = material("Cu")
 
 
 def run(cells: int, grains: int, seed: int, rtol: float, smoother: str = SMOOTHERS[0]) -> dict:

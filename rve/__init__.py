@@ -4,7 +4,7 @@ Scenes describe geometry, phases and orientations only; ``lattice.discretize`` t
 particle models. Every function here is pure and deterministic for a given seed.
 """
 
-from . import estimates, orientations, tensors
+from . import estimates, library, orientations, tensors
 from .errors import ConvergenceError, GenerationError, InputError, VcpmError
 from .bounds import bounds, phase_stiffnesses
 from .composite import CompositeError, Spheres, nearest_neighbour_distance, spheres, two_point_correlation
@@ -31,6 +31,7 @@ from .packing import Packing, PackingError, find_overlaps, pack_spheres, packing
 from .polycrystal import TEXTURE_KEYS, Polycrystal, polycrystal
 from .voronoi import GrainStatistics, Seeds, grain_labels, grain_statistics, hard_core_seeds, label_image
 from .materials import Anisotropic, Cubic, Isotropic, Material, MaterialError, Orthotropic
+from .library import material
 from .scene import Homogeneous, Laminate, Phase, Scene, Voxels, homogeneous, laminate, voxels
 
 __all__ = [
@@ -45,6 +46,8 @@ __all__ = [
     "Cubic",
     "Orthotropic",
     "Anisotropic",
+    "library",
+    "material",
     "Phase",
     "Scene",
     "Homogeneous",

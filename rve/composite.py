@@ -454,8 +454,8 @@ def spheres(
 
     Examples
     --------
-    >>> from rve import Isotropic
-    >>> s = spheres(0.3, n=30, matrix=Isotropic(70e9, 0.3), inclusion=Isotropic(450e9, 0.17),
+    >>> from rve import material
+    >>> s = spheres(0.3, n=30, matrix=material("composite_matrix"), inclusion=material("composite_particle"),
     ...             seed=1, mc_sweeps=100)
     >>> s.n, round(float(s.phase_fractions()[1]), 12)
     (30, 0.3)
@@ -589,8 +589,8 @@ def two_point_correlation(scene_or_image, grid=None, phase=1, bins=None, r_max=N
 
     Examples
     --------
-    >>> from rve import Isotropic
-    >>> s = spheres(0.3, n=30, matrix=Isotropic(70e9, 0.3), inclusion=Isotropic(450e9, 0.17),
+    >>> from rve import material
+    >>> s = spheres(0.3, n=30, matrix=material("composite_matrix"), inclusion=material("composite_particle"),
     ...             seed=1, mc_sweeps=100)
     >>> c = two_point_correlation(s, grid=48)
     >>> bool(abs(c.S2[0] - 0.3) < 0.01)

@@ -8,10 +8,10 @@ because scenes and bounds need them too and ``rve`` imports nothing from the lay
 
 Examples
 --------
->>> from rve import Isotropic, Cubic
->>> Isotropic(E=70e9, nu=0.3).bulk_modulus / 1e9  # doctest: +ELLIPSIS
+>>> from rve import Isotropic, material
+>>> Isotropic(E=70e9, nu=0.3, density=2700.0).bulk_modulus / 1e9  # doctest: +ELLIPSIS
 58.33...
->>> Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9).zener_ratio  # copper  # doctest: +ELLIPSIS
+>>> material("Cu").zener_ratio  # copper of rve.library  # doctest: +ELLIPSIS
 3.20...
 """
 
@@ -50,11 +50,29 @@ def _check_pd(C: np.ndarray, what: str) -> None:
         )
 
 
+def _check_density(material) -> None:
+    """Validate and store ``material.density`` [kg/m^3]: positive and finite, or None."""
+    rho = material.density
+    if rho is None:
+        return
+    if isinstance(rho, bool) or not isinstance(rho, (int, float, np.integer, np.floating)):
+        raise TypeError(f"`density` must be a real number in kg/m^3 or None; got {type(rho).__name__} {rho!r}.")
+    rho = float(rho)
+    if not (np.isfinite(rho) and rho > 0.0):
+        raise MaterialError(f"`density` must be finite and > 0 kg/m^3 (or None); got {rho}.")
+    object.__setattr__(material, "density", rho)
+
+
 class Material:
-    """Common interface: ``stiffness`` (Voigt, Pa), ``dim``, ``symmetry``, ``stiffness_2d(plane)``."""
+    """Common interface: ``stiffness`` (Voigt, Pa), ``dim``, ``symmetry``, ``stiffness_2d(plane)``.
+
+    Every material also carries an optional mass ``density`` [kg/m^3] (keyword only; None when
+    unknown), which statics ignore and explicit dynamics use for the particle masses.
+    """
 
     symmetry: str = "anisotropic"
     dim: int = 3
+    density: float | None = None
 
     @property
     def stiffness(self) -> np.ndarray:  # pragma: no cover - abstract
@@ -95,10 +113,12 @@ class Isotropic(Material):
 
     E: float
     nu: float
+    density: float | None = field(default=None, kw_only=True)
     symmetry: str = field(default="isotropic", init=False, repr=False)
     dim: int = field(default=3, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        _check_density(self)
         E = _check_real("E", self.E)
         nu = _check_real("nu", self.nu)
         if E <= 0:
@@ -141,10 +161,12 @@ class Cubic(Material):
     C11: float
     C12: float
     C44: float
+    density: float | None = field(default=None, kw_only=True)
     symmetry: str = field(default="cubic", init=False, repr=False)
     dim: int = field(default=3, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        _check_density(self)
         c11, c12, c44 = (_check_real(n, getattr(self, n)) for n in ("C11", "C12", "C44"))
         problems = []
         if c11 - c12 <= 0:
@@ -191,10 +213,12 @@ class Orthotropic(Material):
     G12: float
     G13: float
     G23: float
+    density: float | None = field(default=None, kw_only=True)
     symmetry: str = field(default="orthotropic", init=False, repr=False)
     dim: int = field(default=3, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        _check_density(self)
         names = ("E1", "E2", "E3", "nu12", "nu13", "nu23", "G12", "G13", "G23")
         vals = {n: _check_real(n, getattr(self, n)) for n in names}
         for n in ("E1", "E2", "E3", "G12", "G13", "G23"):
@@ -228,10 +252,12 @@ class Anisotropic(Material):
     """
 
     C: np.ndarray
+    density: float | None = field(default=None, kw_only=True)
     symmetry: str = field(default="anisotropic", init=False, repr=False)
     dim: int = field(default=3, init=False, repr=False)
 
     def __post_init__(self) -> None:
+        _check_density(self)
         C = np.array(self.C, dtype=float)
         if C.shape not in ((6, 6), (3, 3)):
             hint = " Use `rve.tensors.voigt_from_tensor()` for full-index input." if C.ndim == 4 else ""
@@ -259,10 +285,10 @@ class Anisotropic(Material):
         return tensors.plane_stiffness(self.C, plane)
 
     def __eq__(self, other) -> bool:
-        return isinstance(other, Anisotropic) and np.array_equal(self.C, other.C)
+        return isinstance(other, Anisotropic) and np.array_equal(self.C, other.C) and self.density == other.density
 
     def __hash__(self) -> int:
-        return hash(self.C.tobytes())
+        return hash((self.C.tobytes(), self.density))
 
 
 def as_material(value, name: str = "material") -> Material | None:

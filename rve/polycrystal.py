@@ -28,9 +28,9 @@ References (``extra_bounds``; all moduli in Pa, 2D: area bulk modulus K2 and in-
 
 Examples
 --------
->>> from rve import Cubic
+>>> from rve import material
 >>> from rve.polycrystal import polycrystal
->>> p = polycrystal(8, Cubic(168.4e9, 121.4e9, 75.4e9), seed=1)
+>>> p = polycrystal(8, material("Cu"), seed=1)
 >>> len(p.phases), p.angles.shape
 (8, (8, 3))
 >>> round(p.extra_bounds()["K_exact_cubic"] / 1e9, 2)

@@ -29,7 +29,6 @@ import pandas as pd
 import lattice
 import rve
 import solvers
-from rve import Cubic
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
 
@@ -38,16 +37,10 @@ from .sweeps import grid, sweep
 
 __all__ = ["CRYSTALS", "AL_2D", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
 
-#: Single-crystal constants [Pa] (dissertation Table 3.5.3 sources; all on the bcc lattice).
-CRYSTALS = {
-    "Cu": Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9),
-    "Al": Cubic(C11=108.2e9, C12=61.3e9, C44=28.5e9),
-    "Fe": Cubic(C11=231.4e9, C12=134.7e9, C44=116.4e9),
-    "W": Cubic(C11=522.4e9, C12=204.4e9, C44=160.6e9),
-    "Zener8": Cubic(C11=100e9, C12=80e9, C44=80e9),
-}
-#: In-plane aluminium stiffness of eq. 3.3.14 [Pa] (square symmetric).
-AL_2D = np.array([[108.24, 62.16, 0.0], [62.16, 108.24, 0.0], [0.0, 0.0, 28.41]]) * 1e9
+#: Single crystals of the studies (``rve.library``: Table 3.5.3 metals and the Zener-8 test crystal).
+CRYSTALS = {name: rve.material(name) for name in ("Cu", "Al", "Fe", "W", "Zener8")}
+#: In-plane aluminium of eq. 3.3.14 (``rve.material("Al_2D")``, a square-symmetric (3, 3) stiffness).
+AL_2D = rve.material("Al_2D")
 
 
 def _homogenize(model, only=None, rtol=1e-6):

@@ -1,17 +1,12 @@
 import numpy as np
 import pytest
 
-from rve import Cubic, Isotropic, Orthotropic
+from rve import Isotropic, material
 
-# Single-crystal constants [Pa] (Simmons & Wang tables, as used in the dissertation, Table 3.5.3).
-METALS = {
-    "Al": Cubic(C11=108.2e9, C12=61.3e9, C44=28.5e9),
-    "Cu": Cubic(C11=168.4e9, C12=121.4e9, C44=75.4e9),
-    "W": Cubic(C11=522.4e9, C12=204.4e9, C44=160.6e9),
-    "Fe": Cubic(C11=231.4e9, C12=134.7e9, C44=116.4e9),
-}
+# Single-crystal constants [Pa] of the dissertation's Table 3.5.3 crystals (rve.library, sources there).
+METALS = {name: material(name) for name in ("Al", "Cu", "W", "Fe")}
 
-PLY = Orthotropic(E1=140e9, E2=10e9, E3=10e9, nu12=0.3, nu13=0.3, nu23=0.45, G12=5e9, G13=5e9, G23=3.4e9)
+PLY = material("carbon_epoxy_ply")
 
 POISSON = (-0.5, 0.0, 0.2, 0.3, 0.45, 0.49, 0.4999)
 

@@ -70,7 +70,9 @@ projections), ``_bounds`` (Voigt / Reuss / Hill, Hashin-Shtrikman of isotropic p
 Examples
 --------
 >>> from rve.estimates import hashin_shtrikman_cubic_polycrystal
->>> hs = hashin_shtrikman_cubic_polycrystal(168.4e9, 121.4e9, 75.4e9)  # copper
+>>> from rve import material
+>>> cu = material("Cu")
+>>> hs = hashin_shtrikman_cubic_polycrystal(cu.C11, cu.C12, cu.C44)
 >>> round(hs["G_hs_lower"] / 1e9, 2), round(hs["G_hs_upper"] / 1e9, 2)
 (45.96, 49.45)
 """

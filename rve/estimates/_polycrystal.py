@@ -106,9 +106,15 @@ def hashin_shtrikman_cubic_polycrystal(C11: float, C12: float, C44: float, dim: 
 
     Examples
     --------
-    >>> b = hashin_shtrikman_cubic_polycrystal(108.24e9, 62.16e9, 28.41e9)  # aluminium
+    >>> from rve import material
+    >>> al = material("Al")
+    >>> b = hashin_shtrikman_cubic_polycrystal(al.C11, al.C12, al.C44)
     >>> round(b["K"] / 1e9, 2), round(b["G_hs_lower"] / 1e9, 2), round(b["G_hs_upper"] / 1e9, 2)
-    (77.52, 26.13, 26.14)
+    (76.93, 26.37, 26.37)
+    >>> C = material("Al_2D").stiffness  # the in-plane aluminium of eq. 3.3.14
+    >>> b = hashin_shtrikman_cubic_polycrystal(C[0, 0], C[0, 1], C[2, 2], dim=2)
+    >>> round(b["K"] / 1e9, 2), round(b["G_hs_lower"] / 1e9, 2), round(b["G_hs_upper"] / 1e9, 2)
+    (85.2, 25.55, 25.56)
     """
     dim = _check_dim(dim)
     K, G1, G2 = _cubic_moduli(C11, C12, C44, dim)
@@ -164,7 +170,9 @@ def self_consistent_cubic_polycrystal(C11: float, C12: float, C44: float, dim: i
 
     Examples
     --------
-    >>> round(self_consistent_cubic_polycrystal(168.4e9, 121.4e9, 75.4e9) / 1e9, 2)  # copper
+    >>> from rve import material
+    >>> cu = material("Cu")
+    >>> round(self_consistent_cubic_polycrystal(cu.C11, cu.C12, cu.C44) / 1e9, 2)
     48.17
     """
     dim = _check_dim(dim)

@@ -18,8 +18,8 @@ from rve.composite import (
 from rve.correlation import percus_yevick_s2, rve_size_criterion, two_point_correlation_bf
 from rve.packing import PackingError, find_overlaps
 
-MATRIX = Isotropic(E=70e9, nu=0.3)
-SPHERE = Isotropic(E=450e9, nu=0.17)
+MATRIX = rve.material("composite_matrix")  # Table 4.5.1
+SPHERE = rve.material("composite_particle")
 
 
 def naive_sphere_at(points, centers, radii, box):

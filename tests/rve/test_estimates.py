@@ -11,7 +11,7 @@ import pytest
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from rve import Cubic, Orthotropic
+from rve import Cubic, Orthotropic, material
 from rve import estimates as est
 from rve.materials import MaterialError
 from rve.tensors import (
@@ -24,9 +24,9 @@ from rve.tensors import (
 )
 
 GPa = 1e9
-CU = (168.4 * GPa, 121.4 * GPa, 75.4 * GPa)
-W = (522.4 * GPa, 204.4 * GPa, 160.6 * GPa)
-AL = (108.24 * GPa, 62.16 * GPa, 28.41 * GPa)
+CU = (material("Cu").C11, material("Cu").C12, material("Cu").C44)
+W = (material("W").C11, material("W").C12, material("W").C44)
+AL = tuple(material("Al_2D").stiffness[[0, 0, 2], [0, 1, 2]])  # eq. 3.3.14 as cubic constants
 FE = (230 * GPa, 135 * GPa, 117 * GPa)
 LOW_C44 = (240 * GPa, 150 * GPa, 30 * GPa)  # C44 < (C11 - C12) / 2: the bounds swap roles
 

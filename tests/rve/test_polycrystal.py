@@ -57,7 +57,7 @@ def test_fully_textured_bounds_are_the_rotated_crystal():
 
 
 def test_2d_square_crystal_bounds():
-    C = np.array([[108.24, 62.16, 0], [62.16, 108.24, 0], [0, 0, 28.41]]) * 1e9  # eq. 3.3.14
+    C = rve.material("Al_2D").stiffness  # eq. 3.3.14
     p = polycrystal(30, C, dim=2, seed=0)
     b = rve.bounds(p)
     assert b["K_exact_cubic"] == pytest.approx((108.24 + 62.16) / 2 * 1e9, rel=1e-12)
