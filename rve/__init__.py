@@ -4,7 +4,7 @@ Scenes describe geometry, phases and orientations only; ``lattice.discretize`` t
 particle models. Every function here is pure and deterministic for a given seed.
 """
 
-from . import estimates, library, orientations, tensors
+from . import estimates, library, orientations, periodic, tensors
 from .errors import ConvergenceError, GenerationError, InputError, VcpmError
 from .bounds import bounds, phase_stiffnesses
 from .composite import CompositeError, Spheres, nearest_neighbour_distance, spheres, two_point_correlation
@@ -40,6 +40,7 @@ __all__ = [
     "ConvergenceError",
     "tensors",
     "estimates",
+    "periodic",
     "Material",
     "MaterialError",
     "Isotropic",

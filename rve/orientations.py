@@ -60,6 +60,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from ._validation import as_real, as_seed
+from .periodic import wrap
 from .tensors import rotation_matrix
 
 __all__ = [
@@ -136,8 +137,8 @@ def _as_angles(name: str, angles) -> np.ndarray:
 
 
 def _mod_2pi(x: np.ndarray) -> np.ndarray:
-    y = np.mod(x, _TWO_PI)
-    return np.where(y >= _TWO_PI, 0.0, y)
+    """Angles mapped into [0, 2 pi) (a periodic coordinate: ``rve.periodic.wrap``)."""
+    return wrap(x, _TWO_PI)
 
 
 # --------------------------------------------------------------------------------------------
