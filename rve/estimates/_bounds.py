@@ -15,7 +15,7 @@ import numpy as np
 from .. import tensors
 from ._common import (
     _as_fractions,
-    _as_moduli,
+    _as_phases,
     _as_stiffness,
     _as_stiffness_list,
     _bulk_constraint,
@@ -204,11 +204,7 @@ def hashin_shtrikman_isotropic(K, G, fractions, dim: int = 3) -> dict:
     (10.0, 5.0)
     """
     dim = _check_dim(dim)
-    K = _as_moduli(K, "K")
-    G = _as_moduli(G, "G")
-    if G.shape != K.shape:
-        raise ValueError(f"`K` and `G` must have the same length; got {K.shape[0]} and {G.shape[0]}.")
-    f = _as_fractions(fractions, K.shape[0])
+    K, G, f = _as_phases(K, G, fractions)
     present = f > 0
     Kmin, Kmax = K[present].min(), K[present].max()
     Gmin, Gmax = G[present].min(), G[present].max()

@@ -120,6 +120,15 @@ def _as_moduli(values, name: str) -> np.ndarray:
     return x
 
 
+def _as_phases(K, G, fractions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Phase moduli ``K``, ``G`` (equal lengths) and their volume fractions."""
+    K = _as_moduli(K, "K")
+    G = _as_moduli(G, "G")
+    if G.shape != K.shape:
+        raise ValueError(f"`K` and `G` must have the same length; got {K.shape[0]} and {G.shape[0]}.")
+    return K, G, _as_fractions(fractions, K.shape[0])
+
+
 def _as_modulus(value, name: str, *, positive: bool = False) -> float:
     if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
         raise TypeError(f"`{name}` must be a real number (Pa); got {type(value).__name__} {value!r}.")

@@ -20,9 +20,9 @@ from ._common import (
     _FRACTION_ATOL,
     SelfConsistentError,
     _as_fraction,
-    _as_fractions,
     _as_moduli,
     _as_modulus,
+    _as_phases,
     _bulk_constraint,
     _check_dim,
     _shear_constraint,
@@ -217,11 +217,7 @@ def self_consistent_spheres(
     (0.0, 0.0)
     """
     dim = _check_dim(dim)
-    K = _as_moduli(K, "K")
-    G = _as_moduli(G, "G")
-    if G.shape != K.shape:
-        raise ValueError(f"`K` and `G` must have the same length; got {K.shape[0]} and {G.shape[0]}.")
-    f = _as_fractions(fractions, K.shape[0])
+    K, G, f = _as_phases(K, G, fractions)
     if not (isinstance(rtol, (numbers.Real, np.floating)) and 4 * np.finfo(float).eps <= rtol < 1):
         raise ValueError(f"`rtol` must be a real number in [{4 * np.finfo(float).eps:.3g}, 1); got {rtol!r}.")
     present = f > 0

@@ -355,20 +355,26 @@ def _naive_soft(x, box, rad):
     return energy, forces
 
 
+def _random_soft_spheres(dim, n, edges, radius_range, seed):
+    """Overlapping random spheres embedded in 3D: positions, box, radii and a valid cell grid."""
+    rng = np.random.default_rng(seed)
+    box = np.array([edges[0], edges[1], edges[2] if dim == 3 else 1.0])
+    x = np.zeros((n, 3))
+    x[:, :dim] = rng.random((n, dim)) * box[:dim]
+    rad = rng.uniform(*radius_range, n)
+    nc = np.maximum(1, np.floor(box / (2 * rad.max()))).astype(np.int64)
+    if dim == 2:
+        nc[2] = 1
+    return x, box, rad, nc
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 def test_soft_forces_kernel_matches_naive_and_finite_differences(dim):
     from rve import _hardsphere_kernels as k
 
-    rng = np.random.default_rng(99)
-    n = 60
-    box = np.array([4.0, 3.0, 3.5 if dim == 3 else 1.0])
-    x = np.zeros((n, 3))
-    x[:, :dim] = rng.random((n, dim)) * box[:dim]
-    rad = rng.uniform(0.3, 0.6, n)
-    nc = np.maximum(1, np.floor(box / (2 * rad.max()))).astype(np.int64)
-    if dim == 2:
-        nc[2] = 1
+    x, box, rad, nc = _random_soft_spheres(dim, 60, (4.0, 3.0, 3.5), (0.3, 0.6), seed=99)
     nbr = k.neighbour_cells(nc)
+    n = len(x)
     head, nxt, cell = np.empty(nc.prod(), np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
     f = np.zeros((n, 3))
     energy, n_close, _ = k.soft_forces(x, box, rad, nc, nbr, 1.0, head, nxt, cell, f)
@@ -442,15 +448,7 @@ def _naive_fire(x, box, rad, steps, dt0=0.1, dt_max=1.0):
 def test_fire_kernel_matches_naive_loop(dim):
     from rve import _hardsphere_kernels as k
 
-    rng = np.random.default_rng(5)
-    n = 50
-    box = np.array([5.0, 4.0, 4.5 if dim == 3 else 1.0])
-    x = np.zeros((n, 3))
-    x[:, :dim] = rng.random((n, dim)) * box[:dim]
-    rad = rng.uniform(0.35, 0.55, n)
-    nc = np.maximum(1, np.floor(box / (2 * rad.max()))).astype(np.int64)
-    if dim == 2:
-        nc[2] = 1
+    x, box, rad, nc = _random_soft_spheres(dim, 50, (5.0, 4.0, 4.5), (0.35, 0.55), seed=5)
     stats = np.zeros(4)
     y = x.copy()
     status = k.fire_relax(y, box, rad, nc, k.neighbour_cells(nc), 1.0, 25, 0.1, 1.0, 1e-12, stats)
