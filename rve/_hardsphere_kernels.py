@@ -25,7 +25,7 @@ Contact rule (one physics for both generators)
 
 Periodicity
     :func:`wrap` is ``v mod L`` in ``[0, L)`` with the rounding guard of ``rve.periodic.wrap``
-    (the same formula and result). :func:`min_image` takes differences of wrapped coordinates
+    (the same result for ``-L <= v <= 2 L``, which covers every displaced coordinate here). :func:`min_image` takes differences of wrapped coordinates
     (``|d| < 1.5 L``) and returns ``d - L`` above ``L/2``, ``d + L`` below ``-L/2``; it picks the
     same image as ``rve.periodic.min_image`` except within rounding of the tie ``|d| = L/2``,
     where both images are equally short.
@@ -81,8 +81,16 @@ RELAX_JAMMED = 2
 
 @njit(cache=True)
 def wrap(v, L):
-    """``v mod L`` in ``[0, L)``; a remainder that rounds up to ``L`` becomes 0."""
-    y = v % L
+    """``v mod L`` in ``[0, L)``, equal to ``rve.periodic.wrap`` for ``-L <= v <= 2 L``.
+
+    ``v - L floor(v / L)`` is several times cheaper than ``fmod``; the two guards repair its
+    rounding cases (``v / L`` rounding up to an integer leaves a tiny negative remainder, a tiny
+    negative ``v`` gives ``L`` itself), after which it is ``np.mod`` bit for bit in that range,
+    which is all the kernels need (a move or relaxation step is shorter than a box length).
+    """
+    y = v - L * np.floor(v / L)
+    if y < 0.0:
+        y += L
     if y >= L:
         y = 0.0
     return y

@@ -62,7 +62,9 @@ def _kernel_wrap_all(x, L):
 
 def test_kernel_wrap_equals_numpy_wrap_bitwise(rng):
     L = 0.7
-    x = np.concatenate([rng.uniform(-3 * L, 3 * L, 500), [-1e-20, -0.0, 0.0, L, -L, 2 * L, L - 1e-17, -5e-17]])
+    # the kernels wrap coordinates displaced by less than a box length: [-L, 2L]
+    below_2L = np.nextafter(2 * L, 0.0)
+    x = np.concatenate([rng.uniform(-L, 2 * L, 2000), [-1e-20, -0.0, 0.0, L, -L, 2 * L, L - 1e-17, -5e-17, below_2L]])
     got = _kernel_wrap_all(x, L)
     ref = wrap(x, L)
     assert got.tobytes() == ref.tobytes()
