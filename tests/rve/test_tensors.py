@@ -10,7 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import solvers
-from rve import Cubic, Isotropic
+from rve import Cubic, Isotropic, material
 from rve.tensors import (
     bulk_shear_from_stiffness,
     bulk_shear_from_young_poisson,
@@ -58,8 +58,9 @@ def test_plane_reductions_of_an_isotropic_solid(plane, nu):
 
 
 def test_rotated_cubic_crystal_keeps_its_voigt_projection():
-    c11, c12, c44 = 168.4 * GPa, 121.4 * GPa, 75.4 * GPa
-    C = Cubic(c11, c12, c44).stiffness
+    cu = material("Cu")
+    c11, c12, c44 = cu.C11, cu.C12, cu.C44
+    C = cu.stiffness
     K_v, G_v = (c11 + 2 * c12) / 3, (c11 - c12 + 3 * c44) / 5  # Voigt (1928) averages of a cubic crystal
     assert bulk_shear_from_stiffness(C) == pytest.approx((K_v, G_v), rel=1e-13)
     for R in Rotation.random(5, random_state=7).as_matrix():
@@ -78,8 +79,8 @@ def test_2d_projection_is_rotation_invariant():
 
 
 def test_materials_use_the_one_projection():
-    cu = Cubic(168.4 * GPa, 121.4 * GPa, 75.4 * GPa)
-    assert cu.bulk_modulus == pytest.approx((168.4 + 2 * 121.4) / 3 * GPa, rel=1e-14)
+    cu = Cubic(100 * GPa, 60 * GPa, 40 * GPa)
+    assert cu.bulk_modulus == pytest.approx((100 + 2 * 60) / 3 * GPa, rel=1e-14)
     al = Isotropic(E=70 * GPa, nu=0.3)
     lam, mu = lame(70 * GPa, 0.3)
     assert (al.K, al.G) == pytest.approx((lam + 2 * mu / 3, mu), rel=1e-13)
