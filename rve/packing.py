@@ -59,7 +59,8 @@ from scipy.spatial import cKDTree
 
 from ._validation import as_box, as_dim, as_int, as_real
 from .errors import GenerationError
-from . import _packing_kernels as _k
+from .periodic import min_image, wrap
+from . import _hardsphere_kernels as _k
 
 __all__ = [
     "MAX_VOLUME_FRACTION",
@@ -82,7 +83,7 @@ MAX_SPHERES = 100_000
 
 _LIMIT_NAMES = {3: "random close packing of spheres", 2: "random close packing of disks"}
 _MAX_INFLATION = 2e-3  # relative inflation of the soft contact distance in the FIRE stage
-_MC_SIGMA_SCALE = 1.0 + 1e-9  # MC contact slightly enlarged so rounding never creates an overlap
+_MC_SIGMA_SCALE = 1.0 + 1e-9  # MC contact inflated (kernel `inflate`) so rounding never creates an overlap
 _MC_BLOCK = 20  # sweeps per block of pre-drawn random numbers; step size adapted between blocks
 
 
@@ -166,16 +167,6 @@ def _check_fits(radii: np.ndarray, box: np.ndarray, min_gap: float) -> None:
             f"`box` edge ({half:.6g}); got {contact:.6g} (max radius {radii.max():.6g}). Use more, "
             "smaller spheres (a larger `n`, a smaller `radius` or `volume_fraction`) or a larger `box`."
         )
-
-
-def _wrap(centers: np.ndarray, box: np.ndarray) -> np.ndarray:
-    w = np.mod(centers, box)
-    w[w >= box] = 0.0  # np.mod can round a tiny negative coordinate up to exactly L
-    return w
-
-
-def _min_image(d: np.ndarray, box: np.ndarray) -> np.ndarray:
-    return d - box * np.rint(d / box)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -312,12 +303,12 @@ def find_overlaps(centers, radii, box, min_gap: float = 0.0) -> np.ndarray:
     if n < 2:
         return np.zeros((0, 2), dtype=np.int64)
     _check_fits(r, b, g)
-    w = _wrap(c, b)
+    w = wrap(c, b)
     tree = cKDTree(w, boxsize=b)
     cand = tree.query_pairs(2.0 * float(r.max()) + g, output_type="ndarray").astype(np.int64)
     if cand.size == 0:
         return np.zeros((0, 2), dtype=np.int64)
-    d = _min_image(w[cand[:, 1]] - w[cand[:, 0]], b)
+    d = min_image(w[cand[:, 1]] - w[cand[:, 0]], b)
     dist = np.sqrt(np.einsum("ij,ij->i", d, d))
     pairs = cand[dist < r[cand[:, 0]] + r[cand[:, 1]] + g]
     pairs = np.sort(pairs, axis=1)
@@ -377,7 +368,7 @@ def voxelize_spheres(centers, radii, box, shape, labels=None) -> np.ndarray:
             raise ValueError(f"`labels` must be >= 1 (0 is the matrix); got min {lab.min()}.")
     dtype = np.int32 if (n == 0 or lab.max() < 2**31) else np.int64
     c3 = np.zeros((n, 3))
-    c3[:, :dim] = _wrap(c, b)
+    c3[:, :dim] = wrap(c, b)
     b3 = np.ones(3)
     b3[:dim] = b
     s3 = np.ones(3, dtype=np.int64)
@@ -429,7 +420,7 @@ def packing_from_arrays(centers, radii, box, *, min_gap: float = 0.0) -> Packing
             f"{len(pairs)} overlapping pairs, e.g. {shown}."
         )
     phi = float(np.sum(sphere_volume(r, dim)) / np.prod(b))
-    return Packing(_wrap(c, b), r, b, phi, seed=None, min_gap=g, info={"stages": ("arrays",)})
+    return Packing(wrap(c, b), r, b, phi, seed=None, min_gap=g, info={"stages": ("arrays",)})
 
 
 # ----------------------------------------------------------------------------------------------
@@ -624,11 +615,12 @@ def pack_spheres(
     nc = _cells(box3, 2.0 * float(soft.max()), d)
     stats = np.zeros(4)
     check_scale = (1.0 + 0.5 * delta) / (1.0 + delta)
-    status = _k.fire_relax(x, box3, soft, nc, check_scale, max_relax_steps, 0.1, 1.0, 1e-9, stats)
+    status = _k.fire_relax(x, box3, soft, nc, _k.neighbour_cells(nc), check_scale, max_relax_steps, 0.1, 1.0, 1e-9,
+                           stats)
     stage_times["fire"] = time.perf_counter() - t0
     info["relax_steps"] = int(stats[0])
     if status != _k.RELAX_CONVERGED:
-        centers = _wrap(x[:, :d] * unit, b)
+        centers = wrap(x[:, :d] * unit, b)
         reached = _reached_fraction(centers, radii, b, g, phi, d)
         why = "jammed (forces balanced with overlaps left)" if status == _k.RELAX_JAMMED else (
             f"ran out of `max_relax_steps` = {max_relax_steps}")
@@ -643,6 +635,7 @@ def pack_spheres(
     # --- hard-sphere Monte Carlo at the final radii -----------------------------------------
     t0 = time.perf_counter()
     nc = _cells(box3, 2.0 * float(core_u.max()) * _MC_SIGMA_SCALE * (1.0 + 1e-9), d)
+    nbr = _k.neighbour_cells(nc)
     step = min(0.05, 0.25 * float(box3[:d].min()))
     step_max = 0.25 * float(box3[:d].min())
     accepted = 0
@@ -653,7 +646,7 @@ def pack_spheres(
         idx = rng.integers(0, n, size=m, dtype=np.int64)
         disp = np.zeros((m, 3))
         disp[:, :d] = rng.uniform(-1.0, 1.0, size=(m, d))
-        acc = _k.hard_sphere_mc(x, box3, core_u, _MC_SIGMA_SCALE, nc, idx, disp, step)
+        acc = _k.hard_sphere_mc(x, box3, core_u, 1.0, _MC_SIGMA_SCALE, nc, nbr, idx, disp, step)
         accepted += acc
         done += sweeps
         rate = acc / m
@@ -663,7 +656,7 @@ def pack_spheres(
     info["mc_acceptance"] = accepted / (mc_sweeps * n) if mc_sweeps else float("nan")
     info["mc_step"] = step
 
-    centers = _wrap(x[:, :d] * unit, b)
+    centers = wrap(x[:, :d] * unit, b)
     bad = find_overlaps(centers, radii, b, g)
     if len(bad):  # cannot happen unless a kernel is wrong; never return an overlapping packing
         raise PackingError(f"internal error: {len(bad)} overlapping pairs after packing; please report.",
@@ -683,12 +676,12 @@ def _cells(box3: np.ndarray, cutoff: float, dim: int) -> np.ndarray:
 
 def _reached_fraction(centers, radii, box, gap, phi, dim) -> float:
     """Fraction at which the configuration would be overlap free (radii scaled down)."""
-    w = _wrap(centers, box)
+    w = wrap(centers, box)
     tree = cKDTree(w, boxsize=box)
     cand = tree.query_pairs(2.0 * float(radii.max()) + gap, output_type="ndarray")
     if len(cand) == 0:
         return phi
-    dv = _min_image(w[cand[:, 1]] - w[cand[:, 0]], box)
+    dv = min_image(w[cand[:, 1]] - w[cand[:, 0]], box)
     dist = np.sqrt(np.einsum("ij,ij->i", dv, dv))
     ratio = np.min((dist - gap) / (radii[cand[:, 0]] + radii[cand[:, 1]]))
     return phi * float(np.clip(ratio, 0.0, 1.0)) ** dim
