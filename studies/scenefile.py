@@ -30,8 +30,9 @@ misspelled key is refused (with the valid keys and a "did you mean") instead of 
 back to a default:
 
 * ``[materials]``: every entry is a table with ``type`` (isotropic | cubic | orthotropic |
-  anisotropic) and exactly the constructor arguments of that class of ``rve`` (E, nu | C11, C12,
-  C44 | E1, E2, E3, nu12, nu13, nu23, G12, G13, G23 | C), in Pa. The name ``void`` is reserved.
+  anisotropic) and the constructor arguments of that class of ``rve`` (E, nu | C11, C12,
+  C44 | E1, E2, E3, nu12, nu13, nu23, G12, G13, G23 | C, in Pa; optional ``density`` in kg/m^3),
+  or the name of a material of ``rve.library`` (``cu = "Cu"``). The name ``void`` is reserved.
 * ``[scene]``: ``type`` plus the arguments of the ``rve`` constructor of that name
   (``rve.homogeneous``, ``rve.laminate``, ``rve.voxels``, ``rve.spheres``, ``rve.polycrystal``);
   the arguments without a default are required. Materials are given by name: homogeneous
@@ -41,7 +42,8 @@ back to a default:
   a list of names, or ``"void"`` for pores: ``inclusion`` is required, so a forgotten key never
   turns a composite porous); polycrystal ``crystal``.
 * ``[lattice]``: the keyword arguments of ``lattice.discretize`` (structure, cells, shells,
-  interface, max_memory, check_stability, gb_threshold, gb_rule, gb_compensation, gb_fill_gaps).
+  interface, max_memory, check_stability, and for polycrystals the table ``boundaries`` with the
+  fields of ``lattice.GrainBoundaries``: threshold, rule, compensation, fill_gaps).
 * ``[solve]``: the keyword arguments of ``solvers.homogenize`` (bc, only, method, preconditioner,
   rtol, maxiter, strain, progress); ``only = "full"`` means the full C (``only=None``).
 
@@ -184,8 +186,14 @@ def _options(where: str, table, func, valid: dict) -> dict:
 def material_from_dict(name: str, spec: dict):
     """A material from its scene-file table ``{type = ..., <constructor arguments>}``."""
     where = f"[materials] `{name}`"
+    if isinstance(spec, str):  # a named material of rve.library
+        try:
+            return rve.material(spec)
+        except ValueError as exc:
+            raise SceneFileError(f"{where}: {exc}") from exc
     if not isinstance(spec, dict):
-        raise SceneFileError(f"{where} must be a table with a `type` key; got {type(spec).__name__} {spec!r}.")
+        raise SceneFileError(f"{where} must be a table with a `type` key or the name of a library material "
+                             f"(rve.library); got {type(spec).__name__} {spec!r}.")
     kind = spec.get("type")
     if not isinstance(kind, str) or kind not in MATERIAL_TYPES:
         close = difflib.get_close_matches(str(kind), list(MATERIAL_TYPES), n=1) if isinstance(kind, str) else []
@@ -195,11 +203,13 @@ def material_from_dict(name: str, spec: dict):
     keys = [f.name for f in dataclasses.fields(cls) if f.init]
     _unknown(f"{where} ({kind})", [k for k in spec if k != "type"], keys)
     _no_nulls(where, spec)
-    missing = [k for k in keys if k not in spec]
+    required = [f.name for f in dataclasses.fields(cls)
+                if f.init and f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING]
+    missing = [k for k in required if k not in spec]
     if missing:
-        raise SceneFileError(f"{where} ({kind}) needs the keys {keys}; missing {missing}.")
+        raise SceneFileError(f"{where} ({kind}) needs the keys {required}; missing {missing}.")
     try:
-        return cls(**{k: spec[k] for k in keys})
+        return cls(**{k: spec[k] for k in keys if k in spec})
     except (ValueError, TypeError) as exc:
         raise SceneFileError(f"{where} ({kind}): {exc}") from exc
 

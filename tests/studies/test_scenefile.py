@@ -69,10 +69,26 @@ def test_unknown_scene_keys_are_refused_per_type(tmp_path, kind, key, hint):
 def test_unknown_material_keys_are_refused(tmp_path):
     data = valid_scene("homogeneous")
     data["materials"]["a"] = {"type": "isotropic", "E": 70e9, "nu": 0.3, "rho": 2700}
-    with pytest.raises(SceneFileError, match=r"\[materials\] `a` \(isotropic\): unknown key `rho`.*Valid keys: E, nu"):
+    with pytest.raises(SceneFileError, match=r"\[materials\] `a` \(isotropic\): unknown key `rho`.*Valid keys: E, nu, density"):
         load_scene_file(write_scene(tmp_path, data))
     data["materials"]["a"] = {"type": "isotropc", "E": 70e9, "nu": 0.3}
     with pytest.raises(SceneFileError, match="Did you mean 'isotropic'"):
+        load_scene_file(write_scene(tmp_path, data))
+
+
+def test_library_materials_and_densities(tmp_path):
+    data = valid_scene("homogeneous")
+    data["materials"]["a"] = "Cu"
+    scene, _, _ = load_scene_file(write_scene(tmp_path, data))
+    assert scene.phases[0].material == rve.material("Cu") and scene.phases[0].material.density == 8960.0
+    data["materials"]["a"] = {"type": "isotropic", "E": 70e9, "nu": 0.3, "density": 2700.0}
+    scene, _, _ = load_scene_file(write_scene(tmp_path, data))
+    assert scene.phases[0].material.density == 2700.0
+    data["materials"]["a"] = "Copper"
+    with pytest.raises(SceneFileError, match=r"\[materials\] `a`: .*Cu"):
+        load_scene_file(write_scene(tmp_path, data))
+    data["materials"]["a"] = {"type": "isotropic", "E": 70e9, "nu": 0.3, "density": -1.0}
+    with pytest.raises(SceneFileError, match="density"):
         load_scene_file(write_scene(tmp_path, data))
 
 
