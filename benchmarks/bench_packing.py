@@ -27,6 +27,18 @@ CASES = [
 ]
 
 
+def measure(phi: float, n: int, dim: int, polydispersity, *, seed: int = 0, sweeps: int = 1000) -> dict:
+    """One case: the second call's wall time and the packing's diagnostics (what the table prints)."""
+    kwargs = dict(n=n, dim=dim, polydispersity=polydispersity, seed=seed, mc_sweeps=sweeps)
+    pack_spheres(phi, **kwargs)  # JIT / cache load, not timed
+    t0 = time.perf_counter()
+    p = pack_spheres(phi, **kwargs)
+    elapsed = time.perf_counter() - t0
+    return {"phi": phi, "n": n, "dim": dim, "polydispersity": polydispersity, "time_s": elapsed,
+            "achieved_phi": p.volume_fraction, "mc_sweeps": p.info["mc_sweeps"], "fire_steps": p.info["relax_steps"],
+            "mc_acceptance": p.info["mc_acceptance"], "overlaps": len(find_overlaps(p.centers, p.radii, p.box))}
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sweeps", type=int, default=1000, help="hard-sphere MC sweeps (default 1000)")
@@ -42,16 +54,11 @@ def main(argv: list[str] | None = None) -> None:
     print(header)
     print("-" * len(header))
     for phi, n, dim, poly in cases:
-        kwargs = dict(n=n, dim=dim, polydispersity=poly, seed=args.seed, mc_sweeps=args.sweeps)
-        pack_spheres(phi, **kwargs)  # JIT / cache load, not timed
-        t0 = time.perf_counter()
-        p = pack_spheres(phi, **kwargs)
-        elapsed = time.perf_counter() - t0
-        n_over = len(find_overlaps(p.centers, p.radii, p.box))
+        r = measure(phi, n, dim, poly, seed=args.seed, sweeps=args.sweeps)
         print(
-            f"{phi:>10.3f} {n:>5d} {dim:>3d} {poly if poly else '-':>5} {elapsed:>12.3f} "
-            f"{p.volume_fraction:>14.12f} {p.info['mc_sweeps']:>9d} {p.info['relax_steps']:>10d} "
-            f"{p.info['mc_acceptance']:>7.3f} {n_over:>8d}"
+            f"{phi:>10.3f} {n:>5d} {dim:>3d} {poly if poly else '-':>5} {r['time_s']:>12.3f} "
+            f"{r['achieved_phi']:>14.12f} {r['mc_sweeps']:>9d} {r['fire_steps']:>10d} "
+            f"{r['mc_acceptance']:>7.3f} {r['overlaps']:>8d}"
         )
 
 

@@ -321,20 +321,17 @@ def test_voxelize_labels_and_2d():
         voxelize_spheres([[0.5, 0.5]], 0.1, 1.0, (8, 8, 8))
 
 
-def test_benchmark_script_runs(capsys):
+def test_benchmark_measures_what_it_prints():
+    """The benchmark's measurement function: the two 30-sphere cases reach their fraction exactly,
+    with the requested sweeps and no overlap."""
     path = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_packing.py"
     spec = importlib.util.spec_from_file_location("bench_packing", path)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    bench.main(["--quick", "--sweeps", "20"])
-    lines = capsys.readouterr().out.strip().splitlines()
-    assert "time 2nd [s]" in lines[0] and "achieved phi" in lines[0]
-    rows = [line.split() for line in lines[2:]]
-    assert len(rows) == 2
-    for row, (phi, n, _, _) in zip(rows, bench.CASES):
-        assert float(row[0]) == pytest.approx(phi) and int(row[1]) == n
-        assert float(row[5]) == pytest.approx(phi, rel=1e-9)
-        assert int(row[6]) == 20 and int(row[-1]) == 0
+    for phi, n, dim, poly in bench.CASES[:2]:
+        r = bench.measure(phi, n, dim, poly, sweeps=20)
+        assert r["achieved_phi"] == pytest.approx(phi, rel=1e-9)
+        assert r["mc_sweeps"] == 20 and r["overlaps"] == 0 and r["time_s"] > 0 and 0 < r["mc_acceptance"] < 1
 
 
 # ---------------------------------------------------------------------------------------------
