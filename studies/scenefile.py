@@ -33,6 +33,7 @@ the scene file.
 
 from __future__ import annotations
 
+import inspect
 import json
 from pathlib import Path
 
@@ -41,7 +42,7 @@ import numpy as np
 import rve
 from rve.errors import InputError
 
-__all__ = ["load_scene_file", "material_from_dict", "SceneFileError"]
+__all__ = ["load_scene_file", "scene_from_data", "material_from_dict", "SceneFileError", "SECTIONS"]
 
 
 class SceneFileError(InputError):
@@ -92,25 +93,74 @@ def _mat(materials: dict, name, key: str):
     return materials[name]
 
 
+_SCENE_BUILDERS = {
+    "homogeneous": rve.homogeneous,
+    "laminate": rve.laminate,
+    "voxels": rve.voxels,
+    "spheres": rve.spheres,
+    "polycrystal": rve.polycrystal,
+}
+#: Top-level sections of a scene file.
+SECTIONS = ("materials", "scene", "lattice", "solve")
+
+
+def _check_keys(spec: dict, valid, where: str) -> None:
+    unknown = sorted(set(spec) - set(valid))
+    if unknown:
+        raise SceneFileError(f"{where} has unknown keys {unknown}; valid keys are {sorted(valid)}.")
+
+
 def load_scene_file(path) -> tuple[object, dict, dict]:
     """Read a scene file; return (scene, discretize_kwargs, homogenize_kwargs)."""
     path = Path(path)
     if not path.exists():
         raise SceneFileError(f"scene file {str(path)!r} does not exist.")
-    data = _read(path)
+    return scene_from_data(_read(path), path.parent)
+
+
+def scene_from_data(data: dict, base_dir=".") -> tuple[object, dict, dict]:
+    """Build a scene from the parsed content of a scene file (the same dict TOML/JSON give).
+
+    Parameters
+    ----------
+    data : dict
+        Sections ``materials``, ``scene`` and optionally ``lattice``, ``solve`` (module docstring).
+    base_dir : path-like
+        Directory that relative paths (voxel labels) are relative to.
+
+    Returns
+    -------
+    scene, discretize_kwargs, homogenize_kwargs
+
+    Raises
+    ------
+    SceneFileError
+        A missing section, an unknown section or scene key (the valid ones are listed), a
+        material name that is not defined.
+    """
+    base_dir = Path(base_dir)
+    if not isinstance(data, dict):
+        raise SceneFileError(f"scene data must be a table of sections; got {type(data).__name__}.")
+    _check_keys(data, SECTIONS, "scene file")
     for section in ("materials", "scene"):
         if section not in data:
             raise SceneFileError(f"scene file needs a [{section}] section.")
     materials = {k: material_from_dict(k, v) for k, v in data["materials"].items()}
     spec = dict(data["scene"])
     kind = spec.pop("type", None)
+    if kind not in _SCENE_BUILDERS:
+        raise SceneFileError(
+            "[scene] `type` must be one of 'homogeneous', 'laminate', 'voxels', 'spheres', 'polycrystal'; "
+            f"got {kind!r}."
+        )
+    _check_keys(spec, inspect.signature(_SCENE_BUILDERS[kind]).parameters, f"[scene] of type {kind!r}")
     if kind == "homogeneous":
         scene = rve.homogeneous(_mat(materials, spec.pop("material", None), "material"), **spec)
     elif kind == "laminate":
         plies = [(_mat(materials, p[0], "plies"), *p[1:]) for p in spec.pop("plies")]
         scene = rve.laminate(plies, **spec)
     elif kind == "voxels":
-        lab_path = (path.parent / spec.pop("labels")).resolve()
+        lab_path = (base_dir / spec.pop("labels")).resolve()
         if lab_path.suffix == ".npy":
             labels = np.load(lab_path)
         else:
@@ -124,14 +174,9 @@ def load_scene_file(path) -> tuple[object, dict, dict]:
         inc = spec.get("inclusion")
         spec["inclusion"] = [_mat(materials, i, "inclusion") for i in inc] if isinstance(inc, list) else _mat(materials, inc, "inclusion")
         scene = rve.spheres(**spec)
-    elif kind == "polycrystal":
+    else:
         spec["crystal"] = _mat(materials, spec.get("crystal"), "crystal")
         scene = rve.polycrystal(**spec)
-    else:
-        raise SceneFileError(
-            "[scene] `type` must be one of 'homogeneous', 'laminate', 'voxels', 'spheres', 'polycrystal'; "
-            f"got {kind!r}."
-        )
     disc = dict(data.get("lattice", {}))
     solve = dict(data.get("solve", {}))
     if solve.get("only") == "full":
