@@ -27,7 +27,10 @@ estimate of the finer run ``|X_inf - X2|``.
 
 from __future__ import annotations
 
+import numbers
 import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 
 import numpy as np
 import pandas as pd
@@ -36,6 +39,7 @@ import lattice
 import rve
 import solvers
 from rve.composite import spheres
+from rve.errors import InputError
 
 from .convergence import richardson
 from .sweeps import grid, sweep
@@ -43,7 +47,11 @@ from .sweeps import grid, sweep
 __all__ = [
     "MATRIX",
     "PARTICLE",
+    "CompositeCase",
+    "CompositeCaseError",
     "run_composite_case",
+    "model_summary",
+    "estimate_columns",
     "validation_study",
     "validation_summary",
     "dilute_study",
@@ -60,31 +68,115 @@ _BOUND_KEYS = ("K_hs_lower", "K_hs_upper", "G_hs_lower", "G_hs_upper", "K_mt", "
                "K_dilute", "G_dilute")
 
 
-def _scene(params: dict):
-    mat = rve.Isotropic(E=params.get("E_m_GPa", MATRIX["E_m_GPa"]) * 1e9, nu=params.get("nu_m", MATRIX["nu_m"]))
-    if params.get("void", False):
-        inc = None
-    else:
-        inc = rve.Isotropic(E=params.get("E_i_GPa", PARTICLE["E_i_GPa"]) * 1e9,
-                            nu=params.get("nu_i", PARTICLE["nu_i"]))
-    if params.get("centers") is not None:
-        return spheres(centers=params["centers"], radii=params["radii"], matrix=mat, inclusion=inc)
-    return spheres(params["phi"], n=params["n"], matrix=mat, inclusion=inc, seed=params["seed"],
-                   mc_sweeps=params.get("mc_sweeps", 1000), min_gap_spacings=params.get("min_gap_spacings"),
-                   cells=params.get("gap_cells", params["cells"]) if params.get("min_gap_spacings") else None,
-                   structure=params.get("structure", "bcc"))
+@dataclass(frozen=True, slots=True)
+class CompositeCase:
+    """Typed, frozen parameters of one sphere-composite case (see :func:`run_composite_case`).
+
+    Either ``phi`` and ``n`` (spheres packed with ``seed``) or ``centers`` and ``radii`` (given
+    spheres, box 1). Moduli in GPa (Table 4.5.1 by default).
+    """
+
+    cells: int
+    phi: float | None = None
+    n: int | None = None
+    seed: int = 0
+    centers: tuple | None = None
+    radii: float | tuple | None = None
+    structure: str = "bcc"
+    interface: str = "series"
+    only: str | None = "KG"
+    E_m_GPa: float = MATRIX["E_m_GPa"]
+    nu_m: float = MATRIX["nu_m"]
+    E_i_GPa: float = PARTICLE["E_i_GPa"]
+    nu_i: float = PARTICLE["nu_i"]
+    void: bool = False
+    mc_sweeps: int = 1000
+    min_gap_spacings: float | None = None
+    gap_cells: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("cells", "mc_sweeps") + (("n",) if self.n is not None else ()) + (
+                ("gap_cells",) if self.gap_cells is not None else ()):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
+                raise CompositeCaseError(f"`{name}` must be a positive integer; got {v!r}.")
+        if self.only not in (None, "KG"):
+            raise CompositeCaseError(f"`only` must be None (full C) or 'KG'; got {self.only!r}.")
+        if (self.centers is None) == (self.phi is None):
+            raise CompositeCaseError("give either `phi` (with `n` and `seed`) or `centers` and `radii`; "
+                                     f"got phi={self.phi!r}, centers={'given' if self.centers is not None else None}.")
+        if self.phi is not None and self.n is None:
+            raise CompositeCaseError("`phi` needs `n`, the number of spheres.")
+        if self.centers is not None:
+            object.__setattr__(self, "centers", tuple(tuple(float(x) for x in c) for c in self.centers))
+            r = self.radii
+            object.__setattr__(self, "radii", float(r) if np.ndim(r) == 0 else tuple(float(x) for x in r))
+
+    @classmethod
+    def from_dict(cls, params: Mapping) -> "CompositeCase":
+        """Parameters from a dict; unknown keys are refused with the valid ones listed."""
+        if isinstance(params, cls):
+            return params
+        if not isinstance(params, Mapping):
+            raise TypeError(f"`params` must be a CompositeCase or a dict; got {type(params).__name__}.")
+        valid = [f.name for f in fields(cls)]
+        unknown = sorted(set(params) - set(valid))
+        if unknown:
+            raise CompositeCaseError(f"composite case has unknown keys {unknown}; valid keys are {valid}.")
+        if "cells" not in params:
+            raise CompositeCaseError("composite case needs `cells` (lattice cells per box edge).")
+        return cls(**params)
+
+    def scene(self):
+        """The ``rve.spheres`` scene of this case."""
+        mat = rve.Isotropic(E=self.E_m_GPa * 1e9, nu=self.nu_m)
+        inc = None if self.void else rve.Isotropic(E=self.E_i_GPa * 1e9, nu=self.nu_i)
+        if self.centers is not None:
+            return spheres(centers=np.asarray(self.centers), radii=np.asarray(self.radii), matrix=mat, inclusion=inc)
+        gap = self.min_gap_spacings is not None
+        return spheres(self.phi, n=self.n, matrix=mat, inclusion=inc, seed=self.seed, mc_sweeps=self.mc_sweeps,
+                       min_gap_spacings=self.min_gap_spacings,
+                       cells=(self.gap_cells or self.cells) if gap else None, structure=self.structure)
 
 
-def run_composite_case(params: dict) -> dict:
+class CompositeCaseError(InputError):
+    """The parameters of a composite case are not valid."""
+
+
+def model_summary(scene, model) -> dict:
+    """Discretization diagnostics of a sphere-composite model (flat dict).
+
+    ``phi_exact`` (analytic sphere fraction), ``phi_discrete`` (particle fraction of the
+    inclusions; for voids ``1 - particles / sites``), ``particles``, ``removed_floating``
+    (particles of clusters not connected to the matrix), ``components``.
+    """
+    fr = model.info["phase_fractions_discrete"]
+    void = all(p is None for p in scene.phases[1:])
+    return {
+        "phi_exact": scene.volume_fraction,
+        "phi_discrete": (1.0 - model.n_particles / model.info["sites"]) if void else float(sum(fr[1:])),
+        "particles": model.n_particles,
+        "removed_floating": model.info["removed_floating"],
+        "components": model.info["components"],
+    }
+
+
+def estimate_columns(b: dict) -> dict:
+    """The bound and estimate entries of ``rve.bounds`` that a composite table carries, in GPa."""
+    return {f"{k}_GPa": b[k] / 1e9 for k in _BOUND_KEYS if k in b}
+
+
+def run_composite_case(params) -> dict:
     """Build, discretize and homogenize one sphere composite; a flat dict of results.
 
     Parameters
     ----------
-    params : dict
+    params : CompositeCase or dict
         ``phi``, ``n``, ``seed`` (or ``centers`` and ``radii``), ``cells``; optional
         ``structure`` ('bcc'), ``interface`` ('series'), ``only`` ('KG' or None), ``E_m_GPa``,
         ``nu_m``, ``E_i_GPa``, ``nu_i`` (Table 4.5.1 by default), ``void`` (inclusions are voids),
-        ``mc_sweeps`` (1000), ``min_gap_spacings`` (with ``gap_cells``, default ``cells``).
+        ``mc_sweeps`` (1000), ``min_gap_spacings`` (with ``gap_cells``, default ``cells``). A dict
+        with any other key is refused (:class:`CompositeCaseError` lists the valid keys).
 
     Returns
     -------
@@ -95,34 +187,25 @@ def run_composite_case(params: dict) -> dict:
     """
     import time
 
-    scene = _scene(params)
+    case = CompositeCase.from_dict(params)
+    scene = case.scene()
     b = rve.bounds(scene)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # floating clusters: counted in model.info
-        model = lattice.discretize(scene, params.get("structure", "bcc"), cells=params["cells"],
-                                   interface=params.get("interface", "series"))
+        model = lattice.discretize(scene, case.structure, cells=case.cells, interface=case.interface)
     t1 = time.perf_counter()
-    h = solvers.homogenize(model, only=params.get("only", "KG"))
+    h = solvers.homogenize(model, only=case.only)
     t2 = time.perf_counter()
-    fr = model.info["phase_fractions_discrete"]
     out = {
         "K_GPa": h.K / 1e9,
         "G_GPa": h.G / 1e9,
-        "phi_exact": scene.volume_fraction,
-        "phi_discrete": 1.0 - fr[0] if params.get("void", False) else float(sum(fr[1:])),
-        "particles": model.n_particles,
-        "removed_floating": model.info["removed_floating"],
-        "components": model.info["components"],
+        **model_summary(scene, model),
         "n_iter": int(np.max(h.solve_info.n_iter)) if h.solve_info.n_iter is not None else 0,
         "build_s": t1 - t0,
         "solve_s": t2 - t1,
     }
-    if params.get("void", False):
-        out["phi_discrete"] = 1.0 - model.n_particles / model.info["sites"]
-    for k in _BOUND_KEYS:
-        if k in b:
-            out[f"{k}_GPa"] = b[k] / 1e9
+    out.update(estimate_columns(b))
     return out
 
 
@@ -196,9 +279,10 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
     Richardson limit and error estimate from each pair of successive resolutions.
     """
     R = (3.0 * phi / (4.0 * np.pi)) ** (1.0 / 3.0)
-    cases = grid(centers=[[list(center)]], radii=[R], cells=cells, interface=interfaces, structure=[structure],
-                 phi=[phi], n=[1], seed=[0])
+    cases = grid(centers=[[list(center)]], radii=[R], cells=cells, interface=interfaces, structure=[structure])
     df = sweep(cases, run_composite_case, progress=progress).drop(columns=["centers", "radii"])
+    df.insert(0, "phi", phi)
+    df.insert(1, "n", 1)
     Km = rve.Isotropic(MATRIX["E_m_GPa"], MATRIX["nu_m"]).K
     Gm = rve.Isotropic(MATRIX["E_m_GPa"], MATRIX["nu_m"]).G
     df["dK_GPa"] = df.K_GPa - Km
@@ -250,7 +334,8 @@ def inclusion_property_study(phi=0.3, E_ratios=(1.0, 2.0, 4.0, 6.43, 10.0), nu_r
     rows += [dict(E_i_GPa=PARTICLE["E_i_GPa"], nu_i=r * num, varied="nu_ratio", ratio=r) for r in nu_ratios]
     for r in rows:
         r.update(phi=phi, n=n, seed=seed, cells=cells, structure=structure, interface=interface)
-    df = sweep(rows, run_composite_case, progress=progress)
+    labels = ("varied", "ratio")
+    df = sweep(rows, lambda p: run_composite_case({k: v for k, v in p.items() if k not in labels}), progress=progress)
     if verbose:
         print(f"Inclusion properties (phi = {phi}, {n} spheres, cells {cells}, {interface!r}); GPa")
         cols = ["varied", "ratio", "E_i_GPa", "nu_i", "K_GPa", "K_hs_lower_GPa", "K_hs_upper_GPa", "G_GPa",
