@@ -42,7 +42,7 @@ import numpy as np
 import rve
 from rve.errors import InputError
 
-__all__ = ["load_scene_file", "scene_from_data", "material_from_dict", "SceneFileError", "SECTIONS"]
+__all__ = ["load_scene_file", "scene_from_data", "check_scene_data", "material_from_dict", "SceneFileError", "SECTIONS"]
 
 
 class SceneFileError(InputError):
@@ -110,6 +110,32 @@ def _check_keys(spec: dict, valid, where: str) -> None:
         raise SceneFileError(f"{where} has unknown keys {unknown}; valid keys are {sorted(valid)}.")
 
 
+def check_scene_data(data: dict) -> dict:
+    """Check the sections, scene keys and materials of scene-file data without building the scene.
+
+    Returns the materials by name. Raises :class:`SceneFileError` naming the bad key (and the
+    valid ones).
+    """
+    if not isinstance(data, dict):
+        raise SceneFileError(f"scene data must be a table of sections; got {type(data).__name__}.")
+    _check_keys(data, SECTIONS, "scene file")
+    for section in ("materials", "scene"):
+        if section not in data:
+            raise SceneFileError(f"scene file needs a [{section}] section.")
+    if not isinstance(data["materials"], dict) or not isinstance(data["scene"], dict):
+        raise SceneFileError("[materials] and [scene] must be tables.")
+    materials = {k: material_from_dict(k, v) for k, v in data["materials"].items()}
+    spec = dict(data["scene"])
+    kind = spec.pop("type", None)
+    if kind not in _SCENE_BUILDERS:
+        raise SceneFileError(
+            "[scene] `type` must be one of 'homogeneous', 'laminate', 'voxels', 'spheres', 'polycrystal'; "
+            f"got {kind!r}."
+        )
+    _check_keys(spec, inspect.signature(_SCENE_BUILDERS[kind]).parameters, f"[scene] of type {kind!r}")
+    return materials
+
+
 def load_scene_file(path) -> tuple[object, dict, dict]:
     """Read a scene file; return (scene, discretize_kwargs, homogenize_kwargs)."""
     path = Path(path)
@@ -139,21 +165,9 @@ def scene_from_data(data: dict, base_dir=".") -> tuple[object, dict, dict]:
         material name that is not defined.
     """
     base_dir = Path(base_dir)
-    if not isinstance(data, dict):
-        raise SceneFileError(f"scene data must be a table of sections; got {type(data).__name__}.")
-    _check_keys(data, SECTIONS, "scene file")
-    for section in ("materials", "scene"):
-        if section not in data:
-            raise SceneFileError(f"scene file needs a [{section}] section.")
-    materials = {k: material_from_dict(k, v) for k, v in data["materials"].items()}
+    materials = check_scene_data(data)
     spec = dict(data["scene"])
-    kind = spec.pop("type", None)
-    if kind not in _SCENE_BUILDERS:
-        raise SceneFileError(
-            "[scene] `type` must be one of 'homogeneous', 'laminate', 'voxels', 'spheres', 'polycrystal'; "
-            f"got {kind!r}."
-        )
-    _check_keys(spec, inspect.signature(_SCENE_BUILDERS[kind]).parameters, f"[scene] of type {kind!r}")
+    kind = spec.pop("type")
     if kind == "homogeneous":
         scene = rve.homogeneous(_mat(materials, spec.pop("material", None), "material"), **spec)
     elif kind == "laminate":
