@@ -10,9 +10,14 @@ from .composites import (
     validation_study,
     validation_summary,
 )
+from .report import register_report_section, write_report
+from .store import Store, StoreCorruptError, StoreError, StoreVersionError, load
+from .study import Study, StudyError, load_study, register_computation, run_study
 from .sweeps import grid, sweep
 
 __all__ = [
     "grid", "sweep", "polycrystal", "run_composite_case", "validation_study", "validation_summary",
     "dilute_study", "interface_study", "inclusion_property_study", "richardson",
+    "run_study", "load", "load_study", "Study", "StudyError", "register_computation", "write_report",
+    "register_report_section", "Store", "StoreError", "StoreCorruptError", "StoreVersionError",
 ]

@@ -825,6 +825,11 @@ def _solver_columns(diag: list[dict]) -> dict:
     }
 
 
+def _short_traceback(err: BaseException, frames: int = 6) -> str:
+    lines = traceback.format_exception(err)
+    return "".join(lines[:1] + (["  ...\n"] if len(lines) > frames + 1 else []) + lines[1:][-frames:])
+
+
 def execute_case(case: Case, comps: tuple) -> dict:
     """Run every computation of ``case``; a flat record (never raises for a failing case).
 
@@ -861,7 +866,7 @@ def execute_case(case: Case, comps: tuple) -> dict:
         rec.update({"status": "ok", "error_type": None, "error_message": None, "error_traceback": None})
     else:
         rec.update({"status": "failed", "error_type": type(err).__name__, "error_message": str(err),
-                    "error_traceback": "".join(traceback.format_exception(err)[-6:])})
+                    "error_traceback": _short_traceback(err)})
     rec.update({
         "wall_s": time.perf_counter() - t0, "scene_s": ctx.timings["scene_s"], "build_s": ctx.timings["build_s"],
         "solve_s": ctx.timings["solve_s"], "peak_rss_MiB": _peak_rss_mib(reset),

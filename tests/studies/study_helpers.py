@@ -1,0 +1,61 @@
+"""Computations and a tiny study shared by the study tests (importable by subprocesses and Dask workers)."""
+
+import os
+import time
+from pathlib import Path
+
+from studies.study import register_computation
+
+
+def count(ctx, *, log: str):
+    """Append the case index to ``log`` (one line per execution) and return nothing."""
+    with open(log, "a") as fh:
+        fh.write(f"{ctx.case.index}\n")
+    return {}
+
+
+def hang(ctx, *, marker_dir: str, index: int = 2):
+    """Case ``index`` waits (for SIGKILL) while ``marker_dir/hang`` exists, after touching ``started``."""
+    d = Path(marker_dir)
+    if ctx.case.index == index and (d / "hang").exists():
+        (d / "started").touch()
+        time.sleep(120)
+    return {}
+
+
+def flaky(ctx, *, marker: str):
+    """Fails until the file ``marker`` exists."""
+    if not Path(marker).exists():
+        raise RuntimeError(f"marker {marker} missing")
+    return {"flaky_ok": True}
+
+
+def crash_once(ctx, *, marker_dir: str, index: int = 1):
+    """Kills its own process the first time case ``index`` runs (a worker that dies)."""
+    d = Path(marker_dir)
+    if ctx.case.index == index and not (d / f"crashed{index}").exists():
+        (d / f"crashed{index}").touch()
+        os._exit(1)
+    return {}
+
+
+for _f in (count, hang, flaky, crash_once):
+    register_computation(_f.__name__, _f, replace=True)
+
+
+def tiny_study(compute=("KG", "bounds"), phis=(0.1, 0.2), seeds=(0,), cells=(4,), extra=None, name="tiny"):
+    """Sphere composite (8 spheres) at a few cells: each case takes a fraction of a second."""
+    comp = {c: {} for c in compute} if not isinstance(compute, dict) else compute
+    d = {
+        "compute": comp,
+        "study": {"name": name},
+        "materials": {"matrix": {"type": "isotropic", "E": 70e9, "nu": 0.3},
+                      "sphere": {"type": "isotropic", "E": 450e9, "nu": 0.17}},
+        "scene": {"type": "spheres", "volume_fraction": 0.2, "n": 8, "matrix": "matrix", "inclusion": "sphere",
+                  "mc_sweeps": 50},
+        "lattice": {"structure": "bcc"},
+        "axes": {"grid": {"scene.volume_fraction": list(phis)}, "seeds": list(seeds), "resolutions": list(cells)},
+    }
+    if extra:
+        d.update(extra)
+    return d

@@ -1,0 +1,217 @@
+"""Study files and the resumable runner: validation, run twice, SIGKILL and resume, extension, failures."""
+
+import dataclasses
+import inspect
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import studies
+from studies.study import LatticeOptions, SolverOptions, Study, StudyError, load_study, run_study
+from tests.studies import study_helpers as H
+
+ROOT = Path(__file__).resolve().parents[2]
+VALUE_COLUMNS = ["K_GPa", "G_GPa", "E_GPa", "nu", "particles", "phi_discrete", "K_hs_lower_GPa", "G_hs_upper_GPa"]
+
+
+def _counts(log: Path) -> list[int]:
+    return sorted(int(x) for x in log.read_text().split()) if log.exists() else []
+
+
+def _with_counter(tmp_path, **kw):
+    log = tmp_path / "count.log"
+    compute = {c: {} for c in kw.pop("compute", ("KG", "bounds"))}
+    compute["count"] = {"log": str(log)}
+    return H.tiny_study(compute=compute, **kw), log
+
+
+# -- study files ---------------------------------------------------------------------------------
+
+
+def test_cases_are_the_product_of_the_axes_in_order():
+    s = load_study(H.tiny_study(phis=(0.1, 0.2, 0.3), seeds=(0, 1), cells=(4, 6)))
+    cases = s.cases()
+    assert len(cases) == 12
+    assert [c.value("cells") for c in cases[:2]] == [4, 6]  # resolutions innermost
+    assert [c.value("volume_fraction") for c in cases[::4]] == [0.1, 0.2, 0.3]
+    assert len({c.key for c in cases}) == 12
+    data = cases[5].scene_data()
+    assert data["scene"]["volume_fraction"] == 0.2 and data["scene"]["seed"] == 0
+    assert cases[5].lattice.cells == 6
+    with pytest.raises(KeyError, match="its axes are"):
+        cases[0].value("phi")
+
+
+def test_zip_axes_vary_together_and_keys_ignore_spelled_out_defaults():
+    d = H.tiny_study(phis=(0.2,))
+    d["axes"]["zip"] = {"materials.sphere.E": [140e9, 450e9], "materials.sphere.nu": [0.2, 0.17]}
+    cases = load_study(d).cases()
+    assert [(c.value("E"), c.value("nu")) for c in cases] == [(140e9, 0.2), (450e9, 0.17)]
+    d2 = json.loads(json.dumps(d))
+    d2["solve"] = {"rtol": 1e-6, "bc": "periodic"}  # the defaults, spelled out
+    d2["lattice"]["interface"] = "series"
+    assert [c.key for c in load_study(d2).cases()] == [c.key for c in cases]
+    d2["solve"]["rtol"] = 1e-8
+    assert not set(c.key for c in load_study(d2).cases()) & set(c.key for c in cases)
+
+
+@pytest.mark.parametrize("mutate, match", [
+    (lambda d: d.update(axis={}), r"study has unknown keys \['axis'\]; valid keys are"),
+    (lambda d: d["axes"].update(seed=[0]), r"\[axes\] has unknown keys \['seed'\]; valid keys are \['grid', 'resolutions', 'seeds', 'zip'\]"),
+    (lambda d: d["axes"]["grid"].update({"scene.volume_fraction": []}), "axis `scene.volume_fraction` has no values"),
+    (lambda d: d["axes"].update(seeds=[]), "axis `seeds` has no values"),
+    (lambda d: d["axes"]["grid"].update({"scene.volume_fractoin": [0.1]}), r"unknown keys \['volume_fractoin'\]"),
+    (lambda d: d["axes"]["grid"].update({"geometry.x": [0.1]}), "must start with one of"),
+    (lambda d: d["axes"]["grid"].update({"scene.volume_fraction": [0.1, 0.1]}), "repeats a value"),
+    (lambda d: d.update(solve={"rtoll": 1e-6}), r"\[solve\] has unknown keys \['rtoll'\]; valid keys are \['bc', 'method'"),
+    (lambda d: d.update(solve={"only": "KG"}), "chosen by `compute`"),
+    (lambda d: d.update(solve={"method": "gmres"}), "`method` must be one of"),
+    (lambda d: d["lattice"].update(structure="hcp"), "`structure` must be one of"),
+    (lambda d: d["lattice"].update(cell=4), r"\[lattice\] has unknown keys \['cell'\]"),
+    (lambda d: d.update(compute={"KG": {}, "strenght": {}}), r"unknown computations \['strenght'\]; registered:"),
+    (lambda d: d.update(compute={"KG": {}, "C": {}}), "both \\['C', 'KG'\\]"),
+    (lambda d: d.update(compute={"s2": {"grids": 32}}), r"options of computation 's2' has unknown keys \['grids'\]; valid keys are \['bins', 'grid', 'phase'\]"),
+    (lambda d: d.update(report={"methods": "x"}), r"\[report\] has unknown keys"),
+    (lambda d: d["materials"]["sphere"].update(Young=1.0), "unknown \\['Young'\\]"),
+    (lambda d: d["study"].update(title="x"), r"\[study\] has unknown keys \['title'\]"),
+])
+def test_bad_studies_are_refused_with_the_valid_keys(mutate, match):
+    d = H.tiny_study()
+    mutate(d)
+    with pytest.raises(StudyError, match=match):
+        load_study(d)
+
+
+def test_toml_study_file_and_its_errors(tmp_path):
+    text = (ROOT / "examples" / "composite_validation_study.toml").read_text()
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    s = load_study(f)
+    assert s.name == "composite_validation" and len(s.cases()) == 30
+    f.write_text(text.replace("[axes]", "[axes]\nresolution = [12]"))
+    with pytest.raises(StudyError, match=r"\[axes\] has unknown keys \['resolution'\]"):
+        load_study(f)
+    f.write_text("compute = [")
+    with pytest.raises(StudyError, match="not valid TOML"):
+        load_study(f)
+    with pytest.raises(StudyError, match="does not exist"):
+        load_study(tmp_path / "missing.toml")
+
+
+def test_typed_options_match_the_functions_they_feed():
+    import lattice
+    import solvers
+
+    disc = [p for p in inspect.signature(lattice.discretize).parameters if p != "scene"]
+    assert sorted(f.name for f in dataclasses.fields(LatticeOptions)) == sorted(disc)
+    hom = [p for p in inspect.signature(solvers.homogenize).parameters if p not in ("model", "only", "progress")]
+    assert sorted(f.name for f in dataclasses.fields(SolverOptions)) == sorted(hom)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        SolverOptions().rtol = 1.0
+
+
+def test_study_case_equals_run_composite_case(tmp_path):
+    """The registry's KG of a sphere scene is the same computation as run_composite_case."""
+    df = run_study(H.tiny_study(phis=(0.2,), compute=("KG", "bounds", "estimates")), tmp_path / "s", progress=False)
+    r = df.iloc[0]
+    ref = studies.run_composite_case({"phi": 0.2, "n": 8, "seed": 0, "cells": 4, "mc_sweeps": 50})
+    for k in ("K_GPa", "G_GPa", "phi_discrete", "particles", "K_hs_lower_GPa", "G_mt_GPa", "K_sc_GPa"):
+        assert r[k] == pytest.approx(ref[k], rel=1e-12, abs=0), k
+    with pytest.raises(studies.composites.CompositeCaseError, match=r"unknown keys \['sead'\]; valid keys are"):
+        studies.run_composite_case({"phi": 0.2, "n": 8, "sead": 0, "cells": 4})
+
+
+# -- the runner ------------------------------------------------------------------------------------
+
+
+def test_run_twice_computes_each_case_once_and_rows_carry_provenance(tmp_path):
+    study, log = _with_counter(tmp_path, seeds=(0, 1))
+    df1 = run_study(study, tmp_path / "store", progress=False)
+    assert _counts(log) == [0, 1, 2, 3]
+    df2 = run_study(study, tmp_path / "store", progress=False)
+    assert _counts(log) == [0, 1, 2, 3]  # nothing recomputed
+    pd.testing.assert_frame_equal(df1, df2)
+    assert (df1.status == "ok").all() and len(df1) == 4
+    r = df1.iloc[0]
+    assert r.K_reuss_GPa <= r.K_GPa <= r.K_voigt_GPa  # 4 cells: the discrete fraction is off, HS too tight
+    for col in ("vcpm_version", "numpy_version", "scipy_version", "numba_version", "numba_threads", "host",
+                "wall_s", "peak_rss_MiB", "solver_method", "solver_preconditioner", "solver_iterations",
+                "solver_residual", "git_commit"):
+        assert col in df1 and df1[col].notna().all(), col
+    assert (df1.peak_rss_MiB > 10).all() and (df1.solver_iterations >= 1).all()
+    loaded = studies.load(tmp_path / "store")
+    assert sorted(loaded.key) == sorted(df1.key)
+
+
+def test_extending_an_axis_runs_only_the_new_cases(tmp_path):
+    study, log = _with_counter(tmp_path, phis=(0.1, 0.2))
+    run_study(study, tmp_path / "store", progress=False)
+    assert _counts(log) == [0, 1]
+    study["axes"]["grid"]["scene.volume_fraction"] = [0.1, 0.2, 0.3]
+    study["axes"]["seeds"] = [0, 1]
+    df = run_study(study, tmp_path / "store", progress=False)
+    # new indices: (phi, seed) = (0.1,0)=0 (0.1,1)=1 (0.2,0)=2 (0.2,1)=3 (0.3,0)=4 (0.3,1)=5; 0 and 2 were stored
+    assert _counts(log) == [0, 1, 1, 3, 4, 5]
+    assert len(df) == 6 and (df.status == "ok").all()
+    assert len(studies.load(tmp_path / "store")) == 6
+
+
+def test_a_failing_case_is_recorded_and_the_rest_complete_then_retry(tmp_path):
+    marker = tmp_path / "fixed"
+    study = H.tiny_study(phis=(0.1, 0.7, 0.2), compute={"KG": {}, "flaky": {"marker": str(marker)}})
+    df = run_study(study, tmp_path / "store", progress=False)
+    assert list(df.status) == ["failed", "failed", "failed"]  # flaky fails everywhere without the marker
+    assert df.error_type[0] == df.error_type[2] == "RuntimeError" and "marker" in df.error_message[0]
+    marker.touch()
+    df = run_study(study, tmp_path / "store", progress=False)
+    assert list(df.status) == ["failed"] * 3  # failures are kept unless retried
+    df = run_study(study, tmp_path / "store", retry_failed=True, progress=False)
+    assert list(df.status) == ["ok", "failed", "ok"]  # phi = 0.7 cannot be packed
+    bad = df.iloc[1]
+    assert bad.error_type in ("PackingError", "GenerationError", "ValueError")
+    assert "0.7" in bad.error_message or "random close packing" in bad.error_message
+    assert bad.error_traceback and "Traceback" in bad.error_traceback
+    files = list((tmp_path / "store" / "cases").iterdir())
+    assert len(files) == 3  # the retried cases replaced their failure records
+    assert df.iloc[0].K_GPa > 0 and df.iloc[0].flaky_ok
+
+
+@pytest.mark.slow
+def test_sigkill_mid_case_then_rerun_equals_an_uninterrupted_run(tmp_path):
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    log = tmp_path / "count.log"
+    study = H.tiny_study(phis=(0.1, 0.2), seeds=(0, 1),
+                         compute={"KG": {}, "bounds": {}, "count": {"log": str(log)},
+                                  "hang": {"marker_dir": str(marks)}})
+    sfile = tmp_path / "study.json"
+    sfile.write_text(json.dumps(study))
+    (marks / "hang").touch()
+    code = ("import sys; import tests.studies.study_helpers; from studies.study import run_study; "
+            "run_study(sys.argv[1], sys.argv[2], progress=False)")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-c", code, str(sfile), str(tmp_path / "store")], cwd=ROOT, env=env)
+    t0 = time.time()
+    while not (marks / "started").exists():
+        assert proc.poll() is None, "the sweep ended before reaching the hanging case"
+        assert time.time() - t0 < 120, "the hanging case never started"
+        time.sleep(0.05)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert _counts(log) == [0, 1, 2]  # case 2 was running when killed
+    assert len(list((tmp_path / "store" / "cases").glob("*.parquet"))) == 2
+    (marks / "hang").unlink()
+    df = run_study(sfile, tmp_path / "store", progress=False)
+    assert _counts(log) == [0, 1, 2, 2, 3]  # only the killed case and the one after it ran again
+    ref = run_study(sfile, tmp_path / "ref", progress=False)
+    assert list(df.key) == list(ref.key) and len(set(df.key)) == 4
+    pd.testing.assert_frame_equal(df[VALUE_COLUMNS], ref[VALUE_COLUMNS])
+    assert len(studies.load(tmp_path / "store")) == 4
