@@ -319,11 +319,10 @@ class Store:
         import pandas as pd
 
         files = self._files()
-        if keys is None:
-            keys = sorted(files)
-        rows = [self.read_case(k, self._file_of(k, files)) for k in keys if k in files]
+        everything = keys is None
+        rows = [self.read_case(k, self._file_of(k, files)) for k in (sorted(files) if everything else keys) if k in files]
         df = pd.DataFrame(rows)
-        if "case_index" in df and keys is None:
+        if "case_index" in df and everything:
             df = df.sort_values(["case_index", "key"], kind="stable").reset_index(drop=True)
         return df
 
