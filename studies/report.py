@@ -246,7 +246,8 @@ def _section_bounds(ctx: ReportContext) -> Section | None:
         "Lattice results (mean over seeds, bars from the smallest to the largest seed) against the "
         "Hashin-Shtrikman band (shaded), the Voigt and Reuss bounds and the self-consistent and Mori-Tanaka "
         "estimates, all taken from the store. <code>*_in_HS</code> is true when every seed lies inside the band.")
-    qcols = [c for c in t.columns if c.endswith(("_mean", "_std", "_in_HS")) or c in keys or c == "n"]
+    qcols = [c for c in t.columns if c.endswith(("_mean", "_std", "_hs_lower_GPa", "_hs_upper_GPa", "_in_HS"))
+             or c in keys or c == "n"]
     s.tables.append(("bounds", t, "Mean, spread over seeds and bounds per swept value and resolution.", qcols))
     plt = _plt()
     for x in ctx.swept:
@@ -470,7 +471,8 @@ def _section_s2(ctx: ReportContext) -> Section | None:
     s.tables.append(("s2_curves", pd.concat(curves, ignore_index=True), "S2 curves (CSV only).", None))
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.0, 4.2))
-    for i, (_, r) in enumerate(first.head(8).iterrows()):
+    shown = first.drop_duplicates(subset=ctx.swept, keep="first") if ctx.swept else first.iloc[:1]
+    for i, (_, r) in enumerate(shown.head(10).iterrows()):  # one packing (the first seed) per scene
         lab = _name_of(keys, [r[k] for k in keys])
         ax.plot(r["s2_r"], r["s2"], "-", color=f"C{i}", lw=1.2, label=lab)
         if isinstance(r.get("s2_py"), np.ndarray):
@@ -478,7 +480,8 @@ def _section_s2(ctx: ReportContext) -> Section | None:
     ax.set_xlabel("r [box units]")
     ax.set_ylabel("S2(r)")
     ax.legend(fontsize=7, frameon=False)
-    s.figures.append(ctx.figure(fig, "s2", "S2 of the inclusions (solid) and Percus-Yevick (dashed)."))
+    s.figures.append(ctx.figure(fig, "s2", "S2 of the inclusions (solid; first seed of each scene) and "
+                                "Percus-Yevick at the same volume fraction (dashed)."))
     return s
 
 

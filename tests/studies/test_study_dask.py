@@ -54,3 +54,19 @@ def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):
                      "--connect-timeout", "1"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith("error: cannot reach the Dask scheduler")
+
+
+@pytest.mark.slow
+def test_workers_option_starts_a_local_cluster_and_closes_it(tmp_path, capsys):
+    import json
+
+    study = H.tiny_study(phis=(0.1, 0.2), compute=("KG", "bounds", "estimates"))
+    f = tmp_path / "study.json"
+    f.write_text(json.dumps(study))
+    assert cli_main(["sweep", str(f), "--store", str(tmp_path / "s"), "--workers", "2"]) == 0
+    out = capsys.readouterr().out
+    assert "running on Dask" in out and "2 computed, 0 failed" in out
+    serial = run_study(study, tmp_path / "serial", progress=False)
+    dist = run_study(study, tmp_path / "s", progress=False)  # nothing left to run
+    pd.testing.assert_frame_equal(dist[VALUE_COLUMNS], serial[VALUE_COLUMNS])
+    assert not set(dist.pid) & set(serial.pid)
