@@ -159,7 +159,11 @@ class Store:
         marker = self.path / "store.json"
         if not marker.exists():
             if not create:
-                hint = " (it is empty)" if self.path.is_dir() else ""
+                hint = ""
+                if self.path.is_dir():
+                    inner = sorted(q.parent.name for q in self.path.glob("*/store.json"))
+                    hint = f" (stores inside it: {', '.join(inner)})" if inner else (
+                        " (it is empty)" if not any(self.path.iterdir()) else "")
                 raise StoreError(f"{str(self.path)!r} is not a vcpm study store: it has no store.json{hint}. "
                                  "Run `vcpm sweep STUDY.toml --store DIR` to create one.")
             if self.path.exists() and not self.path.is_dir():
