@@ -66,6 +66,16 @@ class ReportContext:
     resolution: str | None
     quantities: list
 
+    @property
+    def method(self) -> str | None:
+        """The axis column that names the method in speed-versus-error (``[report] method``)."""
+        return (self.study.get("report") or {}).get("method")
+
+    def groups(self, *, method: bool = True) -> list[str]:
+        """Columns that identify one resolution series: swept axes, seed and (optionally) the method."""
+        cols = self.swept + ([self.seed] if self.seed else []) + ([self.method] if method and self.method else [])
+        return list(dict.fromkeys(cols))
+
     def figure(self, fig, name: str, caption: str) -> tuple:
         """Save a matplotlib figure as ``name.png`` in the report folder; (file, caption)."""
         fname = f"{name}.png"
@@ -253,9 +263,7 @@ def _section_bounds(ctx: ReportContext) -> Section | None:
     for x in ctx.swept:
         others = [c for c in ctx.swept if c != x] + ([ctx.resolution] if ctx.resolution else [])
         qs = ctx.quantities
-        ncol = min(3, len(qs))
-        nrow = math.ceil(len(qs) / ncol)
-        fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.3 * nrow), squeeze=False)
+        fig, axs = _panels(plt, len(qs))
         for ax, q in zip(axs.ravel(), qs):
             ref_drawn = False
             for key, g in _groups(ok, others):
@@ -276,11 +284,19 @@ def _section_bounds(ctx: ReportContext) -> Section | None:
                 ref_drawn = True
             ax.set_xlabel(x)
             ax.set_ylabel(_label(q))
-        for ax in axs.ravel()[len(qs):]:
-            ax.axis("off")
         axs.ravel()[0].legend(fontsize=7, frameon=False)
         s.figures.append(ctx.figure(fig, f"bounds_{_safe(x)}", f"{', '.join(map(_label, qs))} against {x}."))
     return s
+
+
+def _panels(plt, n: int):
+    """A grid of ``n`` axes, three per row (unused cells switched off)."""
+    ncol = min(3, n)
+    nrow = math.ceil(n / ncol)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.3 * nrow), squeeze=False)
+    for ax in axs.ravel()[n:]:
+        ax.axis("off")
+    return fig, axs
 
 
 def _safe(name: str) -> str:
@@ -311,9 +327,7 @@ def _section_resolution(ctx: ReportContext) -> Section | None:
     res = ctx.resolution
     if res is None or ctx.ok[res].nunique() < 2 or not ctx.quantities:
         return None
-    group = ctx.swept + ([ctx.seed] if ctx.seed else []) + ([ctx.study["report"]["method"]]
-                                                             if ctx.study.get("report", {}).get("method") else [])
-    group = list(dict.fromkeys(group))
+    group = ctx.groups()
     t = _limits_table(ctx.ok, group, res, ctx.quantities)
     if not len(t):
         return None
@@ -327,9 +341,7 @@ def _section_resolution(ctx: ReportContext) -> Section | None:
                      list(t.columns)))
     plt = _plt()
     qs = ctx.quantities
-    ncol = min(3, len(qs))
-    nrow = math.ceil(len(qs) / ncol)
-    fig, axs = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.3 * nrow), squeeze=False)
+    fig, axs = _panels(plt, len(qs))
     others = [c for c in group if c != ctx.seed]
     for ax, q in zip(axs.ravel(), qs):
         for i, (key, g) in enumerate(_groups(ctx.ok, others)):
@@ -347,8 +359,6 @@ def _section_resolution(ctx: ReportContext) -> Section | None:
         ax.set_xlim(left=-0.05 * float(1.0 / ctx.ok[res].min()))
         ax.set_xlabel("1 / cells")
         ax.set_ylabel(_label(q))
-    for ax in axs.ravel()[len(qs):]:
-        ax.axis("off")
     axs.ravel()[0].legend(fontsize=7, frameon=False)
     s.figures.append(ctx.figure(fig, "resolution", "Results (mean over seeds) against 1 / cells; squares at 0: "
                                 "first-order limit of the two finest resolutions (dashed)."))
@@ -357,8 +367,8 @@ def _section_resolution(ctx: ReportContext) -> Section | None:
 
 def _speed_table(ctx: ReportContext) -> pd.DataFrame:
     res = ctx.resolution
-    method = ctx.study.get("report", {}).get("method")
-    group = list(dict.fromkeys(ctx.swept + ([ctx.seed] if ctx.seed else []) + ([method] if method else [])))
+    method = ctx.method
+    group = ctx.groups()
     rows = []
     has_C = "C_GPa" in ctx.ok
     for key, g in _groups(ctx.ok, group):
@@ -416,8 +426,7 @@ def _section_speed(ctx: ReportContext) -> Section | None:
     s.tables.append(("speed_vs_error", t, "Wall time, memory and estimated error per method and resolution.",
                      list(t.columns)))
     if len(refs):
-        lims = _limits_table(ctx.ok, list(dict.fromkeys(ctx.swept + ([ctx.seed] if ctx.seed else []))), res,
-                             [q for q in ("K_GPa", "G_GPa") if q in ctx.ok])
+        lims = _limits_table(ctx.ok, ctx.groups(method=False), res, [q for q in ("K_GPa", "G_GPa") if q in ctx.ok])
         for q in ("K", "G"):
             if f"{q}_GPa" in refs and len(lims[lims.quantity == f"{q}_GPa"]):
                 L = float(lims[lims.quantity == f"{q}_GPa"]["limit"].mean())
@@ -452,7 +461,7 @@ def _section_speed(ctx: ReportContext) -> Section | None:
 def _section_s2(ctx: ReportContext) -> Section | None:
     if "s2" not in ctx.ok or not any(isinstance(v, np.ndarray) for v in ctx.ok["s2"]):
         return None
-    keys = ctx.swept + ([ctx.seed] if ctx.seed else [])
+    keys = ctx.groups(method=False)
     first = ctx.ok.drop_duplicates(subset=keys or None, keep="first") if keys else ctx.ok.iloc[:1]
     s = Section("Two-point correlation against Percus-Yevick")
     s.paragraphs.append(
