@@ -255,13 +255,16 @@ def _section_bounds(ctx: ReportContext) -> Section | None:
     s.paragraphs.append(
         "Lattice results (mean over seeds, bars from the smallest to the largest seed) against the "
         "Hashin-Shtrikman band (shaded), the Voigt and Reuss bounds and the self-consistent and Mori-Tanaka "
-        "estimates, all taken from the store. <code>*_in_HS</code> is true when every seed lies inside the band.")
+        "estimates, all taken from the store. <code>*_in_HS</code> is true when every seed lies inside the band. "
+        "For stiffness entries C_ij the lines are the entries of the Voigt and Reuss average stiffnesses: bounds for "
+        "the diagonal entries (C_Reuss <= C <= C_Voigt as quadratic forms), not for the off-diagonal ones.")
     qcols = [c for c in t.columns if c.endswith(("_mean", "_std", "_hs_lower_GPa", "_hs_upper_GPa", "_in_HS"))
              or c in keys or c == "n"]
     s.tables.append(("bounds", t, "Mean, spread over seeds and bounds per swept value and resolution.", qcols))
     plt = _plt()
-    for x in ctx.swept:
-        others = [c for c in ctx.swept if c != x] + ([ctx.resolution] if ctx.resolution else [])
+    res = ctx.resolution
+    for x in ctx.swept or ([res] if res else []):  # a pure resolution study: against cells
+        others = [c for c in ctx.swept if c != x] + ([res] if res and res != x else [])
         qs = ctx.quantities
         fig, axs = _panels(plt, len(qs))
         for ax, q in zip(axs.ravel(), qs):
