@@ -34,6 +34,9 @@ A study is a TOML file (or the same structure as a Python dict)::
     method = "lattice.structure"
     reference = [{ label = "FFT 128^3", wall_time_s = 40.0, K_GPa = 81.6 }]
 
+With ``[study] scene_file = "scene.toml"`` the template is that scene file (relative to the
+study file); a ``[lattice]`` or ``[solve]`` section of the study replaces the file's section.
+
 The cases are the Cartesian product of the grid axes, the zip groups (each varied together),
 the seeds and the resolutions, in that order (resolutions innermost). Each case is the template
 with its values substituted, built through :func:`studies.scenefile.scene_from_data`.
@@ -825,6 +828,35 @@ def _solver_columns(diag: list[dict]) -> dict:
     }
 
 
+_WARM: set = set()
+
+
+def _warm_up(case: Case) -> float:
+    """Compile (or load from numba's cache) the kernels of this lattice and solver once per process.
+
+    Without it the first case of every process would carry seconds of JIT time in its
+    ``wall_s``; the warm-up homogenizes a 4-cell homogeneous block with the case's structure and
+    solver options and returns its duration (stored as ``warmup_s``, not part of ``wall_s``).
+    """
+    sig = (case.lattice.structure, case.solve.method, case.solve.preconditioner)
+    if sig in _WARM:
+        return 0.0
+    _WARM.add(sig)
+    import lattice
+    import rve
+    import solvers
+
+    t0 = time.perf_counter()
+    dim = 2 if case.lattice.structure in ("hex", "square") else 3
+    model = lattice.discretize(rve.homogeneous(rve.Isotropic(70e9, 0.3), dim=dim), case.lattice.structure, cells=4)
+    opts = {**case.solve.kwargs(), "rtol": 1e-3, "maxiter": None}
+    if opts["method"] == "auto":
+        opts["method"] = "cg"  # the path of every model above a few thousand particles
+    for only in (None, "KG"):
+        solvers.homogenize(model, only=only, **opts)
+    return time.perf_counter() - t0
+
+
 def _short_traceback(err: BaseException, frames: int = 6) -> str:
     lines = traceback.format_exception(err)
     return "".join(lines[:1] + (["  ...\n"] if len(lines) > frames + 1 else []) + lines[1:][-frames:])
@@ -836,7 +868,16 @@ def execute_case(case: Case, comps: tuple) -> dict:
     The record holds the axis values, the results, ``status`` ('ok' or 'failed' with
     ``error_type``, ``error_message``, ``error_traceback``), timings, peak memory, solver
     diagnostics, warnings raised during the case and the provenance columns.
+
+    ``peak_rss_MiB`` is the resident high-water mark of the process during the case (Linux:
+    ``VmHWM`` after resetting it through ``/proc/self/clear_refs``; elsewhere the process
+    maximum so far). It is per process: on a Dask worker with several threads, cases running at
+    the same time share it (``workers=N`` starts one thread per worker process for this reason).
     """
+    try:
+        warmup = _warm_up(case)
+    except Exception:  # noqa: BLE001 - best effort: the case itself reports any real problem
+        warmup = float("nan")
     reset = _reset_peak_rss()
     started = time.time()
     t0 = time.perf_counter()
@@ -869,7 +910,7 @@ def execute_case(case: Case, comps: tuple) -> dict:
                     "error_traceback": _short_traceback(err)})
     rec.update({
         "wall_s": time.perf_counter() - t0, "scene_s": ctx.timings["scene_s"], "build_s": ctx.timings["build_s"],
-        "solve_s": ctx.timings["solve_s"], "peak_rss_MiB": _peak_rss_mib(reset),
+        "solve_s": ctx.timings["solve_s"], "warmup_s": warmup, "peak_rss_MiB": _peak_rss_mib(reset),
         "warnings": "; ".join(sorted({f"{w.category.__name__}: {w.message}" for w in caught})) or None,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
         "params_json": _canonical_json(case.params()),

@@ -106,6 +106,20 @@ def test_toml_study_file_and_its_errors(tmp_path):
         load_study(tmp_path / "missing.toml")
 
 
+def test_template_from_a_scene_file():
+    d = {"compute": ["KG"], "study": {"scene_file": str(ROOT / "examples" / "composite.toml")},
+         "axes": {"seeds": [0, 1]}}
+    with pytest.raises(StudyError, match="`only` is chosen by `compute`"):  # the file asks for the full C
+        load_study(d)
+    d["solve"] = {"rtol": 1e-8}
+    cases = load_study(d).cases()
+    assert [c.value("seed") for c in cases] == [0, 1] and cases[0].lattice.cells == 24
+    assert cases[0].solve.rtol == 1e-8 and cases[0].scene_data()["scene"]["n"] == 30
+    d["materials"] = d.pop("solve")
+    with pytest.raises(StudyError, match="give the scene template once"):
+        load_study(d)
+
+
 def test_typed_options_match_the_functions_they_feed():
     import lattice
     import solvers
