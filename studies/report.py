@@ -138,7 +138,9 @@ def _label(q: str) -> str:
 
 def _fmt(v):
     if isinstance(v, (float, np.floating)):
-        return "" if math.isnan(v) else f"{v:.5g}"
+        if math.isnan(v):
+            return ""
+        return str(int(v)) if float(v).is_integer() and abs(v) < 1e15 else f"{v:.5g}"
     return str(v)
 
 

@@ -981,7 +981,7 @@ def _connect(client, scheduler, workers, connect_timeout):
         return c, [c]
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise StudyError(f"`workers` must be a positive integer; got {workers!r}.")
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
     c = Client(cluster)
     return c, [c, cluster]
 

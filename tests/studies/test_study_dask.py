@@ -17,7 +17,7 @@ def client():
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(H)  # the test computations travel with the tasks
-    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
     c = distributed.Client(cluster)
     yield c
     c.close()
