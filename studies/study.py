@@ -128,37 +128,51 @@ def _refuse_unknown(got, valid, where: str) -> None:
 
 @dataclass(frozen=True, slots=True)
 class LatticeOptions:
-    """Arguments of ``lattice.discretize`` (every default explicit, so case keys are canonical)."""
+    """Arguments of ``lattice.discretize`` (every default explicit, so case keys are canonical).
+
+    ``boundaries`` holds the grain-boundary options of a polycrystal as a dict of
+    ``lattice.GrainBoundaries`` fields (all of them, filled in from the defaults).
+    """
 
     structure: str = "bcc"
     cells: int | None = None
     shells: int | None = None
-    interface: str = "series"
+    interface: str | None = None
+    boundaries: dict | None = None
     check_stability: bool = True
-    gb_threshold: float | None = None
-    gb_rule: str = "mean"
-    gb_compensation: str | None = None
-    gb_fill_gaps: bool | None = None
     max_memory: float | None = field(default=None, compare=False)  # a resource limit, not a parameter
 
     def __post_init__(self) -> None:
-        from lattice import INTERFACE_RULES, STRUCTURES
+        from lattice import INTERFACE_RULES, STRUCTURES, GrainBoundaries
 
         if self.structure not in STRUCTURES:
             raise StudyError(f"[lattice] `structure` must be one of {', '.join(map(repr, STRUCTURES))}; "
                              f"got {self.structure!r}.")
-        if self.interface not in INTERFACE_RULES:
+        if self.interface is not None and self.interface not in INTERFACE_RULES:
             raise StudyError(f"[lattice] `interface` must be one of {', '.join(map(repr, INTERFACE_RULES))}; "
                              f"got {self.interface!r}.")
         if self.cells is not None and (isinstance(self.cells, bool) or not isinstance(self.cells, int)
                                        or self.cells < 1):
             raise StudyError(f"[lattice] `cells` must be a positive integer; got {self.cells!r}.")
+        if self.boundaries is not None:
+            if not isinstance(self.boundaries, Mapping):
+                raise StudyError(f"[lattice] `boundaries` must be a table of grain-boundary options; "
+                                 f"got {self.boundaries!r}.")
+            valid = [f.name for f in dataclasses.fields(GrainBoundaries)]
+            _refuse_unknown(self.boundaries, valid, "[lattice.boundaries]")
+            gb = GrainBoundaries(**self.boundaries)  # checks the values
+            object.__setattr__(self, "boundaries", dataclasses.asdict(gb))
 
     def kwargs(self) -> dict:
-        return dataclasses.asdict(self)
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if d["boundaries"] is not None:
+            from lattice import GrainBoundaries
+
+            d["boundaries"] = GrainBoundaries(**d["boundaries"])
+        return d
 
     def canonical(self) -> dict:
-        d = self.kwargs()
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d.pop("max_memory")
         return d
 

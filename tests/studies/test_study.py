@@ -57,7 +57,7 @@ def test_zip_axes_vary_together_and_keys_ignore_spelled_out_defaults():
     assert [(c.value("E"), c.value("nu")) for c in cases] == [(140e9, 0.2), (450e9, 0.17)]
     d2 = json.loads(json.dumps(d))
     d2["solve"] = {"rtol": 1e-6, "bc": "periodic"}  # the defaults, spelled out
-    d2["lattice"]["interface"] = "series"
+    d2["lattice"]["check_stability"] = True
     assert [c.key for c in load_study(d2).cases()] == [c.key for c in cases]
     d2["solve"]["rtol"] = 1e-8
     assert not set(c.key for c in load_study(d2).cases()) & set(c.key for c in cases)
@@ -126,10 +126,15 @@ def test_typed_options_match_the_functions_they_feed():
 
     disc = [p for p in inspect.signature(lattice.discretize).parameters if p != "scene"]
     assert sorted(f.name for f in dataclasses.fields(LatticeOptions)) == sorted(disc)
-    hom = [p for p in inspect.signature(solvers.homogenize).parameters if p not in ("model", "only", "progress")]
+    hom = [p for p in inspect.signature(solvers.homogenize).parameters if p not in ("model", "only", "progress", "bonds")]
     assert sorted(f.name for f in dataclasses.fields(SolverOptions)) == sorted(hom)
     with pytest.raises(dataclasses.FrozenInstanceError):
         SolverOptions().rtol = 1.0
+    gb = LatticeOptions(boundaries={"rule": "min"})
+    assert gb.canonical()["boundaries"] == {"threshold": 1.2, "rule": "min", "compensation": "auto", "fill_gaps": None}
+    assert gb.kwargs()["boundaries"].rule == "min"
+    with pytest.raises(StudyError, match=r"\[lattice.boundaries\] has unknown keys \['rules'\]"):
+        LatticeOptions(boundaries={"rules": "min"})
 
 
 def test_study_case_equals_run_composite_case(tmp_path):
