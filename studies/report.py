@@ -169,6 +169,9 @@ def _section_cases(ctx: ReportContext) -> Section:
         f"Study <b>{html.escape(spec.get('name', '?'))}</b>: {len(df)} cases in the store, {n_ok} finished, "
         f"{n_fail} failed. Total wall time {df['wall_s'].sum():.1f} s "
         f"(max peak resident memory {df['peak_rss_MiB'].max():.0f} MiB)."
+        + (f" 1-minute load average at the end of the cases: {df['load_avg_1min'].min():.1f}-"
+           f"{df['load_avg_1min'].max():.1f} (on {df['cpu_count'].max():.0f} cores); wall times grow with it."
+           if {"load_avg_1min", "cpu_count"} <= set(df) and df["load_avg_1min"].notna().any() else "")
         + (f" {html.escape(spec.get('description', ''))}" if spec.get("description") else ""))
     axes = [a["column"] for a in spec.get("axes", [])]
     table = df[scalar_columns(df)]
@@ -179,7 +182,7 @@ def _section_cases(ctx: ReportContext) -> Section:
         cols = [c for c in ["case_index", *axes, "error_type", "error_message"] if c in df]
         s.tables.append(("failed", df[df["status"] == "failed"][cols], "Failed cases and their errors.", cols))
     prov = [c for c in ("vcpm_version", "git_commit", "python_version", "numpy_version", "scipy_version",
-                        "numba_version", "numba_threads", "host", "platform") if c in df]
+                        "numba_version", "numba_threads", "cpu_count", "host", "platform") if c in df]
     pv = df[prov].astype(str).drop_duplicates().reset_index(drop=True)
     s.tables.append(("provenance", pv, "Code and machine of the cases (one row per distinct combination).", prov))
     return s

@@ -798,11 +798,13 @@ def _provenance() -> dict:
         _PROVENANCE.update({
             "vcpm_version": _vcpm_version(), "git_commit": _git_commit(), "python_version": platform.python_version(),
             "numpy_version": np.__version__, "scipy_version": scipy.__version__, "numba_version": numba.__version__,
-            "host": socket.gethostname(), "platform": platform.platform(terse=True),
+            "host": socket.gethostname(), "platform": platform.platform(terse=True), "cpu_count": os.cpu_count(),
         })
     import numba
 
-    return {**_PROVENANCE, "numba_threads": numba.get_num_threads(), "pid": os.getpid()}
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    # the 1-minute load average when the case ended: timings on a shared machine need it beside them
+    return {**_PROVENANCE, "numba_threads": numba.get_num_threads(), "pid": os.getpid(), "load_avg_1min": load}
 
 
 def _reset_peak_rss() -> bool:
