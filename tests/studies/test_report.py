@@ -51,6 +51,7 @@ def report(tmp_path_factory):
     return tmp / "store", tmp / "out"
 
 
+@pytest.mark.slow  # the module fixture runs a 12-case study (about 5-12 s)
 def test_html_parses_and_every_referenced_file_exists(report):
     store, out = report
     page = _Page()
@@ -66,6 +67,7 @@ def test_html_parses_and_every_referenced_file_exists(report):
     assert "![" in md and "| volume_fraction |" in md and "## Speed against error" in md
 
 
+@pytest.mark.slow
 def test_report_tables_equal_the_store(report):
     store, out = report
     df = studies.load(store)
