@@ -11,7 +11,7 @@ import pytest
 
 import studies
 from studies.cli_studies import main as cli_main
-from studies.report import scalar_columns, write_report
+from studies.report import scalar_columns
 from studies.study import run_study
 from tests.studies import study_helpers as H
 

@@ -10,12 +10,11 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pytest
 
 import studies
-from studies.study import LatticeOptions, SolverOptions, Study, StudyError, load_study, run_study
+from studies.study import LatticeOptions, SolverOptions, StudyError, load_study, run_study
 from tests.studies import study_helpers as H
 
 ROOT = Path(__file__).resolve().parents[2]
