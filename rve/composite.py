@@ -221,7 +221,9 @@ class Spheres(Scene):
         xw = _wrap(x, b)
         q = np.concatenate([xw, np.zeros((len(x), 1))], axis=1)
         rmax = float(self.radii.max())
-        _, idx = self._tree.query(q, k=1, distance_upper_bound=rmax * (1.0 + 1e-9), workers=-1)
+        # one worker: cKDTree's worker threads keep reading the query arrays when a Ctrl-C unwinds
+        # the main thread, which crashed the interpreter at exit; threads gained only ~10 % here
+        _, idx = self._tree.query(q, k=1, distance_upper_bound=rmax * (1.0 + 1e-9), workers=1)
         cand = np.flatnonzero(idx < self.n)
         j = idx[cand]
         d = _min_image(xw[cand] - self.centers[j], b)

@@ -69,7 +69,7 @@ import numpy as np
 import rve
 from rve.errors import GenerationError, InputError
 
-__all__ = ["load_scene_file", "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES",
+__all__ = ["load_scene_file", "scene_from_data", "check_scene_data", "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES",
            "MATERIAL_TYPES", "LABEL_SUFFIXES", "scene_keys", "lattice_keys", "solve_keys"]
 
 
@@ -288,7 +288,8 @@ def _labels(base: Path, value) -> np.ndarray:
         raise SceneFileError(f"[scene]: `labels` file {str(path)!r} cannot be read as an image: {exc}") from None
 
 
-def _scene(spec, materials: dict, base: Path):
+def _scene_spec(spec) -> tuple[str, dict]:
+    """The scene type and its arguments, checked (type, unknown, null and missing keys)."""
     if not isinstance(spec, dict):
         raise SceneFileError(f"[scene] must be a table; got {type(spec).__name__} {spec!r}.")
     kind = spec.get("type")
@@ -304,6 +305,11 @@ def _scene(spec, materials: dict, base: Path):
     if missing:
         hint = f' (use inclusion = "{VOID}" for pores)' if "inclusion" in missing else ""
         raise SceneFileError(f"[scene] ({kind}) needs the key(s) {', '.join(f'`{m}`' for m in missing)}{hint}.")
+    return kind, args
+
+
+def _scene(spec, materials: dict, base: Path):
+    kind, args = _scene_spec(spec)
     if kind == "homogeneous":
         args["material"] = _material(materials, args["material"], "material")
     elif kind == "laminate":
@@ -351,6 +357,57 @@ def _read(path: Path) -> dict:
     return data
 
 
+def _sections(data) -> None:
+    if not isinstance(data, dict):
+        raise SceneFileError(f"scene data must be a table of sections; got {type(data).__name__}.")
+    for k, v in data.items():
+        if k not in SECTIONS and not isinstance(v, dict):
+            home = [f"[{n}]" for n, keys in (("lattice", lattice_keys()), ("solve", solve_keys())) if k in keys]
+            where = f"it is a {home[0]} key" if home else "keys belong in a section"
+            raise SceneFileError(f"top-level key `{k}` is outside any section; {where} "
+                                 f"({', '.join(f'[{n}]' for n in SECTIONS)}).")
+    _unknown("top level", data, SECTIONS, "section")
+    for section in ("materials", "scene"):
+        if section not in data:
+            raise SceneFileError(f"needs a [{section}] section.")
+
+
+def check_scene_data(data: dict) -> dict:
+    """Check the sections, the materials and the scene keys of scene-file data without building
+    the scene (no packing, no image read). Returns the materials by name.
+
+    Raises
+    ------
+    SceneFileError
+        The problem, naming the section and key (and the valid ones).
+    """
+    _sections(data)
+    materials = _materials(data["materials"])
+    _scene_spec(data["scene"])
+    return materials
+
+
+def scene_from_data(data: dict, base_dir=".") -> tuple[object, dict, dict]:
+    """Build ``(scene, discretize_kwargs, homogenize_kwargs)`` from the parsed content of a scene
+    file (the dict TOML or JSON give); relative label-image paths are relative to ``base_dir``.
+
+    Raises
+    ------
+    SceneFileError, GenerationError
+        As :func:`load_scene_file` (without the file name).
+    """
+    import lattice
+    import solvers
+
+    _sections(data)
+    disc = _options("[lattice]", data.get("lattice", {}), lattice.discretize, lattice_keys())
+    solve = _options("[solve]", data.get("solve", {}), solvers.homogenize, solve_keys())
+    if solve.get("only") == "full":
+        solve["only"] = None
+    scene = _scene(data["scene"], _materials(data["materials"]), Path(base_dir))
+    return scene, disc, solve
+
+
 def load_scene_file(path) -> tuple[object, dict, dict]:
     """Read a scene file; return (scene, discretize_kwargs, homogenize_kwargs).
 
@@ -370,25 +427,6 @@ def load_scene_file(path) -> tuple[object, dict, dict]:
     if path.is_dir():
         raise SceneFileError(f"scene file {str(path)!r} is a directory; give a .toml or .json file.")
     try:
-        data = _read(path)
-        for k, v in data.items():
-            if k not in SECTIONS and not isinstance(v, dict):
-                home = [f"[{n}]" for n, keys in (("lattice", lattice_keys()), ("solve", solve_keys())) if k in keys]
-                where = f"it is a {home[0]} key" if home else "keys belong in a section"
-                raise SceneFileError(f"top-level key `{k}` is outside any section; {where} "
-                                     f"({', '.join(f'[{n}]' for n in SECTIONS)}).")
-        _unknown("top level", data, SECTIONS, "section")
-        for section in ("materials", "scene"):
-            if section not in data:
-                raise SceneFileError(f"needs a [{section}] section.")
-        import lattice
-        import solvers
-
-        disc = _options("[lattice]", data.get("lattice", {}), lattice.discretize, lattice_keys())
-        solve = _options("[solve]", data.get("solve", {}), solvers.homogenize, solve_keys())
-        if solve.get("only") == "full":
-            solve["only"] = None
-        scene = _scene(data["scene"], _materials(data["materials"]), path.parent)
+        return scene_from_data(_read(path), path.parent)
     except SceneFileError as exc:
         raise SceneFileError(f"{path}: {exc}") from exc.__cause__
-    return scene, disc, solve
