@@ -98,6 +98,7 @@ import numpy as np
 
 from rve.errors import ConvergenceError, VcpmError
 
+from .cli_studies import register as register_studies
 from .outputs import add_output_argument, atomic_output, check_outputs, write_text
 
 __all__ = ["main", "build_parser", "register", "REGISTRARS", "run_scene", "format_report",
@@ -396,7 +397,7 @@ def register(subparsers) -> None:
 
 
 #: Functions that add subcommands (``register(subparsers)``); other modules append theirs.
-REGISTRARS = [register]
+REGISTRARS = [register, register_studies]
 
 
 # ----------------------------------------------------------------------------------------------

@@ -55,8 +55,22 @@ def sweep_command(args) -> int:
 @_guarded
 def report_command(args) -> int:
     """Write the HTML (and markdown) report of a store."""
+    from pathlib import Path
+
     from .report import write_report
 
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"{out} exists and is not a directory; give a directory for the report.")
+    if (out / "index.html").exists() and not getattr(args, "force", False):
+        raise ValueError(f"{out} already holds a report; pass --force to overwrite it.")
+    parent = out if out.exists() else out.parent
+    if not parent.exists():
+        raise ValueError(f"cannot create {out}: {parent} does not exist.")
+    import os
+
+    if not os.access(parent, os.W_OK):
+        raise ValueError(f"cannot write into {parent} (permission denied).")
     path = write_report(args.store, args.output, markdown=args.markdown)
     print(f"wrote {path}" + (f" and {path.with_name('report.md')}" if args.markdown else ""))
     return 0
@@ -78,6 +92,7 @@ def register(subparsers) -> None:
     r.add_argument("store", help="store directory")
     r.add_argument("-o", "--output", required=True, help="output directory")
     r.add_argument("--markdown", action="store_true", help="also write report.md")
+    r.add_argument("--force", action="store_true", help="write into an output directory that already has a report")
     r.set_defaults(func=report_command)
 
 

@@ -150,3 +150,13 @@ def test_voxels_labels_file_loads_through_the_cli(tmp_path):
     proc = vcpm("homogenize", scene, "-o", tmp_path / "r.csv", "--only", "KG", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "r.csv").exists() and "Traceback" not in proc.stderr
+
+
+def test_study_commands_are_part_of_vcpm(tmp_path):
+    """`vcpm sweep` and `vcpm report` go through the same entry point: one-line errors, exit 2."""
+    proc = vcpm("sweep", tmp_path / "missing.toml", "--store", tmp_path / "st", cwd=tmp_path)
+    assert_one_line_error(proc, 2, "missing.toml")
+    proc = vcpm("report", tmp_path / "no-store", "-o", tmp_path / "nowhere" / "deeper", cwd=tmp_path)
+    assert_one_line_error(proc, 2, "does not exist")
+    help_text = vcpm("--help", cwd=tmp_path).stdout
+    assert "sweep" in help_text and "report" in help_text
