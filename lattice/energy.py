@@ -83,6 +83,21 @@ class Evaluator:
         self.G = max(int(model.n_vcells), 1)
         self._buf = None
 
+    def with_bonds(self, bonds: BondState | None) -> "Evaluator":
+        """An evaluator of the same model with another bond state, sharing the incidence lists and ``A``.
+
+        Equal to ``Evaluator(model, bonds)`` (tested) without redoing the setup: drivers that break
+        bonds one event at a time call it once per event.
+        """
+        new = object.__new__(Evaluator)
+        new.model = self.model
+        new.bonds = bonds
+        new.k, new.tau, new.w = effective_parameters(self.model, bonds)
+        new.inc_ptr, new.inc_bond, new.inc_end = self.inc_ptr, self.inc_bond, self.inc_end
+        new.nvec, new.A, new.G = self.nvec, self.A, self.G
+        new._buf = None
+        return new
+
     # -- building blocks -------------------------------------------------------------------
     def half_elongations(self, u: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
         u = np.ascontiguousarray(u, dtype=np.float64)

@@ -1,0 +1,695 @@
+"""Event-driven (sequentially linear) quasi-static fracture of a periodic RVE.
+
+Between two breaks the model is linear. For the current bond state the ``nr`` unit responses
+(the ``nv`` unit Voigt strains, or the one path strain of a pure strain path) are solved once,
+``K w_a = f_a`` (periodic fluctuation, warm-started from the previous event's responses), and give
+the half elongations ``dl_a = A e_a + B w_a``, the bond gradients ``g_a = H dl_a`` and the secant
+stiffness ``C_ab = dl_a . g_b / V``. The load path (:mod:`solvers.loading`) gives the strain
+direction ``e_hat`` of the damaged RVE, so that at load ``lambda``
+
+    e = lambda e_hat,   dl = lambda sum_a e_hat_a dl_a,   sigma = lambda C e_hat,
+    U = 1/2 lambda^2 V e_hat . C e_hat.
+
+With the bond measure per unit load ``mu_b`` (bond strain ``2 dl_b / L_b`` or force ``g_b / 2``,
+:mod:`lattice.failure`) and the threshold ``t_b``, the ratio ``r_b = mu_b / t_b`` of every intact
+bond in tension (``mu_b > 0``) fixes the next critical load exactly:
+
+    lambda_c = 1 / max_b r_b.
+
+One *event* is: scale the load to ``lambda_c`` (the critical state, a peak of the saw-tooth),
+break every bond with ``r_b >= (1 - tie_tol) max r`` (bonds that tie with the most critical one,
+e.g. a whole direction group of a homogeneous lattice, break together, in bond order), re-solve at
+the same macroscopic state (``lambda`` fixed, so the strain-controlled part of the path stays and
+the stress-controlled part keeps its value) and break every bond whose ratio at ``lambda_c`` now
+reaches ``1 - tie_tol``; repeat (an *avalanche*, one solve per round) until none does (the relaxed
+state). Each round costs one batched solve. The energy released in an event is
+
+    D = U_critical - U_relaxed + V lambda_c q . beta      (external work of the stress constraints,
+                                                           zero for every path with q = 0)
+
+and along the ray between events no energy is dissipated (the secant path of a linear body), so
+the dissipated energy is the sum of the events' ``D`` and ``W_ext = U + D`` (tested).
+
+Clusters cut loose by a crack (``lattice.state.connectivity(...).floating``) carry no load at any
+macroscopic strain: their exact equilibrium is a rigid motion with zero energy. They are taken out
+of the mechanics (their particles fixed, their bonds dropped from the energy, not counted as broken
+and never breaking) and counted in ``n_floating``.
+
+Stopping: complete failure when the relaxed path stress falls to ``stop_ratio`` times the peak,
+when the path system ``[G; Q C]`` becomes singular (the RVE cannot carry the path, e.g. a crack
+cuts the box normal to a uniaxial stress), when no intact bond is in tension (the path never
+breaks anything more, e.g. pure compression), or at ``max_events`` / ``max_load``.
+
+Linear solver per round (measured in BENCHMARKS.md): sparse direct (``splu``, a new factorization
+per round) up to ``solvers.implicit.DIRECT_MAX_DOF`` free DOFs, else PCG warm-started from the
+previous responses with the model's preconditioner ('fft' on one global lattice, kept for the whole
+run since it does not depend on the damage; 'grain-amg' etc. rebuilt when a solve needs more than
+``rebuild_factor`` times the iterations of the first solve after the last build). The CG stopping
+rule is ``||f - K w|| <= rtol max(||f||, f_scale)`` with ``f_scale`` the undamaged affine force
+norm, i.e. an absolute accuracy fixed for the whole run. The break sequence is tested to be the
+same with PCG at ``rtol`` 1e-8 and 1e-10 and with the direct solver.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from lattice.energy import Evaluator, voigt_size
+from lattice.failure import FailureCriteria, bond_measure, bond_thresholds, check_fracture_lattice
+from lattice.model import BOND_KINDS, ParticleModel
+from lattice.state import BondState, connectivity
+from rve.errors import ConvergenceError, InputError
+
+from .implicit import DIRECT_MAX_DOF, METHODS, auto_preconditioner, _build_preconditioner, solve
+from .loading import LoadPath
+
+__all__ = ["FractureSettings", "FractureProblem", "FractureState", "FractureResult", "init", "step", "run",
+           "strength", "save_checkpoint", "load_checkpoint", "STATUSES"]
+
+STATUSES = ("loading", "failed", "cut", "no-tension", "limit")
+_STATUS_TEXT = {
+    "loading": "still loading",
+    "failed": "complete failure: the path stress fell below stop_ratio times the peak",
+    "cut": "complete failure: the RVE can no longer carry the path (the crack cuts the box)",
+    "no-tension": "no intact bond is in tension along this path: nothing (more) breaks",
+    "limit": "stopped at the user limit (max_events or max_load)",
+}
+
+
+@dataclass(frozen=True, slots=True)
+class FractureSettings:
+    """Options of the event-driven solver (module docstring).
+
+    Attributes
+    ----------
+    method : 'auto', 'direct' or 'cg' (as ``solvers.solve``; 'auto' is direct up to
+        ``DIRECT_MAX_DOF`` free DOFs).
+    preconditioner : for CG: 'auto' or a name of ``solvers.PRECONDITIONERS``.
+    rtol : CG tolerance relative to ``max(||f||, f_scale)`` (absolute for the run, see above).
+    tie_tol : bonds within this relative distance of the critical ratio break together.
+    stop_ratio : complete failure when the relaxed stress falls below ``stop_ratio`` times the peak.
+    max_events, max_load : user limits (None: no limit).
+    rebuild_factor : rebuild a damage-dependent preconditioner when a solve needs more than this
+        times the iterations of the first solve after the last build.
+    maxiter : CG iteration limit per solve (None: solvers.solve's default).
+    """
+
+    method: str = "auto"
+    preconditioner: str = "auto"
+    rtol: float = 1e-8
+    tie_tol: float = 1e-6
+    stop_ratio: float = 0.01
+    max_events: int | None = None
+    max_load: float | None = None
+    rebuild_factor: float = 3.0
+    maxiter: int | None = None
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise InputError(f"`method` must be one of {', '.join(map(repr, METHODS))}; got {self.method!r}.")
+        for name, lo, hi in (("rtol", 0.0, 1e-2), ("tie_tol", 0.0, 0.5), ("stop_ratio", 0.0, 1.0)):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo < v < hi):
+                raise InputError(f"`{name}` must be a number in ({lo}, {hi}); got {v!r}.")
+        if self.max_events is not None and (isinstance(self.max_events, bool) or not isinstance(self.max_events, int)
+                                            or self.max_events < 1):
+            raise InputError(f"`max_events` must be None or an integer >= 1; got {self.max_events!r}.")
+        if self.max_load is not None and not (isinstance(self.max_load, (int, float)) and self.max_load > 0):
+            raise InputError(f"`max_load` must be None or a positive number; got {self.max_load!r}.")
+        if not (isinstance(self.rebuild_factor, (int, float)) and self.rebuild_factor >= 1):
+            raise InputError(f"`rebuild_factor` must be a number >= 1; got {self.rebuild_factor!r}.")
+
+
+class FractureProblem:
+    """Everything that stays fixed during a run: model, thresholds, path, settings and solver caches.
+
+    Not part of the state: the evaluator's incidence lists and the preconditioner are caches (the
+    preconditioner is rebuilt from the state it was built on when a run resumes).
+    """
+
+    def __init__(self, model: ParticleModel, thresholds: np.ndarray, measure: str, path: LoadPath,
+                 settings: FractureSettings):
+        if not isinstance(model, ParticleModel):
+            raise TypeError(f"`model` must be a ParticleModel; got {type(model).__name__}.")
+        if not isinstance(path, LoadPath):
+            raise TypeError(f"`path` must be a LoadPath (solvers.loading); got {type(path).__name__}.")
+        if path.dim != model.dim:
+            raise InputError(f"the path is {path.dim}D but the model is {model.dim}D.")
+        if not isinstance(settings, FractureSettings):
+            raise TypeError(f"`settings` must be a FractureSettings; got {type(settings).__name__}.")
+        t = np.asarray(thresholds, float)
+        if t.shape != (model.n_bonds,) or not np.all(np.isfinite(t) & (t > 0)):
+            raise InputError(f"`thresholds` must be {model.n_bonds} positive finite values (lattice.bond_thresholds).")
+        check_fracture_lattice(model.k, f"the {model.structure} model")
+        self.model = model
+        self.thresholds = t
+        self.measure = measure
+        self.path = path
+        self.settings = settings
+        self.length = np.linalg.norm(model.vectors, axis=1)
+        self.evaluator = Evaluator(model)
+        nv = voigt_size(model.dim)
+        self.nv = nv
+        e0 = path.direction(None) if path.strain_controlled else None
+        self.cases = e0[None, :] if path.strain_controlled else np.eye(nv)
+        zero = np.zeros((len(self.cases), model.n_particles, model.dim))
+        g_aff = self.evaluator.bond_gradient(self.evaluator.half_elongations(zero, self.cases))
+        self.f_scale = float(np.sqrt(np.mean(np.einsum("rb,rb->r", g_aff, g_aff))))
+        free = model.n_particles * model.dim
+        self.method = settings.method if settings.method != "auto" else ("direct" if free <= DIRECT_MAX_DOF else "cg")
+        self.preconditioner_name = None
+        if self.method == "cg":
+            p = settings.preconditioner
+            self.preconditioner_name = auto_preconditioner(model) if p == "auto" else p
+        self._pc = None
+        self._pc_key = None
+        self.fingerprint = _fingerprint(model, t, path)
+
+    @property
+    def damage_dependent_preconditioner(self) -> bool:
+        return self.preconditioner_name not in (None, "fft", "none")
+
+    def preconditioner(self, built_on: np.ndarray, fixed: np.ndarray, bonds: BondState):
+        """The preconditioner built on the intact mask ``built_on`` (cached)."""
+        if self.method != "cg":
+            return None
+        key = None if not self.damage_dependent_preconditioner else built_on.tobytes()
+        if self._pc is None or key != self._pc_key:
+            free_dofs = np.flatnonzero(np.repeat(~fixed, self.model.dim))
+            self._pc = _build_preconditioner(self.preconditioner_name, self.model, free_dofs, fixed, bonds)
+            self._pc_key = key
+        return self._pc
+
+
+def _fingerprint(model, thresholds, path) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for a in (model.bonds, model.k, model.tau, model.positions, thresholds, path.G, path.g, path.Q, path.q):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class FractureState:
+    """State of an event-driven run; ``step`` returns a new one.
+
+    Attributes
+    ----------
+    problem : the FractureProblem (shared, not copied)
+    bonds : BondState of intact bonds
+    broken_at : (m,) int64 event at which each bond broke (-1: intact)
+    responses : (nr, n, d) unit fluctuation responses of the current bond state (warm start)
+    dl, g : (nr, m) unit half elongations and bond gradients of the current state
+    C : (nv, nv) secant stiffness (None for a pure strain path)
+    e_hat : (nv,) path strain direction, or None when the RVE cannot carry the path
+    floating : (n,) bool particles in clusters cut loose
+    load : current load multiplier (after the last event)
+    event : events done
+    status : one of STATUSES
+    peak : largest critical path stress so far
+    rows : tuple of per-event records (dicts)
+    solves, iterations : counters
+    pc_built_on : (m,) bool intact mask the current preconditioner was built on
+    pc_base_iters : iterations of the first solve after the last preconditioner build
+    """
+
+    problem: FractureProblem
+    bonds: BondState
+    broken_at: np.ndarray
+    responses: np.ndarray
+    dl: np.ndarray
+    g: np.ndarray
+    C: np.ndarray | None
+    e_hat: np.ndarray | None
+    floating: np.ndarray
+    load: float = 0.0
+    event: int = 0
+    status: str = "loading"
+    peak: float = 0.0
+    rows: tuple = ()
+    solves: int = 0
+    iterations: int = 0
+    pc_built_on: np.ndarray | None = None
+    pc_base_iters: int = 0
+    pc_builds: int = 0
+    wall_time: float = 0.0
+    initial_stiffness: float = 0.0
+
+    @property
+    def done(self) -> bool:
+        return self.status != "loading"
+
+    @property
+    def n_broken(self) -> int:
+        return self.bonds.n_broken
+
+    # -- derived quantities of the current bond state -------------------------------------------------
+    def path_response(self):
+        """``(mu, dl, g)`` per unit load along the path, and (e_hat, sigma_hat, s_hat) per unit load."""
+        pb = self.problem
+        if self.e_hat is None:
+            return None
+        coef = self.e_hat if not pb.path.strain_controlled else np.ones(1)
+        dl = coef @ self.dl
+        g = coef @ self.g
+        mu = bond_measure(pb.measure, dl, g, pb.length)
+        V = pb.model.volume
+        sigma = (g @ pb.evaluator.A) / V
+        s = float(self.e_hat @ sigma)
+        return mu, dl, g, sigma, s
+
+
+@dataclass(frozen=True, slots=True)
+class _Solved:
+    responses: np.ndarray
+    dl: np.ndarray
+    g: np.ndarray
+    C: np.ndarray | None
+    e_hat: np.ndarray | None
+    floating: np.ndarray
+    iterations: int
+
+
+def _mechanics(problem: FractureProblem, bonds: BondState):
+    """Bonds that carry load (intact and not in a floating cluster), fixed particles, floating mask."""
+    model = problem.model
+    conn = connectivity(model, bonds)
+    floating = np.asarray(conn.floating)
+    active = bonds.intact & ~floating[model.bonds[:, 0]] & ~floating[model.bonds[:, 1]]
+    fixed = floating.copy()
+    fixed[np.asarray(conn.pinned)[np.asarray(conn.wraps)]] = True
+    return BondState(active), fixed, floating
+
+
+def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | None, pc_built_on, pc_base_iters):
+    """Unit responses of ``bonds`` (one batched solve); returns (_Solved, pc_built_on, pc_base_iters, rebuilt)."""
+    model = problem.model
+    active, fixed, floating = _mechanics(problem, bonds)
+    ev = problem.evaluator.with_bonds(active)
+    nr = len(problem.cases)
+    zero = np.zeros((nr, model.n_particles, model.dim))
+    F = ev.forces_from_gradient(ev.bond_gradient(ev.half_elongations(zero, problem.cases)))
+    F[:, fixed] = 0.0
+    rebuilt = False
+    st = problem.settings
+    if problem.method == "direct":
+        U, info = solve(model, F, fixed=fixed, method="direct", evaluator=ev, f_scale=problem.f_scale)
+    else:
+        if pc_built_on is None:
+            pc_built_on = active.intact.copy()
+            rebuilt = True
+        M = problem.preconditioner(pc_built_on, fixed, BondState(pc_built_on))
+        x = None if x0 is None else np.where(fixed[None, :, None], 0.0, x0)
+        try:
+            U, info = solve(model, F, fixed=fixed, method="cg", preconditioner=M, rtol=st.rtol, f_scale=problem.f_scale,
+                            maxiter=st.maxiter, evaluator=ev, x0=x)
+        except ConvergenceError:
+            if not problem.damage_dependent_preconditioner or rebuilt:
+                raise
+            info = None
+        too_many = (info is None or (pc_base_iters and info.n_iter > st.rebuild_factor * max(pc_base_iters, 5)))
+        if problem.damage_dependent_preconditioner and too_many:
+            pc_built_on = active.intact.copy()
+            rebuilt = True
+            M = problem.preconditioner(pc_built_on, fixed, active)
+            U, info = solve(model, F, fixed=fixed, method="cg", preconditioner=M, rtol=st.rtol,
+                            f_scale=problem.f_scale, maxiter=st.maxiter, evaluator=ev, x0=x)
+        if rebuilt:
+            pc_base_iters = int(info.n_iter)
+    dl = ev.half_elongations(U, problem.cases)
+    g = ev.bond_gradient(dl)
+    dead = ~active.intact
+    dl[:, dead] = 0.0
+    g[:, dead] = 0.0
+    V = model.volume
+    if problem.path.strain_controlled:
+        C = None
+        e_hat = problem.cases[0].copy()
+        if not float(dl[0] @ g[0]) > 0:
+            e_hat = None
+    else:
+        X = dl @ g.T / V
+        C = 0.5 * (X + X.T)
+        e_hat = problem.path.direction(C)
+    return _Solved(U, dl, g, C, e_hat, floating, int(info.n_iter)), pc_built_on, pc_base_iters, rebuilt
+
+
+def _freeze(*arrays):
+    for a in arrays:
+        if a is not None:
+            a.setflags(write=False)
+
+
+def init(model: ParticleModel, criteria, path: LoadPath, *, materials=None, settings: FractureSettings | None = None,
+         thresholds: np.ndarray | None = None) -> FractureState:
+    """The unloaded state of ``model`` with every bond intact (one solve of the unit responses).
+
+    Parameters
+    ----------
+    model : ParticleModel.
+    criteria : ``lattice.failure.FailureCriteria`` (or None with explicit ``thresholds`` and
+        ``criteria`` a measure name 'stretch' / 'force').
+    path : ``solvers.loading.LoadPath`` of the model's dimension.
+    materials : the scene, or one Material per phase (needed by TensileStrength criteria).
+    settings : FractureSettings (defaults if None).
+    thresholds : (m,) thresholds overriding the criteria's (``criteria`` then names the measure).
+
+    Raises
+    ------
+    InputError
+        Negative springs, a path of the wrong dimension, bad criteria, a path the intact RVE
+        cannot carry.
+    """
+    settings = FractureSettings() if settings is None else settings
+    if thresholds is None:
+        if not isinstance(criteria, FailureCriteria):
+            raise TypeError(f"`criteria` must be a FailureCriteria; got {type(criteria).__name__}.")
+        t, measure = bond_thresholds(model, criteria, materials), criteria.measure
+    else:
+        if criteria not in ("stretch", "force"):
+            raise InputError(f"with explicit `thresholds`, `criteria` must name the measure 'stretch' or 'force'; got {criteria!r}.")
+        t, measure = np.asarray(thresholds, float), criteria
+    problem = FractureProblem(model, t, measure, path, settings)
+    t0 = time.perf_counter()
+    bonds = BondState.intact_all(model)
+    solved, built, base, rebuilt = _solve_state(problem, bonds, None, None, 0)
+    if solved.e_hat is None:
+        raise InputError(f"the intact RVE cannot carry the path {path.describe()} (singular path system).")
+    broken_at = -np.ones(model.n_bonds, dtype=np.int64)
+    _freeze(broken_at, solved.responses, solved.dl, solved.g, solved.C, solved.e_hat, solved.floating, built)
+    state = FractureState(problem, bonds, broken_at, solved.responses, solved.dl, solved.g, solved.C, solved.e_hat,
+                          solved.floating, solves=1, iterations=solved.iterations, pc_built_on=built,
+                          pc_base_iters=base, pc_builds=int(rebuilt), wall_time=time.perf_counter() - t0)
+    return replace(state, initial_stiffness=float(state.path_response()[4]))
+
+
+def step(state: FractureState) -> FractureState:
+    """One event: scale to the next critical load, break, avalanche at fixed load (module docstring)."""
+    if state.done:
+        return state
+    t0 = time.perf_counter()
+    pb = state.problem
+    st = pb.settings
+    model = pb.model
+    V = model.volume
+    resp = state.path_response()
+    if resp is None:
+        return replace(state, status="cut")
+    mu, dl, g, sig_hat, s_hat = resp
+    active = state.bonds.intact & ~state.floating[model.bonds[:, 0]] & ~state.floating[model.bonds[:, 1]]
+    r = np.where(active & (mu > 0), mu / pb.thresholds, 0.0)
+    rmax = float(r.max()) if r.size else 0.0
+    if not rmax > 0:
+        return replace(state, status="no-tension")
+    lam = 1.0 / rmax
+    if st.max_load is not None and lam > st.max_load:
+        return replace(state, status="limit")
+    e_c = lam * state.e_hat
+    sig_c = lam * sig_hat
+    s_c = lam * s_hat
+    U_c = 0.5 * lam * lam * float(dl @ g)
+    event = state.event + 1
+    broken_at = state.broken_at.copy()
+    first = np.flatnonzero(r >= (1.0 - st.tie_tol) * rmax)
+    breaks = [first]
+    bonds = state.bonds.with_broken(first)
+    broken_at[first] = event
+    responses = state.responses
+    solves, iters = state.solves, state.iterations
+    built, base, builds = state.pc_built_on, state.pc_base_iters, state.pc_builds
+    rounds = 0
+    while True:
+        solved, built, base, rebuilt = _solve_state(pb, bonds, responses, built, base)
+        builds += int(rebuilt)
+        rounds += 1
+        solves += 1
+        iters += solved.iterations
+        responses = solved.responses
+        if solved.e_hat is None:
+            break
+        coef = solved.e_hat if not pb.path.strain_controlled else np.ones(1)
+        mu_new = bond_measure(pb.measure, coef @ solved.dl, coef @ solved.g, pb.length)
+        act = bonds.intact & ~solved.floating[model.bonds[:, 0]] & ~solved.floating[model.bonds[:, 1]]
+        over = np.flatnonzero(act & (mu_new > 0) & (lam * mu_new >= (1.0 - st.tie_tol) * pb.thresholds))
+        if over.size == 0:
+            break
+        breaks.append(over)
+        bonds = bonds.with_broken(over)
+        broken_at[over] = event
+    if solved.e_hat is None:
+        e_r = e_c.copy()
+        sig_r = np.zeros_like(sig_c)
+        s_r = 0.0
+        U_r = 0.0
+        status = "cut"
+    else:
+        coef = solved.e_hat if not pb.path.strain_controlled else np.ones(1)
+        dl_r, g_r = coef @ solved.dl, coef @ solved.g
+        e_r = lam * solved.e_hat
+        sig_r = lam * (g_r @ pb.evaluator.A) / V
+        s_r = lam * float(solved.e_hat @ (g_r @ pb.evaluator.A) / V)
+        U_r = 0.5 * lam * lam * float(dl_r @ g_r)
+        status = "loading"
+    D = U_c - U_r + V * pb.path.relax_work(lam, e_r - e_c)
+    peak = max(state.peak, s_c)
+    n_new = int(sum(b.size for b in breaks))
+    prev_D = state.rows[-1]["dissipated_total"] if state.rows else 0.0
+    row = {
+        "event": event, "load": lam, "stress_critical": s_c, "stress_relaxed": s_r,
+        "strain_critical": [float(x) for x in e_c], "stress_voigt_critical": [float(x) for x in sig_c],
+        "strain_relaxed": [float(x) for x in e_r], "stress_voigt_relaxed": [float(x) for x in sig_r],
+        "broken": n_new, "broken_total": int(bonds.n_broken), "rounds": rounds, "energy_critical": U_c,
+        "energy_relaxed": U_r, "dissipated": D, "dissipated_total": prev_D + D, "solves": solves - state.solves,
+        "iterations": iters - state.iterations, "n_floating": int(np.count_nonzero(solved.floating)),
+        "first_bond": int(first[0]), "n_first": int(first.size),
+    }
+    if status == "loading" and s_r <= st.stop_ratio * peak:
+        status = "failed"
+    if status == "loading" and st.max_events is not None and event >= st.max_events:
+        status = "limit"
+    _freeze(broken_at, responses, solved.dl, solved.g, solved.C, solved.e_hat, solved.floating)
+    return replace(state, bonds=bonds, broken_at=broken_at, responses=responses, dl=solved.dl, g=solved.g, C=solved.C,
+                   e_hat=solved.e_hat, floating=solved.floating, load=lam, event=event, status=status, peak=peak,
+                   rows=state.rows + (row,), solves=solves, iterations=iters, pc_built_on=built, pc_base_iters=base,
+                   pc_builds=builds, wall_time=state.wall_time + time.perf_counter() - t0)
+
+
+# -- results ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True, eq=False)
+class FractureResult:
+    """Outcome of a run.
+
+    Attributes
+    ----------
+    curve : pandas DataFrame, one row for the unloaded state and two per event (stage 'critical':
+        the load at which the event's first bond reaches its threshold; 'relaxed': after the
+        avalanche at the same load). Columns: point, event, stage, strain (the path's lambda),
+        stress (work-conjugate path stress [Pa]), e_* and s_* (Voigt strain and stress), broken
+        (in the event), broken_total, stored_energy [J], dissipated_energy [J] (cumulative),
+        solves, iterations.
+    events : pandas DataFrame, one row per event (the raw records).
+    broken : pandas DataFrame, one row per broken bond: bond, event, kind, i, j, phase_i, phase_j.
+    strength : peak path stress [Pa]; strain_at_peak : the path strain there.
+    initial_stiffness : slope ``e_hat . C e_hat`` of the intact RVE along the path [Pa].
+    dissipated_energy : [J]; damage : (n,) fraction of each particle's bonds that broke.
+    status : why the run stopped (``STATUSES``), with ``status_text``.
+    info : counters (events, solves, iterations, preconditioner builds, wall time, ...).
+    """
+
+    curve: object
+    events: object
+    broken: object
+    strength: float
+    strain_at_peak: float
+    initial_stiffness: float
+    dissipated_energy: float
+    damage: np.ndarray
+    status: str
+    info: dict = field(default_factory=dict)
+
+    @property
+    def status_text(self) -> str:
+        return _STATUS_TEXT[self.status]
+
+    def summary(self) -> str:
+        i = self.info
+        kinds = self.broken["kind"].value_counts().to_dict() if len(self.broken) else {}
+        ktxt = ", ".join(f"{v} {k}" for k, v in kinds.items()) or "none"
+        return "\n".join([
+            f"path: {i.get('path', '')}",
+            f"strength (peak stress) = {self.strength / 1e6:.4f} MPa at strain {self.strain_at_peak:.6g}",
+            f"initial stiffness along the path = {self.initial_stiffness / 1e9:.4f} GPa",
+            f"dissipated energy = {self.dissipated_energy:.6g} J ({self.dissipated_energy / i.get('volume', 1.0):.6g} J/m^3)",
+            f"broken bonds: {len(self.broken)} of {i.get('bonds', 0)} ({ktxt}); floating particles: {i.get('n_floating', 0)}",
+            f"events: {i.get('events', 0)}, solves: {i.get('solves', 0)}, CG iterations: {i.get('iterations', 0)} "
+            f"({i.get('method', '')}{'/' + i['preconditioner'] if i.get('preconditioner') else ''}), "
+            f"wall time {i.get('wall_time', 0.0):.2f} s",
+            f"stopped: {self.status_text}",
+        ])
+
+
+def result(state: FractureState) -> FractureResult:
+    """The :class:`FractureResult` of a (finished or interrupted) state."""
+    import pandas as pd
+
+    pb = state.problem
+    model = pb.model
+    nv = pb.nv
+    names = ["11", "22", "33", "23", "13", "12"] if nv == 6 else ["11", "22", "12"]
+    pts = [dict(point=0, event=0, stage="start", strain=0.0, stress=0.0, **{f"e_{c}": 0.0 for c in names},
+                **{f"s_{c}": 0.0 for c in names}, broken=0, broken_total=0, stored_energy=0.0, dissipated_energy=0.0,
+                solves=0, iterations=0)]
+    prev_D = 0.0
+    for row in state.rows:
+        for stage in ("critical", "relaxed"):
+            e = row[f"strain_{stage}"]
+            s = row[f"stress_voigt_{stage}"]
+            D = prev_D if stage == "critical" else row["dissipated_total"]
+            pts.append(dict(point=len(pts), event=row["event"], stage=stage, strain=row["load"],
+                            stress=row[f"stress_{stage}"], **{f"e_{c}": e[k] for k, c in enumerate(names)},
+                            **{f"s_{c}": s[k] for k, c in enumerate(names)},
+                            broken=row["broken"] if stage == "relaxed" else 0,
+                            broken_total=row["broken_total"] if stage == "relaxed" else row["broken_total"] - row["broken"],
+                            stored_energy=row[f"energy_{stage}"], dissipated_energy=D,
+                            solves=row["solves"] if stage == "relaxed" else 0,
+                            iterations=row["iterations"] if stage == "relaxed" else 0))
+        prev_D = row["dissipated_total"]
+    curve = pd.DataFrame(pts)
+    events = pd.DataFrame([{k: v for k, v in r.items() if not isinstance(v, list)} for r in state.rows])
+    idx = np.flatnonzero(state.broken_at >= 0)
+    order = np.lexsort((idx, state.broken_at[idx]))
+    idx = idx[order]
+    bi, bj = model.bonds[idx, 0], model.bonds[idx, 1]
+    broken = pd.DataFrame({"bond": idx, "event": state.broken_at[idx], "kind": [BOND_KINDS[k] for k in model.kind[idx]],
+                           "i": bi, "j": bj, "phase_i": model.phase[bi], "phase_j": model.phase[bj]})
+    deg = np.bincount(model.bonds.ravel(), minlength=model.n_particles).astype(float)
+    nb = np.bincount(np.concatenate([bi, bj]), minlength=model.n_particles).astype(float)
+    damage = np.divide(nb, deg, out=np.zeros_like(nb), where=deg > 0)
+    crit = curve[curve.stage == "critical"]
+    if len(crit):
+        k = int(crit.stress.values.argmax())
+        peak, at = float(crit.stress.values[k]), float(crit.strain.values[k])
+    else:
+        peak, at = 0.0, 0.0
+    info = {
+        "path": pb.path.describe(), "measure": pb.measure, "events": state.event, "solves": state.solves,
+        "iterations": state.iterations, "method": pb.method, "preconditioner": pb.preconditioner_name,
+        "preconditioner_builds": state.pc_builds, "wall_time": state.wall_time, "bonds": model.n_bonds,
+        "particles": model.n_particles, "n_floating": int(np.count_nonzero(state.floating)), "volume": model.volume,
+        "rtol": pb.settings.rtol, "tie_tol": pb.settings.tie_tol, "stop_ratio": pb.settings.stop_ratio,
+    }
+    return FractureResult(curve, events, broken, peak, at, state.initial_stiffness,
+                          float(state.rows[-1]["dissipated_total"]) if state.rows else 0.0, damage, state.status, info)
+
+
+# -- checkpoints -----------------------------------------------------------------------------------------
+
+def save_checkpoint(state: FractureState, path) -> None:
+    """Write ``state`` to ``path`` (.npz) atomically (a temporary file, then ``os.replace``)."""
+    path = os.fspath(path)
+    tmp = f"{path}.tmp-{os.getpid()}"
+    meta = {
+        "fingerprint": state.problem.fingerprint, "load": state.load, "event": state.event, "status": state.status,
+        "peak": state.peak, "solves": state.solves, "iterations": state.iterations,
+        "pc_base_iters": state.pc_base_iters, "pc_builds": state.pc_builds, "wall_time": state.wall_time,
+        "initial_stiffness": state.initial_stiffness, "rows": list(state.rows),
+    }
+    arrays = {"intact": state.bonds.intact, "broken_at": state.broken_at, "responses": state.responses,
+              "pc_built_on": state.pc_built_on if state.pc_built_on is not None else np.zeros(0, bool),
+              "meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)}
+    with open(tmp, "wb") as fh:
+        np.savez(fh, **arrays)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+def load_checkpoint(path, problem: FractureProblem) -> FractureState:
+    """The state saved by :func:`save_checkpoint` for ``problem`` (refused for another problem)."""
+    with np.load(os.fspath(path)) as z:
+        meta = json.loads(bytes(z["meta"]).decode())
+        intact, broken_at, responses, built = z["intact"], z["broken_at"], z["responses"], z["pc_built_on"]
+    if meta["fingerprint"] != problem.fingerprint:
+        raise InputError(f"the checkpoint {os.fspath(path)!r} belongs to another model, criteria or path; "
+                         "delete it or drop --resume.")
+    bonds = BondState(intact.astype(bool))
+    built = built.astype(bool) if built.size else None
+    solved, built2, base, _ = _solve_state(problem, bonds, responses, built, meta["pc_base_iters"])
+    # the re-solve only recomputes derived arrays: its warm start is already converged
+    _freeze(broken_at, solved.responses, solved.dl, solved.g, solved.C, solved.e_hat, solved.floating, built)
+    return FractureState(problem, bonds, broken_at, responses, solved.dl, solved.g, solved.C, solved.e_hat,
+                         solved.floating, load=meta["load"], event=meta["event"], status=meta["status"],
+                         peak=meta["peak"], rows=tuple(meta["rows"]), solves=meta["solves"],
+                         iterations=meta["iterations"], pc_built_on=built, pc_base_iters=meta["pc_base_iters"],
+                         pc_builds=meta["pc_builds"], wall_time=meta["wall_time"],
+                         initial_stiffness=meta["initial_stiffness"])
+
+
+# -- drivers ---------------------------------------------------------------------------------------------
+
+def run(model: ParticleModel, criteria, path: LoadPath, *, materials=None, settings: FractureSettings | None = None,
+        thresholds: np.ndarray | None = None, checkpoint=None, checkpoint_every: int = 50,
+        checkpoint_seconds: float = 60.0, resume: bool = False, progress: bool = False, callback=None) -> FractureResult:
+    """Run events until complete failure or a limit; returns the :class:`FractureResult`.
+
+    Parameters
+    ----------
+    model, criteria, path, materials, settings, thresholds : as :func:`init`.
+    checkpoint : file (.npz) written atomically every ``checkpoint_every`` events or
+        ``checkpoint_seconds`` seconds, whichever comes first, and at the end.
+    resume : continue from ``checkpoint`` if it exists (it must belong to the same problem).
+    progress : tqdm progress bar (events, broken bonds, stress).
+    callback : optional ``callback(state)`` after every event.
+    """
+    settings = FractureSettings() if settings is None else settings
+    if resume and checkpoint is None:
+        raise InputError("`resume` needs a `checkpoint` file.")
+    if checkpoint_every < 1:
+        raise InputError(f"`checkpoint_every` must be >= 1; got {checkpoint_every!r}.")
+    if resume and os.path.exists(os.fspath(checkpoint)):
+        if thresholds is None:
+            if not isinstance(criteria, FailureCriteria):
+                raise TypeError(f"`criteria` must be a FailureCriteria; got {type(criteria).__name__}.")
+            t, measure = bond_thresholds(model, criteria, materials), criteria.measure
+        else:
+            t, measure = np.asarray(thresholds, float), criteria
+        problem = FractureProblem(model, t, measure, path, settings)
+        state = load_checkpoint(checkpoint, problem)
+    else:
+        state = init(model, criteria, path, materials=materials, settings=settings, thresholds=thresholds)
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(desc="fracture", unit="event", initial=state.event)
+    last_save, last_event = time.monotonic(), state.event
+    while not state.done:
+        state = step(state)
+        if callback is not None:
+            callback(state)
+        if bar is not None:
+            bar.update(1)
+            if state.rows:
+                bar.set_postfix(broken=state.n_broken, stress=f"{state.rows[-1]['stress_critical'] / 1e6:.4g} MPa",
+                                refresh=False)
+        if checkpoint is not None and (state.event - last_event >= checkpoint_every
+                                       or time.monotonic() - last_save >= checkpoint_seconds):
+            save_checkpoint(state, checkpoint)
+            last_save, last_event = time.monotonic(), state.event
+    if bar is not None:
+        bar.close()
+    if checkpoint is not None:
+        save_checkpoint(state, checkpoint)
+    return result(state)
+
+
+def strength(model: ParticleModel, criteria, path: LoadPath, **kwargs) -> float:
+    """Peak path stress [Pa] of :func:`run` (all keyword arguments passed on)."""
+    return run(model, criteria, path, **kwargs).strength
