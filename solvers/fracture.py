@@ -16,7 +16,8 @@ bond in tension (``mu_b > 0``) fixes the next critical load exactly:
 
     lambda_c = 1 / max_b r_b.
 
-One *event* is: scale the load to ``lambda_c`` (the critical state, a peak of the saw-tooth),
+Bonds whose measure is below ``ZERO_TENSION`` (1e-9) times the largest one count as unloaded
+(round-off of an exact zero). One *event* is: scale the load to ``lambda_c`` (the critical state, a peak of the saw-tooth),
 break every bond with ``r_b >= (1 - tie_tol) max r`` (bonds that tie with the most critical one,
 e.g. a whole direction group of a homogeneous lattice, break together, in bond order), re-solve at
 the same macroscopic state (``lambda`` fixed, so the strain-controlled part of the path stays and
@@ -70,6 +71,10 @@ from .loading import LoadPath
 
 __all__ = ["FractureSettings", "FractureProblem", "FractureState", "FractureResult", "init", "step", "run",
            "strength", "save_checkpoint", "load_checkpoint", "STATUSES"]
+
+#: A bond whose tension per unit load is below this fraction of the largest bond measure counts as unloaded
+#: (round-off of an exactly zero elongation, e.g. bonds normal to a uniaxial strain in a perfect lattice).
+ZERO_TENSION = 1e-9
 
 STATUSES = ("loading", "failed", "cut", "no-tension", "limit")
 _STATUS_TEXT = {
@@ -403,7 +408,8 @@ def step(state: FractureState) -> FractureState:
         return replace(state, status="cut")
     mu, dl, g, sig_hat, s_hat = resp
     active = state.bonds.intact & ~state.floating[model.bonds[:, 0]] & ~state.floating[model.bonds[:, 1]]
-    r = np.where(active & (mu > 0), mu / pb.thresholds, 0.0)
+    tension = mu > ZERO_TENSION * (np.abs(mu[active]).max() if np.any(active) else 0.0)
+    r = np.where(active & tension, mu / pb.thresholds, 0.0)
     rmax = float(r.max()) if r.size else 0.0
     if not rmax > 0:
         return replace(state, status="no-tension")
