@@ -5,6 +5,9 @@ from rve.errors import InputError, VcpmError
 from .errors import ConvergenceError, SolverInputError
 from .homogenize import BOUNDARY_CONDITIONS, Homogenization, homogenize, isotropic_part, young_poisson
 from .grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
+from . import fracture, loading
+from .fracture import FractureResult, FractureSettings, FractureState
+from .loading import LoadPath, shear, strain_path, stress_path, uniaxial_strain, uniaxial_stress
 from .implicit import METHODS, PRECONDITIONERS, SolveInfo, solve
 from .operators import StiffnessOperator, assemble_stiffness
 from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPreconditioner
@@ -14,4 +17,6 @@ __all__ = [
     "ConvergenceError", "SolverInputError", "homogenize", "Homogenization", "BOUNDARY_CONDITIONS",
     "isotropic_part", "young_poisson", "solve", "SolveInfo", "METHODS", "PRECONDITIONERS",
     "GrainAMGPreconditioner", "auxiliary_matrix", "StiffnessOperator", "assemble_stiffness", "FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner",
+    "fracture", "loading", "FractureResult", "FractureSettings", "FractureState", "LoadPath", "uniaxial_stress",
+    "uniaxial_strain", "shear", "strain_path", "stress_path",
 ]

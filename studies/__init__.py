@@ -10,9 +10,10 @@ from .composites import (
     validation_study,
     validation_summary,
 )
+from . import strength
 from .sweeps import grid, sweep
 
 __all__ = [
     "grid", "sweep", "polycrystal", "run_composite_case", "validation_study", "validation_summary",
-    "dilute_study", "interface_study", "inclusion_property_study", "richardson",
+    "dilute_study", "interface_study", "inclusion_property_study", "richardson", "strength",
 ]

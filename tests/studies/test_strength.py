@@ -1,0 +1,137 @@
+"""Strength studies, the [strength] scene-file section, the CLI, VTK export and renderings."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import rve
+from lattice.failure import CriticalStretch, TensileStrength
+from studies.strength import demo, plot_curve, run_strength_case, summarize
+from studies.strengthfile import StrengthFileError, strength_from_dict
+
+ROOT = Path(__file__).resolve().parents[2]
+MATS = {"matrix": rve.Isotropic(E=70e9, nu=0.3), "sphere": rve.Isotropic(E=450e9, nu=0.17)}
+
+SCENE = """
+[materials]
+matrix = { type = "isotropic", E = 70e9, nu = 0.3 }
+sphere = { type = "isotropic", E = 450e9, nu = 0.17 }
+
+[scene]
+type = "spheres"
+volume_fraction = 0.3
+n = 5
+dim = 2
+box = 1e-3
+matrix = "matrix"
+inclusion = "sphere"
+seed = 0
+
+[lattice]
+structure = "hex"
+cells = 12
+
+[strength]
+interface = "harmonic"
+direction = [1, 0]
+
+[strength.materials]
+matrix = { alpha = 4e-4 }
+sphere = { sigma_t = 400e6 }
+"""
+
+
+def test_strength_section_parses_and_maps_materials_to_phases():
+    data = {"strength": {"interface": 5e-4, "grain_boundary": 1e-4, "load": "shear", "rtol": 1e-9,
+                         "materials": {"matrix": {"alpha": 4e-4}, "sphere": {"sigma_t": 4e8, "direction": [0, 1, 0]}},
+                         "disorder": {"weibull": 5.0, "seed": 2}}}
+    spec = strength_from_dict(data, MATS)
+    assert spec.settings.rtol == 1e-9 and spec.load == "shear"
+    scene = rve.spheres(0.2, n=8, matrix=MATS["matrix"], inclusion=MATS["sphere"], seed=0)
+    c = spec.criteria_for(scene)
+    assert c.phases[0] == CriticalStretch(4e-4)
+    assert isinstance(c.phases[1], TensileStrength) and c.phases[1].direction == (0.0, 1.0, 0.0)
+    assert c.interface == CriticalStretch(5e-4) and c.grain_boundary == CriticalStretch(1e-4)
+    assert c.disorder.seed == 2
+
+
+@pytest.mark.parametrize("bad,match", [
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "colour": 1}, "unknown key"),
+    ({"materials": {"matrix": {"alpha": 4e-4, "beta": 1}}}, "valid keys"),
+    ({"materials": {"matrix": {"alpha": 4e-4, "force": 1.0}}}, "exactly one"),
+    ({"materials": {"rubber": {"alpha": 4e-4}}}, "not in"),
+    ({"materials": {"matrix": {"force": 1.0}}}, "measure"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "interface": "geometric"}, "interface"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "disorder": {"weibull": 3.0}}, "seed"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "load": "torsion"}, "load"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "rtol": 2.0}, "rtol"),
+    ({"materials": {}}, "one entry"),
+])
+def test_strength_section_refuses_bad_input(bad, match):
+    with pytest.raises(StrengthFileError, match=match):
+        strength_from_dict({"strength": bad}, MATS)
+
+
+def test_missing_material_entry_is_reported():
+    spec = strength_from_dict({"strength": {"materials": {"matrix": {"alpha": 4e-4}}}}, MATS)
+    scene = rve.spheres(0.2, n=8, matrix=MATS["matrix"], inclusion=MATS["sphere"], seed=0)
+    with pytest.raises(StrengthFileError, match="no entry"):
+        spec.criteria_for(scene)
+
+
+@pytest.mark.slow
+def test_cli_writes_curve_figure_vtk_and_png(tmp_path):
+    scene = tmp_path / "comp.toml"
+    scene.write_text(SCENE)
+    out = tmp_path / "curve.csv"
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-m", "studies.cli_strength", str(scene), "-o", str(out), "--figure",
+           str(tmp_path / "curve.png"), "--vtk", str(tmp_path / "crack.vtp"), "--png", str(tmp_path / "crack.png")]
+    p = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "strength (peak stress)" in p.stdout
+    curve = pd.read_csv(out)
+    assert {"strain", "stress", "stage", "broken_total", "dissipated_energy"} <= set(curve.columns)
+    for f in ("curve.png", "crack.vtp", "crack.png"):
+        assert (tmp_path / f).stat().st_size > 1000
+    import pyvista as pv
+
+    mesh = pv.read(str(tmp_path / "crack.vtp"))
+    assert mesh.n_lines == int(curve.broken_total.iloc[-1])
+    assert mesh.point_data["damage"].max() > 0
+    # a second call with --resume continues from the finished checkpoint and gives the same curve
+    p2 = subprocess.run(cmd[:6] + ["--resume"], env=env, cwd=ROOT, capture_output=True, text=True)
+    assert p2.returncode == 0, p2.stderr
+    pd.testing.assert_frame_equal(pd.read_csv(out), curve)
+    bad = subprocess.run([sys.executable, "-m", "studies.cli_strength", str(scene), "-o", str(tmp_path / "x.txt")],
+                         env=env, cwd=ROOT, capture_output=True, text=True)
+    assert bad.returncode == 2 and "must end in .csv" in bad.stderr
+
+
+def test_run_strength_case_and_summary():
+    rows = [run_strength_case({"scene": "composite", "dim": 2, "cells": 12, "phi": 0.3, "n": 5, "seed": s,
+                               "rule": "arithmetic"}) for s in (0, 1)]
+    df = pd.DataFrame([{**r, "seed": s} for s, r in zip((0, 1), rows)])
+    assert np.all(df.strength_MPa > 0) and np.all(df.broken > 0)
+    assert np.all(df.first_break_MPa <= df.strength_MPa)
+    s = summarize(df.assign(phi=0.3), "phi")
+    assert s.strength_MPa_count.iloc[0] == 2
+
+
+def test_demo_and_plot(tmp_path):
+    text = demo(cells=10)
+    assert "strength (peak stress)" in text
+    from solvers import fracture, loading
+    import lattice
+
+    scene = rve.homogeneous(MATS["matrix"], dim=2)
+    m = lattice.discretize(scene, "square", cells=2)
+    r = fracture.run(m, lattice.FailureCriteria(TensileStrength(50e6)), loading.uniaxial_stress([1, 0], 2),
+                     materials=scene)
+    plot_curve(r, tmp_path / "c.png")
+    assert (tmp_path / "c.png").stat().st_size > 1000
