@@ -68,9 +68,13 @@ from rve.errors import ConvergenceError, InputError
 
 from .implicit import DIRECT_MAX_DOF, METHODS, auto_preconditioner, _build_preconditioner, solve
 from .loading import LoadPath
+from .preconditioners import FFTPreconditioner
 
 __all__ = ["FractureSettings", "FractureProblem", "FractureState", "FractureResult", "init", "step", "run",
            "strength", "save_checkpoint", "load_checkpoint", "STATUSES"]
+
+#: Below this many DOFs ``threads='auto'`` runs the kernels on one thread.
+SERIAL_MAX_DOF = 20_000
 
 #: A bond whose tension per unit load is below this fraction of the largest bond measure counts as unloaded
 #: (round-off of an exactly zero elongation, e.g. bonds normal to a uniaxial strain in a perfect lattice).
@@ -102,6 +106,10 @@ class FractureSettings:
     rebuild_factor : rebuild a damage-dependent preconditioner when a solve needs more than this
         times the iterations of the first solve after the last build.
     maxiter : CG iteration limit per solve (None: solvers.solve's default).
+    threads : numba threads (and FFT workers) during the run; None leaves numba's setting, 'auto' uses
+        one thread below ``SERIAL_MAX_DOF`` DOFs (thread start-up dominates the small kernels: a 2D
+        composite of 864 DOFs ran 3-5 times faster on one thread than on two on the 2-core machine)
+        and numba's setting above. Results do not depend on it (tested).
     """
 
     method: str = "auto"
@@ -113,6 +121,7 @@ class FractureSettings:
     max_load: float | None = None
     rebuild_factor: float = 3.0
     maxiter: int | None = None
+    threads: int | str | None = "auto"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -126,6 +135,9 @@ class FractureSettings:
             raise InputError(f"`max_events` must be None or an integer >= 1; got {self.max_events!r}.")
         if self.max_load is not None and not (isinstance(self.max_load, (int, float)) and self.max_load > 0):
             raise InputError(f"`max_load` must be None or a positive number; got {self.max_load!r}.")
+        if self.threads not in (None, "auto") and (isinstance(self.threads, bool) or not isinstance(self.threads, int)
+                                                    or self.threads < 1):
+            raise InputError(f"`threads` must be None, 'auto' or an integer >= 1; got {self.threads!r}.")
         if not (isinstance(self.rebuild_factor, (int, float)) and self.rebuild_factor >= 1):
             raise InputError(f"`rebuild_factor` must be a number >= 1; got {self.rebuild_factor!r}.")
 
@@ -186,7 +198,12 @@ class FractureProblem:
         key = None if not self.damage_dependent_preconditioner else built_on.tobytes()
         if self._pc is None or key != self._pc_key:
             free_dofs = np.flatnonzero(np.repeat(~fixed, self.model.dim))
-            self._pc = _build_preconditioner(self.preconditioner_name, self.model, free_dofs, fixed, bonds)
+            if self.preconditioner_name == "fft":
+                import numba
+
+                self._pc = FFTPreconditioner(self.model, workers=numba.get_num_threads())
+            else:
+                self._pc = _build_preconditioner(self.preconditioner_name, self.model, free_dofs, fixed, bonds)
             self._pc_key = key
         return self._pc
 
@@ -642,7 +659,8 @@ def load_checkpoint(path, problem: FractureProblem) -> FractureState:
 
 def run(model: ParticleModel, criteria, path: LoadPath, *, materials=None, settings: FractureSettings | None = None,
         thresholds: np.ndarray | None = None, checkpoint=None, checkpoint_every: int = 50,
-        checkpoint_seconds: float = 60.0, resume: bool = False, progress: bool = False, callback=None) -> FractureResult:
+        checkpoint_seconds: float = 60.0, resume: bool = False, progress: bool = False, callback=None,
+        max_seconds: float | None = None) -> FractureResult:
     """Run events until complete failure or a limit; returns the :class:`FractureResult`.
 
     Parameters
@@ -653,8 +671,28 @@ def run(model: ParticleModel, criteria, path: LoadPath, *, materials=None, setti
     resume : continue from ``checkpoint`` if it exists (it must belong to the same problem).
     progress : tqdm progress bar (events, broken bonds, stress).
     callback : optional ``callback(state)`` after every event.
+    max_seconds : stop (status 'limit') once the run's wall time exceeds this (checked between events).
     """
     settings = FractureSettings() if settings is None else settings
+    threads = settings.threads
+    if threads == "auto":
+        threads = 1 if model.n_dof <= SERIAL_MAX_DOF else None
+    if threads is None:
+        return _run(model, criteria, path, materials, settings, thresholds, checkpoint, checkpoint_every,
+                    checkpoint_seconds, resume, progress, callback, max_seconds)
+    import numba
+
+    old = numba.get_num_threads()
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    try:
+        return _run(model, criteria, path, materials, settings, thresholds, checkpoint, checkpoint_every,
+                    checkpoint_seconds, resume, progress, callback, max_seconds)
+    finally:
+        numba.set_num_threads(old)
+
+
+def _run(model, criteria, path, materials, settings, thresholds, checkpoint, checkpoint_every, checkpoint_seconds,
+         resume, progress, callback, max_seconds) -> FractureResult:
     if resume and checkpoint is None:
         raise InputError("`resume` needs a `checkpoint` file.")
     if checkpoint_every < 1:
@@ -676,7 +714,11 @@ def run(model: ParticleModel, criteria, path: LoadPath, *, materials=None, setti
 
         bar = tqdm(desc="fracture", unit="event", initial=state.event)
     last_save, last_event = time.monotonic(), state.event
+    t_start = time.monotonic()
     while not state.done:
+        if max_seconds is not None and time.monotonic() - t_start > max_seconds:
+            state = replace(state, status="limit")
+            break
         state = step(state)
         if callback is not None:
             callback(state)

@@ -206,6 +206,7 @@ def _sequence(r):
     return r.broken[["bond", "event"]].to_numpy()
 
 
+@pytest.mark.slow
 def test_warm_started_pcg_gives_the_direct_break_sequence():
     _, m = _composite_2d(seed=3)
     crit = FailureCriteria((CriticalStretch(4e-4), CriticalStretch(8e-4)), disorder=Weibull(6.0, seed=1))
@@ -254,7 +255,7 @@ def _run_py(code, env_extra=None, **kw):
 
 @pytest.mark.slow
 def test_same_seed_same_curve_with_one_or_two_threads(tmp_path):
-    body = ("r = fracture.run(m, crit, path, settings=fracture.FractureSettings(method='cg', rtol=1e-8))\n"
+    body = ("r = fracture.run(m, crit, path, settings=fracture.FractureSettings(method='cg', rtol=1e-8, threads=None))\n"
             "r.curve.to_csv(OUT, index=False)\n")
     curves = []
     for threads in ("1", "2"):
