@@ -220,6 +220,21 @@ def _check_options(method, preconditioner, rtol, atol, f_scale, maxiter):
     return cg_only
 
 
+def _refine(lu, Kff, rhs, tol):
+    """Solve with the factor ``lu`` and refine against the exact ``Kff``; returns (x, r, ||r||, steps)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        x = lu.solve(rhs)
+        r = rhs - Kff @ x
+        res = np.linalg.norm(r, axis=0)
+        steps = 0
+        while np.all(np.isfinite(res)) and np.any(res > tol) and steps < _REFINE_STEPS:
+            x = x + lu.solve(np.ascontiguousarray(r))
+            r = rhs - Kff @ x
+            res = np.linalg.norm(r, axis=0)
+            steps += 1
+    return x, r, res, steps
+
+
 def _solve_direct(model, F, free_dofs, bonds, f_scale, t0):
     """Sparse LU of the free block; a singular factor (a mechanism) is tethered and refined."""
     nr = F.shape[0]
@@ -234,17 +249,15 @@ def _solve_direct(model, F, free_dofs, bonds, f_scale, t0):
         delta = TETHER * float(np.abs(Kff.diagonal()).mean())
         lu = spla.splu(sp.csc_array(Kff + delta * sp.eye_array(Kff.shape[0], format="csc")), permc_spec="MMD_AT_PLUS_A")
     t1 = time.perf_counter()
-    x = lu.solve(rhs)
     tol = DIRECT_RTOL * np.maximum(np.linalg.norm(rhs, axis=0), f_scale)
-    r = rhs - Kff @ x
-    res = np.linalg.norm(r, axis=0)
-    steps = 0
-    while np.any(res > tol) and steps < _REFINE_STEPS:  # iterative refinement against the exact K
-        x = x + lu.solve(np.ascontiguousarray(r))
-        r = rhs - Kff @ x
-        res = np.linalg.norm(r, axis=0)
-        steps += 1
-    if np.any(res > tol):
+    x, r, res, steps = _refine(lu, Kff, rhs, tol)
+    if np.any(~np.isfinite(res) | (res > tol)) and delta == 0.0:
+        # SuperLU does not always report a numerically singular factor (zero-energy modes that round-off makes
+        # tiny instead of zero, e.g. a damaged lattice left with two bond directions): tether and refine then too
+        delta = TETHER * float(np.abs(Kff.diagonal()).mean())
+        lu = spla.splu(sp.csc_array(Kff + delta * sp.eye_array(Kff.shape[0], format="csc")), permc_spec="MMD_AT_PLUS_A")
+        x, r, res, steps = _refine(lu, Kff, rhs, tol)
+    if np.any(~np.isfinite(res) | (res > tol)):
         raise ConvergenceError(
             f"the direct solve left a residual {np.max(res / np.maximum(tol, 1e-300)):.3g} times its tolerance "
             f"after {steps} refinement steps (stiffness singular on the free DOFs, tether {delta:.3g}): the load "

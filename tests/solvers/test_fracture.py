@@ -388,3 +388,16 @@ def test_bad_settings_are_refused():
     _, m = _homogeneous("hex", 1)
     with pytest.raises(InputError, match="2D"):
         fracture.init(m, FailureCriteria(CriticalStretch(1e-3)), loading.uniaxial_stress([1, 0, 0]))
+
+
+@pytest.mark.parametrize("structure,shells,angle", [("bcc", 2, np.pi / 3), ("hex", 1, 0.26)])
+def test_a_lattice_left_a_mechanism_is_solved_by_both_solvers(structure, shells, angle):
+    # removing whole direction groups can leave zero-energy modes; SuperLU does not always flag such a factor as
+    # singular (bcc at 60 degrees: a residual 1e135 times the tolerance before the fix), so the direct solve now
+    # tethers and refines then too (solvers.implicit)
+    scene, m = _homogeneous(structure, shells)
+    n = np.array([np.cos(angle), np.sin(angle), 0.0])[:m.dim]
+    runs = [fracture.run(m, FailureCriteria(TensileStrength(50e6)), loading.uniaxial_stress(n, m.dim), materials=scene,
+                         settings=fracture.FractureSettings(method=meth)) for meth in ("direct", "cg")]
+    assert np.array_equal(_sequence(runs[0]), _sequence(runs[1]))
+    assert runs[0].strength == pytest.approx(runs[1].strength, rel=1e-9)
