@@ -42,13 +42,13 @@ cuts the box normal to a uniaxial stress), when no intact bond is in tension (th
 breaks anything more, e.g. pure compression), or at ``max_events`` / ``max_load``.
 
 Linear solver per round (measured in BENCHMARKS.md): sparse direct (``splu``, a new factorization
-per round) up to ``solvers.implicit.DIRECT_MAX_DOF`` free DOFs, else PCG warm-started from the
-previous responses with the model's preconditioner ('fft' on one global lattice, kept for the whole
-run since it does not depend on the damage; 'grain-amg' etc. rebuilt when a solve needs more than
-``rebuild_factor`` times the iterations of the first solve after the last build). The CG stopping
+per round) for 2D models up to ``solvers.implicit.DIRECT_MAX_DOF`` DOFs, else PCG warm-started from the
+previous responses with the grain-AMG preconditioner (built on the current damage and rebuilt when a
+solve needs more than ``rebuild_factor`` times the iterations of the first solve after the last
+build; 'fft', the reference medium, never needs a rebuild but needs five times more iterations). The CG stopping
 rule is ``||f - K w|| <= rtol max(||f||, f_scale)`` with ``f_scale`` the undamaged affine force
-norm, i.e. an absolute accuracy fixed for the whole run. The break sequence is tested to be the
-same with PCG at ``rtol`` 1e-8 and 1e-10 and with the direct solver.
+norm, i.e. an absolute accuracy fixed for the whole run (default rtol 1e-10). The break sequence
+is tested to be the same with PCG at ``rtol`` 1e-8 and 1e-10 and with the direct solver.
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ from lattice.model import BOND_KINDS, ParticleModel
 from lattice.state import BondState, connectivity
 from rve.errors import ConvergenceError, InputError
 
-from .implicit import DIRECT_MAX_DOF, METHODS, auto_preconditioner, _build_preconditioner, solve
+from .implicit import DIRECT_MAX_DOF, METHODS, _build_preconditioner, solve
 from .loading import LoadPath
 from .preconditioners import FFTPreconditioner
 
@@ -96,10 +96,18 @@ class FractureSettings:
 
     Attributes
     ----------
-    method : 'auto', 'direct' or 'cg' (as ``solvers.solve``; 'auto' is direct up to
-        ``DIRECT_MAX_DOF`` free DOFs).
-    preconditioner : for CG: 'auto' or a name of ``solvers.PRECONDITIONERS``.
-    rtol : CG tolerance relative to ``max(||f||, f_scale)`` (absolute for the run, see above).
+    method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver for 2D models up to
+        ``DIRECT_MAX_DOF`` DOFs and PCG otherwise (measured per solve, 1 thread, load 7: 2D 1,344 /
+        3,680 DOF direct 0.10 / 0.32 s, PCG 0.09 / 0.31 s; 3D 384 / 1,296 DOF direct 0.09 / 0.42 s,
+        PCG 0.04 / 0.06 s: a VCPM row has ~270 nonzeros in 3D, so SuperLU fills in fast).
+    preconditioner : for CG: 'auto' (= 'grain-amg') or a name of ``solvers.PRECONDITIONERS``.
+        Measured on the 30-sphere composite, bcc, 10 cells, 83 warm-started solves: grain-AMG 20.9
+        iterations per solve at rtol 1e-10 (15.5 at 1e-8), FFT 102 (70); grain-AMG is about twice as
+        fast per solve despite its dearer cycle, and damage does not erode it (no rebuild needed).
+    rtol : CG tolerance relative to ``max(||f||, f_scale)`` (absolute for the run, see above). The
+        default 1e-10 keeps the error of the bond ratios (measured: 3e-4 at rtol 1e-6, 2e-6 at 1e-8,
+        ~2e-8 at 1e-10 after 10 events) well below ``tie_tol``, so that the break sequence does not
+        depend on the solver.
     tie_tol : bonds within this relative distance of the critical ratio break together.
     stop_ratio : complete failure when the relaxed stress falls below ``stop_ratio`` times the peak.
     max_events, max_load : user limits (None: no limit).
@@ -114,7 +122,7 @@ class FractureSettings:
 
     method: str = "auto"
     preconditioner: str = "auto"
-    rtol: float = 1e-8
+    rtol: float = 1e-10
     tie_tol: float = 1e-6
     stop_ratio: float = 0.01
     max_events: int | None = None
@@ -178,11 +186,12 @@ class FractureProblem:
         g_aff = self.evaluator.bond_gradient(self.evaluator.half_elongations(zero, self.cases))
         self.f_scale = float(np.sqrt(np.mean(np.einsum("rb,rb->r", g_aff, g_aff))))
         free = model.n_particles * model.dim
-        self.method = settings.method if settings.method != "auto" else ("direct" if free <= DIRECT_MAX_DOF else "cg")
+        auto_direct = model.dim == 2 and free <= DIRECT_MAX_DOF
+        self.method = settings.method if settings.method != "auto" else ("direct" if auto_direct else "cg")
         self.preconditioner_name = None
         if self.method == "cg":
             p = settings.preconditioner
-            self.preconditioner_name = auto_preconditioner(model) if p == "auto" else p
+            self.preconditioner_name = "grain-amg" if p == "auto" else p
         self._pc = None
         self._pc_key = None
         self.fingerprint = _fingerprint(model, t, path)
