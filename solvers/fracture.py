@@ -68,10 +68,14 @@ from rve.errors import ConvergenceError, InputError
 
 from .implicit import DIRECT_MAX_DOF, METHODS, _build_preconditioner, solve
 from .loading import LoadPath
+from .grain_preconditioner import GrainAMGPreconditioner
 from .preconditioners import FFTPreconditioner
 
 __all__ = ["FractureSettings", "FractureProblem", "FractureState", "FractureResult", "init", "step", "run",
            "strength", "save_checkpoint", "load_checkpoint", "STATUSES"]
+
+#: Coarsest-level size (block rows) of the grain-AMG hierarchy built by the driver.
+AMG_MAX_COARSE = 64
 
 #: Below this many DOFs ``threads='auto'`` runs the kernels on one thread.
 SERIAL_MAX_DOF = 20_000
@@ -211,6 +215,11 @@ class FractureProblem:
                 import numba
 
                 self._pc = FFTPreconditioner(self.model, workers=numba.get_num_threads())
+            elif self.preconditioner_name == "grain-amg":
+                # a small coarsest level: pyamg counts (d x d) block rows, so with its default (500) a
+                # model below ~500 particles gets no coarsening and a dense pseudo-inverse of the whole
+                # matrix (a 1,300-DOF SVD took 40 s on the loaded 2-core machine)
+                self._pc = GrainAMGPreconditioner(self.model, fixed, bonds=bonds, max_coarse=AMG_MAX_COARSE)
             else:
                 self._pc = _build_preconditioner(self.preconditioner_name, self.model, free_dofs, fixed, bonds)
             self._pc_key = key
