@@ -36,7 +36,7 @@ from solvers import fracture, loading
 from .sweeps import grid, sweep
 
 __all__ = ["run_strength_case", "summarize", "volume_fraction_study", "inclusion_size_study", "polycrystal_study",
-           "anisotropy_study", "resolution_study", "plot_curve", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
+           "anisotropy_study", "resolution_study", "energy_scaled_alpha", "plot_curve", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
 
 #: Critical stretches of the dissertation's composite study (eq. 4.5.5).
 ALPHA_MATRIX, ALPHA_PARTICLE = 4e-4, 8e-4
@@ -60,11 +60,25 @@ def _scene(p: dict):
     raise ValueError(f"`scene` must be 'composite', 'polycrystal' or 'homogeneous'; got {kind!r}.")
 
 
-def _criteria(p: dict, scene):
+def energy_scaled_alpha(alpha: float, spacing: float, spacing_ref: float) -> float:
+    """Critical stretch that keeps the fracture energy per unit crack area fixed across resolutions.
+
+    A bond of length ``L ~ a`` and spring ``k ~ E a^(d-2)`` breaks at the elongation ``alpha L`` and
+    stores ``~ k (alpha a)^2``; a crack crosses ``~ a^-(d-1)`` bonds per unit area, so the energy per
+    area is ``G ~ E alpha^2 a``: constant ``G`` needs ``alpha ~ a^(-1/2)``, i.e.
+    ``alpha(a) = alpha_ref sqrt(a_ref / a)``.
+    """
+    return float(alpha * np.sqrt(spacing_ref / spacing))
+
+
+def _criteria(p: dict, scene, spacing: float | None = None):
     kind = p.get("scene", "composite")
     if kind == "composite":
-        return FailureCriteria((CriticalStretch(p.get("alpha_matrix", ALPHA_MATRIX)),
-                                CriticalStretch(p.get("alpha_particle", ALPHA_PARTICLE))),
+        am, ap = p.get("alpha_matrix", ALPHA_MATRIX), p.get("alpha_particle", ALPHA_PARTICLE)
+        if p.get("alpha_scaling", "constant") == "energy":
+            a_ref = float(scene.box[0]) / int(p.get("cells_ref", 16))
+            am, ap = energy_scaled_alpha(am, spacing, a_ref), energy_scaled_alpha(ap, spacing, a_ref)
+        return FailureCriteria((CriticalStretch(am), CriticalStretch(ap)),
                                interface=p.get("rule", "arithmetic"),
                                disorder=Weibull(p["weibull"], seed=int(p["seed"])) if p.get("weibull") else None)
     if kind == "polycrystal":
@@ -75,7 +89,9 @@ def _criteria(p: dict, scene):
 def run_strength_case(params: dict) -> dict:
     """One strength run (flat dict). Keys of ``params``: scene ('composite' | 'polycrystal' |
     'homogeneous'), dim, structure, cells, shells, seed, and per scene: phi, n, rule, alpha_matrix,
-    alpha_particle, weibull (composite); grains, alpha, alpha_gb (polycrystal); sigma_t (homogeneous);
+    alpha_particle, weibull, alpha_scaling ('constant' or 'energy': ``energy_scaled_alpha`` with the
+    spacing of ``cells_ref`` cells as reference) (composite); grains, alpha, alpha_gb (polycrystal);
+    sigma_t (homogeneous);
     angle (loading direction in the x-y plane, radians; default 0), max_events, method."""
     p = dict(params)
     dim = int(p.get("dim", 3))
@@ -89,7 +105,8 @@ def run_strength_case(params: dict) -> dict:
     a = float(p.get("angle", 0.0))
     n = np.array([np.cos(a), np.sin(a), 0.0])[:dim]
     settings = fracture.FractureSettings(method=p.get("method", "auto"), max_events=p.get("max_events"))
-    r = fracture.run(model, _criteria(p, scene), loading.uniaxial_stress(n, dim), materials=scene, settings=settings)
+    r = fracture.run(model, _criteria(p, scene, model.spacing), loading.uniaxial_stress(n, dim), materials=scene,
+                     settings=settings)
     V = model.volume
     kinds = r.broken["kind"].value_counts()
     nb = max(len(r.broken), 1)
@@ -151,9 +168,11 @@ def anisotropy_study(lattices=(("sc", 2), ("bcc", 2), ("fcc", 2), ("hex", 1), ("
 
 
 def resolution_study(cells=(8, 12, 16), seeds=(0, 1), phi: float = 0.3, n: int = 10, dim: int = 3,
-                     progress: bool = False, **extra) -> pd.DataFrame:
-    """Strength and dissipated energy of the composite against the lattice resolution."""
-    cases = [dict(c, scene="composite", dim=dim, phi=phi, n=n, **extra) for c in grid(cells=cells, seed=seeds)]
+                     scalings=("constant", "energy"), progress: bool = False, **extra) -> pd.DataFrame:
+    """Strength and dissipated energy of the composite against the lattice resolution, for a constant
+    critical stretch and for the fracture-energy-scaled one (:func:`energy_scaled_alpha`)."""
+    cases = [dict(c, scene="composite", dim=dim, phi=phi, n=n, **extra)
+             for c in grid(cells=cells, seed=seeds, alpha_scaling=scalings)]
     return sweep(cases, run_strength_case, progress=progress)
 
 

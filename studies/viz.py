@@ -30,8 +30,9 @@ def render_crack(model, result, path, *, window_size=(900, 700), show_particles:
         pts = mesh.points[:n]
         cloud = pv.PolyData(np.ascontiguousarray(pts))
         cloud.point_data["phase"] = model.phase
-        pl.add_mesh(cloud, scalars="phase", render_points_as_spheres=True, point_size=3, opacity=0.15,
-                    cmap="Greys", show_scalar_bar=False)
+        pl.add_mesh(cloud, scalars="phase", render_points_as_spheres=True, point_size=4, opacity=0.5,
+                    cmap=["#c8c8c8", "#7fa7d9", "#9ad19a", "#e0b070"][: max(int(model.phase.max()) + 1, 1)],
+                    show_scalar_bar=False)
     if mesh.n_lines:
         lines = mesh.extract_cells(np.flatnonzero(mesh.cell_data["event"] >= 0))
         pl.add_mesh(lines, scalars="event", line_width=3, cmap="plasma", scalar_bar_args={"title": "event"})
