@@ -177,3 +177,29 @@ def test_bad_input_is_refused():
     with pytest.raises(InputError, match="direction groups"):
         bond_thresholds(lattice.discretize(rve.homogeneous(AL), "bcc", cells=2),
                         FailureCriteria(CriticalStretch((1e-3, 2e-3))))
+
+
+@pytest.mark.parametrize("structure,shells", LATTICES)
+def test_bond_forces_of_the_perfect_lattice_sum_to_the_applied_stress(structure, shells, rng):
+    # virial of one particle's bonds (each bond once): sigma = 1/V_p sum_g f_g L_g n_g (x) n_g. For square packing
+    # along x this is the unit-cell balance of eqs. 2.2.46-2.2.47, sigma a h = f_(10) + sqrt(2) f_(11).
+    st = get_structure(structure, shells)
+    a, h = 3e-4, 2e-3
+    p = lattice.calibrate(AL, structure, shells=shells, spacing=a, thickness=h)
+    sig = rng.standard_normal(6 if st.dim == 3 else 3) * 1e7
+    eps = np.linalg.solve(p.stiffness, sig)
+    s, f = perfect_lattice_measures(st, p.k, p.tau, eps, a)
+    v = st.vectors[st.half] * a
+    L = np.linalg.norm(v, axis=1)
+    n = v / L[:, None]
+    from lattice.failure import _c
+
+    Vp = st.particle_volume * a**st.dim * (h if st.dim == 2 else 1.0)
+    assert np.allclose((f * L) @ _c(n) / Vp, sig, rtol=1e-10, atol=1e-6 * np.abs(sig).max())
+    assert np.allclose(s, _c(n) @ eps, rtol=1e-12)
+    if structure == "square":
+        sx = np.array([1e7, 0.0, 0.0])
+        _, fx = perfect_lattice_measures(st, p.k, p.tau, np.linalg.solve(p.stiffness, sx), a)
+        g10 = st.group_of_directions(np.array([[1.0, 0.0]]))[0]
+        g11 = st.group_of_directions(np.array([[1.0, 1.0]]) / np.sqrt(2))[0]
+        assert sx[0] * a * h == pytest.approx(fx[g10] + np.sqrt(2) * fx[g11], rel=1e-12)
