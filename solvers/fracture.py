@@ -71,7 +71,7 @@ from .loading import LoadPath
 from .grain_preconditioner import GrainAMGPreconditioner
 from .preconditioners import FFTPreconditioner
 
-__all__ = ["FractureSettings", "FractureProblem", "FractureState", "FractureResult", "init", "step", "run",
+__all__ = ["FractureSettings", "FractureProblem", "FractureState", "Solution", "FractureResult", "init", "step", "run",
            "strength", "save_checkpoint", "load_checkpoint", "STATUSES"]
 
 #: Coarsest-level size (block rows) of the grain-AMG hierarchy built by the driver.
@@ -262,12 +262,7 @@ class FractureState:
     problem: FractureProblem
     bonds: BondState
     broken_at: np.ndarray
-    responses: np.ndarray
-    dl: np.ndarray
-    g: np.ndarray
-    C: np.ndarray | None
-    e_hat: np.ndarray | None
-    floating: np.ndarray
+    solution: "Solution"
     load: float = 0.0
     event: int = 0
     status: str = "loading"
@@ -286,27 +281,45 @@ class FractureState:
         return self.status != "loading"
 
     @property
+    def responses(self) -> np.ndarray:
+        return self.solution.responses
+
+    @property
+    def C(self) -> np.ndarray | None:
+        return self.solution.C
+
+    @property
+    def e_hat(self) -> np.ndarray | None:
+        return self.solution.e_hat
+
+    @property
+    def floating(self) -> np.ndarray:
+        return self.solution.floating
+
+    @property
     def n_broken(self) -> int:
         return self.bonds.n_broken
 
     # -- derived quantities of the current bond state -------------------------------------------------
     def path_response(self):
-        """``(mu, dl, g)`` per unit load along the path, and (e_hat, sigma_hat, s_hat) per unit load."""
-        pb = self.problem
-        if self.e_hat is None:
-            return None
-        coef = self.e_hat if not pb.path.strain_controlled else np.ones(1)
-        dl = coef @ self.dl
-        g = coef @ self.g
-        mu = bond_measure(pb.measure, dl, g, pb.length)
-        V = pb.model.volume
-        sigma = (g @ pb.evaluator.A) / V
-        s = float(self.e_hat @ sigma)
-        return mu, dl, g, sigma, s
+        """Per unit load along the path: ``(mu, dl, g, sigma, s)`` (None when the path cannot be carried)."""
+        return self.solution.path_response(self.problem)
 
 
-@dataclass(frozen=True, slots=True)
-class _Solved:
+@dataclass(frozen=True, slots=True, eq=False)
+class Solution:
+    """Unit responses of one bond state (one batched solve).
+
+    Attributes
+    ----------
+    responses : (nr, n, d) unit fluctuation responses (the next solve's warm start)
+    dl, g : (nr, m) unit half elongations and bond gradients (zero on bonds that carry nothing)
+    C : (nv, nv) secant stiffness (None for a pure strain path)
+    e_hat : (nv,) path strain direction, or None when the RVE cannot carry the path
+    floating : (n,) bool particles in clusters cut loose
+    iterations : CG iterations of the solve (1 for a direct solve)
+    """
+
     responses: np.ndarray
     dl: np.ndarray
     g: np.ndarray
@@ -314,6 +327,23 @@ class _Solved:
     e_hat: np.ndarray | None
     floating: np.ndarray
     iterations: int
+
+    def path_response(self, problem: "FractureProblem"):
+        """``(mu, dl, g, sigma, s)`` per unit load along the path, or None."""
+        if self.e_hat is None:
+            return None
+        coef = self.e_hat if not problem.path.strain_controlled else np.ones(1)
+        dl = coef @ self.dl
+        g = coef @ self.g
+        mu = bond_measure(problem.measure, dl, g, problem.length)
+        sigma = (g @ problem.evaluator.A) / problem.model.volume
+        return mu, dl, g, sigma, float(self.e_hat @ sigma)
+
+    def freeze(self) -> "Solution":
+        for a in (self.responses, self.dl, self.g, self.C, self.e_hat, self.floating):
+            if a is not None:
+                a.setflags(write=False)
+        return self
 
 
 def _mechanics(problem: FractureProblem, bonds: BondState):
@@ -328,7 +358,7 @@ def _mechanics(problem: FractureProblem, bonds: BondState):
 
 
 def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | None, pc_built_on, pc_base_iters):
-    """Unit responses of ``bonds`` (one batched solve); returns (_Solved, pc_built_on, pc_base_iters, rebuilt)."""
+    """Unit responses of ``bonds`` (one batched solve); returns (Solution, pc_built_on, pc_base_iters, rebuilt)."""
     model = problem.model
     active, fixed, floating = _mechanics(problem, bonds)
     ev = problem.evaluator.with_bonds(active)
@@ -377,7 +407,7 @@ def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | No
         X = dl @ g.T / V
         C = 0.5 * (X + X.T)
         e_hat = problem.path.direction(C)
-    return _Solved(U, dl, g, C, e_hat, floating, int(info.n_iter)), pc_built_on, pc_base_iters, rebuilt
+    return Solution(U, dl, g, C, e_hat, floating, int(info.n_iter)).freeze(), pc_built_on, pc_base_iters, rebuilt
 
 
 def _freeze(*arrays):
@@ -422,9 +452,8 @@ def init(model: ParticleModel, criteria, path: LoadPath, *, materials=None, sett
     if solved.e_hat is None:
         raise InputError(f"the intact RVE cannot carry the path {path.describe()} (singular path system).")
     broken_at = -np.ones(model.n_bonds, dtype=np.int64)
-    _freeze(broken_at, solved.responses, solved.dl, solved.g, solved.C, solved.e_hat, solved.floating, built)
-    state = FractureState(problem, bonds, broken_at, solved.responses, solved.dl, solved.g, solved.C, solved.e_hat,
-                          solved.floating, solves=1, iterations=solved.iterations, pc_built_on=built,
+    _freeze(broken_at, built)
+    state = FractureState(problem, bonds, broken_at, solved, solves=1, iterations=solved.iterations, pc_built_on=built,
                           pc_base_iters=base, pc_builds=int(rebuilt), wall_time=time.perf_counter() - t0)
     return replace(state, initial_stiffness=float(state.path_response()[4]))
 
@@ -474,8 +503,7 @@ def step(state: FractureState) -> FractureState:
         responses = solved.responses
         if solved.e_hat is None:
             break
-        coef = solved.e_hat if not pb.path.strain_controlled else np.ones(1)
-        mu_new = bond_measure(pb.measure, coef @ solved.dl, coef @ solved.g, pb.length)
+        mu_new = solved.path_response(pb)[0]
         act = bonds.intact & ~solved.floating[model.bonds[:, 0]] & ~solved.floating[model.bonds[:, 1]]
         over = np.flatnonzero(act & (mu_new > 0) & (lam * mu_new >= (1.0 - st.tie_tol) * pb.thresholds))
         if over.size == 0:
@@ -490,11 +518,10 @@ def step(state: FractureState) -> FractureState:
         U_r = 0.0
         status = "cut"
     else:
-        coef = solved.e_hat if not pb.path.strain_controlled else np.ones(1)
-        dl_r, g_r = coef @ solved.dl, coef @ solved.g
+        _, dl_r, g_r, sig_hat_r, s_hat_r = solved.path_response(pb)
         e_r = lam * solved.e_hat
-        sig_r = lam * (g_r @ pb.evaluator.A) / V
-        s_r = lam * float(solved.e_hat @ (g_r @ pb.evaluator.A) / V)
+        sig_r = lam * sig_hat_r
+        s_r = lam * s_hat_r
         U_r = 0.5 * lam * lam * float(dl_r @ g_r)
         status = "loading"
     D = U_c - U_r + V * pb.path.relax_work(lam, e_r - e_c)
@@ -514,9 +541,8 @@ def step(state: FractureState) -> FractureState:
         status = "failed"
     if status == "loading" and st.max_events is not None and event >= st.max_events:
         status = "limit"
-    _freeze(broken_at, responses, solved.dl, solved.g, solved.C, solved.e_hat, solved.floating)
-    return replace(state, bonds=bonds, broken_at=broken_at, responses=responses, dl=solved.dl, g=solved.g, C=solved.C,
-                   e_hat=solved.e_hat, floating=solved.floating, load=lam, event=event, status=status, peak=peak,
+    _freeze(broken_at)
+    return replace(state, bonds=bonds, broken_at=broken_at, solution=solved, load=lam, event=event, status=status, peak=peak,
                    rows=state.rows + (row,), solves=solves, iterations=iters, pc_built_on=built, pc_base_iters=base,
                    pc_builds=builds, wall_time=state.wall_time + time.perf_counter() - t0)
 
@@ -664,9 +690,9 @@ def load_checkpoint(path, problem: FractureProblem) -> FractureState:
     built = built.astype(bool) if built.size else None
     solved, built2, base, _ = _solve_state(problem, bonds, responses, built, meta["pc_base_iters"])
     # the re-solve only recomputes derived arrays: its warm start is already converged
-    _freeze(broken_at, solved.responses, solved.dl, solved.g, solved.C, solved.e_hat, solved.floating, built)
-    return FractureState(problem, bonds, broken_at, responses, solved.dl, solved.g, solved.C, solved.e_hat,
-                         solved.floating, load=meta["load"], event=meta["event"], status=meta["status"],
+    _freeze(broken_at, built)
+    solved = replace(solved, responses=responses).freeze()
+    return FractureState(problem, bonds, broken_at, solved, load=meta["load"], event=meta["event"], status=meta["status"],
                          peak=meta["peak"], rows=tuple(meta["rows"]), solves=meta["solves"],
                          iterations=meta["iterations"], pc_built_on=built, pc_base_iters=meta["pc_base_iters"],
                          pc_builds=meta["pc_builds"], wall_time=meta["wall_time"],
