@@ -76,6 +76,8 @@ __all__ = ["FractureSettings", "FractureProblem", "FractureState", "Solution", "
 
 #: Coarsest-level size (block rows) of the grain-AMG hierarchy built by the driver.
 AMG_MAX_COARSE = 64
+#: Seed of numpy's global generator while pyamg builds the hierarchy (reproducible preconditioner).
+AMG_SEED = 20151
 
 #: Below this many DOFs ``threads='auto'`` runs the kernels on one thread.
 SERIAL_MAX_DOF = 20_000
@@ -205,7 +207,11 @@ class FractureProblem:
         return self.preconditioner_name not in (None, "fft", "none")
 
     def preconditioner(self, built_on: np.ndarray, fixed: np.ndarray, bonds: BondState):
-        """The preconditioner built on the intact mask ``built_on`` (cached)."""
+        """The preconditioner built on the intact mask ``built_on`` and its fixed particles (cached).
+
+        It depends on ``built_on`` only, so a resumed run rebuilds exactly the one it had; particles
+        fixed since then are zeroed by CG, so a preconditioner with more free DOFs still applies.
+        """
         if self.method != "cg":
             return None
         key = None if not self.damage_dependent_preconditioner else built_on.tobytes()
@@ -219,7 +225,14 @@ class FractureProblem:
                 # a small coarsest level: pyamg counts (d x d) block rows, so with its default (500) a
                 # model below ~500 particles gets no coarsening and a dense pseudo-inverse of the whole
                 # matrix (a 1,300-DOF SVD took 40 s on the loaded 2-core machine)
-                self._pc = GrainAMGPreconditioner(self.model, fixed, bonds=bonds, max_coarse=AMG_MAX_COARSE)
+                # pyamg estimates spectral radii from random start vectors of numpy's global generator;
+                # a fixed seed (the caller's generator state restored) makes runs reproducible across processes
+                saved = np.random.get_state()
+                np.random.seed(AMG_SEED)
+                try:
+                    self._pc = GrainAMGPreconditioner(self.model, fixed, bonds=bonds, max_coarse=AMG_MAX_COARSE)
+                finally:
+                    np.random.set_state(saved)
             else:
                 self._pc = _build_preconditioner(self.preconditioner_name, self.model, free_dofs, fixed, bonds)
             self._pc_key = key
@@ -374,7 +387,7 @@ def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | No
         if pc_built_on is None:
             pc_built_on = active.intact.copy()
             rebuilt = True
-        M = problem.preconditioner(pc_built_on, fixed, BondState(pc_built_on))
+        M = problem.preconditioner(pc_built_on, _mechanics(problem, BondState(pc_built_on))[1], BondState(pc_built_on))
         x = None if x0 is None else np.where(fixed[None, :, None], 0.0, x0)
         try:
             U, info = solve(model, F, fixed=fixed, method="cg", preconditioner=M, rtol=st.rtol, f_scale=problem.f_scale,
@@ -387,7 +400,7 @@ def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | No
         if problem.damage_dependent_preconditioner and too_many:
             pc_built_on = active.intact.copy()
             rebuilt = True
-            M = problem.preconditioner(pc_built_on, fixed, active)
+            M = problem.preconditioner(pc_built_on, fixed, active)  # = the mechanics of pc_built_on
             U, info = solve(model, F, fixed=fixed, method="cg", preconditioner=M, rtol=st.rtol,
                             f_scale=problem.f_scale, maxiter=st.maxiter, evaluator=ev, x0=x)
         if rebuilt:
