@@ -36,7 +36,7 @@ from solvers import fracture, loading
 from .sweeps import grid, sweep
 
 __all__ = ["run_strength_case", "summarize", "volume_fraction_study", "inclusion_size_study", "polycrystal_study",
-           "anisotropy_study", "resolution_study", "energy_scaled_alpha", "plot_curve", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
+           "anisotropy_study", "resolution_study", "energy_scaled_alpha", "plot_curve", "plot_summary", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
 
 #: Critical stretches of the dissertation's composite study (eq. 4.5.5).
 ALPHA_MATRIX, ALPHA_PARTICLE = 4e-4, 8e-4
@@ -197,6 +197,39 @@ def plot_curve(result_or_curve, path=None, *, ax=None, label: str | None = None)
     ax.set_ylabel("stress [MPa]")
     ax.grid(alpha=0.3)
     if label is not None or len(crit):
+        ax.legend(frameon=False)
+    if own:
+        fig.tight_layout()
+        if path is not None:
+            fig.savefig(path, dpi=150)
+        plt.close(fig)
+    return ax
+
+
+def plot_summary(df: pd.DataFrame, x: str, value: str, hue: str | None = None, path=None, *, ax=None,
+                 ylabel: str | None = None, logx: bool = False):
+    """Mean over seeds with min-max bars of ``value`` against ``x``, one series per ``hue``; PNG if ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    own = ax is None
+    if own:
+        fig, ax = plt.subplots(figsize=(5.2, 3.6))
+    groups = [(None, df)] if hue is None else list(df.groupby(hue))
+    for k, (name, sub) in enumerate(groups):
+        g = sub.groupby(x)[value]
+        mean, lo, hi = g.mean(), g.min(), g.max()
+        shift = (k - (len(groups) - 1) / 2) * 0.01 * (float(df[x].max()) - float(df[x].min()) or 1.0)
+        ax.errorbar(mean.index + (0 if logx else shift), mean.values, yerr=[mean - lo, hi - mean], fmt="o-",
+                    capsize=3, label=None if name is None else f"{hue} = {name}")
+    if logx:
+        ax.set_xscale("log")
+    ax.set_xlabel(x)
+    ax.set_ylabel(ylabel or value)
+    ax.grid(alpha=0.3)
+    if hue is not None:
         ax.legend(frameon=False)
     if own:
         fig.tight_layout()
