@@ -135,3 +135,21 @@ def test_demo_and_plot(tmp_path):
                      materials=scene)
     plot_curve(r, tmp_path / "c.png")
     assert (tmp_path / "c.png").stat().st_size > 1000
+
+
+def test_crack_arrays_draw_periodic_bonds_to_the_image():
+    import lattice
+    from solvers import fracture, loading
+    from solvers.io import crack_arrays
+
+    scene = rve.homogeneous(MATS["matrix"], dim=2, box=1e-3)
+    m = lattice.discretize(scene, "hex", cells=3)
+    r = fracture.run(m, lattice.FailureCriteria(TensileStrength(50e6)), loading.uniaxial_stress([1, 0], 2),
+                     materials=scene, settings=fracture.FractureSettings(max_events=1))
+    a = crack_arrays(m, r)
+    b = r.broken.bond.to_numpy()
+    assert len(a["lines"]) == len(b)
+    seg = a["points"][a["lines"][:, 1], :2] - a["points"][a["lines"][:, 0], :2]
+    assert np.allclose(seg, m.vectors[b])  # every segment is the bond vector, across the box too
+    assert np.any(np.any(m.shifts[b] != 0, axis=1)) and a["image"].sum() > 0
+    assert np.allclose(a["damage"][: m.n_particles], r.damage) and r.damage.max() > 0
