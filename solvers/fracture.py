@@ -17,7 +17,8 @@ bond in tension (``mu_b > 0``) fixes the next critical load exactly:
     lambda_c = 1 / max_b r_b.
 
 Bonds whose measure is below ``ZERO_TENSION`` (1e-9) times the largest one count as unloaded
-(round-off of an exact zero). One *event* is: scale the load to ``lambda_c`` (the critical state, a peak of the saw-tooth),
+(round-off of an exact zero). One *event* is: scale the load to ``lambda_c`` (the critical state,
+a peak of the saw-tooth),
 break every bond with ``r_b >= (1 - tie_tol) max r`` (bonds that tie with the most critical one,
 e.g. a whole direction group of a homogeneous lattice, break together, in bond order), re-solve at
 the same macroscopic state (``lambda`` fixed, so the strain-controlled part of the path stays and
@@ -36,17 +37,19 @@ macroscopic strain: their exact equilibrium is a rigid motion with zero energy. 
 of the mechanics (their particles fixed, their bonds dropped from the energy, not counted as broken
 and never breaking) and counted in ``n_floating``.
 
-Stopping: complete failure when the relaxed path stress falls to ``stop_ratio`` times the peak,
-when the path system ``[G; Q C]`` becomes singular (the RVE cannot carry the path, e.g. a crack
-cuts the box normal to a uniaxial stress), when no intact bond is in tension (the path never
-breaks anything more, e.g. pure compression), or at ``max_events`` / ``max_load``.
+Stopping: complete failure ('failed') when the relaxed path stress falls to ``stop_ratio`` times
+the peak (a crack that cuts the box normal to a uniaxial stress opens at zero stress under the
+axial-strain control of ``uniaxial_stress``); 'cut' when the path system ``[G; Q C]`` becomes
+singular (only a purely stress-controlled ``mixed`` path can lose it); 'no-tension' when no intact
+bond is in tension (the path breaks nothing more, e.g. pure compression); 'limit' at
+``max_events`` / ``max_load`` / ``max_seconds``.
 
 Linear solver per round (measured in BENCHMARKS.md): sparse direct (``splu``, a new factorization
-per round) for 2D models up to ``solvers.implicit.DIRECT_MAX_DOF`` DOFs, else PCG warm-started from the
-previous responses with the grain-AMG preconditioner (built on the current damage and rebuilt when a
-solve needs more than ``rebuild_factor`` times the iterations of the first solve after the last
-build; 'fft', the reference medium, never needs a rebuild but needs five times more iterations). The CG stopping
-rule is ``||f - K w|| <= rtol max(||f||, f_scale)`` with ``f_scale`` the undamaged affine force
+per round) for 2D models up to ``solvers.implicit.DIRECT_MAX_DOF`` DOFs, else PCG warm-started
+from the previous responses with the grain-AMG preconditioner (built on the current damage and
+rebuilt when a solve needs more than ``rebuild_factor`` times the iterations of the first solve
+after the last build; 'fft', the reference medium, never needs a rebuild but needs five times more
+iterations). The CG stopping rule is ``||f - K w|| <= rtol max(||f||, f_scale)`` with ``f_scale`` the undamaged affine force
 norm, i.e. an absolute accuracy fixed for the whole run (default rtol 1e-10). The break sequence
 is tested to be the same with PCG at ``rtol`` 1e-8 and 1e-10 and with the direct solver.
 """
