@@ -401,3 +401,18 @@ def test_a_lattice_left_a_mechanism_is_solved_by_both_solvers(structure, shells,
                          settings=fracture.FractureSettings(method=meth)) for meth in ("direct", "cg")]
     assert np.array_equal(_sequence(runs[0]), _sequence(runs[1]))
     assert runs[0].strength == pytest.approx(runs[1].strength, rel=1e-9)
+
+
+def test_evaluator_with_bonds_equals_a_new_evaluator(rng):
+    # lattice.energy.Evaluator.with_bonds (added for the driver) shares the setup but not the parameters
+    from lattice.energy import Evaluator
+
+    _, m = _composite_2d()
+    bonds = BondState.intact_all(m).with_broken(rng.choice(m.n_bonds, 40, replace=False))
+    a, b = Evaluator(m).with_bonds(bonds), Evaluator(m, bonds)
+    u = rng.standard_normal((2, m.n_particles, 2))
+    e = rng.standard_normal((2, 3))
+    assert np.array_equal(a.forces(u, e), b.forces(u, e))
+    assert np.array_equal(a.hessian_apply(u), b.hessian_apply(u))
+    assert np.array_equal(a.energy(u, e), b.energy(u, e))
+    assert a.bonds is bonds
