@@ -176,13 +176,25 @@ def resolution_study(cells=(8, 12, 16), seeds=(0, 1), phi: float = 0.3, n: int =
     return sweep(cases, run_strength_case, progress=progress)
 
 
-def plot_curve(result_or_curve, path=None, *, ax=None, label: str | None = None):
-    """Stress-strain curve (MPa against the path strain) with the event peaks marked; saves a PNG if ``path``."""
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def _finish(fig, path) -> None:
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=150)
+    _pyplot().close(fig)
+
+
+def plot_curve(result_or_curve, path=None, *, ax=None, label: str | None = None):
+    """Stress-strain curve (MPa against the path strain) with the event peaks marked; saves a PNG if ``path``."""
+    plt = _pyplot()
     curve = getattr(result_or_curve, "curve", result_or_curve)
     own = ax is None
     if own:
@@ -199,21 +211,14 @@ def plot_curve(result_or_curve, path=None, *, ax=None, label: str | None = None)
     if label is not None or len(crit):
         ax.legend(frameon=False)
     if own:
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=150)
-        plt.close(fig)
+        _finish(fig, path)
     return ax
 
 
 def plot_summary(df: pd.DataFrame, x: str, value: str, hue: str | None = None, path=None, *, ax=None,
                  ylabel: str | None = None, logx: bool = False):
     """Mean over seeds with min-max bars of ``value`` against ``x``, one series per ``hue``; PNG if ``path``."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
+    plt = _pyplot()
     own = ax is None
     if own:
         fig, ax = plt.subplots(figsize=(5.2, 3.6))
@@ -232,10 +237,7 @@ def plot_summary(df: pd.DataFrame, x: str, value: str, hue: str | None = None, p
     if hue is not None:
         ax.legend(frameon=False)
     if own:
-        fig.tight_layout()
-        if path is not None:
-            fig.savefig(path, dpi=150)
-        plt.close(fig)
+        _finish(fig, path)
     return ax
 
 
