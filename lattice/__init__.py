@@ -13,6 +13,8 @@ from .calibration import BondParameters, CalibrationError, bloch_eigenvalues, ca
 from .energy import Evaluator, affine_matrix
 from .gb_balance import BalanceError, affine_balance, hydrostatic_balance
 from .grains import AFFINE_GAP, AFFINE_MAX_POISSON, bond_cutoffs, discretize_grains
+from .failure import (CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull, bond_thresholds,
+                      calibrate_threshold)
 from .memory import ModelTooLargeError, estimate_grain_memory, estimate_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BOND_INTERFACE, BOND_KINDS, LatticeEmbedding, ParticleModel
 from .options import DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, INTERFACE_RULES, GrainBoundaries
@@ -33,4 +35,5 @@ __all__ = [
     "BuildReport", "InterfaceReport", "GrainBoundaryReport",
     "BondState", "MechanicalState", "Connectivity", "connectivity", "effective_parameters",
     "STRUCTURES", "Structure", "get_structure",
+    "CriticalStretch", "CriticalForce", "TensileStrength", "Weibull", "FailureCriteria", "bond_thresholds", "calibrate_threshold",
 ]

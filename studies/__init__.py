@@ -10,6 +10,7 @@ from .composites import (
     validation_study,
     validation_summary,
 )
+from . import strength
 from .report import register_report_section, write_report
 from .store import Store, StoreCorruptError, StoreError, StoreVersionError, load
 from .study import Study, StudyError, load_study, register_computation, run_study
@@ -17,7 +18,7 @@ from .sweeps import grid, sweep
 
 __all__ = [
     "grid", "sweep", "polycrystal", "run_composite_case", "validation_study", "validation_summary",
-    "dilute_study", "interface_study", "inclusion_property_study", "richardson",
+    "dilute_study", "interface_study", "inclusion_property_study", "richardson", "strength",
     "run_study", "load", "load_study", "Study", "StudyError", "register_computation", "write_report",
     "register_report_section", "Store", "StoreError", "StoreCorruptError", "StoreVersionError",
 ]
