@@ -195,7 +195,7 @@ class FractureProblem:
         g_aff = self.evaluator.bond_gradient(self.evaluator.half_elongations(zero, self.cases))
         self.f_scale = float(np.sqrt(np.mean(np.einsum("rb,rb->r", g_aff, g_aff))))
         free = model.n_particles * model.dim
-        auto_direct = model.dim == 2 and free <= DIRECT_MAX_DOF
+        auto_direct = model.dim == 2 and free <= DIRECT_MAX_DOF[2]
         self.method = settings.method if settings.method != "auto" else ("direct" if auto_direct else "cg")
         self.preconditioner_name = None
         if self.method == "cg":
