@@ -98,6 +98,7 @@ import numpy as np
 
 from rve.errors import ConvergenceError, VcpmError
 
+from .cli_strength import register as register_strength
 from .cli_studies import register as register_studies
 from .outputs import add_output_argument, atomic_output, check_outputs, write_text
 
@@ -397,7 +398,7 @@ def register(subparsers) -> None:
 
 
 #: Functions that add subcommands (``register(subparsers)``); other modules append theirs.
-REGISTRARS = [register, register_studies]
+REGISTRARS = [register, register_studies, register_strength]
 
 
 # ----------------------------------------------------------------------------------------------

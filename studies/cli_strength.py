@@ -25,36 +25,32 @@ from pathlib import Path
 __all__ = ["register", "run_strength", "main"]
 
 
+def _image_suffixes() -> tuple[str, ...]:
+    return (".png", ".pdf", ".svg")
+
+
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``strength`` subcommand to an ``argparse`` subparsers object; returns its parser."""
     from solvers.loading import LOADS
 
+    from .outputs import add_output_argument
+
     p = subparsers.add_parser("strength", help="stress-strain curve to complete failure (bond breaking)",
                               description=__doc__.split("\n\n")[0])
     p.add_argument("scene", help="scene file (.toml / .json) with a [strength] section")
-    p.add_argument("-o", "--output", required=True, help="curve table (.csv)")
+    add_output_argument(p, "-o", "--output", suffixes=(".csv",), help="curve table")
     p.add_argument("--load", choices=LOADS, default=None, help="load path (default: the file's, else uniaxial-stress)")
     p.add_argument("--direction", type=float, nargs="+", default=None, help="loading direction, e.g. 1 0 0")
     p.add_argument("--cells", type=int, default=None, help="override [lattice] cells")
-    p.add_argument("--figure", default=None, help="stress-strain figure (.png)")
-    p.add_argument("--vtk", default=None, help="damage and crack (.vtp / .vtu / .vtk)")
-    p.add_argument("--png", default=None, help="off-screen rendering of the crack (.png)")
+    add_output_argument(p, "--figure", suffixes=_image_suffixes, help="stress-strain figure")
+    add_output_argument(p, "--vtk", suffixes=(".vtp", ".vtu", ".vtk"), help="damage and crack")
+    add_output_argument(p, "--png", suffixes=(".png",), help="off-screen rendering of the crack")
     p.add_argument("--checkpoint", default=None, help="checkpoint file (default: <output>.ckpt.npz)")
     p.add_argument("--resume", action="store_true", help="continue from the checkpoint")
     p.add_argument("--max-events", type=int, default=None, help="stop after this many events")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
-    p.set_defaults(func=run_strength)
+    p.set_defaults(func=run_strength, inputs=("scene",))
     return p
-
-
-def _read(path: Path) -> dict:
-    import json
-
-    if path.suffix.lower() == ".json":
-        return json.loads(path.read_text())
-    import tomllib
-
-    return tomllib.loads(path.read_text())
 
 
 def run_strength(args) -> int:
@@ -65,64 +61,66 @@ def run_strength(args) -> int:
     from solvers import fracture
     from solvers.loading import load_path
 
-    from .scenefile import SceneFileError, load_scene_file, material_from_dict
-    from .strengthfile import strength_from_dict
+    from .outputs import atomic_output, write_text
+    from .scenefile import SceneFileError, read_scene_file
 
+    if args.output is None:
+        raise SceneFileError("`vcpm strength` needs `-o curve.csv` (the stress-strain curve).")
     path = Path(args.scene)
     out = Path(args.output)
-    if out.suffix.lower() != ".csv":
-        raise SceneFileError(f"`--output` must end in .csv; got {out.name!r}.")
-    scene, disc, _ = load_scene_file(path)
-    data = _read(path)
-    materials = {k: material_from_dict(k, v) for k, v in data["materials"].items()}
-    spec = strength_from_dict(data, materials)
+    ck = Path(args.checkpoint or f"{out}.ckpt.npz")
+    if args.resume and not ck.exists():
+        raise SceneFileError(f"--resume: no checkpoint {ck} (a run writes it every 50 events or 60 s).")
+    if ck.exists() and not args.resume and not args.force:
+        raise SceneFileError(f"{ck} holds an interrupted run; pass --resume to continue it or --force to start over.")
+    if ck.exists() and args.force and not args.resume:
+        ck.unlink()
+    f = read_scene_file(path)
+    if f.strength is None:
+        raise SceneFileError(f"{path}: `vcpm strength` needs a [strength] section (see studies.strengthfile).")
+    spec = f.strength
+    disc = dict(f.lattice)
     if args.cells is not None:
         disc["cells"] = args.cells
-    model = lattice.discretize(scene, **disc)
+    model = lattice.discretize(f.scene, **disc)
     load = args.load or spec.load
     direction = args.direction if args.direction is not None else spec.direction
     path_ = load_path(load, model.dim, direction, compression=spec.compression)
     settings = spec.settings if args.max_events is None else replace(spec.settings, max_events=args.max_events)
-    ck = args.checkpoint or f"{out}.ckpt.npz"
-    res = fracture.run(model, spec.criteria_for(scene), path_, materials=scene, settings=settings, checkpoint=ck,
-                       resume=args.resume, progress=args.progress)
-    tmp = out.with_name(out.name + ".tmp")
-    res.curve.to_csv(tmp, index=False)
-    os.replace(tmp, out)
+    res = fracture.run(model, spec.criteria_for(f.scene), path_, materials=f.scene, settings=settings,
+                       checkpoint=str(ck), resume=args.resume, progress=args.progress)
     print(f"{path.name}: {model.n_particles:,} particles, {model.n_bonds:,} bonds ({model.structure})")
     print(res.summary())
-    print(f"curve -> {out}")
+    write_text(out, res.curve.to_csv(index=False), force=args.force, option="-o/--output")
+    print(f"wrote {out}")
     if args.figure:
         from .strength import plot_curve
 
-        plot_curve(res, args.figure)
-        print(f"figure -> {args.figure}")
+        with atomic_output(args.figure, force=args.force, option="--figure") as tmp:
+            plot_curve(res, tmp)
+        print(f"wrote {args.figure}")
     if args.vtk:
         from solvers.io import save_crack_vtk
 
-        save_crack_vtk(model, res, args.vtk)
-        print(f"crack -> {args.vtk}")
+        with atomic_output(args.vtk, force=args.force, option="--vtk") as tmp:
+            save_crack_vtk(model, res, tmp)
+        print(f"wrote {args.vtk}")
     if args.png:
         from .viz import render_crack
 
-        render_crack(model, res, args.png)
-        print(f"rendering -> {args.png}")
+        with atomic_output(args.png, force=args.force, option="--png") as tmp:
+            render_crack(model, res, tmp)
+        print(f"wrote {args.png}")
+    if ck.exists():
+        ck.unlink()  # the run is complete: its outputs replace the checkpoint
     return 0
 
 
 def main(argv=None) -> int:
-    """Run ``strength`` as a standalone command (``python -m studies.cli_strength SCENE ...``)."""
-    from rve.errors import VcpmError
+    """Run ``strength`` alone (``python -m studies.cli_strength SCENE ...``), with the ``vcpm`` error handling."""
+    from .cli import main as vcpm_main
 
-    parser = argparse.ArgumentParser(prog="vcpm")
-    sub = parser.add_subparsers(dest="command", required=True)
-    register(sub)
-    args = parser.parse_args(["strength", *(sys.argv[1:] if argv is None else argv)])
-    try:
-        return args.func(args)
-    except VcpmError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+    return vcpm_main(["strength", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -57,6 +57,7 @@ raises one ``SceneFileError`` (a ``ValueError``) whose message names the file, s
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import difflib
 import inspect
 import json
@@ -69,7 +70,7 @@ import numpy as np
 import rve
 from rve.errors import GenerationError, InputError
 
-__all__ = ["load_scene_file", "scene_from_data", "check_scene_data", "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES",
+__all__ = ["load_scene_file", "read_scene_file", "read_scene_data", "SceneFile", "scene_from_data", "check_scene_data", "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES",
            "MATERIAL_TYPES", "LABEL_SUFFIXES", "scene_keys", "lattice_keys", "solve_keys"]
 
 
@@ -77,7 +78,7 @@ class SceneFileError(InputError):
     """The scene file is malformed; the message names the file, section and key."""
 
 
-SECTIONS = ("materials", "scene", "lattice", "solve")
+SECTIONS = ("materials", "scene", "lattice", "solve", "strength")
 #: [scene] types and the rve constructor each one calls.
 SCENE_TYPES = {"homogeneous": rve.homogeneous, "laminate": rve.laminate, "voxels": rve.voxels,
                "spheres": rve.spheres, "polycrystal": rve.polycrystal}
@@ -387,9 +388,22 @@ def check_scene_data(data: dict) -> dict:
     return materials
 
 
-def scene_from_data(data: dict, base_dir=".") -> tuple[object, dict, dict]:
-    """Build ``(scene, discretize_kwargs, homogenize_kwargs)`` from the parsed content of a scene
-    file (the dict TOML or JSON give); relative label-image paths are relative to ``base_dir``.
+@dataclass(frozen=True, eq=False)
+class SceneFile:
+    """Everything a scene file describes: the scene, the options of ``lattice.discretize`` and
+    ``solvers.homogenize``, the materials by name (the very objects the scene's phases hold), and
+    the parsed ``[strength]`` section (``studies.strengthfile.StrengthSpec``) or None."""
+
+    scene: object
+    lattice: dict
+    solve: dict
+    materials: dict
+    strength: object = None
+
+
+def read_scene_data(data: dict, base_dir=".") -> SceneFile:
+    """Build a :class:`SceneFile` from the parsed content of a scene file (the dict TOML or JSON
+    give); relative label-image paths are relative to ``base_dir``.
 
     Raises
     ------
@@ -404,8 +418,36 @@ def scene_from_data(data: dict, base_dir=".") -> tuple[object, dict, dict]:
     solve = _options("[solve]", data.get("solve", {}), solvers.homogenize, solve_keys())
     if solve.get("only") == "full":
         solve["only"] = None
-    scene = _scene(data["scene"], _materials(data["materials"]), Path(base_dir))
-    return scene, disc, solve
+    materials = _materials(data["materials"])
+    strength = None
+    if "strength" in data:
+        from .strengthfile import strength_from_dict
+
+        try:
+            strength = strength_from_dict(data, materials)
+        except ValueError as exc:
+            raise SceneFileError(str(exc)) from exc
+    scene = _scene(data["scene"], materials, Path(base_dir))
+    return SceneFile(scene, disc, solve, materials, strength)
+
+
+def scene_from_data(data: dict, base_dir=".") -> tuple[object, dict, dict]:
+    """``(scene, discretize_kwargs, homogenize_kwargs)`` of :func:`read_scene_data`."""
+    f = read_scene_data(data, base_dir)
+    return f.scene, f.lattice, f.solve
+
+
+def read_scene_file(path) -> SceneFile:
+    """Read a scene file into a :class:`SceneFile` (see :func:`load_scene_file` for the errors)."""
+    path = Path(path)
+    if not path.exists():
+        raise SceneFileError(f"scene file {str(path)!r} does not exist.")
+    if path.is_dir():
+        raise SceneFileError(f"scene file {str(path)!r} is a directory; give a .toml or .json file.")
+    try:
+        return read_scene_data(_read(path), path.parent)
+    except SceneFileError as exc:
+        raise SceneFileError(f"{path}: {exc}") from exc.__cause__
 
 
 def load_scene_file(path) -> tuple[object, dict, dict]:
@@ -421,12 +463,5 @@ def load_scene_file(path) -> tuple[object, dict, dict]:
     OSError
         The file exists but cannot be read (permissions).
     """
-    path = Path(path)
-    if not path.exists():
-        raise SceneFileError(f"scene file {str(path)!r} does not exist.")
-    if path.is_dir():
-        raise SceneFileError(f"scene file {str(path)!r} is a directory; give a .toml or .json file.")
-    try:
-        return scene_from_data(_read(path), path.parent)
-    except SceneFileError as exc:
-        raise SceneFileError(f"{path}: {exc}") from exc.__cause__
+    f = read_scene_file(path)
+    return f.scene, f.lattice, f.solve

@@ -252,3 +252,110 @@ def demo(cells: int = 16, seed: int = 0) -> str:
     head = (f"strength: 2D composite, 5 disks, phi = 0.3, hex lattice {cells} cells ({m.n_particles} particles), "
             f"alpha = {ALPHA_MATRIX:g} / {ALPHA_PARTICLE:g}, uniaxial tension along x")
     return head + "\n" + r.summary()
+
+
+# -- strength in study files (studies.study) and their reports (studies.report) -----------------
+
+
+def compute_strength(ctx, *, max_events: int | None = None) -> dict:
+    """Strength of the case by bond breaking (``solvers.fracture``), with the template's [strength].
+
+    The study template carries a ``[strength]`` section (``studies.strengthfile``: criteria per
+    material, interface and grain-boundary rules, load path, stop rule); axes may vary any of its
+    keys (``strength.materials.matrix.alpha``, ``strength.grain_boundary``, ...). Returns the
+    strength, the strain at peak, the initial slope, the dissipated energy per volume, the broken
+    bonds by kind, the solver's counters, and the curve (``curve_strain``, ``curve_stress_MPa``).
+    """
+    from dataclasses import replace
+
+    from rve.errors import InputError
+
+    f = ctx.scene_file
+    if f.strength is None:
+        raise InputError("the 'strength' computation needs a [strength] section in the study's scene template "
+                         "(studies.strengthfile).")
+    spec = f.strength
+    model = ctx.model
+    settings = spec.settings if max_events is None else replace(spec.settings, max_events=int(max_events))
+    t0 = time.perf_counter()
+    r = fracture.run(model, spec.criteria_for(f.scene), spec.path(model.dim), materials=f.scene, settings=settings)
+    ctx.timings["solve_s"] += time.perf_counter() - t0
+    ctx.diagnostics.append({"only": "strength", "method": r.info.get("method", ""),
+                            "preconditioner": r.info.get("preconditioner") or "", "iterations": int(r.info["iterations"]),
+                            "residual": 0.0, "converged": True})
+    kinds = r.broken["kind"].value_counts()
+    nb = len(r.broken)
+    first = r.curve[r.curve.stage == "critical"]
+    return {
+        "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak,
+        "first_break_MPa": float(first.stress.iloc[0]) / 1e6 if len(first) else float("nan"),
+        "E_path_GPa": r.initial_stiffness / 1e9, "dissipated_J_m3": r.dissipated_energy / model.volume,
+        "broken": nb, "broken_bulk": int(kinds.get("bulk", 0)), "broken_interface": int(kinds.get("interface", 0)),
+        "broken_grain_boundary": int(kinds.get("grain boundary", 0)),
+        "broken_gb_fraction": float(kinds.get("grain boundary", 0)) / max(nb, 1),
+        "events": int(r.info["events"]), "fracture_solves": int(r.info["solves"]), "fracture_status": r.status,
+        "n_floating": int(r.info["n_floating"]), "particles": model.n_particles, "bonds": model.n_bonds,
+        "curve_strain": r.curve["strain"].to_numpy(float), "curve_stress_MPa": r.curve["stress"].to_numpy(float) / 1e6,
+    }
+
+
+def strength_report_section(ctx):
+    """Report section of stores with the 'strength' computation: strength against each swept
+    variable (mean and spread over seeds), the results per case, and the stress-strain curves."""
+    from .report import Section, _plt
+
+    if "strength_MPa" not in ctx.ok or ctx.ok["strength_MPa"].isna().all():
+        return None
+    keys = ctx.groups(method=False)
+    cols = [c for c in ("strength_MPa", "strain_at_peak", "first_break_MPa", "E_path_GPa", "dissipated_J_m3",
+                        "broken", "broken_interface", "broken_grain_boundary", "broken_gb_fraction", "events",
+                        "fracture_solves", "fracture_status") if c in ctx.ok]
+    extra = [c for c in (ctx.resolution,) if c and c not in keys]
+    s = Section("Strength")
+    s.paragraphs.append(
+        "Stress-strain curves to complete failure of each case by bond breaking (<code>solvers.fracture</code>: "
+        "event-driven, sequentially linear; every event breaks the most critical bond at its exact load, then the "
+        "avalanche at that load). Strength is the peak path stress, the dissipated energy is per RVE volume; "
+        "all numbers come from the store.")
+    t = ctx.ok[[*keys, *extra, *cols]].reset_index(drop=True)
+    s.tables.append(("strength", t, "Strength results per case.", list(t.columns)))
+    plt = _plt()
+    x = next((c for c in ctx.swept if c in ctx.ok), None)
+    if x is not None:
+        fig, ax = plt.subplots(figsize=(6.0, 4.2))
+        others = [c for c in [*ctx.swept, *extra] if c != x]
+        for i, (name, g) in enumerate(ctx.ok.groupby(others) if others else [("", ctx.ok)]):
+            agg = g.groupby(x)["strength_MPa"].agg(["mean", "min", "max"]).reset_index()
+            lab = ", ".join(f"{c}={v}" for c, v in zip(others, name if isinstance(name, tuple) else (name,))) or None
+            ax.errorbar(agg[x], agg["mean"], yerr=[agg["mean"] - agg["min"], agg["max"] - agg["mean"]], marker="o",
+                        capsize=3, color=f"C{i}", label=lab)
+        ax.set_xlabel(x)
+        ax.set_ylabel("strength [MPa]")
+        ax.grid(True, lw=0.3, alpha=0.5)
+        if others:
+            ax.legend(fontsize=7, frameon=False)
+        s.figures.append(ctx.figure(fig, f"strength_{x.replace('.', '_')}",
+                                    f"Strength against {x}: mean over seeds, bars from the smallest to the largest."))
+    fig, ax = plt.subplots(figsize=(6.0, 4.2))
+    for i, (_, r) in enumerate(ctx.ok.head(12).iterrows()):
+        if isinstance(r.get("curve_strain"), np.ndarray):
+            lab = ", ".join(f"{k}={r[k]}" for k in keys) or r["key"][:8]
+            ax.plot(r["curve_strain"] * 1e3, r["curve_stress_MPa"], lw=1, color=f"C{i % 10}", label=lab)
+    ax.set_xlabel("path strain [1e-3]")
+    ax.set_ylabel("path stress [MPa]")
+    ax.grid(True, lw=0.3, alpha=0.5)
+    ax.legend(fontsize=6, frameon=False)
+    s.figures.append(ctx.figure(fig, "strength_curves", "Stress-strain curves (first twelve cases)."))
+    return s
+
+
+def _register() -> None:
+    from .report import register_report_section
+    from .study import computations, register_computation
+
+    if "strength" not in computations():
+        register_computation("strength", compute_strength)
+    register_report_section("strength", strength_report_section, replace=True)
+
+
+_register()

@@ -117,7 +117,10 @@ class StrengthSpec:
             if ph is None:
                 phases.append(None)
                 continue
-            names = [n for n, m in self.materials.items() if m == ph.material]
+            # the very material object of the file (scene files build the scene from the same
+            # objects); elastic equality only for scenes built elsewhere
+            names = [n for n, m in self.materials.items() if m is ph.material] or \
+                [n for n, m in self.materials.items() if m == ph.material]
             named = [n for n in names if n in self.criteria_by_material]
             if not named:
                 raise StrengthFileError(f"phase {i} ({ph.name or ph.material!r}) is made of material "

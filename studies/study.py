@@ -39,7 +39,7 @@ study file); a ``[lattice]`` or ``[solve]`` section of the study replaces the fi
 
 The cases are the Cartesian product of the grid axes, the zip groups (each varied together),
 the seeds and the resolutions, in that order (resolutions innermost). Each case is the template
-with its values substituted, built through :func:`studies.scenefile.scene_from_data`.
+with its values substituted, built through :func:`studies.scenefile.read_scene_data`.
 
 Case keys
 ---------
@@ -87,7 +87,7 @@ import numpy as np
 
 from rve.errors import InputError
 
-from .scenefile import SECTIONS, check_scene_data, scene_from_data
+from .scenefile import SECTIONS, check_scene_data, read_scene_data
 from .store import STORE_FORMAT_VERSION, Store, StoreCorruptError
 
 __all__ = [
@@ -294,16 +294,21 @@ class CaseContext:
         self.case = case
         self.diagnostics: list[dict] = []
         self.timings = {"scene_s": 0.0, "build_s": 0.0, "solve_s": 0.0}
-        self._scene = self._bounds = self._model = None
+        self._scene_file = self._bounds = self._model = None
         self._homog: dict = {}
 
     @property
-    def scene(self):
-        if self._scene is None:
+    def scene_file(self):
+        """The case's ``studies.scenefile.SceneFile`` (scene, materials by name, [strength] spec)."""
+        if self._scene_file is None:
             t0 = time.perf_counter()
-            self._scene, _, _ = scene_from_data(self.case.scene_data(), self.case.base_dir)
+            self._scene_file = read_scene_data(self.case.scene_data(), self.case.base_dir)
             self.timings["scene_s"] += time.perf_counter() - t0
-        return self._scene
+        return self._scene_file
+
+    @property
+    def scene(self):
+        return self.scene_file.scene
 
     @property
     def bounds(self) -> dict:
@@ -717,15 +722,20 @@ class Study:
             for ax, v in vals:
                 _set_path(data, ax.path, v)
             where = f"case {i} ({', '.join(f'{ax.column}={v!r}' for ax, v in vals)})"
+            scene_part = {k: data[k] for k in ("materials", "scene", "strength") if k in data}
             try:
-                check_scene_data({k: data[k] for k in ("materials", "scene")})
+                materials = check_scene_data({k: data[k] for k in ("materials", "scene")})
+                if "strength" in data:
+                    from .strengthfile import strength_from_dict
+
+                    strength_from_dict(data, materials)
             except InputError as exc:
                 raise StudyError(f"{where}: {exc}") from None
             lat = _options(LatticeOptions, data["lattice"], "[lattice]")
             if lat.cells is None:
                 raise StudyError(f"{where}: give the lattice resolution, [lattice] `cells` or [axes] `resolutions`.")
             sol = _options(SolverOptions, data["solve"], "[solve]")
-            scene_json = _canonical_json({"materials": data["materials"], "scene": data["scene"]})
+            scene_json = _canonical_json(scene_part)  # [strength] only when given: other keys stay as they were
             key_src = _canonical_json({"scene": json.loads(scene_json), "lattice": lat.canonical(),
                                        "solve": sol.kwargs(), "compute": [list(c) for c in comp], "code": code})
             key = hashlib.sha256(key_src.encode()).hexdigest()[:20]

@@ -90,7 +90,7 @@ def test_cli_writes_curve_figure_vtk_and_png(tmp_path):
     scene.write_text(SCENE)
     out = tmp_path / "curve.csv"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "studies.cli_strength", str(scene), "-o", str(out), "--figure",
+    cmd = [sys.executable, "-m", "studies.cli", "strength", str(scene), "-o", str(out), "--figure",
            str(tmp_path / "curve.png"), "--vtk", str(tmp_path / "crack.vtp"), "--png", str(tmp_path / "crack.png")]
     p = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
@@ -104,13 +104,15 @@ def test_cli_writes_curve_figure_vtk_and_png(tmp_path):
     mesh = pv.read(str(tmp_path / "crack.vtp"))
     assert mesh.n_lines == int(curve.broken_total.iloc[-1])
     assert mesh.point_data["damage"].max() > 0
-    # a second call with --resume continues from the finished checkpoint and gives the same curve
-    p2 = subprocess.run(cmd[:6] + ["--resume"], env=env, cwd=ROOT, capture_output=True, text=True)
-    assert p2.returncode == 0, p2.stderr
-    pd.testing.assert_frame_equal(pd.read_csv(out), curve)
-    bad = subprocess.run([sys.executable, "-m", "studies.cli_strength", str(scene), "-o", str(tmp_path / "x.txt")],
+    # the finished run removed its checkpoint; outputs are not overwritten without --force
+    assert not (tmp_path / "curve.csv.ckpt.npz").exists()
+    p2 = subprocess.run(cmd[:7] + ["--resume"], env=env, cwd=ROOT, capture_output=True, text=True)
+    assert p2.returncode == 2 and p2.stderr.count("\n") == 1 and "exists" in p2.stderr, p2.stderr
+    p3 = subprocess.run(cmd[:7] + ["--resume", "--force"], env=env, cwd=ROOT, capture_output=True, text=True)
+    assert p3.returncode == 2 and "no checkpoint" in p3.stderr, p3.stderr
+    bad = subprocess.run([sys.executable, "-m", "studies.cli", "strength", str(scene), "-o", str(tmp_path / "x.txt")],
                          env=env, cwd=ROOT, capture_output=True, text=True)
-    assert bad.returncode == 2 and "must end in .csv" in bad.stderr
+    assert bad.returncode == 2 and ".csv" in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr
 
 
 def test_run_strength_case_and_summary():
