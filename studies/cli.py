@@ -62,7 +62,7 @@ dimensionless, counts or text:
 ==================  ============================================================================
 
 ``-o FILE.csv`` writes one row with the same scalar keys: the scalars above, ``Cij_Pa`` for the
-upper triangle of C (Voigt indices 1-6, 2D 1-3; only with ``only = full``: there is no empty C
+upper triangle of C (Voigt indices 1-6; in 2D 1, 2, 6, so C66 is the in-plane shear as in 3D; only with ``only = full``: there is no empty C
 column for ``KG``), every scalar bound under its JSON name (``K_voigt_Pa``, ``phi``, ...; the
 array-valued bounds ``C_voigt``, ``C_reuss``, ``C_exact`` and ``fractions`` are in the JSON only)
 and the solver entries as ``solver_<key>`` (``solver_method``, ``solver_residual_norm_N``, ...).
@@ -221,9 +221,10 @@ def csv_row(record: dict) -> dict:
     row = {k: v for k, v in record.items() if k not in ("C_Pa", "bounds", "solver", "wall_time_s")}
     C = record.get("C_Pa")
     if C is not None:
+        lab = "123456" if len(C) == 6 else "126"  # 2D Voigt 11, 22, 12: the shear index is 6 as in 3D
         for i in range(len(C)):
             for j in range(i, len(C)):
-                row[f"C{i + 1}{j + 1}_Pa"] = C[i][j]
+                row[f"C{lab[i]}{lab[j]}_Pa"] = C[i][j]
     row.update({k: v for k, v in record["bounds"].items() if not isinstance(v, list)})
     row.update({f"solver_{k}": v for k, v in record["solver"].items()})
     row["wall_time_s"] = record["wall_time_s"]

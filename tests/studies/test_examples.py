@@ -15,7 +15,19 @@ from studies.cli import DIMENSIONLESS_BOUNDS, main
 from studies.scenefile import load_scene_file
 
 ROOT = Path(__file__).resolve().parents[2]
-EXAMPLES = sorted((ROOT / "examples").glob("*.toml")) + sorted((ROOT / "examples").glob("*.json"))
+ALL_EXAMPLES = sorted((ROOT / "examples").glob("*.toml")) + sorted((ROOT / "examples").glob("*.json"))
+
+
+def _is_study(path) -> bool:
+    import tomllib
+
+    data = tomllib.loads(path.read_text()) if path.suffix == ".toml" else json.loads(path.read_text())
+    return bool({"study", "axes", "compute"} & set(data))
+
+
+#: scene files (run through homogenize and converge); study files are checked by test_study_examples_load
+EXAMPLES = [p for p in ALL_EXAMPLES if not _is_study(p)]
+STUDIES = [p for p in ALL_EXAMPLES if _is_study(p)]
 RECORD_KEYS = ["vcpm_version", "scene", "scene_type", "dim", "structure", "cells", "shells", "spacing_m",
                "particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "C_Pa", "bounds", "solver",
                "wall_time_s"]
@@ -28,7 +40,17 @@ TIMED = [pytest.param(p, marks=pytest.mark.slow) if p.stem == "polycrystal" else
 
 
 def test_there_are_examples():
-    assert {"composite", "laminate", "polycrystal"} <= set(ids)
+    assert {"composite", "laminate", "polycrystal", "strength"} <= set(ids)
+    assert {"composite_validation_study", "strength_study"} <= {p.stem for p in STUDIES}
+
+
+@pytest.mark.parametrize("study", STUDIES, ids=[p.stem for p in STUDIES])
+def test_study_examples_load(study):
+    """Every study file in examples/ resolves all its cases (scene, lattice, solver, computations)."""
+    from studies.study import load_study
+
+    s = load_study(study)
+    assert len(s.cases()) >= 2
 
 
 def _unit_ok(key: str) -> bool:
@@ -49,7 +71,8 @@ def test_example_homogenize_json(example, tmp_path):
     scene, _, _ = load_scene_file(example)
     assert rec["scene_type"] == scene.kind and rec["cells"] == 8 and rec["particles"] > 0
     C = np.array(rec["C_Pa"])
-    assert C.shape == (6, 6) and np.allclose(C, C.T, rtol=0, atol=1e-9 * np.abs(C).max())
+    nv = 6 if rec["dim"] == 3 else 3
+    assert C.shape == (nv, nv) and np.allclose(C, C.T, rtol=0, atol=1e-9 * np.abs(C).max())
     b = rec["bounds"]
     assert all(_unit_ok(k) for k in b), sorted(b)
     assert np.linalg.eigvalsh(C).min() > 0 and b["K_reuss_Pa"] <= b["K_voigt_Pa"] * (1 + 1e-12)
