@@ -256,7 +256,7 @@ def _demo(args) -> int:
     sphere = Isotropic(E=450e9, nu=0.17)
     t0 = time.perf_counter()
     cells = args.cells
-    print(f"vcpm demo: three built-in scenes (cells = {cells}); moduli in GPa\n")
+    print(f"vcpm demo: three built-in scenes (cells = {cells}) and a strength run; moduli in GPa\n")
     comp = rve.spheres(0.3, n=30, matrix=matrix, inclusion=sphere, seed=0)
     _, res, b = run_scene(comp, {"structure": "bcc", "cells": cells}, {}, progress=args.progress)
     print(format_report("30 spheres, phi = 0.3 (matrix 70 GPa / 0.3, spheres 450 GPa / 0.17), bcc", res, b))
@@ -272,6 +272,10 @@ def _demo(args) -> int:
     print(f"    K exact for any cubic polycrystal: {b['K_exact_cubic'] / 1e9:.3f} GPa "
           f"(lattice {100 * err:+.2f} %; the boundary springs are balanced for this hydrostatic "
           "patch test, G converges from below, see README 'Known limits')")
+    from .strength import demo as strength_demo
+
+    head, _, body = strength_demo(cells=max(cells, 12)).partition("\n")
+    print(f"\n== {head} ==\n" + "\n".join("    " + line for line in body.splitlines()))
     print(f"\ntotal {time.perf_counter() - t0:.1f} s")
     return 0
 

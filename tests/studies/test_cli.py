@@ -259,11 +259,12 @@ def test_vtk_export_refuses_to_clobber(laminate, tmp_path, capsys):
     assert vtk.read_bytes() == before
 
 
-def test_demo_runs_all_three_scenes(capsys):
+def test_demo_runs_all_three_scenes_and_a_strength_run(capsys):
     assert main(["demo", "--cells", "8"]) == 0
     out = capsys.readouterr().out
-    assert out.count("== ") == 3
+    assert out.count("\n== ") + out.startswith("== ") == 4
     assert "HS low" in out and "exact C_ii" in out and "K exact for any cubic polycrystal" in out
+    assert "strength (peak stress) =" in out and "stopped: complete failure" in out
 
 
 def test_converge_prints_limits_writes_csv_and_refuses_bad_input(tmp_path, capsys):
