@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 
 import numpy as np
 import pandas as pd
@@ -31,11 +33,12 @@ import lattice
 import rve
 from lattice.failure import CriticalStretch, FailureCriteria, TensileStrength, Weibull
 from rve.composite import spheres
+from rve.errors import InputError
 from solvers import fracture, loading
 
 from .sweeps import grid, sweep
 
-__all__ = ["run_strength_case", "summarize", "volume_fraction_study", "inclusion_size_study", "polycrystal_study",
+__all__ = ["StrengthCase", "StrengthCaseError", "run_strength_case", "summarize", "volume_fraction_study", "inclusion_size_study", "polycrystal_study",
            "anisotropy_study", "resolution_study", "energy_scaled_alpha", "plot_curve", "plot_summary", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
 
 #: Critical stretches of the dissertation's composite study (eq. 4.5.5).
@@ -47,17 +50,85 @@ PARTICLE = rve.Isotropic(E=450e9, nu=0.17)
 CRYSTAL = rve.Cubic(C11=231.4e9, C12=134.7e9, C44=116.4e9)  # iron
 
 
-def _scene(p: dict):
-    kind = p.get("scene", "composite")
-    dim = int(p.get("dim", 3))
-    if kind == "composite":
-        return spheres(p["phi"], n=int(p.get("n", 30)), matrix=MATRIX, inclusion=PARTICLE, seed=int(p["seed"]),
-                       dim=dim, box=1e-3)
-    if kind == "polycrystal":
-        return rve.polycrystal(int(p.get("grains", 12)), CRYSTAL, dim=dim, seed=int(p["seed"]), box=1e-3)
-    if kind == "homogeneous":
-        return rve.homogeneous(MATRIX, dim=dim, box=1e-3)
-    raise ValueError(f"`scene` must be 'composite', 'polycrystal' or 'homogeneous'; got {kind!r}.")
+class StrengthCaseError(InputError):
+    """The parameters of a strength case are not valid."""
+
+
+@dataclass(frozen=True, slots=True)
+class StrengthCase:
+    """Typed, frozen parameters of one strength run (:func:`run_strength_case`).
+
+    ``scene``: 'composite' (``phi``, ``n`` spheres of Table 4.5.1 with critical stretches
+    ``alpha_matrix`` / ``alpha_particle``, interface ``rule``, optional Weibull modulus ``weibull``;
+    ``alpha_scaling`` 'constant' or 'energy' (:func:`energy_scaled_alpha` with the spacing of
+    ``cells_ref`` cells as reference)), 'polycrystal' (``grains`` of iron with ``alpha`` inside
+    and ``alpha_gb`` on the boundaries) or 'homogeneous' (``sigma_t``). ``angle``: loading
+    direction in the x-y plane [rad].
+    """
+
+    scene: str = "composite"
+    dim: int = 3
+    structure: str | None = None
+    cells: int = 12
+    shells: int | None = None
+    seed: int = 0
+    phi: float = 0.3
+    n: int = 30
+    rule: str = "arithmetic"
+    alpha_matrix: float = 4e-4
+    alpha_particle: float = 8e-4
+    weibull: float | None = None
+    alpha_scaling: str = "constant"
+    cells_ref: int = 16
+    grains: int = 12
+    alpha: float = 5e-4
+    alpha_gb: float = 1e-4
+    sigma_t: float = 50e6
+    angle: float = 0.0
+    max_events: int | None = None
+    method: str = "auto"
+
+    def __post_init__(self) -> None:
+        for name, options in (("scene", ("composite", "polycrystal", "homogeneous")),
+                              ("alpha_scaling", ("constant", "energy"))):
+            if getattr(self, name) not in options:
+                raise StrengthCaseError(f"`{name}` must be one of {', '.join(map(repr, options))}; "
+                                        f"got {getattr(self, name)!r}.")
+        if self.dim not in (2, 3):
+            raise StrengthCaseError(f"`dim` must be 2 or 3; got {self.dim!r}.")
+
+    @classmethod
+    def from_dict(cls, params) -> "StrengthCase":
+        """Parameters from a dict; unknown keys are refused with the valid ones listed."""
+        if isinstance(params, cls):
+            return params
+        if not isinstance(params, Mapping):
+            raise TypeError(f"`params` must be a StrengthCase or a dict; got {type(params).__name__}.")
+        valid = [f.name for f in fields(cls)]
+        unknown = sorted(set(params) - set(valid))
+        if unknown:
+            raise StrengthCaseError(f"strength case has unknown keys {unknown}; valid keys are {valid}.")
+        return cls(**params)
+
+    def build_scene(self):
+        if self.scene == "composite":
+            return spheres(self.phi, n=int(self.n), matrix=MATRIX, inclusion=PARTICLE, seed=int(self.seed), dim=self.dim,
+                           box=1e-3)
+        if self.scene == "polycrystal":
+            return rve.polycrystal(int(self.grains), CRYSTAL, dim=self.dim, seed=int(self.seed), box=1e-3)
+        return rve.homogeneous(MATRIX, dim=self.dim, box=1e-3)
+
+    def criteria(self, scene, spacing: float):
+        if self.scene == "composite":
+            am, ap = self.alpha_matrix, self.alpha_particle
+            if self.alpha_scaling == "energy":
+                a_ref = float(scene.box[0]) / int(self.cells_ref)
+                am, ap = energy_scaled_alpha(am, spacing, a_ref), energy_scaled_alpha(ap, spacing, a_ref)
+            return FailureCriteria((CriticalStretch(am), CriticalStretch(ap)), interface=self.rule,
+                                   disorder=Weibull(self.weibull, seed=int(self.seed)) if self.weibull else None)
+        if self.scene == "polycrystal":
+            return FailureCriteria(CriticalStretch(self.alpha), grain_boundary=CriticalStretch(self.alpha_gb))
+        return FailureCriteria(TensileStrength(self.sigma_t))
 
 
 def energy_scaled_alpha(alpha: float, spacing: float, spacing_ref: float) -> float:
@@ -71,41 +142,23 @@ def energy_scaled_alpha(alpha: float, spacing: float, spacing_ref: float) -> flo
     return float(alpha * np.sqrt(spacing_ref / spacing))
 
 
-def _criteria(p: dict, scene, spacing: float | None = None):
-    kind = p.get("scene", "composite")
-    if kind == "composite":
-        am, ap = p.get("alpha_matrix", ALPHA_MATRIX), p.get("alpha_particle", ALPHA_PARTICLE)
-        if p.get("alpha_scaling", "constant") == "energy":
-            a_ref = float(scene.box[0]) / int(p.get("cells_ref", 16))
-            am, ap = energy_scaled_alpha(am, spacing, a_ref), energy_scaled_alpha(ap, spacing, a_ref)
-        return FailureCriteria((CriticalStretch(am), CriticalStretch(ap)),
-                               interface=p.get("rule", "arithmetic"),
-                               disorder=Weibull(p["weibull"], seed=int(p["seed"])) if p.get("weibull") else None)
-    if kind == "polycrystal":
-        return FailureCriteria(CriticalStretch(p.get("alpha", 5e-4)), grain_boundary=CriticalStretch(p["alpha_gb"]))
-    return FailureCriteria(TensileStrength(p.get("sigma_t", 50e6)))
+def run_strength_case(params) -> dict:
+    """One strength run: a flat dict of results (stresses in MPa, energies in J/m^3).
 
-
-def run_strength_case(params: dict) -> dict:
-    """One strength run (flat dict). Keys of ``params``: scene ('composite' | 'polycrystal' |
-    'homogeneous'), dim, structure, cells, shells, seed, and per scene: phi, n, rule, alpha_matrix,
-    alpha_particle, weibull, alpha_scaling ('constant' or 'energy': ``energy_scaled_alpha`` with the
-    spacing of ``cells_ref`` cells as reference) (composite); grains, alpha, alpha_gb (polycrystal);
-    sigma_t (homogeneous);
-    angle (loading direction in the x-y plane, radians; default 0), max_events, method."""
-    p = dict(params)
-    dim = int(p.get("dim", 3))
-    structure = p.get("structure", "bcc" if dim == 3 else "hex")
-    scene = _scene(p)
+    ``params`` is a :class:`StrengthCase` or a dict of its fields (any other key is refused).
+    """
+    c = StrengthCase.from_dict(params)
+    dim = c.dim
+    structure = c.structure or ("bcc" if dim == 3 else "hex")
+    scene = c.build_scene()
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, structure, cells=int(p.get("cells", 12)), shells=p.get("shells"))
+        model = lattice.discretize(scene, structure, cells=int(c.cells), shells=c.shells)
     t_build = time.perf_counter() - t0
-    a = float(p.get("angle", 0.0))
-    n = np.array([np.cos(a), np.sin(a), 0.0])[:dim]
-    settings = fracture.FractureSettings(method=p.get("method", "auto"), max_events=p.get("max_events"))
-    r = fracture.run(model, _criteria(p, scene, model.spacing), loading.uniaxial_stress(n, dim), materials=scene,
+    n = np.array([np.cos(c.angle), np.sin(c.angle), 0.0])[:dim]
+    settings = fracture.FractureSettings(method=c.method, max_events=c.max_events)
+    r = fracture.run(model, c.criteria(scene, model.spacing), loading.uniaxial_stress(n, dim), materials=scene,
                      settings=settings)
     V = model.volume
     kinds = r.broken["kind"].value_counts()

@@ -155,3 +155,13 @@ def test_crack_arrays_draw_periodic_bonds_to_the_image():
     assert np.allclose(seg, m.vectors[b])  # every segment is the bond vector, across the box too
     assert np.any(np.any(m.shifts[b] != 0, axis=1)) and a["image"].sum() > 0
     assert np.allclose(a["damage"][: m.n_particles], r.damage) and r.damage.max() > 0
+
+
+def test_strength_case_parameters_are_typed_and_typos_refused():
+    from studies.strength import StrengthCase, StrengthCaseError
+
+    with pytest.raises(StrengthCaseError, match=r"unknown keys \['alpha_matrx'\]"):
+        run_strength_case({"scene": "composite", "alpha_matrx": 3e-4})
+    with pytest.raises(StrengthCaseError, match="`scene` must be one of"):
+        StrengthCase(scene="laminate")
+    assert StrengthCase.from_dict({"phi": 0.2}).phi == 0.2
