@@ -393,8 +393,10 @@ def _speed_table(ctx: ReportContext) -> pd.DataFrame:
             Cs = np.stack(list(g["C_GPa"]))
             Cl, _ = richardson(Cs[-2], Cs[-1], cells[-2], cells[-1])
             errs["C_err_pct"] = 100 * np.abs(Cs - Cl).max(axis=(1, 2)) / np.abs(Cl).max()
+        # without a method axis a series is one line, whatever solver `auto` picked at each resolution
+        series = None if method else _series_label(g)
         for i, c in enumerate(cells):
-            row = {"method": str(g[method].iloc[i]) if method else _method_label(g.iloc[i]), res: int(c),
+            row = {"method": str(g[method].iloc[i]) if method else series, res: int(c),
                    **dict(zip(group, key))}
             for col in ("wall_s", "build_s", "solve_s", "peak_rss_MiB", "particles", "solver_iterations"):
                 if col in g:
@@ -406,6 +408,12 @@ def _speed_table(ctx: ReportContext) -> pd.DataFrame:
         return t
     num = [c for c in t.columns if c not in ("method", res) + tuple(group) and pd.api.types.is_numeric_dtype(t[c])]
     return t.groupby(["method", res], sort=True)[num].mean().reset_index()
+
+
+def _series_label(g: pd.DataFrame) -> str:
+    """One label for a resolution series: the solvers used, in order of first use (``lattice direct, cg/fft``)."""
+    used = list(dict.fromkeys(_method_label(g.iloc[i]) for i in range(len(g))))
+    return "lattice " + ", ".join(u.removeprefix("lattice ") for u in used)
 
 
 def _method_label(row) -> str:

@@ -766,14 +766,14 @@ def load_study(study) -> Study:
         path = Path(study)
         if not path.exists():
             raise StudyError(f"study file {str(path)!r} does not exist.")
+        if path.suffix.lower() not in (".toml", ".json"):
+            raise StudyError(f"study file must end in .toml or .json; got {path.name!r}.")
         from .scenefile import _read
 
         try:
             data = _read(path)
-        except InputError:
-            raise StudyError(f"study file must end in .toml or .json; got {path.name!r}.") from None
-        except ValueError as exc:  # tomllib / json syntax errors
-            raise StudyError(f"study file {str(path)!r} is not valid {path.suffix[1:].upper()}: {exc}") from None
+        except ValueError as exc:  # syntax errors, not UTF-8, not a table
+            raise StudyError(f"study file {str(path)!r} {exc}") from None
         return Study.from_dict(data, base_dir=path.parent, default_name=path.stem)
     raise TypeError(f"`study` must be a path, a dict or a Study; got {type(study).__name__}.")
 

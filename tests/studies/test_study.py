@@ -67,7 +67,7 @@ def test_zip_axes_vary_together_and_keys_ignore_spelled_out_defaults():
     (lambda d: d["axes"].update(seed=[0]), r"\[axes\] has unknown keys \['seed'\]; valid keys are \['grid', 'resolutions', 'seeds', 'zip'\]"),
     (lambda d: d["axes"]["grid"].update({"scene.volume_fraction": []}), "axis `scene.volume_fraction` has no values"),
     (lambda d: d["axes"].update(seeds=[]), "axis `seeds` has no values"),
-    (lambda d: d["axes"]["grid"].update({"scene.volume_fractoin": [0.1]}), r"unknown keys \['volume_fractoin'\]"),
+    (lambda d: d["axes"]["grid"].update({"scene.volume_fractoin": [0.1]}), r"unknown key `volume_fractoin`. Did you mean `volume_fraction`"),
     (lambda d: d["axes"]["grid"].update({"geometry.x": [0.1]}), "must start with one of"),
     (lambda d: d["axes"]["grid"].update({"scene.volume_fraction": [0.1, 0.1]}), "repeats a value"),
     (lambda d: d.update(solve={"rtoll": 1e-6}), r"\[solve\] has unknown keys \['rtoll'\]; valid keys are \['bc', 'method'"),
@@ -79,7 +79,7 @@ def test_zip_axes_vary_together_and_keys_ignore_spelled_out_defaults():
     (lambda d: d.update(compute={"KG": {}, "C": {}}), "both \\['C', 'KG'\\]"),
     (lambda d: d.update(compute={"s2": {"grids": 32}}), r"options of computation 's2' has unknown keys \['grids'\]; valid keys are \['bins', 'grid', 'phase'\]"),
     (lambda d: d.update(report={"methods": "x"}), r"\[report\] has unknown keys"),
-    (lambda d: d["materials"]["sphere"].update(Young=1.0), "unknown \\['Young'\\]"),
+    (lambda d: d["materials"]["sphere"].update(Young=1.0), r"\[materials\] `sphere` \(isotropic\): unknown key `Young`. Valid keys: E, nu"),
     (lambda d: d["study"].update(title="x"), r"\[study\] has unknown keys \['title'\]"),
 ])
 def test_bad_studies_are_refused_with_the_valid_keys(mutate, match):
@@ -194,7 +194,7 @@ def test_a_failing_case_is_recorded_and_the_rest_complete_then_retry(tmp_path):
     df = run_study(study, tmp_path / "store", retry_failed=True, progress=False)
     assert list(df.status) == ["ok", "failed", "ok"]  # phi = 0.7 cannot be packed
     bad = df.iloc[1]
-    assert bad.error_type in ("PackingError", "GenerationError", "ValueError")
+    assert bad.error_type in ("PackingError", "GenerationError", "SceneFileError")  # refused, or tried and failed
     assert "0.7" in bad.error_message or "random close packing" in bad.error_message
     assert bad.error_traceback and "Traceback" in bad.error_traceback
     files = list((tmp_path / "store" / "cases").iterdir())
