@@ -27,10 +27,9 @@ estimate of the finer run ``|X_inf - X2|``.
 
 from __future__ import annotations
 
-import numbers
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -41,6 +40,7 @@ import solvers
 from rve.composite import spheres
 from rve.errors import InputError
 
+from ._cases import case_from_mapping, check_positive_int
 from .convergence import richardson
 from .sweeps import grid, sweep
 
@@ -95,11 +95,8 @@ class CompositeCase:
     gap_cells: int | None = None
 
     def __post_init__(self) -> None:
-        for name in ("cells", "mc_sweeps") + (("n",) if self.n is not None else ()) + (
-                ("gap_cells",) if self.gap_cells is not None else ()):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v < 1:
-                raise CompositeCaseError(f"`{name}` must be a positive integer; got {v!r}.")
+        check_positive_int(self, ("cells", "mc_sweeps") + (("n",) if self.n is not None else ()) + (
+            ("gap_cells",) if self.gap_cells is not None else ()), CompositeCaseError)
         if self.only not in (None, "KG"):
             raise CompositeCaseError(f"`only` must be None (full C) or 'KG'; got {self.only!r}.")
         if (self.centers is None) == (self.phi is None):
@@ -115,17 +112,7 @@ class CompositeCase:
     @classmethod
     def from_dict(cls, params: Mapping) -> "CompositeCase":
         """Parameters from a dict; unknown keys are refused with the valid ones listed."""
-        if isinstance(params, cls):
-            return params
-        if not isinstance(params, Mapping):
-            raise TypeError(f"`params` must be a CompositeCase or a dict; got {type(params).__name__}.")
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(params) - set(valid))
-        if unknown:
-            raise CompositeCaseError(f"composite case has unknown keys {unknown}; valid keys are {valid}.")
-        if "cells" not in params:
-            raise CompositeCaseError("composite case needs `cells` (lattice cells per box edge).")
-        return cls(**params)
+        return case_from_mapping(cls, params, CompositeCaseError, "composite case")
 
     def scene(self):
         """The ``rve.spheres`` scene of this case."""

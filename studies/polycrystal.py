@@ -22,6 +22,7 @@ off-lattice models fills in badly).
 from __future__ import annotations
 
 import warnings
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -32,10 +33,15 @@ import solvers
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
 
+from lattice.options import GB_RULES
+from rve.errors import InputError
+
+from ._cases import case_from_mapping, check_choice, check_positive_int
 from .convergence import observed_order, richardson
 from .sweeps import grid, sweep
 
-__all__ = ["CRYSTALS", "AL_2D", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
+__all__ = ["CRYSTALS", "AL_2D", "PolycrystalCaseError", "ValidationCase", "GrainBoundary2DCase", "TextureCase",
+           "SeamCase", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
 
 #: Single crystals of the studies (``rve.library``: Table 3.5.3 metals and the Zener-8 test crystal).
 CRYSTALS = {name: rve.material(name) for name in ("Cu", "Al", "Fe", "W", "Zener8")}
@@ -43,17 +49,86 @@ CRYSTALS = {name: rve.material(name) for name in ("Cu", "Al", "Fe", "W", "Zener8
 AL_2D = rve.material("Al_2D")
 
 
+class PolycrystalCaseError(InputError):
+    """The parameters of a polycrystal study case are not valid."""
+
+
+def _check_crystal(name) -> None:
+    check_choice(name, "crystal", tuple(CRYSTALS), PolycrystalCaseError)
+
+
+@dataclass(frozen=True, slots=True)
+class ValidationCase:
+    """One random 3D polycrystal of :func:`validation` (bcc lattice, ``hard_core`` seeds)."""
+
+    crystal: str
+    grains: int
+    seed: int
+    cells: int
+    hard_core: float = 0.3
+
+    def __post_init__(self) -> None:
+        _check_crystal(self.crystal)
+        check_positive_int(self, ("grains", "cells"), PolycrystalCaseError)
+
+
+@dataclass(frozen=True, slots=True)
+class GrainBoundary2DCase:
+    """One 2D hex aluminium polycrystal of :func:`gb_rules_2d` (``gb_rule``: the boundary rule)."""
+
+    gb_rule: str
+    cells: int
+    grains: int
+    seed: int
+
+    def __post_init__(self) -> None:
+        check_choice(self.gb_rule, "gb_rule", GB_RULES, PolycrystalCaseError)
+        check_positive_int(self, ("grains", "cells"), PolycrystalCaseError)
+
+
+@dataclass(frozen=True, slots=True)
+class TextureCase:
+    """One textured polycrystal of :func:`texture` (``fraction`` of the grains at ``orientation``)."""
+
+    fraction: float
+    crystal: str
+    grains: int
+    cells: int
+    seed: int
+    orientation: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        _check_crystal(self.crystal)
+        check_positive_int(self, ("grains", "cells"), PolycrystalCaseError)
+        object.__setattr__(self, "orientation", tuple(float(a) for a in self.orientation))
+
+
+@dataclass(frozen=True, slots=True)
+class SeamCase:
+    """One rotated single grain of :func:`seam` (Bunge ``angles`` [rad])."""
+
+    cells: int
+    crystal: str
+    angles: tuple
+
+    def __post_init__(self) -> None:
+        _check_crystal(self.crystal)
+        check_positive_int(self, ("cells",), PolycrystalCaseError)
+        object.__setattr__(self, "angles", tuple(float(a) for a in self.angles))
+
+
 def _homogenize(model, only=None, rtol=1e-6):
     M = GrainAMGPreconditioner(model)
     return solvers.homogenize(model, only=only, method="cg", preconditioner=M, rtol=rtol)
 
 
-def _run_validation(p: dict) -> dict:
-    crystal = CRYSTALS[p["crystal"]]
-    scene = polycrystal(p["grains"], crystal, seed=p["seed"], hard_core=p.get("hard_core", 0.3))
+def _run_validation(p) -> dict:
+    c = case_from_mapping(ValidationCase, p, PolycrystalCaseError, "validation case")
+    crystal = CRYSTALS[c.crystal]
+    scene = polycrystal(c.grains, crystal, seed=c.seed, hard_core=c.hard_core)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "bcc", p["cells"])
+        model = lattice.discretize(scene, "bcc", c.cells)
     h = _homogenize(model, only="KG")
     b = rve.bounds(scene)
     K0, lo, hi = b["K_exact_cubic"], b["G_hs_lower"], b["G_hs_upper"]
@@ -188,11 +263,12 @@ def summarize_limits(df: pd.DataFrame) -> pd.DataFrame:
     return agg
 
 
-def _run_gb_2d(p: dict) -> dict:
-    scene = polycrystal(p["grains"], AL_2D, dim=2, seed=p["seed"], hard_core=0.4)
+def _run_gb_2d(p) -> dict:
+    c = case_from_mapping(GrainBoundary2DCase, p, PolycrystalCaseError, "2D grain-boundary case")
+    scene = polycrystal(c.grains, AL_2D, dim=2, seed=c.seed, hard_core=0.4)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "hex", p["cells"], boundaries={"rule": p["gb_rule"]})
+        model = lattice.discretize(scene, "hex", c.cells, boundaries={"rule": c.gb_rule})
     h = _homogenize(model, only="KG")
     b = rve.bounds(scene)
     return {
@@ -205,16 +281,17 @@ def _run_gb_2d(p: dict) -> dict:
 
 def gb_rules_2d(cells=(24, 48), grains=(20,), seeds=(0,), rules=("mean", "min", "max"), *, progress=False) -> pd.DataFrame:
     """2D hex aluminium (eq. 3.3.14): K, G normalized by the 2D bounds for the three GB rules."""
-    return sweep(grid(boundaries={"rule": rules}, cells=cells, grains=grains, seed=seeds), _run_gb_2d, progress=progress)
+    return sweep(grid(gb_rule=rules, cells=cells, grains=grains, seed=seeds), _run_gb_2d, progress=progress)
 
 
-def _run_texture(p: dict) -> dict:
-    crystal = CRYSTALS[p["crystal"]]
-    o = tuple(p["orientation"])
-    scene = polycrystal(p["grains"], crystal, seed=p["seed"], orientations={"fraction": p["fraction"], "orientation": o})
+def _run_texture(p) -> dict:
+    c = case_from_mapping(TextureCase, p, PolycrystalCaseError, "texture case")
+    crystal = CRYSTALS[c.crystal]
+    o = c.orientation
+    scene = polycrystal(c.grains, crystal, seed=c.seed, orientations={"fraction": c.fraction, "orientation": o})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "bcc", p["cells"])
+        model = lattice.discretize(scene, "bcc", c.cells)
     h = _homogenize(model)
     b = rve.bounds(scene)
     C_rot = rve.tensors.rotate_stiffness(crystal.stiffness, rve.tensors.rotation_matrix(np.asarray(o)))
@@ -235,11 +312,11 @@ def texture(fractions=(0.0, 0.25, 0.5, 0.75, 1.0), crystal="Cu", grains=8, cells
     return sweep(cases, _run_texture, progress=progress)
 
 
-def _run_seam(p: dict) -> dict:
-    crystal = CRYSTALS[p["crystal"]]
-    o = np.asarray(p["angles"], float)
-    scene = polycrystal(1, crystal, orientations=o[None])
-    model = lattice.discretize(scene, "bcc", p["cells"])
+def _run_seam(p) -> dict:
+    c = case_from_mapping(SeamCase, p, PolycrystalCaseError, "seam case")
+    crystal = CRYSTALS[c.crystal]
+    scene = polycrystal(1, crystal, orientations=np.asarray(c.angles, float)[None])
+    model = lattice.discretize(scene, "bcc", c.cells)
     h = _homogenize(model)
     C_rot = scene.phases[0].stiffness(3)
     return {"particles": model.n_particles, "irregular_fraction": model.info["irregular_fraction"],

@@ -23,8 +23,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -36,6 +35,7 @@ from rve.composite import spheres
 from rve.errors import InputError
 from solvers import fracture, loading
 
+from ._cases import case_from_mapping, check_choice
 from .sweeps import grid, sweep
 
 __all__ = ["StrengthCase", "StrengthCaseError", "run_strength_case", "summarize", "volume_fraction_study", "inclusion_size_study", "polycrystal_study",
@@ -89,26 +89,15 @@ class StrengthCase:
     method: str = "auto"
 
     def __post_init__(self) -> None:
-        for name, options in (("scene", ("composite", "polycrystal", "homogeneous")),
-                              ("alpha_scaling", ("constant", "energy"))):
-            if getattr(self, name) not in options:
-                raise StrengthCaseError(f"`{name}` must be one of {', '.join(map(repr, options))}; "
-                                        f"got {getattr(self, name)!r}.")
+        check_choice(self.scene, "scene", ("composite", "polycrystal", "homogeneous"), StrengthCaseError)
+        check_choice(self.alpha_scaling, "alpha_scaling", ("constant", "energy"), StrengthCaseError)
         if self.dim not in (2, 3):
             raise StrengthCaseError(f"`dim` must be 2 or 3; got {self.dim!r}.")
 
     @classmethod
     def from_dict(cls, params) -> "StrengthCase":
         """Parameters from a dict; unknown keys are refused with the valid ones listed."""
-        if isinstance(params, cls):
-            return params
-        if not isinstance(params, Mapping):
-            raise TypeError(f"`params` must be a StrengthCase or a dict; got {type(params).__name__}.")
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(params) - set(valid))
-        if unknown:
-            raise StrengthCaseError(f"strength case has unknown keys {unknown}; valid keys are {valid}.")
-        return cls(**params)
+        return case_from_mapping(cls, params, StrengthCaseError, "strength case")
 
     def build_scene(self):
         if self.scene == "composite":
