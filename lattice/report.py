@@ -54,13 +54,9 @@ from types import MappingProxyType
 
 import numpy as np
 
+from rve._validation import readonly_copy
+
 __all__ = ["BuildReport", "InterfaceReport", "GrainBoundaryReport"]
-
-
-def _frozen_array(a):
-    a = np.array(a, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -109,7 +105,7 @@ class GrainBoundaryReport:
 
     def __post_init__(self) -> None:
         for name in ("gb_mask", "irregular_mask", "grain_particles"):
-            object.__setattr__(self, name, _frozen_array(getattr(self, name)))
+            object.__setattr__(self, name, readonly_copy(getattr(self, name)))
         if self.balance is not None and not isinstance(self.balance, MappingProxyType):
             object.__setattr__(self, "balance", MappingProxyType(dict(self.balance)))
 

@@ -32,18 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rve._validation import readonly_copy
 from rve.errors import InputError
 
 from . import _kernels_graph
 from .model import ParticleModel
 
 __all__ = ["BondState", "MechanicalState", "Connectivity", "effective_parameters", "connectivity"]
-
-
-def _readonly(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -62,7 +57,7 @@ class BondState:
             raise TypeError(f"`intact` must be a boolean array; got dtype {a.dtype}.")
         if a.ndim != 1:
             raise InputError(f"`intact` must have shape (m,); got {a.shape}.")
-        object.__setattr__(self, "intact", _readonly(a))
+        object.__setattr__(self, "intact", readonly_copy(a))
 
     @classmethod
     def intact_all(cls, model_or_count) -> "BondState":
@@ -164,7 +159,7 @@ def connectivity(model: ParticleModel, bonds: BondState | None = None) -> Connec
     has_bond[bi] = True
     has_bond[bj] = True
     floating = ~(wraps[comp] & has_bond)
-    return Connectivity(_readonly(comp), _readonly(wraps), _readonly(floating), _readonly(first))
+    return Connectivity(readonly_copy(comp), readonly_copy(wraps), readonly_copy(floating), readonly_copy(first))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -202,7 +197,7 @@ class MechanicalState:
         if not isinstance(self.bonds, BondState):
             raise TypeError(f"`bonds` must be a BondState; got {type(self.bonds).__name__}.")
         for name, a in (("u", u), ("v", v), ("strain", e)):
-            object.__setattr__(self, name, _readonly(a))
+            object.__setattr__(self, name, readonly_copy(a))
 
     @classmethod
     def initial(cls, model: ParticleModel, bonds: BondState | None = None) -> "MechanicalState":

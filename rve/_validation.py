@@ -10,7 +10,14 @@ import numbers
 
 import numpy as np
 
-__all__ = ["as_int", "as_real", "as_real_array", "as_dim", "as_box", "as_seed"]
+__all__ = ["readonly_copy", "as_int", "as_real", "as_real_array", "as_dim", "as_box", "as_seed"]
+
+
+def readonly_copy(a, dtype=None) -> np.ndarray:
+    """A read-only copy of ``a`` (for the arrays of frozen dataclasses)."""
+    out = np.array(a, dtype=dtype, copy=True)
+    out.setflags(write=False)
+    return out
 
 
 def as_int(value, name: str, minimum: int | None = None) -> int:
@@ -23,16 +30,21 @@ def as_int(value, name: str, minimum: int | None = None) -> int:
     return v
 
 
-def as_real(value, name: str) -> float:
-    """A finite real number (not a bool)."""
+def as_real(value, name: str, error: type[ValueError] = ValueError, largest: float | None = None) -> float:
+    """A finite real number (not a bool); with ``largest``, at most that in magnitude.
+
+    Out-of-range values raise ``error`` (a ``ValueError`` subclass such as ``MaterialError``).
+    """
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise TypeError(f"`{name}` must be a real number; got {type(value).__name__} {value!r}.")
     try:
         v = float(value)
     except OverflowError:  # a Python int beyond the float range
-        raise ValueError(f"`{name}` must be finite; got an integer of {len(str(abs(value)))} digits.") from None
+        if largest is not None:
+            raise error(f"`{name}` must be at most {largest:.0e} in magnitude; got {value}.") from None
+        raise error(f"`{name}` must be finite; got an integer of {len(str(abs(value)))} digits.") from None
     if not math.isfinite(v):
-        raise ValueError(f"`{name}` must be finite; got {v}.")
+        raise error(f"`{name}` must be finite; got {v}.")
     return v
 
 

@@ -519,7 +519,7 @@ def penetrable_spheres_s2(r, radius, number_density, *, dim: int = 3, phase: str
     r : array_like
         Distances [m], >= 0.
     radius : float
-        Sphere radius [m].
+        Sphere (2D: disk) radius [m].
     number_density : float
         Centres per unit volume (area in 2D) ``rho`` [1/m**dim].
     dim : {3, 2}, optional

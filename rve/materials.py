@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import tensors
-from ._validation import as_real_array
+from ._validation import as_real, as_real_array
 from .errors import InputError
 
 __all__ = ["Material", "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "MaterialError", "as_material"]
@@ -38,15 +38,7 @@ MAX_MODULUS = 1e30
 
 
 def _check_real(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"`{name}` must be a real number; got {type(value).__name__} {value!r}.")
-    try:
-        v = float(value)
-    except OverflowError:  # a Python int beyond the float range
-        raise MaterialError(f"`{name}` must be at most {MAX_MODULUS:.0e} in magnitude; got {value}.") from None
-    if not np.isfinite(v):
-        raise MaterialError(f"`{name}` must be finite; got {v}.")
-    return v
+    return as_real(value, name, MaterialError, largest=MAX_MODULUS)
 
 
 def _check_modulus(name: str, value: float) -> None:

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimates, tensors
-from ._validation import as_real, as_real_array
+from ._validation import as_real, as_real_array, readonly_copy
 from .materials import Material, MaterialError, as_material
 from .orientations import (
     misorientation_statistics,
@@ -65,13 +65,11 @@ __all__ = ["Polycrystal", "polycrystal", "TEXTURE_KEYS", "MAX_GRAINS"]
 MAX_GRAINS = 50_000
 
 #: Keys of a texture specification (``orientations=`` as a mapping).
+def _readonly_float(a) -> np.ndarray:
+    return readonly_copy(a, float)
+
+
 TEXTURE_KEYS = ("fraction", "orientation", "spread_deg", "scatter")
-
-
-def _freeze(a) -> np.ndarray:
-    a = np.array(a, dtype=float, copy=True)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -311,6 +309,6 @@ def polycrystal(n_grains: int, crystal, dim: int = 3, seed: int = 0, hard_core: 
     if np.any(vol <= 0):
         # a grain below the voxel resolution: give it a tiny positive share so fractions stay defined
         vol = np.where(vol > 0, vol, 1e-12 * vol.sum())
-    return Polycrystal(dim=dim, box=_freeze(b), phases=phases, plane=plane, crystal=mat, seeds=seeds,
-                       angles=_freeze(angles), volumes=_freeze(vol), textured=np.array(mask, dtype=bool),
+    return Polycrystal(dim=dim, box=_readonly_float(b), phases=phases, plane=plane, crystal=mat, seeds=seeds,
+                       angles=_readonly_float(angles), volumes=_readonly_float(vol), textured=np.array(mask, dtype=bool),
                        resolution=tuple(stats.resolution))

@@ -62,7 +62,7 @@ from types import MappingProxyType
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._validation import as_box, as_dim, as_int, as_real
+from ._validation import as_box, as_dim, as_int, as_real, readonly_copy
 from .errors import GenerationError
 from .periodic import min_image, wrap
 from . import _hardsphere_kernels as _kern
@@ -145,12 +145,6 @@ def _coinciding_pair(points: np.ndarray, box: np.ndarray) -> tuple[int, int] | N
     return i, j
 
 
-def _freeze(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, copy=True)
-    a.setflags(write=False)
-    return a
-
-
 # --------------------------------------------------------------------------------------------
 # data objects
 # --------------------------------------------------------------------------------------------
@@ -224,10 +218,10 @@ class Seeds:
             if w.shape != (n,) or not np.all(np.isfinite(w)):
                 raise ValueError(f"`weights` must be finite with shape ({n},); got shape {w.shape}.")
         hc = as_real(self.hard_core_achieved, "hard_core_achieved")
-        object.__setattr__(self, "points", _freeze(pts))
-        object.__setattr__(self, "box", _freeze(box))
-        object.__setattr__(self, "diameters", _freeze(d))
-        object.__setattr__(self, "weights", None if w is None else _freeze(w))
+        object.__setattr__(self, "points", readonly_copy(pts))
+        object.__setattr__(self, "box", readonly_copy(box))
+        object.__setattr__(self, "diameters", readonly_copy(d))
+        object.__setattr__(self, "weights", None if w is None else readonly_copy(w))
         object.__setattr__(self, "hard_core_achieved", hc)
         object.__setattr__(self, "info", MappingProxyType(dict(self.info)))
 
@@ -316,12 +310,12 @@ class GrainStatistics:
         idx = np.asarray(self.neighbour_indices, dtype=np.int64)
         if ptr.shape != (n + 1,) or ptr[-1] != idx.shape[0]:
             raise ValueError(f"`neighbour_indptr` must have shape ({n + 1},) and end at len(neighbour_indices).")
-        object.__setattr__(self, "volumes", _freeze(np.asarray(self.volumes, dtype=float)))
-        object.__setattr__(self, "centroids", _freeze(np.asarray(self.centroids, dtype=float)))
-        object.__setattr__(self, "neighbour_indptr", _freeze(ptr))
-        object.__setattr__(self, "neighbour_indices", _freeze(idx))
-        object.__setattr__(self, "contact_areas", _freeze(np.asarray(self.contact_areas, dtype=float)))
-        object.__setattr__(self, "box", _freeze(np.asarray(self.box, dtype=float)))
+        object.__setattr__(self, "volumes", readonly_copy(np.asarray(self.volumes, dtype=float)))
+        object.__setattr__(self, "centroids", readonly_copy(np.asarray(self.centroids, dtype=float)))
+        object.__setattr__(self, "neighbour_indptr", readonly_copy(ptr))
+        object.__setattr__(self, "neighbour_indices", readonly_copy(idx))
+        object.__setattr__(self, "contact_areas", readonly_copy(np.asarray(self.contact_areas, dtype=float)))
+        object.__setattr__(self, "box", readonly_copy(np.asarray(self.box, dtype=float)))
         object.__setattr__(self, "resolution", tuple(int(r) for r in self.resolution))
 
     @property

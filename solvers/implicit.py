@@ -32,7 +32,7 @@ from lattice.state import BondState
 from . import _kernels
 from .errors import ConvergenceError, SolverInputError
 from .operators import StiffnessOperator, assemble_stiffness
-from .grain_preconditioner import GrainAMGPreconditioner
+from .grain_preconditioner import GrainAMGPreconditioner, fixed_mask
 from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPreconditioner
 
 __all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF"]
@@ -325,12 +325,7 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
         bonds = evaluator.bonds
     if bonds is not None:
         bonds.check(model)
-    if fixed is None:
-        fixed = np.zeros(n, dtype=bool)
-        fixed[model.pinned] = True
-    fixed = np.asarray(fixed, dtype=bool)
-    if fixed.shape != (n,):
-        raise SolverInputError(f"`fixed` must be a boolean mask of shape ({n},); got {fixed.shape}.")
+    fixed = fixed_mask(model, fixed)
     if bonds is not None and bonds.n_broken:
         live = model.bonds[bonds.intact]
         deg = np.bincount(live.ravel(), minlength=n)

@@ -530,14 +530,15 @@ for _n, _f in (("cases", _section_cases), ("bounds", _section_bounds), ("resolut
 # ------------------------------------------------------------------------------------------------
 # rendering
 
-_CSS = """
+#: The page's style, one line of rules (the page stays self-contained).
+_CSS = " ".join(rule.strip() for rule in """
 body { font-family: system-ui, sans-serif; max-width: 1150px; margin: 2em auto; padding: 0 1em; color: #222; }
 h1 { font-size: 1.6em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: 0.2em; margin-top: 2em; }
 table { border-collapse: collapse; font-size: 0.8em; margin: 0.5em 0 1.5em; display: block; overflow-x: auto; }
 th, td { border: 1px solid #ddd; padding: 2px 6px; text-align: right; white-space: nowrap; }
 th { background: #f3f3f3; } figure { margin: 1em 0; } img { max-width: 100%; }
 figcaption, .caption { font-size: 0.85em; color: #555; } code { background: #f5f5f5; padding: 0 3px; }
-"""
+""".strip().splitlines())
 _MAX_INLINE_ROWS = 200
 
 

@@ -3,17 +3,18 @@
 import numpy as np
 
 
+def _sizes_and_strain(model, e):
+    """Dimension, particles, volumetric cells and the strain tensor of Voigt ``e`` (zero for None)."""
+    from rve.tensors import strain_tensor_from_voigt
+
+    d = model.dim
+    E = np.zeros((d, d)) if e is None else strain_tensor_from_voigt(e)
+    return d, model.n_particles, max(int(model.n_vcells), 1), E
+
+
 def energy_naive(model, u, e=None):
     """Total energy of one state u (n, d) with Voigt strain e, by explicit loops over bonds/particles."""
-    d = model.dim
-    n = model.n_particles
-    G = max(int(model.n_vcells), 1)
-    if e is None:
-        E = np.zeros((d, d))
-    else:
-        from rve.tensors import strain_tensor_from_voigt
-
-        E = strain_tensor_from_voigt(e)
+    d, n, G, E = _sizes_and_strain(model, e)
     S = np.zeros((n, G))
     P = np.zeros((n, G))
     U = 0.0
@@ -42,15 +43,7 @@ def bond_quantities_naive(model, u, e=None):
     particle's bonds in cell c: dU/d(dl_b) = 2 k_b dl_b + sum_ends 1/2 (w_end P + tau_end S), and
     d(dl_b)/du_j = n_b / 2 = -d(dl_b)/du_i.
     """
-    d = model.dim
-    n = model.n_particles
-    G = max(int(model.n_vcells), 1)
-    if e is None:
-        E = np.zeros((d, d))
-    else:
-        from rve.tensors import strain_tensor_from_voigt
-
-        E = strain_tensor_from_voigt(e)
+    d, n, G, E = _sizes_and_strain(model, e)
     m = model.n_bonds
     dl = np.zeros(m)
     nb = np.zeros((m, d))

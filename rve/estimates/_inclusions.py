@@ -41,11 +41,12 @@ def dilute_spheres(Km: float, Gm: float, Ki: float, Gi: float, phi: float, dim: 
     phi : float
         Inclusion volume (2D: area) fraction in [0, 1].
     dim : {3, 2}
+        Spheres (3) or circular fibres (2).
 
     Returns
     -------
     dict
-        ``K`` and ``G`` [Pa].
+        ``{"K": ..., "G": ...}``, the dilute estimate [Pa].
 
     Notes
     -----
@@ -114,11 +115,12 @@ def mori_tanaka_spheres(Km: float, Gm: float, inclusions, dim: int = 3) -> dict:
         Moduli [Pa] (>= 0; ``0, 0`` is a void) and volume fraction of each inclusion phase; the
         matrix fraction is ``1 - sum phi_i`` (>= 0).
     dim : {3, 2}
+        Spatial dimension.
 
     Returns
     -------
     dict
-        ``K`` and ``G`` [Pa].
+        ``{"K": ..., "G": ...}``, the effective moduli [Pa].
 
     Notes
     -----

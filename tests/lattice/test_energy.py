@@ -25,22 +25,24 @@ def _models():
 MODELS = dict(_models())
 
 
-@pytest.mark.parametrize("name", sorted(MODELS))
-def test_energy_matches_naive_reference(name, rng):
+def _random_state(name, rng):
+    """A model of MODELS, its evaluator and a random small state (u, e)."""
     m = MODELS[name]
-    ev = Evaluator(m)
     u = rng.standard_normal((1, m.n_particles, m.dim)) * 1e-3 * m.spacing
     e = rng.standard_normal((1, 6 if m.dim == 3 else 3)) * 1e-3
+    return m, Evaluator(m), u, e
+
+
+@pytest.mark.parametrize("name", sorted(MODELS))
+def test_energy_matches_naive_reference(name, rng):
+    m, ev, u, e = _random_state(name, rng)
     U = ev.energy(u, e)[0]
     assert U == pytest.approx(energy_naive(m, u[0], e[0]), rel=1e-12)
 
 
 @pytest.mark.parametrize("name", sorted(MODELS))
 def test_forces_are_minus_energy_gradient(name, rng):
-    m = MODELS[name]
-    ev = Evaluator(m)
-    u = rng.standard_normal((1, m.n_particles, m.dim)) * 1e-3 * m.spacing
-    e = rng.standard_normal((1, 6 if m.dim == 3 else 3)) * 1e-3
+    m, ev, u, e = _random_state(name, rng)
     f = ev.forces(u, e)[0]
     h = 1e-4 * m.spacing
     for p, a in [(0, 0), (m.n_particles // 2, 1), (m.n_particles - 1, m.dim - 1)]:

@@ -18,9 +18,9 @@ ROOT = Path(__file__).resolve().parents[2]
 MATS = {"matrix": rve.Isotropic(E=70e9, nu=0.3), "sphere": rve.Isotropic(E=450e9, nu=0.17)}
 
 SCENE = """
-[materials]
-matrix = { type = "isotropic", E = 70e9, nu = 0.3 }
-sphere = { type = "isotropic", E = 450e9, nu = 0.17 }
+[materials]  # Table 4.5.1 from the library (the same as MATS)
+matrix = "composite_matrix"
+sphere = "composite_particle"
 
 [scene]
 type = "spheres"
