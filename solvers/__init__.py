@@ -13,6 +13,8 @@ from .loading import LoadPath, shear, strain_path, stress_path, uniaxial_strain,
 from .implicit import METHODS, PRECONDITIONERS, SolveInfo, solve
 from .operators import StiffnessOperator, assemble_stiffness
 from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPreconditioner
+from .spectral import (SPECTRAL_DISCRETIZATIONS, SpectralHomogenization, spectral_homogenize,
+                       spectral_homogenize_scene, voxelize_scene)
 
 __all__ = [
     "VcpmError", "InputError",
@@ -23,4 +25,6 @@ __all__ = [
     "GrainAMGPreconditioner", "auxiliary_matrix", "StiffnessOperator", "assemble_stiffness", "FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner",
     "fracture", "loading", "FractureResult", "FractureSettings", "FractureState", "LoadPath", "uniaxial_stress",
     "uniaxial_strain", "shear", "strain_path", "stress_path",
+    "spectral_homogenize", "spectral_homogenize_scene", "voxelize_scene", "SpectralHomogenization",
+    "SPECTRAL_DISCRETIZATIONS",
 ]
