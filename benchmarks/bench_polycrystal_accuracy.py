@@ -1,0 +1,184 @@
+"""Benchmark (issue 12): lattice K and G of a polycrystal against the continuum limit of the SAME grains.
+
+Run ``python benchmarks/bench_polycrystal_accuracy.py`` (options ``--crystals Cu Fe``,
+``--seeds 0``, ``--cells 16 24 32``, ``--spectral-res 64 96``; ``--quick`` for a smoke run).
+
+For every crystal (``rve.material``: Cu, Fe, W, Al) and seed the scene is
+``rve.polycrystal(40, crystal, seed=s, hard_core=0.3)`` (random texture; the settings of the
+"Validation table (Cu, Al, Fe, W; issue 3)" in BENCHMARKS.md: bcc lattice, 2 shells, default
+grain-boundary treatment, CG with ``solvers.GrainAMGPreconditioner``), but with the full C
+(6 load cases) instead of ``only="KG"``: a 40-grain aggregate is not isotropic, so which G is
+compared matters (see below).
+
+* **Lattice**: ``lattice.discretize(scene, "bcc", cells)`` and ``solvers.homogenize`` (full C)
+  at each ``--cells``; build (discretize) and solve (AMG setup + CG) wall times, CG iterations,
+  grain-boundary particle fraction.
+* **Continuum**: ``solvers.spectral_homogenize_scene`` (FFT-Galerkin, rotated Willot scheme) on
+  the grain label image (voxel centre -> nearest seed under the periodic minimum image) at the
+  ``--spectral-res`` resolutions. The continuum limit is the first-order Richardson
+  extrapolation of the two finest resolutions (voxel staircase and discretization errors are
+  O(h)); its error estimate is ``|limit - finest|``.
+* Both sides give, from the same full C, ``K`` and ``G`` = the Voigt isotropic projection
+  (``rve.tensors.bulk_shear_from_stiffness``; the main figure, compared with HS), and
+  ``G_4.5.4 = (9 e2.C.e2 - e1.C.e1) / 48`` with ``e1 = (1, 1, 1, 0, 0, 0)``,
+  ``e2 = (-1, 1, 1, 0, 0, 0)``, the G of the two loadings of eq. 4.5.4 (``only="KG"``), which
+  probes one deviatoric mode of this finite, anisotropic sample (for cubic grains
+  ``K = e1.C.e1 / 9`` equals the projection's K).
+
+Reported per lattice run: ``dK`` and ``dG`` in % against the continuum limit, and whether G
+lies inside the Hashin-Shtrikman bounds of a random cubic aggregate (``rve.bounds``). A final
+table states the issue's targets (G within 0.5 % of the continuum at 32 cells, G never outside
+HS from 16 cells, K within 0.2 %) per crystal. The machine may be shared: the load average
+(``os.getloadavg``) is printed beside the times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import warnings
+
+import numpy as np
+
+import lattice
+import rve
+import solvers
+from rve.polycrystal import polycrystal
+from solvers.grain_preconditioner import GrainAMGPreconditioner
+from studies.convergence import richardson
+
+E1 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+E2 = np.array([-1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+GRAINS = 40
+HARD_CORE = 0.3
+TARGET_G_PCT, TARGET_K_PCT, TARGET_CELLS = 0.5, 0.2, 32
+
+
+def load() -> str:
+    return f"load {os.getloadavg()[0]:.2f}"
+
+
+def kg_loadings(C) -> tuple[float, float]:
+    """K and G of the two loadings of eq. 4.5.4 from a full Voigt C (Pa)."""
+    u1, u2 = E1 @ C @ E1, E2 @ C @ E2
+    return float(u1 / 9.0), float((9.0 * u2 - u1) / 48.0)
+
+
+def continuum(scene, resolutions, rtol, discretization) -> dict:
+    rows = []
+    for n in resolutions:
+        t0 = time.perf_counter()
+        r = solvers.spectral_homogenize_scene(scene, n, rtol=rtol, discretization=discretization)
+        rows.append({"n": n, "K": r.K, "G": r.G, "G454": kg_loadings(r.C)[1], "time": time.perf_counter() - t0,
+                     "iters": sum(r.n_iter), "residual": r.residual})
+    a, b = rows[-2], rows[-1]
+    G_lim, G_err = richardson(a["G"], b["G"], a["n"], b["n"])
+    K_lim, K_err = richardson(a["K"], b["K"], a["n"], b["n"])
+    G4_lim, G4_err = richardson(a["G454"], b["G454"], a["n"], b["n"])
+    return {"rows": rows, "G_lim": float(G_lim), "G_err": float(G_err), "K_lim": float(K_lim), "K_err": float(K_err),
+            "G454_lim": float(G4_lim), "G454_err": float(G4_err)}
+
+
+def lattice_run(scene, cells: int, rtol: float) -> dict:
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        model = lattice.discretize(scene, "bcc", cells)
+    t1 = time.perf_counter()
+    M = GrainAMGPreconditioner(model)
+    h = solvers.homogenize(model, method="cg", preconditioner=M, rtol=rtol)
+    t2 = time.perf_counter()
+    return {"cells": cells, "particles": model.n_particles, "gb_fraction": model.info["gb_fraction"],
+            "build": t1 - t0, "solve": t2 - t1, "iters": h.solve_info.n_iter, "K": h.K, "G": h.G,
+            "G454": kg_loadings(h.C)[1], "load": load()}
+
+
+def main(argv=None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--crystals", nargs="+", default=["Cu", "Fe", "W", "Al"])
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--cells", type=int, nargs="+", default=[16, 24, 32, 48])
+    ap.add_argument("--spectral-res", type=int, nargs="+", default=[64, 96],
+                    help="voxel resolutions of the continuum reference (two or more; the two finest extrapolate)")
+    ap.add_argument("--discretization", default="rotated", choices=list(solvers.SPECTRAL_DISCRETIZATIONS))
+    ap.add_argument("--rtol", type=float, default=1e-6, help="lattice CG tolerance")
+    ap.add_argument("--spectral-rtol", type=float, default=1e-8)
+    ap.add_argument("--quick", action="store_true", help="Cu, seed 0, cells 12 16, spectral 24 32 (smoke test)")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.crystals, args.seeds, args.cells, args.spectral_res = ["Cu"], [0], [12, 16], [24, 32]
+    res = sorted(set(args.spectral_res))
+    if len(res) < 2:
+        ap.error("--spectral-res needs at least two resolutions")
+    cells = sorted(set(args.cells))
+    lattice_run(polycrystal(4, rve.material("Cu"), seed=0), 8, args.rtol)  # numba JIT / cache load, not timed
+
+    print(f"# {GRAINS} grains, hard_core {HARD_CORE}, bcc 2 shells, full C; continuum: {args.discretization} "
+          f"FFT-Galerkin at {res} voxels, Richardson from {res[-2]} and {res[-1]}; {os.cpu_count()} cores, {load()}")
+    print()
+    summary = []
+    for name in args.crystals:
+        crystal = rve.material(name)
+        for seed in args.seeds:
+            scene = polycrystal(GRAINS, crystal, seed=seed, hard_core=HARD_CORE)
+            b = rve.bounds(scene)
+            lo, hi, K0 = b["G_hs_lower"], b["G_hs_upper"], b["K_exact_cubic"]
+            ref = continuum(scene, res, args.spectral_rtol, args.discretization)
+            c_rows = ref["rows"]
+            Gc, Kc = ref["G_lim"], ref["K_lim"]
+            print(f"## {name}, seed {seed}: G HS bounds [{lo / 1e9:.3f}, {hi / 1e9:.3f}] GPa, K exact {K0 / 1e9:.3f} GPa")
+            print()
+            print("| continuum voxels | K GPa | G GPa (isotropic part) | G_4.5.4 GPa | CG iters (6 loads) | time s |")
+            print("|---:|---:|---:|---:|---:|---:|")
+            for r in c_rows:
+                print(f"| {r['n']}^3 | {r['K'] / 1e9:.3f} | {r['G'] / 1e9:.4f} | {r['G454'] / 1e9:.4f} | {r['iters']} | "
+                      f"{r['time']:.1f} |")
+            print(f"| limit | {Kc / 1e9:.3f} | **{Gc / 1e9:.4f}** ± {ref['G_err'] / 1e9:.4f} "
+                  f"({100 * ref['G_err'] / Gc:.3f} %) | {ref['G454_lim'] / 1e9:.4f} ± {ref['G454_err'] / 1e9:.4f} | | "
+                  f"{load()} |")
+            inside_c = lo <= Gc <= hi
+            print()
+            print(f"continuum G {'inside' if inside_c else 'OUTSIDE'} HS; change {res[-2]}->{res[-1]} voxels: "
+                  f"{100 * (c_rows[-1]['G'] / c_rows[-2]['G'] - 1):+.3f} %; K - K_exact: {100 * (Kc / K0 - 1):+.2e} %")
+            print()
+            print("| cells | particles | GB frac | build s | solve s | CG iters | K GPa | dK % | G GPa | dG % | G in HS | "
+                  "dG_4.5.4 % | load |")
+            print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|")
+            runs = []
+            for c in cells:
+                r = lattice_run(scene, c, args.rtol)
+                runs.append(r)
+                inside = lo <= r["G"] <= hi
+                print(f"| {c} | {r['particles']} | {r['gb_fraction']:.3f} | {r['build']:.1f} | {r['solve']:.1f} | "
+                      f"{r['iters']} | {r['K'] / 1e9:.3f} | {100 * (r['K'] / Kc - 1):+.3f} | {r['G'] / 1e9:.3f} | "
+                      f"{100 * (r['G'] / Gc - 1):+.3f} | {'yes' if inside else 'NO'} | "
+                      f"{100 * (r['G454'] / ref['G454_lim'] - 1):+.3f} | {r['load']} |", flush=True)
+            if len(runs) >= 2:
+                a, z = runs[-2], runs[-1]
+                G_l, _ = richardson(a["G"], z["G"], a["cells"], z["cells"])
+                K_l, _ = richardson(a["K"], z["K"], a["cells"], z["cells"])
+                print(f"| {a['cells']}->{z['cells']} limit | | | | | | {K_l / 1e9:.3f} | {100 * (K_l / Kc - 1):+.3f} | "
+                      f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | {'yes' if lo <= G_l <= hi else 'NO'} | | |")
+            print(flush=True)
+            summary.append((name, seed, runs, Gc, Kc, lo, hi, inside_c))
+
+    print("## Issue 12 targets")
+    print()
+    print(f"| crystal | seed | max abs dK % (all cells) | dG % at {TARGET_CELLS} cells | G inside HS at every cells >= 16 | "
+          "continuum G inside HS |")
+    print("|---|---:|---:|---:|:---:|:---:|")
+    for name, seed, runs, Gc, Kc, lo, hi, inside_c in summary:
+        dK = max(abs(100 * (r["K"] / Kc - 1)) for r in runs)
+        at = [r for r in runs if r["cells"] == TARGET_CELLS]
+        dG = f"{100 * (at[0]['G'] / Gc - 1):+.3f} ({'met' if abs(100 * (at[0]['G'] / Gc - 1)) <= TARGET_G_PCT else 'NOT met'})" \
+            if at else "not run"
+        hs = [lo <= r["G"] <= hi for r in runs if r["cells"] >= 16]
+        print(f"| {name} | {seed} | {dK:.3f} ({'met' if dK <= TARGET_K_PCT else 'NOT met'}) | {dG} | "
+              f"{'yes' if hs and all(hs) else 'NO'} | {'yes' if inside_c else 'NO'} |")
+    print()
+    print(f"finished, {load()}")
+
+
+if __name__ == "__main__":
+    main()
