@@ -1,7 +1,9 @@
 """Benchmark (issue 12): lattice K and G of a polycrystal against the continuum limit of the SAME grains.
 
 Run ``python benchmarks/bench_polycrystal_accuracy.py`` (options ``--crystals Cu Fe``,
-``--seeds 0``, ``--cells 16 24 32``, ``--spectral-res 64 96``; ``--quick`` for a smoke run).
+``--seeds 0``, ``--cells 16 24 32``, ``--spectral-res 64 96``; ``--quick`` for a smoke run;
+``--convergence 16 24 32 48 64 96`` prints instead the continuum K, G of the first crystal and
+seed at these resolutions for both discretizations of ``solvers.spectral``).
 
 For every crystal (``rve.material``: Cu, Fe, W, Al) and seed the scene is
 ``rve.polycrystal(40, crystal, seed=s, hard_core=0.3)`` (random texture; the settings of the
@@ -80,6 +82,23 @@ def continuum(scene, resolutions, rtol, discretization) -> dict:
             "G454_lim": float(G4_lim), "G454_err": float(G4_err)}
 
 
+def convergence(name: str, seed: int, resolutions, rtol: float) -> None:
+    """Continuum G against the voxel resolution for both discretizations (no lattice runs)."""
+    scene = polycrystal(GRAINS, rve.material(name), seed=seed, hard_core=HARD_CORE)
+    b = rve.bounds(scene)
+    print(f"# spectral convergence: {name}, seed {seed}, {GRAINS} grains; G HS bounds [{b['G_hs_lower'] / 1e9:.3f}, "
+          f"{b['G_hs_upper'] / 1e9:.3f}] GPa; {os.cpu_count()} cores, {load()}")
+    print()
+    print("| voxels | discretization | K GPa | G GPa (isotropic part) | G_4.5.4 GPa | CG iters (6 loads) | time s | load |")
+    print("|---:|---|---:|---:|---:|---:|---:|---:|")
+    for n in sorted(set(resolutions)):
+        for disc in solvers.SPECTRAL_DISCRETIZATIONS:
+            t0 = time.perf_counter()
+            r = solvers.spectral_homogenize_scene(scene, n, rtol=rtol, discretization=disc)
+            print(f"| {n}^3 | {disc} | {r.K / 1e9:.3f} | {r.G / 1e9:.4f} | {kg_loadings(r.C)[1] / 1e9:.4f} | {sum(r.n_iter)} | "
+                  f"{time.perf_counter() - t0:.1f} | {load()} |", flush=True)
+
+
 def lattice_run(scene, cells: int, rtol: float) -> dict:
     t0 = time.perf_counter()
     with warnings.catch_warnings():
@@ -104,10 +123,15 @@ def main(argv=None) -> None:
     ap.add_argument("--discretization", default="rotated", choices=list(solvers.SPECTRAL_DISCRETIZATIONS))
     ap.add_argument("--rtol", type=float, default=1e-6, help="lattice CG tolerance")
     ap.add_argument("--spectral-rtol", type=float, default=1e-8)
+    ap.add_argument("--convergence", type=int, nargs="+", default=None, metavar="N",
+                    help="only the continuum: first crystal and seed at these voxel resolutions, both discretizations")
     ap.add_argument("--quick", action="store_true", help="Cu, seed 0, cells 12 16, spectral 24 32 (smoke test)")
     args = ap.parse_args(argv)
     if args.quick:
         args.crystals, args.seeds, args.cells, args.spectral_res = ["Cu"], [0], [12, 16], [24, 32]
+    if args.convergence:
+        convergence(args.crystals[0], args.seeds[0], args.convergence, args.spectral_rtol)
+        return
     res = sorted(set(args.spectral_res))
     if len(res) < 2:
         ap.error("--spectral-res needs at least two resolutions")
