@@ -103,6 +103,9 @@ __all__ = [
 #: Accepted values of ``discretization`` (first = default).
 SPECTRAL_DISCRETIZATIONS = ("rotated", "fourier")
 
+#: CG iterations per load case unless ``maxiter`` is given.
+DEFAULT_MAXITER = 2000
+
 #: Largest image accepted (voxels): 256**3 voxels need about 6 GB of CG vectors in 3D.
 MAX_VOXELS = 256**3
 
@@ -415,7 +418,8 @@ def spectral_homogenize(image, *, voxel_size=1.0, discretization: str = "rotated
     rtol : float
         Relative CG tolerance ``|G sigma| <= rtol |G C E|`` of every load case.
     maxiter : int, optional
-        CG iterations per load case (default ``max(200, 20 * max(shape))``).
+        CG iterations per load case (default 2000; polycrystals of cubic metals need 15-25, a
+        two-phase image of contrast 1e3 about 250 at ``rtol=1e-7``).
 
     Returns
     -------
@@ -439,7 +443,7 @@ def spectral_homogenize(image, *, voxel_size=1.0, discretization: str = "rotated
     solid = np.isin(labels, np.flatnonzero(~void))
     if not solid.any():
         raise SolverInputError("`labels` selects only void voxels (label -1 or zero stiffness); nothing to homogenize.")
-    maxiter = int(maxiter) if maxiter is not None else max(200, 20 * max(shape))
+    maxiter = int(maxiter) if maxiter is not None else DEFAULT_MAXITER
     w = _mandel_weights(nv)
     CM = Cl * w[None, :, None] * w[None, None, :]
     law = _Law(labels, CM, void)
@@ -479,6 +483,7 @@ def spectral_homogenize(image, *, voxel_size=1.0, discretization: str = "rotated
     wall = time.perf_counter() - t0
     asym = float(np.abs(S - S.T).max() / np.abs(S).max())
     C = 0.5 * (S + S.T)
+    C.setflags(write=False)
     K, G = bulk_shear_from_stiffness(C)
     info = {"rtol": float(rtol), "maxiter": maxiter, "n_labels": int(np.sum(used >= 0)),
             "void_fraction": float(1.0 - solid.mean())}

@@ -153,7 +153,7 @@ def test_voxels_scene_equals_direct_call():
 def test_random_two_phase_contrast_1e3_is_symmetric_pd_and_inside_voigt_reuss(disc):
     lab = two_phase_labels((10, 10, 10), seed=1, fraction=0.4)
     Cl = np.array([ISO, 1e3 * tensors.isotropic_stiffness(70e9, 0.2)])
-    r = spectral_homogenize((lab, Cl), discretization=disc, rtol=1e-7, maxiter=5000)
+    r = spectral_homogenize((lab, Cl), discretization=disc, rtol=1e-7)  # default maxiter suffices
     CV, CR = _voigt_reuss(lab, Cl)
     assert r.asymmetry < 1e-6
     assert np.linalg.eigvalsh(r.C)[0] > 0
