@@ -28,7 +28,8 @@ compared matters (see below).
   ``K = e1.C.e1 / 9`` equals the projection's K).
 
 Reported per lattice run: ``dK`` and ``dG`` in % against the continuum limit, and whether G
-lies inside the Hashin-Shtrikman bounds of a random cubic aggregate (``rve.bounds``). A final
+lies inside the Hashin-Shtrikman bounds of a random cubic aggregate (``rve.bounds``; relative
+slack ``HS_SLACK = 1e-6``, W's bounds being 5e-8 apart). A final
 table states the issue's targets (G within 0.5 % of the continuum at 32 cells, G never outside
 HS from 16 cells, K within 0.2 %) per crystal. The machine may be shared: the load average
 (``os.getloadavg``) is printed beside the times.
@@ -55,6 +56,15 @@ E2 = np.array([-1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 GRAINS = 40
 HARD_CORE = 0.3
 TARGET_G_PCT, TARGET_K_PCT, TARGET_CELLS = 0.5, 0.2, 32
+#: Relative slack of the "inside HS" test: W's HS bounds are 5e-8 apart (Zener ratio 1.01), so a
+#: continuum G correct to 1e-7 would otherwise read as outside. The continuum uses its own error
+#: estimate when that is larger.
+HS_SLACK = 1e-6
+
+
+def inside_hs(G: float, lo: float, hi: float, slack: float = 0.0) -> bool:
+    tol = max(slack, HS_SLACK * G)
+    return lo - tol <= G <= hi + tol
 
 
 def load() -> str:
@@ -161,7 +171,7 @@ def main(argv=None) -> None:
             print(f"| limit | {Kc / 1e9:.3f} | **{Gc / 1e9:.4f}** ± {ref['G_err'] / 1e9:.4f} "
                   f"({100 * ref['G_err'] / Gc:.3f} %) | {ref['G454_lim'] / 1e9:.4f} ± {ref['G454_err'] / 1e9:.4f} | | "
                   f"{load()} |")
-            inside_c = lo <= Gc <= hi
+            inside_c = inside_hs(Gc, lo, hi, ref["G_err"])
             print()
             print(f"continuum G {'inside' if inside_c else 'OUTSIDE'} HS; change {res[-2]}->{res[-1]} voxels: "
                   f"{100 * (c_rows[-1]['G'] / c_rows[-2]['G'] - 1):+.3f} %; K - K_exact: {100 * (Kc / K0 - 1):+.2e} %")
@@ -173,7 +183,7 @@ def main(argv=None) -> None:
             for c in cells:
                 r = lattice_run(scene, c, args.rtol)
                 runs.append(r)
-                inside = lo <= r["G"] <= hi
+                inside = inside_hs(r["G"], lo, hi)
                 print(f"| {c} | {r['particles']} | {r['gb_fraction']:.3f} | {r['build']:.1f} | {r['solve']:.1f} | "
                       f"{r['iters']} | {r['K'] / 1e9:.3f} | {100 * (r['K'] / Kc - 1):+.3f} | {r['G'] / 1e9:.3f} | "
                       f"{100 * (r['G'] / Gc - 1):+.3f} | {'yes' if inside else 'NO'} | "
@@ -183,7 +193,7 @@ def main(argv=None) -> None:
                 G_l, _ = richardson(a["G"], z["G"], a["cells"], z["cells"])
                 K_l, _ = richardson(a["K"], z["K"], a["cells"], z["cells"])
                 print(f"| {a['cells']}->{z['cells']} limit | | | | | | {K_l / 1e9:.3f} | {100 * (K_l / Kc - 1):+.3f} | "
-                      f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | {'yes' if lo <= G_l <= hi else 'NO'} | | |")
+                      f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | {'yes' if inside_hs(G_l, lo, hi) else 'NO'} | | |")
             print(flush=True)
             summary.append((name, seed, runs, Gc, Kc, lo, hi, inside_c))
 
@@ -197,7 +207,7 @@ def main(argv=None) -> None:
         at = [r for r in runs if r["cells"] == TARGET_CELLS]
         dG = f"{100 * (at[0]['G'] / Gc - 1):+.3f} ({'met' if abs(100 * (at[0]['G'] / Gc - 1)) <= TARGET_G_PCT else 'NOT met'})" \
             if at else "not run"
-        hs = [lo <= r["G"] <= hi for r in runs if r["cells"] >= 16]
+        hs = [inside_hs(r["G"], lo, hi) for r in runs if r["cells"] >= 16]
         print(f"| {name} | {seed} | {dK:.3f} ({'met' if dK <= TARGET_K_PCT else 'NOT met'}) | {dG} | "
               f"{'yes' if hs and all(hs) else 'NO'} | {'yes' if inside_c else 'NO'} |")
     print()
