@@ -58,6 +58,19 @@ integer wave numbers in ``[-n/2, n/2)``; on even grids the Nyquist component ``k
 sharp interfaces and its effective stiffness converges more slowly with the voxel size; it is
 kept for comparison (``benchmarks/bench_polycrystal_accuracy.py`` measures both).
 
+Measured convergence with the voxel resolution (``benchmarks/bench_polycrystal_accuracy.py
+--convergence``; Cu, 40 grains, seed 0, ``hard_core=0.3``, rtol 1e-8; G = isotropic part of C
+in GPa; K is exact at every resolution, see below)::
+
+    voxels      16^3     24^3     32^3     48^3     64^3     96^3
+    rotated   48.4227  48.4111  48.4177  48.4069  48.4045  48.4036
+    fourier   48.3990  48.3982  48.4090  48.4009  48.4003  48.4008
+
+The staircase of the grain boundaries makes the convergence irregular at coarse grids; at
+96^3 the two schemes differ by 0.006 % and the rotated one moves by 0.002 % from 64^3. The G of
+the single (-1, 1, 1) loading (eq. 4.5.4), which depends more on the local boundary geometry,
+moves by 0.024 % from 64^3 to 96^3 (both schemes within 0.015 % of each other at 96^3).
+
 Both discretizations are exact for a laminate whose layers are aligned with a grid axis (odd
 grids for ``"fourier"``): the exact laminate strain depends on one coordinate only, and at
 ``xi = xi_j e_j`` both give ``n = e_j``, the continuum compatibility. Both lie between the
