@@ -38,9 +38,11 @@ left out and it is counted as ``one_sided_particles``). ``eps`` trades the resid
 and ``_REG = 0.03`` gives -0.10 % at 32 cells. (Without ``eps`` the same model needs thousands of
 CG iterations: the springs of near-one-sided stars go to zero.)
 
-``affine_balance`` puts the residual forces of all strain modes (hydrostatic first, then an
-orthogonal deviatoric basis scaled by ``_DEV_WEIGHT``) into the least-squares term, for
-(nearly) isotropic crystals, where every uniform strain is the exact solution. Each mode ``m``
+``affine_balance`` puts the residual forces of all strain modes (hydrostatic first, then a
+deviatoric basis orthonormal in the strain-tensor inner product, scaled by ``_DEV_WEIGHT``) into
+the least-squares term, for (nearly) isotropic crystals, where every uniform strain is the exact
+solution. The orthonormal basis makes the term rotation invariant (``isotropic_modes``): a
+polycrystal and the same polycrystal with its axes permuted give the permuted ``C``. Each mode ``m``
 has bond strains ``s_mb = n_b . e_m . n_b`` (1 for the hydrostatic one), the springs become
 ``k0 exp(-mu - 2 sum_m s_mb (B lam_m)_b / l_b)``, and the Newton matrix couples the mode fields
 through one bond product.
@@ -81,8 +83,18 @@ _UNBALANCED = 1e-2
 #: A converged balance whose common log-factor ``mu`` exceeds this is degenerate (raises).
 _MAX_LOG_FACTOR = 10.0
 
-#: Scale of the deviatoric modes in the affine balance (their least-squares weight is its square).
-_DEV_WEIGHT = 0.25
+#: Scale of the orthonormal deviatoric modes in the affine balance (their least-squares weight is
+#: its square; the hydrostatic mode ``(1, 1, 1)`` has tensor norm sqrt 3). Measured on W (8 grains,
+#: seed 1, hard core 0.3, 16 cells; K and G = isotropic part of the full C against the exact
+#: values; the hydrostatic balance alone: -0.040 % / -3.79 %)::
+#:
+#:     weight   0.1      0.2      0.3      0.4      0.6
+#:     K err   -0.043   -0.055   -0.080   -0.118   -0.235  %
+#:     G err   -3.20    -2.60    -2.26    -2.06    -1.81   %
+#:
+#: 0.3 is better in both than the former, rotation-dependent basis (-0.093 % / -2.42 %); a larger
+#: weight trades K for G.
+_DEV_WEIGHT = 0.3
 
 #: Stars whose bonds lie within ``_OPEN_STAR`` of a half-space (min_v max_b n_b . v) are not balanced.
 _OPEN_STAR = 0.1
@@ -213,13 +225,30 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
     return _balance(model, stiffness, active, hydrostatic_voigt(model.dim)[None], tol, max_iter, "hydrostatic")
 
 
+def strain_metric(dim: int) -> np.ndarray:
+    """Diagonal of the strain-tensor (Frobenius) inner product in Voigt engineering-shear form:
+    ``eps : eps' = e . diag(W) e'`` with ``W = (1, 1, 1, 1/2, 1/2, 1/2)`` (2D: ``(1, 1, 1/2)``),
+    since a shear entry ``gamma = 2 eps_ij`` appears twice in the tensor."""
+    return np.r_[np.ones(dim), np.full(3 if dim == 3 else 1, 0.5)]
+
+
 def isotropic_modes(dim: int) -> np.ndarray:
-    """Hydrostatic strain first, then an orthogonal (not normalized) deviatoric basis (Voigt,
-    engineering shear)."""
+    """Hydrostatic strain ``e_h`` first (unnormalized), then a deviatoric basis orthonormal in the
+    strain-tensor inner product (Voigt, engineering shear; :func:`strain_metric`).
+
+    ``(1, -1, 0)/sqrt 2``, ``(1, 1, -2)/sqrt 6`` and the shears ``gamma = sqrt 2`` (tensor entries
+    ``eps_ij = eps_ji = 1/sqrt 2``) in 3D, ``(1, -1)/sqrt 2`` and ``gamma = sqrt 2`` in 2D. So
+    ``sum_m e_m e_m^T diag(W)`` over the deviatoric rows is the deviatoric projector, which every
+    rotation of the sample commutes with: a least-squares term ``sum_m |r(e_m)|^2`` of a linear
+    residual ``r`` is the same for every orthonormal deviatoric basis, hence rotation invariant
+    (the unnormalized basis of unit Voigt entries weighted the axial modes 4 to 12 times the
+    shears, and ``z`` differently from ``x`` and ``y``).
+    """
+    r2, r6 = np.sqrt(2.0), np.sqrt(6.0)
     if dim == 3:
-        return np.array([[1, 1, 1, 0, 0, 0], [1, -1, 0, 0, 0, 0], [1, 1, -2, 0, 0, 0],
-                         [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0], [0, 0, 0, 0, 0, 1]], float)
-    return np.array([[1, 1, 0], [1, -1, 0], [0, 0, 1]], float)
+        return np.array([[1, 1, 1, 0, 0, 0], [1 / r2, -1 / r2, 0, 0, 0, 0], [1 / r6, 1 / r6, -2 / r6, 0, 0, 0],
+                         [0, 0, 0, r2, 0, 0], [0, 0, 0, 0, r2, 0], [0, 0, 0, 0, 0, r2]], float)
+    return np.array([[1, 1, 0], [1 / r2, -1 / r2, 0], [0, 0, r2]], float)
 
 
 def affine_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-4,

@@ -106,23 +106,27 @@ does not sit on one global lattice:
    and ``G`` converges from below at first order in ``1 / cells`` (``studies.polycrystal``).
    Only when the grains are (nearly) isotropic is every uniform strain the exact solution;
    ``'affine'`` then balances the residual forces of all six strain modes together
-   (``lattice.gb_balance.affine_balance``, deviatoric modes scaled by 1/4, i.e. 1/16 of the
-   hydrostatic least-squares weight) and ``'auto'`` picks it when the crystal's Voigt and Reuss shear moduli
+   (``lattice.gb_balance.affine_balance``: a deviatoric basis orthonormal in the strain-tensor
+   inner product, so that the balance and ``C`` are rotation invariant, scaled by
+   ``_DEV_WEIGHT = 0.3``) and ``'auto'`` picks it when the crystal's Voigt and Reuss shear moduli
    differ by less than ``AFFINE_GAP = 1e-3`` and the Poisson's ratio is at most
    ``AFFINE_MAX_POISSON = 0.35`` (W; above it the affine balance over-stiffens shear). With
    springs alone the six modes ask for ten
    conditions per particle, more than its bonds can meet, so the shear residual is only reduced:
-   measured on W (8 grains, seed 1, hard core 0.3; K and G error against the isotropic moduli)::
+   measured on W (8 grains, seed 1, hard core 0.3; K and G (isotropic part of the full C) error
+   against the isotropic moduli)::
 
        cells  compensation   K err     G err
           16  balance        -0.04 %   -3.79 %
-          16  affine         -0.09 %   -2.42 %
+          16  affine         -0.08 %   -2.26 %
           24  balance        -0.02 %   -2.50 %
-          24  affine         -0.06 %   -1.58 %
+          24  affine         -0.05 %   -1.48 %
 
-   (a larger deviatoric weight trades K for G: scale 1.0 gives -0.89 % / -1.82 % at 16 cells).
+   (a larger deviatoric weight trades K for G, ``lattice.gb_balance._DEV_WEIGHT``; the former,
+   rotation-dependent basis gave -0.09 % / -2.42 % and -0.06 % / -1.58 %).
    The boundary error of G grows away from the Cauchy value nu = 1/4 (isotropic grains, 4
-   grains, 12 cells, two loadings: -15.6 % at nu = -0.5, -4.0 % at 0.3; BENCHMARKS.md), and for
+   grains, 12 cells, two loadings: -15.0 % at nu = -0.5; BENCHMARKS.md has the former basis's
+   -15.6 % and -4.0 % at 0.3), and for
    nearly incompressible grains (nu = 0.49: the springs carry 3 % of the hydrostatic energy)
    positive springs cannot balance the boundary's volumetric forces: the build raises
    ``lattice.BalanceError`` rather than return a degenerate model.

@@ -216,7 +216,7 @@ def _relaxation(m):
 
 def test_affine_balance_reduces_the_shear_relaxation_and_keeps_the_hydrostatic_energy(w_pair):
     """The boundary relaxation (affine energy minus the solved one) is what makes G soft; balancing
-    all six modes cuts it in shear (measured 0.07 / 0.064 / 0.069 -> 0.052 / 0.046 / 0.059)."""
+    all six modes cuts it in shear (measured 0.072 / 0.064 / 0.069 -> 0.050 / 0.044 / 0.049)."""
     p, hyd, aff = w_pair
     r_h, r_a = _relaxation(hyd), _relaxation(aff)
     print("relaxed fraction of the affine energy: hydrostatic balance", np.round(r_h, 4),
@@ -235,7 +235,8 @@ def test_affine_balance_reduces_the_shear_relaxation_and_keeps_the_hydrostatic_e
 
 def test_affine_balance_reduces_the_shear_deficit_of_an_isotropic_polycrystal():
     """Isotropic grains: the exact polycrystal is the crystal, so every error is the boundary's
-    (measured at 12 cells: G -2.47 % with the hydrostatic balance, -1.75 % with the affine one)."""
+    (measured at 12 cells, G of the 'KG' loading: -2.47 % with the hydrostatic balance, -0.23 %
+    with the affine one; -1.75 % with its former, rotation-dependent deviatoric basis)."""
     iso = rve.Isotropic(E=200e9, nu=0.3)
     p = polycrystal(6, iso, seed=3, hard_core=0.3)
     K0, G0 = rve.bounds(p)["K_voigt"], rve.bounds(p)["G_voigt"]
@@ -277,7 +278,7 @@ def test_near_incompressible_grains_raise_a_balance_error_naming_the_spring_shar
         _build(p, "bcc", 8, boundaries={"compensation": comp})
 
 
-@pytest.mark.parametrize("nu, comp, measured", [(-0.5, "affine", (-24.2, -15.7)), (0.45, "balance", (10.6, -2.3))])
+@pytest.mark.parametrize("nu, comp, measured", [(-0.5, "affine", (-23.5, -15.0)), (0.45, "balance", (10.6, -2.3))])
 def test_auxetic_and_high_poisson_grains_K_exact_and_G_error_shrinks(nu, comp, measured):
     """Isotropic grains (exact answer: the crystal). K stays within 1 %; the boundary error of G,
     large far from nu = 1/4 (measured G error at 8 / 12 cells: ``measured`` %), falls with
@@ -315,3 +316,100 @@ def test_optional_3d_gap_filling_adds_distant_sites_and_helps_K_and_G():
     r_nn = np.sqrt(3) / 2 * m.spacing  # bcc nearest-neighbour distance
     assert len(cKDTree(m.positions, boxsize=p.box).query_pairs(0.6 * r_nn * (1 - 1e-9))) == 0  # no overlap
     assert abs(res[True][0]) < abs(res[False][0]) and res[True][1] > res[False][1]
+
+
+# -- rotation invariance of the affine balance (issue 12) ----------------------------------------
+
+
+def _voigt_strain_rotation(R):
+    """Matrix T with T e = voigt(R eps(e) R^T) (engineering shear), column by column."""
+    from rve.tensors import strain_tensor_from_voigt, strain_voigt_from_tensor
+
+    n = 6 if R.shape[0] == 3 else 3
+    return np.stack([strain_voigt_from_tensor(R @ strain_tensor_from_voigt(e) @ R.T) for e in np.eye(n)], axis=1)
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_isotropic_modes_are_an_orthonormal_deviatoric_basis_whose_sum_is_rotation_invariant(dim):
+    """sum_m e_m e_m^T over the deviatoric modes is the deviatoric projector (in the tensor
+    inner product), so it commutes with every rotation; the former basis of unit Voigt entries
+    (tensor norms^2 2, 6 and 1/2) does not, which made the affine balance favour some axes."""
+    from lattice.gb_balance import isotropic_modes, strain_metric
+    from scipy.spatial.transform import Rotation
+
+    W = np.diag(strain_metric(dim))
+    modes = isotropic_modes(dim)
+    eh, dev = modes[0], modes[1:]
+    assert np.array_equal(eh, hydrostatic_voigt(dim))
+    assert np.allclose(dev @ W @ dev.T, np.eye(dim * (dim + 1) // 2 - 1), atol=1e-14)  # orthonormal
+    assert np.allclose(dev @ W @ eh, 0.0, atol=1e-14)  # traceless
+    n = eh.size
+    proj = np.eye(n) - np.outer(eh, eh) @ W / dim  # deviatoric projector on Voigt strains
+    assert np.allclose(dev.T @ dev @ W, proj, atol=1e-14)
+    old = (np.array([[1, -1, 0, 0, 0, 0], [1, 1, -2, 0, 0, 0], [0, 0, 0, 1, 0, 0], [0, 0, 0, 0, 1, 0],
+                     [0, 0, 0, 0, 0, 1]], float) if dim == 3 else np.array([[1, -1, 0], [0, 0, 1]], float))
+    rots = (Rotation.random(5, random_state=0).as_matrix() if dim == 3
+            else [rve.tensors.rotation_matrix_2d(t) for t in (0.3, 0.7854, 2.0)])
+    for R in rots:
+        T = _voigt_strain_rotation(np.asarray(R))
+        for basis, invariant in ((dev, True), (old, False)):
+            S = basis.T @ basis
+            assert np.allclose(T @ S @ T.T, S, atol=1e-12) == invariant
+
+
+P_CYCLIC = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])  # x' = P x: (x, y, z) -> (y, z, x)
+
+
+def _permuted_pair(crystal, n, seed):
+    """A polycrystal of explicit seeds and orientations, and its image under x' = P x (seeds P s,
+    orientations P R): every grain's lattice maps exactly onto the image's."""
+    from rve.tensors import euler_from_matrix, rotation_matrix
+
+    rng = np.random.default_rng(seed)
+    pts = rng.random((n, 3))
+    angles = np.stack([rng.uniform(0, 2 * np.pi, n), np.arccos(rng.uniform(-1, 1, n)), rng.uniform(0, 2 * np.pi, n)], 1)
+    angles_p = np.array([euler_from_matrix(P_CYCLIC @ R) for R in rotation_matrix(angles)])
+    return (polycrystal(n, crystal, points=pts, orientations=angles),
+            polycrystal(n, crystal, points=pts @ P_CYCLIC.T, orientations=angles_p))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("crystal, comp", [("W", "none"), ("W", "auto"), ("W", "affine"), ("W", "balance"),
+                                           ("W", "energy"), ("Cu", "auto"), ("Cu", "affine")])
+def test_polycrystal_with_permuted_axes_gives_the_permuted_stiffness(crystal, comp):
+    """Issue 12: C of the permuted polycrystal is P C P^T for every compensation. 'none' checks
+    the construction (the same particles, permuted: measured 2e-15); the balances converge to a
+    Newton tolerance (measured 1e-9 to 1e-8). With the former deviatoric basis the affine
+    balance (the 'auto' choice for W) was off by 5.8e-2 here (11.4 GPa for W at 32 cells)."""
+    from rve.tensors import rotate_stiffness
+
+    a, b = _permuted_pair(METALS[crystal], 8, 1)
+    C = []
+    for scene in (a, b):
+        m = _build(scene, "bcc", 8, boundaries={"compensation": comp})
+        C.append(solvers.homogenize(m, method="direct").C)
+    if comp == "auto":
+        assert m.info["gb_compensation"] == ("affine" if crystal == "W" else "balance")
+    err = np.abs(rotate_stiffness(C[0], P_CYCLIC) - C[1]).max() / np.abs(C[1]).max()
+    print(f"{crystal} {comp}: permuted C mismatch {err:.2e}")
+    assert err < (1e-10 if comp == "none" else 1e-4)
+    assert np.abs(C[0] - C[1]).max() / np.abs(C[1]).max() > 1e-3  # the two models differ unpermuted
+
+
+def test_2d_polycrystal_mirrored_across_the_diagonal_gives_the_mirrored_stiffness():
+    """2D: swapping x and y (seeds swapped, angle theta -> pi/2 - theta, which maps the hex
+    lattice onto itself) permutes C, for the affine balance (forced: 'auto' picks 'balance' for
+    plane-strain W, whose in-plane Poisson's ratio exceeds AFFINE_MAX_POISSON). A mirror keeps
+    the former basis invariant too; its 2D rotation defect is the modes test's."""
+    from rve.tensors import rotate_stiffness
+
+    S = np.array([[0.0, 1.0], [1.0, 0.0]])
+    rng = np.random.default_rng(2)
+    pts, th = rng.random((6, 2)), rng.uniform(0, 2 * np.pi, 6)
+    C = []
+    for p, t in ((pts, th), (pts[:, ::-1], np.pi / 2 - th)):
+        m = _build(polycrystal(6, METALS["W"], dim=2, points=p, orientations=t), "hex", 12,
+                   boundaries={"compensation": "affine"})
+        C.append(solvers.homogenize(m, method="direct").C)
+    err = np.abs(rotate_stiffness(C[0], S) - C[1]).max() / np.abs(C[1]).max()
+    assert err < 1e-4
