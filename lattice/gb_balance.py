@@ -68,8 +68,9 @@ from . import _kernels_graph
 from .energy import Evaluator, affine_matrix, elongation_matrix
 from .model import ParticleModel
 
-__all__ = ["BalanceError", "affine_balance", "hydrostatic_balance", "hydrostatic_voigt", "is_hydrostatically_isotropic",
-           "isotropic_modes"]
+__all__ = ["BalanceError", "BoundaryBalanceWarning", "RELAXATION_WARN", "affine_balance", "hydrostatic_balance",
+           "hydrostatic_relaxation", "hydrostatic_voigt", "is_hydrostatically_isotropic", "isotropic_modes",
+           "strain_metric"]
 
 _MAX_CG = 500
 #: Relative tolerance of the inexact Newton solves (the line search guards the steps).
@@ -114,6 +115,64 @@ def _sphere_directions(d: int, n: int = 400) -> np.ndarray:
 
 class BalanceError(ConvergenceError, ValueError):
     """The boundary springs could not be balanced (see the message for the residual and the fix)."""
+
+
+class BoundaryBalanceWarning(UserWarning):
+    """A balanced polycrystal still relaxes under the hydrostatic patch test: its K (and C) is
+    too soft by the share :func:`hydrostatic_relaxation` reports (too few lattice spacings, or the
+    periodic seam of a grain that meets its own image)."""
+
+
+#: Conjugate-gradient steps of :func:`hydrostatic_relaxation`. The residual forces sit on the
+#: boundaries and relax locally: measured, 30 steps give 21.50 / 27.15 / 3.16 % of the solved
+#: K deficits 21.53 / 27.48 / 3.16 % (Cu, 1 grain at 8 and 12 cells, 2 grains at 8 cells).
+_CHECK_CG = 30
+
+#: ``lattice.discretize`` warns (:class:`BoundaryBalanceWarning`) when the balanced boundaries
+#: relax more than this share of the hydrostatic energy (= the K deficit, at least).
+RELAXATION_WARN = 0.01
+
+
+def hydrostatic_relaxation(model: ParticleModel, steps: int = _CHECK_CG) -> float:
+    """Share of the affine hydrostatic energy that relaxing the residual forces releases (a lower bound).
+
+    The energy is quadratic, ``U(u) = U_a - F . u + 1/2 u . H u`` (``U_a`` and ``F`` the energy and
+    forces of the affine hydrostatic state, ``H`` the periodic stiffness), so the relaxed energy
+    is ``U_a - max_u (F . u - 1/2 u . H u)`` and any trial ``u`` gives a lower bound of the
+    release; ``steps`` conjugate-gradient steps on ``H u = F`` (from ``u = 0``) give the trial.
+    After a balance ``U_a`` is the crystal's ``1/2 e_h . C e_h V``, so the homogenized bulk
+    modulus is ``K = K_crystal (1 - release)``: the result is a lower bound of the relative K
+    deficit (``lattice.grains`` warns above ``RELAXATION_WARN``).
+    """
+    d = model.dim
+    ev = Evaluator(model)
+    dl = (affine_matrix(model) @ hydrostatic_voigt(d))[None]
+    U = float(ev.energy_of(dl)[0])
+    g = ev.bond_gradient(dl)
+    F = ev.forces_from_gradient(g)[0]
+    F -= F.mean(axis=0)  # the net force is round-off; keep F off the rigid translations (H's null space)
+    if float(np.abs(F).max(initial=0.0)) <= 1e-10 * float(np.abs(g).max(initial=0.0)):
+        return 0.0  # balanced to round-off (a perfect lattice)
+    u = np.zeros_like(F)
+    r = F.copy()
+    p = r.copy()
+    rr = float(np.sum(r * r))
+    scale = float(np.sum(F * F))
+    for _ in range(int(steps)):
+        if rr <= 1e-30 * scale:
+            break
+        Hp = ev.hessian_apply(p[None])[0]
+        curv = float(np.sum(p * Hp))
+        if curv <= 0.0:  # a floppy direction (no particle should have one after remove_floating)
+            break
+        alpha = rr / curv
+        u += alpha * p
+        r -= alpha * Hp
+        rr_new = float(np.sum(r * r))
+        p = r + (rr_new / rr) * p
+        rr = rr_new
+    gain = float(np.sum(F * u)) - 0.5 * float(np.sum(u * ev.hessian_apply(u[None])[0]))
+    return max(gain, 0.0) / U
 
 
 def hydrostatic_voigt(dim: int) -> np.ndarray:

@@ -130,6 +130,25 @@ does not sit on one global lattice:
    nearly incompressible grains (nu = 0.49: the springs carry 3 % of the hydrostatic energy)
    positive springs cannot balance the boundary's volumetric forces: the build raises
    ``lattice.BalanceError`` rather than return a degenerate model.
+   **Check.** After a balance the affine hydrostatic energy is the crystal's, so the homogenized
+   ``K`` is ``K_crystal (1 - x)`` with ``x`` the share of that energy the relaxation of the residual
+   forces releases; ``lattice.gb_balance.hydrostatic_relaxation`` bounds ``x`` from below (30
+   conjugate-gradient steps, exact to 1 % of ``x`` in the cases below) and the build warns
+   (``BoundaryBalanceWarning``) when ``x > RELAXATION_WARN = 1 %``. The balance can fail this way
+   at low resolution, silently before: where a rotated grain meets its own periodic image (the
+   seam) the image lattice is the grain's lattice translated by ``L e_k`` minus the nearest
+   lattice vector, and when that translation is about half a neighbour distance (Cu, one grain,
+   seed 0: 0.50 a along every axis at 8 cells) overlap deletion thins the seam into a gap wider
+   than the cutoff whose faces no positive spring balance holds. Measured (Cu, seed 0, no hard
+   core; ``x`` / solved K deficit)::
+
+       grains  cells   x        K deficit   one-sided particles
+          1       8   21.50 %    21.53 %     40
+          1      12   27.15 %    27.48 %     57
+          1      16    0.02 %     0.02 %      0
+          2       8    3.16 %     3.16 %     10
+
+   (4 grains at 8 cells, hard core 0.3: 0.28 %, 20 grains at 6 cells: 0.27 %: no warning.)
 7. **Floating clusters** (particles not connected around the periodic box) are removed as in
    ``lattice.build`` (the shared connectivity step of ``lattice.graph``).
 
@@ -157,7 +176,8 @@ from rve.polycrystal import Polycrystal
 from rve.tensors import young_poisson_from_bulk_shear
 
 from .calibration import calibrate
-from .gb_balance import affine_balance, hydrostatic_balance, is_hydrostatically_isotropic
+from .gb_balance import (RELAXATION_WARN, BoundaryBalanceWarning, affine_balance, hydrostatic_balance,
+                         hydrostatic_relaxation, is_hydrostatically_isotropic)
 from .graph import BondGraph, assemble, remove_floating
 from .memory import check_memory, estimate_grain_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, ParticleModel
@@ -483,6 +503,10 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         When the mean grain is smaller than about three lattice spacings (the message gives the
         grain size in spacings), when grains end up without particles, and when floating
         clusters are removed.
+    lattice.gb_balance.BoundaryBalanceWarning (a UserWarning)
+        After 'balance' / 'affine', when the balanced model still relaxes more than
+        ``RELAXATION_WARN`` (1 %) of the hydrostatic energy: K is too soft by at least that share
+        (item 6; the share is ``info['gb_balance']['hydrostatic_relaxation']``).
     """
     if not isinstance(scene, Polycrystal):
         raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")
@@ -505,7 +529,7 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     X, grain, sites = _grain_sites(scene, st, a, opts.threshold * R_particle, opts.fill_gaps)
     graph = _neighbour_graph(X, grain, box, mids)
     _grain_parameters(graph, st, bp, scene, opts.rule)
-    component, pinned = remove_floating(graph, stacklevel=5)
+    component, pinned = remove_floating(graph, stacklevel=4)
     gb_mask, irregular = _boundary_masks(graph, st, a)
     counts = _check_grains(graph.phase, scene.n_grains)
     compensation = _auto_compensation(bp.stiffness) if opts.compensation == "auto" else opts.compensation
@@ -534,8 +558,10 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     if compensation in ("balance", "affine"):
         balance = hydrostatic_balance if compensation == "balance" else affine_balance
         k, record = balance(model, bp.stiffness, irregular)
+        model = dataclasses.replace(model, k=k)
+        record["hydrostatic_relaxation"] = _check_relaxation(model, record, compensation)
         report = dataclasses.replace(report, grain_boundaries=dataclasses.replace(gbr, balance=record))
-        model = dataclasses.replace(model, k=k, report=report)
+        model = dataclasses.replace(model, report=report)
     return model
 
 
@@ -565,7 +591,7 @@ def _grain_sizes(scene, st, a):
             f"equivalent diameter over the cell edge a = {a:.3g} m): grain boundaries dominate and the grains "
             f"are not resolved. Use at least {MIN_GRAIN_SPACINGS:g} spacings per grain (raise `cells` or lower "
             "the number of grains).",
-            UserWarning, stacklevel=5,
+            UserWarning, stacklevel=4,
         )
     return size
 
@@ -648,6 +674,25 @@ def _boundary_masks(graph: BondGraph, st, a):
     return gb_mask, irregular | gb_mask
 
 
+def _check_relaxation(model, record, compensation) -> float:
+    """Patch-test check of a balanced model (``lattice.gb_balance.hydrostatic_relaxation``): warns
+    when the relaxation of the residual forces makes K too soft by more than ``RELAXATION_WARN``."""
+    share = hydrostatic_relaxation(model)
+    if share > RELAXATION_WARN:
+        warnings.warn(
+            f"the '{compensation}' boundary balance did not make the hydrostatic patch test pass: relaxing the "
+            f"residual forces makes K at least {100 * share:.1f} % too soft (and C with it; "
+            f"{record['unbalanced_particles']} of {model.n_particles} particles unbalanced, "
+            f"{record.get('one_sided_particles', 0)} on the face of a gap). The boundaries, or the periodic seam of a "
+            "grain that meets its own image across the box (one grain, or grains as large as the box), are "
+            "resolved by too few lattice spacings. Raise `cells` (the seam changes with how the box fits the "
+            "lattice; check that model.info['gb_balance']['hydrostatic_relaxation'] falls below "
+            f"{RELAXATION_WARN:g}).",
+            BoundaryBalanceWarning, stacklevel=4,
+        )
+    return share
+
+
 def _check_grains(grain, n_grains):
     """Particles per grain; warns when grains received none."""
     counts = np.bincount(grain, minlength=n_grains)
@@ -655,7 +700,7 @@ def _check_grains(grain, n_grains):
     if empty.size:
         warnings.warn(
             f"{empty.size} grain(s) received no particle at this resolution (e.g. grain {int(empty[0])}); "
-            "they are absent from the model. Raise `cells`.", UserWarning, stacklevel=5,
+            "they are absent from the model. Raise `cells`.", UserWarning, stacklevel=4,
         )
     return counts
 

@@ -66,6 +66,54 @@ def test_seam_error_of_one_rotated_grain_falls_with_resolution():
     assert errs[1] < 0.025 < errs[0]
 
 
+def _K_of(m):
+    return solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9).K
+
+
+K_CU = (CU.stiffness[0, 0] + 2 * CU.stiffness[0, 1]) / 3  # cubic crystal: (C11 + 2 C12) / 3
+
+
+@pytest.mark.slow
+def test_one_grain_whose_seam_is_not_balanced_warns_with_its_K_deficit():
+    """Issue 9 defect 4: one rotated Cu grain (seed 0) at 8 cells was 21.5 % soft in K, silently.
+    The seam (the grain against its own periodic image, translated by half a neighbour distance)
+    opens a gap; the build now warns with the relaxation share, a lower bound of the K deficit
+    that the solve confirms. At 16 cells the seam balances: no warning, K exact."""
+    from lattice.gb_balance import BoundaryBalanceWarning
+
+    p = polycrystal(1, CU, seed=0)
+    assert p.extra_bounds()["K_exact_cubic"] == pytest.approx(K_CU)
+    with pytest.warns(BoundaryBalanceWarning, match=r"K at least 21\.5 % too soft.*Raise `cells`"):
+        m = lattice.discretize(p, "bcc", 8)
+    x = m.info["gb_balance"]["hydrostatic_relaxation"]
+    deficit = 1.0 - _K_of(m) / K_CU
+    print(f"1 grain, 8 cells: relaxation share {x:.4f}, K deficit {deficit:.4f}")
+    assert 0.2 < deficit and 0.99 * deficit < x < deficit + 1e-4  # a lower bound (energy exact to 1e-4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BoundaryBalanceWarning)
+        m16 = lattice.discretize(p, "bcc", 16)
+    assert m16.info["gb_balance"]["hydrostatic_relaxation"] < 1e-3
+    assert _K_of(m16) == pytest.approx(K_CU, rel=1e-3)
+
+
+def test_two_grains_warn_only_when_the_balance_leaves_K_soft():
+    """Two Cu grains at 8 cells: seed 0 leaves 3.2 % of K unbalanced (warned, confirmed by the
+    solve), seed 1 balances (no warning, K exact to 1e-3)."""
+    from lattice.gb_balance import BoundaryBalanceWarning
+
+    with pytest.warns(BoundaryBalanceWarning, match=r"K at least 3\.2 % too soft"):
+        m = lattice.discretize(polycrystal(2, CU, seed=0), "bcc", 8)
+    x = m.info["gb_balance"]["hydrostatic_relaxation"]
+    deficit = 1.0 - _K_of(m) / K_CU
+    assert 0.03 < deficit and 0.99 * deficit < x < deficit + 1e-4
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # any other (resolution) warning, but:
+        warnings.simplefilter("error", BoundaryBalanceWarning)  # (the newer filter is matched first)
+        ok = lattice.discretize(polycrystal(2, CU, seed=1), "bcc", 8)
+    assert ok.info["gb_balance"]["hydrostatic_relaxation"] < 1e-3
+    assert _K_of(ok) == pytest.approx(K_CU, rel=1e-3)
+
+
 @pytest.fixture(scope="module")
 def poly_model():
     p = polycrystal(8, CU, seed=2, hard_core=0.3)
@@ -129,8 +177,16 @@ def test_gb_diagnostics(poly_model):
 
 
 def test_larger_threshold_deletes_more():
+    from lattice.gb_balance import BoundaryBalanceWarning
+
     p = polycrystal(4, CU, seed=3)
-    n = [lattice.discretize(p, "bcc", 8, boundaries={"threshold": t}).info["removed_overlaps"] for t in (0.8, 1.2, 1.6)]
+    n = []
+    for t in (0.8, 1.2, 1.6):
+        with warnings.catch_warnings(record=True) as w:
+            warnings.simplefilter("always", BoundaryBalanceWarning)
+            n.append(lattice.discretize(p, "bcc", 8, boundaries={"threshold": t}).info["removed_overlaps"])
+        # deleting up to 1.6 R leaves gaps the balance cannot hold (measured: K 2.5 % soft), and says so
+        assert [x.category for x in w] == ([BoundaryBalanceWarning] if t == 1.6 else [])
     assert n[0] < n[1] < n[2]
 
 
