@@ -58,6 +58,8 @@ term plays no part, see ``lattice.grains``). A failed line search or Newton iter
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
@@ -332,33 +334,44 @@ def affine_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-4
     return _balance(model, stiffness, active, modes, tol, max_iter, "affine")
 
 
-def _balance(model, C, active, modes, tol, max_iter, name):
-    """Regularized KL balance of the springs on bonds touching ``active`` for the strain ``modes``
-    (``modes[0]`` hydrostatic, its energy exact); see the module docstring."""
-    C = np.asarray(C, float)
-    d = model.dim
+@dataclass(frozen=True)
+class _Zone:
+    """The boundary zone of a balance: the bonds ``M`` touching active particles, the DOFs of their
+    particles, and the fixed part (bonds outside ``M``) of the residual forces and the energy."""
+
+    Mi: np.ndarray        # (|M|,) indices of the bonds that may change
+    lM: np.ndarray        # (|M|,) half bond lengths
+    kM0: np.ndarray       # (|M|,) starting springs
+    sM: np.ndarray        # (nm, |M|) bond strains n.e.n of the modes
+    touched: np.ndarray   # (n,) bool: particles of the zone
+    dofs: np.ndarray      # DOFs of the touched particles
+    BM: sp.csr_array      # elongation matrix of M on those DOFs
+    r_fix: np.ndarray     # (nm, |dofs|) residual forces of the fixed bonds on the zone DOFs
+    E_fix: float          # hydrostatic energy of everything but the springs of M
+    E_star: float         # the crystal's hydrostatic energy
+    E0: float             # the model's affine hydrostatic energy before the balance
+    scale: float          # largest bond gradient (residuals are reported relative to it)
+
+
+def _check_crystal(C, d, name):
     if not is_hydrostatically_isotropic(C):
         raise BalanceError(
             f"the {name} balance needs a crystal whose stress under a hydrostatic strain is hydrostatic "
             "(cubic in 3D, square-symmetric or isotropic in 2D); this crystal's C e_h = "
             f"{np.round(C @ hydrostatic_voigt(d) / 1e9, 3).tolist()} GPa is not. Use gb_compensation='none'."
         )
-    nm = modes.shape[0]
-    active = np.asarray(active, dtype=bool)
+
+
+def _zone(model, C, modes, Mi, ev, name) -> _Zone:
+    """Bond strains, fixed residual and energies of the zone ``Mi`` (raises when the mask misses
+    unbalanced particles or a boundary spring is not positive)."""
+    d = model.dim
     k0 = np.asarray(model.k, float)
-    info = {"iterations": 0, "force_residual": 0.0, "unbalanced_particles": 0, "null_residual": 0.0,
-            "energy_residual": 0.0, "k_ratio_min": 1.0, "modes": nm,
-            "k_ratio_max": 1.0, "bonds_changed": 0, "unknowns": 0, "cg_iterations": 0}
     eh = modes[0]
-    A = affine_matrix(model)
-    dl = modes @ A.T  # (nm, m)
-    ev = Evaluator(model)
+    dl = modes @ affine_matrix(model).T  # (nm, m)
     g0 = ev.bond_gradient(dl)
     E0 = float(ev.energy_of(dl[:1])[0])
     Estar = 0.5 * float(eh @ C @ eh) * model.volume
-    Mi = np.flatnonzero(active[model.bonds[:, 0]] | active[model.bonds[:, 1]])
-    if Mi.size == 0:
-        return k0.copy(), info
     l = 0.5 * np.linalg.norm(model.vectors, axis=1)
     lM, kM0 = l[Mi], k0[Mi]
     sM = dl[:, Mi] / lM  # (nm, |M|) bond strains n.e.n of the modes (1 for the hydrostatic one)
@@ -381,25 +394,34 @@ def _balance(model, C, active, modes, tol, max_iter, name):
     if r_out > 1e-8:
         raise BalanceError(f"particles outside the boundary zone are not balanced (residual {r_out:.2e}); "
                            "the irregular-particle mask misses some particles.")
-    r_fix = r_all[:, dofs]
-    # Directions a particle's boundary bonds cannot push (a border particle with one or two
-    # boundary bonds): exact zero modes of the Newton matrix. Each particle keeps the range of
-    # its boundary-bond star sum_b n_b n_b^T; the residual must already vanish outside it.
-    nt = dofs.size // d
+    return _Zone(Mi=Mi, lM=lM, kM0=kM0, sM=sM, touched=touched, dofs=dofs, BM=BM, r_fix=r_all[:, dofs],
+                 E_fix=E_fix, E_star=Estar, E0=E0, scale=scale)
+
+
+def _star_basis(model, ev, z: _Zone):
+    """Per-particle bases of the directions the zone's bonds can push, as the columns of ``Q``
+    (dofs x nq), and the mask of one-sided particles (left out).
+
+    Directions a particle's boundary bonds cannot push (a border particle with one or two
+    boundary bonds) are exact zero modes of the Newton matrix: each particle keeps the range of
+    its boundary-bond star ``sum_b n_b n_b^T``, and the residual must already vanish outside it.
+    Particles on the face of a gap (all bonds in a half-space, e.g. where a rotated grain meets
+    its own periodic image with a gap wider than the cutoff) cannot be balanced with positive
+    springs: their equations are left out, they relax, and they are counted in the info.
+    """
+    d = model.dim
+    nt = z.dofs.size // d
     star = np.zeros((nt, d, d))
     loc = -np.ones(model.n_particles, dtype=np.int64)
-    loc[touched] = np.arange(nt)
-    nv = model.vectors[Mi] / (2.0 * lM[:, None])
+    loc[z.touched] = np.arange(nt)
+    nv = model.vectors[z.Mi] / (2.0 * z.lM[:, None])
     nn = nv[:, :, None] * nv[:, None, :]
     for e in (0, 1):
-        np.add.at(star, loc[model.bonds[Mi, e]], nn)
+        np.add.at(star, loc[model.bonds[z.Mi, e]], nn)
     ev_s, ec_s = np.linalg.eigh(star)
     keep = ev_s > 1e-9 * ev_s[:, -1:]
-    # Particles on the face of a gap (all bonds in a half-space, e.g. where a rotated grain meets
-    # its own periodic image with a gap wider than the cutoff) cannot be balanced with positive
-    # springs: their equations are left out, they relax, and they are counted in the info.
     openness = np.empty(nt)
-    _kernels_graph.star_openness(np.flatnonzero(touched), ev.inc_ptr, ev.inc_bond, ev.inc_end, ev.nvec,
+    _kernels_graph.star_openness(np.flatnonzero(z.touched), ev.inc_ptr, ev.inc_bond, ev.inc_end, ev.nvec,
                                  _sphere_directions(d), openness)
     one_sided = openness < _OPEN_STAR
     keep[one_sided] = False
@@ -408,36 +430,81 @@ def _balance(model, C, active, modes, tol, max_iter, name):
     colid[keep] = np.arange(int(keep.sum()))
     cols = np.broadcast_to(colid[:, None, :], (nt, d, d))
     sel = np.broadcast_to(keep[:, None, :], (nt, d, d))
-    Q = sp.csr_array(sp.coo_array((ec_s[sel], (rows[sel], cols[sel])), shape=(dofs.size, int(keep.sum()))))
+    Q = sp.csr_array(sp.coo_array((ec_s[sel], (rows[sel], cols[sel])), shape=(z.dofs.size, int(keep.sum()))))
+    return Q, one_sided
+
+
+@dataclass(frozen=True)
+class _Dual:
+    """The regularized dual in the reduced unknowns ``alpha`` (nm, nq) and ``mu``."""
+
+    z: _Zone
+    BQ: sp.csr_array      # BM Q
+    BMT: sp.csr_array     # BM^T
+    QT: sp.csr_array      # Q^T
+    Qr_fix: np.ndarray    # Q^T r_fix (nm, nq)
+    eps: float            # the regularization
+
+
+def _dual(z: _Zone, Q) -> _Dual:
     QT = sp.csr_array(Q.T)
-    BMT = sp.csr_array(BM.T)
-    Qr_fix = _rows(QT, r_fix)  # (nm, nq)
-    r_null = float(np.abs(r_fix - _rows(Q, Qr_fix)).max(initial=0.0)) / scale
-    BQ = sp.csr_array(BM @ Q)
-    nq = Q.shape[1]
-    eps = _REG * float(np.median(kM0))
+    return _Dual(z=z, BQ=sp.csr_array(z.BM @ Q), BMT=sp.csr_array(z.BM.T), QT=QT, Qr_fix=_rows(QT, z.r_fix),
+                 eps=_REG * float(np.median(z.kM0)))
 
-    def state(alpha, mu):
-        z = -mu - 2.0 * np.einsum("mb,mb->b", sM, _rows(BQ, alpha)) / lM
-        if z.max() > 30.0:  # exp overflow guard: treated as an infeasible trial point
-            return None
-        kM = kM0 * np.exp(z)
-        F1 = r_fix + _rows(BMT, 2.0 * lM * kM * sM)
-        F2 = E_fix + float(np.sum(kM * lM**2)) - Estar
-        q = (float(np.sum(lM**2 * (kM0 - kM))) + float(np.sum(alpha * Qr_fix)) + mu * (E_fix - Estar)
-             - 0.5 * eps * float(np.sum(alpha * alpha)))
-        return kM, F1, F2, q, _rows(QT, F1) - eps * alpha
 
-    alpha = np.zeros((nm, nq))
+def _dual_state(du: _Dual, alpha, mu):
+    """Springs, residual forces, energy residual, dual value and dual gradient at ``(alpha, mu)``
+    (None where the springs would overflow: an infeasible trial point)."""
+    z = du.z
+    zz = -mu - 2.0 * np.einsum("mb,mb->b", z.sM, _rows(du.BQ, alpha)) / z.lM
+    if zz.max() > 30.0:  # exp overflow guard
+        return None
+    kM = z.kM0 * np.exp(zz)
+    F1 = z.r_fix + _rows(du.BMT, 2.0 * z.lM * kM * z.sM)
+    F2 = z.E_fix + float(np.sum(kM * z.lM**2)) - z.E_star
+    q = (float(np.sum(z.lM**2 * (z.kM0 - kM))) + float(np.sum(alpha * du.Qr_fix)) + mu * (z.E_fix - z.E_star)
+         - 0.5 * du.eps * float(np.sum(alpha * alpha)))
+    return kM, F1, F2, q, _rows(du.QT, F1) - du.eps * alpha
+
+
+def _newton_direction(du: _Dual, solver, st, x2_prev):
+    """Newton step ``(dalpha, dmu)`` of the bordered system, the ascent slope along it, and the
+    energy-column solution (the warm start of the next step)."""
+    z = du.z
+    kM, _, F2, _, grad = st
+    c = 2.0 * _rows(solver.BQT, kM * z.lM * z.sM)  # (nm, nq)
+    aa = float(np.sum(kM * z.lM**2))
+    x1, x2 = solver.solve(4.0 * kM, [grad, c], rtol=_CG_RTOL, x0=[None, x2_prev])
+    dmu = (F2 - float(np.sum(c * x1))) / (aa - float(np.sum(c * x2)))
+    dalpha = x1 - x2 * dmu
+    slope = float(np.sum(grad * dalpha)) + F2 * dmu  # derivative of the dual along the (ascent) step
+    return dalpha, dmu, slope, x2
+
+
+def _line_search(du: _Dual, alpha, mu, dalpha, dmu, q, slope):
+    """Backtracking (Armijo) on the dual; None when 40 halvings find no ascent."""
+    t = 1.0
+    for _ in range(40):
+        trial = _dual_state(du, alpha + t * dalpha, mu + t * dmu)
+        if trial is not None and trial[3] >= q + 1e-4 * t * slope:
+            return t, trial
+        t *= 0.5
+    return None
+
+
+def _newton(du: _Dual, nm, tol, max_iter, name, hint):
+    """Newton's method with a line search on the dual; returns the final state, ``mu``, the step
+    count, the energy residual and the CG iteration count."""
+    z = du.z
+    alpha = np.zeros((nm, du.BQ.shape[1]))
     mu = 0.0
-    st = state(alpha, mu)
-    solver = _Solver(BQ, eps, sM)
+    st = _dual_state(du, alpha, mu)
+    solver = _Solver(du.BQ, du.eps, z.sM)
     x2_prev = None  # warm start: the energy-constraint column changes slowly between steps
     it = 0
     for it in range(max_iter + 1):
-        kM, F1, F2, q, grad = st
-        res_g = float(np.abs(grad).max(initial=0.0)) / scale
-        res_e = abs(F2) / Estar
+        res_g = float(np.abs(st[4]).max(initial=0.0)) / z.scale
+        res_e = abs(st[2]) / z.E_star
         if res_g < tol and res_e < tol:
             break
         if it == max_iter:
@@ -446,40 +513,50 @@ def _balance(model, C, active, modes, tol, max_iter, name):
                 f"(dual gradient {res_g:.2e}, energy residual {res_e:.2e}). Lower `gb_threshold` or use "
                 "gb_compensation='none'."
             )
-        c = 2.0 * _rows(solver.BQT, kM * lM * sM)  # (nm, nq)
-        aa = float(np.sum(kM * lM**2))
-        x1, x2 = solver.solve(4.0 * kM, [grad, c], rtol=_CG_RTOL, x0=[None, x2_prev])
-        x2_prev = x2
-        dmu = (F2 - float(np.sum(c * x1))) / (aa - float(np.sum(c * x2)))
-        dalpha = x1 - x2 * dmu
-        slope = float(np.sum(grad * dalpha)) + F2 * dmu  # derivative of the dual along the (ascent) step
-        t = 1.0
-        for _ in range(40):
-            trial = state(alpha + t * dalpha, mu + t * dmu)
-            if trial is not None and trial[3] >= q + 1e-4 * t * slope:
-                break
-            t *= 0.5
-        else:
+        dalpha, dmu, slope, x2_prev = _newton_direction(du, solver, st, x2_prev)
+        found = _line_search(du, alpha, mu, dalpha, dmu, st[3], slope)
+        if found is None:
             raise BalanceError(f"the {name} balance line search failed (no ascent of the dual); "
-                               f"{_spring_share_hint(model, E0)} Lower `gb_threshold` or use "
-                               "gb_compensation='none'.")
-        alpha, mu, st = alpha + t * dalpha, mu + t * dmu, trial
+                               f"{hint()} Lower `gb_threshold` or use gb_compensation='none'.")
+        t, st = found
+        alpha, mu = alpha + t * dalpha, mu + t * dmu
+    return st, mu, it, res_e, solver.iterations
+
+
+def _balance(model, C, active, modes, tol, max_iter, name):
+    """Regularized KL balance of the springs on bonds touching ``active`` for the strain ``modes``
+    (``modes[0]`` hydrostatic, its energy exact); see the module docstring."""
+    C = np.asarray(C, float)
+    d = model.dim
+    _check_crystal(C, d, name)
+    nm = modes.shape[0]
+    active = np.asarray(active, dtype=bool)
+    k0 = np.asarray(model.k, float)
+    info = {"iterations": 0, "force_residual": 0.0, "unbalanced_particles": 0, "null_residual": 0.0,
+            "energy_residual": 0.0, "k_ratio_min": 1.0, "modes": nm,
+            "k_ratio_max": 1.0, "bonds_changed": 0, "unknowns": 0, "cg_iterations": 0}
+    ev = Evaluator(model)
+    Mi = np.flatnonzero(active[model.bonds[:, 0]] | active[model.bonds[:, 1]])
+    if Mi.size == 0:
+        return k0.copy(), info
+    z = _zone(model, C, modes, Mi, ev, name)
+    Q, one_sided = _star_basis(model, ev, z)
+    du = _dual(z, Q)
+    r_null = float(np.abs(z.r_fix - _rows(Q, du.Qr_fix)).max(initial=0.0)) / z.scale
+    st, mu, it, res_e, cg_iterations = _newton(du, nm, tol, max_iter, name, lambda: _spring_share_hint(model, z.E0))
     if abs(mu) > _MAX_LOG_FACTOR:
         raise BalanceError(
             f"the {name} balance ended with every boundary spring scaled by exp({-mu:.1f}), a degenerate "
-            f"solution; {_spring_share_hint(model, E0)} Use gb_compensation='none' (and expect K low) or a "
+            f"solution; {_spring_share_hint(model, z.E0)} Use gb_compensation='none' (and expect K low) or a "
             "crystal further from incompressibility."
         )
-    F1 = st[1]
-    fp = np.linalg.norm(F1.reshape(nm, -1, d), axis=2).max(axis=0) / scale
-    res_f = float(fp.max(initial=0.0))
-    n_unbalanced = int((fp > _UNBALANCED).sum())
-    kM = st[0]
+    kM, F1 = st[0], st[1]
+    fp = np.linalg.norm(F1.reshape(nm, -1, d), axis=2).max(axis=0) / z.scale
     k = k0.copy()
     k[Mi] = kM
-    ratio = kM / kM0
-    info.update(iterations=it, force_residual=res_f, one_sided_particles=int(one_sided.sum()),
-                unbalanced_particles=n_unbalanced, null_residual=r_null, energy_residual=res_e,
+    ratio = kM / z.kM0
+    info.update(iterations=it, force_residual=float(fp.max(initial=0.0)), one_sided_particles=int(one_sided.sum()),
+                unbalanced_particles=int((fp > _UNBALANCED).sum()), null_residual=r_null, energy_residual=res_e,
                 k_ratio_min=float(ratio.min()), k_ratio_max=float(ratio.max()), bonds_changed=int(Mi.size),
-                unknowns=int(dofs.size), cg_iterations=solver.iterations, log_factor=float(mu))
+                unknowns=int(z.dofs.size), cg_iterations=cg_iterations, log_factor=float(mu))
     return k, info
