@@ -11,7 +11,7 @@ from rve.materials import Anisotropic, Cubic, Isotropic, Material, MaterialError
 from .build import discretize, lattice_plan, perfect_lattice
 from .calibration import BondParameters, CalibrationError, bloch_eigenvalues, calibrate, stiffness_from_bonds
 from .energy import Evaluator, affine_matrix
-from .gb_balance import BalanceError, affine_balance, hydrostatic_balance
+from .gb_balance import BalanceError, BoundaryBalanceWarning, affine_balance, hydrostatic_balance
 from .grains import AFFINE_GAP, AFFINE_MAX_POISSON, bond_cutoffs, discretize_grains
 from .failure import (CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull, bond_thresholds,
                       calibrate_threshold)
@@ -29,7 +29,7 @@ __all__ = [
     "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP", "AFFINE_MAX_POISSON", "bond_cutoffs",
     "estimate_memory", "estimate_grain_memory", "ModelTooLargeError",
     "calibrate", "stiffness_from_bonds", "bloch_eigenvalues", "BondParameters", "CalibrationError",
-    "BalanceError", "affine_balance", "hydrostatic_balance",
+    "BalanceError", "BoundaryBalanceWarning", "affine_balance", "hydrostatic_balance",
     "Evaluator", "affine_matrix",
     "ParticleModel", "LatticeEmbedding", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY",
     "BuildReport", "InterfaceReport", "GrainBoundaryReport",
