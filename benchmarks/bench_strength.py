@@ -11,6 +11,11 @@ per solve, wall time of the fracture run (build excluded, numba compiled by a wa
 strength, strain at peak, broken bonds, status. ``--max-events`` / ``--max-seconds`` cap a case
 (status 'limit'): the per-event cost is then measured on the first events only.
 
+``--one CELLS METHOD PRECONDITIONER RTOL MAX_EVENTS MAX_SECONDS THREADS`` runs one case in this
+process and prints its row as JSON; ``--save FILE.npz`` also writes its break sequence and curve
+(to compare two versions of the solver bond by bond). ``--rhs path|unit`` picks
+``FractureSettings.rhs`` (default 'auto': one right-hand side per solve with CG).
+
 ``--compare CELLS`` runs the solver variants on one size (direct, PCG with the FFT or the grain-AMG
 preconditioner at rtol 1e-6 / 1e-8 / 1e-10) and checks that the break sequence is the same.
 """
@@ -29,7 +34,8 @@ import warnings
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events, max_seconds, threads) -> dict:
+def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events, max_seconds, threads,
+          save=None, rhs="auto") -> dict:
     import numpy as np
 
     import lattice
@@ -43,10 +49,10 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
     crit = FailureCriteria((CriticalStretch(4e-4), CriticalStretch(8e-4)), interface="arithmetic")
     path = loading.uniaxial_stress([1, 0, 0])
     settings = fracture.FractureSettings(method=method, preconditioner=preconditioner, rtol=rtol,
-                                         max_events=max_events, threads=threads)
+                                         max_events=max_events, threads=threads, rhs=rhs)
     warm = lattice.discretize(s, "bcc", cells=8)  # compile / load the kernels, not timed
     fracture.run(warm, crit, path, settings=fracture.FractureSettings(method=method, preconditioner=preconditioner,
-                                                                     rtol=rtol, max_events=2, threads=threads))
+                                                                     rtol=rtol, max_events=2, threads=threads, rhs=rhs))
     rss0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     t0 = time.perf_counter()
     m = lattice.discretize(s, "bcc", cells=cells)
@@ -55,6 +61,9 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
     r = fracture.run(m, crit, path, settings=settings, max_seconds=max_seconds)
     wall = time.perf_counter() - t1
     seq = r.broken[["bond", "event"]].to_numpy()
+    if save:
+        np.savez(save, sequence=seq, stress=r.curve.stress.to_numpy(), strain=r.curve.strain.to_numpy(),
+                 status=np.array(r.status))
     return {
         "cells": cells, "particles": m.n_particles, "dof": m.n_dof, "bonds": m.n_bonds, "method": r.info["method"],
         "preconditioner": r.info["preconditioner"], "rtol": rtol, "events": r.info["events"], "solves": r.info["solves"],
@@ -64,7 +73,7 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "rss_before_MiB": rss0,
         "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak, "broken": len(r.broken),
         "status": r.status, "sequence_hash": int(np.sum(seq[:, 0] * (1 + seq[:, 1]) % 1000003)) if len(seq) else 0,
-        "threads": threads, "load_avg": os.getloadavg()[0],
+        "threads": threads, "rhs": rhs, "load_avg": os.getloadavg()[0],
     }
 
 
@@ -101,11 +110,16 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", default="auto")
     ap.add_argument("--compare", type=int, default=None, metavar="CELLS")
     ap.add_argument("--one", nargs=7, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--rhs", default="auto", choices=["auto", "path", "unit"],
+                    help="FractureSettings.rhs: one right-hand side per solve ('path') or the unit responses")
+    ap.add_argument("--save", default=None, metavar="FILE.npz",
+                    help="with --one: write the break sequence (bond, event) and the curve to FILE.npz")
     a = ap.parse_args(argv)
     if a.one is not None:
         cells, method, pc, rtol, me, ms, th = a.one
         row = _case(int(cells), method, pc, float(rtol), None if me == "None" else int(me),
-                    None if ms == "None" else float(ms), None if th == "None" else ("auto" if th == "auto" else int(th)))
+                    None if ms == "None" else float(ms), None if th == "None" else ("auto" if th == "auto" else int(th)),
+                    a.save, a.rhs)
         print(json.dumps(row))
         return 0
     print(f"# bench_strength: load average {os.getloadavg()[0]:.2f} at start, {os.cpu_count()} cores")
@@ -123,7 +137,7 @@ def main(argv=None) -> int:
     else:
         for cells in a.cells:
             rows.append(_run_subprocess([str(cells), a.method, a.preconditioner, repr(a.rtol), str(a.max_events),
-                                         str(a.max_seconds), str(a.threads)]))
+                                         str(a.max_seconds), str(a.threads), "--rhs", a.rhs]))
             print(_table(rows[-1:]).splitlines()[-1], flush=True)
     print()
     print(_table(rows))

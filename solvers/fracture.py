@@ -10,6 +10,27 @@ direction ``e_hat`` of the damaged RVE, so that at load ``lambda``
     e = lambda e_hat,   dl = lambda sum_a e_hat_a dl_a,   sigma = lambda C e_hat,
     U = 1/2 lambda^2 V e_hat . C e_hat.
 
+One right-hand side per solve (``FractureSettings.rhs = 'path'``, the default with CG): a path
+with stress constraints does not need ``C``, only the path state. Writing its strains
+``e = lambda (e_G + Q^T beta)`` (``LoadPath.strain_basis``: ``G e = lambda g`` for every ``beta``),
+the state at ``lambda = 1`` minimizes ``Pi(u, beta) = 1/2 dl . H dl - V q . beta`` with
+``dl = B u + A e`` over the fluctuation and the free strain components; stationarity in ``beta`` is
+``Q sigma = q``. ``Pi`` is a quadratic form whose Schur complement on ``beta`` is ``V Q C Q^T``
+(positive definite while the RVE carries the path), solved by PCG on the bordered system
+(``_PathSystem``: the grain-AMG / FFT preconditioner on ``u``, ``(Q D Q^T)^-1`` with the affine
+stiffness ``D = A^T H A`` on ``beta``), warm-started from the previous state. By linearity the
+state at any ``lambda`` is ``lambda`` times it, so the critical load below stays exact. Stopping
+rule of that CG: ``||r_u|| <= rtol max(||f_u||, f_scale)`` on the force rows (as for the unit
+responses) and ``||r_beta|| <= rtol max(||f_beta||, ||Q D_0 Q^T||)`` on the stress-constraint rows
+(``D_0`` of the intact RVE). It replaces the ``nv`` unit solves (6 right-hand sides in 3D) by one.
+The unit responses are still solved at the start (the carry check and ``initial_stiffness``) and
+whenever a round's path stress falls to ``stop_ratio`` times the peak or the path solve fails
+(breakdown, or more than ``PATH_MAXITER_FACTOR * rebuild_factor`` times the base iterations): they
+decide 'cut' against 'failed' exactly as without path solves. Not detected by path solves: a
+singular ``[G; Q C]`` while the path stress is still carried (a crack parallel to a uniaxial load
+cutting the box, which leaves the lateral strains undetermined but every bond ratio defined); the
+run then goes on where the unit route stops with 'cut'.
+
 With the bond measure per unit load ``mu_b`` (bond strain ``2 dl_b / L_b`` or force ``g_b / 2``,
 :mod:`lattice.failure`) and the threshold ``t_b``, the ratio ``r_b = mu_b / t_b`` of every intact
 bond in tension (``mu_b > 0``) fixes the next critical load exactly:
@@ -44,14 +65,16 @@ singular (only a purely stress-controlled ``mixed`` path can lose it); 'no-tensi
 bond is in tension (the path breaks nothing more, e.g. pure compression); 'limit' at
 ``max_events`` / ``max_load`` / ``max_seconds``.
 
-Linear solver per round (measured in BENCHMARKS.md): sparse direct (``splu``, a new factorization
-per round) for 2D models up to ``solvers.implicit.DIRECT_MAX_DOF`` DOFs, else PCG warm-started
-from the previous responses with the grain-AMG preconditioner (built on the current damage and
-rebuilt when a solve needs more than ``rebuild_factor`` times the iterations of the first solve
-after the last build; 'fft', the reference medium, never needs a rebuild but needs five times more
-iterations). The CG stopping rule is ``||f - K w|| <= rtol max(||f||, f_scale)`` with ``f_scale`` the undamaged affine force
-norm, i.e. an absolute accuracy fixed for the whole run (default rtol 1e-10). The break sequence
-is tested to be the same with PCG at ``rtol`` 1e-8 and 1e-10 and with the direct solver.
+Linear solver per round (measured in BENCHMARKS.md and benchmarks/results/strength_perf.md):
+sparse direct (``splu``, a new factorization per round, the unit responses) for 2D models up to
+``solvers.implicit.DIRECT_MAX_DOF`` DOFs, else PCG (path solves, above) warm-started from the
+previous state with the grain-AMG preconditioner (built on the current damage and rebuilt when a
+solve needs more than ``rebuild_factor`` times the iterations of the first solve after the last
+build; 'fft', the reference medium, never needs a rebuild but needs five times more iterations).
+The CG stopping rule of the unit responses is ``||f - K w|| <= rtol max(||f||, f_scale)`` with
+``f_scale`` the undamaged affine force norm, i.e. an absolute accuracy fixed for the whole run
+(default rtol 1e-10). The break sequence is tested to be the same with PCG at ``rtol`` 1e-8 and
+1e-10, with one or ``nv`` right-hand sides and with the direct solver.
 """
 
 from __future__ import annotations
@@ -69,6 +92,7 @@ from lattice.model import BOND_KINDS, ParticleModel
 from lattice.state import BondState, connectivity
 from rve.errors import ConvergenceError, InputError
 
+from . import _kernels
 from .implicit import DIRECT_MAX_DOF, METHODS, _build_preconditioner, solve
 from .loading import LoadPath
 from .grain_preconditioner import GrainAMGPreconditioner
@@ -88,6 +112,14 @@ SERIAL_MAX_DOF = 20_000
 #: A bond whose tension per unit load is below this fraction of the largest bond measure counts as unloaded
 #: (round-off of an exactly zero elongation, e.g. bonds normal to a uniaxial strain in a perfect lattice).
 ZERO_TENSION = 1e-9
+
+#: ``FractureSettings.rhs`` choices.
+RHS_MODES = ("auto", "path", "unit")
+#: A one-right-hand-side (path) solve that needs more than this many times the rebuild threshold of
+#: iterations (at least ``PATH_MIN_MAXITER``) is abandoned for the unit responses, which decide
+#: whether the RVE can still carry the path (a singular path system makes the path solve diverge).
+PATH_MAXITER_FACTOR = 4
+PATH_MIN_MAXITER = 100
 
 STATUSES = ("loading", "failed", "cut", "no-tension", "limit")
 _STATUS_TEXT = {
@@ -123,6 +155,11 @@ class FractureSettings:
     rebuild_factor : rebuild a damage-dependent preconditioner when a solve needs more than this
         times the iterations of the first solve after the last build.
     maxiter : CG iteration limit per solve (None: solvers.solve's default).
+    rhs : right-hand sides per solve for a path with stress constraints: 'path' (one: the bordered
+        system of the fluctuation and the free macroscopic strains, module docstring), 'unit' (the
+        ``nv`` unit-strain responses and the secant ``C``) or 'auto' ('path' with CG, 'unit' with the
+        direct solver, whose factorization serves all right-hand sides). A pure strain path always
+        has one. 'path' needs CG.
     threads : numba threads (and FFT workers) during the run; None leaves numba's setting, 'auto' uses
         one thread below ``SERIAL_MAX_DOF`` DOFs (thread start-up dominates the small kernels: a 2D
         composite of 864 DOFs ran 3-5 times faster on one thread than on two on the 2-core machine)
@@ -139,10 +176,13 @@ class FractureSettings:
     rebuild_factor: float = 3.0
     maxiter: int | None = None
     threads: int | str | None = "auto"
+    rhs: str = "auto"
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise InputError(f"`method` must be one of {', '.join(map(repr, METHODS))}; got {self.method!r}.")
+        if self.rhs not in RHS_MODES:
+            raise InputError(f"`rhs` must be one of {', '.join(map(repr, RHS_MODES))}; got {self.rhs!r}.")
         for name, lo, hi in (("rtol", 0.0, 1e-2), ("tie_tol", 0.0, 0.5), ("stop_ratio", 0.0, 1.0)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo < v < hi):
@@ -201,6 +241,17 @@ class FractureProblem:
         if self.method == "cg":
             p = settings.preconditioner
             self.preconditioner_name = "grain-amg" if p == "auto" else p
+        if settings.rhs == "path" and self.method != "cg":
+            raise InputError("`rhs='path'` (one right-hand side per solve) needs method='cg'; use rhs='unit' or 'auto' "
+                             "with the direct solver.")
+        #: one right-hand side per solve: the bordered system in (u, beta) (module docstring)
+        self.path_rhs = (self.method == "cg" and not path.strain_controlled and settings.rhs != "unit")
+        self.e_G, self.Q = path.strain_basis()
+        self.QQt = self.Q @ self.Q.T
+        D0 = g_aff @ self.evaluator.A if len(self.cases) == nv else None
+        #: scale of the stress-constraint residual (J): the affine stiffness of the intact RVE on the free strains
+        self.beta_scale = (float(np.linalg.norm(self.Q @ (0.5 * (D0 + D0.T)) @ self.Q.T, 2))
+                           if D0 is not None and self.Q.shape[0] else 0.0)
         self._pc = None
         self._pc_key = None
         self.fingerprint = _fingerprint(model, t, path)
@@ -209,16 +260,21 @@ class FractureProblem:
     def damage_dependent_preconditioner(self) -> bool:
         return self.preconditioner_name not in (None, "fft", "none")
 
-    def preconditioner(self, built_on: np.ndarray, fixed: np.ndarray, bonds: BondState):
+    def preconditioner(self, built_on: np.ndarray, fixed: np.ndarray | None = None, bonds: BondState | None = None):
         """The preconditioner built on the intact mask ``built_on`` and its fixed particles (cached).
 
         It depends on ``built_on`` only, so a resumed run rebuilds exactly the one it had; particles
         fixed since then are zeroed by CG, so a preconditioner with more free DOFs still applies.
+        ``fixed`` / ``bonds`` (the mechanics of ``built_on``) are computed here when not given and a
+        build is due (not per solve).
         """
         if self.method != "cg":
             return None
         key = None if not self.damage_dependent_preconditioner else built_on.tobytes()
         if self._pc is None or key != self._pc_key:
+            if fixed is None or bonds is None:
+                bonds = BondState(built_on)
+                fixed = _mechanics(self, bonds)[1]
             free_dofs = np.flatnonzero(np.repeat(~fixed, self.model.dim))
             if self.preconditioner_name == "fft":
                 import numba
@@ -334,6 +390,9 @@ class Solution:
     e_hat : (nv,) path strain direction, or None when the RVE cannot carry the path
     floating : (n,) bool particles in clusters cut loose
     iterations : CG iterations of the solve (1 for a direct solve)
+    beta : (nv - k,) free strain components of a path solve (``e_hat = e_G + Q^T beta``), else None
+    along_path : True when ``responses`` / ``dl`` / ``g`` are the one path response (a path solve
+        or a pure strain path), False for the ``nv`` unit-strain responses
     """
 
     responses: np.ndarray
@@ -343,12 +402,14 @@ class Solution:
     e_hat: np.ndarray | None
     floating: np.ndarray
     iterations: int
+    beta: np.ndarray | None = None
+    along_path: bool = False
 
     def path_response(self, problem: "FractureProblem"):
         """``(mu, dl, g, sigma, s)`` per unit load along the path, or None."""
         if self.e_hat is None:
             return None
-        coef = self.e_hat if not problem.path.strain_controlled else np.ones(1)
+        coef = np.ones(1) if self.along_path else self.e_hat
         dl = coef @ self.dl
         g = coef @ self.g
         mu = bond_measure(problem.measure, dl, g, problem.length)
@@ -356,7 +417,7 @@ class Solution:
         return mu, dl, g, sigma, float(self.e_hat @ sigma)
 
     def freeze(self) -> "Solution":
-        for a in (self.responses, self.dl, self.g, self.C, self.e_hat, self.floating):
+        for a in (self.responses, self.dl, self.g, self.C, self.e_hat, self.floating, self.beta):
             if a is not None:
                 a.setflags(write=False)
         return self
@@ -373,24 +434,47 @@ def _mechanics(problem: FractureProblem, bonds: BondState):
     return BondState(active), fixed, floating
 
 
-def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | None, pc_built_on, pc_base_iters):
-    """Unit responses of ``bonds`` (one batched solve); returns (Solution, pc_built_on, pc_base_iters, rebuilt)."""
-    model = problem.model
+def _solve_state(problem: FractureProblem, bonds: BondState, prev, pc_built_on, pc_base_iters, unit: bool = False):
+    """Solution of ``bonds`` (one solve); returns (Solution, pc_built_on, pc_base_iters, rebuilt).
+
+    A path solve (``problem.path_rhs``, one right-hand side) unless ``unit``; a path solve that
+    breaks down or does not converge falls back to the unit responses. ``prev`` (a Solution or None)
+    gives the warm start.
+    """
     active, fixed, floating = _mechanics(problem, bonds)
     ev = problem.evaluator.with_bonds(active)
+    if problem.path_rhs and not unit:
+        try:
+            return _solve_path(problem, ev, active, fixed, floating, prev, pc_built_on, pc_base_iters)
+        except ConvergenceError:
+            prev = None  # the unit responses decide whether the RVE can still carry the path
+    return _solve_unit(problem, ev, active, fixed, floating, prev, pc_built_on, pc_base_iters)
+
+
+def _pc_for(problem, active, fixed, pc_built_on):
+    """(preconditioner, pc_built_on, rebuilt) for a CG solve of the bond state ``active``."""
+    if pc_built_on is None:
+        pc_built_on = active.intact.copy()
+        _freeze(pc_built_on)
+        return problem.preconditioner(pc_built_on, fixed, active), pc_built_on, True
+    return problem.preconditioner(pc_built_on), pc_built_on, False
+
+
+def _solve_unit(problem, ev, active, fixed, floating, prev, pc_built_on, pc_base_iters):
+    """The ``nr`` unit responses (one batched solve), the secant ``C`` and ``e_hat``."""
+    model = problem.model
     nr = len(problem.cases)
     zero = np.zeros((nr, model.n_particles, model.dim))
     F = ev.forces_from_gradient(ev.bond_gradient(ev.half_elongations(zero, problem.cases)))
     F[:, fixed] = 0.0
     rebuilt = False
     st = problem.settings
+    x0 = prev.responses if prev is not None and prev.responses.shape == F.shape and not (
+        prev.along_path and not problem.path.strain_controlled) else None
     if problem.method == "direct":
         U, info = solve(model, F, fixed=fixed, method="direct", evaluator=ev, f_scale=problem.f_scale)
     else:
-        if pc_built_on is None:
-            pc_built_on = active.intact.copy()
-            rebuilt = True
-        M = problem.preconditioner(pc_built_on, _mechanics(problem, BondState(pc_built_on))[1], BondState(pc_built_on))
+        M, pc_built_on, rebuilt = _pc_for(problem, active, fixed, pc_built_on)
         x = None if x0 is None else np.where(fixed[None, :, None], 0.0, x0)
         try:
             U, info = solve(model, F, fixed=fixed, method="cg", preconditioner=M, rtol=st.rtol, f_scale=problem.f_scale,
@@ -402,6 +486,7 @@ def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | No
         too_many = (info is None or (pc_base_iters and info.n_iter > st.rebuild_factor * max(pc_base_iters, 5)))
         if problem.damage_dependent_preconditioner and too_many:
             pc_built_on = active.intact.copy()
+            _freeze(pc_built_on)
             rebuilt = True
             M = problem.preconditioner(pc_built_on, fixed, active)  # = the mechanics of pc_built_on
             U, info = solve(model, F, fixed=fixed, method="cg", preconditioner=M, rtol=st.rtol,
@@ -423,7 +508,161 @@ def _solve_state(problem: FractureProblem, bonds: BondState, x0: np.ndarray | No
         X = dl @ g.T / V
         C = 0.5 * (X + X.T)
         e_hat = problem.path.direction(C)
-    return Solution(U, dl, g, C, e_hat, floating, int(info.n_iter)).freeze(), pc_built_on, pc_base_iters, rebuilt
+    sol = Solution(U, dl, g, C, e_hat, floating, int(info.n_iter), along_path=problem.path.strain_controlled)
+    return sol.freeze(), pc_built_on, pc_base_iters, rebuilt
+
+
+class _PathSystem:
+    """The bordered system of one bond state at unit load (module docstring, "one right-hand side").
+
+    Unknowns ``x = (u, beta)``: the fluctuation on the free DOFs and the free strain components,
+    ``e = e_G + Q^T beta``. With ``F_a = -B^T H A e_a`` (the unit affine forces) and
+    ``D = A^T H A`` (the affine stiffness, ``V`` times the Voigt bound) the energy
+    ``Pi = 1/2 (B u + A e)^T H (B u + A e) - V q . beta`` has the symmetric Hessian and right-hand side
+
+        [ K         -F Q^T  ] [u   ]   [ F e_G              ]
+        [ -Q F^T   Q D Q^T  ] [beta] = [ V q - Q D e_G      ]
+
+    (``F Q^T beta = sum_a (Q^T beta)_a F_a``). Its Schur complement on ``beta`` is ``V Q C Q^T``, so it
+    is positive definite while the RVE carries the path, and its solution is the path state ``e_hat``
+    of ``[G; Q C] e_hat = [g; q]`` with the fluctuation ``u = sum_a e_hat_a w_a``.
+    """
+
+    def __init__(self, problem: FractureProblem, ev: Evaluator, fixed: np.ndarray):
+        model = problem.model
+        n, d, nv = model.n_particles, model.dim, problem.nv
+        dl = ev.half_elongations(np.zeros((nv, n, d)), np.eye(nv))
+        g = ev.bond_gradient(dl)
+        F = ev.forces_from_gradient(g)
+        F[:, fixed] = 0.0
+        D = g @ ev.A
+        D = 0.5 * (D + D.T)
+        Q, e_G = problem.Q, problem.e_G
+        self.shape = (1, n, d)
+        self.fixed = np.flatnonzero(np.repeat(fixed, d))
+        self.FQ = np.ascontiguousarray(np.tensordot(Q, F, axes=1).reshape(Q.shape[0], n * d))
+        self.S = Q @ D @ Q.T
+        self.S_inv = np.linalg.pinv(self.S, hermitian=True) if self.S.size else self.S
+        self.b_u = np.ascontiguousarray(np.tensordot(e_G, F, axes=1).reshape(1, n * d))
+        self.b_b = model.volume * np.asarray(problem.path.q, float) - Q @ D @ e_G
+        self.ev = ev
+
+    def apply(self, u: np.ndarray, b: np.ndarray):
+        Ku = self.ev.hessian_apply(u.reshape(self.shape)).reshape(1, -1)
+        Au = Ku - b @ self.FQ
+        Au[:, self.fixed] = 0.0
+        Ab = self.S @ b - self.FQ @ u[0]
+        return np.ascontiguousarray(Au), Ab
+
+    def precondition(self, M, r_u: np.ndarray, r_b: np.ndarray):
+        z_u = np.ascontiguousarray(np.asarray(M(r_u.reshape(self.shape)), dtype=np.float64).reshape(1, -1))
+        z_u[:, self.fixed] = 0.0
+        return z_u, self.S_inv @ r_b
+
+    def pcg(self, M, x0, rtol: float, u_scale: float, b_scale: float, maxiter: int):
+        """PCG on the bordered system; returns ``(u, beta, iterations)`` or raises ConvergenceError.
+
+        Stops when ``||r_u|| <= rtol max(||f_u||, u_scale)`` (the force rows, as ``solvers.solve``)
+        and ``||r_beta|| <= rtol max(||f_beta||, b_scale)`` (the stress-constraint rows, J).
+        """
+        nb = self.S.shape[0]
+        if x0 is None:
+            u, b = np.zeros_like(self.b_u), np.zeros(nb)
+        else:
+            u = np.array(x0[0], dtype=np.float64).reshape(1, -1)
+            u[:, self.fixed] = 0.0
+            b = np.array(x0[1], dtype=np.float64)
+        Au, Ab = self.apply(u, b)
+        r_u = self.b_u - Au
+        r_u[:, self.fixed] = 0.0
+        r_b = self.b_b - Ab
+        t = np.empty(1)
+        _kernels.dot_rows(self.b_u, self.b_u, t)
+        tol_u = rtol * max(float(np.sqrt(t[0])), u_scale)
+        tol_b = rtol * max(float(np.linalg.norm(self.b_b)), b_scale)
+        _kernels.dot_rows(r_u, r_u, t)
+        res_u, res_b = float(np.sqrt(t[0])), float(np.linalg.norm(r_b))
+        it = 0
+        if res_u <= tol_u and res_b <= tol_b:
+            return u.reshape(self.shape)[0], b, it
+        z_u, z_b = self.precondition(M, r_u, r_b)
+        p_u, p_b = z_u.copy(), z_b.copy()
+        _kernels.dot_rows(r_u, z_u, t)
+        rz = float(t[0]) + float(r_b @ z_b)
+        alpha, res2 = np.empty(1), np.empty(1)
+        while it < maxiter:
+            it += 1
+            q_u, q_b = self.apply(p_u, p_b)
+            _kernels.dot_rows(p_u, q_u, t)
+            pAp = float(t[0]) + float(p_b @ q_b)
+            if not pAp > 0:
+                raise ConvergenceError(f"the path solve met non-positive curvature {pAp:.3g} at iteration {it}.")
+            alpha[0] = rz / pAp
+            _kernels.cg_step(u, r_u, p_u, q_u, alpha, res2)
+            b += alpha[0] * p_b
+            r_b -= alpha[0] * q_b
+            res_u, res_b = float(np.sqrt(res2[0])), float(np.linalg.norm(r_b))
+            if res_u <= tol_u and res_b <= tol_b:
+                return u.reshape(self.shape)[0], b, it
+            z_u, z_b = self.precondition(M, r_u, r_b)
+            _kernels.dot_rows(r_u, z_u, t)
+            rz_new = float(t[0]) + float(r_b @ z_b)
+            beta = np.array([rz_new / rz if rz != 0 else 0.0])
+            _kernels.direction_update(p_u, z_u, beta)
+            p_b = z_b + beta[0] * p_b
+            rz = rz_new
+        raise ConvergenceError(f"the path solve did not converge in {maxiter} iterations (residuals "
+                               f"{res_u / tol_u:.3g} / {res_b / max(tol_b, 1e-300):.3g} times the tolerances).")
+
+
+def _path_warm_start(problem: FractureProblem, prev):
+    """``(u, beta)`` to start a path solve from the previous Solution (None: from zero)."""
+    if prev is None:
+        return None
+    if prev.along_path and prev.beta is not None:
+        return prev.responses[0], prev.beta
+    if prev.e_hat is None or prev.along_path:
+        return None
+    nr = prev.responses.shape[0]
+    u = (prev.e_hat @ prev.responses.reshape(nr, -1)).reshape(prev.responses.shape[1:])
+    Q = problem.Q
+    beta = np.linalg.solve(problem.QQt, Q @ (prev.e_hat - problem.e_G)) if Q.shape[0] else np.zeros(0)
+    return u, beta
+
+
+def _solve_path(problem, ev, active, fixed, floating, prev, pc_built_on, pc_base_iters):
+    """One path solve (one right-hand side, PCG on the bordered system)."""
+    st = problem.settings
+    model = problem.model
+    system = _PathSystem(problem, ev, fixed)
+    x0 = _path_warm_start(problem, prev)
+    M, pc_built_on, rebuilt = _pc_for(problem, active, fixed, pc_built_on)
+    limit = 20_000 if st.maxiter is None else int(st.maxiter)
+    cap = min(limit, max(PATH_MIN_MAXITER, int(PATH_MAXITER_FACTOR * st.rebuild_factor * max(pc_base_iters, 5))))
+    args = (st.rtol, problem.f_scale, problem.beta_scale, cap)
+    try:
+        u, beta, it = system.pcg(M, x0, *args)
+    except ConvergenceError:
+        if not problem.damage_dependent_preconditioner or rebuilt:
+            raise
+        it = None
+    too_many = it is None or (pc_base_iters and it > st.rebuild_factor * max(pc_base_iters, 5))
+    if problem.damage_dependent_preconditioner and too_many:
+        pc_built_on = active.intact.copy()
+        _freeze(pc_built_on)
+        rebuilt = True
+        M = problem.preconditioner(pc_built_on, fixed, active)
+        u, beta, it = system.pcg(M, x0, *args)
+    if rebuilt:
+        pc_base_iters = int(it)
+    e_hat = problem.e_G + problem.Q.T @ beta
+    dl = ev.half_elongations(u[None], e_hat[None])
+    g = ev.bond_gradient(dl)
+    dead = ~active.intact
+    dl[:, dead] = 0.0
+    g[:, dead] = 0.0
+    sol = Solution(u[None], dl, g, None, e_hat, floating, int(it), beta=beta, along_path=True)
+    return sol.freeze(), pc_built_on, pc_base_iters, rebuilt
 
 
 def _freeze(*arrays):
@@ -464,7 +703,7 @@ def init(model: ParticleModel, criteria, path: LoadPath, *, materials=None, sett
     problem = FractureProblem(model, t, measure, path, settings)
     t0 = time.perf_counter()
     bonds = BondState.intact_all(model)
-    solved, built, base, rebuilt = _solve_state(problem, bonds, None, None, 0)
+    solved, built, base, rebuilt = _solve_state(problem, bonds, None, None, 0, unit=True)
     if solved.e_hat is None:
         raise InputError(f"the intact RVE cannot carry the path {path.describe()} (singular path system).")
     broken_at = -np.ones(model.n_bonds, dtype=np.int64)
@@ -506,20 +745,30 @@ def step(state: FractureState) -> FractureState:
     breaks = [first]
     bonds = state.bonds.with_broken(first)
     broken_at[first] = event
-    responses = state.responses
+    prev = state.solution
     solves, iters = state.solves, state.iterations
     built, base, builds = state.pc_built_on, state.pc_base_iters, state.pc_builds
+    peak_now = max(state.peak, s_c)
     rounds = 0
     while True:
-        solved, built, base, rebuilt = _solve_state(pb, bonds, responses, built, base)
+        solved, built, base, rebuilt = _solve_state(pb, bonds, prev, built, base)
         builds += int(rebuilt)
         rounds += 1
         solves += 1
         iters += solved.iterations
-        responses = solved.responses
+        resp_new = solved.path_response(pb)
+        if solved.beta is not None and lam * resp_new[4] <= st.stop_ratio * peak_now:
+            # the run may end here: the unit responses decide, as without path solves, whether the RVE can
+            # still carry the path ('cut') or fails ('failed')
+            solved, built, base, rebuilt = _solve_state(pb, bonds, None, built, base, unit=True)
+            builds += int(rebuilt)
+            solves += 1
+            iters += solved.iterations
+            resp_new = solved.path_response(pb)
+        prev = solved
         if solved.e_hat is None:
             break
-        mu_new = solved.path_response(pb)[0]
+        mu_new = resp_new[0]
         act = bonds.intact & ~solved.floating[model.bonds[:, 0]] & ~solved.floating[model.bonds[:, 1]]
         over = np.flatnonzero(act & (mu_new > 0) & (lam * mu_new >= (1.0 - st.tie_tol) * pb.thresholds))
         if over.size == 0:
@@ -684,7 +933,9 @@ def save_checkpoint(state: FractureState, path) -> None:
         "pc_base_iters": state.pc_base_iters, "pc_builds": state.pc_builds, "wall_time": state.wall_time,
         "initial_stiffness": state.initial_stiffness, "rows": list(state.rows),
     }
+    beta = state.solution.beta
     arrays = {"intact": state.bonds.intact, "broken_at": state.broken_at, "responses": state.responses,
+              "beta": np.zeros(0) if beta is None else beta, "path_solve": np.array(beta is not None),
               "pc_built_on": state.pc_built_on if state.pc_built_on is not None else np.zeros(0, bool),
               "meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)}
     with open(tmp, "wb") as fh:
@@ -699,15 +950,20 @@ def load_checkpoint(path, problem: FractureProblem) -> FractureState:
     with np.load(os.fspath(path)) as z:
         meta = json.loads(bytes(z["meta"]).decode())
         intact, broken_at, responses, built = z["intact"], z["broken_at"], z["responses"], z["pc_built_on"]
+        path_solve = bool(z["path_solve"]) if "path_solve" in z else False
+        beta = z["beta"] if path_solve else None
     if meta["fingerprint"] != problem.fingerprint:
         raise InputError(f"the checkpoint {os.fspath(path)!r} belongs to another model, criteria or path; "
                          "delete it or drop --resume.")
     bonds = BondState(intact.astype(bool))
     built = built.astype(bool) if built.size else None
-    solved, built2, base, _ = _solve_state(problem, bonds, responses, built, meta["pc_base_iters"])
+    warm = Solution(responses, None, None, None, None, None, 0, beta=beta,
+                    along_path=path_solve or problem.path.strain_controlled)
+    # the same kind of solve as the one saved (a state after init or a final check holds unit responses)
+    solved, built2, base, _ = _solve_state(problem, bonds, warm, built, meta["pc_base_iters"], unit=not path_solve)
     # the re-solve only recomputes derived arrays: its warm start is already converged
     _freeze(broken_at, built)
-    solved = replace(solved, responses=responses).freeze()
+    solved = replace(solved, responses=responses, beta=beta).freeze()
     return FractureState(problem, bonds, broken_at, solved, load=meta["load"], event=meta["event"], status=meta["status"],
                          peak=meta["peak"], rows=tuple(meta["rows"]), solves=meta["solves"],
                          iterations=meta["iterations"], pc_built_on=built, pc_base_iters=meta["pc_base_iters"],

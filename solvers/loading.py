@@ -37,7 +37,8 @@ constructor               constraints                         lambda            
 (``N`` is the Voigt stress of ``n (x) n``; ``uniaxial_stress`` controls the axial strain, so the
 softening branch and snap-backs are followed: the lateral stresses stay exactly zero.) A pure
 strain path needs one right-hand side per state (``e_hat`` is fixed); every other path needs the
-secant ``C`` and so the ``nv`` unit-strain responses.
+secant ``C`` and so the ``nv`` unit-strain responses, or one bordered solve of the fluctuation and
+the free strain components ``beta`` of ``e = lambda e_G + Q^T beta`` (``LoadPath.strain_basis``).
 """
 
 from __future__ import annotations
@@ -146,6 +147,21 @@ class LoadPath:
         if not np.all(np.isfinite(M)) or np.linalg.cond(M) > SINGULAR_COND:
             return None
         return np.linalg.solve(M, rhs)
+
+    def strain_basis(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(e_G, Q)`` with every strain of the path at load ``lambda`` written ``e = lambda e_G + Q^T beta``.
+
+        ``e_G = G^T (G G^T)^-1 g`` meets the strain constraints (``G e_G = g``) and ``Q e_G = 0``;
+        since ``G Q^T = 0``, ``G e = lambda g`` for every ``beta``. The free components ``beta``
+        make the energy ``1/2 V e.C e - V lambda q.beta`` stationary exactly when ``Q C e = lambda q``
+        (its ``beta``-gradient is ``V (Q sigma - lambda q)``), so minimizing it over ``beta`` (and
+        over the fluctuation of a discrete model, whose Schur complement is ``V C``) gives ``e_hat``
+        without ``C`` (the one-right-hand-side solve of ``solvers.fracture``).
+        """
+        if self.G.shape[0] == 0:
+            return np.zeros(self.nv), np.array(self.Q)
+        e_G = self.G.T @ np.linalg.solve(self.G @ self.G.T, self.g)
+        return e_G, np.array(self.Q)
 
     def relax_work(self, lam: float, de: np.ndarray) -> float:
         """Work per unit volume of the stress constraints over a change ``de`` at fixed ``lambda``."""

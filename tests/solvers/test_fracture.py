@@ -416,3 +416,53 @@ def test_evaluator_with_bonds_equals_a_new_evaluator(rng):
     assert np.array_equal(a.hessian_apply(u), b.hessian_apply(u))
     assert np.array_equal(a.energy(u, e), b.energy(u, e))
     assert a.bonds is bonds
+
+
+# -- one right-hand side per solve (FractureSettings.rhs) ------------------------------------------------------------
+
+def _path_and_unit(m, crit, path, **kw):
+    return [fracture.run(m, crit, path, settings=fracture.FractureSettings(method="cg", rhs=rhs, **kw))
+            for rhs in ("path", "unit")]
+
+
+def test_one_rhs_path_solve_gives_the_unit_response_sequence_3d(composite_3d):
+    # an oblique uniaxial stress couples every Voigt component; the bordered solve (one right-hand side) must
+    # break the same bonds in the same events as the six unit responses with the secant C
+    _, m, _ = composite_3d
+    a, b = _path_and_unit(m, CRIT, loading.uniaxial_stress([1, 2, 2]), max_events=25)
+    assert len(a.broken) > 25 and a.info["solves"] >= 25
+    assert np.array_equal(_sequence(a), _sequence(b))
+    assert np.allclose(a.curve.stress, b.curve.stress, rtol=0, atol=1e-8 * b.strength)
+    cols = [c for c in a.curve.columns if c.startswith("e_")]
+    assert np.allclose(a.curve[cols], b.curve[cols], rtol=0, atol=1e-8 * np.abs(b.curve[cols].to_numpy()).max())
+
+
+def test_path_solve_with_stress_values_keeps_the_sequence_energy_balance_and_cut_status():
+    # nonzero prescribed stress (q != 0: the external-work term V q.beta of the bordered energy) and a path that
+    # ends 'cut': the final check by the unit responses decides as without path solves
+    _, m = _composite_2d(seed=3)
+    crit = FailureCriteria((CriticalStretch(4e-4), CriticalStretch(8e-4)), disorder=Weibull(6.0, seed=1))
+    path = loading.mixed({0: 1.0}, {1: 2e10, 2: 0.0}, 2)
+    a, b = _path_and_unit(m, crit, path)
+    assert a.status == b.status == "cut" and len(a.broken) > 50
+    assert np.array_equal(_sequence(a), _sequence(b))
+    assert np.allclose(a.curve.stress, b.curve.stress, rtol=0, atol=1e-8 * b.strength)
+    c = a.curve
+    # the stress constraint holds in every state the RVE carries: s_22 = q lambda (the cut state is reported unloaded)
+    held = c.iloc[:-1]
+    assert c.s_22.iloc[-1] == 0.0
+    assert np.allclose(held.s_22, 2e10 * held.strain, rtol=0, atol=1e-8 * np.abs(held.s_22).max())
+    # energy balance with the work of the stress constraint: W_ext = V int sigma . de (trapezoid, exact on the rays)
+    E = c[["e_11", "e_22", "e_12"]].to_numpy()
+    S = c[["s_11", "s_22", "s_12"]].to_numpy()
+    W = m.volume * np.sum(0.5 * np.einsum("ij,ij->i", S[1:] + S[:-1], np.diff(E, axis=0)))
+    assert W == pytest.approx(c.stored_energy.iloc[-1] + a.dissipated_energy, rel=1e-8)
+
+
+def test_rhs_setting_is_checked():
+    with pytest.raises(InputError, match="rhs"):
+        fracture.FractureSettings(rhs="one")
+    _, m = _homogeneous("hex", 1)
+    with pytest.raises(InputError, match="needs method='cg'"):
+        fracture.init(m, FailureCriteria(CriticalStretch(1e-3)), loading.uniaxial_stress([1, 0], 2),
+                      settings=fracture.FractureSettings(method="direct", rhs="path"))

@@ -78,3 +78,22 @@ def test_bad_paths_are_refused():
         Q = np.eye(6)[1:].copy()
         Q[0, 0] = 1.0  # not orthogonal to the strain row e_11
         loading.LoadPath("x", 3, np.eye(6)[:1], [1.0], Q, np.zeros(5))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_strain_basis_minimizer_is_the_path_direction(dim, rng):
+    # the one-right-hand-side route of solvers.fracture: e = e_G + Q^T beta with beta minimizing
+    # 1/2 e.C e - q.beta, against the [G; Q C] e = [g; q] solve of LoadPath.direction
+    nv = 6 if dim == 3 else 3
+    C = _spd(nv, rng)
+    n = rng.standard_normal(dim)
+    paths = [loading.uniaxial_stress(n, dim), loading.stress_path(rng.standard_normal(nv), dim),
+             loading.mixed({0: 1.5}, {k: float(rng.standard_normal()) for k in range(1, nv)}, dim),
+             loading.mixed({0: 1.0, nv - 1: -0.5}, {k: 0.0 for k in range(1, nv - 1)}, dim),
+             loading.mixed({}, {k: float(rng.standard_normal()) for k in range(nv)}, dim)]
+    for p in paths:
+        e_G, Q = p.strain_basis()
+        assert np.allclose(p.G @ e_G, p.g, rtol=0, atol=1e-14) and np.allclose(Q @ e_G, 0.0, atol=1e-14)
+        beta = np.linalg.solve(Q @ C @ Q.T, p.q - Q @ C @ e_G)
+        e = e_G + Q.T @ beta
+        assert np.allclose(e, p.direction(C), rtol=0, atol=1e-12 * np.abs(e).max()), p.name
