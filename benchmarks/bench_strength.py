@@ -57,9 +57,9 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
     t0 = time.perf_counter()
     m = lattice.discretize(s, "bcc", cells=cells)
     t_build = time.perf_counter() - t0
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     r = fracture.run(m, crit, path, settings=settings, max_seconds=max_seconds)
-    wall = time.perf_counter() - t1
+    wall, cpu = time.perf_counter() - t1, time.process_time() - c1
     seq = r.broken[["bond", "event"]].to_numpy()
     if save:
         np.savez(save, sequence=seq, stress=r.curve.stress.to_numpy(), strain=r.curve.strain.to_numpy(),
@@ -69,7 +69,7 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
         "preconditioner": r.info["preconditioner"], "rtol": rtol, "events": r.info["events"], "solves": r.info["solves"],
         "iterations": r.info["iterations"], "it_per_solve": r.info["iterations"] / max(r.info["solves"], 1),
         "pc_builds": r.info["preconditioner_builds"], "build_s": t_build, "wall_s": wall,
-        "s_per_solve": wall / max(r.info["solves"], 1),
+        "s_per_solve": wall / max(r.info["solves"], 1), "cpu_s": cpu,
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "rss_before_MiB": rss0,
         "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak, "broken": len(r.broken),
         "status": r.status, "sequence_hash": int(np.sum(seq[:, 0] * (1 + seq[:, 1]) % 1000003)) if len(seq) else 0,

@@ -105,6 +105,13 @@ __all__ = ["FractureSettings", "FractureProblem", "FractureState", "Solution", "
 AMG_MAX_COARSE = 64
 #: Seed of numpy's global generator while pyamg builds the hierarchy (reproducible preconditioner).
 AMG_SEED = 20151
+#: Smoother of the grain-AMG V-cycle in the driver. Measured on the 30-sphere composite (bcc,
+#: warm-started path solves, one thread, load 4-5, benchmarks/results/strength_perf.md): 16 cells
+#: 19.1 iterations and 0.66 s per solve with 'chebyshev' (degree 2, matrix-vector products only)
+#: against 24.9 and 1.21 s with 'gauss_seidel_fb' (the solvers' default) and 19.1 and 1.41 s with
+#: the symmetric 'gauss_seidel'; 24 cells 20.6 against 28.2 iterations. A hierarchy with a zero
+#: diagonal entry on some level (heavy damage) has no Chebyshev smoother: it gets 'gauss_seidel_fb'.
+AMG_SMOOTHER = "chebyshev"
 
 #: Below this many DOFs ``threads='auto'`` runs the kernels on one thread.
 SERIAL_MAX_DOF = 20_000
@@ -287,9 +294,21 @@ class FractureProblem:
                 # pyamg estimates spectral radii from random start vectors of numpy's global generator;
                 # a fixed seed (the caller's generator state restored) makes runs reproducible across processes
                 saved = np.random.get_state()
-                np.random.seed(AMG_SEED)
                 try:
-                    self._pc = GrainAMGPreconditioner(self.model, fixed, bonds=bonds, max_coarse=AMG_MAX_COARSE)
+                    self._pc = None
+                    for smoother in dict.fromkeys((AMG_SMOOTHER, "gauss_seidel_fb")):
+                        np.random.seed(AMG_SEED)
+                        try:
+                            with np.errstate(divide="ignore", invalid="ignore"):
+                                pc = GrainAMGPreconditioner(self.model, fixed, bonds=bonds,
+                                                            max_coarse=AMG_MAX_COARSE, smoother=smoother)
+                        except ValueError:  # Chebyshev setup on a level with a zero diagonal: Gauss-Seidel
+                            if smoother == "gauss_seidel_fb":
+                                raise
+                            continue
+                        if smoother != "chebyshev" or all(np.all(np.isfinite(dv)) for dv in pc._dinv):
+                            self._pc = pc
+                            break
                 finally:
                     np.random.set_state(saved)
             else:
