@@ -254,6 +254,8 @@ class FractureProblem:
         #: one right-hand side per solve: the bordered system in (u, beta) (module docstring)
         self.path_rhs = (self.method == "cg" and not path.strain_controlled and settings.rhs != "unit")
         self.e_G, self.Q = path.strain_basis()
+        #: (nv, m) affine half elongations of the unit Voigt strains, ``A^T``
+        self.affine_dl = np.ascontiguousarray(self.evaluator.A.T)
         self.QQt = self.Q @ self.Q.T
         D0 = g_aff @ self.evaluator.A if len(self.cases) == nv else None
         #: scale of the stress-constraint residual (J): the affine stiffness of the intact RVE on the free strains
@@ -549,9 +551,8 @@ class _PathSystem:
 
     def __init__(self, problem: FractureProblem, ev: Evaluator, fixed: np.ndarray):
         model = problem.model
-        n, d, nv = model.n_particles, model.dim, problem.nv
-        dl = ev.half_elongations(np.zeros((nv, n, d)), np.eye(nv))
-        g = ev.bond_gradient(dl)
+        n, d = model.n_particles, model.dim
+        g = ev.bond_gradient(problem.affine_dl)  # H A e_a (the affine half elongations do not depend on the damage)
         F = ev.forces_from_gradient(g)
         F[:, fixed] = 0.0
         D = g @ ev.A
