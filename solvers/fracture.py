@@ -653,7 +653,6 @@ def _path_warm_start(problem: FractureProblem, prev):
 def _solve_path(problem, ev, active, fixed, floating, prev, pc_built_on, pc_base_iters):
     """One path solve (one right-hand side, PCG on the bordered system)."""
     st = problem.settings
-    model = problem.model
     system = _PathSystem(problem, ev, fixed)
     x0 = _path_warm_start(problem, prev)
     M, pc_built_on, rebuilt = _pc_for(problem, active, fixed, pc_built_on)
