@@ -88,6 +88,18 @@ are refused. The effective stiffness then tends to the limit of a vanishing comp
 
 Units: the stiffness is returned in the units it was given (Pa); the result does not depend on
 the overall voxel size, only on the voxel aspect ratio (``voxel_size`` per axis).
+
+Examples
+--------
+>>> import numpy as np
+>>> from rve import estimates, tensors
+>>> C1, C2 = tensors.isotropic_stiffness(70e9, 0.3), tensors.isotropic_stiffness(450e9, 0.17)
+>>> labels = np.zeros((4, 4, 8), dtype=int)
+>>> labels[:, :, 4:] = 1                      # a two-ply laminate normal to z
+>>> r = spectral_homogenize((labels, np.array([C1, C2])))
+>>> exact = estimates.laminate_exact([C1, C2], [0.5, 0.5], normal=2)
+>>> bool(np.abs(r.C - exact).max() < 1e-10 * np.abs(exact).max()), r.n_iter  # gamma12: uniform strain
+(True, (1, 1, 1, 1, 1, 0))
 """
 
 from __future__ import annotations
