@@ -54,6 +54,17 @@ both messages give the share of the hydrostatic energy the springs carry.
 The volumetric weights ``tau`` are not changed (in the measured shear relaxation the volumetric
 term plays no part, see ``lattice.grains``). A failed line search or Newton iteration raises
 :class:`BalanceError`.
+
+The balance can leave residual forces it cannot remove (particles on the face of a gap, e.g. the
+periodic seam of a grain that meets its own image). ``hydrostatic_relaxation`` bounds from below
+the share of the hydrostatic energy their relaxation releases, which after the balance *is* the
+relative K deficit; ``lattice.grains`` records it and warns (:class:`BoundaryBalanceWarning`)
+above ``RELAXATION_WARN``.
+
+Steps of ``_balance``: ``_check_crystal``; ``_zone`` (the bonds that may change, their bond
+strains, the fixed part of the residual and the energies); ``_star_basis`` (the directions each
+particle's boundary bonds can push, and the one-sided particles); ``_dual`` (the reduced
+operators); ``_newton`` (``_dual_state``, ``_newton_direction``, ``_line_search``).
 """
 
 from __future__ import annotations

@@ -413,3 +413,33 @@ def test_2d_polycrystal_mirrored_across_the_diagonal_gives_the_mirrored_stiffnes
         C.append(solvers.homogenize(m, method="direct").C)
     err = np.abs(rotate_stiffness(C[0], S) - C[1]).max() / np.abs(C[1]).max()
     assert err < 1e-4
+
+
+# -- the patch-test check after the balance --------------------------------------------------------
+
+
+def test_hydrostatic_relaxation_is_a_lower_bound_of_the_solved_relaxation(cu_pair):
+    """On the raw boundaries (K 16 % low) the bound is checked against the solve: the released
+    share 1 - U_relaxed / U_affine with U_relaxed = 9/2 K V from the homogenized K."""
+    from lattice.gb_balance import hydrostatic_relaxation
+
+    _, raw, bal = cu_pair
+    for m in (raw, bal):
+        ev = Evaluator(m)
+        U_aff = ev.energy_of((affine_matrix(m) @ hydrostatic_voigt(3))[None])[0]
+        h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-10)
+        solved = 1.0 - 4.5 * h.K * m.volume / U_aff
+        x = hydrostatic_relaxation(m)
+        print(f"relaxation share: bound {x:.5f}, solved {solved:.5f}")
+        assert x <= solved + 1e-9
+        assert x >= 0.95 * solved
+    assert hydrostatic_relaxation(raw) > 0.05 > 0.01 > hydrostatic_relaxation(bal)
+
+
+def test_hydrostatic_relaxation_of_a_perfect_lattice_is_zero():
+    from lattice.gb_balance import hydrostatic_relaxation
+
+    p = polycrystal(1, METALS["Cu"], orientations=np.array([[np.pi / 2, 0.0, 0.0]]))  # a lattice symmetry
+    m = _build(p, "bcc", 4, boundaries={"compensation": "balance"})
+    assert m.info["irregular_particles"] == 0
+    assert hydrostatic_relaxation(m) == 0.0 and m.info["gb_balance"]["hydrostatic_relaxation"] == 0.0
