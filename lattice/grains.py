@@ -14,10 +14,15 @@ does not sit on one global lattice:
    periodic window ``[-L/2 + eta, L/2 + eta)`` with ``eta = 0.01 a``, so no site is generated
    twice.
 2. **Grain boundaries.** Particles closer than ``gb_threshold * R`` (``R = r_nn / 2``, default
-   1.2 R) overlap. 3D (overlap deletion, Sec. 3.5.3): the overlapping pairs are visited in
-   lexicographic order and, while both are still present, the particle with more overlaps is
-   deleted (ties: the one of the higher grain index, then the higher particle index); one pass
-   leaves no overlap because deleting never creates one. 2D (cluster replacement, Sec. 3.3.4):
+   1.2 R) overlap. 3D (overlap deletion, Sec. 3.5.3): first the overlapping pairs of one
+   grain (its lattice against its own periodic image: the seam) are merged at their periodic
+   midpoint (lexicographic order, each particle in at most one merge); then the overlapping
+   pairs left are visited in lexicographic order and, while both are still present, the
+   particle with more overlaps is deleted (ties: the one of the higher grain index, then the
+   higher particle index); that pass leaves no overlap because deleting never creates one.
+   (Deleting one particle of each seam pair instead left gaps where the image is translated by
+   about half a neighbour distance: one Cu grain, seed 0, 8 / 12 cells, K -21.5 / -27.5 %; merged:
+   -0.004 / -0.045 %, C error against the rotated crystal 51 / 57 % -> 6.0 / 3.5 %.) 2D (cluster replacement, Sec. 3.3.4):
    each connected cluster of overlapping particles is replaced by one particle at its periodic
    centroid, belonging to the grain with most members in the cluster (ties: lowest index);
    repeated until no overlap is left. Both are deterministic. With ``gb_threshold < 2`` only
@@ -134,21 +139,16 @@ does not sit on one global lattice:
    ``K`` is ``K_crystal (1 - x)`` with ``x`` the share of that energy the relaxation of the residual
    forces releases; ``lattice.gb_balance.hydrostatic_relaxation`` bounds ``x`` from below (30
    conjugate-gradient steps, exact to 1 % of ``x`` in the cases below) and the build warns
-   (``BoundaryBalanceWarning``) when ``x > RELAXATION_WARN = 1 %``. The balance can fail this way
-   at low resolution, silently before: where a rotated grain meets its own periodic image (the
-   seam) the image lattice is the grain's lattice translated by ``L e_k`` minus the nearest
-   lattice vector, and when that translation is about half a neighbour distance (Cu, one grain,
-   seed 0: 0.50 a along every axis at 8 cells) overlap deletion thins the seam into a gap wider
-   than the cutoff whose faces no positive spring balance holds. Measured (Cu, seed 0, no hard
-   core; ``x`` / solved K deficit)::
+   (``BoundaryBalanceWarning``) when ``x > RELAXATION_WARN = 1 %``: the balance fails where it
+   meets gaps wider than the cutoff, whose faces no positive spring balance holds. Measured
+   (``x`` with 30 steps / the solved K deficit)::
 
-       grains  cells   x        K deficit   one-sided particles
-          1       8   21.50 %    21.53 %     40
-          1      12   27.15 %    27.48 %     57
-          1      16    0.02 %     0.02 %      0
-          2       8    3.16 %     3.16 %     10
-
-   (4 grains at 8 cells, hard core 0.3: 0.28 %, 20 grains at 6 cells: 0.27 %: no warning.)
+       Cu, 1 grain, seed 0, 8 / 12 cells, seam pairs deleted (before)   21.50 / 27.15 %   21.53 / 27.48 %
+       the same, seam pairs merged (item 2)                              0.004 / 0.045 %
+       Cu, 2 grains, seed 0, 8 cells: deleted / merged                  3.16 / 0.05 %     3.16 % / -
+       Cu, 4 grains, seed 3, 8 cells, gb_threshold 1.6 (warns)          2.54 %            2.54 %
+       2D Al (eq. 3.3.14), 1 hex grain, 12 cells (warns)                4.85 %            4.85 %
+       Cu, 4 grains, hard core 0.3, 8 cells / 20 grains, 6 cells        0.28 / 0.27 %
 7. **Floating clusters** (particles not connected around the periodic box) are removed as in
    ``lattice.build`` (the shared connectivity step of ``lattice.graph``).
 
@@ -291,6 +291,38 @@ def _fill_grains(scene, st, a, reserve_depth: float = 0.0):
     grain = np.concatenate(gs) if gs else np.zeros(0, dtype=np.int64)
     reserve = (np.concatenate(rxs) if rxs else np.zeros((0, d)), np.concatenate(rgs) if rgs else np.zeros(0, np.int64))
     return X, grain, n_candidates, img, reserve
+
+
+def _merge_seam_pairs(X, grain, box, thr):
+    """Seam step of the 3D overlap resolution: overlapping pairs of *one* grain (its lattice
+    against its own periodic image) become one particle at their periodic midpoint.
+
+    Pairs are visited in lexicographic order and a particle joins at most one merge, so the
+    result is deterministic. Returns the new positions (the lower index of each pair moved),
+    the mask of the particles left and the number of overlapping pairs (of any grains).
+    """
+    n = X.shape[0]
+    alive = np.ones(n, dtype=bool)
+    if n < 2:
+        return X, alive, 0
+    pairs = cKDTree(X, boxsize=box).query_pairs(thr, output_type="ndarray")
+    if pairs.shape[0] == 0:
+        return X, alive, 0
+    pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    seam = pairs[grain[pairs[:, 0]] == grain[pairs[:, 1]]]
+    used = np.zeros(n, dtype=bool)
+    first, second = [], []
+    for i, j in seam.tolist():
+        if not (used[i] or used[j]):
+            used[i] = used[j] = True
+            first.append(i)
+            second.append(j)
+    X = X.copy()
+    if first:
+        i, j = np.array(first), np.array(second)
+        X[i] = _wrap(X[i] + 0.5 * _min_image(X[j] - X[i], box), box)
+        alive[j] = False
+    return X, alive, int(pairs.shape[0])
 
 
 def _delete_overlaps(X, grain, box, thr):
@@ -606,9 +638,10 @@ def _grain_sites(scene, st, a, thr, fill_gaps):
     X, grain, n_candidates, _, reserve = _fill_grains(scene, st, a, reserve_depth=st.nn_distance * a if fill else 0.0)
     n_filled = X.shape[0]
     if d == 3:
-        keep, n_overlap = _delete_overlaps(X, grain, box, thr)
+        X, alive, n_overlap = _merge_seam_pairs(X, grain, box, thr)
+        keep = np.flatnonzero(alive)[_delete_overlaps(X[alive], grain[alive], box, thr)[0]]
+        removed = n_filled - keep.size
         X, grain = X[keep], grain[keep]
-        removed = int((~keep).sum())
     else:
         X, grain, n_overlap = _replace_clusters(X, grain, box, thr)
         removed = n_filled - X.shape[0]

@@ -278,7 +278,7 @@ def test_near_incompressible_grains_raise_a_balance_error_naming_the_spring_shar
         _build(p, "bcc", 8, boundaries={"compensation": comp})
 
 
-@pytest.mark.parametrize("nu, comp, measured", [(-0.5, "affine", (-23.5, -15.0)), (0.45, "balance", (10.6, -2.3))])
+@pytest.mark.parametrize("nu, comp, measured", [(-0.5, "affine", (-23.5, -15.0)), (0.45, "balance", (10.6, -3.2))])
 def test_auxetic_and_high_poisson_grains_K_exact_and_G_error_shrinks(nu, comp, measured):
     """Isotropic grains (exact answer: the crystal). K stays within 1 %; the boundary error of G,
     large far from nu = 1/4 (measured G error at 8 / 12 cells: ``measured`` %), falls with

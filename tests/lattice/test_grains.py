@@ -56,7 +56,8 @@ def test_general_rotation_leaves_a_seam_but_no_grain_boundary():
 
 @pytest.mark.slow
 def test_seam_error_of_one_rotated_grain_falls_with_resolution():
-    """Measured (BENCHMARKS.md): 7.1 % at 8 cells, 1.9 % at 32; erratic in between (14.6 % at 24)."""
+    """Measured: 6.4 % at 8 cells, 1.9 % at 32 (BENCHMARKS.md, before the seam pairs were merged:
+    7.1 % and 1.9 %; erratic in between, 14.6 % at 24)."""
     errs = []
     for cells in (8, 32):
         p, m = _one_grain((0.3, 0.7, 1.1), cells)
@@ -73,45 +74,50 @@ def _K_of(m):
 K_CU = (CU.stiffness[0, 0] + 2 * CU.stiffness[0, 1]) / 3  # cubic crystal: (C11 + 2 C12) / 3
 
 
-@pytest.mark.slow
-def test_one_grain_whose_seam_is_not_balanced_warns_with_its_K_deficit():
-    """Issue 9 defect 4: one rotated Cu grain (seed 0) at 8 cells was 21.5 % soft in K, silently.
-    The seam (the grain against its own periodic image, translated by half a neighbour distance)
-    opens a gap; the build now warns with the relaxation share, a lower bound of the K deficit
-    that the solve confirms. At 16 cells the seam balances: no warning, K exact."""
+@pytest.mark.parametrize("cells, c_err", [(8, 0.0598), (12, 0.0354)])
+def test_one_rotated_grain_is_the_crystal_in_K_at_low_resolution(cells, c_err):
+    """Issue 9 defect 4: one rotated Cu grain (seed 0) at 8 / 12 cells was 21.5 / 27.5 % soft in
+    K (C 51 / 57 % off), silently: its seam (the lattice against its own periodic image,
+    translated by about half a neighbour distance) lost a layer to overlap deletion and opened
+    gaps. Seam pairs are now merged at their midpoint: K exact (measured -0.004 / -0.045 %), C
+    off by the seam's first-order error only (measured ``c_err``), no warning."""
     from lattice.gb_balance import BoundaryBalanceWarning
 
     p = polycrystal(1, CU, seed=0)
     assert p.extra_bounds()["K_exact_cubic"] == pytest.approx(K_CU)
-    with pytest.warns(BoundaryBalanceWarning, match=r"K at least 21\.5 % too soft.*Raise `cells`"):
-        m = lattice.discretize(p, "bcc", 8)
-    x = m.info["gb_balance"]["hydrostatic_relaxation"]
-    deficit = 1.0 - _K_of(m) / K_CU
-    print(f"1 grain, 8 cells: relaxation share {x:.4f}, K deficit {deficit:.4f}")
-    assert 0.2 < deficit and 0.99 * deficit < x < deficit + 1e-4  # a lower bound (energy exact to 1e-4)
     with warnings.catch_warnings():
         warnings.simplefilter("error", BoundaryBalanceWarning)
-        m16 = lattice.discretize(p, "bcc", 16)
-    assert m16.info["gb_balance"]["hydrostatic_relaxation"] < 1e-3
-    assert _K_of(m16) == pytest.approx(K_CU, rel=1e-3)
+        m = lattice.discretize(p, "bcc", cells)
+    assert m.info["gb_balance"]["hydrostatic_relaxation"] < 1e-3
+    h = solvers.homogenize(m, method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
+    assert h.C[:3, :3].sum() / 9 == pytest.approx(K_CU, rel=1e-3)
+    C0 = p.phases[0].stiffness(3)
+    assert np.abs(h.C - C0).max() / np.abs(C0).max() == pytest.approx(c_err, abs=2e-3)
 
 
-def test_two_grains_warn_only_when_the_balance_leaves_K_soft():
-    """Two Cu grains at 8 cells: seed 0 leaves 3.2 % of K unbalanced (warned, confirmed by the
-    solve), seed 1 balances (no warning, K exact to 1e-3)."""
+def test_two_grains_at_low_resolution_are_exact_in_K():
+    """Issue 9 defect 4, 2 grains at 8 cells (seed 0): was -3.2 % (a grain against its own image
+    across the box); measured now -0.05 %."""
+    m = lattice.discretize(polycrystal(2, CU, seed=0), "bcc", 8)
+    assert _K_of(m) == pytest.approx(K_CU, rel=1e-3)
+
+
+def test_unbalanced_boundaries_warn_with_the_K_deficit_the_solve_confirms():
+    """Where the balance still fails, the build says so with the K deficit (a lower bound that
+    the solve confirms): a 2D single hex grain of the square-symmetric Al crystal at 12 cells
+    (cluster replacement leaves seam gaps, measured 4.85 %) and 3D overlap deletion up to
+    1.6 R (Cu, 4 grains, 8 cells, measured 2.54 %)."""
     from lattice.gb_balance import BoundaryBalanceWarning
 
-    with pytest.warns(BoundaryBalanceWarning, match=r"K at least 3\.2 % too soft"):
-        m = lattice.discretize(polycrystal(2, CU, seed=0), "bcc", 8)
-    x = m.info["gb_balance"]["hydrostatic_relaxation"]
-    deficit = 1.0 - _K_of(m) / K_CU
-    assert 0.03 < deficit and 0.99 * deficit < x < deficit + 1e-4
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # any other (resolution) warning, but:
-        warnings.simplefilter("error", BoundaryBalanceWarning)  # (the newer filter is matched first)
-        ok = lattice.discretize(polycrystal(2, CU, seed=1), "bcc", 8)
-    assert ok.info["gb_balance"]["hydrostatic_relaxation"] < 1e-3
-    assert _K_of(ok) == pytest.approx(K_CU, rel=1e-3)
+    for p, st, cells, kw, K0, pattern in (
+            (polycrystal(1, AL2D, dim=2, seed=0), "hex", 12, {}, 0.5 * (AL2D[0, 0] + AL2D[0, 1]), r"4\.9 %"),
+            (polycrystal(4, CU, seed=3), "bcc", 8, {"boundaries": {"threshold": 1.6}}, K_CU, r"2\.5 %")):
+        with pytest.warns(BoundaryBalanceWarning, match=r"K at least " + pattern + r" too soft.*Raise `cells`"):
+            m = lattice.discretize(p, st, cells, **kw)
+        x = m.info["gb_balance"]["hydrostatic_relaxation"]
+        deficit = 1.0 - _K_of(m) / K0
+        print(f"relaxation share {x:.4f}, solved K deficit {deficit:.4f}")
+        assert 0.02 < deficit and 0.99 * deficit < x < deficit + 1e-4  # a lower bound (energy exact to 1e-4)
 
 
 @pytest.fixture(scope="module")
