@@ -130,8 +130,8 @@ does not sit on one global lattice:
    (a larger deviatoric weight trades K for G, ``lattice.gb_balance._DEV_WEIGHT``; the former,
    rotation-dependent basis gave -0.09 % / -2.42 % and -0.06 % / -1.58 %).
    The boundary error of G grows away from the Cauchy value nu = 1/4 (isotropic grains, 4
-   grains, 12 cells, two loadings: -15.0 % at nu = -0.5; BENCHMARKS.md has the former basis's
-   -15.6 % and -4.0 % at 0.3), and for
+   grains, 12 cells, two loadings, 'affine': -14.8 % at nu = -0.5 and -3.0 % at 0.3;
+   ``benchmarks/bench_grain_poisson.py``), and for
    nearly incompressible grains (nu = 0.49: the springs carry 3 % of the hydrostatic energy)
    positive springs cannot balance the boundary's volumetric forces: the build raises
    ``lattice.BalanceError`` rather than return a degenerate model.
