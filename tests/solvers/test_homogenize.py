@@ -1,5 +1,7 @@
 """Homogenization against exact references: calibrated C, rotated tensors, laminates, bounds."""
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -124,6 +126,29 @@ def test_kubc_stiffer_than_periodic():
     w = np.linalg.eigvalsh(hk.C - hp.C)
     assert w.min() > -1e-9 * np.abs(hp.C).max()
     assert hk.K > hp.K and hk.G > hp.G
+
+
+def test_kubc_that_fixes_every_particle_warns_and_returns_the_affine_stiffness():
+    from lattice.energy import Evaluator
+
+    lab = two_phase_labels((2, 2, 2), seed=4)
+    model = lattice.discretize(rve.voxels(lab, [MATRIX, SPHERE]), "bcc", cells=2)  # every particle on the box
+    with pytest.warns(UserWarning, match="fixes every particle"):
+        h = homogenize(model, bc="kubc")
+    ev = Evaluator(model)
+    u0 = np.zeros((1, model.n_particles, 3))
+    eye = np.eye(6)
+
+    def U(e):  # energy of the affine state with Voigt strain e
+        return ev.energy(u0, e[None])[0]
+
+    V = model.volume
+    C_aff = np.array([[(U(eye[i] + eye[j]) - U(eye[i]) - U(eye[j])) / V for j in range(6)] for i in range(6)])
+    assert rel_err(h.C, C_aff) < 1e-10
+    lab4 = two_phase_labels((4, 4, 4), seed=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # interior particles exist: no warning
+        homogenize(lattice.discretize(rve.voxels(lab4, [MATRIX, SPHERE]), "bcc", cells=4), bc="kubc")
 
 
 def test_kubc_exact_for_homogeneous():
