@@ -190,8 +190,7 @@ def main(argv=None) -> None:
                       f"{100 * (r['G454'] / ref['G454_lim'] - 1):+.3f} | {r['load']} |", flush=True)
             if len(runs) >= 2:
                 a, z = runs[-2], runs[-1]
-                G_l, _ = richardson(a["G"], z["G"], a["cells"], z["cells"])
-                K_l, _ = richardson(a["K"], z["K"], a["cells"], z["cells"])
+                K_l, G_l = (richardson(a[q], z[q], a["cells"], z["cells"])[0] for q in ("K", "G"))
                 print(f"| {a['cells']}->{z['cells']} limit | | | | | | {K_l / 1e9:.3f} | {100 * (K_l / Kc - 1):+.3f} | "
                       f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | {'yes' if inside_hs(G_l, lo, hi) else 'NO'} | | |")
             print(flush=True)
