@@ -38,6 +38,7 @@ HS from 16 cells, K within 0.2 %) per crystal. The machine may be shared: the lo
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import time
 import warnings
@@ -109,14 +110,21 @@ def convergence(name: str, seed: int, resolutions, rtol: float) -> None:
                   f"{time.perf_counter() - t0:.1f} | {load()} |", flush=True)
 
 
-def lattice_run(scene, cells: int, rtol: float) -> dict:
+def lattice_run(scene, cells: int, rtol: float, grain_lattice: str = "rotated") -> dict:
+    """One lattice run: 'rotated' (bcc, 2 shells, CG + grain-AMG) or 'global' (bcc, 4 shells,
+    ``boundaries={"lattice": "global"}``, CG with the default preconditioner)."""
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "bcc", cells)
+        if grain_lattice == "global":
+            model = lattice.discretize(scene, "bcc", cells, shells=4, boundaries={"lattice": "global"})
+        else:
+            model = lattice.discretize(scene, "bcc", cells)
     t1 = time.perf_counter()
-    M = GrainAMGPreconditioner(model)
-    h = solvers.homogenize(model, method="cg", preconditioner=M, rtol=rtol)
+    if grain_lattice == "global":
+        h = solvers.homogenize(model, method="cg", rtol=rtol)
+    else:
+        h = solvers.homogenize(model, method="cg", preconditioner=GrainAMGPreconditioner(model), rtol=rtol)
     t2 = time.perf_counter()
     return {"cells": cells, "particles": model.n_particles, "gb_fraction": model.info["gb_fraction"],
             "build": t1 - t0, "solve": t2 - t1, "iters": h.solve_info.n_iter, "K": h.K, "G": h.G,
@@ -135,6 +143,11 @@ def main(argv=None) -> None:
     ap.add_argument("--spectral-rtol", type=float, default=1e-8)
     ap.add_argument("--convergence", type=int, nargs="+", default=None, metavar="N",
                     help="only the continuum: first crystal and seed at these voxel resolutions, both discretizations")
+    ap.add_argument("--lattice", default="rotated", choices=["rotated", "global"],
+                    help="grain lattices: one rotated lattice per grain (bcc, 2 shells) or one global lattice (bcc, 4 shells)")
+    ap.add_argument("--continuum-limits", default=None, metavar="JSON",
+                    help="read the continuum limits (GPa, keys 'crystal/seed') instead of computing them, e.g. "
+                         "benchmarks/results/polycrystal_continuum.json")
     ap.add_argument("--quick", action="store_true", help="Cu, seed 0, cells 12 16, spectral 24 32 (smoke test)")
     args = ap.parse_args(argv)
     if args.quick:
@@ -146,10 +159,16 @@ def main(argv=None) -> None:
     if len(res) < 2:
         ap.error("--spectral-res needs at least two resolutions")
     cells = sorted(set(args.cells))
-    lattice_run(polycrystal(4, rve.material("Cu"), seed=0), 8, args.rtol)  # numba JIT / cache load, not timed
-
-    print(f"# {GRAINS} grains, hard_core {HARD_CORE}, bcc 2 shells, full C; continuum: {args.discretization} "
-          f"FFT-Galerkin at {res} voxels, Richardson from {res[-2]} and {res[-1]}; {os.cpu_count()} cores, {load()}")
+    lattice_run(polycrystal(4, rve.material("Cu"), seed=0), 8, args.rtol, args.lattice)  # numba JIT, not timed
+    known = None
+    if args.continuum_limits:
+        with open(args.continuum_limits) as f:
+            known = json.load(f)["limits"]
+    where = f"read from {args.continuum_limits}" if known else (
+        f"{args.discretization} FFT-Galerkin at {res} voxels, Richardson from {res[-2]} and {res[-1]}")
+    lat = "bcc 4 shells, global lattice" if args.lattice == "global" else "bcc 2 shells, rotated grain lattices"
+    print(f"# {GRAINS} grains, hard_core {HARD_CORE}, {lat}, full C; continuum: {where}; {os.cpu_count()} cores, "
+          f"{load()}")
     print()
     summary = []
     for name in args.crystals:
@@ -158,7 +177,10 @@ def main(argv=None) -> None:
             scene = polycrystal(GRAINS, crystal, seed=seed, hard_core=HARD_CORE)
             b = rve.bounds(scene)
             lo, hi, K0 = b["G_hs_lower"], b["G_hs_upper"], b["K_exact_cubic"]
-            ref = continuum(scene, res, args.spectral_rtol, args.discretization)
+            ref = (continuum(scene, res, args.spectral_rtol, args.discretization) if known is None
+                   else {"rows": [], **{key: 1e9 * known[f"{name}/{seed}"][q] for key, q in
+                                        (("G_lim", "G"), ("G_err", "G_err"), ("K_lim", "K"), ("G454_lim", "G454"),
+                                         ("G454_err", "G454_err"))}})
             c_rows = ref["rows"]
             Gc, Kc = ref["G_lim"], ref["K_lim"]
             print(f"## {name}, seed {seed}: G HS bounds [{lo / 1e9:.3f}, {hi / 1e9:.3f}] GPa, K exact {K0 / 1e9:.3f} GPa")
@@ -173,15 +195,16 @@ def main(argv=None) -> None:
                   f"{load()} |")
             inside_c = inside_hs(Gc, lo, hi, ref["G_err"])
             print()
-            print(f"continuum G {'inside' if inside_c else 'OUTSIDE'} HS; change {res[-2]}->{res[-1]} voxels: "
-                  f"{100 * (c_rows[-1]['G'] / c_rows[-2]['G'] - 1):+.3f} %; K - K_exact: {100 * (Kc / K0 - 1):+.2e} %")
+            change = (f"change {res[-2]}->{res[-1]} voxels: {100 * (c_rows[-1]['G'] / c_rows[-2]['G'] - 1):+.3f} %; "
+                      if c_rows else "")
+            print(f"continuum G {'inside' if inside_c else 'OUTSIDE'} HS; {change}K - K_exact: {100 * (Kc / K0 - 1):+.2e} %")
             print()
             print("| cells | particles | GB frac | build s | solve s | CG iters | K GPa | dK % | G GPa | dG % | G in HS | "
                   "dG_4.5.4 % | load |")
             print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|")
             runs = []
             for c in cells:
-                r = lattice_run(scene, c, args.rtol)
+                r = lattice_run(scene, c, args.rtol, args.lattice)
                 runs.append(r)
                 inside = inside_hs(r["G"], lo, hi)
                 print(f"| {c} | {r['particles']} | {r['gb_fraction']:.3f} | {r['build']:.1f} | {r['solve']:.1f} | "

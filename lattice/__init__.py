@@ -9,15 +9,17 @@ from rve.errors import ConvergenceError, InputError, VcpmError
 from rve.materials import Anisotropic, Cubic, Isotropic, Material, MaterialError, Orthotropic
 
 from .build import discretize, lattice_plan, perfect_lattice
-from .calibration import BondParameters, CalibrationError, bloch_eigenvalues, calibrate, stiffness_from_bonds
+from .calibration import (BondParameters, CalibrationError, bloch_eigenvalues, calibrate, calibrate_directions,
+                          stiffness_from_bonds)
 from .energy import Evaluator, affine_matrix
 from .gb_balance import BalanceError, BoundaryBalanceWarning, affine_balance, hydrostatic_balance
 from .grains import AFFINE_GAP, AFFINE_MAX_POISSON, bond_cutoffs, discretize_grains
+from .global_grains import discretize_global_grains
 from .failure import (CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull, bond_thresholds,
                       calibrate_threshold)
 from .memory import ModelTooLargeError, estimate_grain_memory, estimate_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BOND_INTERFACE, BOND_KINDS, LatticeEmbedding, ParticleModel
-from .options import DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, INTERFACE_RULES, GrainBoundaries
+from .options import DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, GRAIN_LATTICES, INTERFACE_RULES, GrainBoundaries
 from .report import BuildReport, GrainBoundaryReport, InterfaceReport
 from .state import BondState, Connectivity, MechanicalState, connectivity, effective_parameters
 from .structures import STRUCTURES, Structure, get_structure
@@ -25,10 +27,10 @@ from .structures import STRUCTURES, Structure, get_structure
 __all__ = [
     "VcpmError", "InputError", "ConvergenceError",
     "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "Material", "MaterialError",
-    "discretize", "discretize_grains", "lattice_plan", "perfect_lattice", "GrainBoundaries", "INTERFACE_RULES",
+    "discretize", "discretize_grains", "discretize_global_grains", "GRAIN_LATTICES", "lattice_plan", "perfect_lattice", "GrainBoundaries", "INTERFACE_RULES",
     "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP", "AFFINE_MAX_POISSON", "bond_cutoffs",
     "estimate_memory", "estimate_grain_memory", "ModelTooLargeError",
-    "calibrate", "stiffness_from_bonds", "bloch_eigenvalues", "BondParameters", "CalibrationError",
+    "calibrate", "calibrate_directions", "stiffness_from_bonds", "bloch_eigenvalues", "BondParameters", "CalibrationError",
     "BalanceError", "BoundaryBalanceWarning", "affine_balance", "hydrostatic_balance",
     "Evaluator", "affine_matrix",
     "ParticleModel", "LatticeEmbedding", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY",

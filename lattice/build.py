@@ -11,7 +11,8 @@ periodic box (:func:`lattice_plan` picks the grid per scene type), each site tak
 position (voids remove it), every bond of the neighbour shells is built with its periodic image
 shift, the bonds take their phases' calibrated parameters, and bonds between phases get an
 *interface rule* (``lattice.interfaces``: ``"series"`` by default). **Polycrystals** get one
-rotated lattice per grain (``lattice.grains``). Both end with the shared connectivity step
+rotated lattice per grain (``lattice.grains``), or with ``boundaries={"lattice": "global"}`` one
+unrotated lattice with per-grain direction springs (``lattice.global_grains``). Both end with the shared connectivity step
 (particles in clusters that do not wrap around the box carry no load and are removed, counted in
 ``model.report.removed_floating``) and the model step.
 
@@ -67,7 +68,9 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
         'arithmetic' or 'harmonic' (``lattice.interfaces``). Refused for homogeneous scenes and
         polycrystals.
     boundaries : polycrystals only: a ``lattice.GrainBoundaries`` (or a dict of its fields:
-        ``threshold``, ``rule``, ``compensation``, ``fill_gaps``); see ``lattice.grains``.
+        ``threshold``, ``rule``, ``compensation``, ``fill_gaps``, ``lattice``); see ``lattice.grains``.
+        ``{"lattice": "global"}`` puts a 3D polycrystal on one unrotated lattice with per-grain
+        direction springs (``lattice.global_grains``; ``shells`` then defaults to 4 for bcc, 3 for fcc).
     max_memory : refuse models estimated above this many bytes (default: available memory).
     check_stability : passed to ``calibrate``.
 

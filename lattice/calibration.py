@@ -49,6 +49,8 @@ __all__ = [
     "bloch_eigenvalues",
     "SCHEMES",
     "bond_strain_rows",
+    "calibrate_directions",
+    "DIRECTION_SHELLS",
 ]
 
 
@@ -348,7 +350,9 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
         if not _applicable(st, scheme):
             continue
         k, tau, resid, unique = _solve_scheme(st, scheme, target, spacing, thickness)
-        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}")
+        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}"
+                     + ("" if unique else ", not unique (more free parameters than the stiffness fixes: "
+                        "use fewer shells, or calibrate_directions on the global-lattice polycrystal)"))
         if resid < 1e-9 and unique:
             break
     else:
@@ -380,3 +384,123 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
             stacklevel=2,
         )
     return BondParameters(st, k, tau, float(spacing), float(thickness), scheme, target)
+
+
+#: Fewest shells whose direction groups span the 15 fully symmetric 4th-order tensors (3D).
+DIRECTION_SHELLS = {"bcc": 4, "fcc": 3}
+
+
+def _volumetric_column(Dt: np.ndarray, structure: Structure) -> np.ndarray:
+    """Design column of one volumetric weight ``t`` on the first shell (``tau`` 0 elsewhere)."""
+    return Dt @ (structure.shell[structure.half] == 0).astype(float)
+
+
+def _direction_reference(structure: Structure, A: np.ndarray, iu, C: np.ndarray, scale: float) -> np.ndarray:
+    """Shell-uniform springs and ``t`` of the orientation average (Voigt isotropic part) of ``C``:
+    the same for every rotation of a crystal, so fits that stay close to it are rotation covariant."""
+    from rve.tensors import bulk_shear_from_stiffness
+
+    K, G = bulk_shear_from_stiffness(C)
+    iso = np.zeros((6, 6))
+    iso[:3, :3] = K - 2.0 * G / 3.0
+    iso[[0, 1, 2], [0, 1, 2]] += 2.0 * G
+    iso[[3, 4, 5], [3, 4, 5]] = G
+    Gn = structure.n_groups
+    M = np.zeros((Gn + 1, structure.n_shells + 1))
+    M[np.arange(Gn), structure.shell[structure.half]] = 1.0
+    M[Gn, -1] = 1.0
+    q, *_ = np.linalg.lstsq(A @ M, iso[iu] / scale, rcond=None)
+    return M @ q
+
+
+def calibrate_directions(stiffness, structure: str = "bcc", *, shells: int | None = None, spacing: float = 1.0,
+                         check_stability: bool = True) -> BondParameters:
+    """One spring per direction group and one volumetric weight that reproduce ``stiffness`` exactly.
+
+    For a stiffness given in the *lattice* frame, typically a cubic crystal rotated onto an
+    unrotated lattice (the global-lattice polycrystal, ``lattice.global_grains``).
+
+    Derivation. Write ``C = S + N`` with ``S`` the fully symmetric part of the tensor (15
+    components) and ``N`` the rest (6). Springs give ``sum_b k_b l_b^2 n_b^(x)4 / V_p``, which is fully
+    symmetric; a volumetric weight ``t`` on a whole cubic shell gives ``c t delta (x) delta`` (the shell's
+    ``sum l_b n_b n_b`` is isotropic), whose non-symmetric part is ``c t (delta(x)delta - J)`` with
+    ``J = sym(delta (x) delta)``. So ``C`` is representable iff ``N`` is isotropic, i.e. ``N`` is
+    ``(C12 - C44)``-like: true for every rotation of a cubic or isotropic crystal (for cubic
+    ``C = C12 dd + C44 (d_ik d_jl + d_il d_jk) + (C11 - C12 - 2 C44) sum_i e_i^(x)4`` and only the first
+    two terms carry a non-symmetric part, both isotropic), and ``t`` is then the same for every
+    rotation. ``S`` needs bond directions whose ``n^(x)4`` span all 15 dimensions: under the cubic
+    group the fully symmetric tensors hold an irreducible part ``T1`` (in the l = 4 harmonics) that
+    the <100>, <110> and <111> directions cannot produce; the bcc <311> shell (4th) and the fcc <211>
+    shell (3rd) can (``DIRECTION_SHELLS``). The fit then has a 10- (bcc) or 6-dimensional (fcc)
+    null space; of the exact fits it takes the one closest to shell-uniform springs of the
+    orientation average of ``C`` (rotation covariant: a rotation by a symmetry of the lattice
+    permutes the springs), with every spring non-negative when some exact fit allows it (a
+    linear programme decides), otherwise with the smallest possible negative spring and a
+    Bloch-wave stability check.
+
+    Raises
+    ------
+    CalibrationError
+        Too few shells, a non-symmetric part that is not isotropic (e.g. a hexagonal crystal), no
+        exact fit, or (with ``check_stability``) an unstable lattice.
+    """
+    from scipy.optimize import linprog, lsq_linear
+
+    st = get_structure(structure, shells)
+    if st.dim != 3 or st.name not in DIRECTION_SHELLS or st.n_shells < DIRECTION_SHELLS[st.name]:
+        need = ", ".join(f"{n!r} with shells >= {s}" for n, s in DIRECTION_SHELLS.items())
+        raise CalibrationError(
+            f"per-direction springs for a rotated stiffness need bond directions that span every fully symmetric "
+            f"4th-order tensor: {need}; got {st.name!r} with {st.n_shells} shell(s)."
+        )
+    if not (isinstance(spacing, (int, float)) and spacing > 0):
+        raise ValueError(f"`spacing` must be a positive length in m; got {spacing!r}.")
+    C = np.asarray(stiffness, dtype=float)
+    if C.shape != (6, 6) or not np.all(np.isfinite(C)):
+        raise CalibrationError(f"`stiffness` must be a finite (6, 6) Voigt matrix; got shape {C.shape}.")
+    Dk, Dt = _design(st, 1.0, 1.0)
+    iu = np.triu_indices(6)
+    A = np.concatenate([Dk[iu], _volumetric_column(Dt, st)[iu][:, None]], axis=1)
+    scale = float(np.abs(C).max())
+    c = C[iu] / scale
+    U, sv, _ = np.linalg.svd(A, full_matrices=False)
+    Ar, cr = U[:, sv > 1e-10 * sv[0]].T @ A, U[:, sv > 1e-10 * sv[0]].T @ c
+    G = st.n_groups
+    ref = _direction_reference(st, A, iu, C, scale)
+    y = ref + np.linalg.lstsq(Ar, cr - Ar @ ref, rcond=None)[0]
+    if np.linalg.norm(A @ y - c) > 1e-9 * np.linalg.norm(c):
+        raise CalibrationError(
+            "the stiffness cannot be represented by springs and one volumetric term on a cubic lattice: its "
+            "part that is not fully symmetric (C_ijkl - C_ikjl) is not isotropic (true for rotated cubic and "
+            "isotropic crystals only); use the rotated-lattice polycrystal instead."
+        )
+    if y[:G].min() < 0.0:
+        # The largest smallest spring of any exact fit (variables k, t, m; maximize m; k >= m).
+        lp = linprog(np.r_[np.zeros(G + 1), -1.0], A_ub=np.c_[-np.eye(G), np.zeros(G), np.ones(G)], b_ub=np.zeros(G),
+                     A_eq=np.c_[Ar, np.zeros(len(cr))], b_eq=cr, bounds=[(None, None)] * (G + 1) + [(None, 1.0)],
+                     method="highs")
+        if lp.status != 0:
+            raise CalibrationError(f"no exact direction fit found ({lp.message}).")
+        # A small positive floor when positive fits exist (no spring exactly zero), else just below the
+        # least negative one (room for the distance to the reference).
+        best, room = float(lp.x[-1]), 1e-3 * float(np.mean(ref[:G]))
+        low = np.full(G, min(0.5 * best, room) if best > 0 else best - room)
+        # Closest exact fit with k >= low: bounded least squares (active set, deterministic) with the
+        # equations weighted 1e5 above the distance, then projected back onto them exactly.
+        W = 1e5
+        res = lsq_linear(np.vstack([W * Ar, np.eye(G + 1)]), np.r_[W * cr, ref], method="bvls",
+                         bounds=(np.r_[low, -np.inf], np.full(G + 1, np.inf)), tol=1e-14)
+        y = res.x + np.linalg.lstsq(Ar, cr - Ar @ res.x, rcond=None)[0]
+        if np.linalg.norm(A @ y - c) > 1e-9 * np.linalg.norm(c) or np.any(y[:G] < low - 1e-3 * room):
+            raise CalibrationError(f"the direction fit did not converge ({res.message}).")
+    x = y
+    k = x[:G] * scale * spacing
+    tau = np.where(st.shell[st.half] == 0, x[G], 0.0) * scale * spacing
+    if check_stability and (k.min() < 0.0 or tau.min() < 0.0):
+        stable, ratio = _is_stable(st, k, tau, spacing)
+        if not stable:
+            raise CalibrationError(
+                f"the {st.name} lattice with {st.n_shells} shells fitted to this stiffness is unstable (Bloch-wave "
+                f"matrix eigenvalue {ratio:.3g} of the largest; smallest spring {k.min():.3g} N/m)."
+            )
+    return BondParameters(st, k, tau, float(spacing), 1.0, "direction", C.copy())

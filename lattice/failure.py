@@ -438,6 +438,20 @@ def _resolve(c, p, mats, model, st, cache) -> np.ndarray:
     return cache[key]
 
 
+def _check_global_lattice(model: ParticleModel, criteria: FailureCriteria) -> None:
+    """A global-lattice polycrystal (``lattice.global_grains``) has direction groups in the sample
+    frame and no per-grain calibration: only one scalar threshold per criterion applies."""
+    if model.info.get("gb_method") != "global lattice":
+        return
+    for c in criteria._criteria():
+        if isinstance(c, TensileStrength) or not np.isscalar(c.values_scalar()):
+            raise InputError(
+                "a global-lattice polycrystal (boundaries={'lattice': 'global'}) takes only scalar CriticalStretch or "
+                f"CriticalForce thresholds (its direction groups are not the grains' crystal axes); got {c!r}. Use "
+                "a scalar threshold, or the rotated grain lattices for TensileStrength and per-direction values."
+            )
+
+
 def bond_thresholds(model: ParticleModel, criteria: FailureCriteria, materials=None) -> np.ndarray:
     """(m,) threshold of every bond, in the unit of ``criteria.measure`` (bond strain, or force [N]).
 
@@ -458,6 +472,7 @@ def bond_thresholds(model: ParticleModel, criteria: FailureCriteria, materials=N
     if not isinstance(criteria, FailureCriteria):
         raise TypeError(f"`criteria` must be a FailureCriteria; got {type(criteria).__name__}.")
     check_fracture_lattice(model.k, f"the {model.structure} model")
+    _check_global_lattice(model, criteria)
     st = get_structure(model.structure, model.shells)
     table = _group_table(model, criteria, materials)
     pi, pj = model.phase[model.bonds[:, 0]], model.phase[model.bonds[:, 1]]

@@ -263,7 +263,7 @@ class _Solver:
 
 
 def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float = 1e-4,
-                        max_iter: int = 40) -> tuple[np.ndarray, dict]:
+                        max_iter: int = 40, full_lattice: bool = False) -> tuple[np.ndarray, dict]:
     """Springs of the bonds touching ``active`` particles balanced for the hydrostatic patch test.
 
     Parameters
@@ -279,6 +279,11 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
         below ``tol`` times the largest bond gradient and the energy is exact to ``tol``.
     max_iter : int
         Newton steps before giving up.
+    full_lattice : bool
+        The model is a full periodic lattice (the global-lattice polycrystal): bonds with ``k <= 0``
+        (its fitted springs may be slightly negative, Cu) are left as they are, in the fixed part
+        of the balance, instead of refused, and the search for one-sided particles is skipped
+        (every particle has the whole lattice star).
 
     Returns
     -------
@@ -294,7 +299,8 @@ def hydrostatic_balance(model: ParticleModel, stiffness, active, *, tol: float =
         When ``C e_h`` is not hydrostatic, a boundary spring is not positive to start from, or
         Newton (or its line search) fails.
     """
-    return _balance(model, stiffness, active, hydrostatic_voigt(model.dim)[None], tol, max_iter, "hydrostatic")
+    return _balance(model, stiffness, active, hydrostatic_voigt(model.dim)[None], tol, max_iter, "hydrostatic",
+                    full_lattice)
 
 
 def strain_metric(dim: int) -> np.ndarray:
@@ -409,7 +415,7 @@ def _zone(model, C, modes, Mi, ev, name) -> _Zone:
                  E_fix=E_fix, E_star=Estar, E0=E0, scale=scale)
 
 
-def _star_basis(model, ev, z: _Zone):
+def _star_basis(model, ev, z: _Zone, full_lattice: bool = False):
     """Per-particle bases of the directions the zone's bonds can push, as the columns of ``Q``
     (dofs x nq), and the mask of one-sided particles (left out).
 
@@ -431,10 +437,13 @@ def _star_basis(model, ev, z: _Zone):
         np.add.at(star, loc[model.bonds[z.Mi, e]], nn)
     ev_s, ec_s = np.linalg.eigh(star)
     keep = ev_s > 1e-9 * ev_s[:, -1:]
-    openness = np.empty(nt)
-    _kernels_graph.star_openness(np.flatnonzero(z.touched), ev.inc_ptr, ev.inc_bond, ev.inc_end, ev.nvec,
-                                 _sphere_directions(d), openness)
-    one_sided = openness < _OPEN_STAR
+    if full_lattice:
+        one_sided = np.zeros(nt, dtype=bool)
+    else:
+        openness = np.empty(nt)
+        _kernels_graph.star_openness(np.flatnonzero(z.touched), ev.inc_ptr, ev.inc_bond, ev.inc_end, ev.nvec,
+                                     _sphere_directions(d), openness)
+        one_sided = openness < _OPEN_STAR
     keep[one_sided] = False
     rows = (np.arange(nt)[:, None, None] * d + np.arange(d)[None, :, None]).repeat(d, axis=2)
     colid = -np.ones((nt, d), dtype=np.int64)
@@ -534,7 +543,7 @@ def _newton(du: _Dual, nm, tol, max_iter, name, hint):
     return st, mu, it, res_e, solver.iterations
 
 
-def _balance(model, C, active, modes, tol, max_iter, name):
+def _balance(model, C, active, modes, tol, max_iter, name, full_lattice=False):
     """Regularized KL balance of the springs on bonds touching ``active`` for the strain ``modes``
     (``modes[0]`` hydrostatic, its energy exact); see the module docstring."""
     C = np.asarray(C, float)
@@ -548,10 +557,12 @@ def _balance(model, C, active, modes, tol, max_iter, name):
             "k_ratio_max": 1.0, "bonds_changed": 0, "unknowns": 0, "cg_iterations": 0}
     ev = Evaluator(model)
     Mi = np.flatnonzero(active[model.bonds[:, 0]] | active[model.bonds[:, 1]])
+    if full_lattice:
+        Mi = Mi[k0[Mi] > 0.0]
     if Mi.size == 0:
         return k0.copy(), info
     z = _zone(model, C, modes, Mi, ev, name)
-    Q, one_sided = _star_basis(model, ev, z)
+    Q, one_sided = _star_basis(model, ev, z, full_lattice)
     du = _dual(z, Q)
     r_null = float(np.abs(z.r_fix - _rows(Q, du.Qr_fix)).max(initial=0.0)) / z.scale
     st, mu, it, res_e, cg_iterations = _newton(du, nm, tol, max_iter, name, lambda: _spring_share_hint(model, z.E0))

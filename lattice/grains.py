@@ -179,6 +179,7 @@ from .calibration import calibrate
 from .gb_balance import (RELAXATION_WARN, BoundaryBalanceWarning, affine_balance, hydrostatic_balance,
                          hydrostatic_relaxation, is_hydrostatically_isotropic)
 from .graph import BondGraph, assemble, remove_floating
+from .global_grains import discretize_global_grains
 from .memory import check_memory, estimate_grain_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, ParticleModel
 from .options import (DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, GrainBoundaries, as_grain_boundaries,
@@ -504,7 +505,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         (item 6: 'auto' is 'affine' for (nearly) isotropic crystals (Voigt and Reuss shear moduli
         within ``AFFINE_GAP``, Poisson's ratio at most ``AFFINE_MAX_POISSON``), 'balance' for
         other crystals whose hydrostatic stress is hydrostatic (cubic, square-symmetric 2D) and
-        'none' otherwise), ``fill_gaps`` (item 2; default on in 2D, off in 3D).
+        'none' otherwise), ``fill_gaps`` (item 2; default on in 2D, off in 3D), ``lattice``
+        ('rotated', this module; 'global': ``lattice.global_grains``, to which the call is handed).
     max_memory : float, optional
         Refuse models estimated above this many bytes (default: available memory).
     check_stability : bool
@@ -543,6 +545,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     if not isinstance(scene, Polycrystal):
         raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")
     opts = as_grain_boundaries(boundaries)
+    if opts.lattice == "global":
+        return discretize_global_grains(scene, structure, cells, shells=shells, boundaries=opts,
+                                        max_memory=max_memory, check_stability=check_stability)
     st, ncell, a = _grain_plan(scene, structure, shells, cells)
     d = st.dim
     box = np.asarray(scene.box, float)

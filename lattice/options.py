@@ -20,10 +20,14 @@ from rve.scene import Homogeneous, Scene
 from .structures import Structure, get_structure
 
 __all__ = ["resolve_cells", "check_dimension", "DEFAULT_CELLS", "GrainBoundaries", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "INTERFACE_RULES",
+           "GRAIN_LATTICES",
            "as_grain_boundaries", "check_interface_rule"]
 
 GB_RULES = ("mean", "min", "max")
 GB_COMPENSATIONS = ("auto", "balance", "affine", "energy", "none")
+#: How a polycrystal is put on lattices: one rotated lattice per grain (``lattice.grains``) or one
+#: unrotated lattice with per-grain direction springs (``lattice.global_grains``).
+GRAIN_LATTICES = ("rotated", "global")
 #: Overlap threshold in particle radii (Chen 2015, Sec. 3.3.4).
 DEFAULT_GB_THRESHOLD = 1.2
 #: Conventional cells along the first box edge when ``cells`` is not given (heterogeneous scenes).
@@ -52,12 +56,19 @@ class GrainBoundaries:
         Boundary compensation (``lattice.grains`` item 6); 'auto' picks by the crystal.
     fill_gaps : bool or None
         Refill the gaps overlap resolution leaves; None: on in 2D, off in 3D.
+    lattice : {'rotated', 'global'}
+        'rotated' (default): one rotated lattice per grain, boundaries by overlap resolution
+        (Chen 2015, Secs. 3.3-3.5; ``lattice.grains``). 'global': one unrotated 3D lattice, each
+        grain's rotated crystal in per-direction springs (``lattice.global_grains``; needs bcc with
+        4 shells or fcc with 3). ``threshold``, ``rule`` and ``fill_gaps`` are overlap options and
+        must keep their defaults there; ``compensation`` is 'auto', 'balance' or 'none'.
     """
 
     threshold: float = DEFAULT_GB_THRESHOLD
     rule: str = "mean"
     compensation: str = "auto"
     fill_gaps: bool | None = None
+    lattice: str = "rotated"
 
     def __post_init__(self) -> None:
         thr = self.threshold
@@ -74,6 +85,20 @@ class GrainBoundaries:
         if self.fill_gaps is not None and not isinstance(self.fill_gaps, bool):
             raise TypeError(f"`fill_gaps` must be True, False or None (default: on in 2D, off in 3D); "
                             f"got {self.fill_gaps!r}.")
+        _choice(self.lattice, "lattice", GRAIN_LATTICES)
+        if self.lattice == "global":
+            changed = [f"{name}={getattr(self, name)!r}" for name, default in
+                       (("threshold", DEFAULT_GB_THRESHOLD), ("rule", "mean"), ("fill_gaps", None))
+                       if getattr(self, name) != default]
+            if changed:
+                raise InputError(
+                    f"{', '.join(changed)} do(es) not apply to lattice='global' (there is no overlap to resolve: "
+                    "every grain shares one lattice and a bond across a boundary takes the mean of its two grains' "
+                    "springs); drop it, or use lattice='rotated'."
+                )
+            if self.compensation not in ("auto", "balance", "none"):
+                raise InputError(f"`compensation` must be 'auto', 'balance' or 'none' with lattice='global'; "
+                                 f"got {self.compensation!r}.")
 
 
 def as_grain_boundaries(value) -> GrainBoundaries:

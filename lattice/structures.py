@@ -35,7 +35,9 @@ __all__ = ["Structure", "STRUCTURES", "get_structure", "DEFAULT_SHELLS", "MAX_SH
 
 STRUCTURES = ("sc", "bcc", "fcc", "hex", "square")
 DEFAULT_SHELLS = {"sc": 2, "bcc": 2, "fcc": 2, "hex": 1, "square": 2}
-MAX_SHELLS = {"sc": 2, "bcc": 2, "fcc": 2, "hex": 4, "square": 2}
+#: bcc 4 and fcc 3 shells are the smallest cubic neighbourhoods whose bond directions span every
+#: fully symmetric 4th-order tensor (``lattice.calibration.calibrate_directions``).
+MAX_SHELLS = {"sc": 2, "bcc": 4, "fcc": 3, "hex": 4, "square": 2}
 
 
 @dataclass(frozen=True, slots=True, eq=False)

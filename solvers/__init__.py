@@ -6,6 +6,8 @@ from .errors import ConvergenceError, SolverInputError
 from .explicit import (ExplicitState, RelaxInfo, adaptive_relaxation, kinetic_damping, particle_masses, relax,
                        stable_time_step, verlet)
 from .homogenize import BOUNDARY_CONDITIONS, Homogenization, homogenize, isotropic_part, young_poisson
+from .convergence import observed_order, richardson
+from .extrapolate import Extrapolation, homogenize_extrapolated
 from .grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from . import fracture, loading
 from .fracture import FractureResult, FractureSettings, FractureState
@@ -26,5 +28,5 @@ __all__ = [
     "fracture", "loading", "FractureResult", "FractureSettings", "FractureState", "LoadPath", "uniaxial_stress",
     "uniaxial_strain", "shear", "strain_path", "stress_path",
     "spectral_homogenize", "spectral_homogenize_scene", "voxelize_scene", "SpectralHomogenization",
-    "SPECTRAL_DISCRETIZATIONS",
+    "SPECTRAL_DISCRETIZATIONS", "Extrapolation", "homogenize_extrapolated", "richardson", "observed_order",
 ]

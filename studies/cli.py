@@ -59,9 +59,13 @@ dimensionless, counts or text:
                     ``virial_mismatch``, ``virial_asymmetry`` and ``min_eigenvalue_ratio``
                     (relative checks of C, see ``solvers.homogenize``)
 ``wall_time_s``     time of discretization and homogenization
+``extrapolation``   only with ``--extrapolate``: ``cells_coarse``, ``K_coarse_Pa``, ``G_coarse_Pa``,
+                    ``K_limit_Pa``, ``G_limit_Pa`` (first-order Richardson limits with the run above),
+                    ``K_error_estimate_Pa``, ``G_error_estimate_Pa`` (limit minus the finer run,
+                    absolute), ``C_limit_Pa`` (full C only), ``wall_time_coarse_s``; JSON only
 ==================  ============================================================================
 
-``-o FILE.csv`` writes one row with the same scalar keys: the scalars above, ``Cij_Pa`` for the
+``-o FILE.csv`` writes one row with the same scalar keys: the scalars above (the scalar ``extrapolation`` entries as ``extrapolation_<key>``), ``Cij_Pa`` for the
 upper triangle of C (Voigt indices 1-6; in 2D 1, 2, 6, so C66 is the in-plane shear as in 3D; only with ``only = full``: there is no empty C
 column for ``KG``), every scalar bound under its JSON name (``K_voigt_Pa``, ``phi``, ...; the
 array-valued bounds ``C_voigt``, ``C_reuss``, ``C_exact`` and ``fractions`` are in the JSON only)
@@ -218,7 +222,7 @@ def homogenization_record(scene_file, scene, model, result, bounds: dict, cells:
 
 def csv_row(record: dict) -> dict:
     """One flat CSV row of a ``homogenization_record`` (scalars only; C as ``Cij_Pa``)."""
-    row = {k: v for k, v in record.items() if k not in ("C_Pa", "bounds", "solver", "wall_time_s")}
+    row = {k: v for k, v in record.items() if k not in ("C_Pa", "bounds", "solver", "wall_time_s", "extrapolation")}
     C = record.get("C_Pa")
     if C is not None:
         lab = "123456" if len(C) == 6 else "126"  # 2D Voigt 11, 22, 12: the shear index is 6 as in 3D
@@ -228,6 +232,7 @@ def csv_row(record: dict) -> dict:
     row.update({k: v for k, v in record["bounds"].items() if not isinstance(v, list)})
     row.update({f"solver_{k}": v for k, v in record["solver"].items()})
     row["wall_time_s"] = record["wall_time_s"]
+    row.update({f"extrapolation_{k}": v for k, v in record.get("extrapolation", {}).items() if not isinstance(v, list)})
     return row
 
 
@@ -294,11 +299,18 @@ def _homogenize(args) -> int:
             (solve if key == "bc" else disc)[key] = getattr(args, key)
     if args.only is not None:
         solve["only"] = None if args.only == "full" else args.only
+    if args.coarse is not None and not args.extrapolate:
+        raise ValueError("`--coarse` sets the coarser run of `--extrapolate`; add `--extrapolate` or drop it.")
+    if args.extrapolate and args.vtk:
+        raise ValueError("`--vtk` writes one model; `--extrapolate` builds two. Write the model with a run "
+                         "without `--extrapolate`.")
     t0 = time.perf_counter()
     model, res, b = run_scene(scene, disc, solve, progress=args.progress)
     wall = time.perf_counter() - t0
     print(format_report(f"{args.scene}", res, b, b.get("C_exact")))
     record = homogenization_record(args.scene, scene, model, res, b, _cells_used(disc, model), wall)
+    if args.extrapolate:
+        record["extrapolation"] = _extrapolate(scene, disc, solve, _cells_used(disc, model), args.coarse, res, wall)
     if args.vtk:
         from lattice.io import save_vtk
 
@@ -315,6 +327,31 @@ def _homogenize(args) -> int:
         write_text(args.output, text, force=args.force, option="-o/--output")
         print(f"wrote {args.output}")
     return 0
+
+
+def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_fine: float) -> dict:
+    """``--extrapolate``: the coarser run and the first-order limit of K, G (and C) with the finer run."""
+    import lattice
+    import solvers
+
+    coarse = cells // 2 if coarse is None else coarse
+    if not 2 <= coarse < cells:
+        raise ValueError(f"`--coarse` must be at least 2 and below the {cells} cells of the run; got {coarse}.")
+    solve = {k: v for k, v in solve.items() if k != "progress"}
+    t0 = time.perf_counter()
+    lo = solvers.homogenize(lattice.discretize(scene, **{**disc, "cells": coarse}), **solve)
+    wall = time.perf_counter() - t0
+    K, K_err = solvers.richardson(lo.K, fine.K, coarse, cells)
+    G, G_err = solvers.richardson(lo.G, fine.G, coarse, cells)
+    out = {"cells_coarse": coarse, "K_coarse_Pa": lo.K, "G_coarse_Pa": lo.G, "K_limit_Pa": K, "G_limit_Pa": G,
+           "K_error_estimate_Pa": K_err, "G_error_estimate_Pa": G_err, "wall_time_coarse_s": wall}
+    if lo.C is not None and fine.C is not None:
+        C = solvers.richardson(lo.C, fine.C, coarse, cells)[0]
+        out["C_limit_Pa"] = 0.5 * (C + C.T)
+    print(f"    first-order limit from {coarse} and {cells} cells: K {K / 1e9:.3f} GPa, G {G / 1e9:.3f} GPa; "
+          f"the {cells}-cell run is off by about {K_err / 1e9:.3f} / {G_err / 1e9:.3f} GPa "
+          f"(coarser run {wall:.1f} s, {100 * wall / max(wall_fine, 1e-9):.0f} % of the finer one)")
+    return _native(out, "extrapolation")
 
 
 def _converge(args) -> int:
@@ -387,6 +424,9 @@ def register(subparsers) -> None:
     h.add_argument("--bc", choices=["periodic", "kubc"])
     h.add_argument("--only", choices=["full", "KG"])
     add_output_argument(h, "--vtk", suffixes=VTK_SUFFIXES, help="also write the particle model (pyvista)")
+    h.add_argument("--extrapolate", action="store_true",
+                   help="also run at --coarse cells (default half) and print the first-order Richardson limit")
+    h.add_argument("--coarse", type=int, help="cells of the coarser run of --extrapolate (default cells // 2)")
     h.add_argument("--progress", action="store_true", help="show solver progress")
     h.set_defaults(func=_homogenize, inputs=("scene",))
 

@@ -43,7 +43,7 @@ back to a default:
   turns a composite porous); polycrystal ``crystal``.
 * ``[lattice]``: the keyword arguments of ``lattice.discretize`` (structure, cells, shells,
   interface, max_memory, check_stability, and for polycrystals the table ``boundaries`` with the
-  fields of ``lattice.GrainBoundaries``: threshold, rule, compensation, fill_gaps).
+  fields of ``lattice.GrainBoundaries``: threshold, rule, compensation, fill_gaps, lattice).
 * ``[solve]``: the keyword arguments of ``solvers.homogenize`` (bc, only, method, preconditioner,
   rtol, maxiter, strain, progress); ``only = "full"`` means the full C (``only=None``).
 

@@ -174,7 +174,16 @@ class LatticeOptions:
     def canonical(self) -> dict:
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
         d.pop("max_memory")
+        if d["boundaries"] is not None:
+            # Fields added after stores were written are left out at their default, so the case keys of
+            # those stores stay valid (`lattice`, 2026-12-21: 'rotated' before it existed).
+            d["boundaries"] = {k: v for k, v in d["boundaries"].items()
+                               if not (k in _LATER_BOUNDARY_FIELDS and v == _LATER_BOUNDARY_FIELDS[k])}
         return d
+
+
+#: Grain-boundary fields added after the first stores, with the default they had implicitly.
+_LATER_BOUNDARY_FIELDS = {"lattice": "rotated"}
 
 
 @dataclass(frozen=True, slots=True)

@@ -47,9 +47,20 @@ def test_group_of_directions_finds_groups_and_rejects_others():
     assert st.group_of_directions(np.array([[1.0, 0.3, 0.0]]) / np.hypot(1, 0.3))[0] == -1
 
 
-@pytest.mark.parametrize("bad, err, match", [("hcp", ValueError, "must be one of"), (("bcc", 3), ValueError, "between 1 and 2"),
+@pytest.mark.parametrize("bad, err, match", [("hcp", ValueError, "must be one of"), (("bcc", 5), ValueError, "between 1 and 4"),
                                              (("bcc", 1.5), TypeError, "`shells` must be an integer")])
 def test_bad_structures_are_refused(bad, err, match):
     args = bad if isinstance(bad, tuple) else (bad,)
     with pytest.raises(err, match=match):
         get_structure(*args)
+
+
+def test_new_shells_are_the_next_cubic_shells():
+    """bcc 3rd / 4th shells <110> (a sqrt 2) and <311>/2 (a sqrt(11)/2): 12 and 24 vectors; fcc 3rd
+    <211>/2 (a sqrt(6)/2): 24 vectors (the shells calibrate_directions needs)."""
+    bcc = get_structure("bcc", 4)
+    assert np.bincount(bcc.shell).tolist() == [8, 6, 12, 24]
+    assert np.allclose(bcc.shell_lengths(), [np.sqrt(3) / 2, 1.0, np.sqrt(2), np.sqrt(11) / 2])
+    fcc = get_structure("fcc", 3)
+    assert np.bincount(fcc.shell).tolist() == [12, 6, 24]
+    assert np.allclose(fcc.shell_lengths(), [1 / np.sqrt(2), 1.0, np.sqrt(6) / 2])

@@ -131,6 +131,8 @@ def test_typed_options_match_the_functions_they_feed():
         SolverOptions().rtol = 1.0
     gb = LatticeOptions(boundaries={"rule": "min"})
     assert gb.canonical()["boundaries"] == {"threshold": 1.2, "rule": "min", "compensation": "auto", "fill_gaps": None}
+    # a field added later is in the key only away from its former implicit default (old stores resume)
+    assert LatticeOptions(boundaries={"lattice": "global"}).canonical()["boundaries"]["lattice"] == "global"
     assert gb.kwargs()["boundaries"].rule == "min"
     with pytest.raises(StudyError, match=r"\[lattice.boundaries\] has unknown keys \['rules'\]"):
         LatticeOptions(boundaries={"rules": "min"})

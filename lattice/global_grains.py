@@ -1,0 +1,205 @@
+"""Polycrystals on one global lattice: each grain's rotated crystal carried by direction springs.
+
+``discretize(polycrystal, "bcc", cells, shells=4, boundaries={"lattice": "global"})`` (or
+``"fcc"`` with 3 shells) builds the polycrystal on one *unrotated* periodic lattice instead of one
+rotated lattice per grain (``lattice.grains``):
+
+1. **Sites and grains.** The full periodic lattice (sites at quarter points, as for every global
+   lattice scene); each site takes the grain of the tessellation at its position. No site is
+   removed or added: there is no overlap, no gap and no seam.
+2. **Springs.** Each grain ``g`` gets one spring per direction group and one volumetric weight
+   (``lattice.calibration.calibrate_directions``) that reproduce its rotated crystal
+   ``C_g = R_g C R_g^T`` exactly on the unrotated lattice. A rotated cubic (or isotropic) stiffness
+   is representable because its part that is not fully symmetric is isotropic (the volumetric
+   term carries it, with the same weight in every grain) and because the bcc 4-shell and fcc
+   3-shell directions span every fully symmetric 4th-order tensor (the calibration's docstring
+   has the derivation).
+3. **Boundaries.** A bond whose two ends lie in different grains is a grain-boundary bond
+   (``BOND_GRAIN_BOUNDARY``: what ``alpha_GB`` strength criteria weaken). Its spring is the mean of
+   the grains' springs for its direction weighted by the length of the bond inside each grain
+   (16 samples along the bond; a bond through a third grain counts it too); each end keeps its
+   own grain's volumetric weight. Under a uniform strain a boundary bond then carries the energy
+   of the crystal that fills it. Measured against the exact laminate of Cu and Fe bicrystals
+   (``tests/lattice/test_global_grains.py``) this length weighting lowers the error by a third
+   against the plain mean of the two ends' grains (Cu tilt 36.87 deg at 16 cells 0.53 -> 0.36 %
+   before the balance, Fe 0.53 -> 0.37 %), and the Fe / Cu polycrystal's G excess by 40 %.
+4. **Compensation.** The boundary springs do not balance the forces at a boundary particle under a
+   hydrostatic strain (the grains share the hydrostatic stress but not the per-direction
+   springs), so ``K`` comes out slightly low (Fe, 40 grains: -0.5 / -0.3 % at 16 / 24 cells).
+   ``compensation='auto'`` (default) runs the hydrostatic balance of ``lattice.gb_balance`` on the
+   particles with a boundary bond when the crystal's hydrostatic stress is hydrostatic (cubic,
+   isotropic); bonds whose fitted spring is not positive (Cu needs a few slightly negative ones)
+   are left as they are. ``K`` is then exact (-0.000 % in every benchmark case). ``'none'``
+   leaves the springs alone.
+
+Why: the rotated-lattice boundaries are a disordered zone a few spacings thick that relaxes in
+shear, and G converges from below at first order in 1 / cells (W, nearly isotropic, -2.2 % at 32
+cells); here a grain is never disordered, a polycrystal of isotropic grains is the homogeneous
+lattice, and a single rotated grain is its crystal exactly. Measured against the continuum limit
+of the same grains (40 grains, 3 seeds; BENCHMARKS.md "Global lattice"): G at 32 cells +0.000 %
+(W), +0.04 % (Al), +0.72-0.74 % (Fe), +1.1-1.2 % (Cu), K exact; the boundary error of strongly
+anisotropic crystals is of the other sign (a Voigt-like mixture over about one bond length) and
+first order, and so regular that the 16 -> 32 Richardson limit is within 0.085 % in all 12 cases
+(``solvers.homogenize_extrapolated``). What it gives up: grains have no lattice orientation of
+their own (the cleavage planes of the rotated lattices), the lattice has 50 (bcc) or 42 (fcc)
+bonds per particle instead of 14 (3.5 times the solve time at equal cells), and it is 3D only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from rve.errors import InputError
+
+from .calibration import DIRECTION_SHELLS, BondParameters, _target_for, calibrate_directions
+from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
+from .graph import assemble, remove_floating
+from .memory import check_memory, estimate_memory
+from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, LatticeEmbedding, ParticleModel
+from .options import check_dimension, resolve_cells
+from .report import BuildReport, GrainBoundaryReport
+
+__all__ = ["discretize_global_grains", "grain_direction_springs"]
+
+
+def grain_direction_springs(scene, st, spacing: float, check_stability: bool = True) -> tuple:
+    """(crystal-frame parameters, springs (n_grains, G), volumetric weights (n_grains, G)) of every grain."""
+    C = _target_for(scene.crystal, 3, scene.plane)
+    cache: dict = {}
+    K = np.zeros((scene.n_grains, st.n_groups))
+    T = np.zeros_like(K)
+    from rve.tensors import rotate_stiffness
+
+    for g, R in enumerate(scene.rotations):
+        key = np.round(R, 12).tobytes()
+        if key not in cache:
+            cache[key] = calibrate_directions(rotate_stiffness(C, R), st.name, shells=st.n_shells, spacing=spacing,
+                                              check_stability=check_stability)
+        K[g], T[g] = cache[key].k, cache[key].tau
+    crystal = calibrate_directions(C, st.name, shells=st.n_shells, spacing=spacing, check_stability=False)
+    return crystal, K, T
+
+
+#: Points sampled along a boundary bond to measure the length of it inside each grain.
+BOUNDARY_SAMPLES = 16
+
+
+def _boundary_springs(graph, scene, scale, Kg, ib) -> None:
+    """Spring of each boundary bond ``ib``: the mean of the grains' springs for its direction,
+    weighted by the length of the bond inside each grain (sampled at ``BOUNDARY_SAMPLES`` points)."""
+    if ib.size == 0:
+        return
+    s = (np.arange(BOUNDARY_SAMPLES) + 0.5) / BOUNDARY_SAMPLES
+    pts = graph.positions[graph.i[ib]][:, None, :] + s[None, :, None] * graph.vectors[ib][:, None, :]
+    grains = np.asarray(scene.phase_at((pts.reshape(-1, 3) % graph.box) * scale), dtype=np.int64)
+    graph.k[ib] = Kg[grains.reshape(len(ib), -1), graph.group[ib][:, None]].mean(axis=1)
+
+
+def _plan(scene, structure, shells, cells):
+    if scene.dim != 3:
+        raise InputError("lattice='global' is for 3D polycrystals (its springs represent rotated 3D crystals); "
+                         "use lattice='rotated' for a 2D polycrystal.")
+    if shells is None and isinstance(structure, str):
+        shells = DIRECTION_SHELLS.get(structure)
+    st = check_dimension(structure, shells, scene)
+    need = DIRECTION_SHELLS.get(st.name)
+    if need is None or st.n_shells < need:
+        raise InputError(
+            f"lattice='global' needs bond directions that can carry any rotated crystal: 'bcc' with shells=4 or "
+            f"'fcc' with shells=3; got {st.name!r} with {st.n_shells} shell(s)."
+        )
+    ncell = resolve_cells(scene, cells)
+    box = np.asarray(scene.box, float)
+    a = float(box[0] / ncell)
+    grid = np.maximum(np.rint(box / a).astype(np.int64), 1)
+    small = int(np.ceil(2.0 * st.max_bond_length)) + 1
+    if np.any(grid < small):
+        raise InputError(
+            f"the lattice needs at least {small} cells along every axis for {st.n_shells} {st.name} shells (bonds "
+            f"up to {st.max_bond_length:.3g} cells long must not meet their own periodic image); got "
+            f"{grid.tolist()}. Raise `cells`."
+        )
+    return st, ncell, a, grid
+
+
+def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
+                             boundaries=None, max_memory: float | None = None,
+                             check_stability: bool = True) -> ParticleModel:
+    """Particle model of a 3D polycrystal on one global lattice (module docstring).
+
+    Usually called through ``lattice.discretize(poly, "bcc", cells, boundaries={"lattice": "global"})``;
+    ``shells`` defaults to 4 for bcc and 3 for fcc. Returns an on-lattice model (``embedding``
+    set, so the FFT preconditioner and the direct solver apply) whose ``phase`` is the grain of
+    each particle; ``report.grain_boundaries`` has ``method='global lattice'``.
+
+    Raises
+    ------
+    InputError
+        A 2D scene, a structure or shell count whose directions cannot carry a rotated crystal, a
+        box of too few cells, overlap options (``threshold``, ``rule``, ``fill_gaps``).
+    lattice.CalibrationError
+        A crystal whose rotated stiffness cannot be represented (not cubic or isotropic) or is unstable.
+    lattice.BalanceError
+        ``compensation='balance'`` where some boundary spring is not positive.
+    """
+    from .build import PhaseParameters, _bulk_parameters, lattice_graph  # build imports this module's caller
+    from .grains import _check_grains, _check_relaxation, _grain_sizes
+    from .options import as_grain_boundaries
+
+    opts = as_grain_boundaries(boundaries)
+    if opts.lattice != "global":
+        opts = dataclasses.replace(opts, lattice="global")
+    st, ncell, a, grid = _plan(scene, structure, shells, cells)
+    est = estimate_memory(st.name, grid, st.n_shells)
+    check_memory(est, max_memory, f"a {st.name} global-lattice polycrystal with {grid.tolist()} cells")
+    size = _grain_sizes(scene, st, a)
+    crystal, Kg, Tg = grain_direction_springs(scene, st, a, check_stability)
+    graph = lattice_graph(st, grid, a, offset=0.25)
+    n_sites = graph.n_particles
+    scale = np.asarray(scene.box, float) / graph.box
+    graph.phase = np.asarray(scene.phase_at(graph.positions * scale), dtype=np.int64)
+    G = st.n_groups
+    _bulk_parameters(graph, PhaseParameters((), Kg, Tg, np.tile(np.arange(G), (scene.n_grains, 1))))
+    cross = graph.phase[graph.i] != graph.phase[graph.j]
+    _boundary_springs(graph, scene, scale, Kg, np.flatnonzero(cross))
+    graph.kind = np.where(cross, BOND_GRAIN_BOUNDARY, BOND_BULK).astype(np.int8)
+    component, pinned = remove_floating(graph, complete=True, stacklevel=4)
+    gb_mask = np.zeros(graph.n_particles, dtype=bool)
+    gb_mask[graph.i[cross]] = gb_mask[graph.j[cross]] = True
+    counts = _check_grains(graph.phase, scene.n_grains)
+    C = crystal.target
+    compensation = opts.compensation
+    if compensation == "auto":
+        compensation = "balance" if is_hydrostatically_isotropic(C) and gb_mask.any() else "none"
+    graph.rotation = np.eye(3)
+    weights = counts / counts.sum()
+    reference = BondParameters(st, weights @ Kg, weights @ Tg, a, 1.0, "reference")
+    gbr = GrainBoundaryReport(
+        particle_radius=0.5 * st.nn_distance * a, threshold_R=0.0, rule="mean", method="global lattice",
+        bond_cutoffs=tuple(st.shell_lengths().tolist()), candidates=n_sites, filled=n_sites, overlap_pairs=0,
+        removed_overlaps=0, gap_sites_added=0, gb_bonds=int(cross.sum()), gb_mask=gb_mask, irregular_mask=gb_mask,
+        grain_particles=counts, empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)),
+        grain_size_spacings=float(size.mean()), number_density_ratio=1.0, compensation=compensation,
+        compensation_factor=1.0, balance=None, calibration=crystal,
+    )
+    report = BuildReport(
+        structure=st.name, shells=st.n_shells, cells=ncell, spacing=a, sites=n_sites, particles=graph.n_particles,
+        bonds=graph.n_bonds, components=graph.counts["components"], removed_floating=graph.counts["removed_floating"],
+        memory_estimate_bytes=est["bytes"], schemes=("direction",), grain_boundaries=gbr,
+    )
+    embedding = LatticeEmbedding(grid, graph.site, graph.rotation, reference, n_sites)
+    model = assemble(graph, component, pinned, structure=st.name, shells=st.n_shells, spacing=a,
+                     n_vcells=st.n_vcells, plane=scene.plane, thickness=1.0, report=report, embedding=embedding)
+    if compensation == "balance":
+        k, record = hydrostatic_balance(model, C, gb_mask, full_lattice=True)
+        model = dataclasses.replace(model, k=k)
+        # A full lattice has no one-sided particle: the balance leaves no residual force (checked by
+        # the balance itself), so the 30-step relaxation check of the rotated build (a third of
+        # this build's time at 32 cells) runs only when some particle stayed unbalanced.
+        record["hydrostatic_relaxation"] = (_check_relaxation(model, record, compensation)
+                                            if record["unbalanced_particles"] else 0.0)
+        report = dataclasses.replace(report, grain_boundaries=dataclasses.replace(gbr, balance=record))
+        model = dataclasses.replace(model, report=report)
+    return model

@@ -1,0 +1,107 @@
+"""Homogenize a scene at two resolutions and remove the first-order discretization error.
+
+``homogenize_extrapolated(scene, cells)`` builds the scene at ``cells`` and at a coarser
+``coarse`` (default ``cells // 2``: one eighth of the work in 3D), homogenizes both, and returns
+the first-order Richardson limit ``X_inf = X_f + (X_f - X_c) h_f / (h_c - h_f)`` of ``C``, ``K``
+and ``G`` (``solvers.convergence``) with ``|X_inf - X_f|``, the error estimate of the finer run.
+
+When it pays: the error of a polycrystal (boundary zones of fixed thickness in lattice spacings)
+and of a staircase interface is ``c h + o(h)``. The limit is only as good as that assumption; on
+the global-lattice polycrystal it holds closely (BENCHMARKS.md "Global lattice"): 40 grains of
+Cu, Fe, W, Al, 3 seeds, the 16 -> 32 limit of G is within 0.085 % of the continuum limit of the
+same grains in all 12 cases (the 32-cell run alone: +0.04 to +1.16 %), with K exact. On the
+rotated-lattice polycrystal the error is less regular (16 -> 32: within 0.6 %, 32 -> 48: within
+0.26 %).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from rve.errors import InputError
+
+from .convergence import richardson
+from .homogenize import Homogenization, homogenize, isotropic_part
+
+__all__ = ["Extrapolation", "homogenize_extrapolated"]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Extrapolation:
+    """Two homogenizations of one scene and their first-order limit (moduli in Pa).
+
+    Attributes
+    ----------
+    C : Voigt limit of the stiffness, or None when ``only='KG'``
+    K, G : limits of the moduli (of ``C``'s isotropic projection for the full C)
+    K_err, G_err : ``|limit - finer run|``, the error estimate of the finer run alone
+    cells : (coarse, fine) cells per box edge
+    coarse, fine : the two ``Homogenization`` results
+    times : (coarse, fine) wall time of build + solve [s]
+    """
+
+    C: np.ndarray | None
+    K: float
+    G: float
+    K_err: float
+    G_err: float
+    cells: tuple
+    coarse: Homogenization
+    fine: Homogenization
+    times: tuple
+
+    @property
+    def cost_ratio(self) -> float:
+        """Total wall time over the finer run's (what the extrapolation cost on top of one run)."""
+        return float(sum(self.times) / self.times[1])
+
+
+def homogenize_extrapolated(scene, cells: int = 32, *, coarse: int | None = None, structure: str = "bcc",
+                            discretize=None, **homogenize_kw) -> Extrapolation:
+    """Homogenize ``scene`` at ``coarse`` and ``cells`` cells per edge and extrapolate (module docstring).
+
+    Parameters
+    ----------
+    scene : an ``rve`` scene.
+    cells : the finer resolution.
+    coarse : the coarser one (default ``cells // 2``), at least 2 and below ``cells``.
+    structure, discretize : passed to ``lattice.discretize`` (``discretize`` a dict of its other
+        keyword arguments, e.g. ``{"shells": 4, "boundaries": {"lattice": "global"}}``).
+    homogenize_kw : passed to ``solvers.homogenize`` for both runs (``only``, ``method``, ``rtol``, ...).
+
+    Raises
+    ------
+    InputError
+        Bad resolutions (checked before any work); everything ``discretize`` and ``homogenize`` raise.
+    """
+    import lattice
+
+    for name, value in (("cells", cells), ("coarse", coarse)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))):
+            raise TypeError(f"`{name}` must be an integer; got {type(value).__name__} {value!r}.")
+    coarse = int(cells) // 2 if coarse is None else int(coarse)
+    if not 2 <= coarse < cells:
+        raise InputError(f"need 2 <= coarse < cells for an extrapolation; got coarse = {coarse}, cells = {cells}. "
+                         "Raise `cells` or pass `coarse`.")
+    kw = dict(discretize or {})
+    for key in ("cells", "structure"):
+        if key in kw:
+            raise InputError(f"`discretize` must not hold {key!r}: pass it as the argument of homogenize_extrapolated.")
+    runs, times = [], []
+    for c in (coarse, int(cells)):
+        t0 = time.perf_counter()
+        runs.append(homogenize(lattice.discretize(scene, structure, c, **kw), **homogenize_kw))
+        times.append(time.perf_counter() - t0)
+    lo, hi = runs
+    K, K_err = richardson(lo.K, hi.K, coarse, cells)
+    G, G_err = richardson(lo.G, hi.G, coarse, cells)
+    C = None
+    if lo.C is not None and hi.C is not None:
+        C, _ = richardson(lo.C, hi.C, coarse, cells)
+        C = 0.5 * (C + C.T)
+        K, G = isotropic_part(C)
+    return Extrapolation(C=C, K=float(K), G=float(G), K_err=float(K_err), G_err=float(G_err),
+                         cells=(coarse, int(cells)), coarse=lo, fine=hi, times=tuple(times))
