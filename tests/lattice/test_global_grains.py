@@ -167,11 +167,11 @@ def test_two_grains_and_many_have_the_exact_cubic_bulk_modulus(name):
         p = polycrystal(grains, METALS[name], seed=1)
         m = _build(p, cells)
         assert m.info["gb_compensation"] == "balance"
-        err = abs(solvers.homogenize(m, method="direct", only="KG").K / K0 - 1)
+        err = abs(solvers.homogenize(m, method="cg", rtol=1e-10, only="KG").K / K0 - 1)
         assert err < 1e-5
     raw = _build(p, cells, compensation="none")
     assert raw.info["gb_compensation"] == "none"
-    deficit = 1 - solvers.homogenize(raw, method="direct", only="KG").K / K0
+    deficit = 1 - solvers.homogenize(raw, method="cg", rtol=1e-10, only="KG").K / K0
     assert deficit > 10 * err  # Fe 4e-3, Al 1e-4 (10 grains, 10 cells)
 
 
@@ -310,3 +310,14 @@ def test_strength_thresholds_on_the_global_lattice_are_scalar_only():
         bond_thresholds(m, FailureCriteria(TensileStrength(1e9)), materials=p)
     with pytest.raises(InputError, match="scalar CriticalStretch"):
         bond_thresholds(m, FailureCriteria(CriticalStretch(tuple([1e-3] * 25))))
+
+
+def test_global_model_round_trips_through_hdf5(tmp_path):
+    from lattice.io import load_h5, save_h5
+
+    m = _build(polycrystal(6, METALS["Fe"], seed=0), 8)
+    save_h5(m, tmp_path / "m.h5")
+    m2 = load_h5(tmp_path / "m.h5")
+    assert m2.info["gb_method"] == "global lattice" and m2.on_lattice
+    C1, C2 = (solvers.homogenize(x, method="direct").C for x in (m, m2))
+    assert _rel(C2, C1) < 1e-12

@@ -23,13 +23,14 @@ def test_the_limit_is_the_richardson_limit_of_the_two_runs():
     scene = _scene()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        x = solvers.homogenize_extrapolated(scene, 10, coarse=6, discretize=GLOBAL, method="direct")
-        runs = [solvers.homogenize(lattice.discretize(scene, "bcc", c, **GLOBAL), method="direct") for c in (6, 10)]
-    C = runs[1].C + (runs[1].C - runs[0].C) * (1 / 10) / (1 / 6 - 1 / 10)
+        x = solvers.homogenize_extrapolated(scene, 8, coarse=6, discretize=GLOBAL, method="cg", rtol=1e-10)
+        runs = [solvers.homogenize(lattice.discretize(scene, "bcc", c, **GLOBAL), method="cg", rtol=1e-10)
+                for c in (6, 8)]
+    C = runs[1].C + (runs[1].C - runs[0].C) * (1 / 8) / (1 / 6 - 1 / 8)
     assert np.allclose(x.C, C, rtol=0, atol=1e-9 * np.abs(C).max())
     assert np.allclose([x.K, x.G], solvers.isotropic_part(C), rtol=1e-12)
     assert x.G_err == pytest.approx(abs(x.G - runs[1].G), rel=1e-9)
-    assert x.cells == (6, 10) and x.fine.G == pytest.approx(runs[1].G, rel=1e-12)
+    assert x.cells == (6, 8) and x.fine.G == pytest.approx(runs[1].G, rel=1e-12)
     assert x.cost_ratio > 1.0
 
 
