@@ -321,3 +321,15 @@ def test_global_model_round_trips_through_hdf5(tmp_path):
     assert m2.info["gb_method"] == "global lattice" and m2.on_lattice
     C1, C2 = (solvers.homogenize(x, method="direct").C for x in (m, m2))
     assert _rel(C2, C1) < 1e-12
+
+
+def test_fracture_runs_on_the_global_lattice_and_weak_boundaries_break_first():
+    from lattice import CriticalStretch, FailureCriteria
+    from solvers import fracture, loading
+
+    m = _build(polycrystal(6, METALS["Fe"], seed=0), 6)
+    r = fracture.run(m, FailureCriteria(CriticalStretch(2e-3), grain_boundary=CriticalStretch(1e-3)),
+                     loading.uniaxial_stress((1, 0, 0), 3), settings=fracture.FractureSettings(max_events=3))
+    bonds = r.broken.bond.values
+    assert bonds.size >= 3 and np.all(m.kind[bonds] == lattice.BOND_GRAIN_BOUNDARY)
+    assert r.curve.stress.max() > 0
