@@ -361,6 +361,9 @@ def _read(path: Path) -> dict:
 def _sections(data) -> None:
     if not isinstance(data, dict):
         raise SceneFileError(f"scene data must be a table of sections; got {type(data).__name__}.")
+    if "compute" in data or "axes" in data or "study" in data:
+        raise SceneFileError("is a study file (it has `compute`, [study] or [axes]), not a scene file; run it with "
+                             "`vcpm sweep FILE --store DIR`.")
     for k, v in data.items():
         if k not in SECTIONS and not isinstance(v, dict):
             home = [f"[{n}]" for n, keys in (("lattice", lattice_keys()), ("solve", solve_keys())) if k in keys]

@@ -276,3 +276,10 @@ def test_option_objects_pass_as_tables_and_state_objects_are_refused(tmp_path):
     data["solve"]["bonds"] = [1, 2]
     with pytest.raises(SceneFileError, match=r"\[solve\]: `bonds` must be BondState; got list"):
         load_scene_file(write_scene(tmp_path, data))
+
+
+def test_a_study_file_given_as_a_scene_says_to_run_vcpm_sweep():
+    from studies.scenefile import SceneFileError, load_scene_file
+
+    with pytest.raises(SceneFileError, match="is a study file.*vcpm sweep"):
+        load_scene_file("examples/strength_study.toml")
