@@ -36,7 +36,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from rve.materials import Material
+from rve.materials import Isotropic, Material
+from rve.tensors import bulk_shear_from_stiffness
 from rve.errors import InputError
 
 from .structures import STRUCTURES, Structure, get_structure
@@ -398,13 +399,7 @@ def _volumetric_column(Dt: np.ndarray, structure: Structure) -> np.ndarray:
 def _direction_reference(structure: Structure, A: np.ndarray, iu, C: np.ndarray, scale: float) -> np.ndarray:
     """Shell-uniform springs and ``t`` of the orientation average (Voigt isotropic part) of ``C``:
     the same for every rotation of a crystal, so fits that stay close to it are rotation covariant."""
-    from rve.tensors import bulk_shear_from_stiffness
-
-    K, G = bulk_shear_from_stiffness(C)
-    iso = np.zeros((6, 6))
-    iso[:3, :3] = K - 2.0 * G / 3.0
-    iso[[0, 1, 2], [0, 1, 2]] += 2.0 * G
-    iso[[3, 4, 5], [3, 4, 5]] = G
+    iso = Isotropic.from_bulk_shear(*bulk_shear_from_stiffness(C)).stiffness
     Gn = structure.n_groups
     M = np.zeros((Gn + 1, structure.n_shells + 1))
     M[np.arange(Gn), structure.shell[structure.half]] = 1.0
@@ -464,7 +459,8 @@ def calibrate_directions(stiffness, structure: str = "bcc", *, shells: int | Non
     scale = float(np.abs(C).max())
     c = C[iu] / scale
     U, sv, _ = np.linalg.svd(A, full_matrices=False)
-    Ar, cr = U[:, sv > 1e-10 * sv[0]].T @ A, U[:, sv > 1e-10 * sv[0]].T @ c
+    Ur = U[:, sv > 1e-10 * sv[0]].T  # independent combinations of the 21 equations (rank 16)
+    Ar, cr = Ur @ A, Ur @ c
     G = st.n_groups
     ref = _direction_reference(st, A, iu, C, scale)
     y = ref + np.linalg.lstsq(Ar, cr - Ar @ ref, rcond=None)[0]
@@ -493,9 +489,8 @@ def calibrate_directions(stiffness, structure: str = "bcc", *, shells: int | Non
         y = res.x + np.linalg.lstsq(Ar, cr - Ar @ res.x, rcond=None)[0]
         if np.linalg.norm(A @ y - c) > 1e-9 * np.linalg.norm(c) or np.any(y[:G] < low - 1e-3 * room):
             raise CalibrationError(f"the direction fit did not converge ({res.message}).")
-    x = y
-    k = x[:G] * scale * spacing
-    tau = np.where(st.shell[st.half] == 0, x[G], 0.0) * scale * spacing
+    k = y[:G] * scale * spacing
+    tau = np.where(st.shell[st.half] == 0, y[G], 0.0) * scale * spacing
     if check_stability and (k.min() < 0.0 or tau.min() < 0.0):
         stable, ratio = _is_stable(st, k, tau, spacing)
         if not stable:

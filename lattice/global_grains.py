@@ -52,6 +52,7 @@ import dataclasses
 import numpy as np
 
 from rve.errors import InputError
+from rve.tensors import rotate_stiffness
 
 from .calibration import DIRECTION_SHELLS, BondParameters, _target_for, calibrate_directions
 from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
@@ -70,8 +71,6 @@ def grain_direction_springs(scene, st, spacing: float, check_stability: bool = T
     cache: dict = {}
     K = np.zeros((scene.n_grains, st.n_groups))
     T = np.zeros_like(K)
-    from rve.tensors import rotate_stiffness
-
     for g, R in enumerate(scene.rotations):
         key = np.round(R, 12).tobytes()
         if key not in cache:

@@ -26,7 +26,7 @@ from rve.errors import InputError
 from .convergence import richardson
 from .homogenize import Homogenization, homogenize, isotropic_part
 
-__all__ = ["Extrapolation", "homogenize_extrapolated"]
+__all__ = ["Extrapolation", "homogenize_extrapolated", "extrapolate"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -95,13 +95,18 @@ def homogenize_extrapolated(scene, cells: int = 32, *, coarse: int | None = None
         t0 = time.perf_counter()
         runs.append(homogenize(lattice.discretize(scene, structure, c, **kw), **homogenize_kw))
         times.append(time.perf_counter() - t0)
-    lo, hi = runs
-    K, K_err = richardson(lo.K, hi.K, coarse, cells)
-    G, G_err = richardson(lo.G, hi.G, coarse, cells)
+    return extrapolate(runs[0], runs[1], coarse, int(cells), tuple(times))
+
+
+def extrapolate(coarse: Homogenization, fine: Homogenization, cells_coarse: int, cells_fine: int,
+                times: tuple = (float("nan"), float("nan"))) -> Extrapolation:
+    """The first-order limit of two homogenizations of one scene at ``cells_coarse < cells_fine``."""
+    K, K_err = richardson(coarse.K, fine.K, cells_coarse, cells_fine)
+    G, G_err = richardson(coarse.G, fine.G, cells_coarse, cells_fine)
     C = None
-    if lo.C is not None and hi.C is not None:
-        C, _ = richardson(lo.C, hi.C, coarse, cells)
+    if coarse.C is not None and fine.C is not None:
+        C, _ = richardson(coarse.C, fine.C, cells_coarse, cells_fine)
         C = 0.5 * (C + C.T)
         K, G = isotropic_part(C)
     return Extrapolation(C=C, K=float(K), G=float(G), K_err=float(K_err), G_err=float(G_err),
-                         cells=(coarse, int(cells)), coarse=lo, fine=hi, times=tuple(times))
+                         cells=(int(cells_coarse), int(cells_fine)), coarse=coarse, fine=fine, times=tuple(times))

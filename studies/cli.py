@@ -333,6 +333,7 @@ def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_
     """``--extrapolate``: the coarser run and the first-order limit of K, G (and C) with the finer run."""
     import lattice
     import solvers
+    from solvers.extrapolate import extrapolate
 
     coarse = cells // 2 if coarse is None else coarse
     if not 2 <= coarse < cells:
@@ -341,13 +342,12 @@ def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_
     t0 = time.perf_counter()
     lo = solvers.homogenize(lattice.discretize(scene, **{**disc, "cells": coarse}), **solve)
     wall = time.perf_counter() - t0
-    K, K_err = solvers.richardson(lo.K, fine.K, coarse, cells)
-    G, G_err = solvers.richardson(lo.G, fine.G, coarse, cells)
+    x = extrapolate(lo, fine, coarse, cells, (wall, wall_fine))
+    K, G, K_err, G_err = x.K, x.G, x.K_err, x.G_err
     out = {"cells_coarse": coarse, "K_coarse_Pa": lo.K, "G_coarse_Pa": lo.G, "K_limit_Pa": K, "G_limit_Pa": G,
            "K_error_estimate_Pa": K_err, "G_error_estimate_Pa": G_err, "wall_time_coarse_s": wall}
-    if lo.C is not None and fine.C is not None:
-        C = solvers.richardson(lo.C, fine.C, coarse, cells)[0]
-        out["C_limit_Pa"] = 0.5 * (C + C.T)
+    if x.C is not None:
+        out["C_limit_Pa"] = x.C
     print(f"    first-order limit from {coarse} and {cells} cells: K {K / 1e9:.3f} GPa, G {G / 1e9:.3f} GPa; "
           f"the {cells}-cell run is off by about {K_err / 1e9:.3f} / {G_err / 1e9:.3f} GPa "
           f"(coarser run {wall:.1f} s, {100 * wall / max(wall_fine, 1e-9):.0f} % of the finer one)")
