@@ -27,7 +27,9 @@ compared matters (see below).
   probes one deviatoric mode of this finite, anisotropic sample (for cubic grains
   ``K = e1.C.e1 / 9`` equals the projection's K).
 
-Reported per lattice run: ``dK`` and ``dG`` in % against the continuum limit, and whether G
+Reported per lattice run: ``dK`` and ``dG`` in % against the continuum limit (``dG`` of what
+``solvers.homogenize`` returns: with the boundary correction on a global lattice; ``dG uncorrected``
+of ``C_lattice``, the lattice's own energy; the "limit" row extrapolates the uncorrected values), and whether G
 lies inside the Hashin-Shtrikman bounds of a random cubic aggregate (``rve.bounds``; relative
 slack ``HS_SLACK = 1e-6``, W's bounds being 5e-8 apart). A final
 table states the issue's targets (G within 0.5 % of the continuum at 32 cells, G never outside
@@ -128,7 +130,8 @@ def lattice_run(scene, cells: int, rtol: float, grain_lattice: str = "rotated") 
     t2 = time.perf_counter()
     return {"cells": cells, "particles": model.n_particles, "gb_fraction": model.info["gb_fraction"],
             "build": t1 - t0, "solve": t2 - t1, "iters": h.solve_info.n_iter, "K": h.K, "G": h.G,
-            "G454": kg_loadings(h.C)[1], "load": load()}
+            "G454": kg_loadings(h.C)[1], "load": load(),
+            "K_lattice": h.info.get("K_lattice", h.K), "G_lattice": h.info.get("G_lattice", h.G)}
 
 
 def main(argv=None) -> None:
@@ -200,8 +203,8 @@ def main(argv=None) -> None:
             print(f"continuum G {'inside' if inside_c else 'OUTSIDE'} HS; {change}K - K_exact: {100 * (Kc / K0 - 1):+.2e} %")
             print()
             print("| cells | particles | GB frac | build s | solve s | CG iters | K GPa | dK % | G GPa | dG % | G in HS | "
-                  "dG_4.5.4 % | load |")
-            print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|")
+                  "dG_4.5.4 % | dG uncorrected % | load |")
+            print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|")
             runs = []
             for c in cells:
                 r = lattice_run(scene, c, args.rtol, args.lattice)
@@ -210,12 +213,13 @@ def main(argv=None) -> None:
                 print(f"| {c} | {r['particles']} | {r['gb_fraction']:.3f} | {r['build']:.1f} | {r['solve']:.1f} | "
                       f"{r['iters']} | {r['K'] / 1e9:.3f} | {100 * (r['K'] / Kc - 1):+.3f} | {r['G'] / 1e9:.3f} | "
                       f"{100 * (r['G'] / Gc - 1):+.3f} | {'yes' if inside else 'NO'} | "
-                      f"{100 * (r['G454'] / ref['G454_lim'] - 1):+.3f} | {r['load']} |", flush=True)
-            if len(runs) >= 2:
+                      f"{100 * (r['G454'] / ref['G454_lim'] - 1):+.3f} | {100 * (r['G_lattice'] / Gc - 1):+.3f} | "
+                      f"{r['load']} |", flush=True)
+            if len(runs) >= 2:  # the first-order limit of the lattice's own (uncorrected) values
                 a, z = runs[-2], runs[-1]
-                K_l, G_l = (richardson(a[q], z[q], a["cells"], z["cells"])[0] for q in ("K", "G"))
+                K_l, G_l = (richardson(a[q], z[q], a["cells"], z["cells"])[0] for q in ("K_lattice", "G_lattice"))
                 print(f"| {a['cells']}->{z['cells']} limit | | | | | | {K_l / 1e9:.3f} | {100 * (K_l / Kc - 1):+.3f} | "
-                      f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | {'yes' if inside_hs(G_l, lo, hi) else 'NO'} | | |")
+                      f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | {'yes' if inside_hs(G_l, lo, hi) else 'NO'} | | | |")
             print(flush=True)
             summary.append((name, seed, runs, Gc, Kc, lo, hi, inside_c))
 

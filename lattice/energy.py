@@ -20,7 +20,7 @@ from .calibration import bond_strain_rows
 from .model import ParticleModel
 from .state import BondState, effective_parameters
 
-__all__ = ["Evaluator", "affine_matrix", "elongation_matrix", "incidence", "voigt_size"]
+__all__ = ["Evaluator", "affine_matrix", "boundary_line_form", "elongation_matrix", "incidence", "voigt_size"]
 
 
 def voigt_size(dim: int) -> int:
@@ -57,6 +57,28 @@ def incidence(model: ParticleModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     inc_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(ends, minlength=n), out=inc_ptr[1:])
     return inc_ptr, inc_bond, inc_end
+
+
+def boundary_line_form(model: ParticleModel, dl: np.ndarray, bonds: BondState | None = None) -> np.ndarray | None:
+    """Boundary-line energy correction as a bilinear form over load cases, or None without lines.
+
+    ``dl`` (nr, m) half elongations. Returns ``Q`` (nr, nr) with ``Q[a, b] = sum_lines c (X_a Y_b +
+    X_b Y_a) + q Y_a Y_b`` (``X = dl[:, b]``, ``Y = dl[:, plus] - dl[:, minus]``), so that the
+    correction of the energy of case ``a`` is ``Q[a, a]`` [J] and the stiffness correction is
+    ``2 Q / (V eps0**2)`` (``lattice.model.BoundaryLines``). Lines with a broken bond in ``bonds``
+    are left out (the strains they read are gone).
+    """
+    lines = model.boundary_lines
+    if lines is None:
+        return None
+    b, c, q = lines.bonds, lines.c, lines.q
+    if bonds is not None and bonds.n_broken:
+        keep = bonds.intact[b].all(axis=1)
+        b, c, q = b[keep], c[keep], q[keep]
+    X = dl[:, b[:, 0]]
+    Y = dl[:, b[:, 2]] - dl[:, b[:, 1]]
+    XcY = (X * c) @ Y.T
+    return XcY + XcY.T + (Y * q) @ Y.T
 
 
 class Evaluator:

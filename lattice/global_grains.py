@@ -58,7 +58,7 @@ from .calibration import DIRECTION_SHELLS, BondParameters, _target_for, calibrat
 from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
 from .graph import assemble, remove_floating
 from .memory import check_memory, estimate_memory
-from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, LatticeEmbedding, ParticleModel
+from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BoundaryLines, LatticeEmbedding, ParticleModel
 from .options import check_dimension, resolve_cells
 from .report import BuildReport, GrainBoundaryReport
 
@@ -85,15 +85,58 @@ def grain_direction_springs(scene, st, spacing: float, check_stability: bool = T
 BOUNDARY_SAMPLES = 16
 
 
-def _boundary_springs(graph, scene, scale, Kg, ib) -> None:
+def _boundary_springs(graph, scene, scale, Kg, ib) -> np.ndarray:
     """Spring of each boundary bond ``ib``: the mean of the grains' springs for its direction,
-    weighted by the length of the bond inside each grain (sampled at ``BOUNDARY_SAMPLES`` points)."""
-    if ib.size == 0:
-        return
+    weighted by the length of the bond inside each grain (sampled at ``BOUNDARY_SAMPLES`` points).
+    Returns the sampled grains, (len(ib), BOUNDARY_SAMPLES)."""
     s = (np.arange(BOUNDARY_SAMPLES) + 0.5) / BOUNDARY_SAMPLES
     pts = graph.positions[graph.i[ib]][:, None, :] + s[None, :, None] * graph.vectors[ib][:, None, :]
+    if ib.size == 0:
+        return np.zeros((0, BOUNDARY_SAMPLES), dtype=np.int64)
     grains = np.asarray(scene.phase_at((pts.reshape(-1, 3) % graph.box) * scale), dtype=np.int64)
-    graph.k[ib] = Kg[grains.reshape(len(ib), -1), graph.group[ib][:, None]].mean(axis=1)
+    grains = grains.reshape(len(ib), BOUNDARY_SAMPLES)
+    graph.k[ib] = Kg[grains, graph.group[ib][:, None]].mean(axis=1)
+    return grains
+
+
+def _line_neighbours(graph, a: float) -> tuple[np.ndarray, np.ndarray]:
+    """For every bond ``b = (i, j)`` with vector ``d``: the bond ``(i - d, i)`` and the bond
+    ``(j, j + d)`` (same vector, continuing its line), or -1 where there is none."""
+    q = graph.vectors / (0.25 * a)  # sites at quarter points: bond vectors are whole quarter cells
+    key = np.rint(q).astype(np.int64)
+    if not np.allclose(q, key, atol=1e-6):
+        raise AssertionError("global-lattice bond vectors must be whole quarter cells")
+    span = int(np.abs(key).max()) + 1
+    def code(start, v):  # one integer per (start particle, vector)
+        v = v + span
+        return (start * (2 * span + 1) + v[:, 0]) * (2 * span + 1) ** 2 + v[:, 1] * (2 * span + 1) + v[:, 2]
+    m = graph.i.size
+    table = np.concatenate([code(graph.i, key), code(graph.j, -key)])
+    owner = np.concatenate([np.arange(m), np.arange(m)])
+    order = np.argsort(table, kind="stable")
+    table, owner = table[order], owner[order]
+    def find(start, v):
+        c = code(start, v)
+        pos = np.minimum(np.searchsorted(table, c), table.size - 1)
+        return np.where(table[pos] == c, owner[pos], -1)
+    return find(graph.i, -key), find(graph.j, key)
+
+
+def _boundary_lines(graph, a: float, Kg, ib, grains) -> BoundaryLines:
+    """``BoundaryLines`` of the boundary bonds ``ib`` (``grains``: their sampled grains) that cross
+    one boundary between two grains and whose line continues by a whole bond inside each of them."""
+    gi, gj = graph.phase[graph.i[ib]], graph.phase[graph.j[ib]]
+    minus, plus = _line_neighbours(graph, a)
+    mi, pl = minus[ib], plus[ib]
+    ok = np.all((grains == gi[:, None]) | (grains == gj[:, None]), axis=1) & (mi >= 0) & (pl >= 0)
+    mi, pl = np.where(ok, mi, 0), np.where(ok, pl, 0)
+    ph = graph.phase
+    ok &= (ph[graph.i[mi]] == gi) & (ph[graph.j[mi]] == gi) & (ph[graph.i[pl]] == gj) & (ph[graph.j[pl]] == gj)
+    w = np.mean(grains == gi[:, None], axis=1)[ok]
+    g = graph.group[ib][ok]
+    kA, kB = Kg[gi[ok], g], Kg[gj[ok], g]
+    return BoundaryLines(np.stack([ib[ok], mi[ok], pl[ok]], axis=1), w * (1 - w) * (kB - kA),
+                         w * (1 - w) * ((1 - w) * kA + w * kB))
 
 
 def _plan(scene, structure, shells, cells):
@@ -162,7 +205,9 @@ def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = 
     G = st.n_groups
     _bulk_parameters(graph, PhaseParameters((), Kg, Tg, np.tile(np.arange(G), (scene.n_grains, 1))))
     cross = graph.phase[graph.i] != graph.phase[graph.j]
-    _boundary_springs(graph, scene, scale, Kg, np.flatnonzero(cross))
+    ib = np.flatnonzero(cross)
+    grains = _boundary_springs(graph, scene, scale, Kg, ib)
+    lines = _boundary_lines(graph, a, Kg, ib, grains)
     graph.kind = np.where(cross, BOND_GRAIN_BOUNDARY, BOND_BULK).astype(np.int8)
     component, pinned = remove_floating(graph, complete=True, stacklevel=4)
     gb_mask = np.zeros(graph.n_particles, dtype=bool)
@@ -191,6 +236,7 @@ def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = 
     embedding = LatticeEmbedding(grid, graph.site, graph.rotation, reference, n_sites)
     model = assemble(graph, component, pinned, structure=st.name, shells=st.n_shells, spacing=a,
                      n_vcells=st.n_vcells, plane=scene.plane, thickness=1.0, report=report, embedding=embedding)
+    model = dataclasses.replace(model, boundary_lines=lines)
     if compensation == "balance":
         k, record = hydrostatic_balance(model, C, gb_mask, full_lattice=True)
         model = dataclasses.replace(model, k=k)

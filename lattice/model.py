@@ -22,7 +22,7 @@ from types import MappingProxyType
 
 import numpy as np
 
-__all__ = ["ParticleModel", "LatticeEmbedding", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY"]
+__all__ = ["ParticleModel", "LatticeEmbedding", "BoundaryLines", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY"]
 
 #: Bond kinds (``ParticleModel.kind``): inside one phase, between two phases (or through a third
 #: one), across a grain boundary of a polycrystal.
@@ -73,6 +73,45 @@ class LatticeEmbedding:
 
 
 @dataclass(frozen=True, slots=True, eq=False)
+class BoundaryLines:
+    """Grain-boundary bonds with the strain of each of their grains read off collinear bonds.
+
+    A bond ``b`` from particle ``i`` (grain A) to ``j`` (grain B) that lies a fraction ``w`` in A
+    carries the lattice energy ``k_b dl_b**2`` of one spring under the *mean* of the two grains'
+    strains; the continuum of its two crystals would store ``w k_A dl_A**2 + (1 - w) k_B dl_B**2``,
+    where ``dl_A`` and ``dl_B`` are its half elongations under the strain of grain A and of grain B.
+    With ``dl_b = w dl_A + (1 - w) dl_B`` (the bond follows both grains) the difference is
+
+        dU_b = 2 c dl_b D + q D**2,   D = dl_B - dl_A,
+        c = w (1 - w) (k_B - k_A),   q = w (1 - w) ((1 - w) k_A + w k_B).
+
+    ``D`` is read off the bonds of the same vector that continue the line of ``b`` in each grain:
+    ``minus`` = (i - d_b, i) in grain A and ``plus`` = (j, j + d_b) in grain B, so ``D = dl_plus -
+    dl_minus``. ``dU`` vanishes under every uniform strain (``K`` and the hydrostatic balance are
+    untouched) and makes the energy of a field that is affine in each grain that of the continuum;
+    ``solvers.homogenize`` adds it to the relaxed energies (a first-order correction, see there).
+
+    Attributes
+    ----------
+    bonds : (nc, 3) int64 ``(b, minus, plus)`` bond indices
+    c, q : (nc,) float64 coefficients [N/m]
+    """
+
+    bonds: np.ndarray
+    c: np.ndarray
+    q: np.ndarray
+
+    def __post_init__(self) -> None:
+        b = _freeze(self, "bonds", np.int64, (None, 3))
+        _freeze(self, "c", np.float64, (b.shape[0],))
+        _freeze(self, "q", np.float64, (b.shape[0],))
+
+    @property
+    def n_lines(self) -> int:
+        return int(self.bonds.shape[0])
+
+
+@dataclass(frozen=True, slots=True, eq=False)
 class ParticleModel:
     """Lattice particle model in the reference configuration: topology and parameters.
 
@@ -100,6 +139,8 @@ class ParticleModel:
     end_groups : (m, 2) int64 direction group of the bond in the material (crystal) frame of the
         phase at each end (for per-direction parameters such as failure thresholds)
     embedding : ``LatticeEmbedding`` when the particles sit on one global lattice, else None
+    boundary_lines : ``BoundaryLines`` of a global-lattice polycrystal (the first-order boundary
+        energy correction of ``solvers.homogenize``), else None
     report : ``lattice.report.BuildReport`` of the build (``info`` is its flat mapping)
 
     The state that drivers change (intact bonds, displacements, strain) is not here: see
@@ -128,6 +169,7 @@ class ParticleModel:
     kind: np.ndarray | None = None
     end_groups: np.ndarray | None = None
     embedding: LatticeEmbedding | None = None
+    boundary_lines: BoundaryLines | None = None
     report: object = None
 
     def __post_init__(self) -> None:
@@ -160,6 +202,9 @@ class ParticleModel:
             raise ValueError(f"`embedding.site` must have one entry per particle ({n}); got {self.embedding.site.size}.")
         if m and (b.min() < 0 or b.max() >= n):
             raise ValueError("`bonds` must index particles 0..n-1.")
+        lines = self.boundary_lines
+        if lines is not None and lines.n_lines and (lines.bonds.min() < 0 or lines.bonds.max() >= m):
+            raise ValueError("`boundary_lines.bonds` must index bonds 0..m-1.")
 
     @property
     def dim(self) -> int:

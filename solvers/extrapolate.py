@@ -5,6 +5,11 @@
 the first-order Richardson limit ``X_inf = X_f + (X_f - X_c) h_f / (h_c - h_f)`` of ``C``, ``K``
 and ``G`` (``solvers.convergence``) with ``|X_inf - X_f|``, the error estimate of the finer run.
 
+It extrapolates the lattice's own values (``lattice_moduli``): the boundary correction that
+``solvers.homogenize`` adds on a global-lattice polycrystal removes most of the first-order error
+(the 32-cell run then agrees with this limit; BENCHMARKS.md), so the limit of corrected values
+would assume an order they do not have.
+
 When it pays: the error of a polycrystal (boundary zones of fixed thickness in lattice spacings)
 and of a staircase interface is ``c h + o(h)``. The limit is only as good as that assumption; on
 the global-lattice polycrystal it holds closely (BENCHMARKS.md "Global lattice"): 40 grains of
@@ -26,7 +31,7 @@ from rve.errors import InputError
 from .convergence import richardson
 from .homogenize import Homogenization, homogenize, isotropic_part
 
-__all__ = ["Extrapolation", "homogenize_extrapolated", "extrapolate"]
+__all__ = ["Extrapolation", "homogenize_extrapolated", "extrapolate", "lattice_moduli"]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -37,7 +42,8 @@ class Extrapolation:
     ----------
     C : Voigt limit of the stiffness, or None when ``only='KG'``
     K, G : limits of the moduli (of ``C``'s isotropic projection for the full C)
-    K_err, G_err : ``|limit - finer run|``, the error estimate of the finer run alone
+    K_err, G_err : ``|limit - finer run|``, the error estimate of the finer run alone (of its lattice
+        value, without the boundary correction: ``lattice_moduli``)
     cells : (coarse, fine) cells per box edge
     coarse, fine : the two ``Homogenization`` results
     times : (coarse, fine) wall time of build + solve [s]
@@ -98,14 +104,27 @@ def homogenize_extrapolated(scene, cells: int = 32, *, coarse: int | None = None
     return extrapolate(runs[0], runs[1], coarse, int(cells), tuple(times))
 
 
+def lattice_moduli(h: Homogenization) -> tuple:
+    """``(C, K, G)`` of the lattice's own energy: without the boundary correction of
+    ``solvers.homogenize`` (equal to ``(h.C, h.K, h.G)`` for models without boundary lines)."""
+    C = h.C if h.C_lattice is None else h.C_lattice
+    return C, h.info.get("K_lattice", h.K), h.info.get("G_lattice", h.G)
+
+
 def extrapolate(coarse: Homogenization, fine: Homogenization, cells_coarse: int, cells_fine: int,
                 times: tuple = (float("nan"), float("nan"))) -> Extrapolation:
-    """The first-order limit of two homogenizations of one scene at ``cells_coarse < cells_fine``."""
-    K, K_err = richardson(coarse.K, fine.K, cells_coarse, cells_fine)
-    G, G_err = richardson(coarse.G, fine.G, cells_coarse, cells_fine)
+    """The first-order limit of two homogenizations of one scene at ``cells_coarse < cells_fine``.
+
+    It extrapolates the lattice's own values (``C_lattice``, ``info["K_lattice"]``, ...): the
+    boundary correction of global-lattice polycrystals removes the first-order error that the
+    limit assumes, so corrected values are not extrapolated (``Extrapolation.fine`` keeps them).
+    """
+    (Cc, Kc, Gc), (Cf, Kf, Gf) = lattice_moduli(coarse), lattice_moduli(fine)
+    K, K_err = richardson(Kc, Kf, cells_coarse, cells_fine)
+    G, G_err = richardson(Gc, Gf, cells_coarse, cells_fine)
     C = None
-    if coarse.C is not None and fine.C is not None:
-        C, _ = richardson(coarse.C, fine.C, cells_coarse, cells_fine)
+    if Cc is not None and Cf is not None:
+        C, _ = richardson(Cc, Cf, cells_coarse, cells_fine)
         C = 0.5 * (C + C.T)
         K, G = isotropic_part(C)
     return Extrapolation(C=C, K=float(K), G=float(G), K_err=float(K_err), G_err=float(G_err),

@@ -20,6 +20,20 @@ agree at equilibrium and their difference is reported.
 
 For the full ``C``, ``K`` and ``G`` are its Voigt (Euclidean-projection) isotropic parts and
 ``E``, ``nu`` follow from them (in 2D via the plane-strain or plane-stress relations).
+
+**Boundary correction (global-lattice polycrystals).** A model with ``boundary_lines``
+(``lattice.model.BoundaryLines``) gets the energy its grain-boundary bonds miss added to the
+relaxed energies: ``U_a + Q_aa`` and ``C = C_lattice + 2 Q / (V eps0^2)`` with the bilinear form
+``Q`` of ``lattice.energy.boundary_line_form`` evaluated on the relaxed half elongations. This is
+the first-order perturbation of the minimum energy: with the continuum energy of the two crystals
+written as the lattice energy plus the boundary-line term ``dU``, ``min (U + dU) = U(w_lat) +
+dU(w_lat) + O(dU^2)`` at the lattice minimizer ``w_lat``. It is *not* minimized: minimizing
+``U + dU`` lets the fluctuation play against the collinear bonds that ``dU`` reads its strains
+from and overshoots (Cu tilt bicrystal, 16 cells: +0.36 % -> -0.45 %), while the correction at the
+lattice's own solution took the Cu polycrystal's G error at 32 cells from +1.12 % to -0.05 %
+(BENCHMARKS.md). ``dU`` vanishes under uniform strains, so ``K`` stays exact. The uncorrected
+stiffness is ``C_lattice``; ``boundary_correction=False`` leaves the correction out; the virial
+route is the lattice's own (it is compared with ``C_lattice``).
 """
 
 from __future__ import annotations
@@ -30,7 +44,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lattice.energy import Evaluator, voigt_size
+from lattice.energy import Evaluator, boundary_line_form, voigt_size
 from lattice.model import ParticleModel
 from lattice.state import BondState, connectivity
 from rve.tensors import bulk_shear_from_stiffness, young_poisson_from_bulk_shear
@@ -65,7 +79,12 @@ class Homogenization:
         ``setup_time`` and ``wall_time`` [s], and for the full C ``virial_mismatch`` (max
         ``|C_virial - C|`` over max ``|C|``: zero at exact equilibrium), ``virial_asymmetry``
         (max ``|C_virial - C_virial^T|`` over max ``|C|``) and ``min_eigenvalue_ratio``
-        (smallest over largest eigenvalue of C; positive for a stable material)
+        (smallest over largest eigenvalue of C; positive for a stable material); with the
+        boundary correction also ``boundary_lines`` (count) and ``boundary_correction`` (max
+        ``|C - C_lattice|`` over max ``|C_lattice|``, or the relative change of the energies for
+        ``only="KG"``), ``K_lattice`` and ``G_lattice`` (the moduli without it)
+    C_lattice : C without the boundary correction (equal to C for models without
+        ``boundary_lines``; None for ``only="KG"``)
     """
 
     C: np.ndarray | None
@@ -79,6 +98,7 @@ class Homogenization:
     bc: str
     solve_info: SolveInfo
     info: dict = field(default_factory=dict)
+    C_lattice: np.ndarray | None = None
 
     def summary(self) -> str:
         lines = [f"K = {self.K / 1e9:.4f} GPa, G = {self.G / 1e9:.4f} GPa, E = {self.E / 1e9:.4f} GPa, nu = {self.nu:.4f}"]
@@ -86,6 +106,13 @@ class Homogenization:
             lines.append("C [GPa] (Voigt 11,22,33,23,13,12):" if self.C.shape[0] == 6 else "C [GPa] (11,22,12):")
             lines += ["  " + " ".join(f"{v:10.4f}" for v in row) for row in self.C / 1e9]
         return "\n".join(lines)
+
+
+def _kg_from_energies(U1: float, U2: float, dim: int, Ve2: float) -> tuple[float, float]:
+    """K, G of the two loadings of eq. 4.5.4 (module docstring) from their energies."""
+    if dim == 3:
+        return 2 * U1 / (9 * Ve2), (9 * U2 - U1) / (24 * Ve2)
+    return U1 / (2 * Ve2), U2 / (2 * Ve2)
 
 
 def _load_cases(dim: int, only) -> np.ndarray:
@@ -110,7 +137,8 @@ def boundary_particles(model: ParticleModel) -> np.ndarray:
 
 def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = None, *, method: str = "auto",
                preconditioner: str = "auto", rtol: float = 1e-6, maxiter: int | None = None,
-               strain: float = 1e-3, progress: bool = False, bonds: BondState | None = None) -> Homogenization:
+               strain: float = 1e-3, progress: bool = False, bonds: BondState | None = None,
+               boundary_correction: bool = True) -> Homogenization:
     """Effective elastic properties of ``model`` (see the module docstring for the method).
 
     Parameters
@@ -125,6 +153,8 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
     progress : show solver progress.
     bonds : ``lattice.state.BondState`` of a damaged model (broken bonds left out; particles in
         clusters that no longer wrap around the box are held fixed, they carry no load).
+    boundary_correction : add the boundary-line energy of a global-lattice polycrystal (module
+        docstring); no effect on models without ``boundary_lines``.
 
     Raises
     ------
@@ -176,16 +206,17 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
     energies = ev.energy_of(dl)
     V = model.volume
     e2 = strain**2
+    Q = boundary_line_form(model, dl, bonds) if boundary_correction else None
+    corr = {} if Q is None else {"boundary_lines": model.boundary_lines.n_lines}
+    C_lat = None
     if only == "KG":
-        U1, U2 = energies
-        if dim == 3:
-            K = 2 * U1 / (9 * V * e2)
-            G = (9 * U2 - U1) / (24 * V * e2)
-        else:
-            K = U1 / (2 * V * e2)
-            G = U2 / (2 * V * e2)
+        if Q is not None:
+            corr["boundary_correction"] = float(np.abs(np.diag(Q)).max() / np.abs(energies).max())
+            corr["K_lattice"], corr["G_lattice"] = _kg_from_energies(*energies, dim, V * e2)
+        U1, U2 = energies if Q is None else energies + np.diag(Q)
+        K, G = _kg_from_energies(U1, U2, dim, V * e2)
         C = C_vir = None
-        info = {}
+        info = dict(corr)
     else:
         C = np.diag(2 * energies / (V * e2))
         pairs = [(a, b) for a in range(nr) for b in range(a + 1, nr)]
@@ -196,10 +227,17 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
                 C[a, b] = C[b, a] = (u - energies[a] - energies[b]) / (V * e2)
         C_vir = (ev.virial_stress(dl) / strain).T  # column a = stress of case a
         scale = np.abs(C).max()
+        C_lat = C
+        if Q is not None:
+            C = C_lat + 2.0 * Q / (V * e2)
+            corr["boundary_correction"] = float(np.abs(C - C_lat).max() / scale)
+            corr["K_lattice"], corr["G_lattice"] = (float(x) for x in isotropic_part(C_lat))
+        eig = np.linalg.eigvalsh(C)
         info = {
-            "virial_mismatch": float(np.abs(C_vir - C).max() / scale),
+            "virial_mismatch": float(np.abs(C_vir - C_lat).max() / scale),
             "virial_asymmetry": float(np.abs(C_vir - C_vir.T).max() / scale),
-            "min_eigenvalue_ratio": float(np.linalg.eigvalsh(C).min() / np.linalg.eigvalsh(C).max()),
+            "min_eigenvalue_ratio": float(eig.min() / eig.max()),
+            **corr,
         }
         K, G = isotropic_part(C)
     E_, nu = young_poisson(K, G, dim, model.plane)
@@ -213,4 +251,4 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
         "n_fixed": int(fixed.sum()),
     })
     return Homogenization(C=C, K=float(K), G=float(G), E=float(E_), nu=float(nu), strains=E_cases,
-                          energies=energies, C_virial=C_vir, bc=bc, solve_info=sinfo, info=info)
+                          energies=energies, C_virial=C_vir, bc=bc, solve_info=sinfo, info=info, C_lattice=C_lat)

@@ -57,10 +57,14 @@ dimensionless, counts or text:
                     ``residual_norm_N`` (largest final residual force over the load cases),
                     ``setup_time_s``, ``solve_time_s``; with ``only = full`` also
                     ``virial_mismatch``, ``virial_asymmetry`` and ``min_eigenvalue_ratio``
-                    (relative checks of C, see ``solvers.homogenize``)
+                    (relative checks of C, see ``solvers.homogenize``); for a global-lattice
+                    polycrystal ``boundary_correction`` (relative size of the boundary energy
+                    correction included in K, G and C, see ``solvers.homogenize``)
 ``wall_time_s``     time of discretization and homogenization
 ``extrapolation``   only with ``--extrapolate``: ``cells_coarse``, ``K_coarse_Pa``, ``G_coarse_Pa``,
-                    ``K_limit_Pa``, ``G_limit_Pa`` (first-order Richardson limits with the run above),
+                    ``K_fine_Pa``, ``G_fine_Pa`` (the two runs' lattice values, without the boundary
+                    correction of a global-lattice polycrystal: what is extrapolated),
+                    ``K_limit_Pa``, ``G_limit_Pa`` (first-order Richardson limits of them),
                     ``K_error_estimate_Pa``, ``G_error_estimate_Pa`` (limit minus the finer run,
                     absolute), ``C_limit_Pa`` (full C only), ``wall_time_coarse_s``; JSON only
 ==================  ============================================================================
@@ -193,7 +197,7 @@ def homogenization_record(scene_file, scene, model, result, bounds: dict, cells:
     solver = {"method": si.method, "preconditioner": si.preconditioner, "iterations": si.n_iter,
               "converged": si.converged, "residual_norm_N": max(si.residual_norm, default=0.0),
               "setup_time_s": si.setup_time, "solve_time_s": si.solve_time}
-    for k in ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio"):
+    for k in ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio", "boundary_correction"):
         if k in result.info:
             solver[k] = result.info[k]
     record = {
@@ -333,7 +337,7 @@ def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_
     """``--extrapolate``: the coarser run and the first-order limit of K, G (and C) with the finer run."""
     import lattice
     import solvers
-    from solvers.extrapolate import extrapolate
+    from solvers.extrapolate import extrapolate, lattice_moduli
 
     coarse = cells // 2 if coarse is None else coarse
     if not 2 <= coarse < cells:
@@ -344,12 +348,16 @@ def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_
     wall = time.perf_counter() - t0
     x = extrapolate(lo, fine, coarse, cells, (wall, wall_fine))
     K, G, K_err, G_err = x.K, x.G, x.K_err, x.G_err
-    out = {"cells_coarse": coarse, "K_coarse_Pa": lo.K, "G_coarse_Pa": lo.G, "K_limit_Pa": K, "G_limit_Pa": G,
-           "K_error_estimate_Pa": K_err, "G_error_estimate_Pa": G_err, "wall_time_coarse_s": wall}
+    _, K_lo, G_lo = lattice_moduli(lo)
+    _, K_hi, G_hi = lattice_moduli(fine)
+    out = {"cells_coarse": coarse, "K_coarse_Pa": K_lo, "G_coarse_Pa": G_lo, "K_fine_Pa": K_hi, "G_fine_Pa": G_hi,
+           "K_limit_Pa": K, "G_limit_Pa": G, "K_error_estimate_Pa": K_err, "G_error_estimate_Pa": G_err,
+           "wall_time_coarse_s": wall}
     if x.C is not None:
         out["C_limit_Pa"] = x.C
+    own = " (its lattice value, without the boundary correction)" if "G_lattice" in fine.info else ""
     print(f"    first-order limit from {coarse} and {cells} cells: K {K / 1e9:.3f} GPa, G {G / 1e9:.3f} GPa; "
-          f"the {cells}-cell run is off by about {K_err / 1e9:.3f} / {G_err / 1e9:.3f} GPa "
+          f"the {cells}-cell run{own} is off by about {K_err / 1e9:.3f} / {G_err / 1e9:.3f} GPa "
           f"(coarser run {wall:.1f} s, {100 * wall / max(wall_fine, 1e-9):.0f} % of the finer one)")
     return _native(out, "extrapolation")
 

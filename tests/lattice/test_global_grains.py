@@ -225,6 +225,16 @@ MEASURED = {
     ("Fe", "tilt36.87"): (0.954, 0.370), ("Fe", "twist36.87"): (0.009, 0.005), ("Fe", "tilt73.74"): (0.815, 0.260),
     ("Fe", "mixed"): (0.710, 0.312), ("Fe", "general"): (0.742, 0.282),
 }
+#: Measured at 16 cells [%]: G of homogenize (boundary-corrected) and of C_lattice against the
+#: laminate's isotropic part, and max |C - C_lam| / max |C_lam| of the corrected C.
+MEASURED_CORRECTED = {
+    ("Cu", "tilt36.87"): (0.126, 0.534, 0.147), ("Cu", "twist36.87"): (-0.000, -0.001, 0.029),
+    ("Cu", "tilt73.74"): (0.015, 0.308, 0.253), ("Cu", "mixed"): (0.074, 0.536, 0.137),
+    ("Cu", "general"): (0.010, 0.691, 0.427),
+    ("Fe", "tilt36.87"): (0.021, 0.408, 0.133), ("Fe", "twist36.87"): (-0.011, -0.006, 0.008),
+    ("Fe", "tilt73.74"): (-0.001, 0.170, 0.171), ("Fe", "mixed"): (0.032, 0.363, 0.129),
+    ("Fe", "general"): (-0.011, 0.448, 0.176),
+}
 #: Rotated-lattice errors at 10 / 20 cells (tests/lattice/test_bicrystal.py, Cu, 'balance').
 ROTATED = {"tilt36.87": (4.29, 2.27), "twist36.87": (3.39, 1.77), "tilt73.74": (5.72, 3.11), "mixed": (3.93, 2.09)}
 
@@ -243,18 +253,27 @@ def test_bicrystal_against_the_exact_laminate(name, case):
     two general orientations): C against the exact laminate of the two rotated crystals at 8 and
     16 cells. The error falls about as 1 / cells (ratio 0.32 to 0.58) and is 4 to 100 times
     below the rotated-lattice build's (which is at 10 / 20 cells: ROTATED)."""
-    err = []
+    err, dG = [], []
     for cells in (8, 16):
         p = _bicrystal(name, case, cells)
         C_lam = laminate_exact([rotate_stiffness(METALS[name].stiffness, R) for R in p.rotations], [0.5, 0.5],
                                normal=2)
-        m = _build(p, cells)
-        err.append(_rel(solvers.homogenize(m, method="cg", rtol=1e-10).C, C_lam))
-    print(f"{name} {case}: {100 * err[0]:.3f} / {100 * err[1]:.3f} %")
+        h = solvers.homogenize(_build(p, cells), method="cg", rtol=1e-10)
+        err.append(_rel(h.C_lattice, C_lam))
+        G_lam = solvers.isotropic_part(C_lam)[1]
+        dG.append((100 * (h.G / G_lam - 1), 100 * (h.info["G_lattice"] / G_lam - 1), 100 * _rel(h.C, C_lam)))
+    print(f"{name} {case}: {100 * err[0]:.3f} / {100 * err[1]:.3f} %; 16 cells G {dG[1][0]:+.3f} / {dG[1][1]:+.3f} %, "
+          f"corrected max {dG[1][2]:.3f} %")
+    # the lattice's own energy (C_lattice): first order in 1 / cells
     assert np.allclose(100 * np.array(err), MEASURED[name, case], atol=2e-3)  # deterministic
     assert err[1] < 0.6 * err[0] and err[1] < 0.0045
     if name == "Cu" and case in ROTATED:
         assert 100 * err[1] < ROTATED[case][0] / 2  # 16 global cells against 10 rotated ones
+    # the boundary correction (what homogenize returns): G much closer; the largest component error
+    # is not larger than uncorrected, but for the twist boundaries (0.028 -> 0.029 %, 0.005 -> 0.008 %)
+    assert np.allclose(dG[1], MEASURED_CORRECTED[name, case], atol=2e-3)
+    corrected, uncorrected, worst = dG[1]
+    assert abs(corrected) <= max(abs(uncorrected) / 3, 0.02) and worst <= 100 * err[1] + 5e-3
 
 
 # -- options ---------------------------------------------------------------------------------------------
@@ -319,6 +338,9 @@ def test_global_model_round_trips_through_hdf5(tmp_path):
     save_h5(m, tmp_path / "m.h5")
     m2 = load_h5(tmp_path / "m.h5")
     assert m2.info["gb_method"] == "global lattice" and m2.on_lattice
+    assert m.boundary_lines.n_lines > 0
+    for name in ("bonds", "c", "q"):
+        assert np.array_equal(getattr(m2.boundary_lines, name), getattr(m.boundary_lines, name))
     C1, C2 = (solvers.homogenize(x, method="direct").C for x in (m, m2))
     assert _rel(C2, C1) < 1e-12
 

@@ -26,10 +26,12 @@ def test_the_limit_is_the_richardson_limit_of_the_two_runs():
         x = solvers.homogenize_extrapolated(scene, 8, coarse=6, discretize=GLOBAL, method="cg", rtol=1e-10)
         runs = [solvers.homogenize(lattice.discretize(scene, "bcc", c, **GLOBAL), method="cg", rtol=1e-10)
                 for c in (6, 8)]
-    C = runs[1].C + (runs[1].C - runs[0].C) * (1 / 8) / (1 / 6 - 1 / 8)
+    # the lattice's own values are extrapolated, not the boundary-corrected ones
+    assert all(not np.allclose(r.C, r.C_lattice) for r in runs)
+    C = runs[1].C_lattice + (runs[1].C_lattice - runs[0].C_lattice) * (1 / 8) / (1 / 6 - 1 / 8)
     assert np.allclose(x.C, C, rtol=0, atol=1e-9 * np.abs(C).max())
     assert np.allclose([x.K, x.G], solvers.isotropic_part(C), rtol=1e-12)
-    assert x.G_err == pytest.approx(abs(x.G - runs[1].G), rel=1e-9)
+    assert x.G_err == pytest.approx(abs(x.G - runs[1].info["G_lattice"]), rel=1e-9)
     assert x.cells == (6, 8) and x.fine.G == pytest.approx(runs[1].G, rel=1e-12)
     assert x.cost_ratio > 1.0
 
@@ -72,7 +74,8 @@ def test_cli_extrapolate_writes_the_limit_and_refuses_what_does_not_fit(tmp_path
     ex = json.loads(out.read_text())["extrapolation"]
     rec = json.loads(out.read_text())
     assert ex["cells_coarse"] == 6
-    G = rec["G_Pa"] + (rec["G_Pa"] - ex["G_coarse_Pa"]) * (1 / 8) / (1 / 6 - 1 / 8)
+    assert ex["G_fine_Pa"] != rec["G_Pa"]  # the record's G has the boundary correction, the limit does not
+    G = ex["G_fine_Pa"] + (ex["G_fine_Pa"] - ex["G_coarse_Pa"]) * (1 / 8) / (1 / 6 - 1 / 8)
     assert ex["G_limit_Pa"] == pytest.approx(G, rel=1e-12)
     assert np.array(ex["C_limit_Pa"]).shape == (6, 6)
     csv = tmp_path / "r.csv"
