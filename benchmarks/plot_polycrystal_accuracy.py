@@ -2,7 +2,7 @@
 
 Reads the printed outputs of ``bench_polycrystal_accuracy.py`` in
 ``benchmarks/results/polycrystal_accuracy.md`` (rotated) and ``polycrystal_accuracy_global.md``
-(global) and writes ``docs/figures/polycrystal_accuracy.png``:
+(global: the corrected ``dG %`` and the lattice's own ``dG uncorrected %``) and writes ``docs/figures/polycrystal_accuracy.png``:
 
     python benchmarks/plot_polycrystal_accuracy.py [-o docs/figures/polycrystal_accuracy.png]
 """
@@ -16,19 +16,25 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-ROW = re.compile(r"^\s*\| (\d+) \| \d+ \| [\d.]+ \| [\d.]+ \| [\d.]+ \| \d+ \| [\d.]+ \| [+-][\d.]+ \| [\d.]+ \| ([+-][\d.]+) \|",
-                 re.M)
 HEAD = re.compile(r"^\s*#{2,4} (Cu|Fe|W|Al), seed (\d)", re.M)
 
 
-def read(path: Path) -> dict:
-    """{(crystal, seed): {cells: dG %}} from one results file (later runs of a case override)."""
+def read(path: Path, column: str = "dG %") -> dict:
+    """{(crystal, seed): {cells: value of ``column``}} from the lattice tables of one results file
+    (later runs of a case override earlier ones)."""
     text = path.read_text()
     out: dict = {}
     heads = list(HEAD.finditer(text))
     for h, nxt in zip(heads, heads[1:] + [None]):
         block = text[h.end(): nxt.start() if nxt else len(text)].split("Issue 12 targets")[0]
-        rows = {int(c): float(g) for c, g in ROW.findall(block)}
+        names = None
+        rows = {}
+        for line in block.splitlines():
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if cells[:2] == ["cells", "particles"]:
+                names = cells
+            elif names and column in names and len(cells) == len(names) and cells[0].isdigit():
+                rows[int(cells[0])] = float(cells[names.index(column)])
         out.setdefault((h.group(1), int(h.group(2))), {}).update(rows)
     return out
 
@@ -42,18 +48,20 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("-o", "--output", default=str(HERE.parent / "docs" / "figures" / "polycrystal_accuracy.png"))
     args = ap.parse_args(argv)
+    glob = HERE / "results" / "polycrystal_accuracy_global.md"
     data = {"rotated lattices (default)": read(HERE / "results" / "polycrystal_accuracy.md"),
-            "global lattice": read(HERE / "results" / "polycrystal_accuracy_global.md")}
+            "global lattice, lattice energy (C_lattice)": read(glob, "dG uncorrected %"),
+            "global lattice, boundary-corrected (homogenize)": read(glob)}
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.4), sharex=True)
     for ax, name in zip(axes, ("Cu", "Fe", "W", "Al")):
-        for (label, runs), style in zip(data.items(), ("o-", "s-")):
+        for (label, runs), style, color in zip(data.items(), ("o-", "s--", "s-"), ("C0", "C1", "C3")):
             for seed in (0, 1, 2):
                 r = runs.get((name, seed))
                 if not r:
                     continue
                 c = np.array(sorted(r))
-                ax.plot(1.0 / c, [r[k] for k in c], style, color="C0" if "rotated" in label else "C3", alpha=0.8,
-                        ms=4, label=label if seed == 0 else None)
+                ax.plot(1.0 / c, [r[k] for k in c], style, color=color, alpha=0.8, ms=4,
+                        label=label if seed == 0 else None)
         ax.axhline(0.0, color="k", lw=0.8)
         ax.axhspan(-0.5, 0.5, color="0.9", zorder=0)
         ax.set_title(name)

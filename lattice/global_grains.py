@@ -32,17 +32,33 @@ rotated lattice per grain (``lattice.grains``):
    are left as they are. ``K`` is then exact (-0.000 % in every benchmark case). ``'none'``
    leaves the springs alone.
 
+5. **Boundary lines.** A boundary bond is one spring under the mean of its two grains' strains,
+   where the continuum of the two crystals stores each part of it under its own grain's strain;
+   the difference is first order in the strain jump and makes the lattice stiff at boundaries (a
+   Voigt-like mixture over about one bond length: +1.1 % in G for Cu at 32 cells). For each boundary
+   bond that crosses one boundary between two grains and whose line continues by a whole bond
+   inside each of them (70-77 % of the boundary bonds at 24-32 cells), ``BoundaryLines`` records
+   those two collinear bonds, which read each grain's strain along the bond, and the coefficients
+   of the missing energy (``lattice.model.BoundaryLines`` has the formula). ``solvers.homogenize``
+   adds that energy at the relaxed solution (a first-order perturbation of the minimum; minimizing
+   it instead overshoots) and returns the corrected ``C`` beside ``C_lattice``. It vanishes under
+   uniform strains, so ``K`` stays exact; on the exact laminate field of a bicrystal it turns the
+   lattice energy into the continuum energy (Cu tilt: 0.52 -> 0.035 %).
+
 Why: the rotated-lattice boundaries are a disordered zone a few spacings thick that relaxes in
 shear, and G converges from below at first order in 1 / cells (W, nearly isotropic, -2.2 % at 32
 cells); here a grain is never disordered, a polycrystal of isotropic grains is the homogeneous
 lattice, and a single rotated grain is its crystal exactly. Measured against the continuum limit
-of the same grains (40 grains, 3 seeds; BENCHMARKS.md "Global lattice"): G at 32 cells +0.000 %
-(W), +0.04 % (Al), +0.72-0.74 % (Fe), +1.1-1.2 % (Cu), K exact; the boundary error of strongly
-anisotropic crystals is of the other sign (a Voigt-like mixture over about one bond length) and
-first order, and so regular that the 16 -> 32 Richardson limit is within 0.085 % in all 12 cases
-(``solvers.homogenize_extrapolated``). What it gives up: grains have no lattice orientation of
+of the same grains (40 grains, 3 seeds; BENCHMARKS.md "Global lattice"): with the boundary
+correction G at 32 cells is within 0.05 % for Cu, Fe, W and Al (16 cells: Cu +0.72..+0.75 %, Fe
++0.51..+0.53 %, 24 cells: within 0.16 %), inside the Hashin-Shtrikman bounds of Cu and Fe from 16
+cells, K exact; the lattice's own G (``C_lattice``) is +1.1 % (Cu) and +0.7 % (Fe) off at 32 cells,
+first order and regular (``solvers.homogenize_extrapolated`` extrapolates it). Bicrystals against
+their exact laminate: G within 0.13 % at 16 cells (uncorrected up to 0.69 %), the largest
+component error 0.008-0.43 %. What it gives up: grains have no lattice orientation of
 their own (the cleavage planes of the rotated lattices), the lattice has 50 (bcc) or 42 (fcc)
-bonds per particle instead of 14 (3.5 times the solve time at equal cells), and it is 3D only.
+bonds per particle instead of 14 (3.5 times the solve time at equal cells), it is 3D only, and
+strength runs (``solvers.fracture``) use the lattice's own energy (no correction).
 """
 
 from __future__ import annotations

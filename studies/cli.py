@@ -78,9 +78,10 @@ and the solver entries as ``solver_<key>`` (``solver_method``, ``solver_residual
 ``vcpm converge -o FILE.csv`` writes one row per resolution (moduli in GPa, as in the printed
 table): ``cells``, ``structure``, ``only`` (empty for the full C, or ``KG``), ``rtol`` (CG
 tolerance), ``particles``, ``gb_fraction`` (fraction of particles at grain boundaries, 0 without
-grains), ``gb_compensation`` (empty without grains), ``K_GPa``, ``G_GPa``, ``wall_time_s``,
-``vcpm_version``, and from the second row the first-order Richardson limits ``K_rich_GPa``,
-``G_rich_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
+grains), ``gb_compensation`` (empty without grains), ``K_GPa``, ``G_GPa``, ``K_lattice_GPa``,
+``G_lattice_GPa`` (without the boundary correction of a global-lattice polycrystal; else equal),
+``wall_time_s``, ``vcpm_version``, and from the second row the first-order Richardson limits of the
+lattice values ``K_rich_GPa``, ``G_rich_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
 third ``K_rich_change_GPa``, ``G_rich_change_GPa`` and ``G_order`` (observed order); empty cells
 where a value is not defined. See ``studies.polycrystal.resolution``.
 
@@ -383,9 +384,13 @@ def _converge(args) -> int:
     df = resolution(scene, args.cells, structure=structure, only=solve.get("only"),
                     rtol=solve.get("rtol", 1e-8), progress=progress, **disc)
     b = rve.bounds(scene)
-    cols = [c for c in ("cells", "particles", "gb_fraction", "K_GPa", "G_GPa", "K_rich_GPa", "K_err_GPa",
+    corrected = not np.allclose(df["G_GPa"], df["G_lattice_GPa"], rtol=1e-12, atol=0)
+    cols = [c for c in ("cells", "particles", "gb_fraction", "K_GPa", "G_GPa",
+                        *(("G_lattice_GPa",) if corrected else ()), "K_rich_GPa", "K_err_GPa",
                         "G_rich_GPa", "G_err_GPa", "G_rich_change_GPa", "G_order") if c in df]
-    print(f"{args.scene}: {structure}, first-order Richardson limits from successive resolutions (GPa)")
+    print(f"{args.scene}: {structure}, first-order Richardson limits from successive resolutions (GPa)"
+          + ("; G_GPa has the boundary correction, the limits extrapolate the lattice's own G_lattice_GPa"
+             if corrected else ""))
     print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     refs = [f"{k} {b[k] / 1e9:.3f}" for k in ("K_exact_cubic", "K_hs_lower", "K_hs_upper", "G_hs_lower",
                                                "G_hs_upper", "G_sc", "G_hill") if k in b and np.ndim(b[k]) == 0]
@@ -397,7 +402,10 @@ def _converge(args) -> int:
         ref = None
         if hs is not None and hs[1] - hs[0] < 1e-3 * hs[0]:  # bounds too close to shade: one line
             hs, ref = None, 0.5 * (hs[0] + hs[1])
-        ax = plot_extrapolation(df, "G_GPa", band=hs, reference=ref, ylabel="G [GPa]")
+        ax = plot_extrapolation(df, "G_lattice_GPa", "G_rich_GPa", band=hs, reference=ref, ylabel="G [GPa]")
+        if corrected:
+            ax.plot(1.0 / df["cells"].to_numpy(float), df["G_GPa"], "D", label="boundary-corrected")
+            ax.legend(frameon=False)
         with atomic_output(args.figure, force=args.force, option="--figure") as tmp:
             save(ax, tmp)
         print(f"wrote {args.figure}")

@@ -179,6 +179,10 @@ class LatticeOptions:
             # those stores stay valid (`lattice`, 2026-12-21: 'rotated' before it existed).
             d["boundaries"] = {k: v for k, v in d["boundaries"].items()
                                if not (k in _LATER_BOUNDARY_FIELDS and v == _LATER_BOUNDARY_FIELDS[k])}
+            if d["boundaries"].get("lattice") == "global":
+                # homogenize adds the boundary-line energy of global-lattice models since 2026-12-21
+                # (third session): cases stored before it hold the uncorrected moduli and are not reused.
+                d["boundaries"]["boundary_lines"] = 1
         return d
 
 
@@ -196,6 +200,7 @@ class SolverOptions:
     rtol: float = 1e-6
     maxiter: int | None = None
     strain: float = 1e-3
+    boundary_correction: bool = True
 
     def __post_init__(self) -> None:
         from solvers import BOUNDARY_CONDITIONS, METHODS, PRECONDITIONERS
@@ -212,8 +217,20 @@ class SolverOptions:
                                          or self.maxiter < 1):
             raise StudyError(f"[solve] `maxiter` must be a positive integer; got {self.maxiter!r}.")
 
+        if not isinstance(self.boundary_correction, bool):
+            raise StudyError(f"[solve] `boundary_correction` must be true or false; got {self.boundary_correction!r}.")
+
     def kwargs(self) -> dict:
         return dataclasses.asdict(self)
+
+    def canonical(self) -> dict:
+        """What the case key hashes: ``boundary_correction`` only when it is off (it was added
+        after the first stores; on, it changes global-lattice results only, and their keys change
+        through ``LatticeOptions.canonical``)."""
+        d = self.kwargs()
+        if d["boundary_correction"]:
+            del d["boundary_correction"]
+        return d
 
 
 def _options(cls, spec: dict, where: str, extra_hint: str = ""):
@@ -511,7 +528,7 @@ class Case:
 
     def params(self) -> dict:
         """Canonical parameters (what the key hashes, without the code version)."""
-        return {"scene": self.scene_data(), "lattice": self.lattice.canonical(), "solve": self.solve.kwargs(),
+        return {"scene": self.scene_data(), "lattice": self.lattice.canonical(), "solve": self.solve.canonical(),
                 "compute": [list(c) for c in self.compute]}
 
 
@@ -746,7 +763,7 @@ class Study:
             sol = _options(SolverOptions, data["solve"], "[solve]")
             scene_json = _canonical_json(scene_part)  # [strength] only when given: other keys stay as they were
             key_src = _canonical_json({"scene": json.loads(scene_json), "lattice": lat.canonical(),
-                                       "solve": sol.kwargs(), "compute": [list(c) for c in comp], "code": code})
+                                       "solve": sol.canonical(), "compute": [list(c) for c in comp], "code": code})
             key = hashlib.sha256(key_src.encode()).hexdigest()[:20]
             out.append(Case(index=i, key=key, values=tuple((ax.column, v) for ax, v in vals), template_json=scene_json,
                             lattice=lat, solve=sol, compute=comp, base_dir=self.base_dir, study=self.name))

@@ -133,6 +133,13 @@ def test_typed_options_match_the_functions_they_feed():
     assert gb.canonical()["boundaries"] == {"threshold": 1.2, "rule": "min", "compensation": "auto", "fill_gaps": None}
     # a field added later is in the key only away from its former implicit default (old stores resume)
     assert LatticeOptions(boundaries={"lattice": "global"}).canonical()["boundaries"]["lattice"] == "global"
+    # global-lattice keys carry the boundary-line correction (their moduli changed with it); others do not
+    assert LatticeOptions(boundaries={"lattice": "global"}).canonical()["boundaries"]["boundary_lines"] == 1
+    assert "boundary_lines" not in gb.canonical()["boundaries"]
+    assert "boundary_correction" not in SolverOptions().canonical()
+    assert SolverOptions(boundary_correction=False).canonical()["boundary_correction"] is False
+    with pytest.raises(StudyError, match="`boundary_correction` must be true or false"):
+        SolverOptions(boundary_correction="yes")
     assert gb.kwargs()["boundaries"].rule == "min"
     with pytest.raises(StudyError, match=r"\[lattice.boundaries\] has unknown keys \['rules'\]"):
         LatticeOptions(boundaries={"rules": "min"})
