@@ -39,16 +39,17 @@ def test_the_limit_is_the_richardson_limit_of_the_two_runs():
 @pytest.mark.slow
 def test_extrapolated_g_is_closer_to_the_continuum_than_either_run():
     """Fe, 10 grains, global lattice at 8 and 16 cells against the continuum limit of the same grains
-    (FFT-Galerkin at 48^3 and 64^3, Richardson). Measured: 16 cells +0.82 %, 8 -> 16 limit +0.06 %."""
+    (FFT-Galerkin at 48^3 and 64^3, Richardson). Measured: 16 cells +0.82 % (the lattice's own
+    energy), 8 -> 16 limit of those +0.063 %; the boundary-corrected 16-cell run +0.065 %."""
     scene = _scene()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         x = solvers.homogenize_extrapolated(scene, 16, discretize=GLOBAL, rtol=1e-8)
     G48, G64 = (solvers.spectral_homogenize_scene(scene, n, rtol=1e-8).G for n in (48, 64))
     Gc = solvers.richardson(G48, G64, 48, 64)[0]
-    e_fine, e_lim = x.fine.G / Gc - 1, x.G / Gc - 1
-    print(f"16 cells {100 * e_fine:+.3f} %, 8 -> 16 limit {100 * e_lim:+.3f} %")
-    assert abs(e_lim) < abs(e_fine) / 3
+    e_fine, e_lim, e_corr = x.fine.info["G_lattice"] / Gc - 1, x.G / Gc - 1, x.fine.G / Gc - 1
+    print(f"16 cells {100 * e_fine:+.3f} %, 8 -> 16 limit {100 * e_lim:+.3f} %, corrected {100 * e_corr:+.3f} %")
+    assert abs(e_lim) < abs(e_fine) / 3 and abs(e_corr) < abs(e_fine) / 3
     assert abs(x.K / ((METALS["Fe"].stiffness[0, 0] + 2 * METALS["Fe"].stiffness[0, 1]) / 3) - 1) < 1e-5
 
 
