@@ -11,14 +11,15 @@ from rve.materials import Anisotropic, Cubic, Isotropic, Material, MaterialError
 from .build import discretize, lattice_plan, perfect_lattice
 from .calibration import (BondParameters, CalibrationError, bloch_eigenvalues, calibrate, calibrate_directions,
                           stiffness_from_bonds)
-from .energy import Evaluator, affine_matrix
+from .energy import Evaluator, affine_matrix, boundary_line_form
 from .gb_balance import BalanceError, BoundaryBalanceWarning, affine_balance, hydrostatic_balance
 from .grains import AFFINE_GAP, AFFINE_MAX_POISSON, bond_cutoffs, discretize_grains
 from .global_grains import discretize_global_grains
 from .failure import (CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull, bond_thresholds,
                       calibrate_threshold)
 from .memory import ModelTooLargeError, estimate_grain_memory, estimate_memory
-from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BOND_INTERFACE, BOND_KINDS, LatticeEmbedding, ParticleModel
+from .model import (BOND_BULK, BOND_GRAIN_BOUNDARY, BOND_INTERFACE, BOND_KINDS, BoundaryLines, LatticeEmbedding,
+                    ParticleModel)
 from .options import DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, GRAIN_LATTICES, INTERFACE_RULES, GrainBoundaries
 from .report import BuildReport, GrainBoundaryReport, InterfaceReport
 from .state import BondState, Connectivity, MechanicalState, connectivity, effective_parameters
@@ -33,7 +34,7 @@ __all__ = [
     "calibrate", "calibrate_directions", "stiffness_from_bonds", "bloch_eigenvalues", "BondParameters", "CalibrationError",
     "BalanceError", "BoundaryBalanceWarning", "affine_balance", "hydrostatic_balance",
     "Evaluator", "affine_matrix",
-    "ParticleModel", "LatticeEmbedding", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY",
+    "ParticleModel", "LatticeEmbedding", "BoundaryLines", "boundary_line_form", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY",
     "BuildReport", "InterfaceReport", "GrainBoundaryReport",
     "BondState", "MechanicalState", "Connectivity", "connectivity", "effective_parameters",
     "STRUCTURES", "Structure", "get_structure",

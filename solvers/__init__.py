@@ -7,7 +7,7 @@ from .explicit import (ExplicitState, RelaxInfo, adaptive_relaxation, kinetic_da
                        stable_time_step, verlet)
 from .homogenize import BOUNDARY_CONDITIONS, Homogenization, homogenize, isotropic_part, young_poisson
 from .convergence import observed_order, richardson
-from .extrapolate import Extrapolation, homogenize_extrapolated
+from .extrapolate import Extrapolation, homogenize_extrapolated, lattice_moduli
 from .grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from . import fracture, loading
 from .fracture import FractureResult, FractureSettings, FractureState
@@ -28,5 +28,5 @@ __all__ = [
     "fracture", "loading", "FractureResult", "FractureSettings", "FractureState", "LoadPath", "uniaxial_stress",
     "uniaxial_strain", "shear", "strain_path", "stress_path",
     "spectral_homogenize", "spectral_homogenize_scene", "voxelize_scene", "SpectralHomogenization",
-    "SPECTRAL_DISCRETIZATIONS", "Extrapolation", "homogenize_extrapolated", "richardson", "observed_order",
+    "SPECTRAL_DISCRETIZATIONS", "Extrapolation", "homogenize_extrapolated", "lattice_moduli", "richardson", "observed_order",
 ]

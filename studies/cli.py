@@ -162,6 +162,10 @@ def format_report(title: str, result, bounds: dict, exact_C=None) -> str:
         lines.append("    exact C_ii: " + " ".join(f"{v / 1e9:.3f}" for v in np.diag(exact_C)) + " GPa")
         lines.append(f"    max relative error of C_ii against the exact solution: {d.max():.2e}")
     info = result.info
+    if "boundary_correction" in info:
+        lines.append(f"    with the boundary-line correction ({100 * info['boundary_correction']:.2f} % of C, "
+                     f"{info['boundary_lines']:,} lines); the lattice energy alone gives K = "
+                     f"{info['K_lattice'] / 1e9:.3f}, G = {info['G_lattice'] / 1e9:.3f} GPa")
     lines.append(
         f"    {info['particles']:,} particles, {info['dof']:,} DOF, {result.solve_info.method}"
         f"/{result.solve_info.preconditioner}, {result.solve_info.n_iter} iterations, {info['wall_time']:.2f} s"

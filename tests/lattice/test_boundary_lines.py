@@ -13,10 +13,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import lattice
 import solvers
 from lattice.energy import Evaluator, boundary_line_form
+from lattice.model import BoundaryLines
 from lattice.state import BondState
 from rve.estimates import laminate_exact
 from rve.polycrystal import polycrystal
@@ -160,3 +163,35 @@ def test_polycrystal_g_against_the_continuum_limit(name, cells, corrected, uncor
     assert (dG, dG0) == pytest.approx((corrected, uncorrected), abs=5e-3)
     assert abs(dG) < abs(dG0) / 2
     assert h.K / (1e9 * ref["K"]) - 1 == pytest.approx(0, abs=2e-5)
+
+
+def test_the_command_line_says_the_correction_and_records_it(tmp_path, capsys):
+    from studies.cli import main
+
+    out = tmp_path / "r.json"
+    assert main(["homogenize", "examples/polycrystal_global.toml", "--cells", "8", "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "with the boundary-line correction" in text and "the lattice energy alone gives" in text
+    rec = json.loads(out.read_text())
+    assert 0 < rec["solver"]["boundary_correction"] < 0.05
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(0, 6), extra=st.integers(-1, 1), cols=st.sampled_from([2, 3, 4]))
+def test_boundary_lines_refuse_inconsistent_arrays(n, extra, cols):
+    bonds = np.zeros((n, cols), dtype=np.int64)
+    c, q = np.zeros(n), np.zeros(max(n + extra, 0))
+    if cols == 3 and len(q) == n:
+        assert BoundaryLines(bonds, c, q).n_lines == n
+    else:
+        with pytest.raises(ValueError, match="must have shape"):
+            BoundaryLines(bonds, c, q)
+
+
+def test_a_model_refuses_lines_that_name_missing_bonds():
+    import dataclasses
+
+    m = _global(polycrystal(4, METALS["Fe"], seed=1), 6)
+    bad = BoundaryLines(np.array([[0, 1, m.n_bonds]]), np.zeros(1), np.zeros(1))
+    with pytest.raises(ValueError, match="boundary_lines.bonds"):
+        dataclasses.replace(m, boundary_lines=bad)
