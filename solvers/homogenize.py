@@ -29,7 +29,7 @@ the first-order perturbation of the minimum energy: with the continuum energy of
 written as the lattice energy plus the boundary-line term ``dU``, ``min (U + dU) = U(w_lat) +
 dU(w_lat) + O(dU^2)`` at the lattice minimizer ``w_lat``. It is *not* minimized: minimizing
 ``U + dU`` lets the fluctuation play against the collinear bonds that ``dU`` reads its strains
-from and overshoots (Cu tilt bicrystal, 16 cells: +0.36 % -> -0.45 %), while the correction at the
+from and overshoots (Cu tilt bicrystal, 16 cells, no balance: G +0.38 % -> -0.23 %), while the correction at the
 lattice's own solution took the Cu polycrystal's G error at 32 cells from +1.12 % to -0.05 %
 (BENCHMARKS.md). ``dU`` vanishes under uniform strains, so ``K`` stays exact. The uncorrected
 stiffness is ``C_lattice``; ``boundary_correction=False`` leaves the correction out; the virial
