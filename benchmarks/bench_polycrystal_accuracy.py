@@ -112,14 +112,15 @@ def convergence(name: str, seed: int, resolutions, rtol: float) -> None:
                   f"{time.perf_counter() - t0:.1f} | {load()} |", flush=True)
 
 
-def lattice_run(scene, cells: int, rtol: float, grain_lattice: str = "rotated") -> dict:
-    """One lattice run: 'rotated' (bcc, 2 shells, CG + grain-AMG) or 'global' (bcc, 4 shells,
-    ``boundaries={"lattice": "global"}``, CG with the default preconditioner)."""
+def lattice_run(scene, cells: int, rtol: float, grain_lattice: str = "rotated", structure: str = "bcc") -> dict:
+    """One lattice run: 'rotated' (bcc, 2 shells, CG + grain-AMG) or 'global' (``structure`` bcc
+    with 4 shells or fcc with 3, ``boundaries={"lattice": "global"}``, CG with the default
+    preconditioner)."""
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         if grain_lattice == "global":
-            model = lattice.discretize(scene, "bcc", cells, shells=4, boundaries={"lattice": "global"})
+            model = lattice.discretize(scene, structure, cells, boundaries={"lattice": "global"})
         else:
             model = lattice.discretize(scene, "bcc", cells)
     t1 = time.perf_counter()
@@ -148,6 +149,8 @@ def main(argv=None) -> None:
                     help="only the continuum: first crystal and seed at these voxel resolutions, both discretizations")
     ap.add_argument("--lattice", default="rotated", choices=["rotated", "global"],
                     help="grain lattices: one rotated lattice per grain (bcc, 2 shells) or one global lattice (bcc, 4 shells)")
+    ap.add_argument("--structure", default="bcc", choices=["bcc", "fcc"],
+                    help="lattice of --lattice global: bcc (4 shells, 2 particles per cell) or fcc (3 shells, 4 per cell)")
     ap.add_argument("--continuum-limits", default=None, metavar="JSON",
                     help="read the continuum limits (GPa, keys 'crystal/seed') instead of computing them, e.g. "
                          "benchmarks/results/polycrystal_continuum.json")
@@ -162,14 +165,17 @@ def main(argv=None) -> None:
     if len(res) < 2:
         ap.error("--spectral-res needs at least two resolutions")
     cells = sorted(set(args.cells))
-    lattice_run(polycrystal(4, rve.material("Cu"), seed=0), 8, args.rtol, args.lattice)  # numba JIT, not timed
+    if args.structure != "bcc" and args.lattice != "global":
+        ap.error("--structure applies to --lattice global")
+    lattice_run(polycrystal(4, rve.material("Cu"), seed=0), 8, args.rtol, args.lattice, args.structure)  # JIT
     known = None
     if args.continuum_limits:
         with open(args.continuum_limits) as f:
             known = json.load(f)["limits"]
     where = f"read from {args.continuum_limits}" if known else (
         f"{args.discretization} FFT-Galerkin at {res} voxels, Richardson from {res[-2]} and {res[-1]}")
-    lat = "bcc 4 shells, global lattice" if args.lattice == "global" else "bcc 2 shells, rotated grain lattices"
+    lat = (f"{args.structure} {4 if args.structure == 'bcc' else 3} shells, global lattice" if args.lattice == "global"
+           else "bcc 2 shells, rotated grain lattices")
     print(f"# {GRAINS} grains, hard_core {HARD_CORE}, {lat}, full C; continuum: {where}; {os.cpu_count()} cores, "
           f"{load()}")
     print()
@@ -207,7 +213,7 @@ def main(argv=None) -> None:
             print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|")
             runs = []
             for c in cells:
-                r = lattice_run(scene, c, args.rtol, args.lattice)
+                r = lattice_run(scene, c, args.rtol, args.lattice, args.structure)
                 runs.append(r)
                 inside = inside_hs(r["G"], lo, hi)
                 print(f"| {c} | {r['particles']} | {r['gb_fraction']:.3f} | {r['build']:.1f} | {r['solve']:.1f} | "

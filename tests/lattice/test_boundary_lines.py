@@ -146,20 +146,24 @@ def test_isotropic_grains_and_one_grain_need_no_correction():
     assert np.abs(h.C - h.C_lattice).max() < 1e-9 * np.abs(h.C).max()
 
 
-@pytest.mark.parametrize("name,cells,corrected,uncorrected", [
-    ("Cu", 16, 0.719, 2.215), ("Fe", 16, 0.534, 1.425),
-    pytest.param("Cu", 24, 0.123, 1.483, marks=pytest.mark.slow),
-    pytest.param("Fe", 24, 0.124, 0.954, marks=pytest.mark.slow),
+@pytest.mark.parametrize("name,structure,cells,corrected,uncorrected", [
+    ("Cu", "bcc", 16, 0.719, 2.215), ("Fe", "bcc", 16, 0.534, 1.425),
+    pytest.param("Cu", "bcc", 24, 0.123, 1.483, marks=pytest.mark.slow),
+    pytest.param("Fe", "bcc", 24, 0.124, 0.954, marks=pytest.mark.slow),
+    pytest.param("Cu", "fcc", 16, 0.143, 1.585, marks=pytest.mark.slow),
 ])
-def test_polycrystal_g_against_the_continuum_limit(name, cells, corrected, uncorrected):
+def test_polycrystal_g_against_the_continuum_limit(name, structure, cells, corrected, uncorrected):
     """40 grains (the benchmark's seed 0) against the continuum limit of the same grains: measured
-    G errors [%] with and without the correction (BENCHMARKS.md "Global lattice": 32 cells Cu
+    G errors [%] with and without the correction (BENCHMARKS.md "Global lattice": 32 bcc cells Cu
     -0.05 %, Fe +0.00 %). K stays exact."""
     scene = polycrystal(40, METALS[name], seed=0, hard_core=0.3)
-    h = solvers.homogenize(_global(scene, cells), rtol=1e-8)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", lattice.BoundaryBalanceWarning)
+        model = lattice.discretize(scene, structure, cells, boundaries={"lattice": "global"})
+    h = solvers.homogenize(model, rtol=1e-8)
     ref = LIMITS[f"{name}/0"]
     dG, dG0 = (100 * (G / (1e9 * ref["G"]) - 1) for G in (h.G, h.info["G_lattice"]))
-    print(f"{name} {cells}: G {dG:+.3f} % (uncorrected {dG0:+.3f} %)")
+    print(f"{name} {structure} {cells}: G {dG:+.3f} % (uncorrected {dG0:+.3f} %)")
     assert (dG, dG0) == pytest.approx((corrected, uncorrected), abs=5e-3)
     assert abs(dG) < abs(dG0) / 2
     assert h.K / (1e9 * ref["K"]) - 1 == pytest.approx(0, abs=2e-5)
