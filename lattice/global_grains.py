@@ -50,8 +50,9 @@ shear, and G converges from below at first order in 1 / cells (W, nearly isotrop
 cells); here a grain is never disordered, a polycrystal of isotropic grains is the homogeneous
 lattice, and a single rotated grain is its crystal exactly. Measured against the continuum limit
 of the same grains (40 grains, 3 seeds; BENCHMARKS.md "Global lattice"): with the boundary
-correction G at 32 cells is within 0.05 % for Cu, Fe, W and Al (16 cells: Cu +0.72..+0.75 %, Fe
-+0.51..+0.53 %, 24 cells: within 0.16 %), inside the Hashin-Shtrikman bounds of Cu and Fe from 16
+correction G at 32 cells is within 0.05 % for Cu, Fe, W and Al (bcc, 4 shells; 16 cells: Cu
++0.72..+0.75 %, Fe +0.51..+0.53 %, 24 cells: within 0.16 %; fcc, 3 shells: within 0.22 % at 16
+cells, 0.05 % at 20), inside the Hashin-Shtrikman bounds of Cu and Fe from 16
 cells, K exact; the lattice's own G (``C_lattice``) is +1.1 % (Cu) and +0.7 % (Fe) off at 32 cells,
 first order and regular (``solvers.homogenize_extrapolated`` extrapolates it). Bicrystals against
 their exact laminate: G within 0.13 % at 16 cells (uncorrected up to 0.69 %), the largest
