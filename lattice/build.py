@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import singledispatch
 
 import numpy as np
@@ -39,6 +39,7 @@ from .graph import BondGraph, assemble, remove_floating
 from .interfaces import RULES, InterfaceContext
 from .memory import ModelTooLargeError, check_memory, estimate_memory
 from .model import BOND_BULK, BOND_INTERFACE, LatticeEmbedding, ParticleModel
+from .references import model_bounds
 from .grains import discretize_grains
 from .options import INTERFACE_RULES, as_grain_boundaries, check_dimension, check_interface_rule, resolve_cells
 from .report import BuildReport, InterfaceReport
@@ -91,8 +92,17 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
         if interface is not None:
             raise InputError("`interface` applies to bonds between phases on one global lattice; a polycrystal's "
                              "boundaries take `boundaries=lattice.GrainBoundaries(rule=...)` instead.")
-        return discretize_grains(scene, structure, cells, shells=shells, boundaries=as_grain_boundaries(boundaries),
-                                 max_memory=max_memory, check_stability=check_stability)
+        opts = as_grain_boundaries(boundaries)
+        if scene.n_grains == 1 and opts.lattice != "global":
+            # One grain is its rotated crystal: the crystal's own lattice, without the seam a rotated
+            # lattice has against its own periodic image (which made it 7 % off in C and break at 40-85 %
+            # of a calibrated sigma_t).
+            model = _discretize_lattice(_single_crystal(scene), check_dimension(structure, shells, scene),
+                                        resolve_cells(scene, cells), "series", max_memory, check_stability)
+        else:
+            model = discretize_grains(scene, structure, cells, shells=shells, boundaries=opts, max_memory=max_memory,
+                                      check_stability=check_stability)
+        return replace(model, bounds=model_bounds(scene, model))
     if boundaries is not None:
         raise InputError(
             f"`boundaries` (grain-boundary options) applies only to polycrystals (rve.polycrystal); this is a "
@@ -101,8 +111,15 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
     if interface is not None and isinstance(scene, Homogeneous):
         raise InputError("`interface` does not apply to a homogeneous scene (it has no interface); drop it.")
     rule = check_interface_rule("series" if interface is None else interface)
-    return _discretize_lattice(scene, check_dimension(structure, shells, scene), resolve_cells(scene, cells), rule,
-                               max_memory, check_stability)
+    model = _discretize_lattice(scene, check_dimension(structure, shells, scene), resolve_cells(scene, cells), rule,
+                                max_memory, check_stability)
+    return replace(model, bounds=model_bounds(scene, model))
+
+
+def _single_crystal(scene: Polycrystal) -> Homogeneous:
+    """The homogeneous scene of a one-grain polycrystal (its crystal, turned by the grain's rotation)."""
+    phase = scene.phases[0]
+    return Homogeneous(box=scene.box, phases=(phase,), dim=scene.dim, plane=scene.plane)
 
 
 # -- step 0: the plan (grid, spacing, lattice frame) per scene type ---------------------------------

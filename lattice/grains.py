@@ -162,6 +162,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from dataclasses import replace
 import warnings
 
 import numpy as np
@@ -183,6 +184,7 @@ from .global_grains import discretize_global_grains
 from .memory import check_memory, estimate_grain_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, ParticleModel
 from .options import (DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, GrainBoundaries, as_grain_boundaries,
+                      resolve_grain_lattice,
                       check_dimension, resolve_cells)
 from .report import BuildReport, GrainBoundaryReport
 from .structures import get_structure
@@ -545,6 +547,7 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     if not isinstance(scene, Polycrystal):
         raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")
     opts = as_grain_boundaries(boundaries)
+    opts = replace(opts, lattice=resolve_grain_lattice(opts, scene, structure, shells, cells))
     if opts.lattice == "global":
         return discretize_global_grains(scene, structure, cells, shells=shells, boundaries=opts,
                                         max_memory=max_memory, check_stability=check_stability)

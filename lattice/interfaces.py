@@ -12,6 +12,19 @@ crosses a third phase); ``RULES`` maps the names of ``lattice.options.INTERFACE_
     ``w_end = k / k_phase(end)`` (``tau_end = tau_phase(end) w_end``), so that an interface
     particle's volumetric energy ``1/2 T (sum w dl)^2`` is softened with its springs and stays
     positive semi-definite (a per-bond tau alone would make the bilinear form indefinite).
+``"particle"``
+    each end keeps its own phase's parameters: the spring is the mean of the two ends' springs
+    (each end stores half of the bond's energy with its own spring) and each end's volumetric
+    term is its own phase's (``w = 1``). Every particle then stores exactly its own material's
+    energy under a uniform strain, so the lattice's affine energy is the Voigt energy at the
+    model's phase fractions and the relaxed ``K`` and ``C_ii`` can never exceed their Voigt
+    bounds, whatever the phases (the one rule with that guarantee; bonds into a void still
+    remove springs and volumetric terms together). It converges from above at first order to the same limit as ``series``, more slowly
+    (8 spheres at 30 %, nu 0.3 / 0.17, bcc: K 11 / 4 % and G 22 / 8 % above ``series`` at 12 /
+    32 cells, where ``series`` is within 0.2 % of its limit), but stays bounded where ``series``
+    does not: a phase with a strongly
+    negative volumetric term (auxetic) loses more of it than of its springs at a ``series``
+    interface, and the composite's K then exceeds Voigt (nu = -0.95 matrix: +47 % at 12 cells).
 ``"arithmetic"`` / ``"harmonic"``
     dissertation eqs. 4.5.1-4.5.2: the arithmetic or harmonic mean of the two end phases' ``k``
     (and of their ``tau``).
@@ -32,7 +45,7 @@ from rve.errors import InputError
 
 from .options import INTERFACE_RULES
 
-__all__ = ["InterfaceContext", "RULES", "series", "arithmetic", "harmonic"]
+__all__ = ["InterfaceContext", "RULES", "series", "particle", "arithmetic", "harmonic"]
 
 #: Points sampled along a bond by the series rule.
 SERIES_SAMPLES = 16
@@ -90,6 +103,14 @@ def series(graph, ib, ctx) -> None:
     graph.tau[ib, 0], graph.tau[ib, 1] = ti * wi, tj * wj
 
 
+def particle(graph, ib, ctx) -> None:
+    """Each end its own phase's spring half and volumetric term (module docstring)."""
+    ki, kj, ti, tj = _end_values(graph, ib, ctx)
+    graph.k[ib] = 0.5 * (ki + kj)
+    graph.tau[ib, 0], graph.tau[ib, 1] = ti, tj
+    graph.w[ib] = 1.0
+
+
 def arithmetic(graph, ib, ctx) -> None:
     """Arithmetic mean of the two end phases' ``k`` and ``tau`` (eq. 4.5.1)."""
     ki, kj, ti, tj = _end_values(graph, ib, ctx)
@@ -112,6 +133,6 @@ def harmonic(graph, ib, ctx) -> None:
     graph.tau[ib, 0] = graph.tau[ib, 1] = th
 
 
-RULES = {"series": series, "arithmetic": arithmetic, "harmonic": harmonic}
+RULES = {"series": series, "particle": particle, "arithmetic": arithmetic, "harmonic": harmonic}
 if tuple(RULES) != INTERFACE_RULES:  # pragma: no cover - a registry and its public names must agree
     raise RuntimeError("lattice.interfaces.RULES and lattice.options.INTERFACE_RULES disagree")

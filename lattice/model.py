@@ -142,6 +142,9 @@ class ParticleModel:
     boundary_lines : ``BoundaryLines`` of a global-lattice polycrystal (the first-order boundary
         energy correction of ``solvers.homogenize``), else None
     report : ``lattice.report.BuildReport`` of the build (``info`` is its flat mapping)
+    bounds : ``lattice.references.ModelBounds`` of the microstructure the model represents (the
+        Voigt/Reuss/Hashin-Shtrikman bounds at the model's phase fractions, which
+        ``solvers.homogenize`` checks its result against), or None for a model built by hand
 
     The state that drivers change (intact bonds, displacements, strain) is not here: see
     ``lattice.state``.
@@ -171,6 +174,7 @@ class ParticleModel:
     embedding: LatticeEmbedding | None = None
     boundary_lines: BoundaryLines | None = None
     report: object = None
+    bounds: object = None
 
     def __post_init__(self) -> None:
         x = _freeze(self, "positions", np.float64)

@@ -17,23 +17,24 @@ import numpy as np
 from rve.errors import InputError
 from rve.scene import Homogeneous, Scene
 
+from .calibration import DIRECTION_SHELLS
 from .structures import Structure, get_structure
 
 __all__ = ["resolve_cells", "check_dimension", "DEFAULT_CELLS", "GrainBoundaries", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "INTERFACE_RULES",
-           "GRAIN_LATTICES",
+           "GRAIN_LATTICES", "resolve_grain_lattice",
            "as_grain_boundaries", "check_interface_rule"]
 
 GB_RULES = ("mean", "min", "max")
 GB_COMPENSATIONS = ("auto", "balance", "affine", "energy", "none")
 #: How a polycrystal is put on lattices: one rotated lattice per grain (``lattice.grains``) or one
 #: unrotated lattice with per-grain direction springs (``lattice.global_grains``).
-GRAIN_LATTICES = ("rotated", "global")
+GRAIN_LATTICES = ("auto", "rotated", "global")
 #: Overlap threshold in particle radii (Chen 2015, Sec. 3.3.4).
 DEFAULT_GB_THRESHOLD = 1.2
 #: Conventional cells along the first box edge when ``cells`` is not given (heterogeneous scenes).
 DEFAULT_CELLS = 32
 #: Rules for the spring of a bond between two phases on one global lattice (``lattice.interfaces``).
-INTERFACE_RULES = ("series", "arithmetic", "harmonic")
+INTERFACE_RULES = ("series", "particle", "arithmetic", "harmonic")
 
 
 def _choice(value, name: str, options: tuple) -> str:
@@ -56,19 +57,26 @@ class GrainBoundaries:
         Boundary compensation (``lattice.grains`` item 6); 'auto' picks by the crystal.
     fill_gaps : bool or None
         Refill the gaps overlap resolution leaves; None: on in 2D, off in 3D.
-    lattice : {'rotated', 'global'}
-        'rotated' (default): one rotated lattice per grain, boundaries by overlap resolution
-        (Chen 2015, Secs. 3.3-3.5; ``lattice.grains``). 'global': one unrotated 3D lattice, each
-        grain's rotated crystal in per-direction springs (``lattice.global_grains``; needs bcc with
-        4 shells or fcc with 3). ``threshold``, ``rule`` and ``fill_gaps`` are overlap options and
-        must keep their defaults there; ``compensation`` is 'auto', 'balance' or 'none'.
+    lattice : {'auto', 'rotated', 'global'}
+        'rotated': one rotated lattice per grain, boundaries by overlap resolution (Chen 2015,
+        Secs. 3.3-3.5; ``lattice.grains``). 'global': one unrotated 3D lattice, each grain's rotated
+        crystal in per-direction springs (``lattice.global_grains``; needs bcc with 4 shells or fcc
+        with 3). ``threshold``, ``rule`` and ``fill_gaps`` are overlap options and must keep their
+        defaults there; ``compensation`` is 'auto', 'balance' or 'none'. 'auto' (default,
+        :func:`resolve_grain_lattice`): 'global' where it applies (3D, a cubic or isotropic crystal,
+        'bcc' or 'fcc' with the default shells, a box of enough cells, overlap options at their
+        defaults), because only there do the elastic constants stay inside the Hashin-Shtrikman
+        bounds at practical resolutions (Fe, 40 grains: G within 0.8 % of the continuum at 16
+        cells, where the rotated lattices are 3.4 % low and below the HS lower bound up to 48
+        cells); 'rotated' elsewhere. Strength runs that calibrate a ``TensileStrength`` per grain
+        or give per-direction thresholds need 'rotated' (the grains' own bond directions).
     """
 
     threshold: float = DEFAULT_GB_THRESHOLD
     rule: str = "mean"
     compensation: str = "auto"
     fill_gaps: bool | None = None
-    lattice: str = "rotated"
+    lattice: str = "auto"
 
     def __post_init__(self) -> None:
         thr = self.threshold
@@ -119,6 +127,23 @@ def as_grain_boundaries(value) -> GrainBoundaries:
         return GrainBoundaries(**value)
     raise TypeError(f"`boundaries` must be a lattice.GrainBoundaries, a dict of its fields or None; "
                     f"got {type(value).__name__}.")
+
+
+def resolve_grain_lattice(opts: GrainBoundaries, scene, structure, shells, cells) -> str:
+    """'rotated' or 'global' for ``opts.lattice`` (the rule of 'auto' in :class:`GrainBoundaries`)."""
+    if opts.lattice != "auto":
+        return opts.lattice
+    overlap_defaults = (opts.threshold == DEFAULT_GB_THRESHOLD and opts.rule == "mean" and opts.fill_gaps is None
+                        and opts.compensation in ("auto", "balance", "none"))
+    need = DIRECTION_SHELLS.get(structure) if isinstance(structure, str) else None
+    crystal = getattr(scene, "crystal", None)
+    if (scene.dim != 3 or need is None or shells not in (None, need) or not overlap_defaults
+            or getattr(crystal, "symmetry", None) not in ("cubic", "isotropic")):
+        return "rotated"
+    st = get_structure(structure, need)
+    ncell = resolve_cells(scene, cells)
+    grid = np.rint(np.asarray(scene.box, float) / (float(scene.box[0]) / ncell))
+    return "global" if np.all(grid >= int(np.ceil(2.0 * st.max_bond_length)) + 1) else "rotated"
 
 
 def check_interface_rule(rule) -> str:

@@ -17,16 +17,35 @@ from __future__ import annotations
 import numpy as np
 
 from . import estimates
+from ._validation import as_real_array
+from .errors import InputError
 from .scene import Homogeneous, Laminate, Scene
 
 __all__ = ["bounds", "phase_stiffnesses"]
 
 
-def phase_stiffnesses(scene: Scene) -> tuple[list[np.ndarray], np.ndarray]:
-    """Sample-frame stiffness of every phase (zero matrix for voids) and the phase fractions."""
+def _as_fractions(scene: Scene, fractions) -> np.ndarray:
+    """The scene's phase fractions, or ``fractions`` checked against the scene (one per phase, sum <= 1)."""
+    if fractions is None:
+        return np.asarray(scene.phase_fractions(), dtype=float)
+    f = as_real_array(fractions, "fractions")
+    n = len(scene.phases)
+    if f.shape != (n,):
+        raise InputError(f"`fractions` must have one value per phase of the scene ({n}); got shape {f.shape}.")
+    if np.any(f < 0) or f.sum() > 1.0 + 1e-9:
+        raise InputError(f"`fractions` must be non-negative and sum to at most 1 (the rest is void); got {f.tolist()}.")
+    return f
+
+
+def phase_stiffnesses(scene: Scene, fractions=None) -> tuple[list[np.ndarray], np.ndarray]:
+    """Sample-frame stiffness of every phase (zero matrix for voids) and the phase fractions.
+
+    ``fractions`` (one per phase of the scene, summing to at most 1; the rest is void) replaces the
+    scene's own, e.g. by the particle fractions of a discretized model.
+    """
     nv = 6 if scene.dim == 3 else 3
     Cs = [np.zeros((nv, nv)) if p is None else p.stiffness(scene.dim, scene.plane) for p in scene.phases]
-    f = np.asarray(scene.phase_fractions(), dtype=float)
+    f = _as_fractions(scene, fractions)
     void = 1.0 - f.sum()
     if void > 1e-12:
         Cs.append(np.zeros((nv, nv)))
@@ -34,11 +53,15 @@ def phase_stiffnesses(scene: Scene) -> tuple[list[np.ndarray], np.ndarray]:
     return Cs, f
 
 
-def bounds(scene: Scene) -> dict:
-    """Voigt/Reuss/Hill, Hashin-Shtrikman (isotropic phases) and exact values for ``scene``."""
+def bounds(scene: Scene, *, fractions=None) -> dict:
+    """Voigt/Reuss/Hill, Hashin-Shtrikman (isotropic phases) and exact values for ``scene``.
+
+    ``fractions`` (one per phase, summing to at most 1, the rest void) replaces the scene's phase
+    fractions, e.g. by the particle fractions of a discretized model (``lattice.ModelBounds``).
+    """
     if not isinstance(scene, Scene):
         raise TypeError(f"`scene` must be a scene from rve; got {type(scene).__name__}.")
-    Cs, f = phase_stiffnesses(scene)
+    Cs, f = phase_stiffnesses(scene, fractions)
     keep = f > 0
     Cs = [C for C, k in zip(Cs, keep) if k]
     f = f[keep]
@@ -55,5 +78,5 @@ def bounds(scene: Scene) -> dict:
         out["C_exact"] = Cs[0]
     extra = getattr(scene, "extra_bounds", None)
     if callable(extra):
-        out.update(extra())
+        out.update(extra() if fractions is None else extra(fractions=_as_fractions(scene, fractions)))
     return out

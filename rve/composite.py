@@ -301,8 +301,10 @@ class Spheres(Scene):
             KG.append(estimates.isotropic_moduli_voigt(ph.stiffness(self.dim, self.plane)))
         return np.array(KG)
 
-    def extra_bounds(self) -> dict:
+    def extra_bounds(self, fractions=None) -> dict:
         """Inclusion estimates merged into :func:`rve.bounds` (isotropic phases only).
+
+        ``fractions`` (one per phase) replaces the scene's phase fractions (matrix first).
 
         Returns
         -------
@@ -317,7 +319,13 @@ class Spheres(Scene):
         KG = self._isotropic_moduli()
         if KG is None:
             return out
-        f = self.inclusion_fractions()
+        if fractions is None:
+            f = self.inclusion_fractions()
+        else:
+            f = np.asarray(fractions, dtype=float).copy()
+            voids = [p for p, ph in enumerate(self.phases) if ph is None]
+            if voids:  # a discretized model has no void particles: the rest of the box is void
+                f[voids[0]] += max(0.0, 1.0 - float(f.sum()))
         Km, Gm = KG[0]
         Kd, Gd = Km, Gm
         inc = []

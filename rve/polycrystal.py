@@ -138,10 +138,14 @@ class Polycrystal(Scene):
             pairs = None
         return misorientation_statistics(self.angles, pairs=pairs, bins=bins)
 
-    def extra_bounds(self) -> dict:
-        """Polycrystal references: Voigt/Reuss/Hill of the orientation set, HS, SC, exact K."""
+    def extra_bounds(self, fractions=None) -> dict:
+        """Polycrystal references: Voigt/Reuss/Hill of the orientation set, HS, SC, exact K.
+
+        ``fractions`` (grain volume fractions, default the tessellation's) weights the grains.
+        """
         C = self.crystal.stiffness_for(self.dim, self.plane)
-        out = dict(estimates.polycrystal_voigt_reuss_hill(C, self.rotations, weights=self.phase_fractions()))
+        w = self.phase_fractions() if fractions is None else np.asarray(fractions, float)
+        out = dict(estimates.polycrystal_voigt_reuss_hill(C, self.rotations, weights=w))
         cub = _cubic_constants(C, self.dim)
         if cub is not None:
             c11, c12, c44 = cub

@@ -46,11 +46,12 @@ import numpy as np
 
 from lattice.energy import Evaluator, boundary_line_form, voigt_size
 from lattice.model import ParticleModel
+from lattice.references import BoundsWarning, bounds_hint
 from lattice.state import BondState, connectivity
 from rve.tensors import bulk_shear_from_stiffness, young_poisson_from_bulk_shear
 
 from .errors import SolverInputError
-from .implicit import SolveInfo, solve
+from .implicit import SolveInfo, _check_options, solve
 
 __all__ = ["Homogenization", "homogenize", "BOUNDARY_CONDITIONS", "isotropic_part", "young_poisson"]
 
@@ -126,6 +127,24 @@ def _load_cases(dim: int, only) -> np.ndarray:
     raise SolverInputError(f"`only` must be None (full C) or 'KG'; got {only!r}.")
 
 
+def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -> dict:
+    """The bound self-check (``lattice.references``): record entries, and a warning when outside.
+
+    Not run on a damaged model (the bounds are the intact microstructure's) or a model without
+    bounds (built by hand). ``kubc`` gives an apparent stiffness above the effective one, so only
+    the Voigt/Reuss bounds apply there.
+    """
+    mb = model.bounds
+    if mb is None or (bonds is not None and bonds.n_broken):
+        return {"bounds_violation": "", "bounds_excess": 0.0, "bounds_checked": ""}
+    check = mb.check(K, G, C, hs=(bc == "periodic"))
+    if not check.inside:
+        warnings.warn(f"outside the bounds of this microstructure (at the model's phase fractions): {check.text()}. "
+                      f"{bounds_hint(model, check)[0].upper()}{bounds_hint(model, check)[1:]}.", BoundsWarning,
+                      stacklevel=3)
+    return {**check.record(), "bounds": check}
+
+
 def boundary_particles(model: ParticleModel) -> np.ndarray:
     """(n,) bool: particles with at least one bond across the periodic box boundary."""
     mask = np.zeros(model.n_particles, dtype=bool)
@@ -167,8 +186,15 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
         raise TypeError(f"`model` must be a lattice.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
     if bc not in BOUNDARY_CONDITIONS:
         raise SolverInputError(f"`bc` must be one of {', '.join(map(repr, BOUNDARY_CONDITIONS))}; got {bc!r}.")
-    if not (np.isfinite(strain) and strain > 0):
-        raise SolverInputError(f"`strain` must be a positive number; got {strain!r}.")
+    if isinstance(strain, bool) or not isinstance(strain, (int, float, np.integer, np.floating)) or not (
+            np.isfinite(strain) and strain > 0):
+        raise SolverInputError(f"`strain` must be a positive number (the amplitude eps0); got {strain!r}.")
+    for name, flag in (("progress", progress), ("boundary_correction", boundary_correction)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise TypeError(f"`{name}` must be True or False; got {flag!r}.")
+    if bonds is not None and not isinstance(bonds, BondState):
+        raise TypeError(f"`bonds` must be a lattice.BondState or None; got {type(bonds).__name__}.")
+    _check_options(method, preconditioner, rtol, 0.0, 0.0, maxiter)  # before any work, not only inside solve
     t0 = time.perf_counter()
     dim = model.dim
     E_cases = _load_cases(dim, only) * strain
@@ -241,6 +267,7 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
         }
         K, G = isotropic_part(C)
     E_, nu = young_poisson(K, G, dim, model.plane)
+    info.update(_check_bounds(model, bc, bonds, K, G, C))
     info.update({
         "particles": model.n_particles,
         "bonds": model.n_bonds,

@@ -59,7 +59,7 @@ class SolveInfo:
     method, preconditioner : what ran ('direct' / 'cg'; preconditioner name or 'none')
     setup_time, solve_time : seconds (setup: assembly / factorization / preconditioner)
     regularization : tether added to a singular direct factorization (0 if none)
-    breakdown : ``(load case, p.K p)`` when CG met non-positive curvature, else None
+    breakdown : ``(load case, p.K p, p.K p / (|p| |K p|))`` when CG met non-positive curvature, else None
     """
 
     converged: bool
@@ -137,7 +137,10 @@ def _pcg(apply_K, apply_M, F, free_mask, rtol, atol, f_scale, maxiter, progress=
         bad = active & ~(pAp > 0)
         if np.any(bad):
             r = int(np.flatnonzero(bad)[0])
-            breakdown = (r, float(pAp[r]))
+            # p.K p relative to |p| |K p|: about -1e-3..-1 for a direction of negative energy (indefinite
+            # stiffness), round-off for a zero-energy mode (a mechanism or a loose fragment)
+            scale = float(np.linalg.norm(flat(P)[r]) * np.linalg.norm(flat(AP)[r]))
+            breakdown = (r, float(pAp[r]), float(pAp[r]) / scale if scale > 0 else 0.0)
             break
         alpha = np.where(active, rz / np.where(pAp > 0, pAp, 1.0), 0.0)
         _kernels.cg_step(flat(U), flat(R), flat(P), flat(AP), alpha, res2)
@@ -160,6 +163,10 @@ def _pcg(apply_K, apply_M, F, free_mask, rtol, atol, f_scale, maxiter, progress=
 
 
 FFT_MAX_CONTRAST = 50.0
+
+#: A CG breakdown with ``p.K p / (|p| |K p|)`` below this is a negative-energy direction (indefinite
+#: stiffness), above it a zero-energy mode within round-off.
+INDEFINITE_CURVATURE = -1e-8
 
 
 def auto_preconditioner(model: ParticleModel) -> str:
@@ -358,10 +365,19 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
     info = SolveInfo(converged, it, tuple(float(v) for v in res), "cg", preconditioner, t1 - t0, t2 - t1,
                      tuple(float(v) for v in tol), 0.0, breakdown)
     if check and breakdown is not None:
+        head = (f"CG ({preconditioner} preconditioner) broke down at iteration {it} of load case {breakdown[0]}: "
+                f"curvature p.K p = {breakdown[1]:.3g} ({breakdown[2]:.2g} of |p| |K p|)")
+        if breakdown[2] < INDEFINITE_CURVATURE:
+            raise ConvergenceError(
+                f"{head}, so the stiffness is indefinite: some deformation lowers the energy and the model is "
+                "unstable. A lattice calibrated for each phase alone is stable, so look at what joins phases: an "
+                "interface rule on a phase with a strongly negative volumetric term (auxetic phases: "
+                "interface='particle' keeps every particle's own parameters), or negative springs from a "
+                "grain-boundary balance or a hand-made model."
+            )
         raise ConvergenceError(
-            f"CG ({preconditioner} preconditioner) broke down at iteration {it} of load case {breakdown[0]}: "
-            f"non-positive curvature p.K p = {breakdown[1]:.3g}, so the stiffness is not positive definite on "
-            "the free DOFs (a loose fragment or a mechanism). Fix the fragment's particles or check the bonds."
+            f"{head}, so the stiffness is singular on the free DOFs: a zero-energy mode (a loose fragment or a "
+            "mechanism). Fix the fragment's particles or check the bonds."
         )
     if check and not converged:
         raise ConvergenceError(

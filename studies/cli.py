@@ -162,6 +162,10 @@ def format_report(title: str, result, bounds: dict, exact_C=None) -> str:
         lines.append("    exact C_ii: " + " ".join(f"{v / 1e9:.3f}" for v in np.diag(exact_C)) + " GPa")
         lines.append(f"    max relative error of C_ii against the exact solution: {d.max():.2e}")
     info = result.info
+    if info.get("bounds_checked"):
+        lines.append("    bounds check (at the model's phase fractions): "
+                     + (f"OUTSIDE: {info['bounds_violation']}" if info.get("bounds_violation") else
+                        f"inside ({info['bounds_checked']})"))
     if "boundary_correction" in info:
         lines.append(f"    with the boundary-line correction ({100 * info['boundary_correction']:.2f} % of C, "
                      f"{info['boundary_lines']:,} lines); the lattice energy alone gives K = "
@@ -220,6 +224,8 @@ def homogenization_record(scene_file, scene, model, result, bounds: dict, cells:
         "bc": result.bc,
         "only": "full" if result.C is not None else "KG",
         "K_Pa": result.K, "G_Pa": result.G, "E_Pa": result.E, "nu": result.nu,
+        "bounds_violation": result.info.get("bounds_violation", ""),
+        "bounds_excess": result.info.get("bounds_excess", 0.0),
     }
     if result.C is not None:
         record["C_Pa"] = result.C
@@ -284,8 +290,8 @@ def _demo(args) -> int:
     print("\n" + format_report("copper polycrystal, 20 grains, random texture, bcc", res, b))
     err = res.K / b["K_exact_cubic"] - 1
     print(f"    K exact for any cubic polycrystal: {b['K_exact_cubic'] / 1e9:.3f} GPa "
-          f"(lattice {100 * err:+.2f} %; the boundary springs are balanced for this hydrostatic "
-          "patch test, G converges from below, see README 'Known limits')")
+          f"(lattice {100 * err:+.2f} %; {'one global lattice with per-grain direction springs' if res.info.get('boundary_lines') is not None else 'rotated grain lattices, G converges from below'}, "
+          "see README 'Polycrystals')")
     from .strength import demo as strength_demo
 
     head, _, body = strength_demo(cells=max(cells, 12)).partition("\n")

@@ -33,3 +33,23 @@ def two_phase_labels(shape, seed=0, fraction=0.3):
     r = np.random.default_rng(seed)
     f = gaussian_filter(r.standard_normal(shape), sigma=max(1.0, shape[0] / 8), mode="wrap")
     return (f > np.quantile(f, 1 - fraction)).astype(np.int64)
+
+
+def discretize_rotated(scene, *args, boundaries=None, **kw):
+    """A polycrystal on one rotated lattice per grain (``lattice.grains``), whatever the default.
+
+    Tests of the rotated-lattice machinery (overlaps, seams, balances) call this; since issue 18
+    ``lattice.discretize`` puts 3D cubic polycrystals on the global lattice and one grain on its
+    crystal's own lattice, so a one-grain scene goes to ``discretize_grains`` directly (its seam).
+    """
+    from lattice import GrainBoundaries, discretize, discretize_grains
+    from lattice.options import as_grain_boundaries
+
+    import dataclasses
+
+    opts = dataclasses.replace(as_grain_boundaries(boundaries), lattice="rotated")
+    if scene.n_grains == 1:
+        for name in ("max_memory", "check_stability", "shells"):
+            kw.setdefault(name, None if name != "check_stability" else True)
+        return discretize_grains(scene, *args, boundaries=opts, **kw)
+    return discretize(scene, *args, boundaries=opts, **kw)

@@ -32,7 +32,7 @@ from rve.estimates import laminate_exact
 from rve.polycrystal import polycrystal
 from rve.tensors import rotate_stiffness
 from solvers.grain_preconditioner import GrainAMGPreconditioner
-from tests.conftest import METALS
+from tests.conftest import METALS, discretize_rotated
 
 CU = METALS["Cu"]
 T = float(np.arctan2(3.0, 4.0))
@@ -68,7 +68,7 @@ def _C(m, direct=False):
 def _build(p, cells, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("error", lattice.gb_balance.BoundaryBalanceWarning)  # every case balances
-        return lattice.discretize(p, "bcc", cells, **kw)
+        return discretize_rotated(p, "bcc", cells, **kw)
 
 
 @pytest.mark.parametrize("angles", sorted({a for v in CASES.values() for a in v if a != (0.0, 0.0, 0.0)}))

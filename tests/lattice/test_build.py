@@ -13,7 +13,7 @@ from lattice import GrainBoundaries, ModelTooLargeError, estimate_memory, get_st
 from lattice.build import lattice_graph, lattice_plan
 from lattice.graph import remove_floating
 from lattice.interfaces import RULES
-from tests.conftest import METALS, PLY, two_phase_labels
+from tests.conftest import METALS, PLY, two_phase_labels, discretize_rotated
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 
@@ -170,7 +170,7 @@ def test_end_groups_follow_each_ply_frame():
 
 def test_report_is_typed_read_only_and_json_safe():
     comp = lattice.discretize(rve.spheres(0.2, n=4, matrix=MATS[0], inclusion=MATS[1], seed=0), "bcc", 12)
-    poly = lattice.discretize(rve.polycrystal(3, METALS["Cu"], seed=1), "bcc", 6)
+    poly = discretize_rotated(rve.polycrystal(3, METALS["Cu"], seed=1), "bcc", 6)
     for m in (comp, poly):
         assert m.report.particles == m.n_particles and m.report.bonds == m.n_bonds
         json.dumps(m.report.scalars())

@@ -21,7 +21,7 @@ from lattice.gb_balance import BalanceError, _sphere_directions, hydrostatic_bal
 from rve import Anisotropic, Cubic
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
-from tests.conftest import METALS
+from tests.conftest import METALS, discretize_rotated
 
 AL_2D = np.array([[108.24, 62.16, 0.0], [62.16, 108.24, 0.0], [0.0, 0.0, 28.41]]) * 1e9
 ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
@@ -30,7 +30,7 @@ ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
 def _build(scene, structure, cells, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        return lattice.discretize(scene, structure, cells, **kw)
+        return discretize_rotated(scene, structure, cells, **kw)
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +113,7 @@ def test_homogenized_K_is_the_exact_polycrystal_value(crystal):
 def test_tiny_grains_are_still_balanced():
     p = polycrystal(20, METALS["Cu"], seed=1, hard_core=0.3)
     with pytest.warns(UserWarning, match="lattice spacings across"):
-        m = lattice.discretize(p, "bcc", 6)
+        m = discretize_rotated(p, "bcc", 6)
     h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
     assert h.K == pytest.approx(rve.bounds(p)["K_exact_cubic"], rel=5e-3)
 

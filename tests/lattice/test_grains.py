@@ -15,7 +15,7 @@ from lattice.grains import bond_cutoffs, discretize_grains
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from solvers.operators import assemble_stiffness
-from tests.conftest import METALS, rel_err
+from tests.conftest import METALS, rel_err, discretize_rotated
 
 CU = METALS["Cu"]
 AL2D = np.array([[108.24, 62.16, 0], [62.16, 108.24, 0], [0, 0, 28.41]]) * 1e9  # eq. 3.3.14
@@ -23,7 +23,7 @@ AL2D = np.array([[108.24, 62.16, 0], [62.16, 108.24, 0], [0, 0, 28.41]]) * 1e9  
 
 def _one_grain(angles, cells):
     p = polycrystal(1, CU, seed=0, orientations=np.atleast_2d(angles))
-    return p, lattice.discretize(p, "bcc", cells)
+    return p, discretize_rotated(p, "bcc", cells)
 
 
 @pytest.mark.parametrize("angles", [(0.0, 0.0, 0.0), (np.pi / 2, 0.0, 0.0), (0.0, np.pi / 2, np.pi)])
@@ -37,7 +37,7 @@ def test_one_grain_in_a_lattice_symmetry_orientation_is_the_perfect_crystal(angl
 def test_fully_textured_polycrystal_is_one_lattice():
     o = (0.0, 0.0, 0.0)
     p = polycrystal(6, CU, seed=1, orientations={"fraction": 1.0, "orientation": o})
-    m = lattice.discretize(p, "bcc", 6)
+    m = discretize_rotated(p, "bcc", 6)
     # grain labels differ across the (zero-misorientation) boundaries, but the lattice is perfect
     assert m.info["overlap_pairs"] == 0 and m.n_particles == 2 * 6**3 and m.n_bonds == 7 * 2 * 6**3
     assert rel_err(solvers.homogenize(m).C, CU.stiffness) < 1e-9
@@ -49,7 +49,7 @@ def test_general_rotation_leaves_a_seam_but_no_grain_boundary():
     K0 = p.extra_bounds()["K_exact_cubic"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        raw = lattice.discretize(p, "bcc", 6, boundaries={"compensation": "none"})
+        raw = discretize_rotated(p, "bcc", 6, boundaries={"compensation": "none"})
     assert 0.5 < solvers.homogenize(raw, only="KG").K / K0 < 0.99  # the raw seam is softer
     assert solvers.homogenize(m, only="KG").K == pytest.approx(K0, rel=5e-3)  # balanced like a boundary
 
@@ -87,7 +87,7 @@ def test_one_rotated_grain_is_the_crystal_in_K_at_low_resolution(cells, c_err):
     assert p.extra_bounds()["K_exact_cubic"] == pytest.approx(K_CU)
     with warnings.catch_warnings():
         warnings.simplefilter("error", BoundaryBalanceWarning)
-        m = lattice.discretize(p, "bcc", cells)
+        m = discretize_rotated(p, "bcc", cells)
     assert m.info["gb_balance"]["hydrostatic_relaxation"] < 1e-3
     h = solvers.homogenize(m, method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-9)
     assert h.C[:3, :3].sum() / 9 == pytest.approx(K_CU, rel=1e-3)
@@ -98,7 +98,7 @@ def test_one_rotated_grain_is_the_crystal_in_K_at_low_resolution(cells, c_err):
 def test_two_grains_at_low_resolution_are_exact_in_K():
     """Issue 9 defect 4, 2 grains at 8 cells (seed 0): was -3.2 % (a grain against its own image
     across the box); measured now -0.05 %."""
-    m = lattice.discretize(polycrystal(2, CU, seed=0), "bcc", 8)
+    m = discretize_rotated(polycrystal(2, CU, seed=0), "bcc", 8)
     assert _K_of(m) == pytest.approx(K_CU, rel=1e-3)
 
 
@@ -113,7 +113,7 @@ def test_unbalanced_boundaries_warn_with_the_K_deficit_the_solve_confirms():
             (polycrystal(1, AL2D, dim=2, seed=0), "hex", 12, {}, 0.5 * (AL2D[0, 0] + AL2D[0, 1]), r"4\.9 %"),
             (polycrystal(4, CU, seed=3), "bcc", 8, {"boundaries": {"threshold": 1.6}}, K_CU, r"2\.5 %")):
         with pytest.warns(BoundaryBalanceWarning, match=r"K at least " + pattern + r" too soft.*Raise `cells`"):
-            m = lattice.discretize(p, st, cells, **kw)
+            m = discretize_rotated(p, st, cells, **kw)
         x = m.info["gb_balance"]["hydrostatic_relaxation"]
         deficit = 1.0 - _K_of(m) / K0
         print(f"relaxation share {x:.4f}, solved K deficit {deficit:.4f}")
@@ -125,7 +125,7 @@ def poly_model():
     p = polycrystal(8, CU, seed=2, hard_core=0.3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        m = lattice.discretize(p, "bcc", 8, boundaries={"compensation": "none"})  # raw parameters are checked below
+        m = discretize_rotated(p, "bcc", 8, boundaries={"compensation": "none"})  # raw parameters are checked below
     return p, m
 
 
@@ -162,14 +162,14 @@ def test_parameters_follow_the_grain_frames_and_gb_rules(poly_model):
     assert cross.any()
     np.testing.assert_allclose(m.k[~cross], k0[~cross])
     np.testing.assert_allclose(m.k[cross], 0.5 * (k0 + k1)[cross])
-    lo = lattice.discretize(p, "bcc", 8, boundaries={"rule": "min", "compensation": "none"})
-    hi = lattice.discretize(p, "bcc", 8, boundaries={"rule": "max", "compensation": "none"})
+    lo = discretize_rotated(p, "bcc", 8, boundaries={"rule": "min", "compensation": "none"})
+    hi = discretize_rotated(p, "bcc", 8, boundaries={"rule": "max", "compensation": "none"})
     assert np.all(lo.k <= m.k + 1e-12) and np.all(hi.k >= m.k - 1e-12)
 
 
 def test_build_is_deterministic(poly_model):
     p, m = poly_model
-    m2 = lattice.discretize(p, "bcc", 8, boundaries={"compensation": "none"})
+    m2 = discretize_rotated(p, "bcc", 8, boundaries={"compensation": "none"})
     np.testing.assert_array_equal(m.positions, m2.positions)
     np.testing.assert_array_equal(m.bonds, m2.bonds)
     np.testing.assert_array_equal(m.k, m2.k)
@@ -190,7 +190,7 @@ def test_larger_threshold_deletes_more():
     for t in (0.8, 1.2, 1.6):
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always", BoundaryBalanceWarning)
-            n.append(lattice.discretize(p, "bcc", 8, boundaries={"threshold": t}).info["removed_overlaps"])
+            n.append(discretize_rotated(p, "bcc", 8, boundaries={"threshold": t}).info["removed_overlaps"])
         # deleting up to 1.6 R leaves gaps the balance cannot hold (measured: K 2.5 % soft), and says so
         assert [x.category for x in w] == ([BoundaryBalanceWarning] if t == 1.6 else [])
     assert n[0] < n[1] < n[2]
@@ -198,7 +198,7 @@ def test_larger_threshold_deletes_more():
 
 def test_2d_cluster_replacement_leaves_no_overlap():
     p = polycrystal(6, AL2D, dim=2, seed=0)
-    m = lattice.discretize(p, "hex", 12)
+    m = discretize_rotated(p, "hex", 12)
     assert m.info["gb_method"] == "cluster replacement" and m.info["overlap_pairs"] > 0
     thr = 1.2 * m.info["particle_radius"]
     d, _ = cKDTree(m.positions, boxsize=p.box).query(m.positions, k=2)
@@ -210,7 +210,7 @@ def test_2d_cluster_replacement_leaves_no_overlap():
 def test_tiny_grains_warn_with_size_in_spacings():
     p = polycrystal(40, CU, seed=0)
     with pytest.warns(UserWarning, match=r"lattice spacings across"):
-        lattice.discretize(p, "bcc", 6)
+        discretize_rotated(p, "bcc", 6)
 
 
 def test_coinciding_seeds_raise():
@@ -236,7 +236,7 @@ def test_bad_inputs(kwargs, exc, match):
     p = polycrystal(2, CU, seed=0)
     args = {"structure": "bcc", "cells": 6, **kwargs}
     with pytest.raises(exc, match=match):
-        lattice.discretize(p, args.pop("structure"), args.pop("cells"), **args)
+        discretize_rotated(p, args.pop("structure"), args.pop("cells"), **args)
 
 
 def test_grain_boundary_options_are_rejected_for_global_lattice_scenes():
@@ -245,11 +245,11 @@ def test_grain_boundary_options_are_rejected_for_global_lattice_scenes():
 
     for rule in ("min", "mean"):
         with pytest.raises(ValueError, match="applies only to polycrystals"):
-            lattice.discretize(rve.homogeneous(CU), "bcc", 2, boundaries={"rule": rule})
+            discretize_rotated(rve.homogeneous(CU), "bcc", 2, boundaries={"rule": rule})
         with pytest.raises(ValueError, match="applies only to polycrystals"):
-            lattice.discretize(rve.voxels(np.zeros((4, 4, 4), int), [CU]), "bcc", 4, boundaries={"rule": rule})
+            discretize_rotated(rve.voxels(np.zeros((4, 4, 4), int), [CU]), "bcc", 4, boundaries={"rule": rule})
     with pytest.raises(ValueError, match="does not apply to a homogeneous scene"):
-        lattice.discretize(rve.homogeneous(CU), "bcc", 2, interface="series")
+        discretize_rotated(rve.homogeneous(CU), "bcc", 2, interface="series")
 
 
 def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
@@ -409,8 +409,8 @@ def test_discretize_defaults_to_the_hydrostatic_balance_for_copper():
     p = polycrystal(8, CU, seed=2, hard_core=0.3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        m = lattice.discretize(p, "bcc", 8)
-        raw = lattice.discretize(p, "bcc", 8, boundaries={"compensation": "none"})
+        m = discretize_rotated(p, "bcc", 8)
+        raw = discretize_rotated(p, "bcc", 8, boundaries={"compensation": "none"})
     assert m.info["gb_compensation"] == "balance" and raw.info["gb_compensation"] == "none"
     assert m.report.grain_boundaries.balance is not None and raw.report.grain_boundaries.balance is None
     changed = m.k != raw.k
@@ -418,7 +418,7 @@ def test_discretize_defaults_to_the_hydrostatic_balance_for_copper():
     irregular = m.info["irregular_mask"]
     assert np.all(irregular[m.bonds[changed]].any(axis=1))  # only bonds touching irregular particles
     with pytest.raises(ValueError, match="applies only to polycrystals"):
-        lattice.discretize(rve.homogeneous(CU), "bcc", boundaries={"compensation": "energy"})
+        discretize_rotated(rve.homogeneous(CU), "bcc", boundaries={"compensation": "energy"})
 
 
 def test_grain_amg_benchmark_measures_what_it_prints():
@@ -442,6 +442,6 @@ def test_grain_amg_benchmark_measures_what_it_prints():
 def test_gb_fill_gaps_must_be_a_bool(poly_model):
     p, _ = poly_model
     with pytest.raises(TypeError, match="`fill_gaps` must be True, False or None"):
-        lattice.discretize(p, "bcc", 8, boundaries={"fill_gaps": "yes"})
+        discretize_rotated(p, "bcc", 8, boundaries={"fill_gaps": "yes"})
     with pytest.raises(ValueError, match="applies only to polycrystals"):
-        lattice.discretize(rve.homogeneous(CU), "bcc", 2, boundaries={"fill_gaps": True})
+        discretize_rotated(rve.homogeneous(CU), "bcc", 2, boundaries={"fill_gaps": True})

@@ -23,7 +23,7 @@ import solvers
 from rve import Cubic
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
-from tests.conftest import METALS, rel_err
+from tests.conftest import METALS, rel_err, discretize_rotated
 
 ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
 
@@ -31,7 +31,7 @@ ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
 def _kg(scene, cells, **kw):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        m = lattice.discretize(scene, "bcc", cells, **kw)
+        m = discretize_rotated(scene, "bcc", cells, **kw)
     h = solvers.homogenize(m, only="KG", method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-7)
     return m, h
 
@@ -40,7 +40,7 @@ def _kg(scene, cells, **kw):
 def test_fully_textured_polycrystal_is_the_rotated_crystal(name):
     o = np.radians([0.0, 0.0, 90.0])  # a lattice symmetry: no seam
     p = polycrystal(6, METALS[name], seed=0, orientations={"fraction": 1.0, "orientation": tuple(o)})
-    m = lattice.discretize(p, "bcc", 6)
+    m = discretize_rotated(p, "bcc", 6)
     h = solvers.homogenize(m)
     assert rel_err(h.C, rve.bounds(p)["C_voigt"]) < 1e-9
 

@@ -1,0 +1,240 @@
+"""Bounds a model's effective stiffness must respect, and the check every homogenization runs.
+
+``lattice.discretize`` attaches to each model the :class:`ModelBounds` of the microstructure it
+represents: the Voigt and Reuss bounds (``rve.bounds``) evaluated at the model's own phase
+fractions (particles per phase over lattice sites; a site left empty by a void, or by a cluster
+removed because it carries no load, counts as void), and the Hashin-Shtrikman bounds where they
+apply. ``solvers.homogenize`` checks its K, G and diagonal C_ii against them
+(:meth:`ModelBounds.check`) and reports every excess, as a warning and in its record.
+
+Why these bounds, and which are rigorous. For any periodic microstructure of the phases with
+fractions ``f_p`` the effective stiffness satisfies ``C_R <= C <= C_V`` in the order of quadratic
+forms (``C_V = sum f_p C_p``, ``C_R = (sum f_p S_p)^-1``; minimum energy and minimum
+complementary energy with uniform trial fields), hence ``(C_R)_ii <= C_ii <= (C_V)_ii`` for each
+diagonal entry (the energy of one unit Voigt strain). The Voigt isotropic projections ``K =
+u.C u / 9`` (``u`` = (1, 1, 1, 0, 0, 0)) and ``G`` (the trace of C on deviatoric strains over 10, in
+Mandel form) are monotone in that order, so ``K <= K_voigt``, ``G <= G_voigt``; and by the
+Cauchy-Schwarz and Schur-complement inequalities (``u.C u u.S u >= (u.u)^2``, the compression of
+``S`` to deviatoric strains is at least the inverse of the compression of ``C``) they are at least
+the compliance-based Reuss moduli ``K_reuss``, ``G_reuss`` of ``rve.estimates``. These hold for
+every geometry. The Hashin-Shtrikman bounds are rigorous for statistically isotropic mixtures of
+isotropic phases (random sphere composites) and random (untextured) cubic polycrystals, where the
+bulk bounds coincide with the exact ``K = (C11 + 2 C12) / 3``; a finite periodic RVE is isotropic
+only approximately, so ``HS`` excesses are reported as such, apart from the Voigt/Reuss ones.
+
+The moduli ``K, G`` of ``solvers.homogenize(..., only="KG")`` come from the two loadings of eq.
+4.5.4; ``K`` is exactly ``u.C u / 9`` and is bounded as above, ``G`` equals the projection only
+for an isotropic ``C`` (it is checked too, and is exact to the RVE's anisotropy).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rve.bounds import bounds as scene_bounds
+from rve.polycrystal import Polycrystal
+from rve.composite import Spheres
+from rve.scene import Homogeneous, Scene
+
+__all__ = ["ModelBounds", "BoundsCheck", "BoundsWarning", "Violation", "model_bounds", "bounds_hint", "BOUNDS_RTOL",
+           "HS_RTOL"]
+
+#: Relative amount by which a modulus may pass a bound before it counts as outside: the solvers'
+#: default tolerance gives C to about 1e-7 relative, the hydrostatic boundary balance makes K of a
+#: cubic polycrystal exact to about 2e-6 (Cu and Fe, 8-16 cells), a perfect lattice reproduces its
+#: calibrated stiffness to round-off.
+BOUNDS_RTOL = 1e-5
+
+
+class BoundsWarning(UserWarning):
+    """A homogenized modulus lies outside a bound of the microstructure (``ModelBounds.check``)."""
+
+
+#: Relative amount by which a modulus may pass a Hashin-Shtrikman bound before it counts as
+#: outside: the bounds are those of a statistically isotropic ensemble, and a finite RVE deviates
+#: from it (40 random Al grains: the continuum limit of the same grains is up to 0.004 % outside a
+#: band 0.04 % wide; BENCHMARKS.md "Global lattice").
+HS_RTOL = 1e-3
+
+#: Fewest grains for which a randomly oriented polycrystal counts as statistically isotropic, so
+#: that the Hashin-Shtrikman bounds are checked (one grain is a single crystal, whose G lies above
+#: the upper bound; the orientation scatter of N grains falls as 1 / sqrt(N)).
+HS_MIN_GRAINS = 10
+
+
+@dataclass(frozen=True, slots=True)
+class Violation:
+    """One modulus outside one bound: ``excess`` is ``|value - bound| / |bound|`` (> 0)."""
+
+    quantity: str
+    bound: str
+    value: float
+    limit: float
+    excess: float
+
+    def describe(self) -> str:
+        side = "above" if self.value > self.limit else "below"
+        return f"{self.quantity} {side} {self.bound} by {100 * self.excess:.3g} %"
+
+
+@dataclass(frozen=True, slots=True)
+class BoundsCheck:
+    """Result of :meth:`ModelBounds.check`: every violation found (empty when inside all bounds)."""
+
+    violations: tuple = ()
+    checked: tuple = ()
+    hs: str = ""
+
+    @property
+    def inside(self) -> bool:
+        return not self.violations
+
+    @property
+    def excess(self) -> float:
+        """Largest relative excess over all violations (0 when inside)."""
+        return max((v.excess for v in self.violations), default=0.0)
+
+    @property
+    def rigorous(self) -> tuple:
+        """The violations of Voigt/Reuss bounds (rigorous for every geometry)."""
+        return tuple(v for v in self.violations if not v.bound.startswith("HS"))
+
+    def text(self) -> str:
+        """One line: the violations, or an empty string."""
+        return "; ".join(v.describe() for v in self.violations)
+
+    def record(self) -> dict:
+        """Flat JSON-safe entries: ``bounds_violation`` (text), ``bounds_excess`` (largest relative
+        excess), ``bounds_checked`` (quantities checked, comma separated)."""
+        return {"bounds_violation": self.text(), "bounds_excess": float(self.excess),
+                "bounds_checked": ",".join(self.checked)}
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ModelBounds:
+    """Bounds on the effective stiffness of the microstructure a model represents (module docstring).
+
+    Attributes
+    ----------
+    fractions : (p,) particle fraction of each scene phase over the lattice sites (the rest is void)
+    K_voigt, K_reuss, G_voigt, G_reuss : Voigt and Reuss moduli [Pa] (2D: area bulk, in-plane shear)
+    C_voigt, C_reuss : (nv, nv) Voigt and Reuss stiffness [Pa]
+    K_hs_lower, K_hs_upper, G_hs_lower, G_hs_upper : Hashin-Shtrikman bounds [Pa], NaN where they
+        do not apply
+    hs : why the Hashin-Shtrikman bounds apply ('' where they do not)
+    """
+
+    fractions: np.ndarray
+    K_voigt: float
+    K_reuss: float
+    G_voigt: float
+    G_reuss: float
+    C_voigt: np.ndarray
+    C_reuss: np.ndarray
+    K_hs_lower: float = math.nan
+    K_hs_upper: float = math.nan
+    G_hs_lower: float = math.nan
+    G_hs_upper: float = math.nan
+    hs: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("fractions", "C_voigt", "C_reuss"):
+            a = np.array(getattr(self, name), dtype=np.float64)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+        for name in ("K_voigt", "K_reuss", "G_voigt", "G_reuss", "K_hs_lower", "K_hs_upper", "G_hs_lower",
+                     "G_hs_upper"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+    def check(self, K: float, G: float, C: np.ndarray | None = None, *, rtol: float = BOUNDS_RTOL,
+              hs_rtol: float = HS_RTOL, hs: bool = True) -> BoundsCheck:
+        """Every bound that ``K``, ``G`` and the diagonal of ``C`` (if given) pass by more than ``rtol``
+        (Voigt, Reuss) or ``hs_rtol`` (Hashin-Shtrikman), relative to the bound; ``hs=False`` leaves
+        the Hashin-Shtrikman bounds out."""
+        scale = max(abs(self.K_voigt), abs(self.G_voigt), float(np.abs(np.diag(self.C_voigt)).max()))
+        pairs = [("K", K, self.K_reuss, self.K_voigt, "Reuss", "Voigt"),
+                 ("G", G, self.G_reuss, self.G_voigt, "Reuss", "Voigt")]
+        if self.hs and hs:
+            pairs += [("K", K, self.K_hs_lower, self.K_hs_upper, "HS lower", "HS upper"),
+                      ("G", G, self.G_hs_lower, self.G_hs_upper, "HS lower", "HS upper")]
+        checked = ["K", "G"]
+        if C is not None:
+            nv = self.C_voigt.shape[0]
+            for a in range(nv):
+                pairs.append((f"C{_voigt_label(a, nv)}", float(C[a, a]), float(self.C_reuss[a, a]),
+                              float(self.C_voigt[a, a]), "Reuss", "Voigt"))
+                checked.append(f"C{_voigt_label(a, nv)}")
+        out = []
+        for q, value, lo, hi, lo_name, hi_name in pairs:
+            for limit, name, outside in ((hi, hi_name, value > hi), (lo, lo_name, value < lo)):
+                if not (np.isfinite(limit) and outside):
+                    continue
+                excess = abs(value - limit) / max(abs(limit), 1e-9 * scale)
+                if excess > (hs_rtol if name.startswith("HS") else rtol):
+                    out.append(Violation(q, name, float(value), float(limit), float(excess)))
+        return BoundsCheck(tuple(out), tuple(checked), self.hs if hs else "")
+
+
+def _voigt_label(a: int, nv: int) -> str:
+    labels = ("11", "22", "33", "44", "55", "66") if nv == 6 else ("11", "22", "66")
+    return labels[a]
+
+
+def model_fractions(scene: Scene, model) -> np.ndarray:
+    """Particle fraction of every scene phase over the model's lattice sites (rotated grain
+    lattices: over its particles, since grains fill the box)."""
+    counts = np.bincount(model.phase, minlength=len(scene.phases)).astype(float)[:len(scene.phases)]
+    sites = model.embedding.n_sites if model.embedding is not None and model.embedding.n_sites else model.n_particles
+    return counts / float(sites)
+
+
+def _hs_reason(scene: Scene, b: dict) -> str:
+    if "K_hs_lower" not in b:
+        return ""
+    if isinstance(scene, Polycrystal):
+        random = b.get("texture_fraction", 1.0) == 0.0 and scene.n_grains >= HS_MIN_GRAINS
+        return "random cubic polycrystal" if random else ""
+    if isinstance(scene, Spheres):
+        return "random spheres of isotropic phases"
+    if isinstance(scene, Homogeneous):
+        return "homogeneous isotropic"
+    return ""
+
+
+def model_bounds(scene: Scene, model) -> ModelBounds:
+    """The :class:`ModelBounds` of ``model`` built from ``scene`` (module docstring)."""
+    f = model_fractions(scene, model)
+    b = scene_bounds(scene, fractions=f)
+    hs = _hs_reason(scene, b)
+    nan = math.nan
+    return ModelBounds(
+        fractions=f, K_voigt=b["K_voigt"], K_reuss=b["K_reuss"], G_voigt=b["G_voigt"], G_reuss=b["G_reuss"],
+        C_voigt=b["C_voigt"], C_reuss=b["C_reuss"],
+        K_hs_lower=b["K_hs_lower"] if hs else nan, K_hs_upper=b["K_hs_upper"] if hs else nan,
+        G_hs_lower=b["G_hs_lower"] if hs else nan, G_hs_upper=b["G_hs_upper"] if hs else nan, hs=hs,
+    )
+
+
+def bounds_hint(model, check: BoundsCheck) -> str:
+    """What usually causes ``check``'s violations on ``model``, and what to do about it."""
+    info = model.info
+    if model.report is not None and model.report.grain_boundaries is not None:
+        return ("the rotated grain lattices' boundaries relax in shear, so G converges from below at first order in "
+                "1 / cells" + (": in 3D the global lattice (boundaries={'lattice': 'global'}) stays inside the bounds "
+                               "from 16 cells" if model.dim == 3 else "") +
+                "; or raise `cells`, or extrapolate two resolutions (solvers.homogenize_extrapolated)")
+    rule = info.get("interface_rule")
+    if rule is not None and int(info.get("interface_bonds", 0)) > 0:
+        negative = bool(np.any(model.tau[model.kind == 0] < 0))
+        text = (f"interface bonds ('{rule}' rule) are where the lattice departs from the phases it represents; the "
+                "error falls at first order in 1 / cells: raise `cells`")
+        if negative and rule == "series":
+            text += (". A phase with a negative volumetric term (Poisson's ratio below 1/4 in 3D, 1/3 in 2D; "
+                     "strongly so when auxetic) loses more of it than of its springs at a 'series' interface, "
+                     "which makes interface particles too stiff in bulk: expect K far above its bounds for "
+                     "auxetic phases at any practical resolution")
+        return text
+    return "this is the lattice's discretization error: raise `cells`"

@@ -1,0 +1,245 @@
+"""The bound self-check of every homogenization (``lattice.references``), the default lattice of
+polycrystals, the 'particle' interface rule and one-grain polycrystals (issue 18)."""
+
+import dataclasses
+import warnings
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import lattice
+import lattice.io
+import rve
+import solvers
+from lattice.references import BOUNDS_RTOL, HS_RTOL, BoundsWarning, ModelBounds
+from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt, laminate_exact, voigt_reuss_hill
+from tests.conftest import METALS
+
+MATRIX = rve.Isotropic(70e9, 0.3)
+SPHERE = rve.Isotropic(450e9, 0.17)
+
+
+def _spheres(nu_matrix=0.3, n=8, phi=0.3, seed=0):
+    return rve.spheres(phi, n=n, matrix=rve.Isotropic(70e9, nu_matrix), inclusion=SPHERE, seed=seed)
+
+
+def _quiet_homogenize(model, **kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", BoundsWarning)
+        return solvers.homogenize(model, **kw)
+
+
+# -- the bounds themselves: independent of any lattice ------------------------------------------------
+
+
+def _random_phase(draw):
+    E = draw(st.floats(1e9, 500e9))
+    nu = draw(st.floats(-0.9, 0.49))
+    if draw(st.booleans()):
+        return rve.Isotropic(E, nu)
+    return rve.Orthotropic(E1=E, E2=E * draw(st.floats(0.05, 1.0)), E3=E * draw(st.floats(0.05, 1.0)),
+                           nu12=0.25, nu13=0.2, nu23=0.3, G12=E / draw(st.floats(2.5, 20)),
+                           G13=E / draw(st.floats(2.5, 20)), G23=E / draw(st.floats(2.5, 20)))
+
+
+@settings(derandomize=True, max_examples=60, deadline=None)
+@given(st.data())
+def test_exact_laminates_lie_inside_the_voigt_reuss_bounds_the_check_uses(data):
+    """An exact effective stiffness (a laminate of random isotropic or orthotropic plies, turned
+    about the normal) passes every Voigt/Reuss check: C_ii and the projected K, G. This proves the
+    inequalities of the module docstring on an independent route (the exact laminate formula)."""
+    draw = data.draw
+    n = draw(st.integers(2, 4))
+    try:
+        plies = [(_random_phase(draw), draw(st.floats(0.05, 1.0)), draw(st.floats(0.0, 180.0))) for _ in range(n)]
+    except rve.MaterialError:
+        return  # an inadmissible orthotropic ply (not positive definite)
+    tot = sum(f for _, f, _ in plies)
+    plies = [(m, f / tot, a) for m, f, a in plies]
+    scene = rve.laminate(plies, normal=draw(st.sampled_from(["x", "y", "z"])))
+    C = rve.bounds(scene)["C_exact"]
+    K, G = isotropic_moduli_voigt(C)
+    b = rve.bounds(scene)
+    mb = ModelBounds(fractions=b["fractions"], K_voigt=b["K_voigt"], K_reuss=b["K_reuss"], G_voigt=b["G_voigt"],
+                     G_reuss=b["G_reuss"], C_voigt=b["C_voigt"], C_reuss=b["C_reuss"])
+    check = mb.check(K, G, C, rtol=1e-9)
+    assert check.inside, check.text()
+
+
+def test_a_modulus_outside_is_reported_with_the_bound_and_the_amount():
+    b = ModelBounds(fractions=[1.0], K_voigt=10.0, K_reuss=5.0, G_voigt=4.0, G_reuss=2.0,
+                    C_voigt=np.diag([20.0, 20, 20, 4, 4, 4]), C_reuss=np.diag([10.0, 10, 10, 2, 2, 2]),
+                    K_hs_lower=6.0, K_hs_upper=8.0, G_hs_lower=2.5, G_hs_upper=3.5, hs="test")
+    check = b.check(9.0, 1.0, np.diag([21.0, 15, 15, 3, 3, 3]))
+    assert [(v.quantity, v.bound) for v in check.violations] == [
+        ("G", "Reuss"), ("K", "HS upper"), ("G", "HS lower"), ("C11", "Voigt")]
+    assert check.excess == pytest.approx(0.6)  # (2.5 - 1) / 2.5
+    assert check.text() == ("G below Reuss by 50 %; K above HS upper by 12.5 %; G below HS lower by 60 %; "
+                            "C11 above Voigt by 5 %")
+    assert [v.bound for v in check.rigorous] == ["Reuss", "Voigt"]
+    assert b.check(9.0, 1.0, hs=False).text() == "G below Reuss by 50 %"
+    assert b.check(7.0, 3.0).inside and b.check(7.0, 3.0).record()["bounds_violation"] == ""
+    assert b.check(8.0 * (1 + 0.5 * HS_RTOL), 3.0).inside  # within the tolerances
+    assert b.check(10.0 * (1 + 0.5 * BOUNDS_RTOL), 3.0, hs=False).inside
+    assert not b.check(10.0 * (1 + 2 * BOUNDS_RTOL), 3.0, hs=False).inside
+
+
+def test_model_bounds_use_the_model_phase_fractions():
+    scene = _spheres()
+    m = lattice.discretize(scene, "bcc", 8)
+    f = m.bounds.fractions
+    assert f.sum() == pytest.approx(1.0) and f[1] == pytest.approx(np.mean(m.phase == 1))
+    assert abs(f[1] - 0.3) > 1e-3  # the voxelized fraction differs from the nominal one
+    assert m.bounds.K_hs_lower == pytest.approx(rve.bounds(scene, fractions=f)["K_hs_lower"])
+    assert m.bounds.hs.startswith("random spheres")
+    porous = rve.spheres(0.2, n=4, matrix=MATRIX, inclusion=None, seed=1)
+    mp = lattice.discretize(porous, "bcc", 8)
+    assert mp.bounds.fractions[0] == pytest.approx(mp.n_particles / mp.embedding.n_sites)
+    assert mp.bounds.K_reuss == 0.0 and mp.bounds.K_voigt == pytest.approx(mp.bounds.fractions[0] * 70e9 / 1.2)
+
+
+def test_bounds_survive_the_hdf5_round_trip(tmp_path):
+    m = lattice.discretize(_spheres(), "bcc", 6)
+    lattice.io.save_h5(m, tmp_path / "m.h5")
+    b = lattice.io.load_h5(tmp_path / "m.h5").bounds
+    assert isinstance(b, ModelBounds) and b.hs == m.bounds.hs
+    assert np.array_equal(b.C_voigt, m.bounds.C_voigt) and b.G_hs_upper == m.bounds.G_hs_upper
+
+
+# -- the check in homogenize -----------------------------------------------------------------------
+
+
+def test_an_auxetic_matrix_trips_the_check_with_the_series_rule_and_not_with_the_particle_rule():
+    """nu = -0.95 matrix around stiff spheres (issue 18: K = 111 GPa against Voigt 73.8 GPa,
+    silently). The series rule softens the negative volumetric term of interface particles more
+    than their springs; the particle rule keeps each particle's own energy, so K <= Voigt."""
+    scene = _spheres(-0.95)
+    with pytest.warns(BoundsWarning, match=r"K above Voigt by \d+(\.\d+)? %.*auxetic"):
+        h = solvers.homogenize(lattice.discretize(scene, "bcc", 8), only="KG")
+    assert "K above Voigt" in h.info["bounds_violation"] and h.info["bounds_excess"] > 0.3
+    hp = _quiet_homogenize(lattice.discretize(scene, "bcc", 8, interface="particle"))
+    mb = lattice.discretize(scene, "bcc", 8, interface="particle").bounds
+    assert hp.K <= mb.K_voigt and np.all(np.diag(hp.C) <= np.diag(mb.C_voigt))
+    assert not [v for v in hp.info["bounds"].rigorous if v.bound == "Voigt"]
+
+
+def test_a_deliberately_too_stiff_interface_trips_the_check():
+    """A wrong interface rule (interface springs ten times too stiff) gives K above its HS upper bound."""
+    m = lattice.discretize(_spheres(), "bcc", 8)
+    bad = dataclasses.replace(m, k=np.where(m.kind == lattice.BOND_INTERFACE, 10.0 * m.k, m.k))
+    with pytest.warns(BoundsWarning, match="HS upper"):
+        h = solvers.homogenize(bad, only="KG")
+    assert "above HS upper" in h.info["bounds_violation"]
+
+
+def test_a_good_composite_passes_and_the_record_says_what_was_checked():
+    m = lattice.discretize(_spheres(), "bcc", 12)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BoundsWarning)
+        h = solvers.homogenize(m)
+        hk = solvers.homogenize(m, only="KG")
+    assert h.info["bounds_violation"] == "" and h.info["bounds_excess"] == 0.0
+    assert h.info["bounds_checked"] == "K,G,C11,C22,C33,C44,C55,C66" and hk.info["bounds_checked"] == "K,G"
+
+
+def test_kubc_is_checked_against_voigt_reuss_only_and_damaged_models_not_at_all():
+    m = lattice.discretize(_spheres(), "bcc", 8)
+    h = _quiet_homogenize(m, bc="kubc", only="KG")  # an apparent stiffness: above the effective one, so no HS
+    assert h.info["bounds_checked"] == "K,G" and h.info["bounds"].hs == ""
+    assert _quiet_homogenize(m, only="KG").info["bounds"].hs.startswith("random spheres")
+    bad = dataclasses.replace(m, k=np.where(m.kind == lattice.BOND_INTERFACE, 10.0 * m.k, m.k))
+    bonds = lattice.BondState.intact_all(m).with_broken(np.arange(10))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BoundsWarning)
+        hd = solvers.homogenize(bad, only="KG", bonds=bonds)  # the bounds are the intact microstructure's
+    assert hd.info["bounds_checked"] == "" and hd.info["bounds_violation"] == ""
+
+
+# -- polycrystals: the default lattice, one grain ------------------------------------------------------
+
+
+@pytest.mark.parametrize("kw, expect", [
+    ({}, "global lattice"),
+    ({"structure": "fcc"}, "global lattice"),
+    ({"structure": "sc"}, "overlap deletion"),
+    ({"shells": 2}, "overlap deletion"),
+    ({"boundaries": {"threshold": 1.0}}, "overlap deletion"),
+    ({"boundaries": {"lattice": "rotated"}}, "overlap deletion"),
+    ({"cells": 4}, "overlap deletion"),  # too few cells for the 4-shell bonds
+])
+def test_a_3d_cubic_polycrystal_goes_on_the_global_lattice_where_it_applies(kw, expect):
+    p = rve.polycrystal(6, METALS["W"], seed=0)
+    kw = {"structure": "bcc", "cells": 6, **kw}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m = lattice.discretize(p, **kw)
+    assert m.info["gb_method"] == expect
+
+
+def test_other_polycrystals_stay_on_rotated_lattices():
+    ortho = rve.Orthotropic(E1=140e9, E2=10e9, E3=10e9, nu12=0.3, nu13=0.3, nu23=0.45, G12=5e9, G13=5e9, G23=3.4e9)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        m3 = lattice.discretize(rve.polycrystal(4, ortho, seed=0), "sc", 6)
+        m2 = lattice.discretize(rve.polycrystal(4, rve.material("Al"), seed=0, dim=2), "hex", 8)
+    assert m3.info["gb_method"] == "overlap deletion" and m2.info["gb_method"] == "cluster replacement"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("metal", ["Cu", "Fe"])
+def test_default_3d_cubic_polycrystal_stays_inside_the_bounds_and_rotated_lattices_do_not(metal):
+    """Issue 18: with defaults, Fe (40 grains) had G below the HS lower bound up to 48 cells (rotated
+    lattices); the default is now the global lattice, inside HS from 16 cells (BENCHMARKS.md)."""
+    p = rve.polycrystal(40, METALS[metal], seed=0, hard_core=0.3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BoundsWarning)
+        h = solvers.homogenize(lattice.discretize(p, "bcc", 16))
+    assert h.info["bounds_violation"] == ""
+    if metal == "Fe":
+        with pytest.warns(BoundsWarning, match="G below HS lower.*global lattice"):
+            solvers.homogenize(lattice.discretize(p, "bcc", 16, boundaries={"lattice": "rotated"}), only="KG")
+
+
+@pytest.mark.parametrize("dim, structure, cells", [(3, "bcc", 8), (2, "hex", 12)])
+def test_one_grain_polycrystal_is_its_rotated_crystal_in_stiffness_and_strength(dim, structure, cells):
+    """Issue 18: one rotated grain broke at 40-85 % of its calibrated sigma_t (the seam of a rotated
+    lattice against its own image); it is now the crystal's own lattice."""
+    from lattice import FailureCriteria, TensileStrength
+    from solvers import fracture, loading
+
+    crystal = METALS["Fe"] if dim == 3 else rve.material("Al")
+    p = rve.polycrystal(1, crystal, seed=0, dim=dim)
+    m = lattice.discretize(p, structure, cells)
+    h = solvers.homogenize(m)
+    C = p.phases[0].stiffness(dim)
+    assert np.abs(h.C - C).max() <= 1e-9 * np.abs(C).max()
+    n = p.phases[0].rotation @ np.eye(dim)[0]  # the crystal's [100] in the sample frame
+    r = fracture.run(m, FailureCriteria(TensileStrength(50e6)), loading.uniaxial_stress(n, dim), materials=p,
+                     settings=fracture.FractureSettings(max_events=1))
+    assert r.curve.stress.max() == pytest.approx(50e6, rel=1e-8)
+
+
+def test_indefinite_stiffness_is_named_as_such():
+    """nu = -0.99 matrix with the series rule: CG meets negative curvature; the message says the model
+    is unstable and points at the interface rule (issue 18: it spoke of a loose fragment)."""
+    m = lattice.discretize(_spheres(-0.99), "bcc", 8)
+    with pytest.raises(lattice.ConvergenceError, match="indefinite.*interface='particle'"):
+        solvers.homogenize(m, only="KG", preconditioner="none")
+
+
+@pytest.mark.parametrize("kw, err, match", [
+    ({"boundary_correction": "yes"}, TypeError, "`boundary_correction` must be True or False"),
+    ({"progress": 1}, TypeError, "`progress` must be True or False"),
+    ({"strain": True}, ValueError, "`strain` must be a positive number"),
+    ({"strain": float("nan")}, ValueError, "`strain` must be a positive number"),
+    ({"bonds": "none"}, TypeError, "`bonds` must be a lattice.BondState"),
+    ({"rtol": "1e-6"}, ValueError, "`rtol` must be a finite number"),
+    ({"maxiter": 1.5}, ValueError, "`maxiter` must be None or an integer"),
+    ({"preconditioner": "ilu"}, ValueError, "`preconditioner` must be one of"),
+])
+def test_homogenize_refuses_bad_options_before_any_work(kw, err, match):
+    """Issue 18 (low): `homogenize(boundary_correction="yes")` was accepted."""
+    m = lattice.discretize(rve.homogeneous(MATRIX), "bcc", 2)
+    with pytest.raises(err, match=match):
+        solvers.homogenize(m, **kw)
