@@ -52,15 +52,18 @@ def test_stable_time_step_is_below_the_exact_limit_and_the_limit_is_sharp():
     assert 0.3 * dt_exact < dt_safe <= dt_exact
     u0 = np.random.default_rng(1).standard_normal((m.n_particles, 3)) * 1e-9
     u0[fixed] = 0
-    for factor, bounded in ((0.98, True), (1.05, False)):
-        init, step = verlet(m, mass, factor * dt_exact)
+    for factor in (0.98, 1.05):  # above stable_time_step: admitted through the exact `dt_limit`
+        init, step = verlet(m, mass, factor * dt_exact, dt_limit=1.1 * dt_exact)
         s = init(np.zeros(6), u=u0)
         e0 = step.forces.energy(s.mechanical.u, s.mechanical.strain)
-        with np.errstate(over="ignore", invalid="ignore"):  # the unstable run overflows
-            for _ in range(600):
-                s = step(s)
-            e = step.forces.energy(s.mechanical.u, s.mechanical.strain) + s.kinetic
-        assert bool(e < 10 * e0) == bounded, (factor, e / e0)
+        for _ in range(600 if factor < 1 else 300):
+            s = step(s)
+        e = step.forces.energy(s.mechanical.u, s.mechanical.strain) + s.kinetic
+        assert bool(e < 10 * e0) == (factor < 1), (factor, e / e0)
+        if factor > 1:  # the growing run ends in an error that names the stable step, never in NaN
+            with pytest.raises(solvers.ConvergenceError, match=f"probably above the stable one.*{dt_safe:.6g}"):
+                for _ in range(5000):
+                    s = step(s)
     # eq. 4.3.3 (2 R / v_p, continuum) is of the same order as the exact lattice limit
     K0, G0 = MATS[0].bulk_modulus, MATS[0].stiffness[3, 3]
     assert 0.2 < continuum_time_step(m, K0, G0, RHO[0]) / dt_exact < 5
@@ -138,11 +141,12 @@ def test_dynamic_relaxation_raises_when_it_does_not_converge():
         relax(m, _affine_load(m), max_steps=20)
 
 
-def test_unstable_time_step_is_reported_not_returned():
+def test_unstable_time_step_is_refused_up_front():
     m = _composite()
     mass = particle_masses(m, RHO)
-    with pytest.raises(solvers.ConvergenceError, match="became unstable"):
-        relax(m, _affine_load(m), method="kinetic", masses=mass, dt=5 * stable_time_step(m, mass), max_steps=5000)
+    dt = stable_time_step(m, mass)
+    with pytest.raises(ValueError, match=f"`dt` must be <= the stable time step {dt:.6g} s"):
+        relax(m, _affine_load(m), method="kinetic", masses=mass, dt=5 * dt, max_steps=5000)
 
 
 @pytest.mark.parametrize("kw, match", [
