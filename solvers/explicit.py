@@ -77,14 +77,15 @@ __all__ = ["ExplicitState", "RelaxInfo", "particle_masses", "stiffness_row_sums"
            "SERIAL_MAX_DOF", "KINETIC_DT_FACTOR"]
 
 RELAX_METHODS = ("adaptive", "kinetic")
-#: A step whose total energy exceeds this multiple of the largest energy seen so far is unstable.
+#: :func:`relax` stops as unstable when the kinetic energy exceeds this multiple of the initial strain energy.
 _BLOWUP = 1e6
 #: ``threads='auto'`` runs the force kernels on one thread up to this many DOFs (``model.n_dof``), the
 #: threshold of ``solvers.fracture``. Measured (benchmarks/bench_explicit_threads.py, Verlet step, 2 busy
 #: cores, load 3): two threads lost at every size, by 8-100x in the mean below 3,000 DOF (48 DOF: 0.33 ms
 #: against 28 ms per step), 4x at 24,576 DOF and 1.8x at 82,944 (best of 5: 1.3-2.9x up to 262,144
-#: DOF). Above 20,000 DOF a step takes over 10 ms on one thread, enough work for the threads to pay on
-#: idle cores, so 'auto' leaves numba's setting there.
+#: DOF). The threshold is therefore a choice, not a crossover: above 20,000 DOF a step takes over 10 ms
+#: on one thread, enough work for two threads to pay on idle cores (which this machine never had), so
+#: 'auto' leaves numba's setting there.
 SERIAL_MAX_DOF = 20_000
 #: :func:`relax` with method='kinetic' steps at this fraction of :func:`stable_time_step` by default.
 #: Measured (steps to rtol 1e-8, composites of 128-384 DOF, fraction 0.9 / 0.8 / 0.7 / 0.6 / 0.5 / 0.4):
@@ -420,10 +421,10 @@ def _verlet_parts(model, masses, dt, bonds, fixed, damping, dt_limit, threads):
     def step(state: ExplicitState, strain=None) -> ExplicitState:
         mech = _check_state(model, state)
         e = mech.strain if strain is None else _as_strain(model, strain)
-        v_half = mech.v + 0.5 * dt * state.accel
-        v_half[fixed] = 0.0
-        u = mech.u + dt * v_half
         with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is reported below
+            v_half = mech.v + 0.5 * dt * state.accel
+            v_half[fixed] = 0.0
+            u = mech.u + dt * v_half
             f = forces(u, e)
             a = f / m - damping * v_half
             v = v_half + 0.5 * dt * a
