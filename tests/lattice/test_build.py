@@ -74,7 +74,7 @@ def test_grain_boundary_options_validate_themselves():
 
 def test_interface_rule_is_checked_and_refused_where_it_does_not_apply():
     lam = rve.laminate([(MATS[0], 0.5, 0.0), (MATS[1], 0.5, 0.0)])
-    with pytest.raises(ValueError, match="`interface` must be one of 'series', 'arithmetic', 'harmonic'"):
+    with pytest.raises(ValueError, match="`interface` must be one of 'series', 'particle', 'arithmetic', 'harmonic'"):
         lattice.discretize(lam, "bcc", 4, interface="geometric")
     with pytest.raises(ValueError, match="does not apply to a homogeneous scene"):
         lattice.discretize(rve.homogeneous(MATS[0]), "bcc", 2, interface="harmonic")

@@ -245,11 +245,11 @@ def test_grain_boundary_options_are_rejected_for_global_lattice_scenes():
 
     for rule in ("min", "mean"):
         with pytest.raises(ValueError, match="applies only to polycrystals"):
-            discretize_rotated(rve.homogeneous(CU), "bcc", 2, boundaries={"rule": rule})
+            lattice.discretize(rve.homogeneous(CU), "bcc", 2, boundaries={"rule": rule})
         with pytest.raises(ValueError, match="applies only to polycrystals"):
-            discretize_rotated(rve.voxels(np.zeros((4, 4, 4), int), [CU]), "bcc", 4, boundaries={"rule": rule})
+            lattice.discretize(rve.voxels(np.zeros((4, 4, 4), int), [CU]), "bcc", 4, boundaries={"rule": rule})
     with pytest.raises(ValueError, match="does not apply to a homogeneous scene"):
-        discretize_rotated(rve.homogeneous(CU), "bcc", 2, interface="series")
+        lattice.discretize(rve.homogeneous(CU), "bcc", 2, interface="series")
 
 
 def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
@@ -418,7 +418,7 @@ def test_discretize_defaults_to_the_hydrostatic_balance_for_copper():
     irregular = m.info["irregular_mask"]
     assert np.all(irregular[m.bonds[changed]].any(axis=1))  # only bonds touching irregular particles
     with pytest.raises(ValueError, match="applies only to polycrystals"):
-        discretize_rotated(rve.homogeneous(CU), "bcc", boundaries={"compensation": "energy"})
+        lattice.discretize(rve.homogeneous(CU), "bcc", boundaries={"compensation": "energy"})
 
 
 def test_grain_amg_benchmark_measures_what_it_prints():
@@ -444,4 +444,4 @@ def test_gb_fill_gaps_must_be_a_bool(poly_model):
     with pytest.raises(TypeError, match="`fill_gaps` must be True, False or None"):
         discretize_rotated(p, "bcc", 8, boundaries={"fill_gaps": "yes"})
     with pytest.raises(ValueError, match="applies only to polycrystals"):
-        discretize_rotated(rve.homogeneous(CU), "bcc", 2, boundaries={"fill_gaps": True})
+        lattice.discretize(rve.homogeneous(CU), "bcc", 2, boundaries={"fill_gaps": True})

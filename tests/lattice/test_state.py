@@ -10,7 +10,7 @@ import rve
 from lattice import Evaluator
 from lattice.state import BondState, MechanicalState, connectivity, effective_parameters
 from solvers import StiffnessOperator, assemble_stiffness
-from tests.conftest import METALS, two_phase_labels
+from tests.conftest import METALS, two_phase_labels, discretize_rotated
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 
@@ -21,7 +21,7 @@ def _models():
     lab2 = two_phase_labels((8, 8), seed=5)
     yield "hex2-voxels", lattice.discretize(rve.voxels(lab2, MATS, plane="stress"), "hex", cells=8, shells=2)
     poly = rve.polycrystal(3, METALS["Cu"], seed=2)
-    yield "bcc-polycrystal", lattice.discretize(poly, "bcc", cells=5)
+    yield "bcc-polycrystal", discretize_rotated(poly, "bcc", cells=5)
 
 
 MODELS = dict(_models())

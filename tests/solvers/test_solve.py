@@ -83,11 +83,12 @@ def test_breakdown_is_reported_at_once(rng):
     model = _case("spd")
     flipped = dataclasses.replace(model, k=-model.k, tau=-model.tau)
     F = _load(model, rng)
-    with pytest.raises(ConvergenceError, match="non-positive curvature") as err:
+    with pytest.raises(ConvergenceError, match="curvature p.K p = .*the stiffness is indefinite") as err:
         solve(flipped, F, method="cg", preconditioner="none", rtol=1e-9, maxiter=10_000)
     assert "iteration 1 " in str(err.value)
     _, info = solve(flipped, F, method="cg", preconditioner="none", rtol=1e-9, check=False)
     assert info.breakdown is not None and info.breakdown[1] <= 0 and info.n_iter == 1 and not info.converged
+    assert info.breakdown[2] < -0.1  # relative curvature: a negative-energy direction, not round-off
 
 
 @pytest.mark.parametrize("kw, match", [
