@@ -13,7 +13,11 @@ For a linear (possibly damaged) RVE with secant stiffness ``C`` (``sigma = C e``
     [G; Q C] e_hat = [g; q],
 
 a small dense ``nv x nv`` system; it is singular when the RVE cannot carry the path any more
-(e.g. a crack cutting the box normal to a uniaxial stress): that is complete failure. Because the
+(e.g. a crack cutting the box normal to a uniaxial stress): that is complete failure. Its rows mix
+dimensionless strain rows with stress rows in the unit of ``C``, so singularity is judged on the
+stress block alone (``LoadPath.direction``), relative to a stiffness scale: the same in any unit.
+Every constructor refuses NaN, infinite, bool and string values, wrong sizes and bad Voigt indices,
+naming the argument (``TypeError`` for a wrong type, ``InputError`` for a wrong value). Because the
 rows of ``Q`` span the complement of the rows of ``G`` under the work pairing ``sigma . e``, a
 change ``de`` at fixed ``lambda`` (``G de = 0``, so ``de = Q^T beta``) does the work
 ``sigma . de = lambda q . beta`` per unit volume: zero when the stress constraints are homogeneous
@@ -43,23 +47,37 @@ the free strain components ``beta`` of ``e = lambda e_G + Q^T beta`` (``LoadPath
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from rve._validation import as_real_array
 from rve.errors import InputError
+
+from ._validation import as_choice, as_finite, as_flag, as_vector
 
 __all__ = ["LoadPath", "uniaxial_stress", "uniaxial_strain", "shear", "strain_path", "stress_path", "mixed",
            "LOADS", "load_path", "voigt_index"]
 
-#: Condition number above which ``[G; Q C]`` counts as singular (the RVE cannot carry the path).
+#: ``[G; Q C]`` counts as singular (the RVE cannot carry the path) when the smallest singular value
+#: of its stress block ``P C P^T`` (``P`` an orthonormal basis of the rows of ``Q``) is at most
+#: ``1 / SINGULAR_COND`` times the larger of its largest one and the caller's stiffness ``scale``
+#: (``LoadPath.direction``): a dimensionless test, the same in Pa, GPa or any unit.
 SINGULAR_COND = 1e12
 
 
-def _nv(dim: int) -> int:
+def _as_dim(dim) -> int:
+    if isinstance(dim, (bool, np.bool_)) or not isinstance(dim, numbers.Integral):
+        raise TypeError(f"`dim` must be the integer 2 or 3; got {type(dim).__name__} {dim!r}.")
     if dim not in (2, 3):
         raise InputError(f"`dim` must be 2 or 3; got {dim!r}.")
-    return 6 if dim == 3 else 3
+    return int(dim)
+
+
+def _nv(dim: int) -> int:
+    return 6 if _as_dim(dim) == 3 else 3
 
 
 def _stress_dyad(n: np.ndarray) -> np.ndarray:
@@ -77,10 +95,54 @@ def _strain_dyad(n: np.ndarray) -> np.ndarray:
 
 
 def _unit(direction, dim: int) -> np.ndarray:
-    n = np.asarray(direction, dtype=float).ravel()
-    if n.size != dim or not np.all(np.isfinite(n)) or np.linalg.norm(n) == 0:
-        raise InputError(f"`direction` must be a nonzero {dim}-vector; got {direction!r}.")
-    return n / np.linalg.norm(n)
+    n = as_vector(direction, "direction", dim)
+    with np.errstate(over="ignore", under="ignore"):
+        norm = float(np.linalg.norm(n))
+        if np.any(n) and not 0 < norm < np.inf:  # |n|^2 over- or underflows: scale first
+            n = n / np.abs(n).max()
+            norm = float(np.linalg.norm(n))
+    if not norm > 0:
+        raise InputError(f"`direction` must be a nonzero {dim}-vector; got {np.asarray(direction).tolist()}.")
+    return n / norm
+
+
+def _rows(value, name: str, nv: int) -> np.ndarray:
+    """Constraint rows: a (k, nv) array, one row as an (nv,) vector, or an empty sequence (k = 0)."""
+    a = as_real_array(value, name, finite=False)
+    if a.size == 0:
+        return np.zeros((0, nv))
+    if a.ndim == 1 and a.size == nv:
+        a = a[None, :]
+    if a.ndim != 2 or a.shape[1] != nv:
+        raise InputError(f"`{name}` must have shape (k, {nv}) (one Voigt row per constraint); got shape {a.shape}.")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"`{name}` must be finite; got {a.tolist()}.")
+    return a
+
+
+def _values(value, name: str) -> np.ndarray:
+    a = as_real_array(value, name, finite=False)
+    if a.ndim > 1:
+        raise InputError(f"`{name}` must be a 1-D sequence (one value per constraint row); got shape {a.shape}.")
+    a = a.ravel()
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"`{name}` must be finite; got {a.tolist()}.")
+    return a
+
+
+def _voigt_vector(value, name: str, dim) -> tuple[np.ndarray, int]:
+    """A Voigt vector (6 components in 3D, 3 in 2D) and its dimension (``dim`` None: from the size)."""
+    v = as_vector(value, name)
+    if dim is None:
+        if v.size not in (3, 6):
+            raise InputError(f"`{name}` must be a Voigt vector with 6 (3D) or 3 (2D) components; got {v.size}.")
+        dim = 3 if v.size == 6 else 2
+    nv = _nv(dim)
+    if v.size != nv:
+        raise InputError(f"`{name}` must have {nv} Voigt components in {dim}D; got {v.size}.")
+    if not np.any(v):
+        raise InputError(f"`{name}` must be nonzero (a path must load something); got {v.tolist()}.")
+    return v, dim
 
 
 def _complement(rows: np.ndarray, nv: int) -> np.ndarray:
@@ -105,24 +167,31 @@ class LoadPath:
     info: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        nv = _nv(self.dim)
-        G = np.atleast_2d(np.asarray(self.G, float)).reshape(-1, nv)
-        Q = np.asarray(self.Q, float).reshape(-1, nv)
-        g = np.asarray(self.g, float).ravel()
-        q = np.asarray(self.q, float).ravel()
+        if not isinstance(self.name, str) or not self.name:
+            raise TypeError(f"`name` must be a non-empty string; got {self.name!r}.")
+        dim = _as_dim(self.dim)
+        nv = _nv(dim)
+        if not isinstance(self.info, Mapping):
+            raise TypeError(f"`info` must be a mapping (dict); got {type(self.info).__name__}.")
+        G, Q = _rows(self.G, "G", nv), _rows(self.Q, "Q", nv)
+        g, q = _values(self.g, "g"), _values(self.q, "q")
         if g.size != G.shape[0] or q.size != Q.shape[0]:
             raise InputError(f"`g` must have one value per row of `G` and `q` one per row of `Q`; got "
                              f"{g.size}/{G.shape[0]} and {q.size}/{Q.shape[0]}.")
         if G.shape[0] + Q.shape[0] != nv:
-            raise InputError(f"a path needs {nv} constraints in {self.dim}D (strain rows + stress rows); got "
+            raise InputError(f"a path needs {nv} constraints in {dim}D (strain rows `G` + stress rows `Q`); got "
                              f"{G.shape[0]} + {Q.shape[0]}.")
         M = np.vstack([G, Q])
-        if np.linalg.matrix_rank(M) != nv:
-            raise InputError("the strain and stress constraint rows of the path must be linearly independent.")
-        if G.size and Q.size and np.abs(Q @ G.T).max() > 1e-12 * max(np.abs(G).max(), 1.0) * max(np.abs(Q).max(), 1.0):
+        norms = np.linalg.norm(M, axis=1)
+        # rank of the row-normalized rows: independent of the scale of either block
+        if np.any(norms == 0) or np.linalg.matrix_rank(M / norms[:, None]) != nv:
+            raise InputError("the strain rows `G` and stress rows `Q` of the path must be nonzero and linearly "
+                             "independent.")
+        if G.size and Q.size and np.abs(Q @ G.T).max() > 1e-12 * np.abs(G).max() * np.abs(Q).max():
             raise InputError("the stress rows `Q` must be orthogonal to the strain rows `G` (work-conjugate control).")
         if not (np.any(g != 0) or np.any(q != 0)):
             raise InputError("the path must load something: `g` and `q` are all zero.")
+        object.__setattr__(self, "dim", dim)
         for name, a in (("G", G), ("g", g), ("Q", Q), ("q", q)):
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -136,17 +205,34 @@ class LoadPath:
         """True for a pure strain path: ``e_hat`` does not depend on the damage (one RHS per state)."""
         return self.Q.shape[0] == 0
 
-    def direction(self, C: np.ndarray | None = None) -> np.ndarray | None:
-        """``e_hat`` with ``[G; Q C] e_hat = [g; q]``; None when that system is singular (failure)."""
+    def direction(self, C: np.ndarray | None = None, scale: float | None = None) -> np.ndarray | None:
+        """``e_hat`` with ``[G; Q C] e_hat = [g; q]``; None when that system is singular (failure).
+
+        Writing ``e = G^T a + P^T b`` (``P`` an orthonormal basis of the rows of ``Q``, which span
+        the complement of those of ``G``), the strain rows fix ``a`` and the stress rows leave
+        ``Q C P^T b = q - Q C G^T a``: the system is singular exactly when the stress block
+        ``S = P C P^T`` is. It counts as singular when ``s_min(S) <= max(s_max(S), scale) /
+        SINGULAR_COND``; ``scale`` (a stiffness in the unit of ``C``, e.g. that of the intact RVE)
+        makes a one-row block testable too. Both sides scale with ``C``: the test does not depend on
+        the unit of the stiffness (the rows of ``G`` are dimensionless, those of ``Q C`` are not).
+        """
         if self.strain_controlled:
             return np.linalg.solve(self.G, self.g)
         if C is None:
             raise InputError(f"the {self.name} path needs the secant stiffness `C`.")
-        M = np.vstack([self.G, self.Q @ np.asarray(C, float)])
-        rhs = np.concatenate([self.g, self.q])
-        if not np.all(np.isfinite(M)) or np.linalg.cond(M) > SINGULAR_COND:
+        C = np.asarray(C, float)
+        if C.shape != (self.nv, self.nv):
+            raise InputError(f"`C` must be the ({self.nv}, {self.nv}) Voigt stiffness of a {self.dim}D RVE; got "
+                             f"shape {C.shape}.")
+        if not np.all(np.isfinite(C)):
             return None
-        return np.linalg.solve(M, rhs)
+        P = _complement(self.G, self.nv)
+        s = np.linalg.svd(P @ C @ P.T, compute_uv=False)
+        ref = s[0] if scale is None else max(s[0], float(scale))
+        if not s[-1] > ref / SINGULAR_COND:
+            return None
+        M = np.vstack([self.G, self.Q @ C])
+        return np.linalg.solve(M, np.concatenate([self.g, self.q]))
 
     def strain_basis(self) -> tuple[np.ndarray, np.ndarray]:
         """``(e_G, Q)`` with every strain of the path at load ``lambda`` written ``e = lambda e_G + Q^T beta``.
@@ -178,9 +264,9 @@ def uniaxial_stress(direction, dim: int = 3, *, compression: bool = False) -> Lo
     """Uniaxial stress along ``direction``, controlled by the axial strain ``n.eps.n``; other stresses zero."""
     nv = _nv(dim)
     n = _unit(direction, dim)
+    sign = -1.0 if as_flag(compression, "compression") else 1.0
     N = _stress_dyad(n)
     Q = _complement(N[None, :], nv)
-    sign = -1.0 if compression else 1.0
     return LoadPath("uniaxial-stress", dim, N[None, :], [sign], Q, np.zeros(nv - 1),
                     {"direction": n.tolist(), "text": f"uniaxial {'compression' if compression else 'tension'} "
                      f"(stress) along {np.round(n, 6).tolist()}"})
@@ -190,59 +276,82 @@ def uniaxial_strain(direction, dim: int = 3, *, compression: bool = False) -> Lo
     """Uniaxial strain ``e = lambda n (x) n`` (all other strains zero)."""
     nv = _nv(dim)
     n = _unit(direction, dim)
-    sign = -1.0 if compression else 1.0
+    sign = -1.0 if as_flag(compression, "compression") else 1.0
     return LoadPath("uniaxial-strain", dim, np.eye(nv), sign * _strain_dyad(n), np.zeros((0, nv)), [],
                     {"direction": n.tolist(), "text": f"uniaxial strain along {np.round(n, 6).tolist()}"})
 
 
+def _axis(value, name: str, dim: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"`{name}` must be an axis index (an integer 0..{dim - 1}); got {type(value).__name__} "
+                        f"{value!r}.")
+    if not 0 <= value < dim:
+        raise InputError(f"`{name}` must be an axis index 0..{dim - 1} in {dim}D; got {value}.")
+    return int(value)
+
+
 def voigt_index(i: int, j: int, dim: int) -> int:
     """Voigt index of the tensor component (i, j) (order 11, 22, 33, 23, 13, 12; 2D: 11, 22, 12)."""
+    dim = _as_dim(dim)
+    i, j = _axis(i, "i", dim), _axis(j, "j", dim)
     pairs = [(0, 0), (1, 1), (2, 2), (1, 2), (0, 2), (0, 1)] if dim == 3 else [(0, 0), (1, 1), (0, 1)]
-    key = (min(i, j), max(i, j))
-    if key not in pairs:
-        raise InputError(f"component ({i}, {j}) does not exist in {dim}D.")
-    return pairs.index(key)
+    return pairs.index((min(i, j), max(i, j)))
 
 
 def shear(i: int = 0, j: int = 1, dim: int = 3) -> LoadPath:
     """Simple shear strain ``gamma_ij = lambda`` (engineering), all other strains zero."""
-    if i == j:
-        raise InputError(f"a shear needs two different axes; got ({i}, {j}).")
     nv = _nv(dim)
+    k = voigt_index(i, j, dim)
+    if i == j:
+        raise InputError(f"a shear needs two different axes `i` and `j`; got ({i}, {j}).")
     E = np.zeros(nv)
-    E[voigt_index(i, j, dim)] = 1.0
+    E[k] = 1.0
     return LoadPath("shear", dim, np.eye(nv), E, np.zeros((0, nv)), [], {"text": f"shear gamma_{i + 1}{j + 1}"})
 
 
 def strain_path(E, dim: int | None = None) -> LoadPath:
-    """Proportional strain path ``e = lambda E`` (Voigt, engineering shear)."""
-    E = np.asarray(E, float).ravel()
-    dim = {6: 3, 3: 2}.get(E.size) if dim is None else dim
-    if dim is None or E.size != _nv(dim):
-        raise InputError(f"`E` must be a Voigt strain with 6 (3D) or 3 (2D) components; got {E.size}.")
+    """Proportional strain path ``e = lambda E`` (Voigt, engineering shear); ``dim`` None: from the size of ``E``."""
+    E, dim = _voigt_vector(E, "E", dim)
     return LoadPath("strain", dim, np.eye(E.size), E, np.zeros((0, E.size)), [], {"text": f"strain path {E.tolist()}"})
 
 
 def stress_path(S, dim: int | None = None) -> LoadPath:
     """Proportional stress path ``sigma = s S``, controlled by the conjugate strain ``S . e = lambda``."""
-    S = np.asarray(S, float).ravel()
-    dim = {6: 3, 3: 2}.get(S.size) if dim is None else dim
-    if dim is None or S.size != _nv(dim) or not np.any(S):
-        raise InputError(f"`S` must be a nonzero Voigt stress with 6 (3D) or 3 (2D) components; got {S.tolist()}.")
+    S, dim = _voigt_vector(S, "S", dim)
     Q = _complement(S[None, :], S.size)
     return LoadPath("stress", dim, S[None, :], [1.0], Q, np.zeros(S.size - 1), {"text": f"stress path {S.tolist()}"})
+
+
+def _components(values, name: str, nv: int) -> dict:
+    """``{voigt index: finite value}`` from a mapping with integer keys 0..nv-1."""
+    if not isinstance(values, Mapping):
+        raise TypeError(f"`{name}` must be a dict {{Voigt index: value}}; got {type(values).__name__} {values!r}.")
+    out = {}
+    for key, v in values.items():
+        if isinstance(key, (bool, np.bool_)) or not isinstance(key, numbers.Integral):
+            raise TypeError(f"`{name}` keys must be Voigt indices (integers 0..{nv - 1}); got {type(key).__name__} "
+                            f"{key!r}.")
+        if not 0 <= key < nv:
+            raise InputError(f"`{name}` keys must be Voigt indices 0..{nv - 1}; got {key}.")
+        out[int(key)] = as_finite(v, f"{name}[{key}]")
+    return out
 
 
 def mixed(strain: dict, stress: dict, dim: int = 3) -> LoadPath:
     """Mixed control per Voigt component: ``e_i = lambda strain[i]``, ``sigma_j = lambda stress[j]``.
 
-    Every Voigt index 0..nv-1 must appear in exactly one of the two dicts.
+    Every Voigt index 0..nv-1 must appear in exactly one of the two dicts, and at least one value
+    must be nonzero. Stress values are in the unit of the stiffness (Pa), per unit load.
     """
     nv = _nv(dim)
+    strain, stress = _components(strain, "strain", nv), _components(stress, "stress", nv)
     keys = sorted(list(strain) + list(stress))
     if keys != list(range(nv)):
         raise InputError(f"`strain` and `stress` must together name each Voigt index 0..{nv - 1} once; got "
                          f"strain {sorted(strain)} and stress {sorted(stress)}.")
+    if not any(list(strain.values()) + list(stress.values())):
+        raise InputError(f"`strain` and `stress` must not all be zero (a path must load something); got strain "
+                         f"{strain} and stress {stress}.")
     I = np.eye(nv)
     si, ti = sorted(strain), sorted(stress)
     return LoadPath("mixed", dim, I[si], [strain[i] for i in si], I[ti], [stress[i] for i in ti],
@@ -253,9 +362,20 @@ LOADS = ("uniaxial-stress", "uniaxial-strain", "shear", "hydrostatic")
 
 
 def load_path(name: str, dim: int, direction=None, *, compression: bool = False) -> LoadPath:
-    """Build a named path (the CLI's ``--load``): one of ``LOADS``."""
-    if name not in LOADS:
-        raise InputError(f"`load` must be one of {', '.join(map(repr, LOADS))}; got {name!r}.")
+    """Build a named path (the CLI's ``--load``): one of ``LOADS``.
+
+    ``direction`` (default the first axis) applies to the uniaxial loads only; 'shear' (gamma_12)
+    and 'hydrostatic' refuse one, and 'shear' refuses ``compression`` (the sign of a shear is a
+    choice of axes, not a compression).
+    """
+    name = as_choice(name, "load", LOADS)
+    nv = _nv(dim)
+    compression = as_flag(compression, "compression")
+    if direction is not None and name in ("shear", "hydrostatic"):
+        raise InputError(f"`direction` does not apply to the {name!r} load; got {direction!r}. Drop it, or use "
+                         "'uniaxial-stress' / 'uniaxial-strain'.")
+    if name == "shear" and compression:
+        raise InputError("`compression` does not apply to the 'shear' load; got True.")
     if direction is None:
         direction = np.eye(dim)[0]
     if name == "uniaxial-stress":
@@ -264,7 +384,6 @@ def load_path(name: str, dim: int, direction=None, *, compression: bool = False)
         return uniaxial_strain(direction, dim, compression=compression)
     if name == "shear":
         return shear(0, 1, dim)
-    nv = _nv(dim)
     E = np.zeros(nv)
     E[:dim] = -1.0 if compression else 1.0
     return strain_path(E, dim)
