@@ -73,10 +73,12 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
+from rve._validation import as_real_array
 from rve.errors import InputError
 from rve.materials import Material
 
@@ -102,10 +104,9 @@ def _positive_values(name: str, value) -> float | tuple:
         if not (math.isfinite(v) and v > 0):
             raise InputError(f"`{name}` must be a positive finite number; got {value!r}.")
         return v
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise TypeError(f"`{name}` must be a number or a sequence of numbers; got {type(value).__name__}.") from None
+    if isinstance(value, (str, bytes)):
+        raise TypeError(f"`{name}` must be a number or a sequence of numbers; got {type(value).__name__} {value!r}.")
+    arr = as_real_array(value, name, finite=False)  # refuses bools, strings and ragged nesting, naming `name`
     if arr.ndim != 1 or arr.size == 0:
         raise InputError(f"`{name}` must be a number or a 1-D sequence (one value per direction group); got shape {arr.shape}.")
     if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
@@ -187,15 +188,27 @@ class TensileStrength:
         object.__setattr__(self, "sigma_t", _positive_values("sigma_t", self.sigma_t))
         if not isinstance(self.sigma_t, float):
             raise InputError(f"`sigma_t` must be one number [Pa]; got {self.sigma_t!r}.")
-        if self.measure not in MEASURES:
+        if not isinstance(self.measure, str) or self.measure not in MEASURES:
             raise InputError(f"`measure` must be one of {', '.join(map(repr, MEASURES))}; got {self.measure!r}.")
         if self.direction is not None:
-            d = np.asarray(self.direction, dtype=float)
-            if d.ndim != 1 or d.size not in (2, 3) or not np.all(np.isfinite(d)) or np.linalg.norm(d) == 0:
-                raise InputError(f"`direction` must be a nonzero 2- or 3-vector; got {self.direction!r}.")
-            object.__setattr__(self, "direction", tuple(float(x) for x in d / np.linalg.norm(d)))
+            d = as_real_array(self.direction, "direction", finite=False)  # no bools or strings
+            if d.ndim != 1 or d.size not in (2, 3) or not np.all(np.isfinite(d)) or not np.any(d):
+                raise InputError(f"`direction` must be a nonzero finite 2- or 3-vector; got {self.direction!r}.")
+            with np.errstate(over="ignore", under="ignore"):
+                norm = float(np.linalg.norm(d))
+                if not 0 < norm < np.inf:  # |d|^2 over- or underflows: scale first
+                    d = d / np.abs(d).max()
+                    norm = float(np.linalg.norm(d))
+            object.__setattr__(self, "direction", tuple(float(x) for x in d / norm))
         if self.ratios is not None:
             object.__setattr__(self, "ratios", _positive_values("ratios", self.ratios))
+
+
+#: Smallest Weibull modulus. The factors ``(-ln U)^(1/m) / Gamma(1 + 1/m)`` span ``(2^-53)^(1/m)`` to
+#: ``36.7^(1/m)`` over the float64 uniforms: at m = 0.1 from 1e-167 to 1e9 (representable), while below
+#: m ~ 0.0058 ``Gamma(1 + 1/m)`` overflows and below m ~ 0.05 the smallest factors underflow to zero.
+#: Moduli of brittle solids are ~1-50.
+WEIBULL_MIN_MODULUS = 0.1
 
 
 @dataclass(frozen=True, slots=True)
@@ -204,19 +217,36 @@ class Weibull:
 
     ``x_b = (-ln U_b)^(1/modulus) / Gamma(1 + 1/modulus)`` with ``U_b`` uniform, drawn in bond order
     from ``numpy.random.default_rng(seed)``.
+
+    Parameters
+    ----------
+    modulus : Weibull modulus, a finite number >= ``WEIBULL_MIN_MODULUS`` (0.1); large: little scatter.
+    seed : non-negative integer (explicit, for reproducible thresholds).
     """
 
     modulus: float
     seed: int
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "modulus", _positive_values("modulus", self.modulus))
-        if not isinstance(self.modulus, float):
-            raise InputError(f"`modulus` must be one number; got {self.modulus!r}.")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)):
-            raise TypeError(f"`seed` must be an integer (explicit, for reproducible thresholds); got {self.seed!r}.")
+        if isinstance(self.modulus, (bool, np.bool_)) or not isinstance(self.modulus, numbers.Real):
+            raise TypeError(f"`modulus` must be one number; got {type(self.modulus).__name__} {self.modulus!r}.")
+        m = float(self.modulus)
+        if not (math.isfinite(m) and m >= WEIBULL_MIN_MODULUS):
+            raise InputError(f"`modulus` must be a finite number >= {WEIBULL_MIN_MODULUS} (below it the factors "
+                             f"overflow or underflow float64); got {self.modulus!r}.")
+        object.__setattr__(self, "modulus", m)
+        if isinstance(self.seed, (bool, np.bool_)) or not isinstance(self.seed, numbers.Integral):
+            raise TypeError(f"`seed` must be an integer (explicit, for reproducible thresholds); got "
+                            f"{type(self.seed).__name__} {self.seed!r}.")
+        if self.seed < 0:
+            raise InputError(f"`seed` must be a non-negative integer; got {self.seed}.")
 
     def factors(self, m: int) -> np.ndarray:
+        """(m,) factors of mean 1, the same for the same ``seed``."""
+        if isinstance(m, (bool, np.bool_)) or not isinstance(m, numbers.Integral):
+            raise TypeError(f"`m` must be a number of bonds (an integer >= 0); got {type(m).__name__} {m!r}.")
+        if m < 0:
+            raise InputError(f"`m` must be a number of bonds (an integer >= 0); got {m}.")
         rng = np.random.default_rng(int(self.seed))
         u = rng.random(m)
         return (-np.log1p(-u)) ** (1.0 / self.modulus) / math.gamma(1.0 + 1.0 / self.modulus)
@@ -236,8 +266,9 @@ def _check_criterion(name: str, c, allow_none: bool = False):
 def _check_explicit(name: str, c) -> None:
     """An interface or grain-boundary value: one explicit threshold (no phase material to calibrate on)."""
     if not isinstance(c, (CriticalStretch, CriticalForce)):
-        raise TypeError(f"`{name}` must be a rule name or a CriticalStretch / CriticalForce with one value; "
-                        f"got {type(c).__name__}.")
+        alternative = "a rule name" if name == "interface" else "None (the interface rule)"
+        raise TypeError(f"`{name}` must be {alternative} or a CriticalStretch / CriticalForce with one value; "
+                        f"got {type(c).__name__} {c!r}.")
     if not isinstance(c.values_scalar(), float):
         raise InputError(f"`{name}` must have one threshold (bonds between phases or grains have no common "
                          f"material frame for per-group values); got {c.values_scalar()!r}.")
@@ -249,12 +280,17 @@ class FailureCriteria:
 
     Parameters
     ----------
-    phases : one criterion for every phase, or a sequence with one per phase of the scene (None
-        for a void phase, which has no bonds).
+    phases : one criterion for every phase, or a sequence with exactly one per phase of the scene
+        (grains of a polycrystal count as phases; None for a void phase, which has no bonds).
+        :func:`bond_thresholds` refuses a sequence of another length.
     interface : bonds between two phases (``ParticleModel.kind == 1``): 'arithmetic' (default),
         'harmonic', 'weaker' (the smaller end threshold) or an explicit criterion.
     grain_boundary : criterion of grain-boundary bonds (``kind == 2``); None: the interface rule.
     disorder : optional :class:`Weibull` disorder applied to every threshold.
+
+    An explicit ``grain_boundary`` or ``interface`` criterion on a model without bonds of that kind
+    is not used: :func:`bond_thresholds` warns (``UserWarning``) rather than refuse, so that one set
+    of criteria serves a sweep that includes single-grain or single-phase models.
     """
 
     phases: object
@@ -396,22 +432,61 @@ def calibrate_threshold(strength: TensileStrength, material, structure: str, *, 
     return CriticalForce(float(values[0]) if np.all(values == values[0]) else tuple(values))
 
 
-def _phase_materials(materials, n_phases: int):
+def _n_phases(model: ParticleModel) -> int:
+    """Phases of the scene ``model`` was built from (grains of a polycrystal), voids and phases
+    without particles included; ``phase.max() + 1`` for a model without a build report."""
+    info = model.info
+    present = int(model.phase.max()) + 1 if model.n_particles else 0
+    for key in ("phase_fractions_discrete", "grain_particles"):  # one-lattice builds; grain builds
+        if info.get(key) is not None and len(info[key]):
+            return max(len(info[key]), present)
+    return present
+
+
+def _phase_materials(materials, n_ph: int):
     if materials is None:
         return None
+    what = "`materials`"
     if hasattr(materials, "phases"):  # a scene
+        what = f"the scene `materials` ({type(materials).__name__})"
         materials = [None if p is None else p.material for p in materials.phases]
+    if isinstance(materials, (Material, str)) or not hasattr(materials, "__iter__"):
+        raise TypeError(f"`materials` must be the scene or a sequence of one Material (or None) per phase; got "
+                        f"{type(materials).__name__}.")
     mats = list(materials)
     for i, mt in enumerate(mats):
         if mt is not None and not isinstance(mt, Material):
             raise TypeError(f"`materials[{i}]` must be a Material or None; got {type(mt).__name__}.")
+    if len(mats) != n_ph:
+        raise InputError(f"{what} must give one material per phase of the model ({n_ph}); got {len(mats)}. Pass the "
+                         "scene the model was built from.")
     return mats
+
+
+def _check_counts(model: ParticleModel, criteria: FailureCriteria, n_ph: int) -> None:
+    """Refuse per-phase criteria that do not match the model; warn about explicit criteria for bond
+    kinds the model does not have (they are not used)."""
+    if isinstance(criteria.phases, tuple) and len(criteria.phases) != n_ph:
+        raise InputError(f"`phases` must give one criterion per phase of the model, which has {n_ph} phase(s) (grains "
+                         f"of a polycrystal count as phases); got {len(criteria.phases)}. Give {n_ph}, or one "
+                         "criterion for all.")
+    kinds = np.bincount(model.kind, minlength=3) if model.n_bonds else np.zeros(3, int)
+    unused = []
+    if criteria.grain_boundary is not None and kinds[BOND_GRAIN_BOUNDARY] == 0:
+        unused.append(("grain_boundary", "grain-boundary bonds"))
+    uses_iface = kinds[BOND_INTERFACE] > 0 or (criteria.grain_boundary is None and kinds[BOND_GRAIN_BOUNDARY] > 0)
+    if not isinstance(criteria.interface, str) and not uses_iface:
+        unused.append(("interface", "interface bonds (nor grain-boundary bonds that follow the interface criterion)"))
+    for name, what in unused:
+        warnings.warn(f"the criterion `{name}` is set but not used: the {model.structure} model has no {what}. Drop "
+                      "it, or check that this is the model you meant.", UserWarning, stacklevel=4)
 
 
 def _group_table(model: ParticleModel, criteria: FailureCriteria, materials) -> np.ndarray:
     """(n_phases, n_groups) thresholds of bulk bonds, material-frame groups."""
     st = get_structure(model.structure, model.shells)
-    n_ph = int(model.phase.max()) + 1 if model.n_particles else 0
+    n_ph = _n_phases(model)
+    _check_counts(model, criteria, n_ph)
     mats = _phase_materials(materials, n_ph)
     table = np.full((n_ph, st.n_groups), np.nan)
     cache: dict = {}
@@ -464,8 +539,16 @@ def bond_thresholds(model: ParticleModel, criteria: FailureCriteria, materials=N
     Raises
     ------
     InputError
-        Negative springs in the model, a phase without criterion, a TensileStrength without
-        materials, per-group values of the wrong length.
+        Negative springs in the model, a phase without criterion, per-phase criteria or materials
+        whose number differs from the model's phases, a TensileStrength without materials,
+        per-group values of the wrong length.
+    TypeError
+        A model, criteria or materials of the wrong type.
+
+    Warns
+    -----
+    UserWarning
+        An explicit grain-boundary or interface criterion that no bond of the model uses.
     """
     if not isinstance(model, ParticleModel):
         raise TypeError(f"`model` must be a ParticleModel; got {type(model).__name__}.")
