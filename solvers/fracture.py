@@ -61,9 +61,20 @@ and never breaking) and counted in ``n_floating``.
 Stopping: complete failure ('failed') when the relaxed path stress falls to ``stop_ratio`` times
 the peak (a crack that cuts the box normal to a uniaxial stress opens at zero stress under the
 axial-strain control of ``uniaxial_stress``); 'cut' when the path system ``[G; Q C]`` becomes
-singular (only a purely stress-controlled ``mixed`` path can lose it); 'no-tension' when no intact
-bond is in tension (the path breaks nothing more, e.g. pure compression); 'limit' at
-``max_events`` / ``max_load`` / ``max_seconds``.
+singular (only a purely stress-controlled ``mixed`` path can lose it). Singular means that the
+smallest singular value of its stress block ``P C P^T`` is below ``1 / SINGULAR_COND`` (1e-12) times
+the larger of its largest one and the affine stiffness of the intact RVE on that block
+(``LoadPath.direction``): a dimensionless test, so that a material in Pa, GPa or any other unit,
+stiff or nearly incompressible, gives the same run. 'no-tension' when no intact bond is in tension
+(the path breaks nothing more, e.g. pure compression); 'limit' at ``max_events`` / ``max_load`` /
+``max_seconds``.
+
+Checkpoints (:func:`run` with ``checkpoint``, :func:`save_checkpoint`) hold the bond state, the
+responses, the preconditioner's build mask, the counters and the event records, with the problem's
+fingerprint and the settings that change the result (``FractureProblem.checkpoint_settings``); a
+resume refuses a checkpoint of another problem or other settings and a damaged file, naming what
+differs. A run stopped at a limit resumes under the current limits and then runs exactly as a run
+that was never stopped (the same curve and broken bonds, tested).
 
 Linear solver per round (measured in BENCHMARKS.md and benchmarks/results/strength_perf.md):
 sparse direct (``splu``, a new factorization per round, the unit responses) for 2D models up to
@@ -79,7 +90,9 @@ The CG stopping rule of the unit responses is ``||f - K w|| <= rtol max(||f||, f
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
 import time
 from dataclasses import dataclass, field, replace
@@ -87,19 +100,21 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from lattice.energy import Evaluator, voigt_size
-from lattice.failure import FailureCriteria, bond_measure, bond_thresholds, check_fracture_lattice
+from lattice.failure import MEASURES, FailureCriteria, bond_measure, bond_thresholds, check_fracture_lattice
 from lattice.model import BOND_KINDS, ParticleModel
 from lattice.state import BondState, connectivity
+from rve._validation import as_real_array
 from rve.errors import ConvergenceError, InputError
 
 from . import _kernels
-from .implicit import DIRECT_MAX_DOF, METHODS, _build_preconditioner, solve
-from .loading import LoadPath
+from ._validation import as_choice, as_count, as_flag, as_real_in
+from .implicit import DIRECT_MAX_DOF, METHODS, PRECONDITIONERS, _build_preconditioner, solve
+from .loading import LoadPath, _complement
 from .grain_preconditioner import GrainAMGPreconditioner
 from .preconditioners import FFTPreconditioner
 
 __all__ = ["FractureSettings", "FractureProblem", "FractureState", "Solution", "FractureResult", "init", "step", "run",
-           "strength", "save_checkpoint", "load_checkpoint", "STATUSES"]
+           "strength", "save_checkpoint", "load_checkpoint", "CheckpointError", "STATUSES"]
 
 #: Coarsest-level size (block rows) of the grain-AMG hierarchy built by the driver.
 AMG_MAX_COARSE = 64
@@ -134,7 +149,7 @@ _STATUS_TEXT = {
     "failed": "complete failure: the path stress fell below stop_ratio times the peak",
     "cut": "complete failure: the RVE can no longer carry the path (the crack cuts the box)",
     "no-tension": "no intact bond is in tension along this path: nothing (more) breaks",
-    "limit": "stopped at the user limit (max_events or max_load)",
+    "limit": "stopped at the user limit (max_events, max_load or max_seconds)",
 }
 
 
@@ -148,7 +163,9 @@ class FractureSettings:
         ``DIRECT_MAX_DOF`` DOFs and PCG otherwise (measured per solve, 1 thread, load 7: 2D 1,344 /
         3,680 DOF direct 0.10 / 0.32 s, PCG 0.09 / 0.31 s; 3D 384 / 1,296 DOF direct 0.09 / 0.42 s,
         PCG 0.04 / 0.06 s: a VCPM row has ~270 nonzeros in 3D, so SuperLU fills in fast).
-    preconditioner : for CG: 'auto' (= 'grain-amg') or a name of ``solvers.PRECONDITIONERS``.
+    preconditioner : for CG: 'auto' (= 'grain-amg') or a name of ``solvers.PRECONDITIONERS``
+        (checked: a misspelt name is refused with the closest valid one; it is refused with
+        ``method='direct'``, and at :func:`init` when 'auto' picks the direct solver).
         Measured on the 30-sphere composite, bcc, 10 cells, 83 warm-started solves: grain-AMG 20.9
         iterations per solve at rtol 1e-10 (15.5 at 1e-8), FFT 102 (70); grain-AMG is about twice as
         fast per solve despite its dearer cycle, and damage does not erode it (no rebuild needed).
@@ -161,7 +178,7 @@ class FractureSettings:
     max_events, max_load : user limits (None: no limit).
     rebuild_factor : rebuild a damage-dependent preconditioner when a solve needs more than this
         times the iterations of the first solve after the last build.
-    maxiter : CG iteration limit per solve (None: solvers.solve's default).
+    maxiter : CG iteration limit per solve (None: solvers.solve's default; CG only, as ``preconditioner``).
     rhs : right-hand sides per solve for a path with stress constraints: 'path' (one: the bordered
         system of the fluctuation and the free macroscopic strains, module docstring), 'unit' (the
         ``nv`` unit-strain responses and the secant ``C``) or 'auto' ('path' with CG, 'unit' with the
@@ -186,24 +203,31 @@ class FractureSettings:
     rhs: str = "auto"
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise InputError(f"`method` must be one of {', '.join(map(repr, METHODS))}; got {self.method!r}.")
-        if self.rhs not in RHS_MODES:
-            raise InputError(f"`rhs` must be one of {', '.join(map(repr, RHS_MODES))}; got {self.rhs!r}.")
-        for name, lo, hi in (("rtol", 0.0, 1e-2), ("tie_tol", 0.0, 0.5), ("stop_ratio", 0.0, 1.0)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (lo < v < hi):
-                raise InputError(f"`{name}` must be a number in ({lo}, {hi}); got {v!r}.")
-        if self.max_events is not None and (isinstance(self.max_events, bool) or not isinstance(self.max_events, int)
-                                            or self.max_events < 1):
-            raise InputError(f"`max_events` must be None or an integer >= 1; got {self.max_events!r}.")
-        if self.max_load is not None and not (isinstance(self.max_load, (int, float)) and self.max_load > 0):
-            raise InputError(f"`max_load` must be None or a positive number; got {self.max_load!r}.")
-        if self.threads not in (None, "auto") and (isinstance(self.threads, bool) or not isinstance(self.threads, int)
-                                                    or self.threads < 1):
-            raise InputError(f"`threads` must be None, 'auto' or an integer >= 1; got {self.threads!r}.")
-        if not (isinstance(self.rebuild_factor, (int, float)) and self.rebuild_factor >= 1):
-            raise InputError(f"`rebuild_factor` must be a number >= 1; got {self.rebuild_factor!r}.")
+        as_choice(self.method, "method", METHODS)
+        as_choice(self.preconditioner, "preconditioner", PRECONDITIONERS)
+        as_choice(self.rhs, "rhs", RHS_MODES)
+        for name, hi in (("rtol", 1e-2), ("tie_tol", 0.5), ("stop_ratio", 1.0)):
+            as_real_in(getattr(self, name), name, 0.0, hi)
+        as_real_in(self.rebuild_factor, "rebuild_factor", 1.0, lo_closed=True)
+        if self.max_events is not None:
+            as_count(self.max_events, "max_events")
+        if self.max_load is not None:
+            as_real_in(self.max_load, "max_load", 0.0)
+        if self.maxiter is not None:
+            as_count(self.maxiter, "maxiter")
+        if self.threads is not None and not (isinstance(self.threads, str) and self.threads == "auto"):
+            if isinstance(self.threads, str):
+                raise InputError(f"`threads` must be None, 'auto' or an integer >= 1; got {self.threads!r}.")
+            as_count(self.threads, "threads")
+        if self.method == "direct" and self.cg_options:
+            raise InputError(f"{' and '.join(self.cg_options)} apply only to method='cg'; got method='direct'. Drop "
+                             "them or use method='cg' (or 'auto').")
+
+    @property
+    def cg_options(self) -> list:
+        """The CG-only options set (never silently dropped by the direct solver)."""
+        return [f"`{n}`" for n, given in (("preconditioner", self.preconditioner != "auto"),
+                                          ("maxiter", self.maxiter is not None)) if given]
 
 
 class FractureProblem:
@@ -215,17 +239,11 @@ class FractureProblem:
 
     def __init__(self, model: ParticleModel, thresholds: np.ndarray, measure: str, path: LoadPath,
                  settings: FractureSettings):
-        if not isinstance(model, ParticleModel):
-            raise TypeError(f"`model` must be a ParticleModel; got {type(model).__name__}.")
-        if not isinstance(path, LoadPath):
-            raise TypeError(f"`path` must be a LoadPath (solvers.loading); got {type(path).__name__}.")
-        if path.dim != model.dim:
-            raise InputError(f"the path is {path.dim}D but the model is {model.dim}D.")
-        if not isinstance(settings, FractureSettings):
-            raise TypeError(f"`settings` must be a FractureSettings; got {type(settings).__name__}.")
-        t = np.asarray(thresholds, float)
-        if t.shape != (model.n_bonds,) or not np.all(np.isfinite(t) & (t > 0)):
-            raise InputError(f"`thresholds` must be {model.n_bonds} positive finite values (lattice.bond_thresholds).")
+        _check_model(model)
+        _check_path(path, model)
+        _check_settings(settings)
+        t = _check_thresholds(thresholds, model)
+        as_choice(measure, "measure", MEASURES)
         check_fracture_lattice(model.k, f"the {model.structure} model")
         self.model = model
         self.thresholds = t
@@ -248,6 +266,9 @@ class FractureProblem:
         if self.method == "cg":
             p = settings.preconditioner
             self.preconditioner_name = "grain-amg" if p == "auto" else p
+        if self.method == "direct" and settings.cg_options:
+            raise InputError(f"{' and '.join(settings.cg_options)} apply only to CG, but method='auto' picks the direct "
+                             f"solver for this {model.dim}D model of {free:,} DOFs; set method='cg' or drop them.")
         if settings.rhs == "path" and self.method != "cg":
             raise InputError("`rhs='path'` (one right-hand side per solve) needs method='cg'; use rhs='unit' or 'auto' "
                              "with the direct solver.")
@@ -261,6 +282,11 @@ class FractureProblem:
         #: scale of the stress-constraint residual (J): the affine stiffness of the intact RVE on the free strains
         self.beta_scale = (float(np.linalg.norm(self.Q @ (0.5 * (D0 + D0.T)) @ self.Q.T, 2))
                            if D0 is not None and self.Q.shape[0] else 0.0)
+        #: stiffness scale [Pa] of the singularity test of the path system (``LoadPath.direction``): the
+        #: affine stiffness of the intact RVE on the stress-controlled strains (unit-free, damage-free)
+        P = _complement(path.G, nv)
+        self.stiffness_scale = (float(np.linalg.norm(P @ (0.5 * (D0 + D0.T)) @ P.T, 2)) / model.volume
+                                if D0 is not None and P.shape[0] else None)
         self._pc = None
         self._pc_key = None
         self.fingerprint = _fingerprint(model, t, path)
@@ -313,10 +339,56 @@ class FractureProblem:
                             break
                 finally:
                     np.random.set_state(saved)
-            else:
+            elif self.preconditioner_name in ("amg", "jacobi", "none"):
                 self._pc = _build_preconditioner(self.preconditioner_name, self.model, free_dofs, fixed, bonds)
+            else:  # FractureSettings checks the name; a new entry of PRECONDITIONERS needs a branch here
+                raise InputError(f"`preconditioner` {self.preconditioner_name!r} is not supported by the fracture "
+                                 "driver; use 'grain-amg', 'fft', 'amg', 'jacobi' or 'none'.")
             self._pc_key = key
         return self._pc
+
+    def checkpoint_settings(self) -> dict:
+        """The options a checkpoint must share with the run that resumes it: they change the break
+        sequence (stop_ratio, tie_tol, measure), the solutions at the tolerance level (rtol, the solver,
+        the right-hand sides, the preconditioner and its rebuild rule) or the meaning of the solver state
+        the checkpoint holds. The limits (max_events, max_load, max_seconds), maxiter and threads may change."""
+        st = self.settings
+        return {"stop_ratio": st.stop_ratio, "tie_tol": st.tie_tol, "rtol": st.rtol, "rebuild_factor": st.rebuild_factor,
+                "method": self.method, "rhs": "path" if self.path_rhs else "unit",
+                "preconditioner": self.preconditioner_name, "measure": self.measure}
+
+
+def _check_model(model) -> None:
+    if not isinstance(model, ParticleModel):
+        hint = (" Discretize the scene first: `lattice.discretize(scene, 'bcc', cells=...)`, and pass the scene as "
+                "`materials`." if hasattr(model, "phases") else "")
+        raise TypeError(f"`model` must be a ParticleModel (lattice.discretize); got {type(model).__name__}.{hint}")
+
+
+def _check_path(path, model) -> None:
+    if not isinstance(path, LoadPath):
+        raise TypeError(f"`path` must be a LoadPath (solvers.loading, e.g. loading.uniaxial_stress([1, 0, 0])); got "
+                        f"{type(path).__name__}.")
+    if path.dim != model.dim:
+        raise InputError(f"`path` must be a {model.dim}D path for the {model.dim}D model; got a {path.dim}D path.")
+
+
+def _check_settings(settings) -> None:
+    if not isinstance(settings, FractureSettings):
+        hint = " Build it with `FractureSettings(**settings)`." if isinstance(settings, dict) else ""
+        raise TypeError(f"`settings` must be None or a FractureSettings; got {type(settings).__name__}.{hint}")
+
+
+def _check_thresholds(thresholds, model) -> np.ndarray:
+    t = as_real_array(thresholds, "thresholds", finite=False)
+    if t.shape != (model.n_bonds,):
+        raise InputError(f"`thresholds` must have shape ({model.n_bonds},) (one per bond, lattice.bond_thresholds); "
+                         f"got shape {t.shape}.")
+    if not np.all(np.isfinite(t) & (t > 0)):
+        bad = ~(np.isfinite(t) & (t > 0))
+        raise InputError(f"`thresholds` must be positive and finite; got {int(np.count_nonzero(bad))} other value(s), "
+                         f"e.g. {t[bad][:3].tolist()} at bonds {np.flatnonzero(bad)[:3].tolist()}.")
+    return t
 
 
 def _fingerprint(model, thresholds, path) -> str:
@@ -528,7 +600,7 @@ def _solve_unit(problem, ev, active, fixed, floating, prev, pc_built_on, pc_base
     else:
         X = dl @ g.T / V
         C = 0.5 * (X + X.T)
-        e_hat = problem.path.direction(C)
+        e_hat = problem.path.direction(C, scale=problem.stiffness_scale)
     sol = Solution(U, dl, g, C, e_hat, floating, int(info.n_iter), along_path=problem.path.strain_controlled)
     return sol.freeze(), pc_built_on, pc_base_iters, rebuilt
 
@@ -702,24 +774,46 @@ def init(model: ParticleModel, criteria, path: LoadPath, *, materials=None, sett
     path : ``solvers.loading.LoadPath`` of the model's dimension.
     materials : the scene, or one Material per phase (needed by TensileStrength criteria).
     settings : FractureSettings (defaults if None).
-    thresholds : (m,) thresholds overriding the criteria's (``criteria`` then names the measure).
+    thresholds : (m,) positive finite thresholds overriding the criteria's (``criteria`` then names
+        the measure, and ``materials`` must be None).
 
     Raises
     ------
+    TypeError
+        An argument of the wrong type (a scene instead of a model, a dict instead of
+        FractureSettings, ...), named in the message.
     InputError
-        Negative springs, a path of the wrong dimension, bad criteria, a path the intact RVE
-        cannot carry.
+        Negative springs, a path of the wrong dimension, bad criteria or thresholds, CG options
+        with the direct solver, a path the intact RVE cannot carry. All but the last before any solve.
     """
+    return _start(_problem(model, criteria, path, materials, settings, thresholds))
+
+
+def _problem(model, criteria, path, materials, settings, thresholds) -> FractureProblem:
+    """The :class:`FractureProblem` of the arguments of :func:`init` / :func:`run`, all checked first."""
+    _check_model(model)
+    _check_path(path, model)
     settings = FractureSettings() if settings is None else settings
+    _check_settings(settings)
     if thresholds is None:
         if not isinstance(criteria, FailureCriteria):
-            raise TypeError(f"`criteria` must be a FailureCriteria; got {type(criteria).__name__}.")
+            hint = " (a measure name needs explicit `thresholds`)" if isinstance(criteria, str) else ""
+            raise TypeError(f"`criteria` must be a FailureCriteria{hint}; got {type(criteria).__name__} {criteria!r}.")
         t, measure = bond_thresholds(model, criteria, materials), criteria.measure
     else:
-        if criteria not in ("stretch", "force"):
-            raise InputError(f"with explicit `thresholds`, `criteria` must name the measure 'stretch' or 'force'; got {criteria!r}.")
-        t, measure = np.asarray(thresholds, float), criteria
-    problem = FractureProblem(model, t, measure, path, settings)
+        if not isinstance(criteria, str) or criteria not in MEASURES:
+            raise InputError(f"with explicit `thresholds`, `criteria` must name the measure 'stretch' or 'force'; got "
+                             f"{criteria!r}.")
+        if materials is not None:
+            raise InputError("`materials` calibrates TensileStrength criteria and does not apply to explicit "
+                             "`thresholds`; drop it.")
+        t, measure = _check_thresholds(thresholds, model), criteria
+    return FractureProblem(model, t, measure, path, settings)
+
+
+def _start(problem: FractureProblem) -> FractureState:
+    """The unloaded state of ``problem`` (one solve of the unit responses)."""
+    model, path = problem.model, problem.path
     t0 = time.perf_counter()
     bonds = BondState.intact_all(model)
     solved, built, base, rebuilt = _solve_state(problem, bonds, None, None, 0, unit=True)
@@ -734,6 +828,8 @@ def init(model: ParticleModel, criteria, path: LoadPath, *, materials=None, sett
 
 def step(state: FractureState) -> FractureState:
     """One event: scale to the next critical load, break, avalanche at fixed load (module docstring)."""
+    if not isinstance(state, FractureState):
+        raise TypeError(f"`state` must be a FractureState (fracture.init); got {type(state).__name__}.")
     if state.done:
         return state
     t0 = time.perf_counter()
@@ -942,13 +1038,54 @@ def result(state: FractureState) -> FractureResult:
 
 # -- checkpoints -----------------------------------------------------------------------------------------
 
+#: Format of a checkpoint's metadata (``meta['version']``). Version 1 (no version key) stored no
+#: settings, so a resume cannot check them; version 2 stores ``FractureProblem.checkpoint_settings``.
+CHECKPOINT_VERSION = 2
+_CHECKPOINT_ARRAYS = ("intact", "broken_at", "responses", "beta", "path_solve", "pc_built_on", "meta")
+_META_COUNTS = ("event", "solves", "iterations", "pc_base_iters", "pc_builds")
+_META_NUMBERS = ("load", "peak", "wall_time", "initial_stiffness")
+#: Keys of an event record (``FractureState.rows``), as ``step`` writes them.
+_ROW_KEYS = ("event", "load", "stress_critical", "stress_relaxed", "strain_critical", "stress_voigt_critical",
+             "strain_relaxed", "stress_voigt_relaxed", "broken", "broken_total", "rounds", "energy_critical",
+             "energy_relaxed", "dissipated", "dissipated_total", "solves", "iterations", "n_floating", "first_bond",
+             "n_first")
+
+
+class CheckpointError(InputError):
+    """A checkpoint path or file that cannot be used: a directory, a missing directory, not a
+    checkpoint, damaged, or written for another problem or other settings (the message says which)."""
+
+
+def _checkpoint_path(path) -> str:
+    """``path`` as a string, refused when it is a directory or its directory does not exist."""
+    if isinstance(path, bytes) or not isinstance(path, (str, os.PathLike)):
+        raise TypeError(f"`checkpoint` must be a file path (str or os.PathLike); got {type(path).__name__} {path!r}.")
+    p = os.fspath(path)
+    if not p:
+        raise CheckpointError("`checkpoint` must be a file path; got ''.")
+    if os.path.isdir(p):
+        raise CheckpointError(f"`checkpoint` {p!r} is a directory; give a file in it, e.g. "
+                              f"{os.path.join(p, 'fracture.ckpt.npz')!r}.")
+    parent = os.path.dirname(os.path.abspath(p))
+    if not os.path.isdir(parent):
+        raise CheckpointError(f"`checkpoint` {p!r} is in a directory that does not exist ({parent!r}); create it "
+                              "first.")
+    return p
+
+
 def save_checkpoint(state: FractureState, path) -> None:
-    """Write ``state`` to ``path`` (.npz) atomically (a temporary file, then ``os.replace``)."""
-    path = os.fspath(path)
+    """Write ``state`` to ``path`` (.npz) atomically (a temporary file, then ``os.replace``).
+
+    A failed write (a full disk, an interruption) leaves ``path`` as it was and no temporary file.
+    """
+    if not isinstance(state, FractureState):
+        raise TypeError(f"`state` must be a FractureState; got {type(state).__name__}.")
+    path = _checkpoint_path(path)
     tmp = f"{path}.tmp-{os.getpid()}"
     meta = {
-        "fingerprint": state.problem.fingerprint, "load": state.load, "event": state.event, "status": state.status,
-        "peak": state.peak, "solves": state.solves, "iterations": state.iterations,
+        "version": CHECKPOINT_VERSION, "fingerprint": state.problem.fingerprint,
+        "settings": state.problem.checkpoint_settings(), "load": state.load, "event": state.event,
+        "status": state.status, "peak": state.peak, "solves": state.solves, "iterations": state.iterations,
         "pc_base_iters": state.pc_base_iters, "pc_builds": state.pc_builds, "wall_time": state.wall_time,
         "initial_stiffness": state.initial_stiffness, "rows": list(state.rows),
     }
@@ -957,25 +1094,153 @@ def save_checkpoint(state: FractureState, path) -> None:
               "beta": np.zeros(0) if beta is None else beta, "path_solve": np.array(beta is not None),
               "pc_built_on": state.pc_built_on if state.pc_built_on is not None else np.zeros(0, bool),
               "meta": np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)}
-    with open(tmp, "wb") as fh:
-        np.savez(fh, **arrays)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            np.savez(fh, **arrays)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.remove(tmp)
+        raise
+
+
+def _read_checkpoint(path: str) -> tuple[dict, dict]:
+    """The arrays and the metadata of the checkpoint file ``path``, checked for form (not for a problem)."""
+    def bad(what: str) -> CheckpointError:
+        return CheckpointError(f"the checkpoint {path!r} {what}; delete it, or start again without `resume`.")
+
+    if not os.path.isfile(path):
+        raise bad("is not a file")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except Exception:  # not a zip / .npy (numpy then suggests allow_pickle), truncated, unreadable
+        raise bad("is not a checkpoint (.npz) file written by solvers.fracture, or it is truncated") from None
+    if not isinstance(z, np.lib.npyio.NpzFile):
+        raise bad("holds one array (.npy), not a checkpoint (.npz)")
+    arrays = {}
+    with z:
+        required = [k for k in _CHECKPOINT_ARRAYS if k not in ("beta", "path_solve")]  # version 1 may lack these
+        missing = [k for k in required if k not in z.files]
+        if missing:
+            raise bad(f"lacks the array(s) {missing} (it has {sorted(z.files)})")
+        for k in _CHECKPOINT_ARRAYS:
+            if k not in z.files:
+                continue
+            try:
+                arrays[k] = z[k]
+            except ValueError as exc:
+                if "allow_pickle" in str(exc):
+                    raise bad(f"holds an object array {k!r} (pickled data, which is never loaded)") from None
+                raise bad(f"has a damaged array {k!r} ({exc})") from None
+            except Exception as exc:  # a bad CRC or a truncated member
+                raise bad(f"has a damaged array {k!r} ({type(exc).__name__}: {exc})") from None
+    raw = arrays["meta"]
+    try:
+        if raw.dtype != np.uint8 or raw.ndim != 1:
+            raise ValueError
+        meta = json.loads(raw.tobytes().decode("utf-8"))
+    except ValueError:  # includes UnicodeDecodeError and JSONDecodeError
+        raise bad("has unreadable metadata (`meta` must be JSON bytes)") from None
+    if not isinstance(meta, dict):
+        raise bad(f"has metadata of type {type(meta).__name__}, not a JSON object")
+    version = meta.get("version", 1)
+    if version not in (1, CHECKPOINT_VERSION):
+        raise bad(f"has format version {version!r}; this vcpm reads versions 1 and {CHECKPOINT_VERSION}")
+    keys = ("fingerprint", "status", "rows", *_META_COUNTS, *_META_NUMBERS) + (("settings",) if version > 1 else ())
+    missing = [k for k in keys if k not in meta]
+    if missing:
+        raise bad(f"lacks the metadata {missing}")
+    for k in _META_COUNTS:
+        if isinstance(meta[k], bool) or not isinstance(meta[k], int) or meta[k] < 0:
+            raise bad(f"has metadata `{k}` = {meta[k]!r}, not an integer >= 0")
+    for k in _META_NUMBERS:
+        v = meta[k]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (k != "initial_stiffness"
+                                                                                          and v < 0):
+            raise bad(f"has metadata `{k}` = {v!r}, not a finite number" + (" >= 0" if k != "initial_stiffness" else ""))
+    if not isinstance(meta["fingerprint"], str) or meta["status"] not in STATUSES:
+        raise bad(f"has metadata fingerprint {meta['fingerprint']!r} / status {meta['status']!r} of the wrong kind")
+    rows = meta["rows"]
+    if (not isinstance(rows, list) or len(rows) != meta["event"]
+            or not all(isinstance(r, dict) and all(k in r for k in _ROW_KEYS) for r in rows)):
+        raise bad(f"has {meta['event']} event(s) but not as many complete event records")
+    if version > 1 and not isinstance(meta["settings"], dict):
+        raise bad("has metadata `settings` that is not a table")
+    return arrays, meta
+
+
+def _check_checkpoint(path: str, arrays: dict, meta: dict, problem: FractureProblem) -> bool:
+    """Refuse a checkpoint of another problem or other settings, or with arrays that do not fit;
+    returns whether it holds a path solve."""
+    if meta["fingerprint"] != problem.fingerprint:
+        raise CheckpointError(f"the checkpoint {path!r} belongs to another model, criteria or path; delete it or "
+                              "start again without `resume`.")
+    if "settings" in meta:
+        now = problem.checkpoint_settings()
+        changed = [f"{k} = {meta['settings'].get(k)!r} in the checkpoint but {v!r} now" for k, v in now.items()
+                   if meta["settings"].get(k) != v]
+        if changed:
+            raise CheckpointError(f"the checkpoint {path!r} was written with other settings ({'; '.join(changed)}): "
+                                  "resume with the settings it was written with, or start again without `resume` "
+                                  "(limits such as max_events, max_load, max_seconds, maxiter and threads may change).")
+    m, n, d = problem.model.n_bonds, problem.model.n_particles, problem.model.dim
+
+    def bad(name: str, want: str) -> CheckpointError:
+        a = arrays[name]
+        return CheckpointError(f"the checkpoint {path!r} has `{name}` of dtype {a.dtype} and shape {a.shape}; this "
+                               f"problem needs {want}. It is damaged or of another problem: delete it, or start "
+                               "again without `resume`.")
+
+    path_solve = arrays.get("path_solve", np.array(False))
+    arrays["path_solve"] = path_solve
+    if path_solve.dtype != bool or path_solve.shape != ():
+        raise bad("path_solve", "a bool scalar")
+    path_solve = bool(path_solve)
+    intact, broken_at = arrays["intact"], arrays["broken_at"]
+    if intact.dtype != bool or intact.shape != (m,):
+        raise bad("intact", f"bool ({m},)")
+    if broken_at.dtype.kind != "i" or broken_at.shape != (m,) or not (
+            np.all((broken_at >= -1) & (broken_at <= meta["event"])) and np.array_equal(broken_at < 0, intact)):
+        raise bad("broken_at", f"integers ({m},) in [-1, {meta['event']}], -1 exactly on the intact bonds")
+    nr = 1 if path_solve or problem.path.strain_controlled else len(problem.cases)
+    resp = arrays["responses"]
+    if resp.dtype != np.float64 or resp.shape != (nr, n, d) or not np.all(np.isfinite(resp)):
+        raise bad("responses", f"finite float64 ({nr}, {n}, {d})")
+    if path_solve:
+        if not problem.path_rhs:
+            raise bad("path_solve", "False (this run solves the unit responses: rhs='unit' or the direct solver)")
+        beta, nq = arrays.get("beta", np.zeros(0)), problem.Q.shape[0]
+        arrays["beta"] = beta
+        if beta.dtype != np.float64 or beta.shape != (nq,) or not np.all(np.isfinite(beta)):
+            raise bad("beta", f"finite float64 ({nq},)")
+    built = arrays["pc_built_on"]
+    if built.dtype != bool or built.shape not in ((0,), (m,)):
+        raise bad("pc_built_on", f"bool (0,) or ({m},)")
+    return path_solve
 
 
 def load_checkpoint(path, problem: FractureProblem) -> FractureState:
-    """The state saved by :func:`save_checkpoint` for ``problem`` (refused for another problem)."""
-    with np.load(os.fspath(path)) as z:
-        meta = json.loads(bytes(z["meta"]).decode())
-        intact, broken_at, responses, built = z["intact"], z["broken_at"], z["responses"], z["pc_built_on"]
-        path_solve = bool(z["path_solve"]) if "path_solve" in z else False
-        beta = z["beta"] if path_solve else None
-    if meta["fingerprint"] != problem.fingerprint:
-        raise InputError(f"the checkpoint {os.fspath(path)!r} belongs to another model, criteria or path; "
-                         "delete it or drop --resume.")
-    bonds = BondState(intact.astype(bool))
-    built = built.astype(bool) if built.size else None
+    """The state saved by :func:`save_checkpoint` for ``problem``.
+
+    Raises
+    ------
+    CheckpointError
+        ``path`` is not a checkpoint file (a directory, another format, truncated, pickled arrays,
+        missing keys, arrays that do not fit the problem), or it was written for another problem
+        or with other :meth:`FractureProblem.checkpoint_settings`. Nothing is solved before these checks.
+    """
+    if not isinstance(problem, FractureProblem):
+        raise TypeError(f"`problem` must be a FractureProblem; got {type(problem).__name__}.")
+    path = _checkpoint_path(path)
+    arrays, meta = _read_checkpoint(path)
+    path_solve = _check_checkpoint(path, arrays, meta, problem)
+    intact, broken_at, responses, built = arrays["intact"], arrays["broken_at"], arrays["responses"], arrays["pc_built_on"]
+    broken_at = broken_at.astype(np.int64)
+    beta = arrays["beta"] if path_solve else None
+    bonds = BondState(intact)
+    built = built if built.size else None
     warm = Solution(responses, None, None, None, None, None, 0, beta=beta,
                     along_path=path_solve or problem.path.strain_controlled)
     # the same kind of solve as the one saved (a state after init or a final check holds unit responses)
@@ -983,11 +1248,11 @@ def load_checkpoint(path, problem: FractureProblem) -> FractureState:
     # the re-solve only recomputes derived arrays: its warm start is already converged
     _freeze(broken_at, built)
     solved = replace(solved, responses=responses, beta=beta).freeze()
-    return FractureState(problem, bonds, broken_at, solved, load=meta["load"], event=meta["event"], status=meta["status"],
-                         peak=meta["peak"], rows=tuple(meta["rows"]), solves=meta["solves"],
-                         iterations=meta["iterations"], pc_built_on=built, pc_base_iters=meta["pc_base_iters"],
-                         pc_builds=meta["pc_builds"], wall_time=meta["wall_time"],
-                         initial_stiffness=meta["initial_stiffness"])
+    return FractureState(problem, bonds, broken_at, solved, load=float(meta["load"]), event=meta["event"],
+                         status=meta["status"], peak=float(meta["peak"]), rows=tuple(meta["rows"]),
+                         solves=meta["solves"], iterations=meta["iterations"], pc_built_on=built,
+                         pc_base_iters=meta["pc_base_iters"], pc_builds=meta["pc_builds"],
+                         wall_time=float(meta["wall_time"]), initial_stiffness=float(meta["initial_stiffness"]))
 
 
 # -- drivers ---------------------------------------------------------------------------------------------
@@ -1002,47 +1267,67 @@ def run(model: ParticleModel, criteria, path: LoadPath, *, materials=None, setti
     ----------
     model, criteria, path, materials, settings, thresholds : as :func:`init`.
     checkpoint : file (.npz) written atomically every ``checkpoint_every`` events or
-        ``checkpoint_seconds`` seconds, whichever comes first, and at the end.
-    resume : continue from ``checkpoint`` if it exists (it must belong to the same problem).
+        ``checkpoint_seconds`` seconds, whichever comes first, and at the end. A directory, or a
+        file in a directory that does not exist, is refused before anything is solved.
+    checkpoint_every : integer >= 1; checkpoint_seconds : number > 0 [s].
+    resume : continue from ``checkpoint`` if it exists. It must belong to the same problem and
+        have been written with the same :meth:`FractureProblem.checkpoint_settings` (stop_ratio,
+        tie_tol, rtol, rebuild_factor, solver, right-hand sides, preconditioner, measure); the
+        limits may change. A run stopped at a limit (status 'limit') continues under the current
+        limits, so that resuming with a larger ``max_events`` / ``max_load`` / ``max_seconds`` goes on
+        exactly as a run that was never stopped.
     progress : tqdm progress bar (events, broken bonds, stress).
     callback : optional ``callback(state)`` after every event.
-    max_seconds : stop (status 'limit') once the run's wall time exceeds this (checked between events).
+    max_seconds : stop (status 'limit') once this call's wall time exceeds it (checked between
+        events; a resumed run gets the budget afresh). None: no limit.
+
+    Raises
+    ------
+    TypeError, InputError
+        A bad argument (named in the message), before any solve.
+    CheckpointError
+        An unusable checkpoint path, or a checkpoint that cannot be resumed (:func:`load_checkpoint`).
     """
+    _check_model(model)
     settings = FractureSettings() if settings is None else settings
+    _check_settings(settings)
+    if checkpoint is not None:
+        checkpoint = _checkpoint_path(checkpoint)
+    checkpoint_every = as_count(checkpoint_every, "checkpoint_every")
+    checkpoint_seconds = as_real_in(checkpoint_seconds, "checkpoint_seconds", 0.0)
+    resume, progress = as_flag(resume, "resume"), as_flag(progress, "progress")
+    if resume and checkpoint is None:
+        raise InputError("`resume` needs a `checkpoint` file.")
+    if callback is not None and not callable(callback):
+        raise TypeError(f"`callback` must be None or a callable callback(state); got {type(callback).__name__}.")
+    if max_seconds is not None:
+        max_seconds = as_real_in(max_seconds, "max_seconds", 0.0)
     threads = settings.threads
     if threads == "auto":
         threads = 1 if model.n_dof <= SERIAL_MAX_DOF else None
+    args = (model, criteria, path, materials, settings, thresholds, checkpoint, checkpoint_every, checkpoint_seconds,
+            resume, progress, callback, max_seconds)
     if threads is None:
-        return _run(model, criteria, path, materials, settings, thresholds, checkpoint, checkpoint_every,
-                    checkpoint_seconds, resume, progress, callback, max_seconds)
+        return _run(*args)
     import numba
 
     old = numba.get_num_threads()
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     try:
-        return _run(model, criteria, path, materials, settings, thresholds, checkpoint, checkpoint_every,
-                    checkpoint_seconds, resume, progress, callback, max_seconds)
+        return _run(*args)
     finally:
         numba.set_num_threads(old)
 
 
 def _run(model, criteria, path, materials, settings, thresholds, checkpoint, checkpoint_every, checkpoint_seconds,
          resume, progress, callback, max_seconds) -> FractureResult:
-    if resume and checkpoint is None:
-        raise InputError("`resume` needs a `checkpoint` file.")
-    if checkpoint_every < 1:
-        raise InputError(f"`checkpoint_every` must be >= 1; got {checkpoint_every!r}.")
-    if resume and os.path.exists(os.fspath(checkpoint)):
-        if thresholds is None:
-            if not isinstance(criteria, FailureCriteria):
-                raise TypeError(f"`criteria` must be a FailureCriteria; got {type(criteria).__name__}.")
-            t, measure = bond_thresholds(model, criteria, materials), criteria.measure
-        else:
-            t, measure = np.asarray(thresholds, float), criteria
-        problem = FractureProblem(model, t, measure, path, settings)
+    problem = _problem(model, criteria, path, materials, settings, thresholds)
+    if resume and os.path.exists(checkpoint):
         state = load_checkpoint(checkpoint, problem)
+        if state.status == "limit":  # the limits are the current run's: checked below
+            state = replace(state, status="loading")
     else:
-        state = init(model, criteria, path, materials=materials, settings=settings, thresholds=thresholds)
+        state = _start(problem)
     bar = None
     if progress:
         from tqdm.auto import tqdm
@@ -1051,7 +1336,8 @@ def _run(model, criteria, path, materials, settings, thresholds, checkpoint, che
     last_save, last_event = time.monotonic(), state.event
     t_start = time.monotonic()
     while not state.done:
-        if max_seconds is not None and time.monotonic() - t_start > max_seconds:
+        if ((settings.max_events is not None and state.event >= settings.max_events)
+                or (max_seconds is not None and time.monotonic() - t_start > max_seconds)):
             state = replace(state, status="limit")
             break
         state = step(state)
