@@ -491,12 +491,52 @@ def _group_table(model: ParticleModel, criteria: FailureCriteria, materials) -> 
     table = np.full((n_ph, st.n_groups), np.nan)
     cache: dict = {}
     present = np.unique(model.phase)
+    global_grains = model.info.get("gb_method") == "global lattice"
     for p in present:
         c = criteria.phase_criterion(int(p))
         if c is None:
             raise InputError(f"phase {int(p)} has particles but no failure criterion (`phases[{int(p)}]` is None).")
-        table[p] = _resolve(c, int(p), mats, model, st, cache)
+        if global_grains and isinstance(c, TensileStrength):
+            table[p] = _global_grain_threshold(c, int(p), materials, model, st, cache)
+        else:
+            table[p] = _resolve(c, int(p), mats, model, st, cache)
     return table
+
+
+def _global_grain_threshold(c: TensileStrength, g: int, scene, model: ParticleModel, st, cache) -> np.ndarray:
+    """One threshold for every bond of grain ``g`` of a global-lattice polycrystal: the value at which
+    the perfect lattice carrying the grain's rotated crystal (its direction springs, ``lattice.
+    global_grains``) under ``sigma_t`` along the grain's crystal ``direction`` breaks its most loaded
+    bond (the calibration of :func:`calibrate_threshold`, with the rotated crystal on the unrotated
+    lattice)."""
+    from .calibration import calibrate_directions  # a global-lattice build only
+    from rve.tensors import rotate_stiffness
+
+    rotations = getattr(scene, "rotations", None)
+    if rotations is None or getattr(scene, "crystal", None) is None:
+        raise InputError("a TensileStrength on a global-lattice polycrystal is calibrated per grain on the grain's "
+                         "rotated crystal: pass the polycrystal scene as `materials`.")
+    if c.ratios is not None:
+        raise InputError(f"`ratios` of a TensileStrength refer to the crystal's own direction groups, which a "
+                         f"global-lattice polycrystal does not have (its groups are the sample frame's); got {c!r}. "
+                         "Drop `ratios`, or build with boundaries={'lattice': 'rotated'}.")
+    R = np.asarray(rotations[g], float)
+    key = ("global", np.round(R, 12).tobytes(), c)
+    if key not in cache:
+        C = rotate_stiffness(scene.crystal.stiffness_for(3, scene.plane), R)
+        params = calibrate_directions(C, st.name, shells=st.n_shells, spacing=model.spacing, check_stability=False)
+        n = np.eye(3)[0] if c.direction is None else np.asarray(c.direction, float)
+        if n.size != 3:
+            raise InputError(f"`direction` must have 3 components for a 3D polycrystal; got {n.size}.")
+        eps = np.linalg.solve(C, c.sigma_t * _stress_voigt(R @ n))
+        s, f = perfect_lattice_measures(st, params.k, params.tau, eps, model.spacing)
+        m = s if c.measure == "stretch" else f
+        top = float(np.max(np.where(m > 0, m, -np.inf)))
+        if not top > 0:
+            raise InputError(f"a uniaxial stress along the crystal direction {n.tolist()} puts no bond of grain {g} in "
+                             "tension; give another `direction`.")
+        cache[key] = np.full(st.n_groups, top)
+    return cache[key]
 
 
 def _resolve(c, p, mats, model, st, cache) -> np.ndarray:
@@ -515,15 +555,16 @@ def _resolve(c, p, mats, model, st, cache) -> np.ndarray:
 
 def _check_global_lattice(model: ParticleModel, criteria: FailureCriteria) -> None:
     """A global-lattice polycrystal (``lattice.global_grains``) has direction groups in the sample
-    frame and no per-grain calibration: only one scalar threshold per criterion applies."""
+    frame: one scalar threshold per criterion, or a TensileStrength calibrated per grain."""
     if model.info.get("gb_method") != "global lattice":
         return
     for c in criteria._criteria():
-        if isinstance(c, TensileStrength) or not np.isscalar(c.values_scalar()):
+        if not isinstance(c, TensileStrength) and not np.isscalar(c.values_scalar()):
             raise InputError(
-                "a global-lattice polycrystal (boundaries={'lattice': 'global'}) takes only scalar CriticalStretch or "
-                f"CriticalForce thresholds (its direction groups are not the grains' crystal axes); got {c!r}. Use "
-                "a scalar threshold, or the rotated grain lattices for TensileStrength and per-direction values."
+                "a global-lattice polycrystal (the default for a 3D cubic polycrystal on bcc or fcc) takes scalar "
+                "CriticalStretch or CriticalForce thresholds, or a TensileStrength calibrated per grain (its direction "
+                f"groups are the sample frame's, not the grains' crystal axes); got per-direction values {c!r}. Use "
+                "one value, or build with boundaries={'lattice': 'rotated'} (one rotated lattice per grain)."
             )
 
 

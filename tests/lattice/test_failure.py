@@ -203,3 +203,34 @@ def test_bond_forces_of_the_perfect_lattice_sum_to_the_applied_stress(structure,
         g10 = st.group_of_directions(np.array([[1.0, 0.0]]))[0]
         g11 = st.group_of_directions(np.array([[1.0, 1.0]]) / np.sqrt(2))[0]
         assert sx[0] * a * h == pytest.approx(fx[g10] + np.sqrt(2) * fx[g11], rel=1e-12)
+
+
+@pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 1.0, 1.0)])
+def test_tensile_strength_on_the_global_lattice_is_calibrated_per_grain(direction):
+    """A 3D cubic polycrystal goes on the global lattice by default (issue 18), so a TensileStrength
+    is calibrated per grain on its rotated crystal: one rotated grain first breaks exactly at sigma_t
+    along its crystal direction, as the rotated crystal's own lattice does."""
+    from solvers import fracture, loading
+
+    p = rve.polycrystal(1, METALS["Fe"], seed=3)
+    m = lattice.discretize(p, "bcc", 6, boundaries={"lattice": "global"})
+    assert m.info["gb_method"] == "global lattice"
+    n = p.rotations[0] @ np.asarray(direction) / np.linalg.norm(direction)
+    r = fracture.run(m, FailureCriteria(TensileStrength(50e6, direction=direction)), loading.uniaxial_stress(n),
+                     materials=p, settings=fracture.FractureSettings(max_events=1))
+    assert r.curve.stress.max() == pytest.approx(50e6, rel=1e-8)
+
+
+def test_global_lattice_refuses_what_refers_to_crystal_direction_groups():
+    p = rve.polycrystal(4, METALS["Fe"], seed=0)
+    m = lattice.discretize(p, "bcc", 6)
+    assert m.info["gb_method"] == "global lattice"
+    with pytest.raises(ValueError, match="`ratios` of a TensileStrength.*boundaries=\\{'lattice': 'rotated'\\}"):
+        bond_thresholds(m, FailureCriteria(TensileStrength(50e6, ratios=(1, 2, 1, 1, 1, 1, 1))), p)
+    with pytest.raises(ValueError, match="per-direction values.*boundaries=\\{'lattice': 'rotated'\\}"):
+        bond_thresholds(m, FailureCriteria(CriticalStretch(tuple(np.linspace(1e-4, 2e-4, 10)))), p)
+    with pytest.raises(ValueError, match="pass the polycrystal scene as `materials`"):
+        bond_thresholds(m, FailureCriteria(TensileStrength(50e6)), [METALS["Fe"]] * 4)
+    t = bond_thresholds(m, FailureCriteria(TensileStrength(50e6)), p)
+    per_grain = [np.unique(np.round(t[(m.kind == 0) & (m.phase[m.bonds[:, 0]] == g)], 18)) for g in range(4)]
+    assert all(v.size == 1 for v in per_grain) and len({float(v[0]) for v in per_grain}) > 1  # one value per grain

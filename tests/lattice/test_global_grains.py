@@ -315,9 +315,9 @@ def test_balanced_global_lattice_passes_the_hydrostatic_patch_test():
         assert hydrostatic_relaxation(m) < 1e-5
 
 
-def test_strength_thresholds_on_the_global_lattice_are_scalar_only():
-    """Grain-boundary bonds are identifiable (alpha_GB applies); a TensileStrength (calibrated along a
-    crystal direction) or per-direction values would be assigned in the wrong frame: refused."""
+def test_strength_thresholds_on_the_global_lattice_are_scalar_or_calibrated_per_grain():
+    """Grain-boundary bonds are identifiable (alpha_GB applies); per-direction values would be assigned
+    in the wrong frame: refused. A TensileStrength is calibrated per grain (tests/lattice/test_failure.py)."""
     from lattice import CriticalStretch, FailureCriteria, TensileStrength, bond_thresholds
 
     p = polycrystal(6, METALS["Fe"], seed=0)
@@ -325,8 +325,8 @@ def test_strength_thresholds_on_the_global_lattice_are_scalar_only():
     t = bond_thresholds(m, FailureCriteria(CriticalStretch(1e-3), grain_boundary=CriticalStretch(4e-4)))
     gb = m.kind == lattice.BOND_GRAIN_BOUNDARY
     assert np.all(t[gb] == 4e-4) and np.all(t[~gb] == 1e-3)
-    with pytest.raises(InputError, match="scalar CriticalStretch"):
-        bond_thresholds(m, FailureCriteria(TensileStrength(1e9)), materials=p)
+    t = bond_thresholds(m, FailureCriteria(TensileStrength(1e9)), materials=p)
+    assert np.all(t > 0)
     with pytest.raises(InputError, match="scalar CriticalStretch"):
         bond_thresholds(m, FailureCriteria(CriticalStretch(tuple([1e-3] * 25))))
 
