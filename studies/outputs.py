@@ -5,7 +5,9 @@ Guarantees (for every subcommand that declares its outputs with ``add_output_arg
 * before any work, every output path is checked (``check_output``): the suffix is one the
   writer supports, the parent directory exists and a file can be created in it (tested by
   creating and removing a probe file, which also catches read-only file systems and root on
-  them), the path is not a directory, and it does not exist unless ``--force`` is given;
+  them; ``check_location``), the path is not a directory, it does not exist unless ``--force``
+  is given, and it is neither an input nor another output (compared by ``file_key``, so a link
+  to the same file counts; ``check_outputs``, ``claimed_files``);
 * writes are atomic (``atomic_output``): the writer fills a temporary file in the same directory
   (same suffix, so writers that pick the format from the suffix work) that is renamed onto the
   target with ``os.replace`` only when the writer returned; on any error or Ctrl-C the temporary
@@ -24,7 +26,8 @@ from pathlib import Path
 
 from rve.errors import InputError
 
-__all__ = ["OutputError", "add_output_argument", "check_output", "check_outputs", "atomic_output", "write_text"]
+__all__ = ["OutputError", "add_output_argument", "check_output", "check_location", "check_outputs", "claimed_files",
+           "file_key", "atomic_output", "write_text"]
 
 
 class OutputError(InputError):
@@ -56,6 +59,34 @@ def _probe(directory: Path) -> None:
     os.unlink(name)
 
 
+def file_key(path) -> object:
+    """What identifies the file ``path`` names: ``(device, inode)`` of an existing file (so that a
+    symbolic or hard link to it is the same file), else its resolved path."""
+    path = Path(path)
+    try:
+        st = path.stat()
+    except OSError:
+        return str(path.resolve())
+    return (st.st_dev, st.st_ino)
+
+
+def check_location(path, *, option: str) -> Path:
+    """Refuse a ``path`` where no file can be written: a directory, or a parent directory that
+    does not exist or where no file can be created (a probe file is created and removed)."""
+    path = Path(path)
+    if path.is_dir():
+        raise OutputError(f"`{option}` {str(path)!r} is a directory; give a file name.")
+    parent = path.parent
+    if not parent.is_dir():
+        what = "is not a directory" if parent.exists() else "does not exist"
+        raise OutputError(f"`{option}` directory {str(parent)!r} {what}; create it first.")
+    try:
+        _probe(parent)
+    except OSError as exc:
+        raise OutputError(f"`{option}` directory {str(parent)!r} is not writable ({exc.strerror}).") from None
+    return path
+
+
 def check_output(path, *, option: str, suffixes, force: bool) -> Path:
     """Refuse an output ``path`` that cannot be written; return it as a Path.
 
@@ -73,29 +104,33 @@ def check_output(path, *, option: str, suffixes, force: bool) -> Path:
         raise OutputError(f"`{option}` {str(path)!r} is a directory; give a file name.")
     if path.exists() and not force:
         raise OutputError(f"`{option}` {str(path)!r} exists; pass --force to overwrite it.")
-    parent = path.parent
-    if not parent.is_dir():
-        what = "is not a directory" if parent.exists() else "does not exist"
-        raise OutputError(f"`{option}` directory {str(parent)!r} {what}; create it first.")
-    try:
-        _probe(parent)
-    except OSError as exc:
-        raise OutputError(f"`{option}` directory {str(parent)!r} is not writable ({exc.strerror}).") from None
-    return path
+    return check_location(path, option=option)
+
+
+def claimed_files(args, inputs=()) -> dict:
+    """``{file_key: description}`` of the ``inputs`` ("the input") and of the outputs declared
+    with ``add_output_argument`` that ``args`` gives ("`-o/--output`")."""
+    claimed = {file_key(p): "the input" for p in inputs}
+    for dest, option, _ in getattr(args, "outputs", ()):
+        value = getattr(args, dest, None)
+        if value is not None:
+            claimed.setdefault(file_key(value), f"`{option}`")
+    return claimed
 
 
 def check_outputs(args, inputs: tuple[str, ...] = ()) -> None:
     """Check every output declared with ``add_output_argument`` on the parsed ``args``.
 
-    Also refuses two options naming the same file, or an output that is one of ``inputs``.
+    Also refuses two options naming the same file, or an output that is one of ``inputs`` (also
+    through a symbolic or hard link).
     """
-    seen = {Path(p).resolve(): "the input" for p in inputs}
+    seen = {file_key(p): "the input" for p in inputs}
     for dest, option, suffixes in getattr(args, "outputs", ()):
         value = getattr(args, dest, None)
         if value is None:
             continue
         path = check_output(value, option=option, suffixes=suffixes, force=args.force)
-        key = path.resolve()
+        key = file_key(path)
         if key in seen:
             raise OutputError(f"`{option}` {str(path)!r} is also {seen[key]}; give distinct files.")
         seen[key] = f"`{option}`"

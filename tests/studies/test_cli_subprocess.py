@@ -160,3 +160,33 @@ def test_study_commands_are_part_of_vcpm(tmp_path):
     assert_one_line_error(proc, 2, "does not exist")
     help_text = vcpm("--help", cwd=tmp_path).stdout
     assert "sweep" in help_text and "report" in help_text
+
+
+def _strength_scene(tmp_path, **strength) -> Path:
+    data = {"materials": {"a": {"type": "isotropic", "E": 70e9, "nu": 0.3}},
+            "scene": {"type": "homogeneous", "material": "a", "dim": 2},
+            "lattice": {"structure": "hex", "cells": 4},
+            "strength": {"materials": {"a": {"sigma_t": 50e6}}, **strength}}
+    path = tmp_path / "scene.toml"
+    path.write_text(dump_toml(data))
+    return path
+
+
+STRENGTH_ERRORS = {
+    "compression-string": ({"compression": "false"}, [], "`compression` must be true or false"),
+    "checkpoint-is-scene": ({}, ["--checkpoint", "scene.toml", "--force"], "is also the input"),
+    "shear-direction": ({}, ["--load", "shear", "--direction", "0", "1"], "`--direction` applies only to"),
+    "grain-boundary-homogeneous": ({"grain_boundary": 1e-4}, [], "`grain_boundary` applies to polycrystals only"),
+    "cells-negative": ({}, ["--cells", "-1"], "argument --cells: must be an integer >= 1"),
+}
+
+
+@pytest.mark.parametrize("case", list(STRENGTH_ERRORS))
+def test_strength_input_errors_are_one_line_exit_2_and_touch_nothing(case, tmp_path):
+    strength, args, text = STRENGTH_ERRORS[case]
+    scene = _strength_scene(tmp_path, **strength)
+    before = scene.read_text()
+    proc = vcpm("strength", scene, "-o", tmp_path / "c.csv", *args, cwd=tmp_path)
+    assert_one_line_error(proc, 2, text)
+    assert proc.stdout == "" and scene.read_text() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]

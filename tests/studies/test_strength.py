@@ -1,6 +1,7 @@
 """Strength studies, the [strength] scene-file section, the CLI, VTK export and renderings."""
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -47,22 +48,30 @@ sphere = { sigma_t = 400e6 }
 
 
 def test_strength_section_parses_and_maps_materials_to_phases():
-    data = {"strength": {"interface": 5e-4, "grain_boundary": 1e-4, "load": "shear", "rtol": 1e-9,
+    data = {"strength": {"interface": 5e-4, "load": "shear", "plane": [3, 1], "rtol": 1e-9,
                          "materials": {"matrix": {"alpha": 4e-4}, "sphere": {"sigma_t": 4e8, "direction": [0, 1, 0]}},
                          "disorder": {"weibull": 5.0, "seed": 2}}}
     spec = strength_from_dict(data, MATS)
-    assert spec.settings.rtol == 1e-9 and spec.load == "shear"
+    assert spec.settings.rtol == 1e-9 and spec.load == "shear" and spec.plane == (1, 3)
+    assert spec.path(3).describe() == "shear gamma_13"
     scene = rve.spheres(0.2, n=8, matrix=MATS["matrix"], inclusion=MATS["sphere"], seed=0)
     c = spec.criteria_for(scene)
     assert c.phases[0] == CriticalStretch(4e-4)
     assert isinstance(c.phases[1], TensileStrength) and c.phases[1].direction == (0.0, 1.0, 0.0)
-    assert c.interface == CriticalStretch(5e-4) and c.grain_boundary == CriticalStretch(1e-4)
+    assert c.interface == CriticalStretch(5e-4) and c.grain_boundary is None
     assert c.disorder.seed == 2
+
+
+def test_grain_boundary_criterion_of_a_polycrystal():
+    W = rve.Cubic(C11=522.4e9, C12=204.4e9, C44=160.6e9)
+    spec = strength_from_dict({"strength": {"grain_boundary": 1e-4, "materials": {"w": {"alpha": 5e-4}}}}, {"w": W})
+    c = spec.criteria_for(rve.polycrystal(3, W, seed=1, dim=2))
+    assert c.grain_boundary == CriticalStretch(1e-4) and c.phases[0] == CriticalStretch(5e-4)
 
 
 @pytest.mark.parametrize("bad,match", [
     ({"materials": {"matrix": {"alpha": 4e-4}}, "colour": 1}, "unknown key"),
-    ({"materials": {"matrix": {"alpha": 4e-4, "beta": 1}}}, "valid keys"),
+    ({"materials": {"matrix": {"alpha": 4e-4, "beta": 1}}}, "Valid keys"),
     ({"materials": {"matrix": {"alpha": 4e-4, "force": 1.0}}}, "exactly one"),
     ({"materials": {"rubber": {"alpha": 4e-4}}}, "not in"),
     ({"materials": {"matrix": {"force": 1.0}}}, "measure"),
@@ -71,10 +80,61 @@ def test_strength_section_parses_and_maps_materials_to_phases():
     ({"materials": {"matrix": {"alpha": 4e-4}}, "load": "torsion"}, "load"),
     ({"materials": {"matrix": {"alpha": 4e-4}}, "rtol": 2.0}, "rtol"),
     ({"materials": {}}, "one entry"),
+    # strict types: a string is not a bool, a bool is not a number, null is refused
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "compression": "false"}, "`compression` must be true or false"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "max_load": True}, "`max_load` must be a positive finite number"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "rtol": "1e-8"}, "`rtol` must be a finite number"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "grain_boundary": None}, "`grain_boundary` is null"),
+    ({"materials": {"matrix": {"alpha": [4e-4, True]}}}, "`alpha` must be a list"),
+    ({"materials": {"matrix": {"sigma_t": 4e8, "direction": ["1", 0, 0]}}}, "`direction` must be a list of 2 or 3"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "disorder": {"weibull": 3.0, "seed": -1}}, "`seed` must be"),
+    # keys that the load would ignore
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "load": "shear", "direction": [0, 1, 0]}, "`direction` applies only"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "load": "hydrostatic", "direction": [1, 0, 0]}, "not to 'hydrostatic'"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "plane": [1, 3]}, "`plane` applies only to the 'shear'"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "load": "shear", "compression": True}, "`compression` applies only"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "load": "shear", "plane": [2, 2]}, "`plane` must be two different"),
+    ({"materials": {"matrix": {"alpha": 4e-4, "direction": [1, 0, 0]}}}, "goes with `sigma_t` only"),
+    ({"materials": {"matrix": {"alpha": 4e-4}}, "method": "direct", "rtol": 1e-9}, "`rtol` sets the CG solver"),
 ])
 def test_strength_section_refuses_bad_input(bad, match):
     with pytest.raises(StrengthFileError, match=match):
         strength_from_dict({"strength": bad}, MATS)
+
+
+@pytest.mark.parametrize("scene,strength,match", [
+    ({"type": "spheres"}, {"grain_boundary": 1e-4}, "`grain_boundary` applies to polycrystals only"),
+    ({"type": "laminate"}, {"grain_boundary": 1e-4}, "a laminate scene has no grain boundaries"),
+    ({"type": "homogeneous"}, {"interface": "harmonic"}, "a homogeneous scene has none"),
+    ({"type": "polycrystal"}, {"interface": 2e-4, "grain_boundary": 1e-4}, "`interface` would be ignored"),
+    ({"type": "spheres", "dim": 2}, {"direction": [1, 0, 0]}, "must have 2 entries for this 2D scene"),
+    ({"type": "spheres", "dim": 2}, {"load": "shear", "plane": [1, 3]}, "must be [1, 2] for a 2D scene"),
+])
+def test_keys_that_the_scene_would_ignore_are_refused(scene, strength, match):
+    data = {"scene": scene, "strength": {"materials": {"matrix": {"alpha": 4e-4}}, **strength}}
+    with pytest.raises(StrengthFileError, match=re.escape(match)):
+        strength_from_dict(data, MATS)
+
+
+def test_scenes_built_elsewhere_are_checked_by_criteria_for():
+    spec = strength_from_dict({"strength": {"grain_boundary": 1e-4, "materials": {"matrix": {"alpha": 4e-4}}}}, MATS)
+    with pytest.raises(StrengthFileError, match="applies to polycrystals only"):
+        spec.criteria_for(rve.homogeneous(MATS["matrix"]))
+
+
+def test_command_line_overrides_follow_the_same_rules():
+    spec = strength_from_dict({"strength": {"direction": [0, 1, 0], "materials": {"matrix": {"alpha": 4e-4}}}}, MATS)
+    assert spec.override(direction=[0, 0, 1]).path(3).info["direction"] == [0.0, 0.0, 1.0]
+    with pytest.raises(StrengthFileError, match=re.escape("[strength] `direction` applies only to the 'uniaxial-stress' "
+                                                          "and 'uniaxial-strain' loads, not to 'shear' (from `--load`)")):
+        spec.override(load="shear")
+    with pytest.raises(StrengthFileError, match="`--plane` applies only"):
+        spec.override(plane=(1, 3))
+    plain = strength_from_dict({"strength": {"materials": {"matrix": {"alpha": 4e-4}}}}, MATS)
+    assert plain.override(load="shear", plane=[3, 2]).path(3).describe() == "shear gamma_23"
+    assert plain.override(max_events=7).settings.max_events == 7
+    with pytest.raises(StrengthFileError, match="`--max-events`"):
+        plain.override(max_events=0)
 
 
 def test_missing_material_entry_is_reported():
