@@ -123,12 +123,19 @@ def checkpoint_meta(path) -> dict | None:
     import numpy as np
 
     try:
-        with np.load(path, allow_pickle=False) as z:
-            if not isinstance(z, np.lib.npyio.NpzFile) or any(k not in z.files for k in _CHECKPOINT_ARRAYS):
-                return None
-            meta = json.loads(bytes(z["meta"]).decode())
-    except (ValueError, EOFError, zipfile.BadZipFile, UnicodeDecodeError, KeyError):
+        z = np.load(path, allow_pickle=False)  # an archive, or one array (a .npy file under another name)
+    except (ValueError, EOFError, zipfile.BadZipFile):
+        return None
+    if not hasattr(z, "files"):
+        return None
+    try:
+        if any(k not in z.files for k in _CHECKPOINT_ARRAYS):
+            return None
+        meta = json.loads(bytes(z["meta"]).decode())
+    except (ValueError, EOFError, zipfile.BadZipFile, UnicodeDecodeError, KeyError, TypeError):
         return None  # json.JSONDecodeError is a ValueError
+    finally:
+        z.close()
     if not isinstance(meta, dict) or any(k not in meta for k in _CHECKPOINT_META):
         return None
     return meta
@@ -160,6 +167,8 @@ def _check_checkpoint(args, out: Path, inputs: tuple) -> tuple[Path, dict | None
             raise OutputError(f"--resume: there is no checkpoint {str(ck)!r} (a run writes it every 50 events or 60 s "
                               "and keeps it when stopped at a limit); drop --resume or give its `--checkpoint`.")
         return ck, None
+    if not ck.is_file():  # a FIFO, a device: reading it could block, replacing it would lose it
+        raise OutputError(f"`{option}` {str(ck)!r} exists and is not a regular file; give another file.")
     try:
         meta = checkpoint_meta(ck)
     except OSError as exc:

@@ -80,7 +80,8 @@ def test_the_scene_file_is_never_the_checkpoint_even_with_force(link, tmp_path, 
     assert scene.read_text() == text and ck.exists()
 
 
-@pytest.mark.parametrize("content", ["text", "npz-without-meta", "npz-other-meta", "zip-garbage"])
+@pytest.mark.parametrize("content", ["text", "npy", "npz-without-meta", "npz-other-meta", "npz-meta-not-json",
+                                     "zip-garbage"])
 @pytest.mark.parametrize("flags", [[], ["--force"], ["--resume"], ["--resume", "--force"]])
 def test_a_file_that_is_not_a_vcpm_checkpoint_is_never_used_or_replaced(content, flags, tmp_path, monkeypatch, capsys):
     _no_work(monkeypatch)
@@ -88,8 +89,13 @@ def test_a_file_that_is_not_a_vcpm_checkpoint_is_never_used_or_replaced(content,
     ck = tmp_path / "data.npz"
     if content == "text":
         ck.write_text("my notes")
+    elif content == "npy":  # one array under the .npz name
+        with open(ck, "wb") as fh:
+            np.save(fh, np.arange(3))
     elif content == "npz-without-meta":
         np.savez(ck, x=np.arange(3))
+    elif content == "npz-meta-not-json":
+        np.savez(ck, meta=np.arange(4.0), intact=np.ones(2, bool), broken_at=np.zeros(2), responses=np.zeros(2))
     elif content == "npz-other-meta":
         np.savez(ck, meta=np.frombuffer(b'{"a": 1}', dtype=np.uint8), intact=np.ones(2, bool), broken_at=np.zeros(2),
                  responses=np.zeros(2))
@@ -132,6 +138,14 @@ def test_the_checkpoint_location_is_checked_before_any_work(case, tmp_path, monk
         return
     _error(capsys, _strength(scene, "-o", tmp_path / "c.csv", *args), text)
     assert capsys.readouterr().out == ""
+
+
+def test_a_fifo_as_checkpoint_is_refused_without_reading_it(tmp_path, monkeypatch, capsys):
+    _no_work(monkeypatch)
+    scene = _scene(tmp_path)
+    os.mkfifo(tmp_path / "c.npz")  # reading it would block until someone writes
+    code = _strength(scene, "-o", tmp_path / "c.csv", "--checkpoint", tmp_path / "c.npz", "--force")
+    _error(capsys, code, "is not a regular file")
 
 
 def test_resume_without_a_checkpoint_says_so_before_any_work(tmp_path, monkeypatch, capsys):
