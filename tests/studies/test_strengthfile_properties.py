@@ -253,13 +253,11 @@ BAD = {
 assert set(STRENGTH_KEYS) - {"materials", "disorder"} <= set(BAD)
 
 
-def _tables(sec: dict):
-    """(table, where) of every table of the section: the section, each material entry, the disorder."""
-    out = [(sec, "strength")]
-    out += [(entry, f"material {name}") for name, entry in sec["materials"].items()]
-    if "disorder" in sec:
-        out.append((sec["disorder"], "disorder"))
-    return out
+_TARGETS = ([("strength", k) for k in STRENGTH_KEYS if k in BAD]
+            + [("material", k) for k in ("alpha", "force", "sigma_t", "direction", "ratios")]
+            + [("disorder", k) for k in ("weibull", "seed")])
+_VALID = {"strength": STRENGTH_KEYS, "material": ("alpha", "force", "sigma_t", "direction", "ratios"),
+          "disorder": ("weibull", "seed")}
 
 
 def _typo(draw, key: str, valid) -> str:
@@ -277,39 +275,46 @@ def _typo(draw, key: str, valid) -> str:
 
 
 @st.composite
-def corrupted(draw):
-    """(file data, materials, the key the error must name, what was done)."""
+def corrupted(draw, target=None):
+    """(file data, materials, the key the error must name, what was done).
+
+    The key is ``target`` (or drawn: every key equally often), then a valid section, then the corruption:
+    a bad value, null, a misspelling of the key, or an unknown key beside it. A key the section
+    lacks is added with the bad value (a path key with a load that does not use it, a CG option
+    with the direct solver, ``grain_boundary`` for spheres: each is an error naming that key too).
+    """
+    where, key = target or draw(st.sampled_from(_TARGETS))
     kind = draw(st.sampled_from(list(MATERIALS)))
     sec = draw(sections(kind))
-    table, where = draw(st.sampled_from(_tables(sec)))
+    if where == "strength":
+        table = sec
+    elif where == "material":
+        table = sec["materials"][draw(st.sampled_from(sorted(sec["materials"])))]
+    else:
+        table = sec.setdefault("disorder", {"weibull": 6.0, "seed": 1})
     how = draw(st.sampled_from(["value", "value", "value", "null", "unknown", "misspelled"]))
-    valid = {"strength": STRENGTH_KEYS, "disorder": ("weibull", "seed")}.get(where, ("alpha", "force", "sigma_t",
-                                                                                      "direction", "ratios"))
-    scalars = [k for k in table if k in BAD]
-    if how in ("value", "null") and not scalars:
-        how = "unknown"
     if how == "value":
-        key = draw(st.sampled_from(scalars))
-        table[key] = draw(MATERIAL_DIRECTION if key == "direction" and where != "strength" else BAD[key])
+        table[key] = draw(MATERIAL_DIRECTION if (where, key) == ("material", "direction") else BAD[key])
     elif how == "null":
-        key = draw(st.sampled_from(sorted(table)))
         table[key] = None
     elif how == "unknown":
-        key = draw(st.sampled_from(["colour", "alpha_gb", "seed2", "strength", "type", "Load"]).filter(lambda k: k not in valid))
+        key = draw(st.sampled_from(["colour", "alpha_gb", "seed2", "strength", "type", "Load"])
+                   .filter(lambda k: k not in _VALID[where]))
         table[key] = draw(st.one_of(st.integers(), bad.TEXT, st.booleans()))
     else:
-        old = draw(st.sampled_from(sorted(table)))
-        key = _typo(draw, old, valid)
-        table[key] = table.pop(old)
+        typo = _typo(draw, key, _VALID[where])
+        table[typo] = table.pop(key) if key in table else draw(st.one_of(st.integers(1, 3), bad.TEXT))
+        key = typo
     return _file(kind, sec), MATERIALS[kind], key, f"{how} {where}"
 
 
-@FAST
-@given(case=corrupted())
-def test_one_corrupted_key_gives_one_error_naming_it(case):
-    data, materials, key, how = case
+@pytest.mark.parametrize("target", _TARGETS, ids=[f"{w}-{k}" for w, k in _TARGETS])
+@settings(FAST, max_examples=20)
+@given(data=st.data())
+def test_one_corrupted_key_gives_one_error_naming_it(target, data):
+    data_, materials, key, how = data.draw(corrupted(target))
     with pytest.raises(StrengthFileError) as info:
-        strength_from_dict(data, materials)
+        strength_from_dict(data_, materials)
     assert isinstance(info.value, ValueError)
     assert bad.names_key(str(info.value), key), (how, key, str(info.value))
 
