@@ -6,7 +6,9 @@
                         [--cells N] [--figure curve.png] [--vtk crack.vtp] [--png crack.png]
                         [--checkpoint FILE.npz] [--resume] [--max-events N] [--progress] [--force]
 
-The scene file needs a ``[strength]`` section (``studies.strengthfile``); the command-line options
+The scene file needs a ``[strength]`` section (``studies.strengthfile``), which also holds the
+fracture solver's options (``method``, ``preconditioner``, ``rtol``, ...): the ``[solve]`` section
+of the file is for ``vcpm homogenize`` and is not used here. The command-line options
 override its ``load``, ``direction``, ``plane`` and ``max_events``, under the same rules: the
 uniaxial loads take ``--direction`` (one number per axis of the scene), ``shear`` takes
 ``--plane I J`` (the engineering shear gamma_IJ, axes from 1; default 1 2) and ``hydrostatic``
@@ -160,7 +162,8 @@ def _check_checkpoint(args, out: Path, inputs: tuple) -> tuple[Path, dict | None
     if clash is not None:
         raise OutputError(f"`{option}` {str(ck)!r} is also {clash}; give distinct files.")
     if ck.suffix.lower() != CHECKPOINT_SUFFIX:
-        raise OutputError(f"`{option}` must end in {CHECKPOINT_SUFFIX}; got {str(ck)!r}.")
+        raise OutputError(f"`{option}` must be a file name ending in {CHECKPOINT_SUFFIX}; got "
+                          f"{args.checkpoint if args.checkpoint is not None else str(ck)!r}.")
     check_location(ck, option=option)
     if not ck.exists():
         if args.resume:
@@ -195,9 +198,12 @@ def _remove_checkpoint(ck: Path) -> None:
 
 def _label_images(scene: Path) -> tuple:
     """The label image a voxels scene file reads (an input that no output may replace)."""
-    from .scenefile import _read
+    from .scenefile import SceneFileError, _read
 
-    data = _read(scene)
+    try:
+        data = _read(scene)
+    except SceneFileError:
+        return ()  # reading the scene file reports it, with the file name
     spec = data.get("scene")
     if isinstance(spec, dict) and spec.get("type") == "voxels" and isinstance(spec.get("labels"), str):
         return (scene.parent / spec["labels"],)
@@ -272,7 +278,8 @@ def run_strength(args) -> int:
             render_crack(model, res, tmp)
         print(f"wrote {args.png}")
     if res.status == "limit":
-        print(f"stopped at a limit after {res.info['events']} events; the checkpoint {ck} is kept: continue with "
+        n = int(res.info["events"])
+        print(f"stopped at a limit after {n} event{'' if n == 1 else 's'}; the checkpoint {ck} is kept: continue with "
               "--resume and a larger --max-events (or [strength] max_load), with --force to replace these outputs")
     else:
         _remove_checkpoint(ck)  # the run is complete: its outputs replace the checkpoint

@@ -126,7 +126,7 @@ def test_the_checkpoint_location_is_checked_before_any_work(case, tmp_path, monk
         "missing-dir": (tmp_path / "no" / "c.npz", "does not exist; create it first"),
         "unwritable-dir": (unwritable_dir(tmp_path) / "c.npz", "is not writable"),
         "is-dir": (tmp_path / "d.npz", "is a directory"),
-        "suffix": (tmp_path / "c.ckpt", "must end in .npz"),
+        "suffix": (tmp_path / "c.ckpt", "must be a file name ending in .npz"),
         "default-suffix-ok": (None, "the model was built"),
     }[case]
     if case == "is-dir":
