@@ -185,8 +185,6 @@ def test_resume_with_a_larger_max_events_continues_the_limited_run(tmp_path, cap
     assert _strength(scene, "-o", out, "--resume", "--force", "--max-events", 3) == 0
     capsys.readouterr()
     second = pd.read_csv(out)
-    if second["event"].max() == first["event"].max():
-        pytest.xfail("solvers.fracture does not yet continue a run stopped at a limit (the solver helper's fix)")
     assert second["event"].max() == 3 and ck.exists()  # stopped at the new limit: kept again
     pd.testing.assert_frame_equal(second.iloc[:len(first)], first)  # the same beginning
     assert _strength(scene, "-o", out, "--resume", "--force") == 0  # no limit: to complete failure
