@@ -22,9 +22,29 @@ the file's bytes. Reading a case recomputes the digest; a file whose bytes do no
 never read silently.
 
 Arrays (a stiffness ``C``, an S2 curve, later strength curves) are stored in the same file as
-``list<double>`` columns with their shapes in the Parquet key-value metadata: one case is one
-file, so one rename commits the whole case (with a separate HDF5 file per case, a crash between
-two writes could leave a row without its arrays), and the store needs only pyarrow.
+list columns of their own element type, with their shapes (``arrays``) and numpy dtypes
+(``dtypes``) in the Parquet key-value metadata: one case is one file, so one rename commits the
+whole case (with a separate HDF5 file per case, a crash between two writes could leave a row
+without its arrays), and the store needs only pyarrow.
+
+What goes in comes out (:func:`check_value` says what is accepted):
+
+* scalars: None, bool, str, int (-2**63 to 2**64 - 1), float (NaN and inf included) and numpy scalars
+  of those kinds (returned as the Python scalar of the same value);
+* numpy arrays of bool, (unsigned) integer, float (16, 32, 64 bit) and complex dtypes, of any
+  shape including 0-d (returned as an array of the same dtype, shape and values; complex arrays
+  are stored as their interleaved real and imaginary parts, losslessly).
+
+Anything else (a dict, a list, a complex scalar, an object or string array) is refused at write
+time with a ``TypeError`` naming the column and the type; the study runner records it as a failed
+case. Files written before ``dtypes`` existed hold float64 arrays and are read as such.
+
+Only Arrow-owned memory reaches Arrow, and case files are read and written synchronously in the
+calling thread (``ParquetFile.read(use_threads=False)``, ``BufferOutputStream``): no Arrow worker
+thread ever holds a Python object. ``pq.read_table`` on a Python ``bytes`` buffer left a pool
+thread releasing that buffer after the call returned; if the interpreter was finalizing at that
+moment, the thread needed the GIL, was ended by CPython and the process aborted with
+"terminate called without an active exception" (exit 134) after an otherwise clean run.
 
 A store written with another ``format_version`` is refused (:class:`StoreVersionError`).
 """
@@ -34,7 +54,6 @@ from __future__ import annotations
 import datetime as _dt
 import fcntl
 import hashlib
-import io
 import json
 import math
 import os
@@ -55,6 +74,7 @@ __all__ = [
     "StoreLockedError",
     "load",
     "atomic_write_bytes",
+    "check_value",
 ]
 
 #: Version of the on-disk layout; a store with another version is refused.
@@ -118,20 +138,54 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def _is_array(value) -> bool:
-    return isinstance(value, np.ndarray) and value.ndim >= 1
+#: numpy dtype kinds an array column may have: bool, signed and unsigned integers, floats, complex.
+_ARRAY_KINDS = "biufc"
+_INT_RANGE = (-(2**63), 2**64 - 1)  # int64 and uint64 columns
 
 
-def _scalar(name: str, value):
-    """A value a Parquet scalar column can hold (numpy scalars to Python; others refused)."""
-    if value is None or isinstance(value, (bool, str)):
-        return value
+def check_value(name: str, value) -> None:
+    """Refuse a record value the store cannot give back exactly (``TypeError`` naming ``name``).
+
+    Accepted: None, bool, str, int (-2**63 to 2**64 - 1), float, numpy scalars of those kinds, and numpy
+    arrays (any shape, also 0-d) of bool, integer, float or complex dtype.
+    """
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in _ARRAY_KINDS or value.dtype.names is not None:
+            raise TypeError(f"store column `{name}` must be a numpy array of bool, integer, float or complex numbers; "
+                            f"got an array of dtype {value.dtype}.")
+        return
     if isinstance(value, np.generic):
         value = value.item()
-    if isinstance(value, (int, float)):
-        return value
+    if value is None or isinstance(value, (bool, str, float)):
+        return
+    if isinstance(value, int):
+        if not _INT_RANGE[0] <= value <= _INT_RANGE[1]:
+            raise TypeError(f"store column `{name}` must be an int from -2**63 to 2**64 - 1; got {value}. Return "
+                            "it as a float or a str.")
+        return
+    if isinstance(value, complex):
+        raise TypeError(f"store column `{name}` must be a real scalar; got complex {value!r}. Return it as a numpy "
+                        f"array (np.asarray(x), stored losslessly) or as two columns `{name}_re`, `{name}_im`.")
     raise TypeError(f"store column `{name}` must be a number, bool, str, None or a numpy array; "
                     f"got {type(value).__name__}.")
+
+
+def _array_column(arr: np.ndarray):
+    """(list column of one row, dtype name) of an array; complex as interleaved real/imaginary parts."""
+    import pyarrow as pa
+
+    flat = np.ascontiguousarray(arr, dtype=arr.dtype.newbyteorder("=")).reshape(-1)
+    if arr.dtype.kind == "c":
+        flat = flat.view(flat.real.dtype)
+    values = pa.array(flat)
+    return pa.ListArray.from_arrays(pa.array([0, len(values)], pa.int32()), values), arr.dtype.name
+
+
+def _restore_array(values, shape, dtype_name: str) -> np.ndarray:
+    dtype = np.dtype(dtype_name)
+    if dtype.kind == "c":
+        return np.asarray(values, dtype=np.dtype(f"f{dtype.itemsize // 2}")).view(dtype).reshape(shape)
+    return np.asarray(values, dtype=dtype).reshape(shape)
 
 
 class Store:
@@ -254,8 +308,14 @@ class Store:
         key : str
             Case key (hex).
         record : dict
-            Flat dict; ``status`` must be 'ok' or 'failed'. numpy arrays (ndim >= 1) become
-            list columns with their shape in the metadata; other values must be scalars.
+            Flat dict; ``status`` must be 'ok' or 'failed'. Values as :func:`check_value`
+            accepts: numpy arrays become list columns with their shape and dtype in the
+            metadata, other values must be scalars.
+
+        Raises
+        ------
+        TypeError
+            A value the store cannot give back exactly (:func:`check_value`); nothing is written.
         """
         import pyarrow as pa
         import pyarrow.parquet as pq
@@ -265,20 +325,23 @@ class Store:
         status = record.get("status")
         if status not in STATUSES:
             raise ValueError(f"record `status` must be one of {STATUSES}; got {status!r}.")
-        cols, shapes = {}, {}
+        cols, shapes, dtypes = {}, {}, {}
         for name, value in record.items():
-            if _is_array(value):
-                arr = np.asarray(value, dtype=np.float64)
-                shapes[name] = list(arr.shape)
-                cols[name] = pa.array([arr.ravel().tolist()], type=pa.list_(pa.float64()))
+            check_value(name, value)
+            if isinstance(value, np.ndarray):
+                cols[name], dtypes[name] = _array_column(value)
+                shapes[name] = list(value.shape)
             else:
-                cols[name] = pa.array([_scalar(name, value)])
+                v = value.item() if isinstance(value, np.generic) else value
+                big = isinstance(v, int) and not isinstance(v, bool) and v > 2**63 - 1
+                cols[name] = pa.array([v], type=pa.uint64() if big else None)
         cols["key"] = pa.array([key])
-        meta = {"vcpm_store_format": str(STORE_FORMAT_VERSION), "key": key, "arrays": json.dumps(shapes)}
+        meta = {"vcpm_store_format": str(STORE_FORMAT_VERSION), "key": key, "arrays": json.dumps(shapes),
+                "dtypes": json.dumps(dtypes)}
         table = pa.table(cols).replace_schema_metadata(meta)
-        buf = io.BytesIO()
-        pq.write_table(table, buf, compression="zstd")
-        data = buf.getvalue()
+        sink = pa.BufferOutputStream()  # Arrow-owned memory, written in this thread (module docstring)
+        pq.write_table(table, sink, compression="zstd")
+        data = sink.getvalue().to_pybytes()
         old = [p for _, p in self._files().get(key, [])]
         path = atomic_write_bytes(self.cases_dir / f"{key}.{status}.{_digest(data)}.parquet", data)
         for p in old:
@@ -301,7 +364,12 @@ class Store:
                 f"checksum {expected} in its name. Delete the file and rerun the study to recompute this case."
             )
         try:
-            table = pq.read_table(pa.BufferReader(data))
+            # synchronous, without Arrow's thread pools (module docstring: exit 134 otherwise)
+            pf = pq.ParquetFile(pa.BufferReader(data))
+            try:
+                table = pf.read(use_threads=False)
+            finally:
+                pf.close()
         except Exception as exc:  # pragma: no cover - the checksum catches damage first
             raise StoreCorruptError(f"store file {path} cannot be read as Parquet ({exc}).") from None
         meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
@@ -310,8 +378,9 @@ class Store:
             raise StoreVersionError(f"store file {path} has store format {fmt!r}; this vcpm reads "
                                     f"{STORE_FORMAT_VERSION}. Use the vcpm version that wrote it, or a new store.")
         row = table.to_pylist()[0]
+        dtypes = json.loads(meta.get("dtypes", "{}"))  # absent in files of the first stores: float64
         for name, shape in json.loads(meta.get("arrays", "{}")).items():
-            row[name] = np.asarray(row[name], dtype=np.float64).reshape(shape)
+            row[name] = _restore_array(row[name], shape, dtypes.get(name, "float64"))
         return row
 
     def load(self, keys=None):

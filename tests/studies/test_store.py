@@ -139,3 +139,119 @@ def test_one_writer_at_a_time_and_stale_temporary_files_removed(tmp_path):
         pass
     assert st.load().empty
     assert os.listdir(st.cases_dir) == []
+
+
+# -- exact round trip (issue 18) ---------------------------------------------------------------------
+
+import math  # noqa: E402 - grouped with the tests that use them
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import hypothesis.extra.numpy as hnp  # noqa: E402
+import hypothesis.strategies as hst  # noqa: E402
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+DTYPES = ["bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64",
+          "float16", "float32", "float64", "complex64", "complex128"]
+SCALARS = hst.one_of(hst.none(), hst.booleans(), hst.text(max_size=8), hst.integers(-(2**63), 2**64 - 1),
+                     hst.floats(allow_nan=True, allow_infinity=True))
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray):
+        return (isinstance(b, np.ndarray) and a.dtype == b.dtype and a.shape == b.shape
+                and np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"))
+    if isinstance(a, float) and math.isnan(a):
+        return isinstance(b, float) and math.isnan(b)
+    return type(a) is type(b) and a == b
+
+
+@settings(derandomize=True, max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(arrays=hst.lists(hst.sampled_from(DTYPES).flatmap(
+           lambda dt: hnp.arrays(dt, hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=4))),
+           max_size=4),
+       scalars=hst.lists(SCALARS, max_size=4))
+def test_random_arrays_and_scalars_round_trip_exactly(tmp_path, arrays, scalars):
+    """What the store accepts comes back exactly: dtype, shape (0-d and empty too), values, NaN."""
+    st = Store(tmp_path / "s", create=True)
+    rec = {"status": "ok", **{f"a{i}": a for i, a in enumerate(arrays)}, **{f"s{i}": v for i, v in enumerate(scalars)}}
+    st.write_case(KEY, rec)
+    row = st.read_case(KEY)
+    for k, v in rec.items():
+        assert _same(v, row[k]), (k, v, row[k])
+
+
+def test_numpy_scalars_come_back_as_the_python_scalar_of_the_same_value(tmp_path):
+    st = Store(tmp_path / "s", create=True)
+    st.write_case(KEY, {"status": "ok", "i": np.int32(-7), "u": np.uint64(2**64 - 1), "f": np.float32(0.1),
+                        "b": np.bool_(True), "t": np.str_("x")})
+    row = st.read_case(KEY)
+    assert row["i"] == -7 and type(row["i"]) is int and row["u"] == 2**64 - 1
+    assert row["f"] == float(np.float32(0.1)) and row["b"] is True and row["t"] == "x"
+
+
+@pytest.mark.parametrize("value, match", [
+    ({"a": 1}, "store column `v` must be a number, bool, str, None or a numpy array; got dict"),
+    ([1.0, 2.0], "got list"),
+    (1 + 2j, r"must be a real scalar; got complex \(1\+2j\). Return it as a numpy array"),
+    (np.complex128(1j), "must be a real scalar; got complex"),
+    (np.array(["a", "b"]), "must be a numpy array of bool, integer, float or complex numbers; got an array of dtype <U1"),
+    (np.array([None]), "got an array of dtype object"),
+    (2**64, r"must be an int from -2\*\*63 to 2\*\*64 - 1; got 18446744073709551616"),
+    (np.datetime64("2026-01-01"), "got date"),
+])
+def test_unstorable_values_are_refused_at_write_time_naming_the_column(tmp_path, value, match):
+    st = Store(tmp_path / "s", create=True)
+    with pytest.raises(TypeError, match=match):
+        st.write_case(KEY, {"status": "ok", "v": value})
+    assert st.status() == {} and not any(st.cases_dir.iterdir())  # nothing written, no temporary file
+
+
+def test_files_of_the_first_stores_hold_float64_arrays_and_still_read(tmp_path):
+    """Before `dtypes` was in the metadata every array was float64: such a file reads as before."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from studies.store import _digest, atomic_write_bytes
+
+    st = Store(tmp_path / "s", create=True)
+    table = pa.table({"status": ["ok"], "C": pa.array([[0.0, 1.0, 2.0, 3.0]], type=pa.list_(pa.float64()))})
+    table = table.replace_schema_metadata({"vcpm_store_format": str(STORE_FORMAT_VERSION), "arrays": '{"C": [2, 2]}'})
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink)
+    data = sink.getvalue().to_pybytes()
+    atomic_write_bytes(st.cases_dir / f"{KEY}.ok.{_digest(data)}.parquet", data)
+    c = st.read_case(KEY)["C"]
+    assert c.dtype == np.float64 and c.shape == (2, 2) and c[1, 1] == 3.0
+
+
+_THREADS = """
+import os, sys
+import numpy as np, pyarrow as pa
+from studies.store import Store
+pa.array([1.0])  # pyarrow's own start-up threads (jemalloc) are there before the baseline
+def n():
+    return len(os.listdir("/proc/self/task"))
+base = n()
+st = Store(sys.argv[1], create=True)
+st.write_case("0123456789abcdef0123", {"status": "ok", "C": np.eye(6), "x": 1.5, "s": "text"})
+st.read_case("0123456789abcdef0123")
+st.load()
+print(base, n())
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="counts threads through /proc")
+def test_store_reads_and_writes_start_no_arrow_thread(tmp_path):
+    """The cause of exit 134 ("terminate called without an active exception") after `vcpm sweep`:
+    an Arrow pool thread of `pq.read_table` still releasing the Python buffer it read from while the
+    interpreter finalized. The store reads and writes synchronously, so no Arrow thread exists
+    to outlive the interpreter (a fresh process: threads of earlier tests do not hide new ones)."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", _THREADS, str(tmp_path / "s")], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    before, after = map(int, proc.stdout.split())
+    assert after == before, f"the store started {after - before} native threads"
