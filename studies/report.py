@@ -1,6 +1,8 @@
 """Reports of a study store: an HTML page (and a markdown variant) with PNG figures and CSV tables.
 
-:func:`write_report` reads a store (``studies.store``) and writes into ``out_dir``::
+:func:`write_report` reads a store (``studies.store``) and writes into ``out_dir`` (built in a hidden
+directory beside it and renamed into place when complete; never inside the store; an existing
+report is replaced only with ``force``)::
 
     index.html        self-contained page: inline CSS, figures referenced relatively, tables inline
     report.md         the same content for BENCHMARKS.md-style use (with ``markdown=True``)
@@ -29,7 +31,13 @@ Richardson limits of stored results) and never recomputes a scene, a model or a 
 from __future__ import annotations
 
 import html
+import json
 import math
+import os
+import re
+import secrets
+import shutil
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,10 +45,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rve.errors import InputError
+
 from .convergence import observed_order, richardson
 from .store import Store, StoreError
 
-__all__ = ["write_report", "register_report_section", "Section", "ReportContext", "report_sections"]
+__all__ = ["write_report", "ReportOutputError", "register_report_section", "Section",
+           "ReportContext", "report_sections"]
 
 
 @dataclass
@@ -560,15 +571,116 @@ def _md_table(df: pd.DataFrame) -> str:
 
 
 def _strip_tags(text: str) -> str:
-    import re
-
     t = re.sub(r"</?(b|code)>", lambda m: "**" if m.group(1) == "b" else "`", text)
     t = re.sub(r"<sup>(.*?)</sup>", r"^\1", t)
     return html.unescape(re.sub(r"<[^>]+>", "", t))
 
 
-def write_report(store, out_dir, *, markdown: bool = True) -> Path:
+class ReportOutputError(InputError):
+    """The report's output directory cannot be used (inside the store, not a report, exists)."""
+
+
+#: Marker file of a report directory (``--force`` replaces only report directories).
+REPORT_MARKER = ".vcpm-report"
+_REPORT_SUFFIXES = (".html", ".md", ".png", ".csv")
+
+
+def _is_report(d: Path) -> bool:
+    """A directory ``write_report`` wrote: its marker, or (reports written before the marker)
+    an ``index.html`` with only report files beside it."""
+    if (d / REPORT_MARKER).is_file():
+        return True
+    entries = list(d.iterdir())
+    return (d / "index.html").is_file() and all(e.is_file() and e.suffix in _REPORT_SUFFIXES for e in entries)
+
+
+def _prepare_output(store_path, out_dir, *, force: bool) -> Path:
+    """Refuse a report directory that would write into the store, hold the store, or replace
+    files that are not a report (or a report without ``force``); clean up after a killed run
+    (``_recover``); create the parent directories. Returns ``out_dir`` as a Path.
+
+    Raises
+    ------
+    ReportOutputError
+        The reason and what to give instead.
+    """
+    out = Path(out_dir)
+    s, o = Path(store_path).resolve(), out.resolve()
+    if o == s or s in o.parents:
+        raise ReportOutputError(f"`-o` {str(out)!r} is {'the store' if o == s else 'inside the store'} "
+                                f"{str(store_path)!r}; write the report outside the store (e.g. beside it).")
+    if o in s.parents:
+        raise ReportOutputError(f"`-o` {str(out)!r} contains the store {str(store_path)!r}; give an output "
+                                "directory that does not hold the store.")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    _recover(out)
+    if out.exists() and not out.is_dir():
+        raise ReportOutputError(f"`-o` {str(out)!r} exists and is not a directory; give a directory for the report.")
+    if out.is_dir() and any(out.iterdir()):
+        if not _is_report(out):
+            raise ReportOutputError(
+                f"`-o` {str(out)!r} holds files that are not a vcpm report (no index.html or {REPORT_MARKER}); "
+                "give a new or empty directory (even --force replaces only a report directory).")
+        if not force:
+            raise ReportOutputError(f"`-o` {str(out)!r} already holds a report; pass --force to replace it.")
+    return out
+
+
+_WORK_RE = r"^\.{name}\.(?P<what>tmp|old)-(?P<pid>\d+)-[0-9a-f]+$"
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # pragma: no cover - another user's process
+        return True
+    return True
+
+
+def _recover(out: Path) -> None:
+    """Clean up after a report run that was killed: its half-built ``.NAME.tmp-*`` directory goes;
+    an ``.NAME.old-*`` (the previous report, set aside for the swap) returns if no report replaced it."""
+    pattern = re.compile(_WORK_RE.format(name=re.escape(out.name)))
+    for p in sorted(out.parent.iterdir()):
+        m = pattern.match(p.name)
+        if not m or _alive(int(m["pid"])):
+            continue
+        if m["what"] == "old" and not out.exists():
+            os.replace(p, out)
+        else:
+            shutil.rmtree(p, ignore_errors=True)
+
+
+def _commit(tmp: Path, out: Path, force: bool) -> None:
+    """Move the finished report ``tmp`` to ``out`` (missing, empty, or a report with ``force``)."""
+    if out.is_dir() and any(out.iterdir()):
+        if not force:
+            raise ReportOutputError(f"`-o` {str(out)!r} got a report during this run; pass --force to replace it.")
+        old = out.with_name(tmp.name.replace(".tmp-", ".old-", 1))
+        os.replace(out, old)
+        try:
+            os.replace(tmp, out)
+        except BaseException:
+            os.replace(old, out)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, out)  # rename(2) onto a missing or an empty directory
+    fd = os.open(out.parent, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_report(store, out_dir, *, markdown: bool = True, force: bool = False) -> Path:
     """Write the report of a study store into ``out_dir``; returns the path of ``index.html``.
+
+    The report is built in a hidden directory beside ``out_dir`` and renamed into place when it
+    is complete: a run that fails or is killed leaves no partial report (and never a figure
+    without its page), and an existing report stays as it was until the new one replaces it.
 
     Parameters
     ----------
@@ -576,18 +688,46 @@ def write_report(store, out_dir, *, markdown: bool = True) -> Path:
         A study store (``studies.run_study``). Only the cases of the study last run into it
         (``study.json``) are reported; without ``study.json`` every case is.
     out_dir : path-like
-        Output folder (created); ``index.html``, ``*.png`` and ``*.csv`` (and ``report.md``)
-        are written into it, replacing files of the same names.
+        Output folder: missing (created, with its parents), empty, or a previous report (replaced
+        as a whole with ``force``). Not the store, not inside it and not holding it.
+        ``index.html``, ``*.png``, ``*.csv`` (and ``report.md``) are written into it, with the
+        marker file ``.vcpm-report``.
     markdown : bool
         Also write ``report.md``.
+    force : bool
+        Replace an existing report in ``out_dir``. A directory that holds other files is never
+        replaced.
 
     Raises
     ------
     studies.store.StoreError
         Not a store, a damaged file, an incompatible store version, or no finished case.
+    ReportOutputError
+        ``out_dir`` is the store, inside it or holds it; holds files that are not a report; or
+        holds a report and ``force`` is False. Raised before any case is read.
     """
     st = store if isinstance(store, Store) else Store(store)
-    spec = st.read_study() or {"name": st.path.name, "axes": [], "report": {}}
+    out = _prepare_output(st.path, out_dir, force=force)
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
+    tmp.mkdir()
+    try:
+        spec = st.read_study() or {"name": st.path.name, "axes": [], "report": {}}
+        title = f"Study report: {spec.get('name', st.path.name)}"
+        sections = _build(st, spec, tmp)
+        (tmp / "index.html").write_text(_render_html(title, sections))
+        if markdown:
+            (tmp / "report.md").write_text(_render_md(title, sections))
+        (tmp / REPORT_MARKER).write_text(json.dumps({"store": str(st.path.resolve()), "study": spec.get("name"),
+                                                     "written_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())},
+                                                    indent=1) + "\n")
+        _commit(tmp, out, force)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return out / "index.html"
+
+
+def _build(st: Store, spec: dict, out: Path) -> list:
+    """The sections of the report of ``st``; figures and CSV tables written into ``out``."""
     df = st.load([c["key"] for c in spec["cases"]]) if "cases" in spec else st.load()
     if not len(df):
         raise StoreError(f"store {str(st.path)!r} holds no case of study {spec.get('name')!r}; run the study first.")
@@ -598,19 +738,13 @@ def write_report(store, out_dir, *, markdown: bool = True) -> Path:
     swept = [a["column"] for a in axes if a["kind"] not in ("seed", "resolution")
              and a["column"] != spec.get("report", {}).get("method")]
     quantities = (spec.get("report") or {}).get("quantities") or _default_quantities(ok)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     ctx = ReportContext(df=df, ok=ok, study=spec, out_dir=out, swept=swept, seed=seed, resolution=resolution,
                         quantities=[q for q in quantities if q in ok])
     sections = [sec for sec in (f(ctx) for f in _SECTIONS.values()) if sec is not None]
     for sec in sections:
         for name, table, _, _ in sec.tables:
             table[scalar_columns(table)].to_csv(out / f"{name}.csv", index=False)
-    title = f"Study report: {spec.get('name', st.path.name)}"
-    (out / "index.html").write_text(_render_html(title, sections))
-    if markdown:
-        (out / "report.md").write_text(_render_md(title, sections))
-    return out / "index.html"
+    return sections
 
 
 def _default_quantities(ok: pd.DataFrame) -> list[str]:

@@ -78,7 +78,8 @@ def test_report_tables_equal_the_store(report):
         if pd.api.types.is_float_dtype(df[c]):
             np.testing.assert_array_equal(cases[c].to_numpy(float), df[c].to_numpy(float), err_msg=c)
         else:
-            assert list(cases[c].astype(str)) == list(df[c].astype(str)), c
+            # a CSV cannot tell an empty string from a missing value (bounds_violation is '' inside the bounds)
+            assert list(cases[c].astype(str)) == list(df[c].mask(df[c] == "").astype(str)), c
     b = pd.read_csv(out / "bounds.csv")
     for (phi, cells), g in df.groupby(["volume_fraction", "cells"]):
         row = b[(b.volume_fraction == phi) & (b.cells == cells)].iloc[0]
@@ -150,3 +151,135 @@ def test_report_renders_in_headless_chromium_with_no_broken_image(report, tmp_pa
     img = mpimg.imread(shot)
     assert img.shape[0] == 2400 and img.shape[1] == 1200
     assert float(img[..., :3].std()) > 0.05  # text and figures, not a blank page
+
+
+# -- the report directory is written atomically, never into the store (issue 18) ---------------------
+
+import os  # noqa: E402 - grouped with the tests that use them
+import signal  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+
+from studies.report import REPORT_MARKER, ReportOutputError, write_report  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def small_store(tmp_path_factory):
+    store = tmp_path_factory.mktemp("small") / "store"
+    run_study(H.tiny_study(phis=(0.1, 0.2)), store, progress=False)
+    return store
+
+
+def _snapshot(d: Path) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
+
+
+def test_an_existing_report_is_replaced_only_with_force_and_as_a_whole(small_store, tmp_path, capsys):
+    out = tmp_path / "rep"
+    assert cli_main(["report", str(small_store), "-o", str(out), "--markdown"]) == 0
+    first = _snapshot(out)
+    assert {"index.html", "report.md", REPORT_MARKER} <= set(first)
+    assert cli_main(["report", str(small_store), "-o", str(out)]) == 2
+    assert "already holds a report; pass --force to replace it" in capsys.readouterr().err
+    assert _snapshot(out) == first  # untouched
+    (out / "stale.png").write_bytes(b"not from this run")
+    assert cli_main(["report", str(small_store), "-o", str(out), "--force"]) == 0
+    assert "stale.png" not in os.listdir(out) and "report.md" not in os.listdir(out)  # the new report only
+    assert (out / "index.html").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["rep"]  # no temporary directory left beside it
+
+
+def test_a_directory_that_is_not_a_report_is_never_replaced(small_store, tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("keep")
+    for extra in ([], ["--force"]):
+        assert cli_main(["report", str(small_store), "-o", str(mine), *extra]) == 2
+        assert "holds files that are not a vcpm report" in capsys.readouterr().err
+    assert os.listdir(mine) == ["thesis.tex"]
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert cli_main(["report", str(small_store), "-o", str(empty)]) == 0  # an empty directory is fine
+    legacy = tmp_path / "legacy"  # a report written before the marker existed
+    legacy.mkdir()
+    (legacy / "index.html").write_text("<html></html>")
+    (legacy / "cases.csv").write_text("a\n1\n")
+    assert cli_main(["report", str(small_store), "-o", str(legacy)]) == 2
+    assert cli_main(["report", str(small_store), "-o", str(legacy), "--force"]) == 0
+    assert (legacy / REPORT_MARKER).exists()
+
+
+@pytest.mark.parametrize("where, text", [
+    ("{store}", "is the store"),
+    ("{store}/report", "is inside the store"),
+    ("{store}/cases/report", "is inside the store"),
+    ("{store}/..", "contains the store"),
+])
+def test_a_report_is_never_written_into_the_store(small_store, where, text, capsys):
+    before = sorted(p.relative_to(small_store) for p in small_store.rglob("*"))
+    out = where.format(store=small_store)
+    assert cli_main(["report", str(small_store), "-o", out, "--force"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0], err
+    with pytest.raises(ReportOutputError, match=text):
+        write_report(small_store, out, force=True)
+    assert sorted(p.relative_to(small_store) for p in small_store.rglob("*")) == before
+
+
+_HANG = """
+import sys, time
+from pathlib import Path
+from studies.report import register_report_section
+
+def hang(ctx):  # after the built-in sections wrote their figures and tables
+    Path(sys.argv[3]).touch()
+    time.sleep(120)
+
+register_report_section("hang", hang)
+from studies.cli_studies import main
+sys.exit(main(["report", sys.argv[1], "-o", sys.argv[2], *sys.argv[4:]]))
+"""
+
+
+def _killed_report(store, out, marker, *extra):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen([sys.executable, "-c", _HANG, str(store), str(out), str(marker), *extra], env=env)
+    t0 = time.time()
+    try:
+        while not marker.exists():
+            assert proc.poll() is None, "the report ended before the hanging section"
+            assert time.time() - t0 < 120, "the hanging section never started"
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
+@pytest.mark.slow  # two SIGKILLed report processes (about 10 s each)
+def test_a_killed_report_leaves_no_partial_report_and_an_old_one_intact(small_store, tmp_path):
+    out = tmp_path / "rep"
+    _killed_report(small_store, out, tmp_path / "m1")
+    assert not out.exists()  # figures were written, but not here: no PNG without its index.html
+    assert len(list(tmp_path.glob(".rep.tmp-*"))) == 1  # the half-built report, hidden beside it
+    write_report(small_store, out, markdown=False)  # not "already holds a report": there is none
+    assert not list(tmp_path.glob(".rep.*"))  # the dead run's directory was removed
+    first = _snapshot(out)
+    _killed_report(small_store, out, tmp_path / "m2", "--force")
+    assert _snapshot(out) == first  # the old report, untouched by the killed replacement
+
+
+def test_an_old_report_set_aside_by_a_killed_swap_comes_back(small_store, tmp_path):
+    """Killed between moving the old report aside and moving the new one in: the next run restores it."""
+    out = tmp_path / "rep"
+    write_report(small_store, out, markdown=False)
+    first = _snapshot(out)
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    os.replace(out, tmp_path / f".rep.old-{dead.pid}-abcd1234")
+    with pytest.raises(ReportOutputError, match="already holds a report"):
+        write_report(small_store, out, markdown=False)  # restored first, then refused without force
+    assert _snapshot(out) == first and not list(tmp_path.glob(".rep.*"))
