@@ -10,6 +10,7 @@ the rest.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
 from rve.errors import VcpmError
@@ -60,20 +61,27 @@ def report_command(args) -> int:
     from .report import write_report
 
     out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"{out} exists and is not a directory; give a directory for the report.")
-    if (out / "index.html").exists() and not getattr(args, "force", False):
-        raise ValueError(f"{out} already holds a report; pass --force to overwrite it.")
-    parent = out if out.exists() else out.parent
-    if not parent.exists():
-        raise ValueError(f"cannot create {out}: {parent} does not exist.")
-    import os
-
-    if not os.access(parent, os.W_OK):
-        raise ValueError(f"cannot write into {parent} (permission denied).")
-    path = write_report(args.store, args.output, markdown=args.markdown)
+    if not out.exists() and not out.parent.is_dir():
+        raise ValueError(f"cannot create {out}: {out.parent} does not exist; create it first.")
+    path = write_report(args.store, out, markdown=args.markdown, force=args.force)
     print(f"wrote {path}" + (f" and {path.with_name('report.md')}" if args.markdown else ""))
     return 0
+
+
+def _number(kind, requirement: str):
+    """An argparse ``type`` that accepts ``kind`` (int or float) values meeting ``requirement``
+    (positive, finite), with a message saying so instead of Python's conversion error."""
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            value = None
+        if value is None or not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"must be {requirement}; got {text!r}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in some messages
+    return parse
 
 
 def register(subparsers) -> None:
@@ -82,17 +90,17 @@ def register(subparsers) -> None:
     s.add_argument("study", help="study file (.toml or .json)")
     s.add_argument("--store", required=True, help="store directory (created if missing)")
     where = s.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, help="start a local Dask cluster with N worker processes")
+    where.add_argument("--workers", type=_number(int, "a positive integer"), help="start a local Dask cluster with N worker processes")
     where.add_argument("--scheduler", help="address of a Dask scheduler, e.g. tcp://host:8786")
     s.add_argument("--retry-failed", action="store_true", help="rerun the cases recorded as failed")
     s.add_argument("--progress", action="store_true", help="show a progress bar (cases done, failed, running, ETA)")
-    s.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to wait for --scheduler (10)")
+    s.add_argument("--connect-timeout", type=_number(float, "a positive number of seconds"), default=10.0, help="seconds to wait for --scheduler (10)")
     s.set_defaults(func=sweep_command)
     r = subparsers.add_parser("report", help="write the HTML report (figures, CSV tables) of a study store")
     r.add_argument("store", help="store directory")
     r.add_argument("-o", "--output", required=True, help="output directory")
     r.add_argument("--markdown", action="store_true", help="also write report.md")
-    r.add_argument("--force", action="store_true", help="write into an output directory that already has a report")
+    r.add_argument("--force", action="store_true", help="replace the report in an output directory that has one")
     r.set_defaults(func=report_command)
 
 

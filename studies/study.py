@@ -88,7 +88,7 @@ import numpy as np
 from rve.errors import InputError
 
 from .scenefile import SECTIONS, check_scene_data, read_scene_data
-from .store import STORE_FORMAT_VERSION, Store, StoreCorruptError
+from .store import STORE_FORMAT_VERSION, Store, StoreCorruptError, check_value
 
 __all__ = [
     "Study",
@@ -154,6 +154,18 @@ class LatticeOptions:
         if self.cells is not None and (isinstance(self.cells, bool) or not isinstance(self.cells, int)
                                        or self.cells < 1):
             raise StudyError(f"[lattice] `cells` must be a positive integer; got {self.cells!r}.")
+        if self.shells is not None:
+            from lattice import get_structure
+
+            try:
+                get_structure(self.structure, self.shells)  # the lattice's own check (cached, cheap)
+            except (TypeError, ValueError) as exc:
+                raise StudyError(f"[lattice] {exc}") from None
+        if not isinstance(self.check_stability, bool):
+            raise StudyError(f"[lattice] `check_stability` must be true or false; got {self.check_stability!r}.")
+        m = self.max_memory
+        if m is not None and (isinstance(m, bool) or not isinstance(m, numbers.Real) or not (math.isfinite(m) and m > 0)):
+            raise StudyError(f"[lattice] `max_memory` must be a positive number of bytes; got {m!r}.")
         if self.boundaries is not None:
             if not isinstance(self.boundaries, Mapping):
                 raise StudyError(f"[lattice] `boundaries` must be a table of grain-boundary options; "
@@ -401,12 +413,23 @@ def _model_columns(ctx: CaseContext) -> dict:
     return out
 
 
+#: Scalar entries of ``Homogenization.info`` that the ``C`` and ``KG`` records carry as columns,
+#: with the value of a homogenization that does not report them. A new column is one entry here.
+#: ``bounds_violation``: the bound K, G or C_ij violates ('' inside every bound); ``bounds_excess``:
+#: its relative amount (0 inside).
+INFO_COLUMNS = {"bounds_violation": "", "bounds_excess": 0.0}
+
+
+def _info_columns(h) -> dict:
+    return {k: h.info.get(k, default) for k, default in INFO_COLUMNS.items()}
+
+
 def compute_C(ctx: CaseContext) -> dict:
     """Full stiffness C (Voigt, GPa), its isotropic part K, G and the energy/virial checks."""
     h = ctx.homogenize(None)
     out = {"K_GPa": _gpa(h.K), "G_GPa": _gpa(h.G), "E_GPa": _gpa(h.E), "nu": h.nu, **stiffness_columns(h.C),
            "C_GPa": h.C / 1e9, "virial_mismatch": h.info["virial_mismatch"],
-           "min_eigenvalue_ratio": h.info["min_eigenvalue_ratio"]}
+           "min_eigenvalue_ratio": h.info["min_eigenvalue_ratio"], **_info_columns(h)}
     out.update(_model_columns(ctx))
     return out
 
@@ -414,7 +437,7 @@ def compute_C(ctx: CaseContext) -> dict:
 def compute_KG(ctx: CaseContext) -> dict:
     """K and G from the hydrostatic and the (-1, 1, 1) loadings (dissertation eq. 4.5.4)."""
     h = ctx.homogenize("KG")
-    out = {"K_GPa": _gpa(h.K), "G_GPa": _gpa(h.G), "E_GPa": _gpa(h.E), "nu": h.nu}
+    out = {"K_GPa": _gpa(h.K), "G_GPa": _gpa(h.G), "E_GPa": _gpa(h.E), "nu": h.nu, **_info_columns(h)}
     out.update(_model_columns(ctx))
     return out
 
@@ -564,6 +587,57 @@ def _values(name: str, vals) -> tuple:
     return tuple(vals)
 
 
+def _json_kind(v) -> str:
+    if isinstance(v, bool):
+        return "a bool"
+    if isinstance(v, numbers.Real):
+        return "a number"
+    if isinstance(v, str):
+        return "a string"
+    if isinstance(v, (list, tuple)):
+        return "a list"
+    return "a table" if isinstance(v, Mapping) else type(v).__name__
+
+
+def _get_path(data: dict, path: str):
+    node = data
+    for p in path.split("."):
+        if not isinstance(node, Mapping) or p not in node:
+            return None
+        node = node[p]
+    return node
+
+
+def _check_kind(ax: "Axis", value, template: dict) -> None:
+    """A scalar axis value must be of the kind (bool, number or string) of the template's scalar
+    it replaces: a bool is never a number, a number never a name. Lists and tables may replace
+    scalars (``inclusion``, ``polydispersity``, ``box`` take both); values and ranges are checked
+    by the section's own checks."""
+    base = _get_path(template, ax.path)
+    scalar = ("a bool", "a number", "a string")
+    if _json_kind(base) in scalar and _json_kind(value) in scalar and _json_kind(base) != _json_kind(value):
+        section, *_, key = ax.path.split(".")
+        raise StudyError(f"[{section}] `{key}` must be {_json_kind(base)} (as in the template, {base!r}); "
+                         f"got {_json_kind(value)} {value!r}.")
+
+
+def _axis_name(ax: "Axis") -> str:
+    alias = {"seed": "seeds", "resolution": "resolutions"}.get(ax.kind)
+    return f"`{alias}` (`{ax.path}`)" if alias else f"`{ax.path}`"
+
+
+def _case_error(where: str, vals, exc: BaseException) -> str:
+    """The message of an invalid case, naming the axis values it blames (the axes whose section and
+    key the message names), e.g. "axis `scene.volume_fraction` value 2.0 in case 3 (...): ..."."""
+    msg = str(exc)
+    blamed = []
+    for ax, v in vals:
+        section, *keys = ax.path.split(".")
+        if f"[{section}" in msg and any(f"`{k}`" in msg for k in keys):
+            blamed.append(f"axis {_axis_name(ax)} value {v!r}")
+    return f"{' and '.join(blamed)} in {where}: {msg}" if blamed else f"{where}: {msg}"
+
+
 def _check_path(path: str) -> None:
     if not isinstance(path, str) or path.split(".")[0] not in SECTIONS or len(path.split(".")) < 2:
         raise StudyError(f"axis path {path!r} must start with one of {list(SECTIONS)} and name a key, "
@@ -589,6 +663,7 @@ class Study:
         if not isinstance(data, Mapping):
             raise TypeError(f"a study must be a dict (or a TOML file); got {type(data).__name__}.")
         data = copy.deepcopy(dict(data))
+        _refuse_scene_file(data, "the study")
         _refuse_unknown(data, _STUDY_KEYS, "study")
         head = data.pop("study", {})
         if not isinstance(head, Mapping):
@@ -750,17 +825,11 @@ class Study:
             where = f"case {i} ({', '.join(f'{ax.column}={v!r}' for ax, v in vals)})"
             scene_part = {k: data[k] for k in ("materials", "scene", "strength") if k in data}
             try:
-                materials = check_scene_data({k: data[k] for k in ("materials", "scene")})
-                if "strength" in data:
-                    from .strengthfile import strength_from_dict
-
-                    strength_from_dict(data, materials)
-            except InputError as exc:
-                raise StudyError(f"{where}: {exc}") from None
-            lat = _options(LatticeOptions, data["lattice"], "[lattice]")
+                lat, sol = self._check_case(data, vals)
+            except (ValueError, TypeError) as exc:  # InputError, and what the option classes raise
+                raise StudyError(_case_error(where, vals, exc)) from None
             if lat.cells is None:
                 raise StudyError(f"{where}: give the lattice resolution, [lattice] `cells` or [axes] `resolutions`.")
-            sol = _options(SolverOptions, data["solve"], "[solve]")
             scene_json = _canonical_json(scene_part)  # [strength] only when given: other keys stay as they were
             key_src = _canonical_json({"scene": json.loads(scene_json), "lattice": lat.canonical(),
                                        "solve": sol.canonical(), "compute": [list(c) for c in comp], "code": code})
@@ -772,6 +841,23 @@ class Study:
             raise StudyError("two cases of the study have the same parameters.")
         return out
 
+    def _check_case(self, data: dict, vals) -> tuple:
+        """Every value of one resolved case, as a scene file would be checked, without generating
+        a geometry (``studies._scenecheck``); returns the lattice and solver options."""
+        from ._scenecheck import check_scene_values
+
+        scene_data = {k: data[k] for k in ("materials", "scene")}
+        materials = check_scene_data(scene_data)
+        for ax, v in vals:
+            _check_kind(ax, v, self.template)
+        check_scene_values(scene_data, self.base_dir)
+        if "strength" in data:
+            from .strengthfile import strength_from_dict
+
+            strength_from_dict(data, materials)
+        return (_options(LatticeOptions, data["lattice"], "[lattice]"),
+                _options(SolverOptions, data["solve"], "[solve]"))
+
     def to_json(self) -> dict:
         """The study as JSON-able metadata (what ``study.json`` of a store holds)."""
         return {
@@ -780,6 +866,16 @@ class Study:
             "compute": [[n, o] for n, o in self.compute], "report": self.report,
             "cases": [{"index": c.index, "key": c.key, "values": dict(c.values)} for c in self.cases()],
         }
+
+
+def _refuse_scene_file(data: Mapping, what: str) -> None:
+    """A scene file given where a study file belongs gets a message that says so."""
+    if not set(data) & {"study", "axes", "compute"} and {"materials", "scene"} <= set(data):
+        raise StudyError(
+            f"{what} is a scene file ([materials] and [scene], but no `compute`, [study] or [axes]), not a study "
+            "file: `vcpm homogenize FILE` and `vcpm strength FILE` run scene files; `vcpm sweep` needs a study file "
+            "(`compute = [...]`, [study] and [axes] around a scene template, e.g. "
+            "examples/composite_validation_study.toml).")
 
 
 def load_study(study) -> Study:
@@ -800,6 +896,7 @@ def load_study(study) -> Study:
             data = _read(path)
         except ValueError as exc:  # syntax errors, not UTF-8, not a table
             raise StudyError(f"study file {str(path)!r} {exc}") from None
+        _refuse_scene_file(data, repr(str(path)))
         return Study.from_dict(data, base_dir=path.parent, default_name=path.stem)
     raise TypeError(f"`study` must be a path, a dict or a Study; got {type(study).__name__}.")
 
@@ -914,6 +1011,24 @@ def _short_traceback(err: BaseException, frames: int = 6) -> str:
     return "".join(lines[:1] + (["  ...\n"] if len(lines) > frames + 1 else []) + lines[1:][-frames:])
 
 
+def _check_result(name: str, out) -> None:
+    """Refuse a computation result the store could not give back exactly (the case then fails)."""
+    if not isinstance(out, Mapping):
+        raise TypeError(f"computation {name!r} must return a dict; got {type(out).__name__}.")
+    for k, v in out.items():
+        if not isinstance(k, str) or not k:
+            raise TypeError(f"computation {name!r} must return a dict with non-empty string keys; got key {k!r}.")
+        try:
+            check_value(k, v)
+        except TypeError as exc:
+            raise TypeError(f"computation {name!r} returned an unstorable value: {exc}") from None
+
+
+def _error_columns(err: BaseException) -> dict:
+    return {"status": "failed", "error_type": type(err).__name__, "error_message": str(err) or repr(err),
+            "error_traceback": _short_traceback(err)}
+
+
 def execute_case(case: Case, comps: tuple) -> dict:
     """Run every computation of ``case``; a flat record (never raises for a failing case).
 
@@ -942,8 +1057,7 @@ def execute_case(case: Case, comps: tuple) -> dict:
         try:
             for comp, (name, _, opts) in zip(comps, case.compute):
                 out = comp.func(ctx, **json.loads(opts))
-                if not isinstance(out, Mapping):
-                    raise TypeError(f"computation {name!r} must return a dict; got {type(out).__name__}.")
+                _check_result(name, out)
                 clash = sorted(set(out) & set(results))
                 if clash:
                     raise StudyError(f"computations {origin[clash[0]]!r} and {name!r} both return {clash}.")
@@ -953,21 +1067,23 @@ def execute_case(case: Case, comps: tuple) -> dict:
             raise
         except BaseException as exc:  # a failing case is recorded, the sweep goes on
             err = exc
-    rec = {"case_index": case.index, "study": case.study, **dict(case.values)}
-    if err is None:
-        rec.update(results)
-        rec.update({"status": "ok", "error_type": None, "error_message": None, "error_traceback": None})
-    else:
-        rec.update({"status": "failed", "error_type": type(err).__name__, "error_message": str(err),
-                    "error_traceback": _short_traceback(err)})
-    rec.update({
+    head = {"case_index": case.index, "study": case.study, **dict(case.values)}
+    ok = {"status": "ok", "error_type": None, "error_message": None, "error_traceback": None}
+    tail = {
         "wall_s": time.perf_counter() - t0, "scene_s": ctx.timings["scene_s"], "build_s": ctx.timings["build_s"],
         "solve_s": ctx.timings["solve_s"], "warmup_s": warmup, "peak_rss_MiB": _peak_rss_mib(reset),
         "warnings": "; ".join(sorted({f"{w.category.__name__}: {w.message}" for w in caught})) or None,
         "started_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
         "params_json": _canonical_json(case.params()),
         **_solver_columns(ctx.diagnostics), **_provenance(),
-    })
+    }
+    # (a result named like an axis column replaces it, as before: `estimates` gives `n_grains` again)
+    clash = sorted(set(results) & {"case_index", "study", *ok, *tail, "key"}) if err is None else []
+    if clash:
+        err = StudyError(f"computation {origin[clash[0]]!r} returns {clash}, column(s) the runner writes itself; "
+                         "rename them.")
+    rec = {**head, **results, **ok} if err is None else {**head, **_error_columns(err)}
+    rec.update(tail)
     return rec
 
 
@@ -980,6 +1096,18 @@ def _failure_record(case: Case, exc: BaseException) -> dict:
     return {"case_index": case.index, "study": case.study, **dict(case.values), "status": "failed",
             "error_type": type(exc).__name__, "error_message": str(exc) or repr(exc), "error_traceback": None,
             "params_json": _canonical_json(case.params()), **_provenance()}
+
+
+def _store_case(st: Store, case: Case, rec: dict) -> dict:
+    """Write ``rec``; a record the store refuses (a value :func:`execute_case` did not see, e.g.
+    from a replaced computation wrapper) is stored as the failure it is. Returns what was stored."""
+    try:
+        st.write_case(case.key, rec)
+    except TypeError as exc:
+        keep = {k: rec[k] for k in ("wall_s", "peak_rss_MiB", "started_utc") if k in rec}
+        rec = {**_failure_record(case, exc), **keep, "error_traceback": _short_traceback(exc)}
+        st.write_case(case.key, rec)
+    return rec
 
 
 class _Progress:
@@ -1011,11 +1139,22 @@ class _Progress:
             self.bar.close()
 
 
-def _connect(client, scheduler, workers, connect_timeout):
-    """(client, owned objects to close) for the Dask options, or (None, []) for a serial run."""
+def _check_run_options(client, scheduler, workers, connect_timeout) -> None:
+    """Refuse bad runner options before the store is touched."""
     given = [n for n, v in (("client", client), ("scheduler", scheduler), ("workers", workers)) if v is not None]
     if len(given) > 1:
         raise StudyError(f"give at most one of `client`, `scheduler` and `workers`; got {given}.")
+    if scheduler is not None and (not isinstance(scheduler, str) or not scheduler):
+        raise StudyError(f"`scheduler` must be an address such as 'tcp://host:8786'; got {scheduler!r}.")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1):
+        raise StudyError(f"`workers` must be a positive integer; got {workers!r}.")
+    t = connect_timeout
+    if isinstance(t, bool) or not isinstance(t, numbers.Real) or not (math.isfinite(t) and t > 0):
+        raise StudyError(f"`connect_timeout` must be a positive number of seconds; got {t!r}.")
+
+
+def _connect(client, scheduler, workers, connect_timeout):
+    """(client, owned objects to close) for the Dask options, or (None, []) for a serial run."""
     if client is not None:
         return client, []
     if scheduler is None and workers is None:
@@ -1031,8 +1170,6 @@ def _connect(client, scheduler, workers, connect_timeout):
             raise SchedulerError(f"cannot reach the Dask scheduler at {scheduler!r} within {connect_timeout} s "
                                  f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}).") from None
         return c, [c]
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise StudyError(f"`workers` must be a positive integer; got {workers!r}.")
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
     c = Client(cluster)
     return c, [c, cluster]
@@ -1072,7 +1209,7 @@ def run_study(study, store, *, client=None, scheduler: str | None = None, worker
     Raises
     ------
     StudyError
-        Invalid study (before any case runs).
+        Invalid study or runner options (before the store is touched and any case runs).
     SchedulerError
         ``scheduler`` cannot be reached.
     studies.store.StoreError
@@ -1085,6 +1222,7 @@ def run_study(study, store, *, client=None, scheduler: str | None = None, worker
     which the scheduler reruns on another worker (a case that kills workers repeatedly is recorded
     as failed with ``KilledWorker``).
     """
+    _check_run_options(client, scheduler, workers, connect_timeout)
     study = load_study(study)
     say = log or (lambda s: None)
     cases = study.cases()
@@ -1120,8 +1258,7 @@ def run_study(study, store, *, client=None, scheduler: str | None = None, worker
             try:
                 if dask_client is None:
                     for c in todo:
-                        rec = execute_case(c, comps)
-                        st.write_case(c.key, rec)
+                        rec = _store_case(st, c, execute_case(c, comps))
                         bar.update(rec)
                 else:
                     _run_dask(dask_client, todo, comps, st, bar)
@@ -1153,7 +1290,6 @@ def _run_dask(client, todo, comps, st: Store, bar: _Progress) -> None:
                 raise
             except BaseException as exc:  # the task itself died (KilledWorker, a lost connection)
                 rec = _failure_record(c, exc)
-            st.write_case(c.key, rec)
-            bar.update(rec)
+            bar.update(_store_case(st, c, rec))
     finally:
         client.cancel(list(futures))

@@ -30,6 +30,19 @@ def flaky(ctx, *, marker: str):
     return {"flaky_ok": True}
 
 
+def fail_case(ctx, *, index: int = 1):
+    """Case ``index`` fails as a generator does that cannot reach a valid target."""
+    if ctx.case.index == index:
+        raise ValueError(f"case {index} cannot be generated (test)")
+    return {}
+
+
+def unstorable(ctx, *, index: int = 0, kind: str = "dict"):
+    """Case ``index`` returns a value the store refuses (``kind``: dict, list, complex, object)."""
+    bad = {"dict": {"a": 1}, "list": [1, 2], "complex": 1 + 2j, "object": __import__("numpy").array([None])}[kind]
+    return {"bad_value": bad} if ctx.case.index == index else {"bad_value": 1.0}
+
+
 def crash_once(ctx, *, marker_dir: str, index: int = 1):
     """Kills its own process the first time case ``index`` runs (a worker that dies)."""
     d = Path(marker_dir)
@@ -39,7 +52,7 @@ def crash_once(ctx, *, marker_dir: str, index: int = 1):
     return {}
 
 
-for _f in (count, hang, flaky, crash_once):
+for _f in (count, hang, flaky, fail_case, unstorable, crash_once):
     register_computation(_f.__name__, _f, replace=True)
 
 

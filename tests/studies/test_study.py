@@ -193,7 +193,8 @@ def test_extending_an_axis_runs_only_the_new_cases(tmp_path):
 
 def test_a_failing_case_is_recorded_and_the_rest_complete_then_retry(tmp_path):
     marker = tmp_path / "fixed"
-    study = H.tiny_study(phis=(0.1, 0.7, 0.2), compute={"KG": {}, "flaky": {"marker": str(marker)}})
+    study = H.tiny_study(phis=(0.1, 0.15, 0.2), compute={"KG": {}, "flaky": {"marker": str(marker)},
+                                                         "fail_case": {"index": 1}})
     df = run_study(study, tmp_path / "store", progress=False)
     assert list(df.status) == ["failed", "failed", "failed"]  # flaky fails everywhere without the marker
     assert df.error_type[0] == df.error_type[2] == "RuntimeError" and "marker" in df.error_message[0]
@@ -201,10 +202,9 @@ def test_a_failing_case_is_recorded_and_the_rest_complete_then_retry(tmp_path):
     df = run_study(study, tmp_path / "store", progress=False)
     assert list(df.status) == ["failed"] * 3  # failures are kept unless retried
     df = run_study(study, tmp_path / "store", retry_failed=True, progress=False)
-    assert list(df.status) == ["ok", "failed", "ok"]  # phi = 0.7 cannot be packed
+    assert list(df.status) == ["ok", "failed", "ok"]  # case 1 fails for good
     bad = df.iloc[1]
-    assert bad.error_type in ("PackingError", "GenerationError", "SceneFileError")  # refused, or tried and failed
-    assert "0.7" in bad.error_message or "random close packing" in bad.error_message
+    assert bad.error_type == "ValueError" and "case 1 cannot be generated" in bad.error_message
     assert bad.error_traceback and "Traceback" in bad.error_traceback
     files = list((tmp_path / "store" / "cases").iterdir())
     assert len(files) == 3  # the retried cases replaced their failure records
@@ -242,3 +242,188 @@ def test_sigkill_mid_case_then_rerun_equals_an_uninterrupted_run(tmp_path):
     assert list(df.key) == list(ref.key) and len(set(df.key)) == 4
     pd.testing.assert_frame_equal(df[VALUE_COLUMNS], ref[VALUE_COLUMNS])
     assert len(studies.load(tmp_path / "store")) == 4
+
+
+# -- every case checked before any case runs (issue 18) ----------------------------------------------
+
+import hypothesis.strategies as hst  # noqa: E402 - grouped with the tests that use them
+from hypothesis import given, settings  # noqa: E402
+
+BAD_AXIS_VALUES = [  # (axis path or alias, good value, bad value, what the message says)
+    ("scene.volume_fraction", 0.2, 2.0, "`volume_fraction` must be < 0.64"),
+    ("scene.volume_fraction", 0.2, 0.0, "`volume_fraction` must be > 0"),
+    ("scene.volume_fraction", 0.2, "0.3", "`volume_fraction` must be a number"),
+    ("scene.volume_fraction", 0.2, True, "`volume_fraction` must be a number"),
+    ("seeds", 0, 0.5, "`seed` must be an integer"),
+    ("seeds", 0, -1, "`seed` must be >= 0"),
+    ("scene.n", 8, 0, "`n` must be >= 1"),
+    ("scene.n", 8, 2.5, "`n` must be an integer"),
+    ("scene.mc_sweeps", 50, -1, "`mc_sweeps` must be >= 0"),
+    ("scene.dim", 3, 4, "`dim` must be 2 or 3"),
+    ("scene.box", 1.0, -1.0, "`box` edges must be finite and > 0"),
+    ("scene.polydispersity", 0.1, 1.5, "`polydispersity` (relative std of the radii) must be in [0, 1]"),
+    ("materials.sphere.E", 450e9, -1.0, "`E` must be > 0 Pa"),
+    ("materials.sphere.nu", 0.17, 0.7, "`nu` must satisfy -1 < nu < 0.5"),
+    ("resolutions", 4, 0, "`cells` must be a positive integer"),
+    ("lattice.shells", 1, 9, "`shells` must be between 1 and 4 for 'bcc'"),
+    ("lattice.check_stability", True, 1, "`check_stability` must be"),
+    ("solve.rtol", 1e-6, -1.0, "`rtol` must be a positive number"),
+]
+
+
+def _with_axis(path, values):
+    d = H.tiny_study(phis=(0.2,))
+    if path in ("seeds", "resolutions"):
+        d["axes"][path] = values
+    else:
+        d["axes"]["grid"][path] = values
+    return d
+
+
+@pytest.mark.parametrize("path, good, bad, text", BAD_AXIS_VALUES, ids=[f"{p}={b!r}" for p, _, b, _ in BAD_AXIS_VALUES])
+def test_invalid_axis_values_are_refused_before_any_case_runs_naming_axis_value_and_case(path, good, bad, text,
+                                                                                         tmp_path):
+    study = _with_axis(path, [good, bad])
+    load_study(_with_axis(path, [good]))  # the good value alone is a valid study
+    with pytest.raises(StudyError) as info:
+        run_study(study, tmp_path / "store", progress=False)
+    msg = str(info.value)
+    assert msg.startswith(f"axis `{path}`"), msg
+    assert f"value {bad!r} in case 1 (" in msg and text in msg, msg
+    assert not (tmp_path / "store").exists()  # refused before the store was touched, no case ran
+
+
+_NOT_NUMBER = hst.one_of(hst.text(max_size=5), hst.booleans(), hst.lists(hst.integers(), max_size=2))
+_BAD = {  # axis -> (a valid value, strategy of invalid values)
+    "scene.volume_fraction": (0.2, hst.one_of(hst.floats(min_value=0.64), hst.floats(max_value=0.0),
+                                               hst.just(float("nan")), hst.text(max_size=5), hst.booleans())),
+    "seeds": (0, hst.one_of(hst.integers(max_value=-1), hst.floats().filter(lambda x: not float(x).is_integer()),
+                            _NOT_NUMBER)),
+    "scene.n": (8, hst.one_of(hst.integers(max_value=0), hst.integers(min_value=100_001), hst.floats(), _NOT_NUMBER)),
+    "materials.sphere.E": (450e9, hst.one_of(hst.floats(max_value=0.0), hst.text(max_size=5), hst.booleans())),
+    "resolutions": (4, hst.one_of(hst.integers(max_value=0), hst.floats(), _NOT_NUMBER)),
+    "solve.rtol": (1e-6, hst.one_of(hst.floats(max_value=0.0), hst.text(max_size=5), hst.booleans())),
+}
+
+
+@settings(derandomize=True, max_examples=60, deadline=None)
+@given(data=hst.data())
+def test_random_corrupt_axis_values_are_refused_up_front_naming_the_axis(data):
+    """A random invalid value at a random place of a random axis: one StudyError naming that axis,
+    the value and its case; the axis without it is a valid study."""
+    path = data.draw(hst.sampled_from(sorted(_BAD)))
+    good, bad_values = _BAD[path]
+    bad = data.draw(bad_values)
+    load_study(_with_axis(path, [good]))
+    pos = data.draw(hst.integers(0, 1))
+    values = [good]
+    values.insert(pos, bad)
+    with pytest.raises(StudyError, match=r"^axis `" + path.replace(".", r"\.") + "`") as info:
+        load_study(_with_axis(path, values))
+    assert f"value {bad!r} in case {pos} (" in str(info.value)
+
+
+def test_values_only_generation_can_refuse_still_fail_the_case_not_the_study(tmp_path):
+    """A polycrystal's hard core below the densest packing but unreachable is found by generating it:
+    the study is valid, the case is recorded as failed. (Above the densest packing it is refused.)"""
+    poly = {"compute": ["bounds"], "study": {"name": "p"},
+            "materials": {"cu": {"type": "cubic", "C11": 168.4e9, "C12": 121.4e9, "C44": 75.4e9}},
+            "scene": {"type": "polycrystal", "n_grains": 4, "crystal": "cu"},
+            "lattice": {"cells": 4}, "axes": {"grid": {"scene.hard_core": [0.3, 0.8]}}}
+    with pytest.raises(StudyError, match=r"axis `scene.hard_core` value 0.8 in case 1 .*`hard_core` must be < 0.74"):
+        load_study(poly)
+    s = load_study({**poly, "axes": {"grid": {"scene.hard_core": [0.2]}}})
+    assert len(s.cases()) == 1
+
+
+def test_a_scene_file_given_as_a_study_says_so(tmp_path):
+    for name in ("composite.toml", "laminate.toml", "strength.toml"):
+        with pytest.raises(StudyError, match=r"is a scene file .*`vcpm homogenize FILE` and `vcpm strength FILE` "
+                                             r"run scene files; `vcpm sweep` needs a study file"):
+            load_study(ROOT / "examples" / name)
+    proc = subprocess.run([sys.executable, "-m", "studies.cli", "sweep", str(ROOT / "examples" / "composite.toml"),
+                           "--store", str(tmp_path / "st")], env={**os.environ, "PYTHONPATH": str(ROOT)},
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "is a scene file" in proc.stderr, proc.stderr
+    assert "[solve] only" not in proc.stderr and "`only`" not in proc.stderr
+    assert not (tmp_path / "st").exists()
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"connect_timeout": -1}, "`connect_timeout` must be a positive number of seconds; got -1"),
+    ({"connect_timeout": float("nan")}, "`connect_timeout` must be a positive number of seconds; got nan"),
+    ({"connect_timeout": "10"}, "`connect_timeout` must be a positive number of seconds; got '10'"),
+    ({"workers": 0}, "`workers` must be a positive integer; got 0"),
+    ({"workers": True}, "`workers` must be a positive integer; got True"),
+    ({"workers": 2, "scheduler": "tcp://x:1"}, "give at most one of"),
+    ({"scheduler": 8786}, "`scheduler` must be an address"),
+])
+def test_runner_options_are_refused_before_the_store_is_touched(kw, match, tmp_path):
+    with pytest.raises(StudyError, match=match):
+        run_study(H.tiny_study(phis=(0.1,)), tmp_path / "st", progress=False, **kw)
+    assert not (tmp_path / "st").exists()
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--connect-timeout", "-1"], "argument --connect-timeout: must be a positive number of seconds; got '-1'"),
+    (["--connect-timeout", "nan"], "argument --connect-timeout: must be a positive number of seconds; got 'nan'"),
+    (["--connect-timeout", "soon"], "argument --connect-timeout: must be a positive number of seconds; got 'soon'"),
+    (["--workers", "0"], "argument --workers: must be a positive integer; got '0'"),
+    (["--workers", "1.5"], "argument --workers: must be a positive integer; got '1.5'"),
+])
+def test_number_options_of_sweep_get_accurate_messages(args, text, tmp_path, capsys):
+    from studies.cli import main
+
+    f = tmp_path / "study.json"
+    f.write_text(json.dumps(H.tiny_study(phis=(0.1,))))
+    assert main(["sweep", str(f), "--store", str(tmp_path / "st"), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0] and "could not convert" not in err[0], err
+    assert not (tmp_path / "st").exists()
+
+
+# -- unstorable results are failed cases (issue 18) -------------------------------------------------
+
+
+@pytest.mark.parametrize("kind, text", [
+    ("dict", "store column `bad_value` must be a number, bool, str, None or a numpy array; got dict"),
+    ("list", "got list"),
+    ("complex", "must be a real scalar; got complex (1+2j)"),
+    ("object", "got an array of dtype object"),
+])
+def test_an_unstorable_result_is_a_failed_case_and_the_sweep_goes_on(kind, text, tmp_path):
+    study = H.tiny_study(phis=(0.1, 0.2), compute={"KG": {}, "unstorable": {"index": 0, "kind": kind}})
+    df = run_study(study, tmp_path / "store", progress=False)
+    assert list(df.status) == ["failed", "ok"] and df.bad_value[1] == 1.0
+    assert df.error_type[0] == "TypeError"
+    assert df.error_message[0].startswith("computation 'unstorable' returned an unstorable value: ")
+    assert text in df.error_message[0]
+    assert len(list((tmp_path / "store" / "cases").glob("*.parquet"))) == 2
+
+
+def test_a_result_named_like_a_runner_column_is_a_failed_case(tmp_path):
+    from studies.study import register_computation
+
+    register_computation("shadows_wall", lambda ctx: {"wall_s": 0.0}, replace=True)
+    df = run_study(H.tiny_study(phis=(0.1,), compute=("shadows_wall",)), tmp_path / "store", progress=False)
+    assert df.status[0] == "failed" and "returns ['wall_s'], column(s) the runner writes itself" in df.error_message[0]
+    assert df.wall_s[0] > 0  # the runner's own value
+
+
+def test_kg_and_c_records_carry_the_bounds_check_columns_of_homogenization_info(tmp_path, monkeypatch):
+    """`bounds_violation` / `bounds_excess` come from `Homogenization.info` ('' and 0.0 when absent)."""
+    import solvers
+
+    df = run_study(H.tiny_study(phis=(0.1,), compute=("KG",)), tmp_path / "a", progress=False)
+    assert df.bounds_violation[0] == "" and df.bounds_excess[0] == 0.0
+    real = solvers.homogenize
+
+    def flagged(model, **kw):
+        h = real(model, **kw)
+        h.info.update(bounds_violation="G_hs_upper", bounds_excess=0.012)
+        return h
+
+    monkeypatch.setattr(solvers, "homogenize", flagged)
+    for comp in ("KG", "C"):
+        df = run_study(H.tiny_study(phis=(0.1,), compute=(comp,)), tmp_path / comp, progress=False)
+        assert df.bounds_violation[0] == "G_hs_upper" and df.bounds_excess[0] == 0.012, comp
