@@ -27,14 +27,12 @@ __all__ = ["check_scene_values"]
 _BUILT = ("homogeneous", "laminate")
 
 
-def _real(name, v, *, above=None, at_least=None, below=None) -> None:
+def _real(name, v, *, above=None, at_least=None) -> None:
     x = as_real(v, name)
     if above is not None and not x > above:
         raise ValueError(f"`{name}` must be > {above}; got {x}.")
     if at_least is not None and not x >= at_least:
         raise ValueError(f"`{name}` must be >= {at_least}; got {x}.")
-    if below is not None and not x < below:
-        raise ValueError(f"`{name}` must be < {below}; got {x}.")
 
 
 def _int(name, v, minimum: int, maximum: int | None = None) -> None:
@@ -69,10 +67,9 @@ def _seed(name, v) -> None:
 def _fraction(name, v, dim) -> None:
     from rve.packing import MAX_VOLUME_FRACTION
 
-    try:
-        _real(name, v, above=0, below=MAX_VOLUME_FRACTION[dim])
-    except ValueError as exc:
-        raise ValueError(f"{str(exc)[:-1]} (random close packing is the limit, dim={dim}).") from None
+    _real(name, v, above=0)
+    if not v < MAX_VOLUME_FRACTION[dim]:
+        raise ValueError(f"`{name}` must be < {MAX_VOLUME_FRACTION[dim]} (random close packing, dim={dim}); got {v}.")
 
 
 def _polydispersity(name, v, dim) -> None:
@@ -87,7 +84,9 @@ def _polydispersity(name, v, dim) -> None:
 def _hard_core(name, v, dim) -> None:
     from rve.voronoi import DENSEST_PACKING
 
-    _real(name, v, at_least=0, below=round(DENSEST_PACKING[dim], 4))
+    _real(name, v, at_least=0)
+    if not v < DENSEST_PACKING[dim]:
+        raise ValueError(f"`{name}` must be < {DENSEST_PACKING[dim]:.4f} (the densest packing in {dim}D); got {v}.")
 
 
 def _structure(name, v) -> None:

@@ -80,7 +80,6 @@ def _number(kind, requirement: str):
             raise argparse.ArgumentTypeError(f"must be {requirement}; got {text!r}")
         return value
 
-    parse.__name__ = kind.__name__  # argparse names the type in some messages
     return parse
 
 

@@ -612,8 +612,11 @@ def _prepare_output(store_path, out_dir, *, force: bool) -> Path:
     if o in s.parents:
         raise ReportOutputError(f"`-o` {str(out)!r} contains the store {str(store_path)!r}; give an output "
                                 "directory that does not hold the store.")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    _recover(out)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        _recover(out)
+    except OSError as exc:
+        raise ReportOutputError(f"cannot create the report {str(out)!r} ({exc.strerror}: {exc.filename}).") from None
     if out.exists() and not out.is_dir():
         raise ReportOutputError(f"`-o` {str(out)!r} exists and is not a directory; give a directory for the report.")
     if out.is_dir() and any(out.iterdir()):
@@ -709,7 +712,10 @@ def write_report(store, out_dir, *, markdown: bool = True, force: bool = False) 
     st = store if isinstance(store, Store) else Store(store)
     out = _prepare_output(st.path, out_dir, force=force)
     tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}")
-    tmp.mkdir()
+    try:
+        tmp.mkdir()
+    except OSError as exc:
+        raise ReportOutputError(f"cannot write into {str(out.parent)!r} ({exc.strerror}).") from None
     try:
         spec = st.read_study() or {"name": st.path.name, "axes": [], "report": {}}
         title = f"Study report: {spec.get('name', st.path.name)}"

@@ -41,6 +41,24 @@ The cases are the Cartesian product of the grid axes, the zip groups (each varie
 the seeds and the resolutions, in that order (resolutions innermost). Each case is the template
 with its values substituted, built through :func:`studies.scenefile.read_scene_data`.
 
+Checks before any case runs
+---------------------------
+Every case is resolved and checked when the study is loaded, before the store is touched: the
+keys of every section, the materials, the ``[lattice]``, ``[solve]`` and ``[strength]`` values,
+and the ``[scene]`` values (types and ranges; laminates and homogeneous blocks are built in full,
+sphere packings, polycrystals and label images are checked without generating them, see
+``studies._scenecheck``). A scalar axis value must also be of the kind (bool, number, string) of
+the template value it replaces. The one error names the axis, the value and the case::
+
+    axis `seeds` (`scene.seed`) value 0.5 in case 1 (volume_fraction=0.1, seed=0.5, cells=4):
+    [scene] (spheres): `seed` must be an integer (explicit seeds only); got float 0.5.
+
+What only generating the geometry can tell (a packing that jams) fails that case when it runs;
+the failure is recorded in the store and the other cases go on. So does a computation whose
+result the store could not give back exactly (a dict, a list, a complex scalar; see
+``studies.store.check_value``): the case is recorded as failed with a ``TypeError`` naming the
+computation, the key and the type.
+
 Case keys
 ---------
 A case's key is the SHA-256 (first 20 hex digits) of the canonical JSON of the resolved scene
@@ -288,7 +306,8 @@ def register_computation(name: str, func: Callable | None = None, *, version: in
         The name a study's ``compute`` list uses.
     func : callable
         ``func(ctx: CaseContext, **options) -> dict``: flat dict of scalars (numbers, bool, str,
-        None) and numpy arrays. Its keyword parameters are the options a study may set.
+        None) and numpy arrays of numbers (what ``studies.store.check_value`` accepts; anything
+        else fails the case). Its keyword parameters are the options a study may set.
     version : int
         Part of the case key; bump it to invalidate stored results of this computation.
     replace : bool

@@ -160,7 +160,9 @@ import signal  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
 
-from studies.report import REPORT_MARKER, ReportOutputError, write_report  # noqa: E402
+import studies.report as R  # noqa: E402
+
+REPORT_MARKER = ".vcpm-report"  # spelled out: the tests define the file name users may rely on
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -223,8 +225,8 @@ def test_a_report_is_never_written_into_the_store(small_store, where, text, caps
     assert cli_main(["report", str(small_store), "-o", out, "--force"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and text in err[0], err
-    with pytest.raises(ReportOutputError, match=text):
-        write_report(small_store, out, force=True)
+    with pytest.raises(R.ReportOutputError, match=text):
+        R.write_report(small_store, out, force=True)
     assert sorted(p.relative_to(small_store) for p in small_store.rglob("*")) == before
 
 
@@ -265,7 +267,7 @@ def test_a_killed_report_leaves_no_partial_report_and_an_old_one_intact(small_st
     _killed_report(small_store, out, tmp_path / "m1")
     assert not out.exists()  # figures were written, but not here: no PNG without its index.html
     assert len(list(tmp_path.glob(".rep.tmp-*"))) == 1  # the half-built report, hidden beside it
-    write_report(small_store, out, markdown=False)  # not "already holds a report": there is none
+    R.write_report(small_store, out, markdown=False)  # not "already holds a report": there is none
     assert not list(tmp_path.glob(".rep.*"))  # the dead run's directory was removed
     first = _snapshot(out)
     _killed_report(small_store, out, tmp_path / "m2", "--force")
@@ -275,11 +277,11 @@ def test_a_killed_report_leaves_no_partial_report_and_an_old_one_intact(small_st
 def test_an_old_report_set_aside_by_a_killed_swap_comes_back(small_store, tmp_path):
     """Killed between moving the old report aside and moving the new one in: the next run restores it."""
     out = tmp_path / "rep"
-    write_report(small_store, out, markdown=False)
+    R.write_report(small_store, out, markdown=False)
     first = _snapshot(out)
     dead = subprocess.Popen(["true"])
     dead.wait()
     os.replace(out, tmp_path / f".rep.old-{dead.pid}-abcd1234")
-    with pytest.raises(ReportOutputError, match="already holds a report"):
-        write_report(small_store, out, markdown=False)  # restored first, then refused without force
+    with pytest.raises(R.ReportOutputError, match="already holds a report"):
+        R.write_report(small_store, out, markdown=False)  # restored first, then refused without force
     assert _snapshot(out) == first and not list(tmp_path.glob(".rep.*"))
