@@ -1,6 +1,7 @@
 """Computations and a tiny study shared by the study tests (importable by subprocesses and Dask workers)."""
 
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -50,6 +51,22 @@ def crash_once(ctx, *, marker_dir: str, index: int = 1):
         (d / f"crashed{index}").touch()
         os._exit(1)
     return {}
+
+
+def sigkill_when(proc, marker: Path, what: str, timeout: float = 120) -> None:
+    """SIGKILL the subprocess ``proc`` once ``marker`` exists (``what`` names the awaited step in
+    the assertion messages); ``proc`` must still run then and the marker appear within ``timeout`` s."""
+    t0 = time.time()
+    try:
+        while not Path(marker).exists():
+            assert proc.poll() is None, f"the process ended before {what}"
+            assert time.time() - t0 < timeout, f"{what} never started"
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
 
 
 for _f in (count, hang, flaky, fail_case, unstorable, crash_once):

@@ -156,9 +156,7 @@ def test_report_renders_in_headless_chromium_with_no_broken_image(report, tmp_pa
 # -- the report directory is written atomically, never into the store (issue 18) ---------------------
 
 import os  # noqa: E402 - grouped with the tests that use them
-import signal  # noqa: E402
 import sys  # noqa: E402
-import time  # noqa: E402
 
 import studies.report as R  # noqa: E402
 
@@ -248,17 +246,7 @@ sys.exit(main(["report", sys.argv[1], "-o", sys.argv[2], *sys.argv[4:]]))
 def _killed_report(store, out, marker, *extra):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-c", _HANG, str(store), str(out), str(marker), *extra], env=env)
-    t0 = time.time()
-    try:
-        while not marker.exists():
-            assert proc.poll() is None, "the report ended before the hanging section"
-            assert time.time() - t0 < 120, "the hanging section never started"
-            time.sleep(0.05)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    H.sigkill_when(proc, marker, "the hanging report section")
 
 
 @pytest.mark.slow  # two SIGKILLed report processes (about 10 s each)

@@ -12,10 +12,8 @@ code exactly.
 import json
 import os
 import shutil
-import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -70,16 +68,7 @@ def test_a_resume_after_sigkill_exits_0(tmp_path):
     (marks / "hang").touch()
     proc = subprocess.Popen([sys.executable, "-c", *CLI, "sweep", str(study), "--store", str(tmp_path / "st")],
                             cwd=ROOT, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    t0 = time.time()
-    try:
-        while not (marks / "started").exists():
-            assert proc.poll() is None and time.time() - t0 < 120, "the hanging case never started"
-            time.sleep(0.05)
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    H.sigkill_when(proc, marks / "started", "the hanging case")
     (marks / "hang").unlink()
     for i in range(3):  # the first resume computes the killed case and the rest, the others reuse all
         r = _sweep(study, tmp_path / "st")
