@@ -17,7 +17,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+from lattice import STRUCTURES
 from rve._validation import as_box, as_dim, as_int, as_real, as_real_array
+from rve.packing import MAX_SPHERES, MAX_VOLUME_FRACTION
+from rve.polycrystal import MAX_GRAINS
+from rve.voronoi import DENSEST_PACKING
 
 from .scenefile import LABEL_SUFFIXES, SceneFileError, read_scene_data
 
@@ -65,8 +69,6 @@ def _seed(name, v) -> None:
 
 
 def _fraction(name, v, dim) -> None:
-    from rve.packing import MAX_VOLUME_FRACTION
-
     _real(name, v, above=0)
     if not v < MAX_VOLUME_FRACTION[dim]:
         raise ValueError(f"`{name}` must be < {MAX_VOLUME_FRACTION[dim]} (random close packing, dim={dim}); got {v}.")
@@ -82,17 +84,14 @@ def _polydispersity(name, v, dim) -> None:
 
 
 def _hard_core(name, v, dim) -> None:
-    from rve.voronoi import DENSEST_PACKING
-
     _real(name, v, at_least=0)
     if not v < DENSEST_PACKING[dim]:
         raise ValueError(f"`{name}` must be < {DENSEST_PACKING[dim]:.4f} (the densest packing in {dim}D); got {v}.")
 
 
-def _structure(name, v) -> None:
-    from lattice import STRUCTURES
-
-    _choice(name, v, STRUCTURES)
+def _resolution(name, v) -> None:
+    for x in v if isinstance(v, list) else [v]:
+        _int(name, x, 1)
 
 
 def _labels(name, v, base: Path) -> None:
@@ -126,7 +125,7 @@ _DIM = _plain(lambda n, v: as_dim(v))
 _CHECKS: dict[str, dict[str, Callable]] = {
     "spheres": {
         "volume_fraction": _with_dim(_fraction),
-        "n": _plain(lambda n, v: _int(n, v, 1, _max_spheres())),
+        "n": _plain(lambda n, v: _int(n, v, 1, MAX_SPHERES)),
         "radius": _plain(lambda n, v: _real(n, v, above=0)),
         "seed": _plain(_seed),
         "box": _box,
@@ -135,12 +134,12 @@ _CHECKS: dict[str, dict[str, Callable]] = {
         "min_gap": _plain(lambda n, v: _real(n, v, at_least=0)),
         "min_gap_spacings": _plain(lambda n, v: _real(n, v, at_least=0)),
         "cells": _plain(lambda n, v: _int(n, v, 1)),
-        "structure": _plain(_structure),
+        "structure": _plain(lambda n, v: _choice(n, v, STRUCTURES)),
         "mc_sweeps": _plain(lambda n, v: _int(n, v, 0)),
         "plane": _PLANE,
     },
     "polycrystal": {
-        "n_grains": _plain(lambda n, v: _int(n, v, 1, _max_grains())),
+        "n_grains": _plain(lambda n, v: _int(n, v, 1, MAX_GRAINS)),
         "seed": _plain(_seed),
         "dim": _DIM,
         "hard_core": _with_dim(_hard_core),
@@ -148,7 +147,7 @@ _CHECKS: dict[str, dict[str, Callable]] = {
         "plane": _PLANE,
         "diameters": _plain(_positive_array),
         "laguerre": _plain(_bool),
-        "resolution": _plain(lambda n, v: [_int(n, x, 1) for x in (v if isinstance(v, list) else [v])]),
+        "resolution": _plain(_resolution),
     },
     "voxels": {
         "labels": lambda name, v, ctx: _labels(name, v, ctx["base"]),
@@ -156,18 +155,6 @@ _CHECKS: dict[str, dict[str, Callable]] = {
         "plane": _PLANE,
     },
 }
-
-
-def _max_spheres() -> int:
-    from rve.packing import MAX_SPHERES
-
-    return MAX_SPHERES
-
-
-def _max_grains() -> int:
-    from rve.polycrystal import MAX_GRAINS
-
-    return MAX_GRAINS
 
 
 def check_scene_values(data: dict, base_dir=".") -> None:

@@ -89,11 +89,13 @@ def register(subparsers) -> None:
     s.add_argument("study", help="study file (.toml or .json)")
     s.add_argument("--store", required=True, help="store directory (created if missing)")
     where = s.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=_number(int, "a positive integer"), help="start a local Dask cluster with N worker processes")
+    where.add_argument("--workers", type=_number(int, "a positive integer"),
+                       help="start a local Dask cluster with N worker processes")
     where.add_argument("--scheduler", help="address of a Dask scheduler, e.g. tcp://host:8786")
     s.add_argument("--retry-failed", action="store_true", help="rerun the cases recorded as failed")
     s.add_argument("--progress", action="store_true", help="show a progress bar (cases done, failed, running, ETA)")
-    s.add_argument("--connect-timeout", type=_number(float, "a positive number of seconds"), default=10.0, help="seconds to wait for --scheduler (10)")
+    s.add_argument("--connect-timeout", type=_number(float, "a positive number of seconds"), default=10.0,
+                   help="seconds to wait for --scheduler (10)")
     s.set_defaults(func=sweep_command)
     r = subparsers.add_parser("report", help="write the HTML report (figures, CSV tables) of a study store")
     r.add_argument("store", help="store directory")

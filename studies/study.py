@@ -182,7 +182,8 @@ class LatticeOptions:
         if not isinstance(self.check_stability, bool):
             raise StudyError(f"[lattice] `check_stability` must be true or false; got {self.check_stability!r}.")
         m = self.max_memory
-        if m is not None and (isinstance(m, bool) or not isinstance(m, numbers.Real) or not (math.isfinite(m) and m > 0)):
+        if m is not None and (isinstance(m, bool) or not isinstance(m, numbers.Real)
+                              or not (math.isfinite(m) and m > 0)):
             raise StudyError(f"[lattice] `max_memory` must be a positive number of bytes; got {m!r}.")
         if self.boundaries is not None:
             if not isinstance(self.boundaries, Mapping):

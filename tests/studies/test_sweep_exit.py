@@ -51,7 +51,8 @@ def test_sweep_exit_codes_are_exact_run_after_run(stores):
     for i in range(RUNS):
         bad = _sweep(study, truncated)
         assert bad.returncode == 2, (i, bad.returncode, bad.stderr)
-        assert bad.stderr.splitlines() == [bad.stderr.strip()] and bad.stderr.startswith("error: store file "), bad.stderr
+        assert bad.stderr.splitlines() == [bad.stderr.strip()], bad.stderr  # one line, no abort message
+        assert bad.stderr.startswith("error: store file "), bad.stderr
         assert victim.name in bad.stderr and "terminate called" not in bad.stderr
         good = _sweep(study, complete)
         assert good.returncode == 0, (i, good.returncode, good.stderr)
