@@ -439,6 +439,12 @@ def _model_columns(ctx: CaseContext) -> dict:
 #: its relative amount (0 inside).
 INFO_COLUMNS = {"bounds_violation": "", "bounds_excess": 0.0}
 
+#: Result columns of the built-in computations that an axis's last path component could also be
+#: (``materials.sphere.nu``): such an axis is named by its full path, so that a result never
+#: replaces an axis value (a custom computation that still clashes with a different value fails
+#: its case).
+RESULT_NAMES = frozenset({"nu", "phi", "fractions"})
+
 
 def _info_columns(h) -> dict:
     return {k: h.info.get(k, default) for k, default in INFO_COLUMNS.items()}
@@ -758,7 +764,7 @@ class Study:
         last = [p.split(".")[-1] for p in paths]
         out = []
         for (path, vals, kind), short in zip(axes, last):
-            column = short if last.count(short) == 1 else path
+            column = short if last.count(short) == 1 and short not in RESULT_NAMES else path
             if kind == "resolution":
                 column = "cells"
             out.append(Axis(path, column, vals, kind))
@@ -1049,6 +1055,13 @@ def _error_columns(err: BaseException) -> dict:
             "error_traceback": _short_traceback(err)}
 
 
+def _same_value(a, b) -> bool:
+    try:
+        return bool(np.all(np.asarray(a) == np.asarray(b)))
+    except Exception:  # noqa: BLE001 - values that cannot be compared are not the same
+        return False
+
+
 def execute_case(case: Case, comps: tuple) -> dict:
     """Run every computation of ``case``; a flat record (never raises for a failing case).
 
@@ -1097,11 +1110,17 @@ def execute_case(case: Case, comps: tuple) -> dict:
         "params_json": _canonical_json(case.params()),
         **_solver_columns(ctx.diagnostics), **_provenance(),
     }
-    # (a result named like an axis column replaces it, as before: `estimates` gives `n_grains` again)
     clash = sorted(set(results) & {"case_index", "study", *ok, *tail, "key"}) if err is None else []
     if clash:
         err = StudyError(f"computation {origin[clash[0]]!r} returns {clash}, column(s) the runner writes itself; "
                          "rename them.")
+    # a result named like an axis column may repeat its value (`estimates` gives `n_grains` again), never change it
+    axes = dict(case.values)
+    changed = sorted(k for k in set(results) & set(axes) if not _same_value(results[k], axes[k])) if err is None else []
+    if changed:
+        err = StudyError(f"computation {origin[changed[0]]!r} returns {changed}, the column(s) of an axis, with another "
+                         f"value ({results[changed[0]]!r} against the axis value {axes[changed[0]]!r}); rename the "
+                         "result.")
     rec = {**head, **results, **ok} if err is None else {**head, **_error_columns(err)}
     rec.update(tail)
     return rec

@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -427,3 +428,23 @@ def test_kg_and_c_records_carry_the_bounds_check_columns_of_homogenization_info(
     for comp in ("KG", "C"):
         df = run_study(H.tiny_study(phis=(0.1,), compute=(comp,)), tmp_path / comp, progress=False)
         assert df.bounds_violation[0] == "G_hs_upper" and df.bounds_excess[0] == 0.012, comp
+
+
+def test_an_axis_named_like_a_result_keeps_its_values(tmp_path):
+    """Issue 18 (left by the store fix): an axis on `materials.sphere.nu` was the column `nu`, which
+    KG's computed Poisson's ratio then replaced. Such an axis is named by its path; a custom result
+    that still changes an axis column fails its case."""
+    from studies.study import register_computation
+
+    study = H.tiny_study(phis=(0.2,), compute=("KG",))
+    study["axes"]["grid"] = {"materials.sphere.nu": [0.17, 0.25]}
+    df = run_study(study, tmp_path / "a", progress=False)
+    assert list(df["materials.sphere.nu"]) == [0.17, 0.25] and (df.status == "ok").all()
+    assert np.all(np.abs(df["nu"] - 0.25) < 0.1) and df["nu"].nunique() == 2  # the effective ratio, per case
+    register_computation("moves_axis", lambda ctx: {"volume_fraction": 0.5}, replace=True)
+    register_computation("repeats_axis", lambda ctx: {"volume_fraction": ctx.case.value("volume_fraction")},
+                         replace=True)
+    df = run_study(H.tiny_study(phis=(0.2,), compute=("moves_axis",)), tmp_path / "b", progress=False)
+    assert df.status[0] == "failed" and "the column(s) of an axis, with another value" in df.error_message[0]
+    df = run_study(H.tiny_study(phis=(0.2,), compute=("repeats_axis",)), tmp_path / "c", progress=False)
+    assert df.status[0] == "ok" and df.volume_fraction[0] == 0.2
