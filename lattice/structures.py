@@ -138,20 +138,34 @@ def _point_rotations(name: str) -> np.ndarray:
     return _planar_rotations(6 if name == "hex" else 4)
 
 
-@lru_cache(maxsize=None)
 def get_structure(name: str, n_shells: int | None = None) -> Structure:
-    """The structure ``name`` truncated at ``n_shells`` shells (default ``DEFAULT_SHELLS[name]``)."""
+    """The structure ``name`` truncated at ``n_shells`` shells (default ``DEFAULT_SHELLS[name]``).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not one of ``STRUCTURES``, or ``n_shells`` is outside 1..``MAX_SHELLS[name]``.
+    TypeError
+        ``n_shells`` is not an integer (bools, floats such as 2.0 and strings are refused).
+    """
     if not isinstance(name, str) or name not in STRUCTURES:
         raise ValueError(f"`structure` must be one of {', '.join(map(repr, STRUCTURES))}; got {name!r}.")
     if n_shells is None:
         n_shells = DEFAULT_SHELLS[name]
-    if isinstance(n_shells, bool) or not isinstance(n_shells, (int, np.integer)):
-        raise TypeError(f"`shells` must be an integer; got {type(n_shells).__name__}.")
+    if isinstance(n_shells, (bool, np.bool_)) or not isinstance(n_shells, (int, np.integer)):
+        raise TypeError(f"`shells` must be an integer; got {type(n_shells).__name__} {n_shells!r}.")
     n_shells = int(n_shells)
     if not 1 <= n_shells <= MAX_SHELLS[name]:
         raise ValueError(
             f"`shells` must be between 1 and {MAX_SHELLS[name]} for {name!r}; got {n_shells}."
         )
+    # Validated before the cache: lru_cache keys compare by ==, so 2.0 and True would hit the
+    # entries of 2 and 1 (a float or a bool silently taken as a shell count).
+    return _build_structure(name, n_shells)
+
+
+@lru_cache(maxsize=None)
+def _build_structure(name: str, n_shells: int) -> Structure:
     cell, basis = _cell_and_basis(name)
     dim = cell.shape[0]
     # All lattice vectors from the particle at the origin, within a generous radius.

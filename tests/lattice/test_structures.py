@@ -64,3 +64,12 @@ def test_new_shells_are_the_next_cubic_shells():
     fcc = get_structure("fcc", 3)
     assert np.bincount(fcc.shell).tolist() == [12, 6, 24]
     assert np.allclose(fcc.shell_lengths(), [1 / np.sqrt(2), 1.0, np.sqrt(6) / 2])
+
+
+@pytest.mark.parametrize("shells", [2.0, True, np.bool_(True), "2", 1.5])
+def test_shells_of_another_type_are_refused_even_when_an_equal_count_is_cached(shells):
+    """lru_cache keys compare with ==: 2.0 and True used to hit the cached 2- and 1-shell entries."""
+    get_structure("bcc", 1), get_structure("bcc", 2)
+    with pytest.raises(TypeError, match="`shells` must be an integer"):
+        get_structure("bcc", shells)
+    assert get_structure("bcc", np.int64(2)) is get_structure("bcc", 2)
