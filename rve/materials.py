@@ -35,6 +35,10 @@ class MaterialError(InputError):
 #: Largest admissible modulus or stiffness entry [Pa] (diamond is about 1e12 Pa): a larger value
 #: is a units error, and products of moduli would overflow float64 in the bounds and calibration.
 MAX_MODULUS = 1e30
+#: Smallest admissible stiffness scale [Pa] (the largest entry of a material's stiffness): the
+#: softest solids are about 1 Pa, so a smaller value is a units error; near the float64 underflow
+#: products of moduli (energies, norms, bounds) and their compliance leave float64 as well.
+MIN_MODULUS = 1.0 / MAX_MODULUS
 
 
 def _check_real(name: str, value) -> float:
@@ -65,7 +69,16 @@ def _check_pd(C: np.ndarray, what: str) -> None:
 
 
 def _check_compliance(C: np.ndarray, what: str) -> None:
-    """The compliance must be finite too: moduli near the float64 underflow (1e-308) have none."""
+    """The stiffness scale must be at least ``MIN_MODULUS`` and the compliance finite (moduli near
+    the float64 underflow, 1e-308, have none)."""
+    scale = float(np.abs(C).max())
+    if scale < MIN_MODULUS:
+        raise MaterialError(
+            f"{what}: the stiffness must reach at least {MIN_MODULUS:.0e} Pa; its largest entry is {scale:.4g} Pa. "
+            "That is a units error (the softest solids are about 1 Pa); toward 1e-154 Pa products of moduli "
+            "underflow float64 (calibration, energies, norms) and toward 1e-308 Pa the compliance overflows. "
+            "Give moduli in Pa (70 GPa is 70e9)."
+        )
     with np.errstate(all="ignore"):
         S = np.linalg.inv(C)
     if not np.all(np.isfinite(S)):
