@@ -36,11 +36,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from rve.materials import Isotropic, Material
+from rve._validation import as_real, as_real_array
+from rve.materials import Isotropic, Material, as_material
 from rve.tensors import bulk_shear_from_stiffness
 from rve.errors import InputError
 
-from .structures import STRUCTURES, Structure, get_structure
+from .options import check_flag
+from .structures import MAX_SHELLS, STRUCTURES, Structure, get_structure
 
 __all__ = [
     "CalibrationError",
@@ -100,8 +102,11 @@ class BondParameters:
     target: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.structure, Structure):
+            raise TypeError(f"`structure` must be a lattice.Structure (lattice.get_structure); "
+                            f"got {type(self.structure).__name__}.")
         for name in ("k", "tau"):
-            a = np.array(getattr(self, name), dtype=float)
+            a = as_real_array(getattr(self, name), name).copy()
             if a.shape != (self.structure.n_groups,):
                 raise ValueError(
                     f"`{name}` must have shape ({self.structure.n_groups},) for {self.structure.name} "
@@ -109,6 +114,20 @@ class BondParameters:
                 )
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        for name in ("spacing", "thickness"):
+            v = as_real(getattr(self, name), name)
+            if v <= 0.0:
+                raise ValueError(f"`{name}` must be > 0 m; got {v}.")
+            object.__setattr__(self, name, v)
+        if not isinstance(self.scheme, str):
+            raise TypeError(f"`scheme` must be a str; got {type(self.scheme).__name__}.")
+        if self.target is not None:
+            nv = 6 if self.structure.dim == 3 else 3
+            t = as_real_array(self.target, "target").copy()
+            if t.shape != (nv, nv):
+                raise ValueError(f"`target` must be None or a ({nv}, {nv}) Voigt matrix; got shape {t.shape}.")
+            t.setflags(write=False)
+            object.__setattr__(self, "target", t)
 
     @property
     def stiffness(self) -> np.ndarray:
@@ -281,35 +300,67 @@ def _solve_scheme(structure, scheme, target, spacing, thickness):
     return p[:G], p[G:], resid, rank == A.shape[1]
 
 
+PLANES = ("strain", "stress")
+
+
 def _target_for(material, dim, plane):
+    """The Voigt stiffness to calibrate: a Material's for ``dim`` (reduced by ``plane`` in 2D), or a
+    raw Voigt array as given (validated like ``rve.Anisotropic``: finite, symmetric, positive definite)."""
     if isinstance(material, Material):
         return material.stiffness_for(dim, plane)
-    C = np.asarray(material, dtype=float)
-    if C.shape not in ((6, 6), (3, 3)):
-        raise TypeError(f"`material` must be a Material or a Voigt matrix; got {type(material).__name__}.")
-    return C
+    if material is None or not isinstance(material, (np.ndarray, list, tuple)):
+        raise TypeError(f"`material` must be a Material (e.g. rve.Isotropic) or a (6, 6) / (3, 3) Voigt array [Pa]; "
+                        f"got {type(material).__name__}.")
+    return as_material(material, "material").stiffness
 
 
-def _representable_elsewhere(material, plane, exclude) -> list[str]:
-    good = []
-    for name in STRUCTURES:
-        if name == exclude:
-            continue
-        st = get_structure(name)
-        try:
-            target = _target_for(material, st.dim, plane)
-        except ValueError:
-            continue
-        if target.shape[0] != (6 if st.dim == 3 else 3):
-            continue
-        for scheme in SCHEMES[name]:
-            if not _applicable(st, scheme):
-                continue
+def _calibrates(material, plane, st: Structure) -> bool:
+    """True if some scheme reproduces ``material`` on ``st`` exactly, uniquely and stably."""
+    target = _target_for(material, st.dim, plane)
+    for scheme in SCHEMES[st.name]:
+        if _applicable(st, scheme):
             k, tau, resid, unique = _solve_scheme(st, scheme, target, 1.0, 1.0)
-            if resid < 1e-9 and unique and _is_stable(st, k, tau, 1.0)[0]:
-                good.append(name)
+            if resid < 1e-9 and unique:
+                return _is_stable(st, k, tau, 1.0)[0]
+    return False
+
+
+def _alternatives(material, plane, st: Structure) -> list[str]:
+    """What to use instead of ``st`` for ``material``: other shell counts of the same structure,
+    then other structures of the same dimension (a 3D scene cannot take a 2D lattice), each with
+    the fewest shells that calibrate exactly, uniquely and stably."""
+    out = []
+    same = [s for s in range(1, MAX_SHELLS[st.name] + 1) if s != st.n_shells]
+    ok = [s for s in same if _calibrates(material, plane, get_structure(st.name, s))]
+    if ok:
+        out.append(f"shells={ok[0]} on {st.name!r}" + (" (the default)" if get_structure(st.name).n_shells == ok[0]
+                                                       else ""))
+    for name in STRUCTURES:
+        if name == st.name or get_structure(name).dim != st.dim:
+            continue
+        for s in range(1, MAX_SHELLS[name] + 1):
+            if _calibrates(material, plane, get_structure(name, s)):
+                out.append(f"structure={name!r}" + ("" if s == get_structure(name).n_shells else f" with shells={s}"))
                 break
-    return good
+    return out
+
+
+def _describe(material) -> str:
+    """A Material's repr, or the shape of a raw Voigt array (whose repr would fill the message)."""
+    return repr(material) if isinstance(material, Material) else f"the {np.shape(material)} Voigt stiffness"
+
+
+def _use(alternatives: list[str]) -> str:
+    return " Try " + ", or ".join(alternatives) + "." if alternatives else ""
+
+
+def _aligned(target: np.ndarray) -> bool:
+    """The stiffness has no normal-shear or shear-shear coupling (orthotropic in the lattice frame)."""
+    if target.shape[0] == 6:
+        off = [target[:3, 3:], target[3:, 3:] - np.diag(np.diag(target[3:, 3:]))]
+    else:
+        off = [target[:2, 2]]
+    return max(float(np.abs(o).max()) for o in off) <= 1e-9 * float(np.abs(target).max())
 
 
 def calibrate(material, structure: str = "bcc", *, shells: int | None = None, spacing: float = 1.0,
@@ -324,13 +375,17 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
     spacing : conventional cell edge ``a`` [m].
     plane : 'strain' or 'stress', how a 3D material is reduced for a 2D lattice.
     thickness : out-of-plane thickness of a 2D lattice [m].
-    check_stability : refuse parameters whose Bloch matrix has a negative eigenvalue.
+    check_stability : bool, refuse parameters whose Bloch matrix has a negative eigenvalue.
 
     Raises
     ------
     CalibrationError
-        The target is not representable by the lattice (with a list of lattices that can), or the
-        calibrated lattice is unstable.
+        The target is not representable by the lattice, or only non-uniquely (too many shells for
+        its symmetry), or the calibrated lattice is unstable; the message lists the shell counts
+        and lattices of the same dimension that do calibrate it.
+    TypeError, ValueError (InputError)
+        A bool, string, non-finite number or a length outside ``LENGTH_RANGE`` for ``spacing``
+        or ``thickness``, ``check_stability`` not a bool, an unknown ``plane``, a ``material`` that is neither a Material nor a valid Voigt array.
 
     Notes
     -----
@@ -338,53 +393,87 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
     reproduces the target to 1e-9 relative with a unique solution wins.
     """
     st = get_structure(structure, shells)
-    if not (isinstance(spacing, (int, float)) and spacing > 0):
-        raise ValueError(f"`spacing` must be a positive length in m; got {spacing!r}.")
+    spacing = _positive_length(spacing, "spacing")
+    thickness = _positive_length(thickness, "thickness")
+    if not isinstance(plane, str) or plane not in PLANES:
+        raise InputError(f"`plane` must be one of {', '.join(map(repr, PLANES))}; got {plane!r}.")
+    check_flag(check_stability, "check_stability")
     target = _target_for(material, st.dim, plane)
     nv = 6 if st.dim == 3 else 3
     if target.shape != (nv, nv):
         raise CalibrationError(
             f"{structure!r} is a {st.dim}D lattice and needs a ({nv}, {nv}) stiffness; got {target.shape}."
         )
-    tried = []
+    tried, exact_not_unique = [], []
     for scheme in SCHEMES[st.name]:
         if not _applicable(st, scheme):
             continue
         k, tau, resid, unique = _solve_scheme(st, scheme, target, spacing, thickness)
-        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}"
-                     + ("" if unique else ", not unique (more free parameters than the stiffness fixes: "
-                        "use fewer shells, or calibrate_directions on the global-lattice polycrystal)"))
         if resid < 1e-9 and unique:
             break
+        if resid < 1e-9:
+            exact_not_unique.append(scheme)
+        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}" + ("" if unique else ", not unique"))
     else:
-        others = _representable_elsewhere(material, plane, st.name)
-        hint = (f" Lattices that can represent it: {', '.join(others)}." if others else
-                " No built-in lattice represents it in this frame; give the material in its "
-                "principal (crystal) frame and orient it with Euler angles instead.")
-        raise CalibrationError(
-            f"The stiffness of {material!r} cannot be represented by the {st.name} lattice with "
-            f"{st.n_shells} shell(s). Tried: " + "; ".join(tried) + "." + hint
-        )
+        raise CalibrationError(_not_calibrated(material, plane, st, target, tried, exact_not_unique))
     if check_stability:
         stable, ratio = _is_stable(st, k, tau, spacing)
         if not stable:
-            others = _representable_elsewhere(material, plane, st.name)
             neg = [f"k[{g}] = {k[g]:.3g}" for g in range(st.n_groups) if k[g] < 0]
             detail = f" Negative springs: {', '.join(sorted(set(neg)))}." if neg else ""
-            hint = f" Try structure={others[0]!r} (stable for this material)." if others else ""
             raise CalibrationError(
-                f"The {st.name} lattice calibrated to {material!r} is unstable: its Bloch-wave matrix "
-                f"has a negative eigenvalue ({ratio:.3g} of the largest).{detail}{hint}"
+                f"The {st.name} lattice with {st.n_shells} shell(s) calibrated to {_describe(material)} is unstable: its "
+                f"Bloch-wave matrix has a negative eigenvalue ({ratio:.3g} of the largest).{detail}"
+                + _use(_alternatives(material, plane, st))
             )
     if np.any(k < 0):
         warnings.warn(
-            f"the {st.name} lattice calibrated to {material!r} has negative spring parameters "
+            f"the {st.name} lattice calibrated to {_describe(material)} has negative spring parameters "
             f"(min k = {k.min():.3g}); it is stable (Bloch test), so elastic results are valid, but a "
             "negative spring makes bond-breaking criteria meaningless. "
             + ("bcc gives positive springs for cubic crystals with C11 < C12 + C44." if st.name == "fcc" else ""),
             stacklevel=2,
         )
     return BondParameters(st, k, tau, float(spacing), float(thickness), scheme, target)
+
+
+#: Lengths (cell edge, 2D thickness) that calibrate accepts [m]. With moduli within
+#: ``rve.materials.MIN_MODULUS .. MAX_MODULUS`` every product of the fit (``l^2 / V_p``, ``k = C a``)
+#: stays far inside float64; beyond them the design under- or overflows.
+LENGTH_RANGE = (1e-30, 1e30)
+
+
+def _positive_length(value, name: str) -> float:
+    v = as_real(value, name)
+    lo, hi = LENGTH_RANGE
+    if not lo <= v <= hi:
+        raise InputError(f"`{name}` must be a positive length in m within [{lo:.0e}, {hi:.0e}]; got {v}. "
+                         "Give lengths in m (a micrometre is 1e-6).")
+    return v
+
+
+def _not_calibrated(material, plane, st: Structure, target, tried: list[str], exact_not_unique: list[str]) -> str:
+    """The message of a target that no scheme of ``st`` reproduces exactly and uniquely."""
+    alternatives = _alternatives(material, plane, st)
+    if exact_not_unique:
+        M = _tie_matrix(st, exact_not_unique[0])
+        msg = (f"The {st.name} lattice with {st.n_shells} shell(s) reproduces {_describe(material)} exactly, but not uniquely: "
+               f"its {exact_not_unique[0]!r} scheme ({_SCHEME_TEXT[exact_not_unique[0]]}) has {M.shape[1]} free "
+               "parameters and the stiffness fixes fewer, so the springs are undetermined. Calibrate with fewer "
+               "shells." + _use(alternatives))
+        if st.name in DIRECTION_SHELLS and st.n_shells >= DIRECTION_SHELLS[st.name]:
+            msg += (f" ({st.n_shells} shells on {st.name} serve the global-lattice polycrystal, whose per-direction "
+                    "springs lattice.calibrate_directions fits: discretize(polycrystal, boundaries={'lattice': "
+                    "'global'}).)")
+        return msg
+    msg = (f"The stiffness of {_describe(material)} cannot be represented by the {st.name} lattice with {st.n_shells} "
+           "shell(s). Tried: " + "; ".join(tried) + ".")
+    if alternatives:
+        return msg + _use(alternatives)
+    if not _aligned(target):
+        return msg + (f" No built-in {st.dim}D lattice represents it in this frame; give the material in its "
+                      "principal (crystal) frame and orient it with Euler angles instead.")
+    return msg + f" No built-in {st.dim}D lattice represents it exactly and stably."
 
 
 #: Fewest shells whose direction groups span the 15 fully symmetric 4th-order tensors (3D).
@@ -448,9 +537,9 @@ def calibrate_directions(stiffness, structure: str = "bcc", *, shells: int | Non
             f"per-direction springs for a rotated stiffness need bond directions that span every fully symmetric "
             f"4th-order tensor: {need}; got {st.name!r} with {st.n_shells} shell(s)."
         )
-    if not (isinstance(spacing, (int, float)) and spacing > 0):
-        raise ValueError(f"`spacing` must be a positive length in m; got {spacing!r}.")
-    C = np.asarray(stiffness, dtype=float)
+    spacing = _positive_length(spacing, "spacing")
+    check_flag(check_stability, "check_stability")
+    C = as_real_array(stiffness, "stiffness", finite=False)
     if C.shape != (6, 6) or not np.all(np.isfinite(C)):
         raise CalibrationError(f"`stiffness` must be a finite (6, 6) Voigt matrix; got shape {C.shape}.")
     Dk, Dt = _design(st, 1.0, 1.0)

@@ -21,7 +21,7 @@ from .structures import Structure, get_structure
 
 __all__ = ["resolve_cells", "check_dimension", "DEFAULT_CELLS", "GrainBoundaries", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "INTERFACE_RULES",
            "GRAIN_LATTICES",
-           "as_grain_boundaries", "check_interface_rule"]
+           "as_grain_boundaries", "check_interface_rule", "check_flag"]
 
 GB_RULES = ("mean", "min", "max")
 GB_COMPENSATIONS = ("auto", "balance", "affine", "energy", "none")
@@ -34,6 +34,13 @@ DEFAULT_GB_THRESHOLD = 1.2
 DEFAULT_CELLS = 32
 #: Rules for the spring of a bond between two phases on one global lattice (``lattice.interfaces``).
 INTERFACE_RULES = ("series", "arithmetic", "harmonic")
+
+
+def check_flag(value, name: str) -> bool:
+    """``value`` must be True or False (not 0, 1, "no" or None, which would be taken by truthiness)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"`{name}` must be True or False; got {type(value).__name__} {value!r}.")
+    return bool(value)
 
 
 def _choice(value, name: str, options: tuple) -> str:
@@ -82,7 +89,7 @@ class GrainBoundaries:
         object.__setattr__(self, "threshold", float(thr))
         _choice(self.rule, "rule", GB_RULES)
         _choice(self.compensation, "compensation", GB_COMPENSATIONS)
-        if self.fill_gaps is not None and not isinstance(self.fill_gaps, bool):
+        if self.fill_gaps is not None and not isinstance(self.fill_gaps, (bool, np.bool_)):
             raise TypeError(f"`fill_gaps` must be True, False or None (default: on in 2D, off in 3D); "
                             f"got {self.fill_gaps!r}.")
         _choice(self.lattice, "lattice", GRAIN_LATTICES)

@@ -284,3 +284,70 @@ def test_bad_inputs():
         calibrate(Isotropic(E=E, nu=0.3), "bcc", shells=3)
     with pytest.raises(CalibrationError, match="2D lattice"):
         calibrate(np.eye(6) * 1e9, "hex")
+
+
+# -- messages that say what is wrong and what to use (issue 18 defect 3) -------------------------------------
+
+
+@pytest.mark.parametrize("structure, shells", [("bcc", 3), ("bcc", 4), ("fcc", 3)])
+def test_too_many_shells_is_called_not_unique_with_the_remedy(structure, shells):
+    """An isotropic (or cubic) stiffness fixes 3 constants; one spring per shell plus T gives more
+    parameters with 3+ shells, so the fit is exact but not unique (it was "not representable",
+    with 2D lattices suggested for a 3D material)."""
+    with pytest.raises(CalibrationError) as err:
+        calibrate(Isotropic(E=E, nu=0.3), structure, shells=shells)
+    msg = str(err.value)
+    assert "exactly, but not uniquely" in msg and f"has {shells + 1} free parameters" in msg
+    assert f"Try shells=2 on '{structure}' (the default)" in msg
+    assert "cannot be represented" not in msg and "'hex'" not in msg and "'square'" not in msg
+    if (structure, shells) in (("bcc", 4), ("fcc", 3)):
+        assert "calibrate_directions" in msg and "boundaries={'lattice': 'global'}" in msg
+
+
+def test_suggestions_are_lattices_of_the_same_dimension():
+    with pytest.raises(CalibrationError) as err:
+        calibrate(Isotropic(E=E, nu=0.3), "sc", shells=1)
+    assert "Try shells=2 on 'sc' (the default), or structure='bcc', or structure='fcc'." in str(err.value)
+    with pytest.raises(CalibrationError) as err:
+        calibrate(METALS["Cu"], "sc")
+    assert "unstable" in str(err.value) and "'hex'" not in str(err.value) and "'square'" not in str(err.value)
+    with pytest.raises(CalibrationError, match=r"Try shells=2 on 'square' \(the default\), or structure='hex'\."):
+        calibrate(Isotropic(E=E, nu=0.3), "square", shells=1)
+
+
+def test_a_rotated_stiffness_is_named_by_shape_and_told_to_use_the_crystal_frame():
+    from scipy.spatial.transform import Rotation
+
+    C = tensors.rotate_stiffness(METALS["Cu"].stiffness, Rotation.from_euler("ZXZ", [0.3, 0.2, 0.1]).as_matrix())
+    with pytest.raises(CalibrationError, match=r"The stiffness of the \(6, 6\) Voigt stiffness cannot be represented"
+                                              r".*principal \(crystal\) frame and orient it with Euler angles"):
+        calibrate(C, "bcc")
+
+
+@pytest.mark.parametrize("make", [lambda: calibrate(Isotropic(E=1e-300, nu=0.3), "bcc"),
+                                  lambda: calibrate(np.eye(6) * 1e-300, "bcc"),
+                                  lambda: Cubic(C11=3e-200, C12=1e-200, C44=1e-200)])
+def test_moduli_that_underflow_are_called_a_units_error(make):
+    """E = 1e-300 Pa was "not representable" (its misfit was NaN: the squares underflow)."""
+    with pytest.raises(MaterialError, match=r"at least 1e-30 Pa.*units error.*underflow float64.*Give moduli in Pa"):
+        make()
+
+
+@pytest.mark.parametrize("kwargs, error, match", [
+    (dict(spacing=True), TypeError, "`spacing` must be a real number; got bool"),
+    (dict(spacing="1e-3"), TypeError, "`spacing` must be a real number; got str"),
+    (dict(spacing=float("inf")), ValueError, "`spacing` must be finite"),
+    (dict(spacing=1e-40), ValueError, r"`spacing` must be a positive length in m within \[1e-30, 1e\+30\]"),
+    (dict(spacing=0.0), ValueError, "`spacing` must be a positive length"),
+    (dict(thickness=-1.0), ValueError, "`thickness` must be a positive length"),
+    (dict(check_stability="no"), TypeError, "`check_stability` must be True or False; got str 'no'"),
+    (dict(check_stability=1), TypeError, "`check_stability` must be True or False; got int 1"),
+    (dict(plane="strains"), ValueError, "`plane` must be one of 'strain', 'stress'"),
+    (dict(shells=2.0), TypeError, "`shells` must be an integer; got float 2.0"),
+])
+def test_bools_strings_and_non_finite_lengths_are_refused(kwargs, error, match):
+    get_structure("bcc", 2)  # cached: 2.0 == 2 would hit this entry
+    with pytest.raises(error, match=match):
+        calibrate(Isotropic(E=E, nu=0.3), "bcc", **kwargs)
+    with pytest.raises(TypeError, match="`material` must be a Material"):
+        calibrate("steel", "bcc")
