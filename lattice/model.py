@@ -22,6 +22,10 @@ from types import MappingProxyType
 
 import numpy as np
 
+from rve._validation import as_int, as_real
+
+from .structures import STRUCTURES, get_structure
+
 __all__ = ["ParticleModel", "LatticeEmbedding", "BoundaryLines", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY"]
 
 #: Bond kinds (``ParticleModel.kind``): inside one phase, between two phases (or through a third
@@ -31,14 +35,57 @@ BOND_KINDS = ("bulk", "interface", "grain boundary")
 
 
 def _freeze(obj, name, dtype, shape=None):
-    a = np.ascontiguousarray(getattr(obj, name), dtype=dtype)
+    """Store field ``name`` as a contiguous read-only ``dtype`` array of ``shape`` (None: any length).
+
+    Integer fields take integer arrays only and float fields real numbers only (no bools, strings
+    or objects: a float bond index or a text spring is a corrupted model, never converted); float
+    values must be finite. An empty array of any numeric dtype is accepted.
+    """
+    raw = getattr(obj, name)
+    try:
+        a = np.asarray(raw)
+    except (TypeError, ValueError):  # ragged nesting
+        raise TypeError(f"`{name}` must be a regular array of numbers; got {type(raw).__name__}.") from None
+    integer = np.dtype(dtype).kind in "iu"
+    kinds = "iu" if integer else "iuf"
+    if a.dtype.kind not in kinds and not (a.size == 0 and a.dtype.kind in "biuf"):
+        want = "integers" if integer else "real numbers"
+        raise TypeError(f"`{name}` must be an array of {want}; got dtype {a.dtype}.")
     if shape is not None:
-        for ax, s in enumerate(shape):
-            if s is not None and a.shape[ax] != s:
-                raise ValueError(f"`{name}` must have shape {shape}; got {a.shape}.")
+        if a.ndim != len(shape) or any(s is not None and a.shape[ax] != s for ax, s in enumerate(shape)):
+            raise ValueError(f"`{name}` must have shape {shape}; got {a.shape}.")
+    if integer and a.size:
+        info = np.iinfo(dtype)
+        if a.min() < info.min or a.max() > info.max:
+            raise ValueError(f"`{name}` must hold {np.dtype(dtype)} values; got values in [{a.min()}, {a.max()}].")
+    a = np.ascontiguousarray(a, dtype=dtype)
+    if not integer and not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"`{name}` must be finite; got {a[tuple(bad)]} at index {tuple(int(i) for i in bad)}.")
     a.setflags(write=False)
     object.__setattr__(obj, name, a)
     return a
+
+
+def _check_range(a: np.ndarray, name: str, lo: int, hi: int | None = None, what: str = "") -> None:
+    """Every entry of the integer array ``a`` in ``[lo, hi)`` (``hi`` None: unbounded)."""
+    if a.size and (a.min() < lo or (hi is not None and a.max() >= hi)):
+        span = f"{lo}..{hi - 1}" if hi is not None else f">= {lo}"
+        raise ValueError(f"`{name}` must lie in {span}{what}; got values in [{a.min()}, {a.max()}].")
+
+
+def _scalar_int(obj, name: str, minimum: int) -> int:
+    v = as_int(getattr(obj, name), name, minimum)
+    object.__setattr__(obj, name, v)
+    return v
+
+
+def _scalar_positive(obj, name: str) -> float:
+    v = as_real(getattr(obj, name), name)
+    if v <= 0.0:
+        raise ValueError(f"`{name}` must be > 0; got {v}.")
+    object.__setattr__(obj, name, v)
+    return v
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -61,10 +108,18 @@ class LatticeEmbedding:
     n_sites: int = 0
 
     def __post_init__(self) -> None:
-        g = _freeze(self, "grid", np.int64)
+        g = _freeze(self, "grid", np.int64, (None,))
         d = g.size
-        _freeze(self, "site", np.int64)
-        _freeze(self, "rotation", np.float64, (d, d))
+        if d not in (2, 3):
+            raise ValueError(f"`grid` must have 2 or 3 entries (cells per axis); got {g.tolist()}.")
+        _check_range(g, "grid", 1)
+        n_sites = _scalar_int(self, "n_sites", 0)
+        _check_range(_freeze(self, "site", np.int64, (None,)), "site", 0, n_sites, f" (n_sites = {n_sites})")
+        R = _freeze(self, "rotation", np.float64, (d, d))
+        if np.abs(R @ R.T - np.eye(d)).max() > 1e-9 or np.linalg.det(R) < 0:
+            raise ValueError(f"`rotation` must be a proper rotation matrix (R R^T = I, det R = +1); got {R.tolist()}.")
+        if self.reference is not None and not hasattr(self.reference, "structure"):
+            raise TypeError(f"`reference` must be None or lattice.BondParameters; got {type(self.reference).__name__}.")
 
     @property
     def complete(self) -> bool:
@@ -103,6 +158,7 @@ class BoundaryLines:
 
     def __post_init__(self) -> None:
         b = _freeze(self, "bonds", np.int64, (None, 3))
+        _check_range(b, "boundary_lines.bonds", 0)
         _freeze(self, "c", np.float64, (b.shape[0],))
         _freeze(self, "q", np.float64, (b.shape[0],))
 
@@ -173,15 +229,30 @@ class ParticleModel:
     report: object = None
 
     def __post_init__(self) -> None:
-        x = _freeze(self, "positions", np.float64)
-        if x.ndim != 2 or x.shape[1] not in (2, 3):
+        """Validate every field (shapes, dtypes, finite values, index ranges, scalars), then freeze.
+
+        Refused is what no build produces: non-finite numbers, integers stored as floats, indices
+        out of range, a singular cell, bond vectors that disagree with the positions, unknown
+        structures or planes. Negative ``k`` and ``tau`` are accepted: stable lattices calibrated
+        to some crystals have negative springs (fcc for cubic crystals with C11 > C12 + C44, the
+        direction fits of ``calibrate_directions``) and ``tau < 0`` for Poisson ratios under 1/4;
+        bond breaking refuses negative springs itself (``lattice.failure.check_fracture_lattice``).
+        """
+        x = _freeze(self, "positions", np.float64, (None, None))
+        if x.shape[1] not in (2, 3):
             raise ValueError(f"`positions` must have shape (n, 2) or (n, 3); got {x.shape}.")
         n, d = x.shape
-        _freeze(self, "cell", np.float64, (d, d))
+        self._check_lattice(d)
+        cell = _freeze(self, "cell", np.float64, (d, d))
+        vol = abs(float(np.linalg.det(cell)))
+        if not (np.isfinite(vol) and vol > 0.0):
+            raise ValueError(f"`cell` must span a positive {d}D volume (non-singular rows); got det = {vol:.3g}.")
         b = _freeze(self, "bonds", np.int64, (None, 2))
         m = b.shape[0]
-        _freeze(self, "shifts", np.int64, (m, d))
-        _freeze(self, "vectors", np.float64, (m, d))
+        _check_range(b, "bonds", 0, n, f" (particle indices, n = {n})")
+        s = _freeze(self, "shifts", np.int64, (m, d))
+        v = _freeze(self, "vectors", np.float64, (m, d))
+        self._check_bond_geometry(x, cell, b, s, v)
         _freeze(self, "k", np.float64, (m,))
         _freeze(self, "tau", np.float64, (m, 2))
         if self.w is None:
@@ -189,22 +260,69 @@ class ParticleModel:
         _freeze(self, "w", np.float64, (m, 2))
         if self.kind is None:
             object.__setattr__(self, "kind", np.zeros(m, dtype=np.int8))
-        _freeze(self, "kind", np.int8, (m,))
-        _freeze(self, "vcell", np.int64, (m,))
-        _freeze(self, "group", np.int64, (m,))
+        _check_range(_freeze(self, "kind", np.int8, (m,)), "kind", 0, len(BOND_KINDS), " (bond kinds)")
+        n_vcells = _scalar_int(self, "n_vcells", 1)
+        _check_range(_freeze(self, "vcell", np.int64, (m,)), "vcell", 0, n_vcells, f" (n_vcells = {n_vcells})")
+        n_groups = get_structure(self.structure, self.shells).n_groups
+        _check_range(_freeze(self, "group", np.int64, (m,)), "group", 0, n_groups, f" ({n_groups} direction groups)")
         if self.end_groups is None:
             object.__setattr__(self, "end_groups", np.stack([self.group, self.group], axis=1))
-        _freeze(self, "end_groups", np.int64, (m, 2))
-        _freeze(self, "phase", np.int64, (n,))
-        _freeze(self, "pinned", np.int64)
-        _freeze(self, "component", np.int64, (n,))
-        if self.embedding is not None and self.embedding.site.size != n:
-            raise ValueError(f"`embedding.site` must have one entry per particle ({n}); got {self.embedding.site.size}.")
-        if m and (b.min() < 0 or b.max() >= n):
-            raise ValueError("`bonds` must index particles 0..n-1.")
+        _check_range(_freeze(self, "end_groups", np.int64, (m, 2)), "end_groups", 0, n_groups,
+                     f" ({n_groups} direction groups)")
+        _check_range(_freeze(self, "phase", np.int64, (n,)), "phase", 0)
+        pinned = _freeze(self, "pinned", np.int64, (None,))
+        _check_range(pinned, "pinned", 0, n, f" (particle indices, n = {n})")
+        comp = _freeze(self, "component", np.int64, (n,))
+        _check_range(comp, "component", 0, pinned.size, f" (one pinned particle per component: {pinned.size})")
+        if pinned.size and not np.array_equal(comp[pinned], np.arange(pinned.size)):
+            raise ValueError("`pinned` must hold one particle of each component c at position c "
+                             "(component[pinned] == 0, 1, ...).")
+        if self.embedding is not None:
+            if not isinstance(self.embedding, LatticeEmbedding):
+                raise TypeError(f"`embedding` must be a LatticeEmbedding or None; got {type(self.embedding).__name__}.")
+            if self.embedding.site.size != n:
+                raise ValueError(f"`embedding.site` must have one entry per particle ({n}); got {self.embedding.site.size}.")
+            if self.embedding.grid.size != d:
+                raise ValueError(f"`embedding.grid` must have {d} entries; got {self.embedding.grid.size}.")
         lines = self.boundary_lines
-        if lines is not None and lines.n_lines and (lines.bonds.min() < 0 or lines.bonds.max() >= m):
-            raise ValueError("`boundary_lines.bonds` must index bonds 0..m-1.")
+        if lines is not None:
+            if not isinstance(lines, BoundaryLines):
+                raise TypeError(f"`boundary_lines` must be BoundaryLines or None; got {type(lines).__name__}.")
+            if lines.n_lines and lines.bonds.max() >= m:
+                raise ValueError("`boundary_lines.bonds` must index bonds 0..m-1.")
+
+    def _check_lattice(self, d: int) -> None:
+        """The scalar fields: a known structure of dimension ``d``, its shells, lengths, plane."""
+        if not isinstance(self.structure, str) or self.structure not in STRUCTURES:
+            raise ValueError(f"`structure` must be one of {', '.join(map(repr, STRUCTURES))}; got {self.structure!r}.")
+        st = get_structure(self.structure, self.shells)
+        if st.dim != d:
+            raise ValueError(f"`structure` {self.structure!r} is {st.dim}D but the positions are {d}D.")
+        object.__setattr__(self, "shells", st.n_shells)
+        _scalar_positive(self, "spacing")
+        _scalar_positive(self, "thickness")
+        if not isinstance(self.plane, str) or self.plane not in ("strain", "stress"):
+            raise ValueError(f"`plane` must be 'strain' or 'stress'; got {self.plane!r}.")
+
+    @staticmethod
+    def _check_bond_geometry(x, cell, b, s, v) -> None:
+        """``vectors`` must be ``x_j + shift @ cell - x_i`` (every build makes them so), and no
+        bond may join a particle to itself in the same cell."""
+        if not b.shape[0]:
+            return
+        self_bonds = (b[:, 0] == b[:, 1]) & ~np.any(s != 0, axis=1)
+        if np.any(self_bonds):
+            raise ValueError(f"`bonds` must not join a particle to itself without a periodic shift; bond "
+                             f"{int(np.flatnonzero(self_bonds)[0])} does.")
+        d = x[b[:, 1]] + s @ cell - x[b[:, 0]]
+        tol = 1e-8 * max(float(np.abs(cell).max()), float(np.abs(v).max()))
+        err = np.abs(d - v).max(axis=1)
+        if err.max() > tol:
+            i = int(np.argmax(err))
+            raise ValueError(
+                f"`vectors` must equal positions[j] + shifts @ cell - positions[i]; bond {i} differs by {err[i]:.3g} m "
+                f"(tolerance {tol:.3g} m)."
+            )
 
     @property
     def dim(self) -> int:
