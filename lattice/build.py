@@ -40,15 +40,24 @@ from .interfaces import RULES, InterfaceContext
 from .memory import ModelTooLargeError, check_memory, estimate_memory
 from .model import BOND_BULK, BOND_INTERFACE, LatticeEmbedding, ParticleModel
 from .grains import discretize_grains
-from .options import INTERFACE_RULES, as_grain_boundaries, check_dimension, check_interface_rule, resolve_cells
+from .options import (INTERFACE_RULES, as_grain_boundaries, check_dimension, check_flag, check_interface_rule,
+                      resolve_cells)
 from .report import BuildReport, InterfaceReport
 from .structures import Structure, get_structure
 
 __all__ = ["discretize", "estimate_memory", "perfect_lattice", "lattice_plan", "lattice_graph", "ModelTooLargeError",
-           "INTERFACE_RULES", "MIN_SPHERE_CELLS"]
+           "INTERFACE_RULES", "MIN_SPHERE_CELLS", "MAX_BOX_STRETCH", "BoxStretchWarning"]
 
 #: Spheres whose diameter spans fewer lattice cells than this trigger a warning.
 MIN_SPHERE_CELLS = 4.0
+#: A scene box that is not a whole number of cells along a heterogeneous axis is mapped onto the
+#: model's box; a relative change of an edge above this triggers a ``BoxStretchWarning``.
+MAX_BOX_STRETCH = 0.01
+
+
+class BoxStretchWarning(UserWarning):
+    """The scene was mapped onto a model box of other proportions (a box that is not a whole
+    number of lattice cells along some axis): its geometry is stretched by the amount stated."""
 
 
 def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
@@ -87,6 +96,7 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"`scene` must be a scene from rve (e.g. rve.homogeneous); got {type(scene).__name__}.")
+    check_flag(check_stability, "check_stability")
     if isinstance(scene, Polycrystal):
         if interface is not None:
             raise InputError("`interface` applies to bonds between phases on one global lattice; a polycrystal's "
@@ -126,7 +136,9 @@ def _first_oriented(scene) -> np.ndarray:
 
 @singledispatch
 def lattice_plan(scene: Scene, st: Structure, ncell: int) -> LatticePlan:
-    """Voxel images and sphere composites: an axis-aligned lattice, ``ncell`` cells along x."""
+    """Voxel images and sphere composites: an axis-aligned lattice, ``ncell`` cells along x (the
+    other axes get the nearest whole number of cells, which changes each edge, ``|model / scene - 1|``,
+    least; ``_warn_stretched`` says by how much)."""
     edge = np.diag(st.cell)
     a = float(scene.box[0] / (ncell * edge[0]))
     grid = np.maximum(1, np.round(scene.box / (a * edge)).astype(np.int64))
@@ -159,9 +171,10 @@ def _check_plan(plan: LatticePlan, st: Structure, ncell: int) -> None:
     if np.any(too_small):
         need = int(np.ceil(2 * st.max_bond_length / edge[too_small].min()))
         raise InputError(
-            f"`cells` = {ncell} is too small for {st.n_shells} neighbour shell(s) of {st.name!r}: bonds reach "
+            f"`cells` = {ncell} is too small for {st.n_shells} neighbour shell(s) (`shells` = {st.n_shells}) of "
+            f"{st.name!r}: bonds reach "
             f"{st.max_bond_length:.3g} cells, so each heterogeneous box edge needs at least {need} cells "
-            f"(got {plan.grid.tolist()}). Increase `cells`."
+            f"(got {plan.grid.tolist()}). Increase `cells` or lower `shells`."
         )
 
 
@@ -175,6 +188,42 @@ def _warn_unresolved(scene: Scene, plan: LatticePlan, ncell: int) -> None:
                 f"diameter (cells >= {math.ceil(MIN_SPHERE_CELLS * ncell / cells_per_diameter)}).",
                 UserWarning, stacklevel=4,
             )
+
+
+def _box_stretch(scene: Scene, st: Structure, plan: LatticePlan) -> np.ndarray:
+    """Per axis: the model box over the scene box, minus 1, on the heterogeneous axes (0 elsewhere:
+    a homogeneous direction has no geometry to distort)."""
+    model_box = plan.grid * np.diag(st.cell) * plan.spacing
+    return np.where(plan.hetero, model_box / scene.box - 1.0, 0.0)
+
+
+def _warn_stretched(scene: Scene, st: Structure, plan: LatticePlan, ncell: int) -> None:
+    """Warn (at the user's call) when the scene is mapped onto a box of other proportions; the
+    remedies are the nearest ``cells`` that fit better and the box that fits exactly."""
+    stretch = _box_stretch(scene, st, plan)
+    worst = float(np.abs(stretch).max())
+    if worst <= MAX_BOX_STRETCH:
+        return
+    edge = np.diag(st.cell)
+    parts = [f"{abs(e) * 100:.2f} % {'longer' if e > 0 else 'shorter'} along {'xyz'[i]} "
+             f"({scene.box[i] / (plan.spacing * edge[i]):.2f} cells in the scene, {plan.grid[i]} in the model)"
+             for i, e in enumerate(stretch) if abs(e) > MAX_BOX_STRETCH]
+    better = []
+    for direction in (-1, 1):
+        for c in range(ncell + direction, ncell // 2 if direction < 0 else 2 * ncell + 9, direction):
+            s = float(np.abs(_box_stretch(scene, st, lattice_plan(scene, st, c))).max())
+            if s <= MAX_BOX_STRETCH:
+                better.append(f"cells={c} ({s * 100:.2f} %)")
+                break
+    fit = " x ".join(f"{v:.4g}" for v in plan.grid * edge * plan.spacing)
+    remedy = (f"use {' or '.join(better)}, or " if better else "use ") + f"a box of {fit} m (whole cells)"
+    warnings.warn(
+        f"the scene box is not a whole number of {st.name} cells: with cells = {ncell} the model box is "
+        + "; ".join(parts) + ". The scene is stretched onto the model box (report.interface.box_scale), which "
+        "distorts its geometry, and per-volume results refer to the model's box (model.volume). To stay within "
+        f"{MAX_BOX_STRETCH * 100:g} %, {remedy}.",
+        BoxStretchWarning, stacklevel=4,
+    )
 
 
 # -- steps 1-3: sites, phases, bonds -----------------------------------------------------------------
@@ -331,6 +380,7 @@ def _discretize_lattice(scene: Scene, st: Structure, ncell: int, rule: str, max_
     est = estimate_memory(st.name, plan.grid, st.n_shells)
     check_memory(est, max_memory, f"a {st.name} model with {plan.grid.tolist()} cells")
     _warn_unresolved(scene, plan, ncell)
+    _warn_stretched(scene, st, plan, ncell)
     # sc/square: voxel centres; bcc/fcc/hex: quarter points (no site on a cell-face phase boundary)
     graph = lattice_graph(st, plan.grid, plan.spacing, offset=0.5 if st.n_basis == 1 else 0.25)
     n_sites = graph.n_particles
@@ -361,9 +411,20 @@ def _discretize_lattice(scene: Scene, st: Structure, ncell: int, rule: str, max_
 
 
 def perfect_lattice(params: BondParameters, grid, rotation=None) -> ParticleModel:
-    """A defect-free periodic lattice with uniform parameters (the FFT reference medium)."""
+    """A defect-free periodic lattice with uniform parameters (the FFT reference medium).
+
+    ``grid`` : (d,) positive integers, conventional cells per axis; ``rotation`` : (d, d) proper
+    rotation (lattice -> sample frame) or None. Checked before the lattice is built.
+    """
+    if not isinstance(params, BondParameters):
+        raise TypeError(f"`params` must be lattice.BondParameters (from lattice.calibrate); got {type(params).__name__}.")
     st = params.structure
     d = st.dim
+    counts = np.asarray(grid)
+    if counts.dtype.kind not in "iu" or counts.shape != (d,) or np.any(counts < 1):
+        raise InputError(f"`grid` must be {d} positive integers (cells per axis); got {grid!r}.")
+    if rotation is not None:  # checked before the build (LatticeEmbedding refuses a non-rotation)
+        LatticeEmbedding(counts, np.zeros(0, dtype=np.int64), rotation, None, 0)
     graph = lattice_graph(st, grid, params.spacing)
     n = graph.n_particles
     g = graph.group

@@ -183,3 +183,41 @@ def test_report_is_typed_read_only_and_json_safe():
     assert np.array_equal(poly.kind == lattice.BOND_GRAIN_BOUNDARY,
                           poly.phase[poly.bonds[:, 0]] != poly.phase[poly.bonds[:, 1]])
     assert comp.embedding is not None and poly.embedding is None and comp.on_lattice and not poly.on_lattice
+
+
+# -- a box that is not a whole number of cells (issue 18 defect 4) --------------------------------------------
+
+
+def _spheres_2d(box=1.0):
+    return rve.spheres(0.3, n=5, matrix=MATS[0], inclusion=MATS[1], seed=0, dim=2, mc_sweeps=20, box=box)
+
+
+def test_a_scene_stretched_onto_whole_cells_warns_at_the_call_with_the_amount_and_the_remedy():
+    """16 hex cells along x of a square box leave 9.24 cells along y; the model has 9, so the scene
+    is squeezed by 2.57 % in y. The warning says so, points at this line, and offers cells and a box
+    that fit."""
+    with pytest.warns(lattice.build.BoxStretchWarning) as record:
+        m = lattice.discretize(_spheres_2d(), "hex", 16)
+    (w,) = [r for r in record if r.category is lattice.build.BoxStretchWarning]
+    assert w.filename == __file__
+    msg = str(w.message)
+    assert "2.57 % shorter along y (9.24 cells in the scene, 9 in the model)" in msg
+    assert "use cells=19 (0.28 %), or a box of 1 x 0.9743 m (whole cells)" in msg
+    assert m.info["box_scale"][1] == pytest.approx(16 / (9 * math.sqrt(3)), rel=1e-12)
+    assert m.volume == pytest.approx(9 * math.sqrt(3) / 16, rel=1e-12)  # per-volume results use the model box
+
+
+@pytest.mark.parametrize("box, cells", [((1.0, 9 * math.sqrt(3) / 16), 16), (1.0, 26)])
+def test_a_box_of_whole_cells_or_a_fitting_cells_value_does_not_warn(box, cells):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", lattice.build.BoxStretchWarning)
+        m = lattice.discretize(_spheres_2d(box), "hex", cells)
+    assert abs(m.info["box_scale"][1] - 1) <= lattice.build.MAX_BOX_STRETCH
+
+
+def test_homogeneous_axes_are_not_stretched_geometry():
+    """A homogeneous block or a laminate's in-plane axes have no geometry: no warning there."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", lattice.build.BoxStretchWarning)
+        lattice.discretize(rve.homogeneous(MATS[0], dim=2), "hex", 4)
+        lattice.discretize(rve.laminate([(MATS[0], 0.5, 0.0), (MATS[1], 0.5, 0.0)], box=(1.0, 1.3, 1.0)), "bcc", 4)
