@@ -36,7 +36,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from rve._validation import as_real, as_real_array
+from rve._validation import as_int, as_real, as_real_array
 from rve.materials import Isotropic, Material, as_material
 from rve.tensors import bulk_shear_from_stiffness
 from rve.errors import InputError
@@ -102,16 +102,8 @@ class BondParameters:
     target: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.structure, Structure):
-            raise TypeError(f"`structure` must be a lattice.Structure (lattice.get_structure); "
-                            f"got {type(self.structure).__name__}.")
-        for name in ("k", "tau"):
-            a = as_real_array(getattr(self, name), name).copy()
-            if a.shape != (self.structure.n_groups,):
-                raise ValueError(
-                    f"`{name}` must have shape ({self.structure.n_groups},) for {self.structure.name} "
-                    f"with {self.structure.n_shells} shells; got {a.shape}."
-                )
+        for name, a in zip(("k", "tau"), _group_values(self.structure, self.k, self.tau)):
+            a = a.copy()
             a.setflags(write=False)
             object.__setattr__(self, name, a)
         for name in ("spacing", "thickness"):
@@ -176,10 +168,26 @@ def _design(structure: Structure, spacing: float, thickness: float) -> tuple[np.
 def stiffness_from_bonds(structure: Structure, k, tau, spacing: float = 1.0, thickness: float = 1.0) -> np.ndarray:
     """Affine-strain Voigt stiffness [Pa] of a perfect lattice with per-group ``k`` and ``tau``.
 
-    The inverse of ``calibrate`` (round trip tested).
+    The inverse of ``calibrate`` (round trip tested). ``k`` and ``tau`` are real (n_groups,)
+    arrays (no strings or bools); ``spacing`` and ``thickness`` lengths in m.
     """
-    Dk, Dt = _design(structure, spacing, thickness)
-    return Dk @ np.asarray(k, float) + Dt @ np.asarray(tau, float)
+    k, tau = _group_values(structure, k, tau)
+    Dk, Dt = _design(structure, _positive_length(spacing, "spacing"), _positive_length(thickness, "thickness"))
+    return Dk @ k + Dt @ tau
+
+
+def _group_values(structure, k, tau) -> tuple[np.ndarray, np.ndarray]:
+    """``k`` and ``tau`` as finite float arrays of one value per direction group of ``structure``."""
+    if not isinstance(structure, Structure):
+        raise TypeError(f"`structure` must be a lattice.Structure (lattice.get_structure); got {type(structure).__name__}.")
+    out = []
+    for name, v in (("k", k), ("tau", tau)):
+        a = as_real_array(v, name)
+        if a.shape != (structure.n_groups,):
+            raise ValueError(f"`{name}` must have shape ({structure.n_groups},) for {structure.name} with "
+                             f"{structure.n_shells} shells; got {a.shape}.")
+        out.append(a)
+    return out[0], out[1]
 
 
 def _tie_matrix(structure: Structure, scheme: str) -> np.ndarray:
@@ -242,14 +250,13 @@ def bloch_eigenvalues(structure: Structure, k, tau, n_q: int | None = None, spac
     96 in 2D by default, zone-boundary points included), a full period of the reciprocal lattice
     for all five structures.
     """
-    k = np.asarray(k, float)
-    tau = np.asarray(tau, float)
+    k, tau = _group_values(structure, k, tau)
+    spacing = _positive_length(spacing, "spacing")
     v = structure.vectors * spacing
     n = v / np.linalg.norm(v, axis=1)[:, None]
     d = structure.dim
     recip = 2 * np.pi * np.linalg.inv(structure.cell * spacing).T  # rows b_j
-    if n_q is None:
-        n_q = 24 if d == 3 else 96
+    n_q = (24 if d == 3 else 96) if n_q is None else as_int(n_q, "n_q", 2)
     f = np.arange(n_q) * (2.0 / n_q)  # includes the zone-boundary points f = 1/2, 1
     F = np.stack(np.meshgrid(*([f] * d), indexing="ij"), axis=-1).reshape(-1, d)[1:]  # drop q = 0
     q = F @ recip

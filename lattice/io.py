@@ -65,6 +65,13 @@ def to_pyvista(model: ParticleModel, point_data: dict | None = None, bonds: bool
     """
     import pyvista as pv
 
+    from .options import check_flag
+
+    if not isinstance(model, ParticleModel):
+        raise TypeError(f"`model` must be a lattice.ParticleModel; got {type(model).__name__}.")
+    check_flag(bonds, "bonds")
+    if point_data is not None and not isinstance(point_data, Mapping):
+        raise TypeError(f"`point_data` must be a dict of name -> (n,) or (n, d) array; got {type(point_data).__name__}.")
     x = model.positions
     if model.dim == 2:
         x = np.column_stack([x, np.zeros(len(x))])
@@ -77,6 +84,9 @@ def to_pyvista(model: ParticleModel, point_data: dict | None = None, bonds: bool
     cloud.point_data["component"] = model.component
     for k, v in (point_data or {}).items():
         v = np.asarray(v)
+        if not isinstance(k, str) or v.dtype.kind not in "biuf" or v.ndim not in (1, 2) or len(v) != model.n_particles:
+            raise ValueError(f"`point_data[{k!r}]` must be a numeric (n,) or (n, d) array with n = {model.n_particles} "
+                             f"(one row per particle); got dtype {v.dtype}, shape {v.shape}.")
         if v.ndim == 2 and v.shape[1] == 2:
             v = np.column_stack([v, np.zeros(len(v))])
         cloud.point_data[k] = v
@@ -84,12 +94,28 @@ def to_pyvista(model: ParticleModel, point_data: dict | None = None, bonds: bool
 
 
 def save_vtk(model: ParticleModel, path, point_data: dict | None = None, bonds: bool = False) -> Path:
-    """Write the particles (and optional point data) to ``path`` (.vtp, .vtk or .vtu)."""
-    path = Path(path)
+    """Write the particles (and optional point data) to ``path`` (.vtp, .vtk or .vtu), atomically
+    (temporary file and rename, as ``save_h5``); the directory must exist."""
+    path = _check_directory(path)
+    if path.suffix.lower() not in (".vtp", ".vtk", ".vtu"):
+        raise InputError(f"`path` must end in .vtp, .vtk or .vtu; got {path.name!r}.")
     mesh = to_pyvista(model, point_data, bonds)
     if path.suffix.lower() == ".vtu":
         mesh = mesh.cast_to_unstructured_grid()
-    mesh.save(str(path))
+    return _write_atomically(path, lambda tmp: mesh.save(str(tmp)))
+
+
+def _write_atomically(path: Path, write) -> Path:
+    """``write(tmp)`` to a new temporary file beside ``path`` (same suffix), flush it to disk and
+    rename it onto ``path``: a failure leaves no partial file and an existing ``path`` intact."""
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(4)}.tmp{path.suffix}")
+    try:
+        write(tmp)
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -472,8 +498,8 @@ def save_h5(model: ParticleModel, path, extra: dict | None = None) -> Path:
         raise TypeError(f"`model` must be a lattice.ParticleModel; got {type(model).__name__}.")
     path = _check_directory(path)
     extra = _check_extra(extra)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp")
-    try:
+
+    def write(tmp):
         # libver v110: object headers carry checksums, so damaged metadata is refused on reading
         with h5py.File(tmp, "w-", track_order=True, libver=("v110", "latest")) as f:
             f.attrs["vcpm_format"] = H5_FORMAT
@@ -483,12 +509,8 @@ def save_h5(model: ParticleModel, path, extra: dict | None = None) -> Path:
             g = f.create_group("extra", track_order=True)
             for k, v in extra.items():
                 _put_array(g, k, v, f"extra[{k!r}]")
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+
+    return _write_atomically(path, write)
 
 
 def _open_checked(path):

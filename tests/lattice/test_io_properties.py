@@ -312,3 +312,29 @@ def test_shells_stored_as_a_float_is_a_wrong_type(tmp_path):
         f["model"].attrs["shells"] = np.float64(1.0)
     with pytest.raises(ModelFileError, match=r"`model.shells` must be int; the file stores float 1.0"):
         load_h5(path)
+
+
+def test_save_vtk_checks_its_arguments_and_writes_atomically(tmp_path, monkeypatch):
+    import pyvista as pv
+
+    from lattice.io import save_vtk
+
+    with pytest.raises(TypeError, match="`bonds` must be True or False; got str 'no'"):
+        save_vtk(MODEL, tmp_path / "m.vtp", bonds="no")
+    with pytest.raises(ValueError, match=r"`point_data\['u'\]` must be a numeric \(n,\) or \(n, d\) array with n = 16"):
+        save_vtk(MODEL, tmp_path / "m.vtp", point_data={"u": np.zeros(3)})
+    with pytest.raises(ValueError, match="must end in .vtp, .vtk or .vtu"):
+        save_vtk(MODEL, tmp_path / "m.txt")
+    with pytest.raises(ValueError, match="does not exist"):
+        save_vtk(MODEL, tmp_path / "nowhere" / "m.vtp")
+    path = save_vtk(MODEL, tmp_path / "m.vtp")
+    old = path.read_bytes()
+
+    def partial(self, filename, *args, **kwargs):
+        Path(filename).write_text("half a file")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pv.PolyData, "save", partial)
+    with pytest.raises(KeyboardInterrupt):
+        save_vtk(MODEL, path)
+    assert path.read_bytes() == old and [p.name for p in tmp_path.iterdir()] == ["m.vtp"]
