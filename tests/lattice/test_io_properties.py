@@ -236,9 +236,14 @@ def _reshaped(a: np.ndarray):
     return st.one_of(out)
 
 
+def _cast(a: np.ndarray, dtype) -> np.ndarray:
+    with np.errstate(invalid="ignore", over="ignore"):  # springs of 1e10 do not fit int8: any value will do
+        return a.astype(dtype)
+
+
 def _retyped(a: np.ndarray):
     others = [np.float32, np.float64, np.int32, np.int64, np.int8, np.uint8, bool, "S8"]
-    return st.sampled_from([t for t in others if np.dtype(t) != a.dtype]).map(lambda t: a.astype(t))
+    return st.sampled_from([t for t in others if np.dtype(t) != a.dtype]).map(lambda t: _cast(a, t))
 
 
 @settings(max_examples=120, **SETTINGS)
