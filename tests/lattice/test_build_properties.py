@@ -18,6 +18,7 @@ from lattice.options import INTERFACE_RULES
 from lattice.structures import MAX_SHELLS, STRUCTURES
 
 from .. import corruptions as bad
+from ..rve.test_constructor_properties import _expect_refusal
 
 SETTINGS = settings(max_examples=300, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -63,16 +64,11 @@ TARGETS = [(name, arg, strategy) for name, (scene, base) in SCENES.items() for a
 def test_one_corrupted_keyword_is_refused_naming_it(data):
     name, arg, strategy = data.draw(st.sampled_from(TARGETS))
     scene, base = SCENES[name]
-    value = data.draw(strategy)
-    kwargs = {**base, arg: value}
-    try:
-        lattice.discretize(scene, **kwargs)
-    except (ValueError, TypeError) as exc:
-        assert bad.names_key(str(exc), arg), f"{name}: the message does not name `{arg}` ({value!r}): {exc}"
-        return
-    except Exception as exc:  # noqa: BLE001 - the property is that nothing else escapes
-        pytest.fail(f"{name}: {type(exc).__name__} (not a ValueError/TypeError) for `{arg}` = {value!r}: {exc}")
-    pytest.fail(f"{name}: discretize accepted `{arg}` = {value!r}")
+
+    def discretize(**kwargs):
+        return lattice.discretize(scene, **kwargs)
+
+    _expect_refusal(discretize, {**base, arg: data.draw(strategy)}, arg)
 
 
 @pytest.mark.parametrize("name", sorted(SCENES))
