@@ -9,6 +9,7 @@ model loads unchanged (data and headers carry checksums, so a changed value is n
 
 from __future__ import annotations
 
+import atexit
 import os
 import shutil
 import tempfile
@@ -29,7 +30,8 @@ from lattice.io import ModelFileError, load_h5, load_h5_extra, save_h5
 from .test_io import _same
 
 SETTINGS = dict(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
-WORK = Path(tempfile.mkdtemp(prefix="vcpm-io-"))
+WORK = Path(tempfile.mkdtemp(prefix="vcpm-io-"))  # hypothesis examples share it (no function-scoped tmp_path)
+atexit.register(shutil.rmtree, WORK, ignore_errors=True)
 
 
 def _model():
