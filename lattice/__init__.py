@@ -8,7 +8,7 @@ drivers change lives beside it (``BondState``, ``MechanicalState``; ``lattice.st
 from rve.errors import ConvergenceError, InputError, VcpmError
 from rve.materials import Anisotropic, Cubic, Isotropic, Material, MaterialError, Orthotropic
 
-from .build import discretize, lattice_plan, perfect_lattice
+from .build import BoxStretchWarning, discretize, lattice_plan, perfect_lattice
 from .calibration import (BondParameters, CalibrationError, bloch_eigenvalues, calibrate, calibrate_directions,
                           stiffness_from_bonds)
 from .energy import Evaluator, affine_matrix, boundary_line_form
@@ -21,6 +21,7 @@ from .memory import ModelTooLargeError, estimate_grain_memory, estimate_memory
 from .model import (BOND_BULK, BOND_GRAIN_BOUNDARY, BOND_INTERFACE, BOND_KINDS, BoundaryLines, LatticeEmbedding,
                     ParticleModel)
 from .options import DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, GRAIN_LATTICES, INTERFACE_RULES, GrainBoundaries
+from .references import BoundsCheck, BoundsWarning, ModelBounds
 from .report import BuildReport, GrainBoundaryReport, InterfaceReport
 from .state import BondState, Connectivity, MechanicalState, connectivity, effective_parameters
 from .structures import STRUCTURES, Structure, get_structure
@@ -35,7 +36,8 @@ __all__ = [
     "BalanceError", "BoundaryBalanceWarning", "affine_balance", "hydrostatic_balance",
     "Evaluator", "affine_matrix",
     "ParticleModel", "LatticeEmbedding", "BoundaryLines", "boundary_line_form", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY",
-    "BuildReport", "InterfaceReport", "GrainBoundaryReport",
+    "BuildReport", "InterfaceReport", "GrainBoundaryReport", "ModelBounds", "BoundsCheck", "BoundsWarning",
+    "BoxStretchWarning",
     "BondState", "MechanicalState", "Connectivity", "connectivity", "effective_parameters",
     "STRUCTURES", "Structure", "get_structure",
     "CriticalStretch", "CriticalForce", "TensileStrength", "Weibull", "FailureCriteria", "bond_thresholds", "calibrate_threshold",

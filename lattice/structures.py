@@ -31,7 +31,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["Structure", "STRUCTURES", "get_structure", "DEFAULT_SHELLS", "MAX_SHELLS"]
+__all__ = ["Structure", "STRUCTURES", "get_structure", "DEFAULT_SHELLS", "MAX_SHELLS", "DIRECTION_SHELLS"]
 
 STRUCTURES = ("sc", "bcc", "fcc", "hex", "square")
 DEFAULT_SHELLS = {"sc": 2, "bcc": 2, "fcc": 2, "hex": 1, "square": 2}
@@ -138,20 +138,34 @@ def _point_rotations(name: str) -> np.ndarray:
     return _planar_rotations(6 if name == "hex" else 4)
 
 
-@lru_cache(maxsize=None)
 def get_structure(name: str, n_shells: int | None = None) -> Structure:
-    """The structure ``name`` truncated at ``n_shells`` shells (default ``DEFAULT_SHELLS[name]``)."""
+    """The structure ``name`` truncated at ``n_shells`` shells (default ``DEFAULT_SHELLS[name]``).
+
+    Raises
+    ------
+    ValueError
+        ``name`` is not one of ``STRUCTURES``, or ``n_shells`` is outside 1..``MAX_SHELLS[name]``.
+    TypeError
+        ``n_shells`` is not an integer (bools, floats such as 2.0 and strings are refused).
+    """
     if not isinstance(name, str) or name not in STRUCTURES:
         raise ValueError(f"`structure` must be one of {', '.join(map(repr, STRUCTURES))}; got {name!r}.")
     if n_shells is None:
         n_shells = DEFAULT_SHELLS[name]
-    if isinstance(n_shells, bool) or not isinstance(n_shells, (int, np.integer)):
-        raise TypeError(f"`shells` must be an integer; got {type(n_shells).__name__}.")
+    if isinstance(n_shells, (bool, np.bool_)) or not isinstance(n_shells, (int, np.integer)):
+        raise TypeError(f"`shells` must be an integer; got {type(n_shells).__name__} {n_shells!r}.")
     n_shells = int(n_shells)
     if not 1 <= n_shells <= MAX_SHELLS[name]:
         raise ValueError(
             f"`shells` must be between 1 and {MAX_SHELLS[name]} for {name!r}; got {n_shells}."
         )
+    # Validated before the cache: lru_cache keys compare by ==, so 2.0 and True would hit the
+    # entries of 2 and 1 (a float or a bool silently taken as a shell count).
+    return _build_structure(name, n_shells)
+
+
+@lru_cache(maxsize=None)
+def _build_structure(name: str, n_shells: int) -> Structure:
     cell, basis = _cell_and_basis(name)
     dim = cell.shape[0]
     # All lattice vectors from the particle at the origin, within a generous radius.
@@ -212,3 +226,9 @@ def get_structure(name: str, n_shells: int | None = None) -> Structure:
         particle_volume=float(abs(np.linalg.det(cell)) / len(basis)),
         nn_distance=float(np.linalg.norm(vecs[shell == 0], axis=1).mean()),
     )
+
+
+#: Fewest shells whose direction groups span the 15 fully symmetric 4th-order tensors (3D), so that
+#: per-direction springs can carry any rotated cubic or isotropic crystal
+#: (``lattice.calibration.calibrate_directions``).
+DIRECTION_SHELLS = {"bcc": 4, "fcc": 3}
