@@ -3,7 +3,7 @@
 Runs the composite validation set (the Table 4.5.1 composite: 30 and 50 spheres, phi 0.1 / 0.3 /
 0.5, three seeds, 12 and 24 bcc cells, series rule, K and G from eq. 4.5.4) and the polycrystal set
 (40 random grains of Cu, Fe, W, Al, three seeds, the default lattice, which is the global one, at
-16 / 24 cells), and prints for every run the moduli, the bounds at the model's phase fractions and
+16 / 24 cells), and prints for every run the moduli, the bounds of the scene and
 what the check of ``solvers.homogenize`` reports (``info['bounds_violation']``).
 
 Usage: ``python benchmarks/bench_bounds_check.py [--sets composite polycrystal] [--cells ...]``
@@ -45,7 +45,7 @@ def main():
     head = f"{'case':34} {'K GPa':>9} {'G GPa':>9}  {'HS K [lo, up]':>20} {'HS G [lo, up]':>20}  {'wall s':>6}  check"
     flagged = total = 0
     if "composite" in args.sets:
-        print("Composite validation set (bcc, series, only='KG'; HS at the model's phase fractions)")
+        print("Composite validation set (bcc, series, only='KG'; HS of the scene)")
         print(head)
         matrix, sphere = rve.material("composite_matrix"), rve.material("composite_particle")
         for phi in (0.1, 0.3, 0.5):

@@ -178,7 +178,8 @@ def _plan(scene, structure, shells, cells):
         raise InputError(
             f"the lattice needs at least {small} cells along every axis for {st.n_shells} {st.name} shells (bonds "
             f"up to {st.max_bond_length:.3g} cells long must not meet their own periodic image); got "
-            f"{grid.tolist()}. Raise `cells`."
+            f"{grid.tolist()}. Raise `cells`, or put the grains on rotated lattices (boundaries={{'lattice': "
+            "'rotated'}; the global lattice is the default of a 3D cubic polycrystal on bcc or fcc)."
         )
     return st, ncell, a, grid
 

@@ -547,7 +547,7 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     if not isinstance(scene, Polycrystal):
         raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")
     opts = as_grain_boundaries(boundaries)
-    opts = replace(opts, lattice=resolve_grain_lattice(opts, scene, structure, shells, cells))
+    opts = replace(opts, lattice=resolve_grain_lattice(opts, scene, structure, shells))
     if opts.lattice == "global":
         return discretize_global_grains(scene, structure, cells, shells=shells, boundaries=opts,
                                         max_memory=max_memory, check_stability=check_stability)

@@ -17,9 +17,10 @@ crosses a third phase); ``RULES`` maps the names of ``lattice.options.INTERFACE_
     (each end stores half of the bond's energy with its own spring) and each end's volumetric
     term is its own phase's (``w = 1``). Every particle then stores exactly its own material's
     energy under a uniform strain, so the lattice's affine energy is the Voigt energy at the
-    model's phase fractions and the relaxed ``K`` and ``C_ii`` can never exceed their Voigt
-    bounds, whatever the phases (the one rule with that guarantee; bonds into a void still
-    remove springs and volumetric terms together). It converges from above at first order to the same limit as ``series``, more slowly
+    model's particle fractions (``ModelBounds.model_fractions``) and the relaxed ``K`` and ``C_ii``
+    can never exceed those Voigt bounds, whatever the phases (the one rule with that guarantee;
+    bonds into a void still remove springs and volumetric terms together). It converges from
+    above at first order to the same limit as ``series``, more slowly
     (8 spheres at 30 %, nu 0.3 / 0.17, bcc: K 11 / 4 % and G 22 / 8 % above ``series`` at 12 /
     32 cells, where ``series`` is within 0.2 % of its limit), but stays bounded where ``series``
     does not: a phase with a strongly

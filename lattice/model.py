@@ -199,7 +199,7 @@ class ParticleModel:
         energy correction of ``solvers.homogenize``), else None
     report : ``lattice.report.BuildReport`` of the build (``info`` is its flat mapping)
     bounds : ``lattice.references.ModelBounds`` of the microstructure the model represents (the
-        Voigt/Reuss/Hashin-Shtrikman bounds at the model's phase fractions, which
+        Voigt/Reuss/Hashin-Shtrikman bounds of the scene, which
         ``solvers.homogenize`` checks its result against), or None for a model built by hand
 
     The state that drivers change (intact bonds, displacements, strain) is not here: see

@@ -70,8 +70,8 @@ class GrainBoundaries:
         with 3). ``threshold``, ``rule`` and ``fill_gaps`` are overlap options and must keep their
         defaults there; ``compensation`` is 'auto', 'balance' or 'none'. 'auto' (default,
         :func:`resolve_grain_lattice`): 'global' where it applies (3D, a cubic or isotropic crystal,
-        'bcc' or 'fcc' with the default shells, a box of enough cells, overlap options at their
-        defaults), because only there do the elastic constants stay inside the Hashin-Shtrikman
+        'bcc' or 'fcc' with the default shells, overlap options at their defaults; whatever
+        ``cells``, so that a resolution study stays on one kind of lattice), because only there do the elastic constants stay inside the Hashin-Shtrikman
         bounds at practical resolutions (Fe, 40 grains: G within 0.8 % of the continuum at 16
         cells, where the rotated lattices are 3.4 % low and below the HS lower bound up to 48
         cells); 'rotated' elsewhere. Strength runs that calibrate a ``TensileStrength`` per grain
@@ -135,8 +135,12 @@ def as_grain_boundaries(value) -> GrainBoundaries:
                     f"got {type(value).__name__}.")
 
 
-def resolve_grain_lattice(opts: GrainBoundaries, scene, structure, shells, cells) -> str:
-    """'rotated' or 'global' for ``opts.lattice`` (the rule of 'auto' in :class:`GrainBoundaries`)."""
+def resolve_grain_lattice(opts: GrainBoundaries, scene, structure, shells) -> str:
+    """'rotated' or 'global' for ``opts.lattice`` (the rule of 'auto' in :class:`GrainBoundaries`).
+
+    The choice does not depend on ``cells``, so that every resolution of a study is the same kind of
+    lattice (a box of too few cells for the global lattice's bonds is refused by its build).
+    """
     if opts.lattice != "auto":
         return opts.lattice
     overlap_defaults = (opts.threshold == DEFAULT_GB_THRESHOLD and opts.rule == "mean" and opts.fill_gaps is None
@@ -146,10 +150,7 @@ def resolve_grain_lattice(opts: GrainBoundaries, scene, structure, shells, cells
     if (scene.dim != 3 or need is None or shells not in (None, need) or not overlap_defaults
             or getattr(crystal, "symmetry", None) not in ("cubic", "isotropic")):
         return "rotated"
-    st = get_structure(structure, need)
-    ncell = resolve_cells(scene, cells)
-    grid = np.rint(np.asarray(scene.box, float) / (float(scene.box[0]) / ncell))
-    return "global" if np.all(grid >= int(np.ceil(2.0 * st.max_bond_length)) + 1) else "rotated"
+    return "global"
 
 
 def check_interface_rule(rule) -> str:

@@ -1,10 +1,15 @@
 """Bounds a model's effective stiffness must respect, and the check every homogenization runs.
 
 ``lattice.discretize`` attaches to each model the :class:`ModelBounds` of the microstructure it
-represents: the Voigt and Reuss bounds (``rve.bounds``) evaluated at the model's own phase
-fractions (particles per phase over lattice sites; a site left empty by a void, or by a cluster
-removed because it carries no load, counts as void), and the Hashin-Shtrikman bounds where they
-apply. ``solvers.homogenize`` checks its K, G and diagonal C_ii against them
+was built from: the Voigt and Reuss bounds (``rve.bounds``) at the scene's phase fractions, and the
+Hashin-Shtrikman bounds where they apply. The scene's fractions, not the model's particle counts:
+the interface rules and the boundary springs sample the exact geometry along each bond, so the
+lattice represents the scene's fractions more closely than its particle counts do (30 spheres at
+phi = 0.1, 12 bcc cells: the particle fraction is up to 2 % high while K follows the exact fraction),
+and the scene is what the user compares with. The particle fractions are kept beside them
+(``ModelBounds.model_fractions``: particles per phase over lattice sites; a site left empty by a
+void, or by a cluster removed because it carries no load, counts as void); ``rve.bounds(scene,
+fractions=...)`` gives the bounds at them. ``solvers.homogenize`` checks its K, G and diagonal C_ii against them
 (:meth:`ModelBounds.check`) and reports every excess, as a warning and in its record.
 
 Why these bounds, and which are rigorous. For any periodic microstructure of the phases with
@@ -30,10 +35,12 @@ for an isotropic ``C`` (it is checked too, and is exact to the RVE's anisotropy)
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
+from rve._validation import as_real_array
 from rve.bounds import bounds as scene_bounds
 from rve.polycrystal import Polycrystal
 from rve.composite import Spheres
@@ -119,12 +126,14 @@ class ModelBounds:
 
     Attributes
     ----------
-    fractions : (p,) particle fraction of each scene phase over the lattice sites (the rest is void)
+    fractions : (p,) volume fraction of each scene phase the bounds are for (the scene's; the rest
+        of the box is void)
     K_voigt, K_reuss, G_voigt, G_reuss : Voigt and Reuss moduli [Pa] (2D: area bulk, in-plane shear)
     C_voigt, C_reuss : (nv, nv) Voigt and Reuss stiffness [Pa]
     K_hs_lower, K_hs_upper, G_hs_lower, G_hs_upper : Hashin-Shtrikman bounds [Pa], NaN where they
         do not apply
     hs : why the Hashin-Shtrikman bounds apply ('' where they do not)
+    model_fractions : (p,) particle fraction of each scene phase over the model's lattice sites
     """
 
     fractions: np.ndarray
@@ -139,15 +148,36 @@ class ModelBounds:
     G_hs_lower: float = math.nan
     G_hs_upper: float = math.nan
     hs: str = ""
+    model_fractions: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for name in ("fractions", "C_voigt", "C_reuss"):
-            a = np.array(getattr(self, name), dtype=np.float64)
+        if self.model_fractions is None:
+            object.__setattr__(self, "model_fractions", self.fractions)
+        for name in ("fractions", "C_voigt", "C_reuss", "model_fractions"):
+            a = as_real_array(getattr(self, name), name)  # finite reals only
             a.setflags(write=False)
             object.__setattr__(self, name, a)
+        f = self.fractions
+        if f.ndim != 1 or f.size == 0 or self.model_fractions.shape != f.shape or np.any(f < 0) or f.sum() > 1 + 1e-9:
+            raise ValueError(f"`fractions` and `model_fractions` must be equal-length lists of non-negative phase "
+                             f"fractions summing to at most 1; got {f.tolist()} and {self.model_fractions.tolist()}.")
+        nv = self.C_voigt.shape[0] if self.C_voigt.ndim == 2 else 0
+        for name in ("C_voigt", "C_reuss"):
+            if nv not in (3, 6) or getattr(self, name).shape != (nv, nv):
+                raise ValueError(f"`{name}` must be a (6, 6) or (3, 3) Voigt matrix like `C_voigt`; got shape "
+                                 f"{getattr(self, name).shape}.")
         for name in ("K_voigt", "K_reuss", "G_voigt", "G_reuss", "K_hs_lower", "K_hs_upper", "G_hs_lower",
                      "G_hs_upper"):
-            object.__setattr__(self, name, float(getattr(self, name)))
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, numbers.Real):
+                raise TypeError(f"`{name}` must be a real number [Pa]; got {type(v).__name__} {v!r}.")
+            v = float(v)
+            if not (math.isfinite(v) or (math.isnan(v) and name.startswith(("K_hs", "G_hs")))):
+                raise ValueError(f"`{name}` must be a finite modulus [Pa] (NaN only for a Hashin-Shtrikman bound that "
+                                 f"does not apply); got {v!r}.")
+            object.__setattr__(self, name, v)
+        if not isinstance(self.hs, str):
+            raise TypeError(f"`hs` must be a string; got {type(self.hs).__name__}.")
 
     def check(self, K: float, G: float, C: np.ndarray | None = None, *, rtol: float = BOUNDS_RTOL,
               hs_rtol: float = HS_RTOL, hs: bool = True) -> BoundsCheck:
@@ -206,12 +236,12 @@ def _hs_reason(scene: Scene, b: dict) -> str:
 
 def model_bounds(scene: Scene, model) -> ModelBounds:
     """The :class:`ModelBounds` of ``model`` built from ``scene`` (module docstring)."""
-    f = model_fractions(scene, model)
-    b = scene_bounds(scene, fractions=f)
+    b = scene_bounds(scene)
     hs = _hs_reason(scene, b)
     nan = math.nan
     return ModelBounds(
-        fractions=f, K_voigt=b["K_voigt"], K_reuss=b["K_reuss"], G_voigt=b["G_voigt"], G_reuss=b["G_reuss"],
+        fractions=np.asarray(scene.phase_fractions(), float), model_fractions=model_fractions(scene, model),
+        K_voigt=b["K_voigt"], K_reuss=b["K_reuss"], G_voigt=b["G_voigt"], G_reuss=b["G_reuss"],
         C_voigt=b["C_voigt"], C_reuss=b["C_reuss"],
         K_hs_lower=b["K_hs_lower"] if hs else nan, K_hs_upper=b["K_hs_upper"] if hs else nan,
         G_hs_lower=b["G_hs_lower"] if hs else nan, G_hs_upper=b["G_hs_upper"] if hs else nan, hs=hs,

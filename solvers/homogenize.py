@@ -139,7 +139,7 @@ def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -
         return {"bounds_violation": "", "bounds_excess": 0.0, "bounds_checked": ""}
     check = mb.check(K, G, C, hs=(bc == "periodic"))
     if not check.inside:
-        warnings.warn(f"outside the bounds of this microstructure (at the model's phase fractions): {check.text()}. "
+        warnings.warn(f"outside the bounds of this microstructure (the scene's): {check.text()}. "
                       f"{bounds_hint(model, check)[0].upper()}{bounds_hint(model, check)[1:]}.", BoundsWarning,
                       stacklevel=3)
     return {**check.record(), "bounds": check}

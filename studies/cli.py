@@ -163,7 +163,7 @@ def format_report(title: str, result, bounds: dict, exact_C=None) -> str:
         lines.append(f"    max relative error of C_ii against the exact solution: {d.max():.2e}")
     info = result.info
     if info.get("bounds_checked"):
-        lines.append("    bounds check (at the model's phase fractions): "
+        lines.append("    bounds check: "
                      + (f"OUTSIDE: {info['bounds_violation']}" if info.get("bounds_violation") else
                         f"inside ({info['bounds_checked']})"))
     if "boundary_correction" in info:

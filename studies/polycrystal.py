@@ -117,6 +117,11 @@ class SeamCase:
         object.__setattr__(self, "angles", tuple(float(a) for a in self.angles))
 
 
+#: The rotated grain lattices of the dissertation (Secs. 3.3-3.5), which the validation, texture and
+#: seam studies measure; 3D cubic polycrystals are on the global lattice by default.
+ROTATED = {"lattice": "rotated"}
+
+
 def _homogenize(model, only=None, rtol=1e-6):
     M = GrainAMGPreconditioner(model)
     return solvers.homogenize(model, only=only, method="cg", preconditioner=M, rtol=rtol)
@@ -128,7 +133,8 @@ def _run_validation(p) -> dict:
     scene = polycrystal(c.grains, crystal, seed=c.seed, hard_core=c.hard_core)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "bcc", c.cells)
+        # the dissertation's construction (one rotated lattice per grain), which this study validates
+        model = lattice.discretize(scene, "bcc", c.cells, boundaries=ROTATED)
     h = _homogenize(model, only="KG")
     b = rve.bounds(scene)
     K0, lo, hi = b["K_exact_cubic"], b["G_hs_lower"], b["G_hs_upper"]
@@ -295,7 +301,7 @@ def _run_texture(p) -> dict:
     scene = polycrystal(c.grains, crystal, seed=c.seed, orientations={"fraction": c.fraction, "orientation": o})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "bcc", c.cells)
+        model = lattice.discretize(scene, "bcc", c.cells, boundaries=ROTATED)  # Fig. 3.3.7: rotated lattices
     h = _homogenize(model)
     b = rve.bounds(scene)
     C_rot = rve.tensors.rotate_stiffness(crystal.stiffness, rve.tensors.rotation_matrix(np.asarray(o)))
@@ -320,7 +326,9 @@ def _run_seam(p) -> dict:
     c = case_from_mapping(SeamCase, p, PolycrystalCaseError, "seam case")
     crystal = CRYSTALS[c.crystal]
     scene = polycrystal(1, crystal, orientations=np.asarray(c.angles, float)[None])
-    model = lattice.discretize(scene, "bcc", c.cells)
+    # the seam of one rotated lattice against its own image (lattice.discretize builds one grain on the
+    # crystal's own lattice instead, which has none)
+    model = lattice.discretize_grains(scene, "bcc", c.cells, boundaries=ROTATED)
     h = _homogenize(model)
     C_rot = scene.phases[0].stiffness(3)
     return {"particles": model.n_particles, "irregular_fraction": model.info["irregular_fraction"],

@@ -857,7 +857,13 @@ class Study:
             if lat.cells is None:
                 raise StudyError(f"{where}: give the lattice resolution, [lattice] `cells` or [axes] `resolutions`.")
             scene_json = _canonical_json(scene_part)  # [strength] only when given: other keys stay as they were
-            key_src = _canonical_json({"scene": json.loads(scene_json), "lattice": lat.canonical(),
+            lat_key = lat.canonical()
+            if data.get("scene", {}).get("type") == "polycrystal" and (
+                    lat_key["boundaries"] is None or lat_key["boundaries"].get("lattice") == "auto"):
+                # the default lattice of a 3D cubic polycrystal is the global one since 2026-12-22 (issue 18):
+                # default cases stored before hold rotated-lattice results and are not reused
+                lat_key["grain_lattice"] = "auto"
+            key_src = _canonical_json({"scene": json.loads(scene_json), "lattice": lat_key,
                                        "solve": sol.canonical(), "compute": [list(c) for c in comp], "code": code})
             key = hashlib.sha256(key_src.encode()).hexdigest()[:20]
             out.append(Case(index=i, key=key, values=tuple((ax.column, v) for ax, v in vals), template_json=scene_json,

@@ -85,18 +85,21 @@ def test_a_modulus_outside_is_reported_with_the_bound_and_the_amount():
     assert not b.check(10.0 * (1 + 2 * BOUNDS_RTOL), 3.0, hs=False).inside
 
 
-def test_model_bounds_use_the_model_phase_fractions():
+def test_model_bounds_are_the_scene_bounds_and_keep_the_particle_fractions():
     scene = _spheres()
     m = lattice.discretize(scene, "bcc", 8)
-    f = m.bounds.fractions
-    assert f.sum() == pytest.approx(1.0) and f[1] == pytest.approx(np.mean(m.phase == 1))
-    assert abs(f[1] - 0.3) > 1e-3  # the voxelized fraction differs from the nominal one
-    assert m.bounds.K_hs_lower == pytest.approx(rve.bounds(scene, fractions=f)["K_hs_lower"])
+    b = rve.bounds(scene)
+    assert np.array_equal(m.bounds.fractions, scene.phase_fractions())
+    assert m.bounds.K_hs_lower == b["K_hs_lower"] and m.bounds.G_voigt == b["G_voigt"]
     assert m.bounds.hs.startswith("random spheres")
+    f = m.bounds.model_fractions
+    assert f.sum() == pytest.approx(1.0) and f[1] == pytest.approx(np.mean(m.phase == 1))
+    assert abs(f[1] - 0.3) > 1e-3  # the voxelized fraction differs from the exact one
+    assert rve.bounds(scene, fractions=f)["K_hs_lower"] != b["K_hs_lower"]
     porous = rve.spheres(0.2, n=4, matrix=MATRIX, inclusion=None, seed=1)
     mp = lattice.discretize(porous, "bcc", 8)
-    assert mp.bounds.fractions[0] == pytest.approx(mp.n_particles / mp.embedding.n_sites)
-    assert mp.bounds.K_reuss == 0.0 and mp.bounds.K_voigt == pytest.approx(mp.bounds.fractions[0] * 70e9 / 1.2)
+    assert mp.bounds.model_fractions[0] == pytest.approx(mp.n_particles / mp.embedding.n_sites)
+    assert mp.bounds.K_reuss == 0.0 and mp.bounds.K_voigt == pytest.approx(0.8 * 70e9 / 1.2)
 
 
 def test_bounds_survive_the_hdf5_round_trip(tmp_path):
@@ -118,10 +121,10 @@ def test_an_auxetic_matrix_trips_the_check_with_the_series_rule_and_not_with_the
     with pytest.warns(BoundsWarning, match=r"K above Voigt by \d+(\.\d+)? %.*auxetic"):
         h = solvers.homogenize(lattice.discretize(scene, "bcc", 8), only="KG")
     assert "K above Voigt" in h.info["bounds_violation"] and h.info["bounds_excess"] > 0.3
-    hp = _quiet_homogenize(lattice.discretize(scene, "bcc", 8, interface="particle"))
-    mb = lattice.discretize(scene, "bcc", 8, interface="particle").bounds
-    assert hp.K <= mb.K_voigt and np.all(np.diag(hp.C) <= np.diag(mb.C_voigt))
-    assert not [v for v in hp.info["bounds"].rigorous if v.bound == "Voigt"]
+    mp = lattice.discretize(scene, "bcc", 8, interface="particle")
+    hp = _quiet_homogenize(mp)
+    voigt = rve.bounds(scene, fractions=mp.bounds.model_fractions)  # what each particle stores: its own phase
+    assert hp.K <= voigt["K_voigt"] and np.all(np.diag(hp.C) <= np.diag(voigt["C_voigt"]))
 
 
 def test_a_deliberately_too_stiff_interface_trips_the_check():
@@ -166,7 +169,6 @@ def test_kubc_is_checked_against_voigt_reuss_only_and_damaged_models_not_at_all(
     ({"shells": 2}, "overlap deletion"),
     ({"boundaries": {"threshold": 1.0}}, "overlap deletion"),
     ({"boundaries": {"lattice": "rotated"}}, "overlap deletion"),
-    ({"cells": 4}, "overlap deletion"),  # too few cells for the 4-shell bonds
 ])
 def test_a_3d_cubic_polycrystal_goes_on_the_global_lattice_where_it_applies(kw, expect):
     p = rve.polycrystal(6, METALS["W"], seed=0)
@@ -175,6 +177,14 @@ def test_a_3d_cubic_polycrystal_goes_on_the_global_lattice_where_it_applies(kw, 
         warnings.simplefilter("ignore")
         m = lattice.discretize(p, **kw)
     assert m.info["gb_method"] == expect
+
+
+def test_the_default_lattice_does_not_change_with_the_resolution():
+    """Every resolution of a study is the same kind of lattice: a box too small for the global
+    lattice's bonds is refused with the remedy, not silently built on rotated lattices."""
+    p = rve.polycrystal(6, METALS["W"], seed=0)
+    with pytest.raises(ValueError, match="Raise `cells`, or put the grains on rotated lattices"):
+        lattice.discretize(p, "bcc", 4)
 
 
 def test_other_polycrystals_stay_on_rotated_lattices():

@@ -121,7 +121,7 @@ def test_W_moduli_within_half_percent_after_richardson_extrapolation(seed):
 
     p = polycrystal(8, METALS["W"], seed=seed, hard_core=0.3)
     b = rve.bounds(p)
-    df = resolution(p, cells=(12, 24))
+    df = resolution(p, cells=(12, 24), boundaries={"lattice": "rotated"})
     fine = df.iloc[-1]
     print(f"seed {seed}: G 24 cells {100 * (fine.G_GPa * 1e9 / b['G_hill'] - 1):+.3f} %, "
           f"limit {100 * (fine.G_rich_GPa * 1e9 / b['G_hill'] - 1):+.3f} %")

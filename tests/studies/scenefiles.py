@@ -81,7 +81,8 @@ def valid_scene(kind: str) -> dict:
     return copy.deepcopy({
         "materials": {"a": ISO_A, "b": ISO_B, "W": W},
         "scene": scenes[kind],
-        "lattice": {"structure": structure, "cells": 4},
+        # a 3D cubic polycrystal is on the global lattice, whose 4-shell bonds need 5 cells or more
+        "lattice": {"structure": structure, "cells": 6 if kind == "polycrystal" else 4},
         "solve": {"only": "full"},
     })
 

@@ -28,7 +28,8 @@ cells = 8
 """
 
 TOP_KEYS = ["vcpm_version", "scene", "scene_type", "dim", "structure", "cells", "shells", "spacing_m", "particles",
-            "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "C_Pa", "bounds", "solver", "wall_time_s"]
+            "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "bounds_violation", "bounds_excess",
+               "C_Pa", "bounds", "solver", "wall_time_s"]
 SOLVER_KEYS = ["method", "preconditioner", "iterations", "converged", "residual_norm_N", "setup_time_s",
                "solve_time_s", "virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio"]
 

@@ -41,7 +41,7 @@ def test_resolution_study_columns_and_limits():
     import studies.polycrystal as sp
 
     p = rve.polycrystal(2, METALS["Cu"], seed=0, hard_core=0.3)
-    df = sp.resolution(p, cells=(8, 4, 6), only="KG", boundaries={"compensation": "none"})
+    df = sp.resolution(p, cells=(8, 4, 6), only="KG", boundaries={"compensation": "none", "lattice": "rotated"})
     assert df.cells.tolist() == [4, 6, 8]
     assert np.isnan(df.G_rich_GPa.iloc[0]) and np.isnan(df.G_rich_change_GPa.iloc[1])
     for i in (1, 2):

@@ -29,7 +29,8 @@ def _is_study(path) -> bool:
 EXAMPLES = [p for p in ALL_EXAMPLES if not _is_study(p)]
 STUDIES = [p for p in ALL_EXAMPLES if _is_study(p)]
 RECORD_KEYS = ["vcpm_version", "scene", "scene_type", "dim", "structure", "cells", "shells", "spacing_m",
-               "particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "C_Pa", "bounds", "solver",
+               "particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "bounds_violation", "bounds_excess",
+               "C_Pa", "bounds", "solver",
                "wall_time_s"]
 CONVERGE_COLUMNS = ["cells", "structure", "only", "rtol", "particles", "gb_fraction", "gb_compensation", "K_GPa",
                     "G_GPa", "K_lattice_GPa", "G_lattice_GPa", "wall_time_s", "vcpm_version", "K_rich_GPa", "K_err_GPa", "K_rich_change_GPa",

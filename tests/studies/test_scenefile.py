@@ -21,7 +21,7 @@ def test_valid_files_of_every_type_load(tmp_path, kind, fmt):
     labels_file(tmp_path)
     scene, disc, solve = load_scene_file(write_scene(tmp_path, valid_scene(kind), fmt))
     assert scene.kind == kind
-    assert disc == {"structure": "sc" if kind == "laminate" else "bcc", "cells": 4}
+    assert disc == {"structure": "sc" if kind == "laminate" else "bcc", "cells": 6 if kind == "polycrystal" else 4}
     assert solve == {"only": None}
 
 
@@ -101,10 +101,10 @@ def test_every_accepted_lattice_key_is_taken_by_discretize(tmp_path):
     """All keys (with the defaults of the signature) pass through the loader into discretize."""
     data = valid_scene("polycrystal")
     data["lattice"] = {k: p.default for k, p in lattice_keys().items() if p.default is not None}
-    data["lattice"]["cells"] = 4
+    data["lattice"]["cells"] = 6
     scene, disc, _ = load_scene_file(write_scene(tmp_path, data))
     model = lattice.discretize(scene, **disc)
-    assert model.info["cells"] == 4
+    assert model.info["cells"] == 6
 
 
 def test_spheres_without_inclusion_are_refused_and_void_is_explicit(tmp_path):

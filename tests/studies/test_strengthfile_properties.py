@@ -99,7 +99,9 @@ def sections(draw, kind: str = "spheres", dim: int = 3, runnable: bool = False):
     for key, strategy in optional.items():
         if draw(st.booleans()):
             sec[key] = draw(strategy)
-    if sec.get("method") != "direct":
+    # a runnable section is a 2D model of a few DOFs, where method 'auto' is the direct solver, which
+    # refuses CG options at init
+    if sec.get("method") == "cg" or (sec.get("method") != "direct" and not runnable):
         if draw(st.booleans()):
             sec["preconditioner"] = draw(st.sampled_from(("auto", "grain-amg", "jacobi") if runnable else PRECONDITIONERS))
         if draw(st.booleans()):

@@ -54,7 +54,7 @@ def test_zip_axes_vary_together_and_keys_ignore_spelled_out_defaults():
     d = H.tiny_study(phis=(0.2,))
     d["axes"]["zip"] = {"materials.sphere.E": [140e9, 450e9], "materials.sphere.nu": [0.2, 0.17]}
     cases = load_study(d).cases()
-    assert [(c.value("E"), c.value("nu")) for c in cases] == [(140e9, 0.2), (450e9, 0.17)]
+    assert [(c.value("E"), c.value("materials.sphere.nu")) for c in cases] == [(140e9, 0.2), (450e9, 0.17)]
     d2 = json.loads(json.dumps(d))
     d2["solve"] = {"rtol": 1e-6, "bc": "periodic"}  # the defaults, spelled out
     d2["lattice"]["check_stability"] = True
@@ -131,7 +131,9 @@ def test_typed_options_match_the_functions_they_feed():
     with pytest.raises(dataclasses.FrozenInstanceError):
         SolverOptions().rtol = 1.0
     gb = LatticeOptions(boundaries={"rule": "min"})
-    assert gb.canonical()["boundaries"] == {"threshold": 1.2, "rule": "min", "compensation": "auto", "fill_gaps": None}
+    assert gb.canonical()["boundaries"] == {"threshold": 1.2, "rule": "min", "compensation": "auto", "fill_gaps": None,
+                                            "lattice": "auto"}
+    assert LatticeOptions(boundaries={"lattice": "rotated"}).canonical()["boundaries"].get("lattice") is None
     # a field added later is in the key only away from its former implicit default (old stores resume)
     assert LatticeOptions(boundaries={"lattice": "global"}).canonical()["boundaries"]["lattice"] == "global"
     # global-lattice keys carry the boundary-line correction (their moduli changed with it); others do not
@@ -416,7 +418,8 @@ def test_kg_and_c_records_carry_the_bounds_check_columns_of_homogenization_info(
     import solvers
 
     df = run_study(H.tiny_study(phis=(0.1,), compute=("KG",)), tmp_path / "a", progress=False)
-    assert df.bounds_violation[0] == "" and df.bounds_excess[0] == 0.0
+    # 8 spheres at 4 cells: G below its HS lower bound (the resolution's error), reported with the amount
+    assert "below HS lower" in df.bounds_violation[0] and df.bounds_excess[0] > 0.01
     real = solvers.homogenize
 
     def flagged(model, **kw):
