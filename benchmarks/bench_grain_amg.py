@@ -36,7 +36,8 @@ CU = material("Cu")
 def _model(cells: int, grains: int, seed: int):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        return lattice.discretize(polycrystal(grains, CU, seed=seed, hard_core=0.3), "bcc", cells)
+        return lattice.discretize(polycrystal(grains, CU, seed=seed, hard_core=0.3), "bcc", cells,
+                                  boundaries={"lattice": "rotated"})  # grain-AMG on the rotated lattices
 
 
 def measure(cells: int, grains: int, seed: int = 0, smoothers=SMOOTHERS) -> dict:

@@ -34,7 +34,7 @@ def run(cells: int, grains: int, seed: int, rtol: float, smoother: str = SMOOTHE
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, "bcc", cells)
+        model = lattice.discretize(scene, "bcc", cells, boundaries={"lattice": "rotated"})  # the rotated lattices
     t1 = time.perf_counter()
     M = GrainAMGPreconditioner(model, smoother=smoother)
     h = solvers.homogenize(model, method="cg", preconditioner=M, rtol=rtol)

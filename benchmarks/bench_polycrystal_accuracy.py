@@ -12,7 +12,7 @@ grain-boundary treatment, CG with ``solvers.GrainAMGPreconditioner``), but with 
 (6 load cases) instead of ``only="KG"``: a 40-grain aggregate is not isotropic, so which G is
 compared matters (see below).
 
-* **Lattice**: ``lattice.discretize(scene, "bcc", cells)`` and ``solvers.homogenize`` (full C)
+* **Lattice**: ``lattice.discretize(scene, "bcc", cells, boundaries={"lattice": "rotated"})`` and ``solvers.homogenize`` (full C)
   at each ``--cells``; build (discretize) and solve (AMG setup + CG) wall times, CG iterations,
   grain-boundary particle fraction.
 * **Continuum**: ``solvers.spectral_homogenize_scene`` (FFT-Galerkin, rotated Willot scheme) on
@@ -122,7 +122,7 @@ def lattice_run(scene, cells: int, rtol: float, grain_lattice: str = "rotated", 
         if grain_lattice == "global":
             model = lattice.discretize(scene, structure, cells, boundaries={"lattice": "global"})
         else:
-            model = lattice.discretize(scene, "bcc", cells)
+            model = lattice.discretize(scene, "bcc", cells, boundaries={"lattice": "rotated"})
     t1 = time.perf_counter()
     if grain_lattice == "global":
         h = solvers.homogenize(model, method="cg", rtol=rtol)
