@@ -180,10 +180,12 @@ class ModelBounds:
             raise TypeError(f"`hs` must be a string; got {type(self.hs).__name__}.")
 
     def check(self, K: float, G: float, C: np.ndarray | None = None, *, rtol: float = BOUNDS_RTOL,
-              hs_rtol: float = HS_RTOL, hs: bool = True) -> BoundsCheck:
+              hs_rtol: float = HS_RTOL, hs: bool = True, g_projection: bool = True) -> BoundsCheck:
         """Every bound that ``K``, ``G`` and the diagonal of ``C`` (if given) pass by more than ``rtol``
         (Voigt, Reuss) or ``hs_rtol`` (Hashin-Shtrikman), relative to the bound; ``hs=False`` leaves
-        the Hashin-Shtrikman bounds out."""
+        the Hashin-Shtrikman bounds out. ``g_projection=False``: ``G`` is not the isotropic projection
+        of C (the two loadings of ``only="KG"``, exact for an isotropic C only), so every bound on it
+        takes ``hs_rtol``."""
         scale = max(abs(self.K_voigt), abs(self.G_voigt), float(np.abs(np.diag(self.C_voigt)).max()))
         pairs = [("K", K, self.K_reuss, self.K_voigt, "Reuss", "Voigt"),
                  ("G", G, self.G_reuss, self.G_voigt, "Reuss", "Voigt")]
@@ -203,7 +205,8 @@ class ModelBounds:
                 if not (np.isfinite(limit) and outside):
                     continue
                 excess = abs(value - limit) / max(abs(limit), 1e-9 * scale)
-                if excess > (hs_rtol if name.startswith("HS") else rtol):
+                approximate = name.startswith("HS") or (q == "G" and not g_projection)
+                if excess > (hs_rtol if approximate else rtol):
                     out.append(Violation(q, name, float(value), float(limit), float(excess)))
         return BoundsCheck(tuple(out), tuple(checked), self.hs if hs else "")
 
@@ -248,8 +251,12 @@ def model_bounds(scene: Scene, model) -> ModelBounds:
     )
 
 
-def bounds_hint(model, check: BoundsCheck) -> str:
+def bounds_hint(model, check: BoundsCheck, *, g_projection: bool = True) -> str:
     """What usually causes ``check``'s violations on ``model``, and what to do about it."""
+    if not g_projection and {v.quantity for v in check.violations} == {"G"}:
+        return ("G from the two loadings of only='KG' (eq. 4.5.4) is the isotropic shear modulus only when the RVE "
+                "is isotropic; an RVE of few or strongly anisotropic grains (or inclusions) is not (40 random Cu "
+                "grains: 7 % off the projection of the full C). Use the full C (only=None) for G")
     info = model.info
     if model.report is not None and model.report.grain_boundaries is not None:
         return ("the rotated grain lattices' boundaries relax in shear, so G converges from below at first order in "

@@ -137,11 +137,11 @@ def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -
     mb = model.bounds
     if mb is None or (bonds is not None and bonds.n_broken):
         return {"bounds_violation": "", "bounds_excess": 0.0, "bounds_checked": ""}
-    check = mb.check(K, G, C, hs=(bc == "periodic"))
+    check = mb.check(K, G, C, hs=(bc == "periodic"), g_projection=C is not None)
     if not check.inside:
+        hint = bounds_hint(model, check, g_projection=C is not None)
         warnings.warn(f"outside the bounds of this microstructure (the scene's): {check.text()}. "
-                      f"{bounds_hint(model, check)[0].upper()}{bounds_hint(model, check)[1:]}.", BoundsWarning,
-                      stacklevel=3)
+                      f"{hint[0].upper()}{hint[1:]}.", BoundsWarning, stacklevel=3)
     return {**check.record(), "bounds": check}
 
 

@@ -392,7 +392,7 @@ def test_energy_compensation_makes_the_hydrostatic_affine_energy_exact(poly_mode
 def test_energy_compensation_leaves_a_perfect_lattice_unchanged():
     o = np.radians([0.0, 0.0, 90.0])
     p = polycrystal(4, CU, seed=0, orientations={"fraction": 1.0, "orientation": tuple(o)})
-    m0 = discretize_grains(p, "bcc", 4)
+    m0 = discretize_grains(p, "bcc", 4, boundaries={"lattice": "rotated"})
     m = discretize_grains(p, "bcc", 4, boundaries={"compensation": "energy"})
     assert m.info["gb_compensation_factor"] == 1.0
     assert np.array_equal(m.k, m0.k) and np.array_equal(m.tau, m0.tau)

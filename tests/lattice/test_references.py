@@ -253,3 +253,20 @@ def test_homogenize_refuses_bad_options_before_any_work(kw, err, match):
     m = lattice.discretize(rve.homogeneous(MATRIX), "bcc", 2)
     with pytest.raises(err, match=match):
         solvers.homogenize(m, **kw)
+
+
+def test_g_of_the_two_loadings_is_checked_as_an_estimate_and_the_warning_says_why():
+    """G of only='KG' (eq. 4.5.4) is the isotropic G only for an isotropic RVE: 40 random Cu grains
+    give 7 % less than the projection of the full C, below the HS lower bound, which the full C is
+    not. The warning points at the full C instead of blaming the lattice."""
+    p = rve.polycrystal(40, METALS["Cu"], seed=0, hard_core=0.3)
+    m = lattice.discretize(p, "bcc", 12)
+    with pytest.warns(BoundsWarning, match=r"G below HS lower.*only='KG'.*Use the full C"):
+        h = solvers.homogenize(m, only="KG")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", BoundsWarning)
+        full = solvers.homogenize(m)
+    assert h.G < 0.95 * full.G and full.info["bounds_violation"] == ""
+    b = m.bounds  # an estimate within the HS tolerance of a Voigt bound is not reported
+    assert b.check(b.K_voigt, b.G_voigt * (1 + 0.5 * HS_RTOL), g_projection=False, hs=False).inside
+    assert not b.check(b.K_voigt, b.G_voigt * (1 + 0.5 * HS_RTOL), hs=False).inside

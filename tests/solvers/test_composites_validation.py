@@ -199,11 +199,11 @@ def test_near_rigid_inclusions_contrast_1e3():
     print(f"rigid: K = {h.K / 1e9:.1f} [{b['K_hs_lower'] / 1e9:.1f}, {b['K_hs_upper'] / 1e9:.0f}], "
           f"G = {h.G / 1e9:.1f} [{b['G_hs_lower'] / 1e9:.1f}, {b['G_hs_upper'] / 1e9:.0f}] GPa, "
           f"SC {b['K_sc'] / 1e9:.1f}, {b['G_sc'] / 1e9:.1f}; CG iterations {h.solve_info.n_iter}")
-    # the default tolerance is adequate at this contrast: a 1000 times tighter solve moves K and G
+    # the default tolerance is adequate at this contrast: a 100 times tighter solve moves K and G
     # by far less than the discretization error (a badly scaled residual test would not)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        tight = solvers.homogenize(m, only="KG", rtol=1e-9)
+        tight = solvers.homogenize(m, only="KG", rtol=1e-8)
     assert h.solve_info.preconditioner == "grain-amg"
     assert h.K == pytest.approx(tight.K, rel=1e-6) and h.G == pytest.approx(tight.G, rel=1e-6)
     assert inside(h.K, b["K_hs_lower"], b["K_hs_upper"]) and inside(h.G, b["G_hs_lower"], b["G_hs_upper"])

@@ -101,13 +101,15 @@ def test_issue_target_W_K_within_half_percent():
     assert h.K == pytest.approx(rve.bounds(p)["K_exact_cubic"], rel=0.005)
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="shear relaxation of the boundary network: one resolution's G is "
-                   "1.6-3.6 % low at 16-24 cells")
 def test_issue_target_W_G_within_half_percent_of_isotropic_at_one_resolution():
+    """Met by the default lattice of a 3D cubic polycrystal (the global one, issue 18) at 8 cells;
+    the rotated lattices miss it at one resolution (shear relaxation of the boundary network: G
+    1.6-3.6 % low at 16-24 cells; measured 2026-12-21, the xfail this test was until then)."""
     p = polycrystal(8, METALS["W"], seed=0, hard_core=0.3)
-    _, h = _kg(p, 24)
-    assert h.G == pytest.approx(rve.bounds(p)["G_hill"], rel=0.005)
+    m = lattice.discretize(p, "bcc", 8)
+    h = solvers.homogenize(m, only="KG")
+    assert m.info["gb_method"] == "global lattice"
+    assert h.G == pytest.approx(rve.bounds(p)["G_hill"], rel=0.005) and h.info["bounds_violation"] == ""
 
 
 @pytest.mark.slow
