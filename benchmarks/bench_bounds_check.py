@@ -3,10 +3,11 @@
 Runs the composite validation set (the Table 4.5.1 composite: 30 and 50 spheres, phi 0.1 / 0.3 /
 0.5, three seeds, 12 and 24 bcc cells, series rule, K and G from eq. 4.5.4) and the polycrystal set
 (40 random grains of Cu, Fe, W, Al, three seeds, the default lattice, which is the global one, at
-16 / 24 cells), and prints for every run the moduli, the bounds of the scene and
-what the check of ``solvers.homogenize`` reports (``info['bounds_violation']``).
+16 / 24 cells, full C), and prints for every run the moduli, the Hashin-Shtrikman bounds of the
+scene and what the check of ``solvers.homogenize`` reports (``info['bounds_violation']``).
 
-Usage: ``python benchmarks/bench_bounds_check.py [--sets composite polycrystal] [--cells ...]``
+Usage: ``python benchmarks/bench_bounds_check.py [--sets composite polycrystal] [--composite-cells 12 24]
+[--polycrystal-cells 16 24] [--seeds 0 1 2]``
 """
 
 import argparse

@@ -25,7 +25,9 @@ crosses a third phase); ``RULES`` maps the names of ``lattice.options.INTERFACE_
     32 cells, where ``series`` is within 0.2 % of its limit), but stays bounded where ``series``
     does not: a phase with a strongly
     negative volumetric term (auxetic) loses more of it than of its springs at a ``series``
-    interface, and the composite's K then exceeds Voigt (nu = -0.95 matrix: +47 % at 12 cells).
+    interface, and the composite's K then exceeds Voigt (nu = -0.95 matrix: +50 % at 12 cells,
+    +17 % at 24; at nu = -0.99 the model is indefinite, while 'particle' is inside the bounds at 24
+    cells; ``benchmarks/bench_interface_poisson.py``).
 ``"arithmetic"`` / ``"harmonic"``
     dissertation eqs. 4.5.1-4.5.2: the arithmetic or harmonic mean of the two end phases' ``k``
     (and of their ``tau``).
