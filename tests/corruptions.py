@@ -110,3 +110,19 @@ def plies(material):
 def names_key(message: str, key: str) -> bool:
     """Does ``message`` name ``key`` (as a word: `n` must not match inside other words)?"""
     return re.search(rf"(?<![A-Za-z0-9_]){re.escape(key)}(?![A-Za-z0-9_])", message) is not None
+
+
+def expect_refusal(call, name: str, what: str, value) -> None:
+    """``call()`` must raise one ``ValueError`` / ``TypeError`` whose message names ``name``; any other
+    exception, or none, fails the test (``what`` names the function in the message, ``value`` the
+    corrupted value)."""
+    import pytest
+
+    try:
+        call()
+    except (ValueError, TypeError) as exc:
+        assert names_key(str(exc), name), f"{what}: message does not name `{name}`: {exc}"
+        return
+    except Exception as exc:  # noqa: BLE001 - the property is that nothing else escapes
+        pytest.fail(f"{what}: {type(exc).__name__} (not a ValueError/TypeError) for `{name}` = {value!r}: {exc}")
+    pytest.fail(f"{what} accepted a corrupted `{name}`: {value!r}")

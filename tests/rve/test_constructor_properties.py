@@ -132,14 +132,7 @@ IDS = [f"{getattr(f, '__name__', f)}-{name}" for f, _, name, _ in TARGETS]
 
 
 def _expect_refusal(func, kwargs, name):
-    try:
-        func(**kwargs)
-    except (ValueError, TypeError) as exc:
-        assert bad.names_key(str(exc), name), f"{func.__name__}: message does not name `{name}`: {exc}"
-        return
-    except Exception as exc:  # noqa: BLE001 - the property is that nothing else escapes
-        pytest.fail(f"{func.__name__}: {type(exc).__name__} (not a ValueError/TypeError) for `{name}`: {exc}")
-    pytest.fail(f"{func.__name__} accepted a corrupted `{name}`: {kwargs[name]!r}")
+    bad.expect_refusal(lambda: func(**kwargs), name, func.__name__, kwargs[name])
 
 
 @SETTINGS

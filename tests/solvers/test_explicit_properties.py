@@ -224,14 +224,7 @@ def test_corrupted_arguments_are_refused_naming_them(data):
     base = _base(m)
     stage, name, strategy = data.draw(st.sampled_from(_corruptions(m, base)), label="target")
     value = data.draw(strategy, label=name)
-    try:
-        _call(stage, name, value, base)
-    except (ValueError, TypeError) as exc:
-        assert bad.names_key(str(exc), name), f"{stage}: message does not name `{name}`: {exc}"
-        return
-    except Exception as exc:  # noqa: BLE001 - the property is that nothing else escapes
-        pytest.fail(f"{stage}: {type(exc).__name__} (not a ValueError/TypeError) for `{name}` = {value!r}: {exc}")
-    pytest.fail(f"{stage} accepted a corrupted `{name}`: {value!r}")
+    bad.expect_refusal(lambda: _call(stage, name, value, base), name, stage, value)
 
 
 @pytest.mark.parametrize("model", MODELS, ids=[f"{s}{c}" for s, c, _ in MODELS])
