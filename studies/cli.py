@@ -110,6 +110,7 @@ from rve.errors import ConvergenceError, VcpmError
 from .cli_strength import register as register_strength
 from .cli_studies import register as register_studies
 from .outputs import add_output_argument, atomic_output, check_outputs, write_text
+from .scenefile import input_files
 
 __all__ = ["main", "build_parser", "register", "REGISTRARS", "run_scene", "format_report",
            "homogenization_record", "csv_row", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
@@ -507,7 +508,8 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 def _run(args) -> int:
     try:
-        check_outputs(args, tuple(getattr(args, k) for k in getattr(args, "inputs", ())))
+        inputs = tuple(getattr(args, k) for k in getattr(args, "inputs", ()))
+        check_outputs(args, inputs + tuple(str(f) for x in inputs if x for f in input_files(x)))
         return args.func(args)
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

@@ -196,20 +196,6 @@ def _remove_checkpoint(ck: Path) -> None:
               file=sys.stderr)
 
 
-def _label_images(scene: Path) -> tuple:
-    """The label image a voxels scene file reads (an input that no output may replace)."""
-    from .scenefile import SceneFileError, _read
-
-    try:
-        data = _read(scene)
-    except SceneFileError:
-        return ()  # reading the scene file reports it, with the file name
-    spec = data.get("scene")
-    if isinstance(spec, dict) and spec.get("type") == "voxels" and isinstance(spec.get("labels"), str):
-        return (scene.parent / spec["labels"],)
-    return ()
-
-
 def _check_inputs_against_outputs(args, inputs: tuple) -> None:
     """No declared output may be an input (the label image of a voxels scene too)."""
     from .outputs import OutputError, claimed_files, file_key
@@ -229,14 +215,14 @@ def run_strength(args) -> int:
     from solvers import fracture
 
     from .outputs import OutputError, atomic_output, write_text
-    from .scenefile import SceneFileError, read_scene_file
+    from .scenefile import SceneFileError, input_files, read_scene_file
 
     if args.output is None:
         raise OutputError("`vcpm strength` needs `-o curve.csv` (the stress-strain curve).")
     path = Path(args.scene)
     out = Path(args.output)
     # every check before any work: outputs, the checkpoint, the scene file and the options against it
-    inputs = (path, *(_label_images(path) if path.is_file() else ()))
+    inputs = (path, *input_files(path))
     _check_inputs_against_outputs(args, inputs[1:])
     ck, _ = _check_checkpoint(args, out, inputs)
     f = read_scene_file(path)

@@ -71,7 +71,7 @@ import rve
 from rve.errors import GenerationError, InputError
 
 __all__ = ["load_scene_file", "read_scene_file", "read_scene_data", "SceneFile", "scene_from_data", "check_scene_data", "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES",
-           "MATERIAL_TYPES", "LABEL_SUFFIXES", "scene_keys", "lattice_keys", "solve_keys"]
+           "MATERIAL_TYPES", "LABEL_SUFFIXES", "scene_keys", "lattice_keys", "solve_keys", "input_files"]
 
 
 class SceneFileError(InputError):
@@ -334,6 +334,20 @@ def _scene(spec, materials: dict, base: Path):
 
 # ----------------------------------------------------------------------------------------------
 # the file
+
+
+def input_files(path) -> tuple:
+    """The files a scene file reads besides itself (the label image of a voxels scene), which no
+    output may replace; empty when the file cannot be read (reading it later reports that)."""
+    path = Path(path)
+    try:
+        data = _read(path) if path.is_file() else {}
+    except SceneFileError:
+        return ()
+    spec = data.get("scene")
+    if isinstance(spec, dict) and spec.get("type") == "voxels" and isinstance(spec.get("labels"), str):
+        return (path.parent / spec["labels"],)
+    return ()
 
 
 def _read(path: Path) -> dict:

@@ -227,7 +227,7 @@ def test_a_voxels_label_image_is_never_an_output(tmp_path, monkeypatch, capsys):
     scene = write_scene(tmp_path, data)
     before = (tmp_path / "labels.png").read_bytes()
     code = _strength(scene, "-o", tmp_path / "c.csv", "--png", tmp_path / "labels.png", "--force")
-    _error(capsys, code, "is also an input of the scene")
+    _error(capsys, code, "is also the input")
     assert (tmp_path / "labels.png").read_bytes() == before
 
 
@@ -331,3 +331,22 @@ def test_help_documents_plane_and_direction(capsys):
     assert main(["strength", "--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
     assert "--plane I J" in out and "gamma_IJ" in out and "not for shear or hydrostatic" in out
+
+
+def test_no_command_replaces_the_label_image_of_a_voxels_scene(tmp_path, capsys):
+    """Issue 18 (found by the strength fix): `converge --figure labels.png --force` could overwrite the
+    label image the scene reads; every command now counts it among the inputs."""
+    from skimage import io as skio
+
+    from studies.cli import main
+
+    img = np.zeros((8, 8), dtype=np.uint8)
+    img[:4] = 1
+    skio.imsave(tmp_path / "labels.png", img, check_contrast=False)
+    data = {"materials": TINY_2D["materials"], "scene": {"type": "voxels", "labels": "labels.png", "materials": ["a", "b"]},
+            "lattice": {"structure": "hex", "cells": 4}}
+    scene = write_scene(tmp_path, data)
+    before = (tmp_path / "labels.png").read_bytes()
+    code = main(["converge", str(scene), "--cells", "4", "8", "--figure", str(tmp_path / "labels.png"), "--force"])
+    assert code == 2 and "is also the input" in capsys.readouterr().err
+    assert (tmp_path / "labels.png").read_bytes() == before
