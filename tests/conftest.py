@@ -1,5 +1,18 @@
+import os
+
 import numpy as np
 import pytest
+
+
+def pytest_configure(config):
+    """Under pytest-xdist (``-n``) each worker runs numba's kernels on one thread: the workers
+    already share the cores, and two numba threads per worker on busy cores make small kernels
+    many times slower (BENCHMARKS.md, explicit dynamics on one or two threads). Tests that compare
+    thread counts set them explicitly."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        import numba
+
+        numba.set_num_threads(1)
 
 from rve import Isotropic, material
 
