@@ -965,6 +965,30 @@ class FractureResult:
     def status_text(self) -> str:
         return _STATUS_TEXT[self.status]
 
+    def to_record(self) -> dict:
+        """The one flat record of this run (SI units in the key names): ``strength_Pa`` (the peak),
+        ``first_break_Pa`` (the path stress at the first break), ``strain_at_peak``,
+        ``initial_stiffness_Pa``, ``dissipated_energy_J`` and per volume ``dissipated_energy_J_m3``,
+        the broken bonds by kind, the stop (``status``), the solver's counters and the model's size.
+        The curve stays in :attr:`curve`."""
+        i = self.info
+        kinds = self.broken["kind"].value_counts() if len(self.broken) else {}
+        crit = self.curve[self.curve.stage == "critical"]
+        volume = float(i.get("volume", 1.0))
+        return {
+            "strength_Pa": float(self.strength), "strain_at_peak": float(self.strain_at_peak),
+            "first_break_Pa": float(crit.stress.iloc[0]) if len(crit) else float("nan"),
+            "initial_stiffness_Pa": float(self.initial_stiffness), "dissipated_energy_J": float(self.dissipated_energy),
+            "dissipated_energy_J_m3": float(self.dissipated_energy) / volume,
+            "broken": int(len(self.broken)), **{f"broken_{k.replace(' ', '_')}": int(kinds.get(k, 0))
+                                                 for k in BOND_KINDS},
+            "n_floating": int(i.get("n_floating", 0)), "status": self.status, "path": i.get("path", ""),
+            "measure": i.get("measure", ""), "events": int(i.get("events", 0)), "solves": int(i.get("solves", 0)),
+            "solver_iterations": int(i.get("iterations", 0)), "solver_method": i.get("method", ""),
+            "solver_preconditioner": i.get("preconditioner") or "", "particles": int(i.get("particles", 0)),
+            "bonds": int(i.get("bonds", 0)), "wall_time_s": float(i.get("wall_time", 0.0)),
+        }
+
     def summary(self) -> str:
         i = self.info
         kinds = self.broken["kind"].value_counts().to_dict() if len(self.broken) else {}

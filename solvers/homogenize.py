@@ -101,6 +101,38 @@ class Homogenization:
     info: dict = field(default_factory=dict)
     C_lattice: np.ndarray | None = None
 
+    def to_record(self) -> dict:
+        """The one flat record of this result (SI units in the key names; what the command line,
+        the studies and the reports store): moduli ``K_Pa``, ``G_Pa``, ``E_Pa``, ``nu``; for the
+        full C the array ``C_Pa`` and its upper triangle ``C11_Pa`` ... (2D Voigt labels 1, 2, 6);
+        the bound check (``bounds_violation``, ``bounds_excess``); the energy/virial checks; the
+        lattice's own moduli of a boundary-corrected model (``K_lattice_Pa``, ``G_lattice_Pa``,
+        ``boundary_correction``); the model's size and the solver's diagnostics (``solver_*``,
+        times in ``_s``). Keys without a unit are dimensionless, counts or text."""
+        info, si = self.info, self.solve_info
+        rec = {"K_Pa": self.K, "G_Pa": self.G, "E_Pa": self.E, "nu": self.nu, "bc": self.bc,
+               "only": "full" if self.C is not None else "KG",
+               "bounds_violation": info.get("bounds_violation", ""), "bounds_excess": info.get("bounds_excess", 0.0)}
+        if self.C is not None:
+            rec["C_Pa"] = np.array(self.C)
+            lab = ("1", "2", "3", "4", "5", "6") if self.C.shape[0] == 6 else ("1", "2", "6")
+            n = self.C.shape[0]
+            rec.update({f"C{lab[i]}{lab[j]}_Pa": float(self.C[i, j]) for i in range(n) for j in range(i, n)})
+        for key in ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio", "boundary_correction"):
+            if key in info:
+                rec[key] = float(info[key])
+        for key in ("K_lattice", "G_lattice"):
+            if key in info:
+                rec[f"{key}_Pa"] = float(info[key])
+        rec.update({"particles": int(info["particles"]), "bonds": int(info["bonds"]), "dof": int(info["dof"]),
+                    "load_cases": int(info["load_cases"]), "solver_method": si.method,
+                    "solver_preconditioner": si.preconditioner, "solver_iterations": int(si.n_iter),
+                    "solver_converged": bool(si.converged),
+                    "solver_residual_N": float(max(si.residual_norm, default=0.0)),
+                    "setup_time_s": float(si.setup_time), "solve_time_s": float(si.solve_time),
+                    "wall_time_s": float(info["wall_time"])})
+        return rec
+
     def summary(self) -> str:
         lines = [f"K = {self.K / 1e9:.4f} GPa, G = {self.G / 1e9:.4f} GPa, E = {self.E / 1e9:.4f} GPa, nu = {self.nu:.4f}"]
         if self.C is not None:
