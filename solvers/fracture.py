@@ -108,7 +108,8 @@ from rve.errors import ConvergenceError, InputError
 
 from . import _kernels
 from ._validation import as_choice, as_count, as_flag, as_real_in
-from .implicit import DIRECT_MAX_DOF, METHODS, PRECONDITIONERS, _build_preconditioner, solve
+from .implicit import DIRECT_MAX_DOF, METHODS, PRECONDITIONERS, solve
+from .preconditioners import build_preconditioner
 from .loading import LoadPath, _complement
 from .grain_preconditioner import GrainAMGPreconditioner
 from .preconditioners import FFTPreconditioner
@@ -340,7 +341,7 @@ class FractureProblem:
                 finally:
                     np.random.set_state(saved)
             elif self.preconditioner_name in ("amg", "jacobi", "none"):
-                self._pc = _build_preconditioner(self.preconditioner_name, self.model, free_dofs, fixed, bonds)
+                self._pc = build_preconditioner(self.preconditioner_name, self.model, fixed, bonds)
             else:  # FractureSettings checks the name; a new entry of PRECONDITIONERS needs a branch here
                 raise InputError(f"`preconditioner` {self.preconditioner_name!r} is not supported by the fracture "
                                  "driver; use 'grain-amg', 'fft', 'amg', 'jacobi' or 'none'.")

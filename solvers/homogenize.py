@@ -47,15 +47,15 @@ import numpy as np
 from lattice.energy import Evaluator, boundary_line_form, voigt_size
 from lattice.model import ParticleModel
 from lattice.references import BoundsWarning, bounds_hint
-from lattice.state import BondState, connectivity
+from lattice.state import BondState
 from rve.tensors import bulk_shear_from_stiffness, young_poisson_from_bulk_shear
 
+from . import constraints
+from .constraints import BOUNDARY_CONDITIONS
 from .errors import SolverInputError
 from .implicit import SolveInfo, _check_options, solve
 
 __all__ = ["Homogenization", "homogenize", "BOUNDARY_CONDITIONS", "isotropic_part", "young_poisson"]
-
-BOUNDARY_CONDITIONS = ("periodic", "kubc")
 
 
 # One implementation of each formula lives in rve.tensors; the solver names stay importable here.
@@ -177,13 +177,82 @@ def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -
     return {**check.record(), "bounds": check}
 
 
-def boundary_particles(model: ParticleModel) -> np.ndarray:
-    """(n,) bool: particles with at least one bond across the periodic box boundary."""
-    mask = np.zeros(model.n_particles, dtype=bool)
-    cross = np.any(model.shifts != 0, axis=1)
-    mask[model.bonds[cross, 0]] = True
-    mask[model.bonds[cross, 1]] = True
-    return mask
+def _check_inputs(model, bc, strain, progress, boundary_correction, bonds, method, preconditioner, rtol, maxiter):
+    """Every argument of ``homogenize`` checked before any work."""
+    if not isinstance(model, ParticleModel):
+        raise TypeError(f"`model` must be a lattice.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
+    if bc not in BOUNDARY_CONDITIONS:
+        raise SolverInputError(f"`bc` must be one of {', '.join(map(repr, BOUNDARY_CONDITIONS))}; got {bc!r}.")
+    if isinstance(strain, bool) or not isinstance(strain, (int, float, np.integer, np.floating)) or not (
+            np.isfinite(strain) and strain > 0):
+        raise SolverInputError(f"`strain` must be a positive number (the amplitude eps0); got {strain!r}.")
+    for name, flag in (("progress", progress), ("boundary_correction", boundary_correction)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise TypeError(f"`{name}` must be True or False; got {flag!r}.")
+    if bonds is not None and not isinstance(bonds, BondState):
+        raise TypeError(f"`bonds` must be a lattice.BondState or None; got {type(bonds).__name__}.")
+    _check_options(method, preconditioner, rtol, 0.0, 0.0, maxiter)  # before any work, not only inside solve
+
+
+def _held(model: ParticleModel, bc: str, bonds) -> np.ndarray:
+    """The held particles of ``bc`` (``solvers.constraints``); warns when kubc holds all of them."""
+    fixed = (constraints.periodic if bc == "periodic" else constraints.kubc)(model, bonds).fixed
+    if bc == "kubc" and fixed.all():
+        warnings.warn(
+            "bc='kubc' fixes every particle of this model (each one has a bond across the box boundary), "
+            "so the result is the affine (Voigt-type) upper bound, not a relaxed stiffness; raise `cells`.",
+            UserWarning, stacklevel=3,
+        )
+    return np.array(fixed)
+
+
+def _stiffness_from_energies(ev: Evaluator, dl: np.ndarray, energies: np.ndarray, Ve2: float) -> np.ndarray:
+    """C from the relaxed energies and the cross energies of pairs (module docstring)."""
+    nr = len(energies)
+    C = np.diag(2 * energies / Ve2)
+    pairs = [(a, b) for a in range(nr) for b in range(a + 1, nr)]
+    for start in range(0, len(pairs), 3):
+        chunk = pairs[start:start + 3]
+        Uab = ev.energy_of(np.stack([dl[a] + dl[b] for a, b in chunk]))
+        for (a, b), u in zip(chunk, Uab):
+            C[a, b] = C[b, a] = (u - energies[a] - energies[b]) / Ve2
+    return C
+
+
+def _moduli_kg(model, energies, Q, Ve2):
+    """(C, C_virial, C_lattice, K, G, info) of the two loadings of ``only='KG'``."""
+    dim = model.dim
+    info = {}
+    if Q is not None:
+        info["boundary_lines"] = model.boundary_lines.n_lines
+        info["boundary_correction"] = float(np.abs(np.diag(Q)).max() / np.abs(energies).max())
+        info["K_lattice"], info["G_lattice"] = _kg_from_energies(*energies, dim, Ve2)
+    U1, U2 = energies if Q is None else energies + np.diag(Q)
+    K, G = _kg_from_energies(U1, U2, dim, Ve2)
+    return None, None, None, K, G, info
+
+
+def _moduli_full(model, ev, dl, energies, Q, strain, Ve2):
+    """(C, C_virial, C_lattice, K, G, info) of the full set of load cases, with the virial and
+    stability checks and the boundary correction."""
+    C_lat = _stiffness_from_energies(ev, dl, energies, Ve2)
+    C_vir = (ev.virial_stress(dl) / strain).T  # column a = stress of case a
+    scale = np.abs(C_lat).max()
+    C, corr = C_lat, {}
+    if Q is not None:
+        C = C_lat + 2.0 * Q / Ve2
+        corr = {"boundary_lines": model.boundary_lines.n_lines,
+                "boundary_correction": float(np.abs(C - C_lat).max() / scale)}
+        corr["K_lattice"], corr["G_lattice"] = (float(x) for x in isotropic_part(C_lat))
+    eig = np.linalg.eigvalsh(C)
+    info = {
+        "virial_mismatch": float(np.abs(C_vir - C_lat).max() / scale),
+        "virial_asymmetry": float(np.abs(C_vir - C_vir.T).max() / scale),
+        "min_eigenvalue_ratio": float(eig.min() / eig.max()),
+        **corr,
+    }
+    K, G = isotropic_part(C)
+    return C, C_vir, C_lat, K, G, info
 
 
 def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = None, *, method: str = "auto",
@@ -191,6 +260,9 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
                strain: float = 1e-3, progress: bool = False, bonds: BondState | None = None,
                boundary_correction: bool = True) -> Homogenization:
     """Effective elastic properties of ``model`` (see the module docstring for the method).
+
+    Load cases -> constraints (``solvers.constraints``) -> one batched solve -> C from the
+    energies -> boundary correction -> bound check.
 
     Parameters
     ----------
@@ -214,100 +286,31 @@ def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = No
     solvers.ConvergenceError
         The iterative solver did not converge (no result is returned).
     """
-    if not isinstance(model, ParticleModel):
-        raise TypeError(f"`model` must be a lattice.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
-    if bc not in BOUNDARY_CONDITIONS:
-        raise SolverInputError(f"`bc` must be one of {', '.join(map(repr, BOUNDARY_CONDITIONS))}; got {bc!r}.")
-    if isinstance(strain, bool) or not isinstance(strain, (int, float, np.integer, np.floating)) or not (
-            np.isfinite(strain) and strain > 0):
-        raise SolverInputError(f"`strain` must be a positive number (the amplitude eps0); got {strain!r}.")
-    for name, flag in (("progress", progress), ("boundary_correction", boundary_correction)):
-        if not isinstance(flag, (bool, np.bool_)):
-            raise TypeError(f"`{name}` must be True or False; got {flag!r}.")
-    if bonds is not None and not isinstance(bonds, BondState):
-        raise TypeError(f"`bonds` must be a lattice.BondState or None; got {type(bonds).__name__}.")
-    _check_options(method, preconditioner, rtol, 0.0, 0.0, maxiter)  # before any work, not only inside solve
+    _check_inputs(model, bc, strain, progress, boundary_correction, bonds, method, preconditioner, rtol, maxiter)
     t0 = time.perf_counter()
     dim = model.dim
     E_cases = _load_cases(dim, only) * strain
     nr = len(E_cases)
     ev = Evaluator(model, bonds)
-    zero = np.zeros((nr, model.n_particles, dim))
-    dl_aff = ev.half_elongations(zero, E_cases)
+    dl_aff = ev.half_elongations(np.zeros((nr, model.n_particles, dim)), E_cases)
     g_aff = ev.bond_gradient(dl_aff)
     F = ev.forces_from_gradient(g_aff)
     f_scale = float(np.sqrt(np.mean(np.einsum("rb,rb->r", g_aff, g_aff))))
-    if bonds is None or bonds.n_broken == 0:
-        component, pinned, floating = model.component, model.pinned, np.zeros(model.n_particles, dtype=bool)
-    else:
-        conn = connectivity(model, bonds)
-        component, pinned, floating = conn.component, conn.pinned, conn.floating
-    if bc == "periodic":
-        fixed = floating.copy()
-        fixed[pinned] = True
-    else:
-        fixed = boundary_particles(model) | floating
-        comp_fixed = np.bincount(component[fixed], minlength=int(component.max()) + 1)
-        lonely = np.flatnonzero(comp_fixed == 0)
-        for c in lonely:  # a cluster that never touches the boundary: pin it
-            fixed[pinned[c]] = True
-        if fixed.all():
-            warnings.warn(
-                "bc='kubc' fixes every particle of this model (each one has a bond across the box boundary), "
-                "so the result is the affine (Voigt-type) upper bound, not a relaxed stiffness; raise `cells`.",
-                UserWarning, stacklevel=2,
-            )
+    fixed = _held(model, bc, bonds)
     t_setup = time.perf_counter() - t0
     U, sinfo = solve(model, F, fixed=fixed, method=method, preconditioner=preconditioner, rtol=rtol,
                      f_scale=f_scale, maxiter=maxiter, evaluator=ev, progress=progress)
     dl = ev.half_elongations(U, E_cases)
     energies = ev.energy_of(dl)
-    V = model.volume
-    e2 = strain**2
+    Ve2 = model.volume * strain**2
     Q = boundary_line_form(model, dl, bonds) if boundary_correction else None
-    corr = {} if Q is None else {"boundary_lines": model.boundary_lines.n_lines}
-    C_lat = None
     if only == "KG":
-        if Q is not None:
-            corr["boundary_correction"] = float(np.abs(np.diag(Q)).max() / np.abs(energies).max())
-            corr["K_lattice"], corr["G_lattice"] = _kg_from_energies(*energies, dim, V * e2)
-        U1, U2 = energies if Q is None else energies + np.diag(Q)
-        K, G = _kg_from_energies(U1, U2, dim, V * e2)
-        C = C_vir = None
-        info = dict(corr)
+        C, C_vir, C_lat, K, G, info = _moduli_kg(model, energies, Q, Ve2)
     else:
-        C = np.diag(2 * energies / (V * e2))
-        pairs = [(a, b) for a in range(nr) for b in range(a + 1, nr)]
-        for start in range(0, len(pairs), 3):
-            chunk = pairs[start:start + 3]
-            Uab = ev.energy_of(np.stack([dl[a] + dl[b] for a, b in chunk]))
-            for (a, b), u in zip(chunk, Uab):
-                C[a, b] = C[b, a] = (u - energies[a] - energies[b]) / (V * e2)
-        C_vir = (ev.virial_stress(dl) / strain).T  # column a = stress of case a
-        scale = np.abs(C).max()
-        C_lat = C
-        if Q is not None:
-            C = C_lat + 2.0 * Q / (V * e2)
-            corr["boundary_correction"] = float(np.abs(C - C_lat).max() / scale)
-            corr["K_lattice"], corr["G_lattice"] = (float(x) for x in isotropic_part(C_lat))
-        eig = np.linalg.eigvalsh(C)
-        info = {
-            "virial_mismatch": float(np.abs(C_vir - C_lat).max() / scale),
-            "virial_asymmetry": float(np.abs(C_vir - C_vir.T).max() / scale),
-            "min_eigenvalue_ratio": float(eig.min() / eig.max()),
-            **corr,
-        }
-        K, G = isotropic_part(C)
+        C, C_vir, C_lat, K, G, info = _moduli_full(model, ev, dl, energies, Q, strain, Ve2)
     E_, nu = young_poisson(K, G, dim, model.plane)
     info.update(_check_bounds(model, bc, bonds, K, G, C))
-    info.update({
-        "particles": model.n_particles,
-        "bonds": model.n_bonds,
-        "dof": model.n_dof,
-        "load_cases": nr,
-        "setup_time": t_setup,
-        "wall_time": time.perf_counter() - t0,
-        "n_fixed": int(fixed.sum()),
-    })
+    info.update({"particles": model.n_particles, "bonds": model.n_bonds, "dof": model.n_dof, "load_cases": nr,
+                 "setup_time": t_setup, "wall_time": time.perf_counter() - t0, "n_fixed": int(fixed.sum())})
     return Homogenization(C=C, K=float(K), G=float(G), E=float(E_), nu=float(nu), strains=E_cases,
                           energies=energies, C_virial=C_vir, bc=bc, solve_info=sinfo, info=info, C_lattice=C_lat)

@@ -30,10 +30,11 @@ from lattice.model import ParticleModel
 from lattice.state import BondState
 
 from . import _kernels
+from .constraints import as_fixed
 from .errors import ConvergenceError, SolverInputError
+from .krylov import pcg
 from .operators import StiffnessOperator, assemble_stiffness
-from .grain_preconditioner import GrainAMGPreconditioner, fixed_mask
-from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPreconditioner
+from .preconditioners import build_preconditioner
 
 __all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF"]
 
@@ -82,86 +83,6 @@ def _progress(total, enabled, desc):
     return tqdm(total=total, desc=desc, leave=False, unit="it")
 
 
-def _pcg(apply_K, apply_M, F, free_mask, rtol, atol, f_scale, maxiter, progress=False, x0=None):
-    """Batched preconditioned CG; every column has its own step lengths.
-
-    Returns ``(U, iters, res, tol, breakdown)``; ``breakdown`` is ``(case, curvature)`` when a
-    search direction with non-positive curvature ``p.K p <= 0`` was met (the operator is not
-    positive definite on the free DOFs, e.g. a loose fragment or a mechanism), else None; CG stops
-    at once then. Vector updates and dot products run in numba kernels over (nr, n d) views, one
-    thread per load case, so results do not depend on the thread count. ``x0`` (copied, never
-    written) is the initial guess.
-    """
-    nr = F.shape[0]
-    shape = F.shape
-    fixed = np.flatnonzero(~free_mask.ravel())
-
-    def flat(X):
-        return X.reshape(nr, -1)
-
-    def zero_fixed(X):
-        if fixed.size:
-            flat(X)[:, fixed] = 0.0
-        return X
-
-    bnorm = np.empty(nr)
-    R0 = zero_fixed(F.copy())
-    _kernels.dot_rows(flat(R0), flat(R0), bnorm)
-    bnorm = np.sqrt(bnorm)
-    tol = rtol * np.maximum(bnorm, f_scale) + atol
-    if x0 is None:
-        U = np.zeros_like(F)
-        R = R0
-    else:
-        U = zero_fixed(np.array(x0, dtype=np.float64, copy=True).reshape(shape))
-        R = zero_fixed(F - np.ascontiguousarray(apply_K(U)))
-    res = np.empty(nr)
-    _kernels.dot_rows(flat(R), flat(R), res)
-    res = np.sqrt(res)
-    active = res > tol
-    it = 0
-    breakdown = None
-    if not np.any(active):
-        return U, it, res, tol, breakdown
-    Z = zero_fixed(np.ascontiguousarray(apply_M(R)))
-    P = Z.copy()
-    rz = np.empty(nr)
-    _kernels.dot_rows(flat(R), flat(Z), rz)
-    res2 = np.empty(nr)
-    pAp = np.empty(nr)
-    bar = _progress(None, progress, "CG")
-    while np.any(active) and it < maxiter:
-        it += 1
-        AP = zero_fixed(np.ascontiguousarray(apply_K(P)))
-        _kernels.dot_rows(flat(P), flat(AP), pAp)
-        bad = active & ~(pAp > 0)
-        if np.any(bad):
-            r = int(np.flatnonzero(bad)[0])
-            # p.K p relative to |p| |K p|: about -1e-3..-1 for a direction of negative energy (indefinite
-            # stiffness), round-off for a zero-energy mode (a mechanism or a loose fragment)
-            scale = float(np.linalg.norm(flat(P)[r]) * np.linalg.norm(flat(AP)[r]))
-            breakdown = (r, float(pAp[r]), float(pAp[r]) / scale if scale > 0 else 0.0)
-            break
-        alpha = np.where(active, rz / np.where(pAp > 0, pAp, 1.0), 0.0)
-        _kernels.cg_step(flat(U), flat(R), flat(P), flat(AP), alpha, res2)
-        res = np.sqrt(res2)
-        active = res > tol
-        if bar is not None:
-            bar.update(1)
-            bar.set_postfix(res=f"{float(np.max(res / np.maximum(tol, 1e-300))):.3g}")
-        if not np.any(active):
-            break
-        Z = zero_fixed(np.ascontiguousarray(apply_M(R)))
-        rz_new = np.empty(nr)
-        _kernels.dot_rows(flat(R), flat(Z), rz_new)
-        beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
-        _kernels.direction_update(flat(P), flat(Z), beta)
-        rz = rz_new
-    if bar is not None:
-        bar.close()
-    return U.reshape(shape), it, res, tol, breakdown
-
-
 FFT_MAX_CONTRAST = 50.0
 
 #: A CG breakdown with ``p.K p / (|p| |K p|)`` below this is a negative-energy direction (indefinite
@@ -182,21 +103,6 @@ def auto_preconditioner(model: ParticleModel) -> str:
     k = np.abs(model.k[model.k != 0])
     contrast = float(k.max() / k.min()) if k.size else 1.0
     return "fft" if full and contrast <= FFT_MAX_CONTRAST else "grain-amg"
-
-
-def _build_preconditioner(name: str, model: ParticleModel, free_dofs: np.ndarray, fixed: np.ndarray,
-                          bonds: BondState | None = None):
-    n, d = model.n_particles, model.dim
-    if name == "fft":
-        return FFTPreconditioner(model)
-    if name == "grain-amg":
-        return GrainAMGPreconditioner(model, fixed, bonds=bonds)
-    if name in ("amg", "jacobi"):
-        K = assemble_stiffness(model, bonds)
-        if name == "amg":
-            return AMGPreconditioner(K[free_dofs][:, free_dofs], free_dofs, (n, d), d)
-        return JacobiPreconditioner(K.diagonal(), (n, d))
-    return lambda R: R  # 'none'
 
 
 #: Relative size of the tether ``delta = TETHER * mean(diag K)`` added to a direct factorization
@@ -320,6 +226,41 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
         direct solve could not reach its residual.
     """
     cg_only = _check_options(method, preconditioner, rtol, atol, f_scale, maxiter)
+    F, bonds, fixed = _check_system(model, F, fixed, x0, evaluator, bonds)
+    free_dofs = np.flatnonzero(np.repeat(~fixed, model.dim))
+    if method == "auto":
+        method = "cg" if cg_only or free_dofs.size > DIRECT_MAX_DOF[model.dim] else "direct"
+    t0 = time.perf_counter()
+    if method == "direct":
+        return _solve_direct(model, F, free_dofs, bonds, f_scale, t0)
+    ev = evaluator or Evaluator(model, bonds)
+    if callable(preconditioner):
+        M, preconditioner = preconditioner, getattr(preconditioner, "name", type(preconditioner).__name__)
+    else:
+        if preconditioner == "auto":
+            preconditioner = auto_preconditioner(model)
+        M = build_preconditioner(preconditioner, model, fixed, bonds)
+    t1 = time.perf_counter()
+    nr = F.shape[0]
+    B = F.reshape(nr, -1)
+    tol = rtol * np.maximum(_row_norms(B, free_dofs), f_scale) + atol
+    bar = _progress(None, progress, "CG")
+    out = pcg(_BatchOperator(StiffnessOperator(model, ev), F.shape), _BatchPreconditioner(M, F.shape), B, tol,
+              x0=None if x0 is None else np.asarray(x0, dtype=np.float64).reshape(nr, -1),
+              maxiter=20_000 if maxiter is None else int(maxiter), fixed=np.repeat(fixed, model.dim).nonzero()[0],
+              progress=bar)
+    if bar is not None:
+        bar.close()
+    res = out.residuals[:, 0]
+    info = SolveInfo(out.converged, out.iterations, tuple(float(v) for v in res), "cg", preconditioner, t1 - t0,
+                     time.perf_counter() - t1, tuple(float(v) for v in tol), 0.0, out.breakdown)
+    if check:
+        _raise_unless_converged(info, preconditioner)
+    return out.x.reshape(F.shape), info
+
+
+def _check_system(model, F, fixed, x0, evaluator, bonds):
+    """``(F, bonds, fixed)`` checked against ``model`` (shapes, the evaluator's bonds, loose particles)."""
     n, d = model.n_particles, model.dim
     F = np.ascontiguousarray(F, dtype=np.float64)
     if F.ndim != 3 or F.shape[1:] != (n, d):
@@ -332,7 +273,7 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
         bonds = evaluator.bonds
     if bonds is not None:
         bonds.check(model)
-    fixed = fixed_mask(model, fixed)
+    fixed = as_fixed(model, fixed)
     if bonds is not None and bonds.n_broken:
         live = model.bonds[bonds.intact]
         deg = np.bincount(live.ravel(), minlength=n)
@@ -342,29 +283,41 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
                 f"{loose.size} free particle(s) have no intact bond (e.g. particle {int(loose[0])}); fix them "
                 "(see lattice.state.connectivity(model, bonds).floating)."
             )
-    free_mask = np.repeat(~fixed[:, None], d, axis=1)
-    free_dofs = np.flatnonzero(free_mask.ravel())
-    if method == "auto":
-        method = "cg" if cg_only or free_dofs.size > DIRECT_MAX_DOF[d] else "direct"
-    t0 = time.perf_counter()
-    if method == "direct":
-        return _solve_direct(model, F, free_dofs, bonds, f_scale, t0)
-    ev = evaluator or Evaluator(model, bonds)
-    op = StiffnessOperator(model, ev)
-    if callable(preconditioner):
-        M, preconditioner = preconditioner, getattr(preconditioner, "name", type(preconditioner).__name__)
-    else:
-        if preconditioner == "auto":
-            preconditioner = auto_preconditioner(model)
-        M = _build_preconditioner(preconditioner, model, free_dofs, fixed, bonds)
-    maxiter = 20_000 if maxiter is None else int(maxiter)
-    t1 = time.perf_counter()
-    U, it, res, tol, breakdown = _pcg(op.apply, M, F, free_mask, rtol, atol, f_scale, maxiter, progress, x0)
-    t2 = time.perf_counter()
-    converged = breakdown is None and bool(np.all(res <= tol))
-    info = SolveInfo(converged, it, tuple(float(v) for v in res), "cg", preconditioner, t1 - t0, t2 - t1,
-                     tuple(float(v) for v in tol), 0.0, breakdown)
-    if check and breakdown is not None:
+    return F, bonds, fixed
+
+
+def _row_norms(B: np.ndarray, free_dofs: np.ndarray) -> np.ndarray:
+    """Norms of the rows of ``B`` (nr, N) over the free DOFs."""
+    out = np.empty(B.shape[0])
+    Bf = np.ascontiguousarray(B[:, free_dofs]) if free_dofs.size != B.shape[1] else B
+    _kernels.dot_rows(Bf, Bf, out)
+    return np.sqrt(out)
+
+
+class _BatchOperator:
+    """A (nr, n, d) stiffness operator seen by ``krylov.pcg`` on flat (nr, N) rows."""
+
+    def __init__(self, op: StiffnessOperator, shape):
+        self.op, self.shape = op, shape
+
+    def apply(self, X: np.ndarray) -> np.ndarray:
+        return self.op.apply(X.reshape(self.shape)).reshape(self.shape[0], -1)
+
+
+class _BatchPreconditioner:
+    """A (nr, n, d) preconditioner seen by ``krylov.pcg`` on flat (nr, N) rows."""
+
+    def __init__(self, M, shape):
+        self.M, self.shape = M, shape
+
+    def __call__(self, R: np.ndarray) -> np.ndarray:
+        return np.asarray(self.M(R.reshape(self.shape)), dtype=np.float64).reshape(self.shape[0], -1)
+
+
+def _raise_unless_converged(info: SolveInfo, preconditioner: str) -> None:
+    """``ConvergenceError`` for a CG solve that broke down or missed its tolerance."""
+    it, res, tol, breakdown = info.n_iter, np.asarray(info.residual_norm), np.asarray(info.tolerance), info.breakdown
+    if breakdown is not None:
         head = (f"CG ({preconditioner} preconditioner) broke down at iteration {it} of load case {breakdown[0]}: "
                 f"curvature p.K p = {breakdown[1]:.3g} ({breakdown[2]:.2g} of |p| |K p|)")
         if breakdown[2] < INDEFINITE_CURVATURE:
@@ -379,10 +332,9 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
             f"{head}, so the stiffness is singular on the free DOFs: a zero-energy mode (a loose fragment or a "
             "mechanism). Fix the fragment's particles or check the bonds."
         )
-    if check and not converged:
+    if not info.converged:
         raise ConvergenceError(
             f"CG ({preconditioner} preconditioner) did not converge in {it} iterations: residual "
             f"{np.max(res / tol):.3g} times the tolerance (||r|| = {res.max():.3e}, tol = {tol.min():.3e}). "
             "Raise `maxiter`, loosen `rtol`, or try preconditioner='amg'."
         )
-    return U, info

@@ -18,6 +18,13 @@
 
 All act on batches (nr, n, d) and return arrays of the same shape; fixed DOFs are handled by the
 caller (the CG driver zeroes them).
+
+:func:`build_preconditioner` is the one factory every driver uses (``solvers.solve``, the fracture
+solver): it builds the named preconditioner for a model, its held particles and its intact bonds,
+seeds numpy's global generator while pyamg builds a hierarchy (pyamg estimates spectral radii from
+random start vectors, so without a seed two processes would precondition differently) and falls
+back from the Chebyshev smoother of the grain AMG to Gauss-Seidel on a level without a usable
+diagonal (heavy damage).
 """
 
 from __future__ import annotations
@@ -33,8 +40,14 @@ from lattice.model import ParticleModel
 from lattice.structures import get_structure
 
 from . import _kernels
+from .grain_preconditioner import GrainAMGPreconditioner
+from .operators import assemble_stiffness
 
-__all__ = ["FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner"]
+__all__ = ["FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner", "build_preconditioner", "AMG_SEED"]
+
+#: Seed of numpy's global generator while pyamg builds a hierarchy (reproducible preconditioners;
+#: the caller's generator state is restored afterwards).
+AMG_SEED = 20151
 
 
 class FFTPreconditioner:
@@ -148,3 +161,65 @@ class JacobiPreconditioner:
 
     def __call__(self, R: np.ndarray) -> np.ndarray:
         return R * self.inv[None]
+
+
+class _Identity:
+    """No preconditioner."""
+
+    name = "none"
+
+    def __call__(self, R: np.ndarray) -> np.ndarray:
+        return R
+
+
+class _seeded:
+    """Context: numpy's global generator seeded with ``AMG_SEED``, its state restored afterwards."""
+
+    def __enter__(self):
+        self._saved = np.random.get_state()
+        np.random.seed(AMG_SEED)
+
+    def __exit__(self, *exc):
+        np.random.set_state(self._saved)
+        return False
+
+
+def _grain_amg(model, fixed, bonds, max_coarse: int, smoother: str):
+    """The grain AMG; a Chebyshev smoother falls back to forward/backward Gauss-Seidel when a level
+    has no usable diagonal (a zero or non-finite inverse diagonal)."""
+    for sm in dict.fromkeys((smoother, "gauss_seidel_fb")):
+        with _seeded():
+            try:
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    pc = GrainAMGPreconditioner(model, fixed, bonds=bonds, max_coarse=max_coarse, smoother=sm)
+            except ValueError:  # Chebyshev setup on a level with a zero diagonal
+                if sm == "gauss_seidel_fb":
+                    raise
+                continue
+        if sm != "chebyshev" or all(np.all(np.isfinite(dv)) for dv in pc._dinv):
+            return pc
+    raise AssertionError("unreachable: the Gauss-Seidel grain AMG always builds")  # pragma: no cover
+
+
+def build_preconditioner(name: str, model: ParticleModel, fixed: np.ndarray, bonds=None, *, max_coarse: int = 500,
+                         smoother: str = "gauss_seidel_fb", workers: int | None = None):
+    """The preconditioner ``name`` ('fft', 'grain-amg', 'amg', 'jacobi', 'none') of ``model`` with the
+    held particles ``fixed`` ((n,) bool) and the intact ``bonds`` (module docstring).
+
+    ``max_coarse`` and ``smoother`` are the grain AMG's (``GrainAMGPreconditioner``), ``workers`` the
+    FFT's.
+    """
+    if name == "fft":
+        return FFTPreconditioner(model, workers=workers)
+    if name == "grain-amg":
+        return _grain_amg(model, fixed, bonds, max_coarse, smoother)
+    if name in ("amg", "jacobi"):
+        K = assemble_stiffness(model, bonds)
+        if name == "jacobi":
+            return JacobiPreconditioner(K.diagonal(), (model.n_particles, model.dim))
+        free_dofs = np.flatnonzero(np.repeat(~np.asarray(fixed, bool), model.dim))
+        with _seeded():
+            return AMGPreconditioner(K[free_dofs][:, free_dofs], free_dofs, (model.n_particles, model.dim), model.dim)
+    if name == "none":
+        return _Identity()
+    raise ValueError(f"unknown preconditioner {name!r}")  # pragma: no cover - names are checked by the callers
