@@ -69,8 +69,11 @@ def as_fixed(model: ParticleModel, fixed=None) -> np.ndarray:
         out[model.pinned] = True
         return out
     a = np.asarray(fixed)
-    if a.dtype != bool or a.shape != (n,):
-        raise SolverInputError(f"`fixed` must be a boolean mask of shape ({n},); got {a.dtype} {a.shape}.")
+    if a.dtype != bool:
+        raise TypeError(f"`fixed` must be None or a boolean mask of shape ({n},) (True: held); got dtype {a.dtype}.")
+    if a.shape != (n,):
+        raise SolverInputError(f"`fixed` must be a boolean mask of shape ({n},) (one entry per particle); got shape "
+                               f"{a.shape}.")
     return a.copy()
 
 

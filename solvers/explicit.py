@@ -70,7 +70,7 @@ from lattice.structures import get_structure
 from rve._validation import as_int, as_real, as_real_array, readonly_copy
 
 from .errors import ConvergenceError, SolverInputError
-from .grain_preconditioner import fixed_mask
+from .constraints import as_fixed
 
 __all__ = ["ExplicitState", "RelaxInfo", "particle_masses", "stiffness_row_sums", "stable_time_step",
            "continuum_time_step", "verlet", "kinetic_damping", "adaptive_relaxation", "relax", "RELAX_METHODS",
@@ -181,15 +181,6 @@ def _as_damping(damping) -> float:
     if c < 0:
         raise SolverInputError(f"`damping` must be >= 0 [1/s]; got {c!r}.")
     return c
-
-
-def _as_fixed(model, fixed) -> np.ndarray:
-    if fixed is not None:
-        a = np.asarray(fixed)
-        if a.dtype != np.bool_:
-            raise TypeError(f"`fixed` must be None or a boolean mask of shape ({model.n_particles},); "
-                            f"got dtype {a.dtype}.")
-    return fixed_mask(model, fixed)
 
 
 def _as_strain(model, strain) -> np.ndarray:
@@ -398,7 +389,7 @@ def _verlet_parts(model, masses, dt, bonds, fixed, damping, dt_limit, threads):
     dt = _positive(dt, "dt", "s")
     damping = _as_damping(damping)
     bonds = _check_bonds(model, bonds)
-    fixed = _as_fixed(model, fixed)
+    fixed = as_fixed(model, fixed)
     threads = _as_threads(model, threads)
     limit = None if dt_limit is None else _positive(dt_limit, "dt_limit", "s")
     forces = _Forces(model, bonds, fixed, threads)
@@ -505,7 +496,7 @@ def kinetic_damping(model: ParticleModel, masses, dt: float, *, bonds: BondState
 def _adaptive_parts(model, bonds, fixed, threads):
     _check_model(model)
     bonds = _check_bonds(model, bonds)
-    fixed = _as_fixed(model, fixed)
+    fixed = as_fixed(model, fixed)
     forces = _Forces(model, bonds, fixed, _as_threads(model, threads))
     M = 0.25 * _row_sums(forces.ev)  # eq. 4.3.9 with dt = 1, per DOF
     M[fixed] = 1.0

@@ -51,22 +51,10 @@ from lattice.model import ParticleModel
 from lattice.state import BondState, effective_parameters
 
 from . import _kernels
+from .constraints import as_fixed
 from .errors import SolverInputError
 
-__all__ = ["GrainAMGPreconditioner", "auxiliary_matrix", "fixed_mask", "SMOOTHERS"]
-
-
-def fixed_mask(model: ParticleModel, fixed=None) -> np.ndarray:
-    """The boolean mask of fixed particles: ``fixed`` checked, or the model's pinned particles."""
-    n = model.n_particles
-    if fixed is None:
-        out = np.zeros(n, dtype=bool)
-        out[model.pinned] = True
-        return out
-    out = np.asarray(fixed, dtype=bool)
-    if out.shape != (n,):
-        raise SolverInputError(f"`fixed` must be a boolean mask of shape ({n},); got {out.shape}.")
-    return out
+__all__ = ["GrainAMGPreconditioner", "auxiliary_matrix", "SMOOTHERS"]
 
 SMOOTHERS = ("gauss_seidel_fb", "gauss_seidel", "chebyshev")
 
@@ -156,7 +144,7 @@ class GrainAMGPreconditioner:
 
         t0 = time.perf_counter()
         d = model.dim
-        fixed = fixed_mask(model, fixed)
+        fixed = as_fixed(model, fixed)
         self.free = np.flatnonzero(np.repeat(~fixed, d))
         A = auxiliary_matrix(model, eps=eps, fixed=fixed, fmt="bsr", bonds=bonds)
         self.nnz = int(A.nnz)

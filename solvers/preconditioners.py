@@ -37,13 +37,16 @@ import scipy.fft as sfft
 from lattice.build import perfect_lattice
 from lattice.energy import Evaluator
 from lattice.model import ParticleModel
+from lattice.state import BondState
 from lattice.structures import get_structure
+from rve.errors import ConvergenceError
 
 from . import _kernels
+from .constraints import periodic
 from .grain_preconditioner import GrainAMGPreconditioner
 from .operators import assemble_stiffness
 
-__all__ = ["FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner", "build_preconditioner", "AMG_SEED"]
+__all__ = ["FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner", "build_preconditioner", "PreconditionerCache", "AMG_SEED"]
 
 #: Seed of numpy's global generator while pyamg builds a hierarchy (reproducible preconditioners;
 #: the caller's generator state is restored afterwards).
@@ -223,3 +226,75 @@ def build_preconditioner(name: str, model: ParticleModel, fixed: np.ndarray, bon
     if name == "none":
         return _Identity()
     raise ValueError(f"unknown preconditioner {name!r}")  # pragma: no cover - names are checked by the callers
+
+
+class PreconditionerCache:
+    """One preconditioner of a model kept across solves, and the rule that rebuilds it.
+
+    The preconditioner is built (:func:`build_preconditioner`: seeding, smoother fallback) on an
+    intact-bond mask ``built_on`` and depends on nothing else, so a resumed run rebuilds exactly the
+    one it had; particles held since then are zeroed by CG, so a preconditioner with more free DOFs
+    still applies. A damage-independent one ('fft', 'none') is built once.
+
+    Rebuild rule (:meth:`solve`): a solve with a preconditioner of older damage that fails, or needs
+    more than ``rebuild_factor`` times the iterations of the first solve after the last build (at
+    least 5), is repeated with a preconditioner built on the current damage.
+    """
+
+    def __init__(self, name: str, model: ParticleModel, *, rebuild_factor: float = 3.0, **options):
+        self.name, self.model, self.rebuild_factor, self.options = name, model, float(rebuild_factor), options
+        self._pc = None
+        self._key = None
+
+    @property
+    def damage_dependent(self) -> bool:
+        return self.name not in ("fft", "none")
+
+    def get(self, built_on: np.ndarray, fixed: np.ndarray | None = None, bonds=None):
+        """The preconditioner built on ``built_on`` with its held particles ``fixed`` and bonds ``bonds``
+        (computed from ``built_on`` when not given and a build is due)."""
+        key = built_on.tobytes() if self.damage_dependent else None
+        if self._pc is None or key != self._key:
+            if fixed is None:
+                fixed, bonds = self._mechanics(built_on)
+            self._pc = build_preconditioner(self.name, self.model, fixed, bonds, **self.options)
+            self._key = key
+        return self._pc
+
+    def too_many(self, iterations: int | None, base_iters: int) -> bool:
+        """The rebuild rule: a failed solve (None) or more than ``rebuild_factor`` times the base."""
+        return iterations is None or bool(base_iters and iterations > self.rebuild_factor * max(base_iters, 5))
+
+    def solve(self, attempt, built_on, base_iters: int, current: np.ndarray, fixed: np.ndarray, bonds):
+        """Run ``attempt(M) -> (result, iterations)`` under the rebuild rule.
+
+        ``built_on`` is the mask of the current preconditioner (None: build on ``current``, the intact
+        mask of the state solved, whose held particles and bonds are ``fixed`` and ``bonds``). Returns
+        ``(result, built_on, base_iters, rebuilt)``; an attempt raising ``ConvergenceError`` with a
+        fresh (or damage-independent) preconditioner propagates.
+        """
+        rebuilt = built_on is None
+        if rebuilt:
+            built_on = _frozen(current)
+        M = self.get(built_on, fixed, bonds) if rebuilt else self.get(built_on)
+        try:
+            out, it = attempt(M)
+        except ConvergenceError:
+            if not self.damage_dependent or rebuilt:
+                raise
+            out, it = None, None
+        if self.damage_dependent and self.too_many(it, base_iters):
+            built_on, rebuilt = _frozen(current), True
+            out, it = attempt(self.get(built_on, fixed, bonds))
+        return out, built_on, int(it) if rebuilt else base_iters, rebuilt
+
+    def _mechanics(self, built_on):
+        """(fixed, bonds) of the intact mask ``built_on``: its held particles (periodic constraints)."""
+        bonds = BondState(built_on)
+        return np.array(periodic(self.model, bonds).fixed), bonds
+
+
+def _frozen(mask: np.ndarray) -> np.ndarray:
+    out = np.array(mask, dtype=bool, copy=True)
+    out.setflags(write=False)
+    return out

@@ -295,14 +295,15 @@ def test_bad_checkpoint_files_give_one_clear_error_before_any_solve(bcc, tmp_pat
     def no_solve(*a, **k):
         raise AssertionError("solved before the checkpoint was checked")
 
-    monkeypatch.setattr(fracture, "_solve_state", no_solve)
+    monkeypatch.setattr(fracture.events, "solve_state", no_solve)
+    monkeypatch.setattr(fracture.checkpoints, "solve_state", no_solve)
     path = loading.uniaxial_stress([1, 0, 0])
     for bad, match in cases:
         with pytest.raises(fracture.CheckpointError, match=match) as exc:
             fracture.run(m, STRETCH, path, checkpoint=bad, resume=True)
         assert isinstance(exc.value, ValueError) and str(bad) in str(exc.value), bad
         assert "allow_pickle" not in str(exc.value) and exc.value.__cause__ is None, bad
-        problem = fracture._problem(m, STRETCH, path, None, None, None)
+        problem = fracture.problem.make_problem(m, STRETCH, path, None, None, None)
         with pytest.raises(fracture.CheckpointError, match=match):
             fracture.load_checkpoint(bad, problem)
 
@@ -319,7 +320,7 @@ def test_legacy_checkpoint_without_version_still_resumes(bcc, tmp_path):
 def test_a_checkpoint_that_is_a_directory_or_in_a_missing_directory_is_refused_at_the_start(bcc, tmp_path,
                                                                                           monkeypatch):
     _, m = bcc
-    monkeypatch.setattr(fracture, "_start", lambda *a: pytest.fail("solved before the checkpoint path was checked"))
+    monkeypatch.setattr(fracture.driver, "start", lambda *a: pytest.fail("solved before the checkpoint path was checked"))
     for ck, match in ((tmp_path, "is a directory"), (tmp_path / "missing" / "run.npz", "does not exist")):
         for resume in (False, True):
             with pytest.raises(fracture.CheckpointError, match=match):
@@ -348,7 +349,7 @@ def test_a_failed_save_leaves_the_previous_checkpoint_and_no_temporary_file(bcc,
 def test_event_records_have_the_keys_a_checkpoint_is_checked_for(bcc):
     _, m = bcc
     st = fracture.step(fracture.init(m, STRETCH, loading.uniaxial_stress([1, 0, 0])))
-    assert set(st.rows[0]) == set(fracture._ROW_KEYS)
+    assert set(st.rows[0]) == set(fracture.events.ROW_KEYS)
 
 
 # -- 4, 5, 7. every public argument is checked up front, naming it -------------------------------------------------
@@ -397,7 +398,8 @@ def test_bad_run_arguments_are_refused_by_name_before_any_solve(bcc, monkeypatch
     _, m = bcc
     assert m.n_bonds == 112
     kw, error, match = BAD_RUN_ARGS[k]
-    monkeypatch.setattr(fracture, "_solve_state", lambda *a, **k: pytest.fail("solved before the check"))
+    for mod in (fracture.events, fracture.checkpoints):
+        monkeypatch.setattr(mod, "solve_state", lambda *a, **k: pytest.fail("solved before the check"))
     kw = {"criteria": STRETCH, "path": loading.uniaxial_stress([1, 0, 0]), **kw}
     with pytest.raises(error, match=match):
         fracture.run(m, kw.pop("criteria"), kw.pop("path"), **kw)
@@ -439,7 +441,7 @@ def test_preconditioner_typo_gets_a_suggestion_and_what_runs_is_what_is_reported
     for name, cls in kinds.items():
         st = fracture.init(m, STRETCH, loading.uniaxial_stress([1, 0, 0]),
                            settings=fracture.FractureSettings(method="cg", preconditioner=name))
-        assert isinstance(st.problem.preconditioner(st.pc_built_on), cls), name
+        assert isinstance(st.problem.preconditioners.get(st.pc_built_on), cls), name
         r = fracture.result(st)
         assert r.info["preconditioner"] == ("grain-amg" if name == "auto" else name)
 
