@@ -233,6 +233,13 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
     t0 = time.perf_counter()
     if method == "direct":
         return _solve_direct(model, F, free_dofs, bonds, f_scale, t0)
+    return _solve_cg(model, F, fixed, bonds, evaluator, preconditioner, rtol, atol, f_scale, maxiter, check,
+                     progress, x0, free_dofs, t0)
+
+
+def _solve_cg(model, F, fixed, bonds, evaluator, preconditioner, rtol, atol, f_scale, maxiter, check, progress, x0,
+              free_dofs, t0):
+    """The CG branch of :func:`solve`: preconditioner, batched PCG, diagnostics."""
     ev = evaluator or Evaluator(model, bonds)
     if callable(preconditioner):
         M, preconditioner = preconditioner, getattr(preconditioner, "name", type(preconditioner).__name__)

@@ -92,36 +92,23 @@ def pcg(A, M, B: np.ndarray, tol: np.ndarray, *, x0: np.ndarray | None = None, m
             X[:, fixed] = 0.0
         return X
 
-    if x0 is None:
-        X = np.zeros_like(B)
-        R = zero_fixed(np.array(B, dtype=np.float64, copy=True))
-    else:
-        X = zero_fixed(np.array(x0, dtype=np.float64, copy=True))
-        R = zero_fixed(B - np.ascontiguousarray(A.apply(X)))
+    X, R = _start(A, B, x0, zero_fixed)
     res = _norms(R, blocks)
     active = np.any(res > tol, axis=1)
     it = 0
-    breakdown = None
     if not np.any(active):
         return PCGResult(X, it, res, tol)
     Z = zero_fixed(np.ascontiguousarray(M(R)))
     P = Z.copy()
-    rz = np.empty(nr)
+    rz, res2, pAp = np.empty(nr), np.empty(nr), np.empty(nr)
     _kernels.dot_rows(R, Z, rz)
-    res2 = np.empty(nr)
-    pAp = np.empty(nr)
     while np.any(active) and it < maxiter:
         it += 1
         AP = zero_fixed(np.ascontiguousarray(A.apply(P)))
         _kernels.dot_rows(P, AP, pAp)
         bad = active & ~(pAp > 0)
         if np.any(bad):
-            r = int(np.flatnonzero(bad)[0])
-            # p.A p relative to |p| |A p|: about -1e-3..-1 for a direction of negative energy (indefinite
-            # operator), round-off for a zero-energy mode (a mechanism, a loose fragment)
-            scale = float(np.linalg.norm(P[r]) * np.linalg.norm(AP[r]))
-            breakdown = (r, float(pAp[r]), float(pAp[r]) / scale if scale > 0 else 0.0)
-            break
+            return PCGResult(X, it, res, tol, _breakdown(int(np.flatnonzero(bad)[0]), P, AP, pAp))
         alpha = np.where(active, rz / np.where(pAp > 0, pAp, 1.0), 0.0)
         _kernels.cg_step(X, R, P, AP, alpha, res2)
         res = _norms(R, blocks, res2)
@@ -137,4 +124,20 @@ def pcg(A, M, B: np.ndarray, tol: np.ndarray, *, x0: np.ndarray | None = None, m
         beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
         _kernels.direction_update(P, Z, beta)
         rz = rz_new
-    return PCGResult(X, it, res, tol, breakdown)
+    return PCGResult(X, it, res, tol)
+
+
+def _start(A, B, x0, zero_fixed):
+    """(X, R): the initial iterate (a copy of ``x0`` or zero) and its residual, held entries zero."""
+    if x0 is None:
+        return np.zeros_like(B), zero_fixed(np.array(B, dtype=np.float64, copy=True))
+    X = zero_fixed(np.array(x0, dtype=np.float64, copy=True))
+    return X, zero_fixed(B - np.ascontiguousarray(A.apply(X)))
+
+
+def _breakdown(r: int, P: np.ndarray, AP: np.ndarray, pAp: np.ndarray) -> tuple:
+    """``(column, p.A p, p.A p / (|p| |A p|))`` of a direction of non-positive curvature: about -1e-3..-1
+    for a direction of negative energy (indefinite operator), round-off for a zero-energy mode (a
+    mechanism, a loose fragment)."""
+    scale = float(np.linalg.norm(P[r]) * np.linalg.norm(AP[r]))
+    return (r, float(pAp[r]), float(pAp[r]) / scale if scale > 0 else 0.0)

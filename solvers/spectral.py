@@ -481,29 +481,9 @@ def spectral_homogenize(image, *, voxel_size=1.0, discretization: str = "rotated
     for b in range(nv):
         EM = np.zeros(nv)
         EM[b] = 1.0 / w[b]  # unit engineering strain in Mandel components
-        sig0 = law(np.repeat(EM[:, None], N, axis=1))
-        rhs = -A.project(sig0).ravel()
-        bnorm = np.linalg.norm(rhs)
-        count = [0]
-
-        def _cb(_xk, count=count):
-            count[0] += 1
-
-        if bnorm <= 1e-14 * np.linalg.norm(sig0):
-            x = np.zeros(nv * N)  # the uniform strain is in equilibrium
-            rel = 0.0
-        else:
-            x, status = cg(A, rhs, rtol=rtol, atol=0.0, maxiter=maxiter, callback=_cb)
-            rel = float(np.linalg.norm(A @ x - rhs) / bnorm)
-            if status != 0 or rel > 10.0 * rtol:
-                raise ConvergenceError(
-                    f"spectral CG did not converge for load case {b} of {nv}: relative residual {rel:.3g} after "
-                    f"{count[0]} iterations (rtol {rtol:g}, maxiter {maxiter}); raise `maxiter`, loosen `rtol`, or "
-                    "reduce the phase contrast (the iteration count grows like its square root)."
-                )
-        eps = EM[:, None] + x.reshape(nv, N)
+        eps, count, rel = _solve_load_case(A, law, EM, N, rtol, maxiter, b)
         S[:, b] = law(eps).mean(axis=1) / w  # Mandel stress -> Voigt stress
-        iters.append(count[0])
+        iters.append(count)
         resid.append(rel)
     wall = time.perf_counter() - t0
     asym = float(np.abs(S - S.T).max() / np.abs(S).max())
@@ -514,6 +494,30 @@ def spectral_homogenize(image, *, voxel_size=1.0, discretization: str = "rotated
             "void_fraction": float(1.0 - solid.mean())}
     return SpectralHomogenization(C=C, K=K, G=G, n_iter=tuple(iters), residual=float(max(resid)), asymmetry=asym,
                                   shape=tuple(shape), discretization=discretization, wall_time=wall, info=info)
+
+
+def _solve_load_case(A, law, EM: np.ndarray, N: int, rtol: float, maxiter: int, b: int):
+    """(strain field, iterations, relative residual) of the macroscopic Mandel strain ``EM``."""
+    nv = len(EM)
+    sig0 = law(np.repeat(EM[:, None], N, axis=1))
+    rhs = -A.project(sig0).ravel()
+    bnorm = np.linalg.norm(rhs)
+    count = [0]
+
+    def _cb(_xk):
+        count[0] += 1
+
+    if bnorm <= 1e-14 * np.linalg.norm(sig0):
+        return np.repeat(EM[:, None], N, axis=1), 0, 0.0  # the uniform strain is in equilibrium
+    x, status = cg(A, rhs, rtol=rtol, atol=0.0, maxiter=maxiter, callback=_cb)
+    rel = float(np.linalg.norm(A @ x - rhs) / bnorm)
+    if status != 0 or rel > 10.0 * rtol:
+        raise ConvergenceError(
+            f"spectral CG did not converge for load case {b} of {nv}: relative residual {rel:.3g} after "
+            f"{count[0]} iterations (rtol {rtol:g}, maxiter {maxiter}); raise `maxiter`, loosen `rtol`, or "
+            "reduce the phase contrast (the iteration count grows like its square root)."
+        )
+    return EM[:, None] + x.reshape(nv, N), count[0], rel
 
 
 def voxelize_scene(scene, resolution=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

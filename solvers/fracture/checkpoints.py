@@ -114,7 +114,11 @@ def _read_checkpoint(path: str) -> tuple[dict, dict]:
                 raise bad(f"has a damaged array {k!r} ({exc})") from None
             except Exception as exc:  # a bad CRC or a truncated member
                 raise bad(f"has a damaged array {k!r} ({type(exc).__name__}: {exc})") from None
-    raw = arrays["meta"]
+    return arrays, _read_meta(arrays["meta"], bad)
+
+
+def _read_meta(raw: np.ndarray, bad) -> dict:
+    """The checkpoint's metadata decoded and checked for form (``bad(what)`` makes the error)."""
     try:
         if raw.dtype != np.uint8 or raw.ndim != 1:
             raise ValueError
@@ -146,7 +150,7 @@ def _read_checkpoint(path: str) -> tuple[dict, dict]:
         raise bad(f"has {meta['event']} event(s) but not as many complete event records")
     if version > 1 and not isinstance(meta["settings"], dict):
         raise bad("has metadata `settings` that is not a table")
-    return arrays, meta
+    return meta
 
 
 def _check_checkpoint(path: str, arrays: dict, meta: dict, problem: FractureProblem) -> bool:

@@ -48,19 +48,7 @@ class FractureProblem:
         zero = np.zeros((len(self.cases), model.n_particles, model.dim))
         g_aff = self.evaluator.bond_gradient(self.evaluator.half_elongations(zero, self.cases))
         self.f_scale = float(np.sqrt(np.mean(np.einsum("rb,rb->r", g_aff, g_aff))))
-        free = model.n_particles * model.dim
-        auto_direct = model.dim == 2 and free <= DIRECT_MAX_DOF[2]
-        self.method = settings.method if settings.method != "auto" else ("direct" if auto_direct else "cg")
-        self.preconditioner_name = None
-        if self.method == "cg":
-            p = settings.preconditioner
-            self.preconditioner_name = "grain-amg" if p == "auto" else p
-        if self.method == "direct" and settings.cg_options:
-            raise InputError(f"{' and '.join(settings.cg_options)} apply only to CG, but method='auto' picks the direct "
-                             f"solver for this {model.dim}D model of {free:,} DOFs; set method='cg' or drop them.")
-        if settings.rhs == "path" and self.method != "cg":
-            raise InputError("`rhs='path'` (one right-hand side per solve) needs method='cg'; use rhs='unit' or 'auto' "
-                             "with the direct solver.")
+        self.method, self.preconditioner_name = _solver(model, settings)
         #: one right-hand side per solve: the bordered system in (u, beta) (module docstring)
         self.path_rhs = (self.method == "cg" and not path.strain_controlled and settings.rhs != "unit")
         self.e_G, self.Q = path.strain_basis()
@@ -77,16 +65,7 @@ class FractureProblem:
         self.stiffness_scale = (float(np.linalg.norm(P @ (0.5 * (D0 + D0.T)) @ P.T, 2)) / model.volume
                                 if D0 is not None and P.shape[0] else None)
         #: the run's preconditioner and its rebuild rule (None for the direct solver)
-        self.preconditioners = None
-        if self.method == "cg":
-            import numba
-
-            # a small coarsest level: pyamg counts (d x d) block rows, so with its default (500) a model below
-            # ~500 particles gets no coarsening and a dense pseudo-inverse of the whole matrix
-            options = ({"max_coarse": AMG_MAX_COARSE, "smoother": AMG_SMOOTHER} if self.preconditioner_name == "grain-amg"
-                       else {"workers": numba.get_num_threads()} if self.preconditioner_name == "fft" else {})
-            self.preconditioners = PreconditionerCache(self.preconditioner_name, model,
-                                                       rebuild_factor=settings.rebuild_factor, **options)
+        self.preconditioners = _preconditioners(self.method, self.preconditioner_name, model, settings)
         self.fingerprint = _fingerprint(model, t, path)
 
     @property
@@ -102,6 +81,36 @@ class FractureProblem:
         return {"stop_ratio": st.stop_ratio, "tie_tol": st.tie_tol, "rtol": st.rtol, "rebuild_factor": st.rebuild_factor,
                 "method": self.method, "rhs": "path" if self.path_rhs else "unit",
                 "preconditioner": self.preconditioner_name, "measure": self.measure}
+
+
+def _solver(model: ParticleModel, settings: FractureSettings) -> tuple:
+    """(method, preconditioner name) of a run; CG-only options with the direct solver are refused."""
+    free = model.n_particles * model.dim
+    auto_direct = model.dim == 2 and free <= DIRECT_MAX_DOF[2]
+    method = settings.method if settings.method != "auto" else ("direct" if auto_direct else "cg")
+    name = None
+    if method == "cg":
+        name = "grain-amg" if settings.preconditioner == "auto" else settings.preconditioner
+    if method == "direct" and settings.cg_options:
+        raise InputError(f"{' and '.join(settings.cg_options)} apply only to CG, but method='auto' picks the direct "
+                         f"solver for this {model.dim}D model of {free:,} DOFs; set method='cg' or drop them.")
+    if settings.rhs == "path" and method != "cg":
+        raise InputError("`rhs='path'` (one right-hand side per solve) needs method='cg'; use rhs='unit' or 'auto' "
+                         "with the direct solver.")
+    return method, name
+
+
+def _preconditioners(method: str, name, model: ParticleModel, settings: FractureSettings):
+    """The run's ``PreconditionerCache`` (None for the direct solver)."""
+    if method != "cg":
+        return None
+    import numba
+
+    # a small coarsest level: pyamg counts (d x d) block rows, so with its default (500) a model below
+    # ~500 particles gets no coarsening and a dense pseudo-inverse of the whole matrix
+    options = ({"max_coarse": AMG_MAX_COARSE, "smoother": AMG_SMOOTHER} if name == "grain-amg"
+               else {"workers": numba.get_num_threads()} if name == "fft" else {})
+    return PreconditionerCache(name, model, rebuild_factor=settings.rebuild_factor, **options)
 
 
 def _check_model(model) -> None:
