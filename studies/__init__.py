@@ -13,7 +13,9 @@ from .composites import (
 from . import strength
 from .report import register_report_section, write_report
 from .store import Store, StoreCorruptError, StoreError, StoreVersionError, load
-from .study import Study, StudyError, load_study, register_computation, run_study
+from .computations import register_computation
+from .runners import run_study
+from .spec import Study, StudyError, load_study
 from .sweeps import grid, sweep
 
 __all__ = [

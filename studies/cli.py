@@ -110,6 +110,7 @@ from rve.errors import ConvergenceError, VcpmError
 from .cli_strength import register as register_strength
 from .cli_studies import register as register_studies
 from .outputs import add_output_argument, atomic_output, check_outputs, write_text
+from .provenance import vcpm_version
 from .scenefile import input_files
 
 __all__ = ["main", "build_parser", "register", "REGISTRARS", "run_scene", "format_report",
@@ -123,12 +124,6 @@ EXIT_INTERRUPTED = 130
 #: Dimensionless (or count) keys of ``rve.bounds``; every other key is a modulus in Pa.
 DIMENSIONLESS_BOUNDS = ("fractions", "phi", "n_grains", "texture_fraction")
 VTK_SUFFIXES = (".vtp", ".vtk", ".vtu")
-
-
-def _version() -> str:
-    from lattice.io import vcpm_version
-
-    return vcpm_version()
 
 
 def _figure_suffixes() -> tuple[str, ...]:
@@ -211,7 +206,7 @@ def homogenization_record(scene_file, scene, model, result, bounds: dict, cells:
         if k in result.info:
             solver[k] = result.info[k]
     record = {
-        "vcpm_version": _version(),
+        "vcpm_version": vcpm_version(),
         "scene": str(scene_file),
         "scene_type": scene.kind,
         "dim": model.dim,
@@ -430,7 +425,7 @@ def _converge(args) -> int:
 def _info(args) -> int:
     import lattice
 
-    print(f"vcpm {_version()}")
+    print(f"vcpm {vcpm_version()}")
     print("lattices: " + ", ".join(f"{s} (default shells {lattice.structures.DEFAULT_SHELLS[s]})" for s in lattice.STRUCTURES))
     print("conventions: Voigt 11,22,33,23,13,12 with engineering shear; SI units; Bunge ZXZ Euler angles (rad)")
     return 0
@@ -486,7 +481,7 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="vcpm", description="Effective elastic constants with the VCPM lattice particle model.")
-    p.add_argument("--version", action="version", version=f"vcpm {_version()}")
+    p.add_argument("--version", action="version", version=f"vcpm {vcpm_version()}")
     p.add_argument("--traceback", action="store_true", help="on an unexpected (internal) error, show the traceback")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
     for add in REGISTRARS:

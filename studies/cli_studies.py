@@ -42,7 +42,7 @@ def _guarded(func):
 @_guarded
 def sweep_command(args) -> int:
     """Run (or resume, or extend) a study into a store."""
-    from .study import run_study
+    from .runners import run_study
 
     df = run_study(args.study, args.store, workers=args.workers, scheduler=args.scheduler,
                    retry_failed=args.retry_failed, progress=args.progress, log=print,

@@ -65,6 +65,8 @@ import numpy as np
 
 from rve.errors import InputError
 
+from .provenance import vcpm_version
+
 __all__ = [
     "STORE_FORMAT_VERSION",
     "Store",
@@ -224,7 +226,7 @@ class Store:
                 raise StoreError(f"store path {str(self.path)!r} exists and is not a directory.")
             self.cases_dir.mkdir(parents=True, exist_ok=True)
             meta = {"format": _FORMAT_NAME, "format_version": STORE_FORMAT_VERSION, "created": _now(),
-                    "created_by": _vcpm_version()}
+                    "created_by": vcpm_version()}
             atomic_write_bytes(marker, (json.dumps(meta, indent=1) + "\n").encode())
         self.meta = self._read_marker(marker)
         self.cases_dir.mkdir(exist_ok=True)
@@ -240,7 +242,7 @@ class Store:
         if ver != STORE_FORMAT_VERSION:
             raise StoreVersionError(
                 f"store {str(self.path)!r} has format version {ver!r} (written by vcpm {meta.get('created_by', '?')}); "
-                f"this vcpm ({_vcpm_version()}) reads format version {STORE_FORMAT_VERSION}. Use the vcpm version "
+                f"this vcpm ({vcpm_version()}) reads format version {STORE_FORMAT_VERSION}. Use the vcpm version "
                 "that wrote it, or a new store directory."
             )
         return meta
@@ -441,15 +443,6 @@ def _json_default(v):
     if isinstance(v, float) and not math.isfinite(v):  # pragma: no cover - json handles it
         return str(v)
     raise TypeError(f"not JSON serializable: {type(v).__name__}")
-
-
-def _vcpm_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("vcpm")
-    except PackageNotFoundError:  # pragma: no cover - running from a source tree
-        return "unknown"
 
 
 def load(store, *, study_only: bool = False):

@@ -393,7 +393,7 @@ def strength_report_section(ctx):
 
 def _register() -> None:
     from .report import register_report_section
-    from .study import computations, register_computation
+    from .computations import computations, register_computation
 
     if "strength" not in computations():
         register_computation("strength", compute_strength)

@@ -8,6 +8,8 @@ from collections.abc import Callable, Iterable, Mapping
 
 import pandas as pd
 
+from .provenance import vcpm_version
+
 __all__ = ["grid", "sweep"]
 
 
@@ -28,12 +30,7 @@ def sweep(cases: Iterable[Mapping], run_case: Callable[[dict], dict], *, progres
     ``client`` (a ``dask.distributed.Client``) runs the cases on a cluster instead of in-process;
     results keep the input order either way.
     """
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        ver = version("vcpm")
-    except PackageNotFoundError:  # pragma: no cover - running from a source tree
-        ver = "unknown"
+    ver = vcpm_version()
     cases = [dict(c) for c in cases]
 
     def _one(params):
