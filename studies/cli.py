@@ -100,26 +100,18 @@ import json
 import math
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from rve.errors import ConvergenceError, VcpmError
-
+from ._cli_common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, make_parser, run_main
 from .cli_strength import register as register_strength
 from .cli_studies import register as register_studies
-from .outputs import add_output_argument, atomic_output, check_outputs, write_text
+from .outputs import add_output_argument, atomic_output, write_text
 from .provenance import vcpm_version
-from .scenefile import input_files
 
 __all__ = ["main", "build_parser", "register", "REGISTRARS", "run_scene", "format_report",
            "homogenization_record", "csv_row", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
-
-EXIT_FAILED = 1
-EXIT_INPUT = 2
-EXIT_INTERNAL = 3
-EXIT_INTERRUPTED = 130
 
 #: Dimensionless (or count) keys of ``rve.bounds``; every other key is a modulus in Pa.
 DIMENSIONLESS_BOUNDS = ("fractions", "phi", "n_grains", "texture_fraction")
@@ -472,72 +464,13 @@ REGISTRARS = [register, register_studies, register_strength]
 # entry point
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line usage errors (exit code 2)."""
-
-    def error(self, message):
-        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see `{self.prog} --help`)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="vcpm", description="Effective elastic constants with the VCPM lattice particle model.")
-    p.add_argument("--version", action="version", version=f"vcpm {vcpm_version()}")
-    p.add_argument("--traceback", action="store_true", help="on an unexpected (internal) error, show the traceback")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-    for add in REGISTRARS:
-        add(sub)
-    return p
-
-
-def _one_line(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.strerror:
-        text = f"{exc.strerror}: {exc.filename}" if exc.filename else exc.strerror
-    else:
-        text = str(exc) or type(exc).__name__
-    return " ".join(text.split())
-
-
-def _show_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"warning: {' '.join(str(message).split())}", file=sys.stderr)
-
-
-def _run(args) -> int:
-    try:
-        inputs = tuple(getattr(args, k) for k in getattr(args, "inputs", ()))
-        check_outputs(args, inputs + tuple(str(f) for x in inputs if x for f in input_files(x)))
-        return args.func(args)
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except ConvergenceError as exc:
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_FAILED
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_INPUT
-    except (VcpmError, MemoryError) as exc:
-        print(f"error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_FAILED
-    except Exception as exc:
-        if args.traceback:
-            raise
-        print(f"error: internal error ({type(exc).__name__}: {_one_line(exc)}); rerun with "
-              "`vcpm --traceback ...` and report it", file=sys.stderr)
-        return EXIT_INTERNAL
+    return make_parser(REGISTRARS)
 
 
 def main(argv=None) -> int:
     """Run ``vcpm`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
-    try:
-        args = build_parser().parse_args(argv)
-    except SystemExit as exc:  # --help, --version and usage errors (already printed)
-        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_INPUT)
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    with warnings.catch_warnings():
-        warnings.showwarning = _show_warning
-        return _run(args)
+    return run_main(build_parser(), argv)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -274,9 +274,9 @@ def run_strength(args) -> int:
 
 def main(argv=None) -> int:
     """Run ``strength`` alone (``python -m studies.cli_strength SCENE ...``), with the ``vcpm`` error handling."""
-    from .cli import main as vcpm_main
+    from ._cli_common import make_parser, run_main
 
-    return vcpm_main(["strength", *(sys.argv[1:] if argv is None else argv)])
+    return run_main(make_parser([register]), ["strength", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,0 +1,56 @@
+"""The modules of ``studies`` import each other without a circle, function-level imports included."""
+
+import ast
+from pathlib import Path
+
+STUDIES = Path(__file__).resolve().parents[2] / "studies"
+
+
+def _imports(source: str) -> set[str]:
+    """Modules of ``studies`` that ``source`` imports anywhere (top level or inside functions)."""
+    out = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            out |= {node.module.split(".")[0]} if node.module else {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("studies."):
+            out.add(node.module.split(".")[1])
+    return out
+
+
+def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of ``graph`` (module -> imported modules), or None."""
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m):
+        state[m] = 1
+        stack.append(m)
+        for n in sorted(graph.get(m, ())):
+            if state.get(n) == 1:
+                return stack[stack.index(n):] + [n]
+            if n not in state and (found := visit(n)):
+                return found
+        stack.pop()
+        state[m] = 2
+        return None
+
+    for m in sorted(graph):
+        if m not in state and (found := visit(m)):
+            return found
+    return None
+
+
+def _graph() -> dict[str, set[str]]:
+    return {p.stem: _imports(p.read_text()) for p in STUDIES.glob("*.py")}
+
+
+def test_no_import_circle_in_studies():
+    assert _cycle(_graph()) is None
+
+
+def test_a_planted_circle_is_found():
+    g = _graph()
+    g["cli_strength"] = g["cli_strength"] | {"cli"}  # what `main` of cli_strength once did
+    assert _cycle(g) is not None
+    assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert _cycle({"a": {"b"}, "b": set()}) is None
