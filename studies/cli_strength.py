@@ -209,12 +209,36 @@ def _check_inputs_against_outputs(args, inputs: tuple) -> None:
 
 # -- the command ----------------------------------------------------------------------------------------
 
+def _write_extras(args, model, res) -> None:
+    """The optional outputs of ``vcpm strength``: ``--figure`` (curve), ``--vtk`` and ``--png`` (crack)."""
+    from .outputs import atomic_output
+
+    if args.figure:
+        from .strength import plot_curve
+
+        with atomic_output(args.figure, force=args.force, option="--figure") as tmp:
+            plot_curve(res, tmp)
+        print(f"wrote {args.figure}")
+    if args.vtk:
+        from solvers.io import save_crack_vtk
+
+        with atomic_output(args.vtk, force=args.force, option="--vtk") as tmp:
+            save_crack_vtk(model, res, tmp)
+        print(f"wrote {args.vtk}")
+    if args.png:
+        from .viz import render_crack
+
+        with atomic_output(args.png, force=args.force, option="--png") as tmp:
+            render_crack(model, res, tmp)
+        print(f"wrote {args.png}")
+
+
 def run_strength(args) -> int:
     """Handler of ``vcpm strength`` (``args`` from the parser of :func:`register`)."""
     import lattice
     from solvers import fracture
 
-    from .outputs import OutputError, atomic_output, write_text
+    from .outputs import OutputError, write_text
     from .scenefile import SceneFileError, input_files, read_scene_file
 
     if args.output is None:
@@ -245,24 +269,7 @@ def run_strength(args) -> int:
     print(res.summary())
     write_text(out, res.curve.to_csv(index=False), force=args.force, option="-o/--output")
     print(f"wrote {out}")
-    if args.figure:
-        from .strength import plot_curve
-
-        with atomic_output(args.figure, force=args.force, option="--figure") as tmp:
-            plot_curve(res, tmp)
-        print(f"wrote {args.figure}")
-    if args.vtk:
-        from solvers.io import save_crack_vtk
-
-        with atomic_output(args.vtk, force=args.force, option="--vtk") as tmp:
-            save_crack_vtk(model, res, tmp)
-        print(f"wrote {args.vtk}")
-    if args.png:
-        from .viz import render_crack
-
-        with atomic_output(args.png, force=args.force, option="--png") as tmp:
-            render_crack(model, res, tmp)
-        print(f"wrote {args.png}")
+    _write_extras(args, model, res)
     if res.status == "limit":
         n = int(res.info["events"])
         print(f"stopped at a limit after {n} event{'' if n == 1 else 's'}; the checkpoint {ck} is kept: continue with "

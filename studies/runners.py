@@ -2,7 +2,10 @@
 
 :func:`execute_case` runs every computation of one case into a flat record and never raises for
 a failing case; :func:`run_study` runs the cases a store does not hold yet, serially or on Dask,
-and only the driver writes the store, each case as soon as it finishes.
+and only the driver writes the store, each case as soon as it finishes, so results are identical
+whether the cases ran serially or on Dask. A Dask worker that dies loses only its case, which the
+scheduler reruns on another worker (a case that kills workers repeatedly is recorded as failed
+with ``KilledWorker``).
 """
 
 from __future__ import annotations
@@ -309,20 +312,11 @@ def run_study(study, store, *, client=None, scheduler: str | None = None, worker
         ``scheduler`` cannot be reached.
     studies.store.StoreError
         A store file is damaged, the store has another format or another run holds it.
-
-    Notes
-    -----
-    Only the driver writes the store, each case as soon as it finishes, so results are identical
-    whether the cases ran serially or on Dask. A Dask worker that dies loses only its case,
-    which the scheduler reruns on another worker (a case that kills workers repeatedly is recorded
-    as failed with ``KilledWorker``).
     """
     _check_run_options(client, scheduler, workers, connect_timeout)
     study = load_study(study)
-    say = log or (lambda s: None)
-    cases = study.cases()
-    registry = computations()
-    comps = tuple(registry[n] for n, _ in study.compute)
+    say, cases = log or (lambda s: None), study.cases()
+    comps = tuple(computations()[n] for n, _ in study.compute)
     st = Store(store, create=True)
     with st.writing():
         st.write_study(study.to_json())

@@ -410,6 +410,20 @@ class StrengthSpec:
         return load_path(self.load, dim, self.direction, compression=self.compression)
 
 
+def _material_criteria(sec: dict, materials: dict, measure: str) -> dict:
+    """The failure criterion of each material of ``[strength.materials]`` (all named in [materials])."""
+    if "materials" not in sec:
+        raise StrengthFileError("[strength] needs a [strength.materials] table with one entry per material.")
+    mats = _table("[strength.materials]", sec["materials"], "{ matrix = { alpha = 4e-4 } }")
+    if not mats:
+        raise StrengthFileError("[strength.materials] is empty; give one entry per material of the scene.")
+    unknown = [n for n in mats if n not in materials]
+    if unknown:
+        raise StrengthFileError(f"[strength.materials] names `{unknown[0]}`, which is not in [materials] "
+                                f"({', '.join(materials)}).")
+    return {n: _criterion(n, v, measure) for n, v in mats.items()}
+
+
 def strength_from_dict(data: dict, materials: dict) -> StrengthSpec:
     """Parse the [strength] section (see the module docstring).
 
@@ -434,16 +448,7 @@ def strength_from_dict(data: dict, materials: dict) -> StrengthSpec:
     _refuse_nulls(_SECTION, sec)
     _refuse_unknown(sec, STRENGTH_KEYS, _SECTION)
     measure = _choice(_SECTION, "measure", sec.get("measure", "stretch"), MEASURES)
-    if "materials" not in sec:
-        raise StrengthFileError("[strength] needs a [strength.materials] table with one entry per material.")
-    mats = _table("[strength.materials]", sec["materials"], "{ matrix = { alpha = 4e-4 } }")
-    if not mats:
-        raise StrengthFileError("[strength.materials] is empty; give one entry per material of the scene.")
-    unknown = [n for n in mats if n not in materials]
-    if unknown:
-        raise StrengthFileError(f"[strength.materials] names `{unknown[0]}`, which is not in [materials] "
-                                f"({', '.join(materials)}).")
-    crit = {n: _criterion(n, v, measure) for n, v in mats.items()}
+    crit = _material_criteria(sec, materials, measure)
     iface = sec.get("interface", "arithmetic")
     if isinstance(iface, str):
         iface = _choice(_SECTION, "interface", iface, INTERFACE_RULES)
