@@ -188,35 +188,31 @@ def _bound_name(key: str) -> str:
     return key if key in DIMENSIONLESS_BOUNDS else f"{key}_Pa"
 
 
+#: ``Homogenization.to_record`` keys that a ``vcpm homogenize`` record carries at its top level, in order.
+_RECORD_KEYS = ("particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "bounds_violation",
+                "bounds_excess")
+#: ``to_record`` keys of the record's ``solver`` entry, by their name there.
+_SOLVER_KEYS = {"solver_method": "method", "solver_preconditioner": "preconditioner", "solver_iterations": "iterations",
+                "solver_converged": "converged", "solver_residual_N": "residual_norm_N",
+                "setup_time_s": "setup_time_s", "solve_time_s": "solve_time_s"}
+_CHECK_KEYS = ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio", "boundary_correction")
+
+
 def homogenization_record(scene_file, scene, model, result, bounds: dict, cells: int, wall_time: float) -> dict:
-    """The documented record of one ``vcpm homogenize`` run (keys and units: module docstring)."""
-    si = result.solve_info
-    solver = {"method": si.method, "preconditioner": si.preconditioner, "iterations": si.n_iter,
-              "converged": si.converged, "residual_norm_N": max(si.residual_norm, default=0.0),
-              "setup_time_s": si.setup_time, "solve_time_s": si.solve_time}
-    for k in ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio", "boundary_correction"):
-        if k in result.info:
-            solver[k] = result.info[k]
+    """The documented record of one ``vcpm homogenize`` run (keys and units: module docstring).
+
+    The result's entries are those of ``result.to_record()``; the run adds the scene, the lattice,
+    the bounds and ``wall_time_s`` (discretization and homogenization)."""
+    rec = result.to_record()
+    solver = {name: rec[key] for key, name in _SOLVER_KEYS.items()}
+    solver.update({k: rec[k] for k in _CHECK_KEYS if k in rec})
     record = {
-        "vcpm_version": vcpm_version(),
-        "scene": str(scene_file),
-        "scene_type": scene.kind,
-        "dim": model.dim,
-        "structure": model.structure,
-        "cells": cells,
-        "shells": model.shells,
-        "spacing_m": model.spacing,
-        "particles": model.n_particles,
-        "bonds": model.n_bonds,
-        "dof": model.n_dof,
-        "bc": result.bc,
-        "only": "full" if result.C is not None else "KG",
-        "K_Pa": result.K, "G_Pa": result.G, "E_Pa": result.E, "nu": result.nu,
-        "bounds_violation": result.info.get("bounds_violation", ""),
-        "bounds_excess": result.info.get("bounds_excess", 0.0),
+        "vcpm_version": vcpm_version(), "scene": str(scene_file), "scene_type": scene.kind, "dim": model.dim,
+        "structure": model.structure, "cells": cells, "shells": model.shells, "spacing_m": model.spacing,
+        **{k: rec[k] for k in _RECORD_KEYS},
     }
-    if result.C is not None:
-        record["C_Pa"] = result.C
+    if "C_Pa" in rec:
+        record["C_Pa"] = rec["C_Pa"]
     record["bounds"] = {_bound_name(k): v for k, v in bounds.items()}
     record["solver"] = solver
     record["wall_time_s"] = wall_time
