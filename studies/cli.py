@@ -81,8 +81,8 @@ tolerance), ``particles``, ``gb_fraction`` (fraction of particles at grain bound
 grains), ``gb_compensation`` (empty without grains), ``K_GPa``, ``G_GPa``, ``K_lattice_GPa``,
 ``G_lattice_GPa`` (without the boundary correction of a global-lattice polycrystal; else equal),
 ``wall_time_s``, ``vcpm_version``, and from the second row the first-order Richardson limits of the
-lattice values ``K_rich_GPa``, ``G_rich_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
-third ``K_rich_change_GPa``, ``G_rich_change_GPa`` and ``G_order`` (observed order); empty cells
+lattice values ``K_limit_GPa``, ``G_limit_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
+third ``K_limit_change_GPa``, ``G_limit_change_GPa`` and ``G_order`` (observed order); empty cells
 where a value is not defined. See ``studies.polycrystal.resolution``.
 
 Adding subcommands
@@ -380,8 +380,8 @@ def _converge(args) -> int:
     b = rve.bounds(scene)
     corrected = not np.allclose(df["G_GPa"], df["G_lattice_GPa"], rtol=1e-12, atol=0)
     cols = [c for c in ("cells", "particles", "gb_fraction", "K_GPa", "G_GPa",
-                        *(("G_lattice_GPa",) if corrected else ()), "K_rich_GPa", "K_err_GPa",
-                        "G_rich_GPa", "G_err_GPa", "G_rich_change_GPa", "G_order") if c in df]
+                        *(("G_lattice_GPa",) if corrected else ()), "K_limit_GPa", "K_err_GPa",
+                        "G_limit_GPa", "G_err_GPa", "G_limit_change_GPa", "G_order") if c in df]
     print(f"{args.scene}: {structure}, first-order Richardson limits from successive resolutions (GPa)"
           + ("; G_GPa has the boundary correction, the limits extrapolate the lattice's own G_lattice_GPa"
              if corrected else ""))
@@ -396,7 +396,7 @@ def _converge(args) -> int:
         ref = None
         if hs is not None and hs[1] - hs[0] < 1e-3 * hs[0]:  # bounds too close to shade: one line
             hs, ref = None, 0.5 * (hs[0] + hs[1])
-        ax = plot_extrapolation(df, "G_lattice_GPa", "G_rich_GPa", band=hs, reference=ref, ylabel="G [GPa]")
+        ax = plot_extrapolation(df, "G_lattice_GPa", "G_limit_GPa", band=hs, reference=ref, ylabel="G [GPa]")
         if corrected:
             ax.plot(1.0 / df["cells"].to_numpy(float), df["G_GPa"], "D", label="boundary-corrected")
             ax.legend(frameon=False)

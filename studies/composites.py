@@ -21,8 +21,8 @@ in which case they are the Voigt isotropic projections of the full C.
 Richardson estimate
 -------------------
 With a discretization error ``e(h) ~ c h`` (staircase interface, ``h = box / cells``), two
-resolutions ``h1 > h2`` give the limit ``X_inf ~ X2 + (X2 - X1) h2 / (h1 - h2)`` and the error
-estimate of the finer run ``|X_inf - X2|``.
+resolutions ``h1 > h2`` give the limit ``X_limit ~ X2 + (X2 - X1) h2 / (h1 - h2)`` and the error
+estimate of the finer run ``|X_limit - X2|``.
 """
 
 from __future__ import annotations
@@ -248,8 +248,8 @@ def validation_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), n_spheres=(30, 50), seeds=(
             b = s[s.cells == c2].set_index(["phi", "n"])
             conv = pd.DataFrame({
                 f"dK_{c1}->{c2}": b.K_mean - a.K_mean, f"dG_{c1}->{c2}": b.G_mean - a.G_mean,
-                "K_richardson": b.K_mean + (b.K_mean - a.K_mean) * c1 / (c2 - c1),
-                "G_richardson": b.G_mean + (b.G_mean - a.G_mean) * c1 / (c2 - c1),
+                "K_limit_GPa": b.K_mean + (b.K_mean - a.K_mean) * c1 / (c2 - c1),
+                "G_limit_GPa": b.G_mean + (b.G_mean - a.G_mean) * c1 / (c2 - c1),
                 "K_lo": b.K_lo, "K_hi": b.K_hi, "G_lo": b.G_lo, "G_hi": b.G_hi,
             }).reset_index()
             print("Change with resolution and O(h) Richardson limit (GPa)")
@@ -276,7 +276,7 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
     df["dG_GPa"] = df.G_GPa - Gm
     df["dK_eshelby_GPa"] = df.K_dilute_GPa - Km
     df["dG_eshelby_GPa"] = df.G_dilute_GPa - Gm
-    for col in ("K_rich_GPa", "K_err_GPa", "G_rich_GPa", "G_err_GPa"):
+    for col in ("K_limit_GPa", "K_err_GPa", "G_limit_GPa", "G_err_GPa"):
         df[col] = np.nan
     for rule, grp in df.groupby("interface"):
         grp = grp.sort_values("cells")
@@ -284,12 +284,12 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
         for a, b in zip(idx[:-1], idx[1:]):
             for m in ("K", "G"):
                 lim, err = richardson(df.at[a, f"{m}_GPa"], df.at[b, f"{m}_GPa"], df.at[a, "cells"], df.at[b, "cells"])
-                df.at[b, f"{m}_rich_GPa"] = lim
+                df.at[b, f"{m}_limit_GPa"] = lim
                 df.at[b, f"{m}_err_GPa"] = err
     if verbose:
         print(f"Dilute limit: one sphere, phi = {phi}, R = {R:.4f} box ({structure}); GPa")
-        cols = ["interface", "cells", "phi_discrete", "dK_GPa", "dK_eshelby_GPa", "K_rich_GPa", "K_err_GPa",
-                "K_dilute_GPa", "dG_GPa", "dG_eshelby_GPa", "G_rich_GPa", "G_err_GPa", "G_dilute_GPa"]
+        cols = ["interface", "cells", "phi_discrete", "dK_GPa", "dK_eshelby_GPa", "K_limit_GPa", "K_err_GPa",
+                "K_dilute_GPa", "dG_GPa", "dG_eshelby_GPa", "G_limit_GPa", "G_err_GPa", "G_dilute_GPa"]
         print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4f}"))
     return df
 

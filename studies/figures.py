@@ -66,7 +66,7 @@ def plot_extrapolation(df, value: str = "G_GPa", limit: str | None = None, *, ba
     """A modulus against ``1 / cells`` with the first-order line of the two finest runs to ``h = 0``.
 
     ``df`` is a ``studies.polycrystal.resolution`` table; ``limit`` (default ``value`` with
-    ``_GPa`` -> ``_rich_GPa``) is its Richardson column, drawn at ``1 / cells = 0``. ``band``
+    ``_GPa`` -> ``_limit_GPa``) is its Richardson column, drawn at ``1 / cells = 0``. ``band``
     ``(lo, hi)`` shades bounds (e.g. Hashin-Shtrikman), ``reference`` draws an exact value.
     """
     import numpy as np
@@ -74,7 +74,7 @@ def plot_extrapolation(df, value: str = "G_GPa", limit: str | None = None, *, ba
     plt = _plt()
     if ax is None:
         _, ax = plt.subplots(figsize=(4.8, 3.6))
-    limit = limit or value.replace("_GPa", "_rich_GPa")
+    limit = limit or value.replace("_GPa", "_limit_GPa")
     sub = df.sort_values("cells")
     h = 1.0 / sub["cells"].to_numpy(float)
     y = sub[value].to_numpy(float)

@@ -210,11 +210,11 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
         (``C_GPa`` as nested lists for the full C), ``K_lattice_GPa``, ``G_lattice_GPa`` (the
         lattice's own values: equal to ``K_GPa``, ``G_GPa`` except on a global-lattice polycrystal,
         whose ``G_GPa`` has the boundary correction of ``solvers.homogenize``, which removes the
-        first-order term itself); from the second row on ``K_rich_GPa``, ``G_rich_GPa`` (limit of
+        first-order term itself); from the second row on ``K_limit_GPa``, ``G_limit_GPa`` (limit of
         the lattice's own values from this row and the one before) and ``K_err_GPa``, ``G_err_GPa``
-        (``|limit - this row's lattice value|``); from the third on ``K_rich_change_GPa``, ``G_rich_change_GPa``
+        (``|limit - this row's lattice value|``); from the third on ``K_limit_change_GPa``, ``G_limit_change_GPa``
         (change of the limit from the previous pair) and ``G_order`` (observed order of the last
-        three rows, 1 for a first-order error). The last row's ``*_rich_GPa`` is the estimate.
+        three rows, 1 for a first-order error). The last row's ``*_limit_GPa`` is the estimate.
 
     Raises
     ------
@@ -233,9 +233,9 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
         err = np.full(len(df), np.nan)
         for i in range(1, len(df)):
             lim[i], err[i] = richardson(x[i - 1], x[i], cells[i - 1], cells[i])
-        df[f"{m}_rich_GPa"] = lim
+        df[f"{m}_limit_GPa"] = lim
         df[f"{m}_err_GPa"] = err
-        df[f"{m}_rich_change_GPa"] = np.r_[np.nan, np.nan, np.abs(np.diff(lim[1:]))] if len(df) > 2 else np.nan
+        df[f"{m}_limit_change_GPa"] = np.r_[np.nan, np.nan, np.abs(np.diff(lim[1:]))] if len(df) > 2 else np.nan
     order = np.full(len(df), np.nan)
     for i in range(2, len(df)):
         order[i] = observed_order(df["G_lattice_GPa"].to_numpy()[i - 2:i + 1], cells[i - 2:i + 1])
@@ -257,18 +257,18 @@ def summarize_limits(df: pd.DataFrame) -> pd.DataFrame:
     piv = df.pivot_table(index=keys, columns="cells", values=["K_GPa", "G_GPa"])
     first = df.groupby(keys)[["K_exact_GPa", "G_hs_lower_GPa", "G_hs_upper_GPa"]].first()
     t = pd.DataFrame({
-        "K_lim": richardson(piv[("K_GPa", c1)], piv[("K_GPa", c2)], c1, c2)[0],
-        "G_lim": richardson(piv[("G_GPa", c1)], piv[("G_GPa", c2)], c1, c2)[0],
+        "K_limit_GPa": richardson(piv[("K_GPa", c1)], piv[("K_GPa", c2)], c1, c2)[0],
+        "G_limit_GPa": richardson(piv[("G_GPa", c1)], piv[("G_GPa", c2)], c1, c2)[0],
         "G_fine": piv[("G_GPa", c2)],
     }, index=piv.index).join(first).reset_index()
-    t["K_lim_err_pct"] = 100 * (t.K_lim / t.K_exact_GPa - 1)
+    t["K_limit_err_pct"] = 100 * (t.K_limit_GPa / t.K_exact_GPa - 1)
     agg = t.groupby(["crystal", "grains"]).agg(
-        K_lim_err_mean_pct=("K_lim_err_pct", "mean"), G_fine_mean_GPa=("G_fine", "mean"),
-        G_lim_mean_GPa=("G_lim", "mean"), G_lim_std_GPa=("G_lim", "std"),
+        K_limit_err_mean_pct=("K_limit_err_pct", "mean"), G_fine_mean_GPa=("G_fine", "mean"),
+        G_limit_mean_GPa=("G_limit_GPa", "mean"), G_limit_std_GPa=("G_limit_GPa", "std"),
         G_hs_lower_GPa=("G_hs_lower_GPa", "first"), G_hs_upper_GPa=("G_hs_upper_GPa", "first"),
     ).reset_index()
-    g, lo, hi = agg.G_lim_mean_GPa, agg.G_hs_lower_GPa, agg.G_hs_upper_GPa
-    agg["G_lim_vs_hs_pct"] = np.where(g < lo, 100 * (g / lo - 1), np.where(g > hi, 100 * (g / hi - 1), 0.0))
+    g, lo, hi = agg.G_limit_mean_GPa, agg.G_hs_lower_GPa, agg.G_hs_upper_GPa
+    agg["G_limit_vs_hs_pct"] = np.where(g < lo, 100 * (g / lo - 1), np.where(g > hi, 100 * (g / hi - 1), 0.0))
     agg.insert(2, "cells", f"{c1}->{c2}")
     return agg
 

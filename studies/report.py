@@ -16,10 +16,10 @@ Sections (each only where the store has the data):
   seeds with min-max bars, inside the Voigt/Reuss lines, the Hashin-Shtrikman band and the
   self-consistent and Mori-Tanaka estimates.
 * **Resolution** - each result against ``1 / cells`` with the first-order Richardson limit of the
-  two finest resolutions and its error estimate ``|X_inf - X_finest|``
+  two finest resolutions and its error estimate ``|X_limit - X_finest|``
   (:mod:`studies.convergence`), the observed order from three resolutions.
 * **Speed against error** - per method and resolution the mean wall time against the estimated
-  discretization error ``|X(cells) - X_inf| / |X_inf|`` (for C: ``max |C_ij - C_ij,inf| /
+  discretization error ``|X(cells) - X_limit| / |X_limit|`` (for C: ``max |C_ij - C_ij,limit| /
   max |C_inf|``), with the external reference points of the study file.
 * **S2** - the two-point correlation of the inclusions against Percus-Yevick.
 * **Strength** - a hook: :func:`register_report_section` adds or replaces sections.
@@ -353,9 +353,9 @@ def _section_resolution(ctx: ReportContext) -> Section | None:
     s = Section("Convergence with resolution")
     s.paragraphs.append(
         "With a discretization error of first order in the lattice spacing h = box / cells (a staircase interface), "
-        "the two finest resolutions give the limit X_inf = X2 + (X2 - X1) h2 / (h1 - h2) and the error estimate "
-        "|X_inf - X2| of the finer run (<code>studies.convergence</code>). With three or more resolutions the "
-        "observed order p of X(h) = X_inf + c h<sup>p</sup> tests that assumption (1 = first order).")
+        "the two finest resolutions give the limit X_limit = X2 + (X2 - X1) h2 / (h1 - h2) and the error estimate "
+        "|X_limit - X2| of the finer run (<code>studies.convergence</code>). With three or more resolutions the "
+        "observed order p of X(h) = X_limit + c h<sup>p</sup> tests that assumption (1 = first order).")
     s.tables.append(("resolution", t, "Values per resolution, Richardson limit and error estimate per case group.",
                      list(t.columns)))
     plt = _plt()
@@ -446,7 +446,7 @@ def _section_speed(ctx: ReportContext) -> Section | None:
     s = Section("Speed against error")
     s.paragraphs.append(
         "Estimated discretization error against wall time (build + solve of one case, mean over the cases of a "
-        "method and resolution). The error of a run at resolution c is |X(c) - X_inf| / |X_inf| with X_inf the "
+        "method and resolution). The error of a run at resolution c is |X(c) - X_limit| / |X_limit| with X_limit the "
         "first-order Richardson limit of the two finest resolutions of its own case group (for C: the largest "
         "entry error over max |C_inf|); it measures the distance to the lattice model's converged value, not the "
         "modelling error. At the finest resolution it equals the Richardson error estimate.")

@@ -43,12 +43,12 @@ def test_resolution_study_columns_and_limits():
     p = rve.polycrystal(2, METALS["Cu"], seed=0, hard_core=0.3)
     df = sp.resolution(p, cells=(8, 4, 6), only="KG", boundaries={"compensation": "none", "lattice": "rotated"})
     assert df.cells.tolist() == [4, 6, 8]
-    assert np.isnan(df.G_rich_GPa.iloc[0]) and np.isnan(df.G_rich_change_GPa.iloc[1])
+    assert np.isnan(df.G_limit_GPa.iloc[0]) and np.isnan(df.G_limit_change_GPa.iloc[1])
     for i in (1, 2):
         c0, c1 = df.cells.iloc[i - 1], df.cells.iloc[i]
         lim, err = richardson(df.G_GPa.iloc[i - 1], df.G_GPa.iloc[i], c0, c1)
-        assert df.G_rich_GPa.iloc[i] == pytest.approx(lim) and df.G_err_GPa.iloc[i] == pytest.approx(err)
-    assert df.G_rich_change_GPa.iloc[2] == pytest.approx(abs(df.G_rich_GPa.iloc[2] - df.G_rich_GPa.iloc[1]))
+        assert df.G_limit_GPa.iloc[i] == pytest.approx(lim) and df.G_err_GPa.iloc[i] == pytest.approx(err)
+    assert df.G_limit_change_GPa.iloc[2] == pytest.approx(abs(df.G_limit_GPa.iloc[2] - df.G_limit_GPa.iloc[1]))
     assert (df.gb_compensation == "none").all() and "C_GPa" not in df
     with pytest.raises(ValueError, match="at least two distinct resolutions"):
         sp.resolution(p, cells=(6, 6))
@@ -59,7 +59,7 @@ def test_extrapolation_figure_draws_the_limit_from_the_table():
 
     from studies.figures import plot_extrapolation
 
-    df = pd.DataFrame({"cells": [12, 24], "G_GPa": [90.0, 95.0], "G_rich_GPa": [np.nan, 100.0]})
+    df = pd.DataFrame({"cells": [12, 24], "G_GPa": [90.0, 95.0], "G_limit_GPa": [np.nan, 100.0]})
     ax = plot_extrapolation(df, band=(99.0, 101.0), reference=100.0)
     pts, line = ax.lines[0], ax.lines[1]
     assert np.allclose(pts.get_xdata(), [1 / 12, 1 / 24]) and np.allclose(pts.get_ydata(), [90.0, 95.0])
