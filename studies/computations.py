@@ -21,7 +21,7 @@ import numpy as np
 from .scenefile import read_scene_data
 
 __all__ = ["Computation", "CaseContext", "register_computation", "computations",
-           "stiffness_columns", "INFO_COLUMNS", "RESULT_NAMES", "EXCLUSIVE"]
+           "RESULT_NAMES", "EXCLUSIVE", "KG_COLUMNS", "C_CHECK_COLUMNS", "BOUND_CHECK_COLUMNS"]
 
 
 
@@ -160,16 +160,6 @@ def _gpa(x):
     return float(x) / 1e9
 
 
-def _voigt_labels(nv: int) -> list[str]:
-    return ["1", "2", "3", "4", "5", "6"] if nv == 6 else ["1", "2", "6"]
-
-
-def stiffness_columns(C: np.ndarray, suffix: str = "") -> dict:
-    """Upper-triangle entries of a Voigt stiffness [Pa] as ``C11{suffix}_GPa``, ... (2D: 11, 12, 16, 22, 26, 66)."""
-    lab = _voigt_labels(C.shape[0])
-    return {f"C{lab[i]}{lab[j]}{suffix}_GPa": _gpa(C[i, j]) for i in range(C.shape[0]) for j in range(i, C.shape[0])}
-
-
 def _model_columns(ctx: CaseContext) -> dict:
     from rve.composite import Spheres
 
@@ -182,37 +172,41 @@ def _model_columns(ctx: CaseContext) -> dict:
     return out
 
 
-#: Scalar entries of ``Homogenization.info`` that the ``C`` and ``KG`` records carry as columns,
-#: with the value of a homogenization that does not report them. A new column is one entry here.
-#: ``bounds_violation``: the bound K, G or C_ij violates ('' inside every bound); ``bounds_excess``:
-#: its relative amount (0 inside).
-INFO_COLUMNS = {"bounds_violation": "", "bounds_excess": 0.0}
-
 #: Result columns of the built-in computations that an axis's last path component could also be
 #: (``materials.sphere.nu``): such an axis is named by its full path, so that a result never
 #: replaces an axis value (a custom computation that still clashes with a different value fails
 #: its case).
 RESULT_NAMES = frozenset({"nu", "phi", "fractions"})
 
+#: Entries of ``Homogenization.to_record`` that the ``KG`` computation stores, and ``C`` with the
+#: stiffness entries and its checks: a new column is one entry here. Moduli are stored in GPa,
+#: the unit of the study tables (``X_Pa`` -> ``X_GPa``). ``bounds_violation``: the bound K, G or
+#: C_ij violates ('' inside every bound); ``bounds_excess``: its relative amount (0 inside).
+KG_COLUMNS = ("K_Pa", "G_Pa", "E_Pa", "nu")
+C_CHECK_COLUMNS = ("virial_mismatch", "min_eigenvalue_ratio")
+BOUND_CHECK_COLUMNS = ("bounds_violation", "bounds_excess")
 
-def _info_columns(h) -> dict:
-    return {k: h.info.get(k, default) for k, default in INFO_COLUMNS.items()}
+
+def _stored(rec: dict, keys) -> dict:
+    """Entries ``keys`` of a ``to_record()`` as study columns (``_Pa`` scalars as ``_GPa``)."""
+    return {(k[:-3] + "_GPa" if k.endswith("_Pa") else k): (_gpa(rec[k]) if k.endswith("_Pa") else rec[k])
+            for k in keys}
 
 
 def compute_C(ctx: CaseContext) -> dict:
     """Full stiffness C (Voigt, GPa), its isotropic part K, G and the energy/virial checks."""
-    h = ctx.homogenize(None)
-    out = {"K_GPa": _gpa(h.K), "G_GPa": _gpa(h.G), "E_GPa": _gpa(h.E), "nu": h.nu, **stiffness_columns(h.C),
-           "C_GPa": h.C / 1e9, "virial_mismatch": h.info["virial_mismatch"],
-           "min_eigenvalue_ratio": h.info["min_eigenvalue_ratio"], **_info_columns(h)}
+    rec = ctx.homogenize(None).to_record()
+    cij = [k for k in rec if len(k) == 6 and k.startswith("C") and k.endswith("_Pa") and k[1:3].isdigit()]
+    out = {**_stored(rec, KG_COLUMNS + tuple(cij)), "C_GPa": rec["C_Pa"] / 1e9,
+           **_stored(rec, C_CHECK_COLUMNS + BOUND_CHECK_COLUMNS)}
     out.update(_model_columns(ctx))
     return out
 
 
 def compute_KG(ctx: CaseContext) -> dict:
     """K and G from the hydrostatic and the (-1, 1, 1) loadings (dissertation eq. 4.5.4)."""
-    h = ctx.homogenize("KG")
-    out = {"K_GPa": _gpa(h.K), "G_GPa": _gpa(h.G), "E_GPa": _gpa(h.E), "nu": h.nu, **_info_columns(h)}
+    rec = ctx.homogenize("KG").to_record()
+    out = _stored(rec, KG_COLUMNS + BOUND_CHECK_COLUMNS)
     out.update(_model_columns(ctx))
     return out
 

@@ -13,13 +13,11 @@ is described in :mod:`studies.spec`. This module keeps ``from studies.study impo
 from __future__ import annotations
 
 from .computations import (
-    INFO_COLUMNS,
     RESULT_NAMES,
     CaseContext,
     Computation,
     computations,
     register_computation,
-    stiffness_columns,
 )
 from .runners import SchedulerError, execute_case, run_study
 from .spec import Axis, Case, LatticeOptions, SolverOptions, Study, StudyError, load_study
@@ -39,7 +37,5 @@ __all__ = [
     "computations",
     "run_study",
     "execute_case",
-    "stiffness_columns",
-    "INFO_COLUMNS",
     "RESULT_NAMES",
 ]
