@@ -81,8 +81,8 @@ tolerance), ``particles``, ``gb_fraction`` (fraction of particles at grain bound
 grains), ``gb_compensation`` (empty without grains), ``K_GPa``, ``G_GPa``, ``K_lattice_GPa``,
 ``G_lattice_GPa`` (without the boundary correction of a global-lattice polycrystal; else equal),
 ``wall_time_s``, ``vcpm_version``, and from the second row the first-order Richardson limits of the
-lattice values ``K_rich_GPa``, ``G_rich_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
-third ``K_rich_change_GPa``, ``G_rich_change_GPa`` and ``G_order`` (observed order); empty cells
+lattice values ``K_limit_GPa``, ``G_limit_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
+third ``K_limit_change_GPa``, ``G_limit_change_GPa`` and ``G_order`` (observed order); empty cells
 where a value is not defined. See ``studies.polycrystal.resolution``.
 
 Adding subcommands
@@ -100,35 +100,22 @@ import json
 import math
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from rve.errors import ConvergenceError, VcpmError
-
+from ._cli_common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, make_parser, run_main
 from .cli_strength import register as register_strength
 from .cli_studies import register as register_studies
-from .outputs import add_output_argument, atomic_output, check_outputs, write_text
-from .scenefile import input_files
+from .outputs import add_output_argument, atomic_output, write_text
+from .provenance import vcpm_version
 
 __all__ = ["main", "build_parser", "register", "REGISTRARS", "run_scene", "format_report",
            "homogenization_record", "csv_row", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
 
-EXIT_FAILED = 1
-EXIT_INPUT = 2
-EXIT_INTERNAL = 3
-EXIT_INTERRUPTED = 130
-
 #: Dimensionless (or count) keys of ``rve.bounds``; every other key is a modulus in Pa.
 DIMENSIONLESS_BOUNDS = ("fractions", "phi", "n_grains", "texture_fraction")
 VTK_SUFFIXES = (".vtp", ".vtk", ".vtu")
-
-
-def _version() -> str:
-    from lattice.io import vcpm_version
-
-    return vcpm_version()
 
 
 def _figure_suffixes() -> tuple[str, ...]:
@@ -201,35 +188,31 @@ def _bound_name(key: str) -> str:
     return key if key in DIMENSIONLESS_BOUNDS else f"{key}_Pa"
 
 
+#: ``Homogenization.to_record`` keys that a ``vcpm homogenize`` record carries at its top level, in order.
+_RECORD_KEYS = ("particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "bounds_violation",
+                "bounds_excess")
+#: ``to_record`` keys of the record's ``solver`` entry, by their name there.
+_SOLVER_KEYS = {"solver_method": "method", "solver_preconditioner": "preconditioner", "solver_iterations": "iterations",
+                "solver_converged": "converged", "solver_residual_N": "residual_norm_N",
+                "setup_time_s": "setup_time_s", "solve_time_s": "solve_time_s"}
+_CHECK_KEYS = ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio", "boundary_correction")
+
+
 def homogenization_record(scene_file, scene, model, result, bounds: dict, cells: int, wall_time: float) -> dict:
-    """The documented record of one ``vcpm homogenize`` run (keys and units: module docstring)."""
-    si = result.solve_info
-    solver = {"method": si.method, "preconditioner": si.preconditioner, "iterations": si.n_iter,
-              "converged": si.converged, "residual_norm_N": max(si.residual_norm, default=0.0),
-              "setup_time_s": si.setup_time, "solve_time_s": si.solve_time}
-    for k in ("virial_mismatch", "virial_asymmetry", "min_eigenvalue_ratio", "boundary_correction"):
-        if k in result.info:
-            solver[k] = result.info[k]
+    """The documented record of one ``vcpm homogenize`` run (keys and units: module docstring).
+
+    The result's entries are those of ``result.to_record()``; the run adds the scene, the lattice,
+    the bounds and ``wall_time_s`` (discretization and homogenization)."""
+    rec = result.to_record()
+    solver = {name: rec[key] for key, name in _SOLVER_KEYS.items()}
+    solver.update({k: rec[k] for k in _CHECK_KEYS if k in rec})
     record = {
-        "vcpm_version": _version(),
-        "scene": str(scene_file),
-        "scene_type": scene.kind,
-        "dim": model.dim,
-        "structure": model.structure,
-        "cells": cells,
-        "shells": model.shells,
-        "spacing_m": model.spacing,
-        "particles": model.n_particles,
-        "bonds": model.n_bonds,
-        "dof": model.n_dof,
-        "bc": result.bc,
-        "only": "full" if result.C is not None else "KG",
-        "K_Pa": result.K, "G_Pa": result.G, "E_Pa": result.E, "nu": result.nu,
-        "bounds_violation": result.info.get("bounds_violation", ""),
-        "bounds_excess": result.info.get("bounds_excess", 0.0),
+        "vcpm_version": vcpm_version(), "scene": str(scene_file), "scene_type": scene.kind, "dim": model.dim,
+        "structure": model.structure, "cells": cells, "shells": model.shells, "spacing_m": model.spacing,
+        **{k: rec[k] for k in _RECORD_KEYS},
     }
-    if result.C is not None:
-        record["C_Pa"] = result.C
+    if "C_Pa" in rec:
+        record["C_Pa"] = rec["C_Pa"]
     record["bounds"] = {_bound_name(k): v for k, v in bounds.items()}
     record["solver"] = solver
     record["wall_time_s"] = wall_time
@@ -397,8 +380,8 @@ def _converge(args) -> int:
     b = rve.bounds(scene)
     corrected = not np.allclose(df["G_GPa"], df["G_lattice_GPa"], rtol=1e-12, atol=0)
     cols = [c for c in ("cells", "particles", "gb_fraction", "K_GPa", "G_GPa",
-                        *(("G_lattice_GPa",) if corrected else ()), "K_rich_GPa", "K_err_GPa",
-                        "G_rich_GPa", "G_err_GPa", "G_rich_change_GPa", "G_order") if c in df]
+                        *(("G_lattice_GPa",) if corrected else ()), "K_limit_GPa", "K_err_GPa",
+                        "G_limit_GPa", "G_err_GPa", "G_limit_change_GPa", "G_order") if c in df]
     print(f"{args.scene}: {structure}, first-order Richardson limits from successive resolutions (GPa)"
           + ("; G_GPa has the boundary correction, the limits extrapolate the lattice's own G_lattice_GPa"
              if corrected else ""))
@@ -413,7 +396,7 @@ def _converge(args) -> int:
         ref = None
         if hs is not None and hs[1] - hs[0] < 1e-3 * hs[0]:  # bounds too close to shade: one line
             hs, ref = None, 0.5 * (hs[0] + hs[1])
-        ax = plot_extrapolation(df, "G_lattice_GPa", "G_rich_GPa", band=hs, reference=ref, ylabel="G [GPa]")
+        ax = plot_extrapolation(df, "G_lattice_GPa", "G_limit_GPa", band=hs, reference=ref, ylabel="G [GPa]")
         if corrected:
             ax.plot(1.0 / df["cells"].to_numpy(float), df["G_GPa"], "D", label="boundary-corrected")
             ax.legend(frameon=False)
@@ -430,7 +413,7 @@ def _converge(args) -> int:
 def _info(args) -> int:
     import lattice
 
-    print(f"vcpm {_version()}")
+    print(f"vcpm {vcpm_version()}")
     print("lattices: " + ", ".join(f"{s} (default shells {lattice.structures.DEFAULT_SHELLS[s]})" for s in lattice.STRUCTURES))
     print("conventions: Voigt 11,22,33,23,13,12 with engineering shear; SI units; Bunge ZXZ Euler angles (rad)")
     return 0
@@ -477,72 +460,13 @@ REGISTRARS = [register, register_studies, register_strength]
 # entry point
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse with one-line usage errors (exit code 2)."""
-
-    def error(self, message):
-        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see `{self.prog} --help`)\n")
-
-
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="vcpm", description="Effective elastic constants with the VCPM lattice particle model.")
-    p.add_argument("--version", action="version", version=f"vcpm {_version()}")
-    p.add_argument("--traceback", action="store_true", help="on an unexpected (internal) error, show the traceback")
-    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=_Parser)
-    for add in REGISTRARS:
-        add(sub)
-    return p
-
-
-def _one_line(exc: BaseException) -> str:
-    if isinstance(exc, OSError) and exc.strerror:
-        text = f"{exc.strerror}: {exc.filename}" if exc.filename else exc.strerror
-    else:
-        text = str(exc) or type(exc).__name__
-    return " ".join(text.split())
-
-
-def _show_warning(message, category, filename, lineno, file=None, line=None):
-    print(f"warning: {' '.join(str(message).split())}", file=sys.stderr)
-
-
-def _run(args) -> int:
-    try:
-        inputs = tuple(getattr(args, k) for k in getattr(args, "inputs", ()))
-        check_outputs(args, inputs + tuple(str(f) for x in inputs if x for f in input_files(x)))
-        return args.func(args)
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    except ConvergenceError as exc:
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_FAILED
-    except (ValueError, TypeError, OSError) as exc:
-        print(f"error: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_INPUT
-    except (VcpmError, MemoryError) as exc:
-        print(f"error: {type(exc).__name__}: {_one_line(exc)}", file=sys.stderr)
-        return EXIT_FAILED
-    except Exception as exc:
-        if args.traceback:
-            raise
-        print(f"error: internal error ({type(exc).__name__}: {_one_line(exc)}); rerun with "
-              "`vcpm --traceback ...` and report it", file=sys.stderr)
-        return EXIT_INTERNAL
+    return make_parser(REGISTRARS)
 
 
 def main(argv=None) -> int:
     """Run ``vcpm`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
-    try:
-        args = build_parser().parse_args(argv)
-    except SystemExit as exc:  # --help, --version and usage errors (already printed)
-        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT_INPUT)
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
-    with warnings.catch_warnings():
-        warnings.showwarning = _show_warning
-        return _run(args)
+    return run_main(build_parser(), argv)
 
 
 if __name__ == "__main__":  # pragma: no cover
