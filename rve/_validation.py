@@ -10,6 +10,8 @@ import numbers
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["readonly_copy", "as_int", "as_real", "as_real_array", "as_dim", "as_box", "as_seed"]
 
 
@@ -106,7 +108,12 @@ def as_box(value, dim: int, name: str = "box") -> np.ndarray:
 
 
 def as_seed(seed) -> int:
-    """A non-negative integer seed."""
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise TypeError(f"`seed` must be a non-negative integer; got {seed!r}.")
+    """A non-negative integer seed: the one check of every generator (a non-integer is a
+    ``TypeError``, a negative integer an ``InputError``, a ``ValueError``)."""
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
+        raise TypeError(f"`seed` must be a non-negative integer (explicit seeds only); got {type(seed).__name__} "
+                        f"{seed!r}.")
+    if seed < 0:
+        raise InputError(f"`seed` must be a non-negative integer; got {seed!r}. Use 0, 1, 2, ... (numpy.random."
+                         "default_rng seeds).")
     return int(seed)

@@ -184,7 +184,7 @@ def _euler(rot: Rotation) -> np.ndarray:
     return wrap_bunge(rot.as_euler("ZXZ").reshape(-1, 3))
 
 
-def random_orientations(n: int, seed: int = 0) -> np.ndarray:
+def random_orientations(n: int, *, seed: int = 0) -> np.ndarray:
     """Orientations uniform on SO(3) (Haar measure), as Bunge angles.
 
     Parameters
@@ -239,9 +239,9 @@ def textured_orientations(
     n: int,
     fraction: float,
     orientation=(0.0, 0.0, 0.0),
+    *,
     seed: int = 0,
     spread_deg: float = 0.0,
-    *,
     scatter: str = "uniform",
     return_mask: bool = False,
 ):
@@ -279,7 +279,7 @@ def textured_orientations(
 
     Notes
     -----
-    The random grains are exactly ``random_orientations(n, seed)``: texturing overwrites a
+    The random grains are exactly ``random_orientations(n, seed=seed)``: texturing overwrites a
     random subset of them ("a specific orientation assigned to a certain number of random grains
     while the others keep intact", Chen 2015 Sec. 3.3). The subset is the first
     ``floor(fraction * n + 0.5)`` entries of a random permutation that does not depend on
@@ -291,7 +291,7 @@ def textured_orientations(
     if np.shape(orientation) != (3,):
         raise ValueError(f"`orientation` must have shape (3,) in radians; got {np.shape(orientation)}.")
     target = wrap_bunge(orientation)
-    # the same draws as random_orientations(n, seed), then the texture's own
+    # the same draws as random_orientations(n, seed=seed), then the texture's own
     angles = _euler(_haar_rotations(n, rng)) if n else np.zeros((0, 3))
     perm = rng.permutation(n)
     k = _texture_count(n, f)
@@ -311,7 +311,7 @@ def textured_orientations(
     return (angles, mask) if return_mask else angles
 
 
-def random_angles_2d(n: int, seed: int = 0) -> np.ndarray:
+def random_angles_2d(n: int, *, seed: int = 0) -> np.ndarray:
     """In-plane crystal angles uniform on [0, 2 pi) for 2D scenes, radians, shape (n,).
 
     The angle rotates the crystal frame counter-clockwise into the sample frame
@@ -323,14 +323,14 @@ def random_angles_2d(n: int, seed: int = 0) -> np.ndarray:
 
 
 def textured_angles_2d(
-    n: int, fraction: float, angle: float = 0.0, seed: int = 0, spread_deg: float = 0.0, *,
+    n: int, fraction: float, angle: float = 0.0, *, seed: int = 0, spread_deg: float = 0.0,
     scatter: str = "uniform", return_mask: bool = False,
 ):
     """2D analogue of :func:`textured_orientations` (Chen 2015 Sec. 3.3 used ``angle = pi / 4``).
 
     A random subset of ``floor(fraction * n + 0.5)`` grains gets ``angle`` (radians) plus a
     signed scatter (uniform on [-spread_deg, spread_deg] or ``N(0, spread_deg)``, degrees); the
-    others are ``random_angles_2d(n, seed)``. Returns (n,) radians in [0, 2 pi) and, with
+    others are ``random_angles_2d(n, seed=seed)``. Returns (n,) radians in [0, 2 pi) and, with
     ``return_mask=True``, the (n,) bool mask of the textured grains.
     """
     n = _check_n(n)
@@ -338,7 +338,7 @@ def textured_angles_2d(
     seed = as_seed(seed)
     angle = as_real(angle, "angle")
     rng = np.random.default_rng(seed)
-    theta = _mod_2pi(rng.random(n) * _TWO_PI)  # the same draws as random_angles_2d(n, seed)
+    theta = _mod_2pi(rng.random(n) * _TWO_PI)  # the same draws as random_angles_2d(n, seed=seed)
     perm = rng.permutation(n)
     k = _texture_count(n, f)
     s = math.radians(spread)

@@ -57,7 +57,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._validation import as_box, as_dim, as_int, as_real
+from ._validation import as_box, as_dim, as_int, as_real, as_seed
 from .errors import GenerationError
 from .periodic import min_image, wrap
 from . import _hardsphere_kernels as _k
@@ -567,13 +567,7 @@ def pack_spheres(
         if radius <= 0:
             raise ValueError(f"`radius` must be > 0; got {radius}.")
     g = _check_min_gap(min_gap)
-    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral):
-        raise TypeError(
-            f"`seed` must be an integer (explicit seeds only); got {type(seed).__name__} {seed!r}."
-        )
-    seed = int(seed)
-    if seed < 0:
-        raise ValueError(f"`seed` must be >= 0; got {seed}.")
+    seed = as_seed(seed)
     mc_sweeps = as_int(mc_sweeps, "mc_sweeps", minimum=0)
     max_relax_steps = as_int(max_relax_steps, "max_relax_steps", minimum=1)
 

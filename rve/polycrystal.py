@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import estimates, tensors
-from ._validation import as_real, as_real_array, readonly_copy
+from ._validation import as_real, as_real_array, as_seed, readonly_copy
 from .materials import Material, MaterialError, as_material
 from .orientations import (
     misorientation_statistics,
@@ -195,7 +195,7 @@ def _orientations(spec, n: int, dim: int, seed: int):
     if isinstance(spec, str):
         if spec != "random":
             raise ValueError(f"`orientations` must be 'random', a texture mapping or an array; got {spec!r}.")
-        ang = random_orientations(n, seed) if dim == 3 else random_angles_2d(n, seed)
+        ang = random_orientations(n, seed=seed) if dim == 3 else random_angles_2d(n, seed=seed)
         return ang, np.zeros(n, dtype=bool)
     if isinstance(spec, Mapping):
         unknown = sorted(set(spec) - set(TEXTURE_KEYS))
@@ -208,9 +208,9 @@ def _orientations(spec, n: int, dim: int, seed: int):
         try:
             if dim == 3:
                 o = spec.get("orientation", (0.0, 0.0, 0.0))
-                return textured_orientations(n, spec["fraction"], o, seed, return_mask=True, **kw)
+                return textured_orientations(n, spec["fraction"], o, seed=seed, return_mask=True, **kw)
             o = as_real(spec.get("orientation", 0.0), "orientation")
-            return textured_angles_2d(n, spec["fraction"], o, seed, return_mask=True, **kw)
+            return textured_angles_2d(n, spec["fraction"], o, seed=seed, return_mask=True, **kw)
         except (TypeError, ValueError) as exc:  # name the argument the texture came in
             raise type(exc)(f"`orientations` texture: {exc}") from None
     a = np.asarray(spec)
@@ -224,9 +224,9 @@ def _orientations(spec, n: int, dim: int, seed: int):
     return a.astype(float), np.zeros(n, dtype=bool)
 
 
-def polycrystal(n_grains: int, crystal, dim: int = 3, seed: int = 0, hard_core: float = 0.0,
+def polycrystal(n_grains: int, crystal, *, dim: int = 3, seed: int = 0, hard_core: float = 0.0,
                 orientations="random", box=1.0, plane: str = "strain", diameters=None,
-                laguerre: bool = False, *, points=None, resolution=None) -> Polycrystal:
+                laguerre: bool = False, points=None, resolution=None) -> Polycrystal:
     """A periodic Voronoi (or Laguerre) polycrystal of ``crystal`` with ``n_grains`` grains.
 
     Parameters
@@ -274,8 +274,7 @@ def polycrystal(n_grains: int, crystal, dim: int = 3, seed: int = 0, hard_core: 
         raise TypeError(f"`n_grains` must be a positive integer; got {type(n_grains).__name__} {n_grains!r}.")
     if not 1 <= n_grains <= MAX_GRAINS:
         raise ValueError(f"`n_grains` must be in 1..{MAX_GRAINS} (rve.polycrystal.MAX_GRAINS); got {n_grains!r}.")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise TypeError(f"`seed` must be a non-negative integer; got {seed!r}.")
+    seed = as_seed(seed)
     n = int(n_grains)
     mat = as_material(crystal, "crystal")
     if mat is None:

@@ -62,7 +62,7 @@ from types import MappingProxyType
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ._validation import as_box, as_dim, as_int, as_real, readonly_copy
+from ._validation import as_box, as_dim, as_int, as_real, as_seed, readonly_copy
 from .errors import GenerationError
 from .periodic import min_image, wrap
 from . import _hardsphere_kernels as _kern
@@ -526,7 +526,7 @@ def hard_core_seeds(
     dim = as_dim(dim)
     b = as_box(box, dim)
     phi = as_real(hard_core, "hard_core")
-    seed_ = as_int(seed, "seed", 0)
+    seed_ = as_seed(seed)
     sweeps = as_int(sweeps, "sweeps", 0)
     equilibration_sweeps = as_int(equilibration_sweeps, "equilibration_sweeps", 0)
     if phi < 0.0:

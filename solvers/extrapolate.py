@@ -1,6 +1,6 @@
 """Homogenize a scene at two resolutions and remove the first-order discretization error.
 
-``homogenize_extrapolated(scene, cells)`` builds the scene at ``cells`` and at a coarser
+``homogenize_extrapolated(scene, structure, cells)`` builds the scene at ``cells`` and at a coarser
 ``coarse`` (default ``cells // 2``: one eighth of the work in 3D), homogenizes both, and returns
 the first-order Richardson limit ``X_inf = X_f + (X_f - X_c) h_f / (h_c - h_f)`` of ``C``, ``K``
 and ``G`` (``solvers.convergence``) with ``|X_inf - X_f|``, the error estimate of the finer run.
@@ -65,7 +65,7 @@ class Extrapolation:
         return float(sum(self.times) / self.times[1])
 
 
-def homogenize_extrapolated(scene, cells: int = 32, *, coarse: int | None = None, structure: str = "bcc",
+def homogenize_extrapolated(scene, structure: str = "bcc", cells: int = 32, *, coarse: int | None = None,
                             discretize=None, **homogenize_kw) -> Extrapolation:
     """Homogenize ``scene`` at ``coarse`` and ``cells`` cells per edge and extrapolate (module docstring).
 
@@ -85,6 +85,10 @@ def homogenize_extrapolated(scene, cells: int = 32, *, coarse: int | None = None
     """
     import lattice
 
+    if not isinstance(structure, str):
+        raise TypeError(f"`structure` must be a lattice name ('sc', 'bcc', 'fcc', 'hex', 'square'); got "
+                        f"{type(structure).__name__} {structure!r}. The order is (scene, structure, cells), as "
+                        "lattice.discretize; pass `cells=` by name.")
     for name, value in (("cells", cells), ("coarse", coarse)):
         if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))):
             raise TypeError(f"`{name}` must be an integer; got {type(value).__name__} {value!r}.")

@@ -98,7 +98,7 @@ def test_radius_instead_of_count():
         (dict(volume_fraction=0.3, n=5, inclusion_phase=[0, 1, 0, 0, 0]), CompositeError, "must index"),
         (dict(volume_fraction=0.3, n=5, inclusion_phase=[0, 0]), CompositeError, r"shape \(5,\)"),
         (dict(volume_fraction=0.3, n=5, inclusion_phase=[0.0] * 5), TypeError, "integer indices"),
-        (dict(volume_fraction=0.3, n=5, seed=1.5), TypeError, "`seed` must be an integer"),
+        (dict(volume_fraction=0.3, n=5, seed=1.5), TypeError, "`seed` must be a non-negative integer"),
         (dict(volume_fraction=0.3, n=5, matrix=None), CompositeError, "void matrix"),
         (dict(volume_fraction=0.3, n=5, inclusion="glass"), TypeError, "`inclusion` must be a material"),
         (dict(volume_fraction=0.3, n=5, dim=4), ValueError, "`dim` must be 2 or 3"),

@@ -227,7 +227,7 @@ def test_unreachable_target_refused_up_front():
         (dict(volume_fraction=0.3, radius=0.1, polydispersity=[1.0, 2.0]), ValueError, "`radius` must be"),
         (dict(volume_fraction=0.3, polydispersity=[1.0, -2.0]), ValueError, "finite and > 0"),
         (dict(volume_fraction=0.3, n=10, seed=None), TypeError, "explicit seeds"),
-        (dict(volume_fraction=0.3, n=10, seed=-1), ValueError, "`seed` must be >= 0"),
+        (dict(volume_fraction=0.3, n=10, seed=-1), ValueError, "`seed` must be a non-negative integer"),
         (dict(volume_fraction=0.3, n=10, mc_sweeps=-1), ValueError, "`mc_sweeps` must be >= 0"),
     ],
 )

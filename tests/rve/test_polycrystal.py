@@ -95,7 +95,7 @@ def test_explicit_points_and_coinciding_seeds():
         ({"orientations": {"fraction": 0.5, "angle": 1.0}}, ValueError, "texture specification"),
         ({"orientations": np.zeros((3, 3))}, ValueError, "shape"),
         ({"dim": 4}, ValueError, "dim"),
-        ({"seed": -1}, TypeError, "seed"),
+        ({"seed": -1}, ValueError, "seed"),
     ],
 )
 def test_bad_inputs(kwargs, exc, match):

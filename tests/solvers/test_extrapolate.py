@@ -23,7 +23,7 @@ def test_the_limit_is_the_richardson_limit_of_the_two_runs():
     scene = _scene()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        x = solvers.homogenize_extrapolated(scene, 8, coarse=6, discretize=GLOBAL, method="cg", rtol=1e-10)
+        x = solvers.homogenize_extrapolated(scene, cells=8, coarse=6, discretize=GLOBAL, method="cg", rtol=1e-10)
         runs = [solvers.homogenize(lattice.discretize(scene, "bcc", c, **GLOBAL), method="cg", rtol=1e-10)
                 for c in (6, 8)]
     # the lattice's own values are extrapolated, not the boundary-corrected ones
@@ -44,7 +44,7 @@ def test_extrapolated_g_is_closer_to_the_continuum_than_either_run():
     scene = _scene()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        x = solvers.homogenize_extrapolated(scene, 16, discretize=GLOBAL, rtol=1e-8)
+        x = solvers.homogenize_extrapolated(scene, cells=16, discretize=GLOBAL, rtol=1e-8)
     G48, G64 = (solvers.spectral_homogenize_scene(scene, n, rtol=1e-8).G for n in (48, 64))
     Gc = solvers.richardson(G48, G64, 48, 64)[0]
     e_fine, e_lim, e_corr = x.fine.info["G_lattice"] / Gc - 1, x.G / Gc - 1, x.fine.G / Gc - 1
@@ -56,13 +56,13 @@ def test_extrapolated_g_is_closer_to_the_continuum_than_either_run():
 def test_bad_resolutions_are_refused_before_any_work():
     scene = _scene()
     with pytest.raises(InputError, match="coarse < cells"):
-        solvers.homogenize_extrapolated(scene, 8, coarse=8)
+        solvers.homogenize_extrapolated(scene, cells=8, coarse=8)
     with pytest.raises(InputError, match="coarse < cells"):
-        solvers.homogenize_extrapolated(scene, 3)
+        solvers.homogenize_extrapolated(scene, cells=3)
     with pytest.raises(TypeError, match="integer"):
-        solvers.homogenize_extrapolated(scene, 16, coarse=8.0)
+        solvers.homogenize_extrapolated(scene, cells=16, coarse=8.0)
     with pytest.raises(InputError, match="must not hold 'cells'"):
-        solvers.homogenize_extrapolated(scene, 16, discretize={"cells": 8})
+        solvers.homogenize_extrapolated(scene, cells=16, discretize={"cells": 8})
 
 
 def test_cli_extrapolate_writes_the_limit_and_refuses_what_does_not_fit(tmp_path, capsys):
