@@ -86,6 +86,8 @@ class Homogenization:
         ``only="KG"``), ``K_lattice`` and ``G_lattice`` (the moduli without it)
     C_lattice : C without the boundary correction (equal to C for models without
         ``boundary_lines``; None for ``only="KG"``)
+    K_lattice, G_lattice : K and G without the boundary correction (equal to K, G for models
+        without ``boundary_lines``)
     """
 
     C: np.ndarray | None
@@ -100,6 +102,13 @@ class Homogenization:
     solve_info: SolveInfo
     info: dict = field(default_factory=dict)
     C_lattice: np.ndarray | None = None
+    K_lattice: float | None = None
+    G_lattice: float | None = None
+
+    def __post_init__(self) -> None:
+        for name, value in (("K_lattice", self.K), ("G_lattice", self.G)):
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, float(self.info.get(name, value)))
 
     def to_record(self) -> dict:
         """The one flat record of this result (SI units in the key names; what the command line,
