@@ -13,6 +13,7 @@ from . import fracture, loading
 from .fracture import FractureResult, FractureSettings, FractureState
 from .loading import LoadPath, shear, strain_path, stress_path, uniaxial_strain, uniaxial_stress
 from .implicit import METHODS, PRECONDITIONERS, SolveInfo, solve
+from .options import HomogenizeOptions, SolveOptions
 from .operators import StiffnessOperator, assemble_stiffness
 from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPreconditioner
 from .spectral import (SPECTRAL_DISCRETIZATIONS, SpectralHomogenization, spectral_homogenize,
@@ -23,7 +24,7 @@ __all__ = [
     "verlet", "kinetic_damping", "adaptive_relaxation", "relax", "particle_masses", "stable_time_step",
     "ExplicitState", "RelaxInfo",
     "ConvergenceError", "SolverInputError", "homogenize", "Homogenization", "BOUNDARY_CONDITIONS",
-    "isotropic_part", "young_poisson", "solve", "SolveInfo", "METHODS", "PRECONDITIONERS",
+    "isotropic_part", "young_poisson", "solve", "SolveInfo", "SolveOptions", "HomogenizeOptions", "METHODS", "PRECONDITIONERS",
     "GrainAMGPreconditioner", "auxiliary_matrix", "StiffnessOperator", "assemble_stiffness", "FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner",
     "fracture", "loading", "FractureResult", "FractureSettings", "FractureState", "LoadPath", "uniaxial_stress",
     "uniaxial_strain", "shear", "strain_path", "stress_path",

@@ -53,10 +53,13 @@ from rve.tensors import bulk_shear_from_stiffness, young_poisson_from_bulk_shear
 from . import constraints
 from .constraints import BOUNDARY_CONDITIONS
 from .errors import SolverInputError
-from .implicit import SolveInfo, _check_options, solve
+from .implicit import SolveInfo, solve
+from .options import HomogenizeOptions, _check_options
 
 __all__ = ["Homogenization", "homogenize", "BOUNDARY_CONDITIONS", "isotropic_part", "young_poisson"]
 
+
+_D = HomogenizeOptions()  # the defaults of homogenize's keywords
 
 # One implementation of each formula lives in rve.tensors; the solver names stay importable here.
 isotropic_part = bulk_shear_from_stiffness  # Voigt isotropic projection (K, G); 2D: area moduli
@@ -264,13 +267,14 @@ def _moduli_full(model, ev, dl, energies, Q, strain, Ve2):
     return C, C_vir, C_lat, K, G, info
 
 
-def homogenize(model: ParticleModel, bc: str = "periodic", only: str | None = None, *, method: str = "auto",
-               preconditioner: str = "auto", rtol: float = 1e-6, maxiter: int | None = None,
-               strain: float = 1e-3, progress: bool = False, bonds: BondState | None = None,
-               boundary_correction: bool = True) -> Homogenization:
+def homogenize(model: ParticleModel, bc: str = _D.bc, only: str | None = _D.only, *, method: str = _D.method,
+               preconditioner: str = _D.preconditioner, rtol: float = _D.rtol, maxiter: int | None = _D.maxiter,
+               strain: float = _D.strain, progress: bool = False, bonds: BondState | None = None,
+               boundary_correction: bool = _D.boundary_correction) -> Homogenization:
     """Effective elastic properties of ``model`` (see the module docstring for the method).
 
-    Load cases -> constraints (``solvers.constraints``) -> one batched solve -> C from the
+    The defaults are ``solvers.HomogenizeOptions()``'s; ``homogenize(model, **options.kwargs())``
+    runs an options object. Load cases -> constraints (``solvers.constraints``) -> one batched solve -> C from the
     energies -> boundary correction -> bound check.
 
     Parameters

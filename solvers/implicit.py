@@ -34,12 +34,11 @@ from .constraints import as_fixed
 from .errors import ConvergenceError, SolverInputError
 from .krylov import pcg
 from .operators import StiffnessOperator, assemble_stiffness
+from .options import METHODS, PRECONDITIONERS, SolveOptions, _check_options
 from .preconditioners import build_preconditioner
 
 __all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF"]
 
-METHODS = ("auto", "direct", "cg")
-PRECONDITIONERS = ("auto", "fft", "grain-amg", "amg", "jacobi", "none")
 #: 'auto' uses the sparse direct solver up to this many free DOFs (per dimension), CG above.
 #: Measured (30-sphere composite on bcc, full C, load about 10, BENCHMARKS.md "Direct or CG"): 3D
 #: 1,296 DOF direct 0.62 s / CG 0.41 s, 3,072 DOF 2.9 s / 0.8 s, 6,000 DOF 16 s / 7.9 s (the
@@ -113,31 +112,6 @@ DIRECT_RTOL = 1e-9
 _REFINE_STEPS = 8
 
 
-def _check_options(method, preconditioner, rtol, atol, f_scale, maxiter):
-    if method not in METHODS:
-        raise SolverInputError(f"`method` must be one of {', '.join(map(repr, METHODS))}; got {method!r}.")
-    if not callable(preconditioner) and preconditioner not in PRECONDITIONERS:
-        raise SolverInputError(
-            f"`preconditioner` must be one of {', '.join(map(repr, PRECONDITIONERS))} or a callable; "
-            f"got {preconditioner!r}."
-        )
-    for name, v in (("rtol", rtol), ("atol", atol), ("f_scale", f_scale)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v < 0:
-            raise SolverInputError(f"`{name}` must be a finite number >= 0; got {v!r}.")
-    if rtol >= 1:
-        raise SolverInputError(f"`rtol` must be < 1 (a relative residual reduction); got {rtol!r}. Typical: 1e-6 to 1e-10.")
-    if not (rtol > 0 or atol > 0):
-        raise SolverInputError(f"`rtol` or `atol` must be > 0; got rtol={rtol}, atol={atol}.")
-    if maxiter is not None and (isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1):
-        raise SolverInputError(f"`maxiter` must be None or an integer >= 1; got {maxiter!r}.")
-    cg_only = [name for name, given in (("preconditioner", callable(preconditioner) or preconditioner != "auto"),
-                                        ("maxiter", maxiter is not None)) if given]
-    if method == "direct" and cg_only:
-        raise SolverInputError(f"{' and '.join(f'`{c}`' for c in cg_only)} apply only to method='cg'; "
-                               "drop them or use method='cg' (or 'auto', which then picks CG).")
-    return cg_only
-
-
 def _refine(lu, Kff, rhs, tol):
     """Solve with the factor ``lu`` and refine against the exact ``Kff``; returns (x, r, ||r||, steps)."""
     with np.errstate(over="ignore", invalid="ignore"):
@@ -188,9 +162,12 @@ def _solve_direct(model, F, free_dofs, bonds, f_scale, t0):
     return U.reshape(nr, n, d), info
 
 
-def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = None, method: str = "auto",
-          preconditioner="auto", rtol: float = 1e-8, atol: float = 0.0, f_scale: float = 0.0,
-          maxiter: int | None = None, evaluator: Evaluator | None = None, check: bool = True,
+_S = SolveOptions()  # the defaults of solve's keywords
+
+
+def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = None, method: str = _S.method,
+          preconditioner=_S.preconditioner, rtol: float = _S.rtol, atol: float = 0.0, f_scale: float = 0.0,
+          maxiter: int | None = _S.maxiter, evaluator: Evaluator | None = None, check: bool = True,
           progress: bool = False, x0: np.ndarray | None = None,
           bonds: BondState | None = None) -> tuple[np.ndarray, SolveInfo]:
     """Solve ``K U = F`` for a batch ``F`` (nr, n, d) with ``U = 0`` on ``fixed`` particles.

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from rve.errors import InputError
 
 from .._validation import as_choice, as_count, as_real_in
-from ..implicit import METHODS, PRECONDITIONERS
+from ..options import METHODS, PRECONDITIONERS
 
 __all__ = ["FractureSettings", "STATUSES", "RHS_MODES"]
 
