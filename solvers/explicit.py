@@ -80,19 +80,10 @@ RELAX_METHODS = ("adaptive", "kinetic")
 #: :func:`relax` stops as unstable when the kinetic energy exceeds this multiple of the initial strain energy.
 _BLOWUP = 1e6
 #: ``threads='auto'`` runs the force kernels on one thread up to this many DOFs (``model.n_dof``), the
-#: threshold of ``solvers.fracture``. Measured (benchmarks/bench_explicit_threads.py, Verlet step, 2 busy
-#: cores, load 3): two threads lost at every size, by 8-100x in the mean below 3,000 DOF (48 DOF: 0.33 ms
-#: against 28 ms per step), 4x at 24,576 DOF and 1.8x at 82,944 (best of 5: 1.3-2.9x up to 262,144
-#: DOF). The threshold is therefore a choice, not a crossover: above 20,000 DOF a step takes over 10 ms
-#: on one thread, enough work for two threads to pay on idle cores (which this machine never had), so
-#: 'auto' leaves numba's setting there.
+#: threshold of ``solvers.fracture`` (a choice, measured in docs/design/solvers.md).
 SERIAL_MAX_DOF = 20_000
-#: :func:`relax` with method='kinetic' steps at this fraction of :func:`stable_time_step` by default.
-#: Measured (steps to rtol 1e-8, composites of 128-384 DOF, fraction 0.9 / 0.8 / 0.7 / 0.6 / 0.5 / 0.4):
-#: hex 8 cells none in 20,000 / 4767 / 605 / 572 / 693 / 861, hex 12 none / 5713 / 658 / 846 / 1091 / 1206,
-#: square 8: 3962 / 2070 / 1381 / 536 / 557 / 659, bcc 4: 1727 / 554 / 555 / 653 / 731 / 876, fcc 3 none /
-#: 2813 / 517 / 568 / 621 / 736. Near the limit the stiffest modes ring with a period of a few steps, the
-#: kinetic energy then falls every other step and the resets stall the slow modes.
+#: :func:`relax` with method='kinetic' steps at this fraction of :func:`stable_time_step` by default
+#: (the fewest steps over the fractions measured in docs/design/solvers.md).
 KINETIC_DT_FACTOR = 0.5
 
 

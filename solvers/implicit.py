@@ -39,11 +39,8 @@ from .preconditioners import build_preconditioner
 
 __all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF"]
 
-#: 'auto' uses the sparse direct solver up to this many free DOFs (per dimension), CG above.
-#: Measured (30-sphere composite on bcc, full C, load about 10, BENCHMARKS.md "Direct or CG"): 3D
-#: 1,296 DOF direct 0.62 s / CG 0.41 s, 3,072 DOF 2.9 s / 0.8 s, 6,000 DOF 16 s / 7.9 s (the
-#: volumetric term couples neighbours of neighbours: about 270 nonzeros per row and heavy fill);
-#: 2D hex 2,304 DOF 0.25 / 0.15 s, 5,376 DOF 0.8 / 0.24 s, 9,472 DOF 1.6 / 4.6 s.
+#: 'auto' uses the sparse direct solver up to this many free DOFs (per dimension), CG above
+#: (docs/design/solvers.md, "Direct or CG").
 DIRECT_MAX_DOF = {2: 6_000, 3: 1_000}
 
 
@@ -92,9 +89,8 @@ INDEFINITE_CURVATURE = -1e-8
 def auto_preconditioner(model: ParticleModel) -> str:
     """'fft' for a void-free model on one global lattice with spring contrast <= 50, else 'grain-amg'.
 
-    Measured on the 30-sphere composite at 16 cells (bcc): contrast 6.4 -> FFT 43 iterations
-    (AMG 11, but a slower setup); stiff inclusions at contrast 1e3 -> FFT 461 / AMG 159;
-    soft inclusions at 1e-3 -> FFT 783 / AMG 45; voids -> FFT 112 / AMG 16.
+    The FFT reference medium loses against AMG as the contrast grows and with voids
+    (docs/design/solvers.md, "Preconditioner choice").
     """
     if not (model.on_lattice and model.reference is not None):
         return "grain-amg"

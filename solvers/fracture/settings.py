@@ -13,12 +13,8 @@ __all__ = ["FractureSettings", "STATUSES", "RHS_MODES"]
 
 #: Coarsest-level size (block rows) of the grain-AMG hierarchy built by the driver.
 AMG_MAX_COARSE = 64
-#: Smoother of the grain-AMG V-cycle in the driver. Measured on the 30-sphere composite (bcc,
-#: warm-started path solves, one thread, load 4-5, benchmarks/results/strength_perf.md): 16 cells
-#: 19.1 iterations and 0.66 s per solve with 'chebyshev' (degree 2, matrix-vector products only)
-#: against 24.9 and 1.21 s with 'gauss_seidel_fb' (the solvers' default) and 19.1 and 1.41 s with
-#: the symmetric 'gauss_seidel'; 24 cells 20.6 against 28.2 iterations. A hierarchy with a zero
-#: diagonal entry on some level (heavy damage) has no Chebyshev smoother: it gets 'gauss_seidel_fb'.
+#: Smoother of the grain-AMG V-cycle in the driver (the fastest per solve, docs/design/solvers.md); a
+#: hierarchy with a zero diagonal on some level (heavy damage) gets 'gauss_seidel_fb'.
 AMG_SMOOTHER = "chebyshev"
 
 #: Below this many DOFs ``threads='auto'`` runs the kernels on one thread.
@@ -54,19 +50,14 @@ class FractureSettings:
     Attributes
     ----------
     method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver for 2D models up to
-        ``DIRECT_MAX_DOF`` DOFs and PCG otherwise (measured per solve, 1 thread, load 7: 2D 1,344 /
-        3,680 DOF direct 0.10 / 0.32 s, PCG 0.09 / 0.31 s; 3D 384 / 1,296 DOF direct 0.09 / 0.42 s,
-        PCG 0.04 / 0.06 s: a VCPM row has ~270 nonzeros in 3D, so SuperLU fills in fast).
+        ``DIRECT_MAX_DOF`` DOFs and PCG otherwise (docs/design/solvers.md).
     preconditioner : for CG: 'auto' (= 'grain-amg') or a name of ``solvers.PRECONDITIONERS``
         (checked: a misspelt name is refused with the closest valid one; it is refused with
-        ``method='direct'``, and at :func:`init` when 'auto' picks the direct solver).
-        Measured on the 30-sphere composite, bcc, 10 cells, 83 warm-started solves: grain-AMG 20.9
-        iterations per solve at rtol 1e-10 (15.5 at 1e-8), FFT 102 (70); grain-AMG is about twice as
-        fast per solve despite its dearer cycle, and damage does not erode it (no rebuild needed).
+        ``method='direct'``, and at :func:`init` when 'auto' picks the direct solver). Grain AMG is
+        about twice as fast per solve as FFT and damage does not erode it (docs/design/solvers.md).
     rtol : CG tolerance relative to ``max(||f||, f_scale)`` (absolute for the run, see above). The
-        default 1e-10 keeps the error of the bond ratios (measured: 3e-4 at rtol 1e-6, 2e-6 at 1e-8,
-        ~2e-8 at 1e-10 after 10 events) well below ``tie_tol``, so that the break sequence does not
-        depend on the solver.
+        default 1e-10 keeps the error of the bond ratios (about 2e-8, docs/design/solvers.md) well
+        below ``tie_tol``, so that the break sequence does not depend on the solver.
     tie_tol : bonds within this relative distance of the critical ratio break together.
     stop_ratio : complete failure when the relaxed stress falls below ``stop_ratio`` times the peak.
     max_events, max_load : user limits (None: no limit).
