@@ -177,12 +177,18 @@ class TensileStrength:
     direction : loading direction in the phase's material (crystal) frame; default the first axis.
     measure : 'stretch' (calibrate a critical bond strain) or 'force' (a critical bond force).
     ratios : optional relative thresholds of the direction groups (default all equal).
+    calibrate : 'first' (default): the perfect lattice's first bond breaks at ``sigma_t``; 'peak':
+        the peak stress of the perfect lattice under this uniaxial stress, to complete failure
+        (:func:`perfect_lattice_strength`), is ``sigma_t``. They differ because a lattice whose
+        most loaded direction group has broken may carry more load on its other groups (a block
+        calibrated to its first break peaks 1.6 times higher along [100] on sc and fcc).
     """
 
     sigma_t: float
     direction: tuple | None = None
     measure: str = "stretch"
     ratios: tuple | None = None
+    calibrate: str = "first"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "sigma_t", _positive_values("sigma_t", self.sigma_t))
@@ -202,6 +208,13 @@ class TensileStrength:
             object.__setattr__(self, "direction", tuple(float(x) for x in d / norm))
         if self.ratios is not None:
             object.__setattr__(self, "ratios", _positive_values("ratios", self.ratios))
+        if not isinstance(self.calibrate, str) or self.calibrate not in CALIBRATIONS:
+            raise InputError(f"`calibrate` must be one of {', '.join(map(repr, CALIBRATIONS))} (the stress of the "
+                             f"perfect lattice's first break or its peak); got {self.calibrate!r}.")
+
+
+#: ``TensileStrength.calibrate`` choices.
+CALIBRATIONS = ("first", "peak")
 
 
 #: Smallest Weibull modulus. The factors ``(-ln U)^(1/m) / Gamma(1 + 1/m)`` span ``(2^-53)^(1/m)`` to
@@ -427,9 +440,99 @@ def calibrate_threshold(strength: TensileStrength, material, structure: str, *, 
         raise InputError(f"a uniaxial stress along {n.tolist()} puts no bond of the {st.name} lattice in tension "
                          f"({strength.measure}); give another `direction`.")
     values = r * top
+    if strength.calibrate == "peak":
+        first, peak = _perfect_curve(params, n, values, strength.measure)
+        values = values * (first / peak)
     if strength.measure == "stretch":
         return CriticalStretch(float(values[0]) if np.all(values == values[0]) else tuple(values))
     return CriticalForce(float(values[0]) if np.all(values == values[0]) else tuple(values))
+
+
+def perfect_lattice_strength(strength: TensileStrength, material, structure: str, *, shells: int | None = None,
+                             spacing: float = 1.0, plane: str = "strain", thickness: float = 1.0) -> tuple:
+    """``(first_break, peak)`` path stress [Pa] of the perfect lattice with the thresholds of
+    ``calibrate_threshold(strength, ...)`` under uniaxial stress along ``strength.direction``.
+
+    The perfect lattice is a Bravais lattice whose bonds break by whole direction groups (they tie),
+    so every state of the run is affine: the event sequence of ``solvers.fracture`` reduces to the
+    secant stiffness of the intact groups, without a solve (:func:`_perfect_curve`; tested against
+    the fracture solver on a periodic block).
+    """
+    crit = calibrate_threshold(strength, material, structure, shells=shells, spacing=spacing, plane=plane,
+                               thickness=thickness)
+    params = calibrate(material, structure, shells=shells, spacing=spacing, plane=plane, thickness=thickness)
+    st = params.structure
+    n = np.zeros(st.dim)
+    n[0] = 1.0
+    if strength.direction is not None:
+        n = np.asarray(strength.direction, float)
+    values = np.broadcast_to(np.asarray(crit.alpha if strength.measure == "stretch" else crit.force, float),
+                             (st.n_groups,))
+    return _perfect_curve(params, n, values, strength.measure)
+
+
+#: Bonds within this relative distance of the critical ratio break together (``FractureSettings.tie_tol``).
+_TIE_TOL = 1e-6
+#: Complete failure below this fraction of the peak (``FractureSettings.stop_ratio``).
+_STOP_RATIO = 0.01
+
+
+def _perfect_curve(params, n: np.ndarray, values: np.ndarray, measure: str) -> tuple[float, float]:
+    """(first-break, peak) uniaxial stress along ``n`` of the perfect lattice of ``params`` with the
+    per-group thresholds ``values``: the events of ``solvers.fracture`` on affine states."""
+    from .build import perfect_lattice  # the model of the perfect lattice (build imports this module's users)
+    from .energy import Evaluator, voigt_size
+    from .state import BondState
+
+    st = params.structure
+    model = perfect_lattice(params, np.full(st.dim, 3, dtype=np.int64))
+    t = values[model.group]
+    length = np.linalg.norm(model.vectors, axis=1)
+    N = _stress_voigt(n)
+    intact = np.ones(model.n_bonds, dtype=bool)
+    first, peak = None, 0.0
+    while True:
+        resp = _affine_response(Evaluator, BondState, voigt_size, model, intact, N, measure, length)
+        if resp is None:
+            return first, peak
+        mu, s_hat = resp
+        live = intact & (mu > 1e-9 * np.abs(mu[intact]).max())
+        r = np.where(live, mu / t, 0.0)
+        if not r.max() > 0:
+            return first, peak
+        lam = 1.0 / float(r.max())
+        first = lam * s_hat if first is None else first
+        peak = max(peak, lam * s_hat)
+        over = r >= (1.0 - _TIE_TOL) * r.max()
+        while over.any():  # the avalanche at the critical axial strain
+            intact &= ~over
+            resp = _affine_response(Evaluator, BondState, voigt_size, model, intact, N, measure, length)
+            if resp is None or lam * resp[1] <= _STOP_RATIO * peak:
+                return first, peak
+            over = intact & (resp[0] > 0) & (lam * resp[0] >= (1.0 - _TIE_TOL) * t)
+
+
+def _affine_response(Evaluator, BondState, voigt_size, model, intact, N, measure, length):
+    """(bond measures, path stress) per unit axial strain of the uniaxial-stress path on the affine
+    state of the intact bonds, or None when they cannot carry it (singular secant stiffness)."""
+    ev = Evaluator(model, BondState(intact))
+    nv = voigt_size(model.dim)
+    dl = ev.half_elongations(np.zeros((nv, model.n_particles, model.dim)), np.eye(nv))
+    g = ev.bond_gradient(dl)
+    dl[:, ~intact] = 0.0
+    g[:, ~intact] = 0.0
+    X = dl @ g.T / model.volume
+    C = 0.5 * (X + X.T)
+    Q = np.linalg.svd(N[None, :])[2][1:]  # stresses orthogonal to n (x) n vanish
+    M = np.vstack([N[None, :], Q @ C])
+    sv = np.linalg.svd(M, compute_uv=False)
+    if not sv.min() > 1e-12 * sv.max():
+        return None
+    rhs = np.zeros(nv)
+    rhs[0] = 1.0
+    e_hat = np.linalg.solve(M, rhs)  # unit axial strain n.e.n
+    dl_p, g_p = e_hat @ dl, e_hat @ g
+    return bond_measure(measure, dl_p, g_p, length), float(e_hat @ (C @ e_hat))
 
 
 def _n_phases(model: ParticleModel) -> int:
@@ -535,7 +638,11 @@ def _global_grain_threshold(c: TensileStrength, g: int, scene, model: ParticleMo
         if not top > 0:
             raise InputError(f"a uniaxial stress along the crystal direction {n.tolist()} puts no bond of grain {g} in "
                              "tension; give another `direction`.")
-        cache[key] = np.full(st.n_groups, top)
+        values = np.full(st.n_groups, top)
+        if c.calibrate == "peak":
+            first, peak = _perfect_curve(params, R @ n, values, c.measure)
+            values = values * (first / peak)
+        cache[key] = values
     return cache[key]
 
 

@@ -29,6 +29,9 @@ class FractureResult:
     events : pandas DataFrame, one row per event (the raw records).
     broken : pandas DataFrame, one row per broken bond: bond, event, kind, i, j, phase_i, phase_j.
     strength : peak path stress [Pa]; strain_at_peak : the path strain there.
+    first_break : path stress [Pa] at which the first bond broke (the critical stress of event 1;
+        ``TensileStrength(calibrate='first')`` sets it on the perfect lattice, ``'peak'`` sets
+        ``strength``).
     initial_stiffness : slope ``e_hat . C e_hat`` of the intact RVE along the path [Pa].
     dissipated_energy : [J]; damage : (n,) fraction of each particle's bonds that broke.
     status : why the run stopped (``STATUSES``), with ``status_text``.
@@ -45,6 +48,7 @@ class FractureResult:
     damage: np.ndarray
     status: str
     info: dict = field(default_factory=dict)
+    first_break: float = float("nan")
 
     @property
     def status_text(self) -> str:
@@ -58,11 +62,10 @@ class FractureResult:
         The curve stays in :attr:`curve`."""
         i = self.info
         kinds = self.broken["kind"].value_counts() if len(self.broken) else {}
-        crit = self.curve[self.curve.stage == "critical"]
         volume = float(i.get("volume", 1.0))
         return {
             "strength_Pa": float(self.strength), "strain_at_peak": float(self.strain_at_peak),
-            "first_break_Pa": float(crit.stress.iloc[0]) if len(crit) else float("nan"),
+            "first_break_Pa": float(self.first_break),
             "initial_stiffness_Pa": float(self.initial_stiffness), "dissipated_energy_J": float(self.dissipated_energy),
             "dissipated_energy_J_m3": float(self.dissipated_energy) / volume,
             "broken": int(len(self.broken)), **{f"broken_{k.replace(' ', '_')}": int(kinds.get(k, 0))
@@ -81,6 +84,7 @@ class FractureResult:
         return "\n".join([
             f"path: {i.get('path', '')}",
             f"strength (peak stress) = {self.strength / 1e6:.4f} MPa at strain {self.strain_at_peak:.6g}",
+            f"first break at stress = {self.first_break / 1e6:.4f} MPa",
             f"initial stiffness along the path = {self.initial_stiffness / 1e9:.4f} GPa",
             f"dissipated energy = {self.dissipated_energy:.6g} J ({self.dissipated_energy / i.get('volume', 1.0):.6g} J/m^3)",
             f"broken bonds: {len(self.broken)} of {i.get('bonds', 0)} ({ktxt}); floating particles: {i.get('n_floating', 0)}",
@@ -141,8 +145,10 @@ def result(state: FractureState) -> FractureResult:
         "particles": model.n_particles, "n_floating": int(np.count_nonzero(state.floating)), "volume": model.volume,
         "rtol": pb.settings.rtol, "tie_tol": pb.settings.tie_tol, "stop_ratio": pb.settings.stop_ratio,
     }
+    first = float(crit.stress.values[0]) if len(crit) else float("nan")
     return FractureResult(curve, events, broken, peak, at, state.initial_stiffness,
-                          float(state.rows[-1]["dissipated_total"]) if state.rows else 0.0, damage, state.status, info)
+                          float(state.rows[-1]["dissipated_total"]) if state.rows else 0.0, damage, state.status, info,
+                          first)
 
 
 # -- checkpoints -----------------------------------------------------------------------------------------
