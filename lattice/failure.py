@@ -448,27 +448,33 @@ def calibrate_threshold(strength: TensileStrength, material, structure: str, *, 
     return CriticalForce(float(values[0]) if np.all(values == values[0]) else tuple(values))
 
 
-def perfect_lattice_strength(strength: TensileStrength, material, structure: str, *, shells: int | None = None,
+def perfect_lattice_strength(criterion, material, structure: str, *, direction=None, shells: int | None = None,
                              spacing: float = 1.0, plane: str = "strain", thickness: float = 1.0) -> tuple:
-    """``(first_break, peak)`` path stress [Pa] of the perfect lattice with the thresholds of
-    ``calibrate_threshold(strength, ...)`` under uniaxial stress along ``strength.direction``.
+    """``(first_break, peak)`` uniaxial stress [Pa] of the perfect lattice of ``material`` along ``direction``.
 
-    The perfect lattice is a Bravais lattice whose bonds break by whole direction groups (they tie),
-    so every state of the run is affine: the event sequence of ``solvers.fracture`` reduces to the
-    secant stiffness of the intact groups, without a solve (:func:`_perfect_curve`; tested against
-    the fracture solver on a periodic block).
+    ``criterion`` is a :class:`CriticalStretch` / :class:`CriticalForce` (its thresholds as given) or
+    a :class:`TensileStrength` (calibrated by :func:`calibrate_threshold`); ``direction`` (material
+    frame) defaults to the TensileStrength's direction, else the first axis. The perfect lattice is a
+    Bravais lattice whose bonds break by whole direction groups (they tie), so every state of the run
+    is affine: the event sequence of ``solvers.fracture`` reduces to the secant stiffness of the
+    intact groups, without a solve (:func:`_perfect_curve`; tested against the fracture solver on a
+    periodic block).
     """
-    crit = calibrate_threshold(strength, material, structure, shells=shells, spacing=spacing, plane=plane,
-                               thickness=thickness)
-    params = calibrate(material, structure, shells=shells, spacing=spacing, plane=plane, thickness=thickness)
+    kw = dict(shells=shells, spacing=spacing, plane=plane, thickness=thickness)
+    params = calibrate(material, structure, **kw)
     st = params.structure
-    n = np.zeros(st.dim)
-    n[0] = 1.0
-    if strength.direction is not None:
-        n = np.asarray(strength.direction, float)
-    values = np.broadcast_to(np.asarray(crit.alpha if strength.measure == "stretch" else crit.force, float),
-                             (st.n_groups,))
-    return _perfect_curve(params, n, values, strength.measure)
+    if isinstance(criterion, TensileStrength):
+        if direction is None:
+            direction = criterion.direction
+        criterion = calibrate_threshold(criterion, material, structure, **kw)
+    if not isinstance(criterion, (CriticalStretch, CriticalForce)):
+        raise TypeError(f"`criterion` must be a CriticalStretch, CriticalForce or TensileStrength; got "
+                        f"{type(criterion).__name__}.")
+    n = np.eye(st.dim)[0] if direction is None else as_real_array(direction, "direction")
+    if n.shape != (st.dim,) or not np.any(n):
+        raise InputError(f"`direction` must be a nonzero {st.dim}-vector; got {direction!r}.")
+    measure = "stretch" if isinstance(criterion, CriticalStretch) else "force"
+    return _perfect_curve(params, n / np.linalg.norm(n), criterion.values(st), measure)
 
 
 #: Bonds within this relative distance of the critical ratio break together (``FractureSettings.tie_tol``).
