@@ -76,10 +76,12 @@ from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
 from .graph import assemble, remove_floating
 from .memory import check_memory, estimate_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BoundaryLines, LatticeEmbedding, ParticleModel
-from .options import check_dimension, resolve_cells
-from .report import BuildReport, GrainBoundaryReport
+from .options import GrainBoundaries, check_dimension, resolve_cells
+from .report import GlobalGrainsReport
+from .steps import (PhaseParameters, boundary_particles, bulk_parameters, check_grains, check_relaxation, grain_sizes,
+                    lattice_graph, report_counts)
 
-__all__ = ["discretize_global_grains", "grain_direction_springs"]
+__all__ = ["build_global_grains", "grain_direction_springs", "BOUNDARY_SAMPLES"]
 
 
 def grain_direction_springs(scene, st, spacing: float, check_stability: bool = True) -> tuple:
@@ -184,53 +186,31 @@ def _plan(scene, structure, shells, cells):
     return st, ncell, a, grid
 
 
-def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
-                             boundaries=None, max_memory: float | None = None,
-                             check_stability: bool = True) -> ParticleModel:
-    """Particle model of a 3D polycrystal on one global lattice (module docstring).
+def build_global_grains(scene, structure, cells, shells, opts: GrainBoundaries, max_memory,
+                        check_stability) -> ParticleModel:
+    """Builder of a 3D polycrystal on one global lattice (the steps of the module docstring).
 
-    Usually called through ``lattice.discretize(poly, "bcc", cells, boundaries={"lattice": "global"})``;
-    ``shells`` defaults to 4 for bcc and 3 for fcc. Returns an on-lattice model (``embedding``
-    set, so the FFT preconditioner and the direct solver apply) whose ``phase`` is the grain of
-    each particle; ``report.grain_boundaries`` has ``method='global lattice'``.
-
-    Raises
-    ------
-    InputError
-        A 2D scene, a structure or shell count whose directions cannot carry a rotated crystal, a
-        box of too few cells, overlap options (``threshold``, ``rule``, ``fill_gaps``).
-    lattice.CalibrationError
-        A crystal whose rotated stiffness cannot be represented (not cubic or isotropic) or is unstable.
-    lattice.BalanceError
-        ``compensation='balance'`` where some boundary spring is not positive.
+    Returns an on-lattice model (``embedding`` set, so the FFT preconditioner and the direct solver
+    apply) whose ``phase`` is the grain of each particle, with a ``GlobalGrainsReport``.
     """
-    from .build import PhaseParameters, _bulk_parameters, lattice_graph  # build imports this module's caller
-    from .grains import _check_grains, _check_relaxation, _grain_sizes
-    from .options import as_grain_boundaries
-
-    opts = as_grain_boundaries(boundaries)
-    if opts.lattice != "global":
-        opts = dataclasses.replace(opts, lattice="global")
     st, ncell, a, grid = _plan(scene, structure, shells, cells)
     est = estimate_memory(st.name, grid, st.n_shells)
     check_memory(est, max_memory, f"a {st.name} global-lattice polycrystal with {grid.tolist()} cells")
-    size = _grain_sizes(scene, st, a)
+    size = grain_sizes(scene, st, a)
     crystal, Kg, Tg = grain_direction_springs(scene, st, a, check_stability)
     graph = lattice_graph(st, grid, a, offset=0.25)
     n_sites = graph.n_particles
     scale = np.asarray(scene.box, float) / graph.box
     graph.phase = np.asarray(scene.phase_at(graph.positions * scale), dtype=np.int64)
-    G = st.n_groups
-    _bulk_parameters(graph, PhaseParameters((), Kg, Tg, np.tile(np.arange(G), (scene.n_grains, 1))))
+    bulk_parameters(graph, PhaseParameters((), Kg, Tg, np.tile(np.arange(st.n_groups), (scene.n_grains, 1))))
     cross = graph.phase[graph.i] != graph.phase[graph.j]
     ib = np.flatnonzero(cross)
     grains = _boundary_springs(graph, scene, scale, Kg, ib)
     lines = _boundary_lines(graph, a, Kg, ib, grains)
     graph.kind = np.where(cross, BOND_GRAIN_BOUNDARY, BOND_BULK).astype(np.int8)
     component, pinned = remove_floating(graph, complete=True, stacklevel=4)
-    gb_mask = np.zeros(graph.n_particles, dtype=bool)
-    gb_mask[graph.i[cross]] = gb_mask[graph.j[cross]] = True
-    counts = _check_grains(graph.phase, scene.n_grains)
+    gb_mask = boundary_particles(graph, cross)
+    counts = check_grains(graph.phase, scene.n_grains)
     C = crystal.target
     compensation = opts.compensation
     if compensation == "auto":
@@ -238,18 +218,11 @@ def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = 
     graph.rotation = np.eye(3)
     weights = counts / counts.sum()
     reference = BondParameters(st, weights @ Kg, weights @ Tg, a, 1.0, "reference")
-    gbr = GrainBoundaryReport(
-        particle_radius=0.5 * st.nn_distance * a, threshold_R=0.0, rule="mean", method="global lattice",
-        bond_cutoffs=tuple(st.shell_lengths().tolist()), candidates=n_sites, filled=n_sites, overlap_pairs=0,
-        removed_overlaps=0, gap_sites_added=0, gb_bonds=int(cross.sum()), gb_mask=gb_mask, irregular_mask=gb_mask,
-        grain_particles=counts, empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)),
-        grain_size_spacings=float(size.mean()), number_density_ratio=1.0, compensation=compensation,
-        compensation_factor=1.0, balance=None, calibration=crystal,
-    )
-    report = BuildReport(
-        structure=st.name, shells=st.n_shells, cells=ncell, spacing=a, sites=n_sites, particles=graph.n_particles,
-        bonds=graph.n_bonds, components=graph.counts["components"], removed_floating=graph.counts["removed_floating"],
-        memory_estimate_bytes=est["bytes"], schemes=("direction",), grain_boundaries=gbr,
+    report = GlobalGrainsReport(
+        **report_counts(st, ncell, a, n_sites, graph, est["bytes"], ("direction",)),
+        particle_radius=0.5 * st.nn_distance * a, gb_bonds=int(cross.sum()), gb_mask=gb_mask, grain_particles=counts,
+        empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)), grain_size_spacings=float(size.mean()),
+        compensation=compensation, balance=None, calibration=crystal,
     )
     embedding = LatticeEmbedding(grid, graph.site, graph.rotation, reference, n_sites)
     model = assemble(graph, component, pinned, structure=st.name, shells=st.n_shells, spacing=a,
@@ -261,8 +234,7 @@ def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = 
         # A full lattice has no one-sided particle: the balance leaves no residual force (checked by
         # the balance itself), so the 30-step relaxation check of the rotated build (a third of
         # this build's time at 32 cells) runs only when some particle stayed unbalanced.
-        record["hydrostatic_relaxation"] = (_check_relaxation(model, record, compensation)
+        record["hydrostatic_relaxation"] = (check_relaxation(model, record, compensation)
                                             if record["unbalanced_particles"] else 0.0)
-        report = dataclasses.replace(report, grain_boundaries=dataclasses.replace(gbr, balance=record))
-        model = dataclasses.replace(model, report=report)
+        model = dataclasses.replace(model, report=dataclasses.replace(report, balance=record))
     return model

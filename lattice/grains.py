@@ -1,169 +1,27 @@
 """Discretize a polycrystal with one rotated lattice per grain (Chen 2015, Secs. 3.3.4 and 3.5.3).
 
-``discretize_grains(scene, structure, cells)`` builds a :class:`lattice.model.ParticleModel` that
-does not sit on one global lattice:
+:func:`build_rotated_grains` (chosen by ``lattice.discretize`` for ``boundaries={"lattice":
+"rotated"}``) fills each grain ``g`` (crystal -> sample rotation ``R_g``) with its rotated lattice
+``x = R_g y`` about the common origin and keeps the sites the periodic tessellation assigns to
+``g``; resolves the overlaps at the boundaries (particles closer than ``threshold * R``,
+``R = r_nn / 2``: the seam pairs of one grain merged and overlap deletion in 3D, cluster
+replacement in 2D, optionally refilling gaps); finds every bond shorter than the cutoff with a
+periodic neighbour search, each in the shell of its length (:func:`bond_cutoffs`); gives each bond
+end the crystal's spring and volumetric weight for the direction group it sees in its own grain's
+frame (``rule`` combines the two ends' springs across a boundary); and compensates the soft
+boundaries (``compensation``: the hydrostatic or affine balance of ``lattice.gb_balance``, or one
+energy factor). Floating clusters are removed as in every build. The report is a
+``lattice.report.RotatedGrainsReport`` (``gb_mask``: particles with a bond to another grain;
+``irregular_mask``: those whose bond set differs from the perfect lattice's, the seam included).
 
-1. **Fill.** Grain ``g`` (seed ``s_g``, crystal -> sample rotation ``R_g``) gets the lattice
-   ``x = R_g y``, ``y = (c + b) a`` (conventional cells ``c``, basis ``b``, edge ``a``), rotated
-   about the common origin, so that grains of equal orientation share one perfect lattice (the
-   fully textured polycrystal is the rotated single crystal, up to the periodic seam);
-   a particle is kept when the periodic tessellation assigns it to ``g``
-   (``grain_labels(x) == g``). Candidates are the lattice sites whose minimum-image offset from
-   the seed lies in the grain's bounding box (measured on a voxel image with one voxel per
-   conventional cell, widened by 1.5 voxel diagonals plus one cell) and in the half-open
-   periodic window ``[-L/2 + eta, L/2 + eta)`` with ``eta = 0.01 a``, so no site is generated
-   twice.
-2. **Grain boundaries.** Particles closer than ``gb_threshold * R`` (``R = r_nn / 2``, default
-   1.2 R) overlap. 3D (overlap deletion, Sec. 3.5.3): first the overlapping pairs of one
-   grain (its lattice against its own periodic image: the seam) are merged at their periodic
-   midpoint (lexicographic order, each particle in at most one merge); then the overlapping
-   pairs left are visited in lexicographic order and, while both are still present, the
-   particle with more overlaps is deleted (ties: the one of the higher grain index, then the
-   higher particle index); that pass leaves no overlap because deleting never creates one.
-   (Deleting one particle of each seam pair instead left gaps where the image is translated by
-   about half a neighbour distance: one Cu grain, seed 0, 8 / 12 cells, K -21.5 / -27.5 %; merged:
-   -0.004 / -0.045 %, C error against the rotated crystal 51 / 57 % -> 6.0 / 3.5 %.) 2D (cluster replacement, Sec. 3.3.4):
-   each connected cluster of overlapping particles is replaced by one particle at its periodic
-   centroid, belonging to the grain with most members in the cluster (ties: lowest index);
-   repeated until no overlap is left. Both are deterministic. With ``gb_threshold < 2`` only
-   particles of different grains (or of different periodic images of one grain's lattice, the
-   seam of a single rotated grain) can overlap, since lattice neighbours are ``2 R`` apart.
-   Cluster replacement collapses chains of overlaps into one particle and leaves gaps wider than
-   the cutoff, whose face particles have all their bonds in a half-space (they relax into the
-   gap, and no positive spring balance holds them). ``gb_fill_gaps`` (default: on in 2D, off in
-   3D) then adds each grain's own lattice sites up to one neighbour distance outside its cell
-   where no particle is closer than the threshold, deepest gap first, until the set is maximal.
-   Measured (hex aluminium of eq. 3.3.14, 20 grains, seed 0, ``only='KG'``; K over the exact 2D
-   value, G over the 2D HS lower bound; one-sided particles)::
-
-       cells  fill   K / K_exact   G / G_HS,lo   one-sided
-          24  off       0.936         0.842          11
-          24  on        0.987         0.857           3
-          48  off       0.981         0.918          17
-          48  on        0.997         0.928           2
-
-   In 3D overlap deletion leaves few gaps, and refilling every spot the threshold allows adds
-   poorly bonded sites (100-grain Cu, 24 cells: G 47.67 -> 41.49 GPa, below the HS lower bound
-   45.96); a site is therefore added in 3D only where no particle is closer than
-   ``FILL_MIN_DISTANCE_3D = 0.8`` neighbour distances. Measured with ``gb_fill_gaps=True``
-   (K error, G; W: 8 grains, seed 1, 16 cells, G error against the isotropic value)::
-
-       minimum distance    W K err   W G err    Cu (100 grains, 24 cells) K err   G GPa
-       off                 -0.093 %  -2.42 %    -0.067 %                          47.67
-       0.7 r_nn            -0.034 %  -2.06 %    -0.013 %                          47.03
-       0.8 r_nn            -0.048 %  -2.21 %    -0.040 %                          47.73
-       0.9 r_nn            -0.092 %  -2.39 %    -0.054 %                          47.69
-
-   The gain at 0.8 is small, so 3D keeps it off by default (every 3D figure in BENCHMARKS.md is
-   without it). The seam of a single rotated grain gets no reserve sites (its one cell is the
-   whole box) and is unchanged.
-3. **Bonds.** A periodic neighbour search (``scipy.spatial.cKDTree`` with ``boxsize``) finds all
-   pairs closer than the cutoff ``r_c``. A pair of length ``l`` belongs to shell ``s`` when
-   ``m_{s-1} <= l < m_s`` with ``m_s = (l_s + l_{s+1}) / 2`` the midpoints of consecutive
-   shell lengths of the *untruncated* lattice (``m_{-1} = 0``), and ``r_c = m_{S-1}`` for ``S``
-   shells: the tolerance is half the gap to the next shell (bcc, 2 shells: ``0.933 a`` between
-   shells 1 and 2 and ``r_c = 1.207 a``). Inside a grain every length is exact. The box must be
-   longer than ``2 r_c`` along every axis. The rest length of every bond is the actual reference
-   distance, so the reference state is stress-free by construction.
-4. **Parameters.** The crystal is calibrated once (``lattice.calibrate``, crystal frame). Each
-   bond end ``e`` in grain ``g_e`` sees the direction ``n_e = R_{g_e}^T n`` in its crystal frame;
-   its direction group is that of the nearest lattice vector of the bond's shell. The spring is
-   ``k = k_{g_i}`` inside a grain; across a boundary the ``gb_rule`` combines the two ends'
-   springs: ``'mean'`` (default) ``(k_i + k_j) / 2``, ``'min'``, ``'max'`` (Fig. 3.3.6). The
-   volumetric weight ``tau`` of each end is its own grain's (the volumetric term belongs to the
-   particle, as for every interface of the engine). ``model.group`` holds the group seen from
-   end 0 and ``model.vcell`` the shell (the volumetric cell of the cubic lattices and of the
-   first three hexagonal shells).
-5. **Incomplete neighbour shells.** A particle at a grain boundary (or at the seam) has more or
-   fewer bonds per shell than the perfect lattice and bonds of irregular length. Its volumetric
-   term ``1/2 (sum_b tau_b dl_b)(sum_b dl_b)`` sums over the bonds it has in each cell; nothing
-   is renormalized (as everywhere in ``lattice.model``).
-6. **Boundary compensation** (``gb_compensation``). The raw boundaries of items 1-5 (``'none'``)
-   are soft: an irregular particle misses bonds (its affine energy is low) and its bond star is
-   not balanced (a uniform strain is not an equilibrium, the boundary relaxes). For a crystal
-   whose stress under a hydrostatic strain is hydrostatic (cubic; square-symmetric or isotropic
-   in 2D), a uniform hydrostatic strain is the exact solution of any polycrystal with perfect
-   boundaries, so ``K = (C11 + 2 C12) / 3`` exactly (2D: ``(C11 + C12) / 2``). ``'balance'`` makes
-   the lattice pass this patch test: the springs of the bonds at irregular particles are
-   re-weighted, positively and as little as possible, so that the affine hydrostatic state is an
-   equilibrium with the crystal's energy ``1/2 e_h . C e_h V`` (``lattice.gb_balance``; particles on
-   the face of a gap wider than the cutoff cannot be balanced and are counted in
-   ``info['gb_balance']['one_sided_particles']``). ``'auto'`` (the default) is ``'balance'`` for
-   such crystals and ``'none'`` otherwise. ``'energy'`` (the earlier scheme) multiplies the
-   parameters of every irregular particle by one factor that only restores the affine
-   hydrostatic energy. Measured (Cu, bcc, 4 grains, seed 0, hard core 0.3, cells 12, ``only='KG'``;
-   HS bounds of G [45.96, 49.45] GPa)::
-
-       compensation   K err      G GPa
-       none          -16.3 %     37.38
-       energy         -6.5 %     41.69
-       balance       -0.02 %     44.78
-
-   (100 grains at 24 / 32 / 48 / 64 cells: K -0.07 / -0.10 / -0.04 / -0.04 %, G 47.67 / 47.82 /
-   48.00 / 48.08 GPa, inside the HS bounds; BENCHMARKS.md.) The balance keeps each grain of one
-   orientation without a seam a perfect lattice (no irregular particle, nothing changes), and it
-   makes the grain-boundary rule nearly irrelevant for elasticity (the re-weighting starts from
-   the rule's springs; the 2D Fig. 3.3.6 spread is 0.03 %).
-
-   The shear response is not a patch test of an anisotropic polycrystal (grains interact) and
-   is left alone: in shear the disordered boundary network still relaxes non-affinely, only
-   through its springs (the volumetric term adds < 0.01 % of the relaxation, measured on W),
-   and ``G`` converges from below at first order in ``1 / cells`` (``studies.polycrystal``).
-   Only when the grains are (nearly) isotropic is every uniform strain the exact solution;
-   ``'affine'`` then balances the residual forces of all six strain modes together
-   (``lattice.gb_balance.affine_balance``: a deviatoric basis orthonormal in the strain-tensor
-   inner product, so that the balance and ``C`` are rotation invariant, scaled by
-   ``_DEV_WEIGHT = 0.3``) and ``'auto'`` picks it when the crystal's Voigt and Reuss shear moduli
-   differ by less than ``AFFINE_GAP = 1e-3`` and the Poisson's ratio is at most
-   ``AFFINE_MAX_POISSON = 0.35`` (W; above it the affine balance over-stiffens shear). With
-   springs alone the six modes ask for ten
-   conditions per particle, more than its bonds can meet, so the shear residual is only reduced:
-   measured on W (8 grains, seed 1, hard core 0.3; K and G (isotropic part of the full C) error
-   against the isotropic moduli)::
-
-       cells  compensation   K err     G err
-          16  balance        -0.04 %   -3.79 %
-          16  affine         -0.08 %   -2.26 %
-          24  balance        -0.02 %   -2.50 %
-          24  affine         -0.05 %   -1.48 %
-
-   (a larger deviatoric weight trades K for G, ``lattice.gb_balance._DEV_WEIGHT``; the former,
-   rotation-dependent basis gave -0.09 % / -2.42 % and -0.06 % / -1.58 %).
-   The boundary error of G grows away from the Cauchy value nu = 1/4 (isotropic grains, 4
-   grains, 12 cells, two loadings, 'affine': -14.8 % at nu = -0.5 and -3.0 % at 0.3;
-   ``benchmarks/bench_grain_poisson.py``), and for
-   nearly incompressible grains (nu = 0.49: the springs carry 3 % of the hydrostatic energy)
-   positive springs cannot balance the boundary's volumetric forces: the build raises
-   ``lattice.BalanceError`` rather than return a degenerate model.
-   **Check.** After a balance the affine hydrostatic energy is the crystal's, so the homogenized
-   ``K`` is ``K_crystal (1 - x)`` with ``x`` the share of that energy the relaxation of the residual
-   forces releases; ``lattice.gb_balance.hydrostatic_relaxation`` bounds ``x`` from below (30
-   conjugate-gradient steps, exact to 1 % of ``x`` in the cases below) and the build warns
-   (``BoundaryBalanceWarning``) when ``x > RELAXATION_WARN = 1 %``: the balance fails where it
-   meets gaps wider than the cutoff, whose faces no positive spring balance holds. Measured
-   (``x`` with 30 steps / the solved K deficit)::
-
-       Cu, 1 grain, seed 0, 8 / 12 cells, seam pairs deleted (before)   21.50 / 27.15 %   21.53 / 27.48 %
-       the same, seam pairs merged (item 2)                              0.004 / 0.045 %
-       Cu, 2 grains, seed 0, 8 cells: deleted / merged                  3.16 / 0.05 %     3.16 % / -
-       Cu, 4 grains, seed 3, 8 cells, gb_threshold 1.6 (warns)          2.54 %            2.54 %
-       2D Al (eq. 3.3.14), 1 hex grain, 12 cells (warns)                4.85 %            4.85 %
-       Cu, 4 grains, hard core 0.3, 8 cells / 20 grains, 6 cells        0.28 / 0.27 %
-7. **Floating clusters** (particles not connected around the periodic box) are removed as in
-   ``lattice.build`` (the shared connectivity step of ``lattice.graph``).
-
-Grain-boundary particles (with a bond to another grain) are flagged in
-``model.info['gb_mask']`` and counted (``gb_particles``, ``gb_fraction``); ``irregular_mask``
-additionally flags particles whose bond set differs from the perfect lattice's (including the
-periodic seam of a rotated single grain).
+The steps in detail, with the measurements behind each default (thresholds, gap filling,
+compensations), are in ``docs/design/grain_boundaries.md``.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import replace
-import warnings
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -173,27 +31,20 @@ from scipy.spatial import cKDTree
 from rve.errors import InputError
 from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt
 from rve.periodic import min_image as _min_image, wrap as _wrap
-from rve.polycrystal import Polycrystal
 from rve.tensors import young_poisson_from_bulk_shear
 
 from .calibration import calibrate
-from .gb_balance import (RELAXATION_WARN, BoundaryBalanceWarning, affine_balance, hydrostatic_balance,
-                         hydrostatic_relaxation, is_hydrostatically_isotropic)
+from .gb_balance import affine_balance, hydrostatic_balance, is_hydrostatically_isotropic
 from .graph import BondGraph, assemble, remove_floating
-from .global_grains import discretize_global_grains
 from .memory import check_memory, estimate_grain_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, ParticleModel
-from .options import (DEFAULT_GB_THRESHOLD, GB_COMPENSATIONS, GB_RULES, GrainBoundaries, as_grain_boundaries,
-                      resolve_grain_lattice,
-                      check_dimension, resolve_cells)
-from .report import BuildReport, GrainBoundaryReport
+from .options import GrainBoundaries, check_dimension, resolve_cells
+from .report import RotatedGrainsReport
+from .steps import boundary_particles, check_grains, check_relaxation, grain_sizes, report_counts
 from .structures import get_structure
 
-__all__ = ["discretize_grains", "estimate_grain_memory", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "AFFINE_GAP",
-           "AFFINE_MAX_POISSON", "bond_cutoffs"]
+__all__ = ["build_rotated_grains", "AFFINE_GAP", "AFFINE_MAX_POISSON", "FILL_MIN_DISTANCE_3D", "bond_cutoffs"]
 
-#: Grains smaller than this many conventional cells (equivalent diameter) trigger a warning.
-MIN_GRAIN_SPACINGS = 3.0
 _ETA = 0.01  # window shift in cells: keeps exact lattice sites off the periodic window edges
 _MAX_REPLACE_ROUNDS = 100
 
@@ -483,76 +334,10 @@ def _auto_compensation(C) -> str:
     return "balance"
 
 
-def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
-                      boundaries: GrainBoundaries | None = None, max_memory: float | None = None,
-                      check_stability: bool = True) -> ParticleModel:
-    """Particle model of a polycrystal with one rotated lattice per grain (module docstring).
-
-    Usually called through ``lattice.discretize(polycrystal, ...)``.
-
-    Parameters
-    ----------
-    scene : rve.polycrystal.Polycrystal
-        The polycrystal (one phase per grain, all of the same crystal).
-    structure : {'sc', 'bcc', 'fcc', 'hex', 'square'}
-        Lattice of every grain; its dimension must match the scene's.
-    cells : int, optional
-        Conventional cells along the first box edge (default 32); ``a = box[0] / (cells * edge)``.
-    shells : int, optional
-        Neighbour shells (default of the structure). The hexagonal fourth shell (two chiral
-        volumetric cells) is not supported.
-    boundaries : lattice.GrainBoundaries, optional
-        ``threshold`` (overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2),
-        ``rule`` ('mean', 'min', 'max': spring of a bond across a boundary), ``compensation``
-        (item 6: 'auto' is 'affine' for (nearly) isotropic crystals (Voigt and Reuss shear moduli
-        within ``AFFINE_GAP``, Poisson's ratio at most ``AFFINE_MAX_POISSON``), 'balance' for
-        other crystals whose hydrostatic stress is hydrostatic (cubic, square-symmetric 2D) and
-        'none' otherwise), ``fill_gaps`` (item 2; default on in 2D, off in 3D), ``lattice``
-        ('rotated', this module; 'global': ``lattice.global_grains``, to which the call is handed).
-    max_memory : float, optional
-        Refuse models estimated above this many bytes (default: available memory).
-    check_stability : bool
-        Passed to ``calibrate``.
-
-    Returns
-    -------
-    ParticleModel
-        Off-lattice model (no ``embedding``); ``phase`` is the grain of each particle, ``kind``
-        marks grain-boundary bonds; ``report.grain_boundaries`` holds the diagnostics (``gb_mask``,
-        ``irregular_mask``, ``overlap_pairs``, ``removed_overlaps``, ``gap_sites_added``,
-        ``empty_grains``, ``grain_size_spacings``, the balance's Newton record ...).
-
-    Raises
-    ------
-    InputError (ValueError)
-        Wrong dimension, a box shorter than twice the bond cutoff, an unsupported shell count.
-    ModelTooLargeError
-        The memory estimate exceeds ``max_memory``.
-    lattice.CalibrationError
-        The crystal cannot be represented on (or is unstable on) the lattice.
-    lattice.BalanceError
-        The boundary springs cannot be balanced (e.g. nearly incompressible grains).
-
-    Warns
-    -----
-    UserWarning
-        When the mean grain is smaller than about three lattice spacings (the message gives the
-        grain size in spacings), when grains end up without particles, and when floating
-        clusters are removed.
-    lattice.gb_balance.BoundaryBalanceWarning (a UserWarning)
-        After 'balance' / 'affine', when the balanced model still relaxes more than
-        ``RELAXATION_WARN`` (1 %) of the hydrostatic energy: K is too soft by at least that share
-        (item 6; the share is ``info['gb_balance']['hydrostatic_relaxation']``).
-    """
-    if not isinstance(scene, Polycrystal):
-        raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")
-    opts = as_grain_boundaries(boundaries)
-    opts = replace(opts, lattice=resolve_grain_lattice(opts, scene, structure, shells))
-    if opts.lattice == "global":
-        return discretize_global_grains(scene, structure, cells, shells=shells, boundaries=opts,
-                                        max_memory=max_memory, check_stability=check_stability)
+def build_rotated_grains(scene, structure, cells, shells, opts: GrainBoundaries, max_memory,
+                         check_stability) -> ParticleModel:
+    """Builder of a polycrystal with one rotated lattice per grain (the steps of the module docstring)."""
     st, ncell, a = _grain_plan(scene, structure, shells, cells)
-    d = st.dim
     box = np.asarray(scene.box, float)
     R_particle = 0.5 * st.nn_distance * a
     mids = bond_cutoffs(st.name, st.n_shells) * a
@@ -563,7 +348,7 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         )
     est = estimate_grain_memory(st.name, box, a, st.n_shells)
     check_memory(est, max_memory, f"a {st.name} polycrystal model with {ncell} cells per edge")
-    size = _grain_sizes(scene, st, a)
+    size = grain_sizes(scene, st, a)
     bp = calibrate(scene.crystal, st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
                    check_stability=check_stability)
     X, grain, sites = _grain_sites(scene, st, a, opts.threshold * R_particle, opts.fill_gaps)
@@ -571,27 +356,22 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     _grain_parameters(graph, st, bp, scene, opts.rule)
     component, pinned = remove_floating(graph, stacklevel=4)
     gb_mask, irregular = _boundary_masks(graph, st, a)
-    counts = _check_grains(graph.phase, scene.n_grains)
+    counts = check_grains(graph.phase, scene.n_grains)
     compensation = _auto_compensation(bp.stiffness) if opts.compensation == "auto" else opts.compensation
     factor = 1.0
     if compensation == "energy":
         factor = _apply_energy_compensation(graph, scene, irregular, st.n_shells)
-    gbr = GrainBoundaryReport(
+    report = RotatedGrainsReport(
+        **report_counts(st, ncell, a, sites["candidates"], graph, est["bytes"], (bp.scheme,)),
         particle_radius=R_particle, threshold_R=opts.threshold, rule=opts.rule,
-        method="overlap deletion" if d == 3 else "cluster replacement", bond_cutoffs=tuple((mids / a).tolist()),
-        candidates=sites["candidates"], filled=sites["filled"], overlap_pairs=sites["overlap_pairs"],
-        removed_overlaps=sites["removed"], gap_sites_added=sites["gap_sites_added"],
-        gb_bonds=int(np.count_nonzero(graph.kind == BOND_GRAIN_BOUNDARY)), gb_mask=gb_mask, irregular_mask=irregular,
-        grain_particles=counts, empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)),
-        grain_size_spacings=float(size.mean()),
-        number_density_ratio=float(graph.n_particles * st.particle_volume * (a ** d) / np.prod(box)),
+        boundary_method="overlap deletion" if st.dim == 3 else "cluster replacement",
+        bond_cutoffs=tuple((mids / a).tolist()), candidates=sites["candidates"], filled=sites["filled"],
+        overlap_pairs=sites["overlap_pairs"], removed_overlaps=sites["removed"],
+        gap_sites_added=sites["gap_sites_added"], gb_bonds=int(np.count_nonzero(graph.kind == BOND_GRAIN_BOUNDARY)),
+        gb_mask=gb_mask, irregular_mask=irregular, grain_particles=counts,
+        empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)), grain_size_spacings=float(size.mean()),
+        number_density_ratio=float(graph.n_particles * st.particle_volume * (a ** st.dim) / np.prod(box)),
         compensation=compensation, compensation_factor=factor, balance=None, calibration=bp,
-    )
-    report = BuildReport(
-        structure=st.name, shells=st.n_shells, cells=ncell, spacing=a, sites=sites["candidates"],
-        particles=graph.n_particles, bonds=graph.n_bonds, components=graph.counts["components"],
-        removed_floating=graph.counts["removed_floating"], memory_estimate_bytes=est["bytes"], schemes=(bp.scheme,),
-        grain_boundaries=gbr,
     )
     model = assemble(graph, component, pinned, structure=st.name, shells=st.n_shells, spacing=a,
                      n_vcells=st.n_shells, plane=scene.plane, thickness=1.0, report=report, embedding=None)
@@ -599,9 +379,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         balance = hydrostatic_balance if compensation == "balance" else affine_balance
         k, record = balance(model, bp.stiffness, irregular)
         model = dataclasses.replace(model, k=k)
-        record["hydrostatic_relaxation"] = _check_relaxation(model, record, compensation)
-        report = dataclasses.replace(report, grain_boundaries=dataclasses.replace(gbr, balance=record))
-        model = dataclasses.replace(model, report=report)
+        record["hydrostatic_relaxation"] = check_relaxation(model, record, compensation)
+        model = dataclasses.replace(model, report=dataclasses.replace(report, balance=record))
     return model
 
 
@@ -619,21 +398,6 @@ def _grain_plan(scene, structure, shells, cells):
         )
     ncell = resolve_cells(scene, cells)
     return st, ncell, float(scene.box[0] / (ncell * np.diag(st.cell)[0]))
-
-
-def _grain_sizes(scene, st, a):
-    """Equivalent grain diameters in cell edges; warns when the grains are not resolved."""
-    d = st.dim
-    size = (scene.volumes * (6.0 / math.pi if d == 3 else 4.0 / math.pi)) ** (1.0 / d) / (a * np.diag(st.cell).max())
-    if float(size.mean()) < MIN_GRAIN_SPACINGS:
-        warnings.warn(
-            f"grains are only {size.mean():.2f} lattice spacings across on average (smallest {size.min():.2f}; "
-            f"equivalent diameter over the cell edge a = {a:.3g} m): grain boundaries dominate and the grains "
-            f"are not resolved. Use at least {MIN_GRAIN_SPACINGS:g} spacings per grain (raise `cells` or lower "
-            "the number of grains).",
-            UserWarning, stacklevel=4,
-        )
-    return size
 
 
 def _grain_sites(scene, st, a, thr, fill_gaps):
@@ -700,9 +464,7 @@ def _boundary_masks(graph: BondGraph, st, a):
     lattice's (missing or extra bonds, or a bond of irregular length; includes the seam)."""
     n = graph.n_particles
     cross = graph.kind == BOND_GRAIN_BOUNDARY
-    gb_mask = np.zeros(n, dtype=bool)
-    gb_mask[graph.i[cross]] = True
-    gb_mask[graph.j[cross]] = True
+    gb_mask = boundary_particles(graph, cross)
     shell = graph.vcell
     off = np.abs(np.linalg.norm(graph.vectors, axis=1) - (st.shell_lengths() * a)[shell]) > 1e-9 * a
     z_full = np.bincount(st.shell, minlength=st.n_shells)
@@ -713,37 +475,6 @@ def _boundary_masks(graph: BondGraph, st, a):
     irregular[graph.i[off]] = True
     irregular[graph.j[off]] = True
     return gb_mask, irregular | gb_mask
-
-
-def _check_relaxation(model, record, compensation) -> float:
-    """Patch-test check of a balanced model (``lattice.gb_balance.hydrostatic_relaxation``): warns
-    when the relaxation of the residual forces makes K too soft by more than ``RELAXATION_WARN``."""
-    share = hydrostatic_relaxation(model)
-    if share > RELAXATION_WARN:
-        warnings.warn(
-            f"the '{compensation}' boundary balance did not make the hydrostatic patch test pass: relaxing the "
-            f"residual forces makes K at least {100 * share:.1f} % too soft (and C with it; "
-            f"{record['unbalanced_particles']} of {model.n_particles} particles unbalanced, "
-            f"{record.get('one_sided_particles', 0)} on the face of a gap). The boundaries, or the periodic seam of a "
-            "grain that meets its own image across the box (one grain, or grains as large as the box), are "
-            "resolved by too few lattice spacings. Raise `cells` (the seam changes with how the box fits the "
-            "lattice; check that model.info['gb_balance']['hydrostatic_relaxation'] falls below "
-            f"{RELAXATION_WARN:g}).",
-            BoundaryBalanceWarning, stacklevel=4,
-        )
-    return share
-
-
-def _check_grains(grain, n_grains):
-    """Particles per grain; warns when grains received none."""
-    counts = np.bincount(grain, minlength=n_grains)
-    empty = np.flatnonzero(counts == 0)
-    if empty.size:
-        warnings.warn(
-            f"{empty.size} grain(s) received no particle at this resolution (e.g. grain {int(empty[0])}); "
-            "they are absent from the model. Raise `cells`.", UserWarning, stacklevel=4,
-        )
-    return counts
 
 
 def _apply_energy_compensation(graph: BondGraph, scene, irregular, n_cells) -> float:

@@ -36,6 +36,7 @@ import numpy as np
 from rve.errors import InputError
 
 from .model import ParticleModel
+from .report import BuildReport
 
 __all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "load_h5_arrays", "ModelFileError", "vcpm_version",
            "H5_FORMAT", "H5_FORMAT_VERSION"]
@@ -43,7 +44,7 @@ __all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "loa
 #: Value of the root attribute ``vcpm_format`` of files written by ``save_h5``.
 H5_FORMAT = "vcpm.ParticleModel"
 #: Layout version; ``load_h5`` refuses any other. Raise it when the layout (not the model) changes.
-H5_FORMAT_VERSION = 1
+H5_FORMAT_VERSION = 2  # 2: one report type per build method (lattice.report)
 
 _TYPE = "__vcpm_type__"
 _CLASS = "__vcpm_class__"
@@ -573,8 +574,6 @@ def _read(path, what):
 
 def _check_report(model: ParticleModel) -> None:
     """The build report agrees with the model it describes (every build makes it so)."""
-    from .report import BuildReport
-
     r = model.report
     if not isinstance(r, BuildReport):
         return

@@ -46,6 +46,8 @@ from rve.polycrystal import Polycrystal
 from rve.composite import Spheres
 from rve.scene import Homogeneous, Scene
 
+from .report import GlobalGrainsReport, RotatedGrainsReport
+
 __all__ = ["ModelBounds", "BoundsCheck", "BoundsWarning", "Violation", "model_bounds", "bounds_hint", "BOUNDS_RTOL",
            "HS_RTOL"]
 
@@ -258,7 +260,7 @@ def bounds_hint(model, check: BoundsCheck, *, g_projection: bool = True) -> str:
                 "is isotropic; an RVE of few or strongly anisotropic grains (or inclusions) is not (40 random Cu "
                 "grains: 7 % off the projection of the full C). Use the full C (only=None) for G")
     info = model.info
-    if model.report is not None and model.report.grain_boundaries is not None:
+    if isinstance(model.report, (RotatedGrainsReport, GlobalGrainsReport)):
         return ("the rotated grain lattices' boundaries relax in shear, so G converges from below at first order in "
                 "1 / cells" + (": in 3D the global lattice (boundaries={'lattice': 'global'}) stays inside the bounds "
                                "from 16 cells" if model.dim == 3 else "") +
