@@ -152,6 +152,7 @@ def test_interface_bonds_are_marked_and_get_the_rule():
     np.testing.assert_allclose(m.k[iface], 0.5 * (k0 + k1)[m.group[iface]], rtol=1e-13)
     np.testing.assert_allclose(m.k[~iface & (pi == 0)], k0[m.group[~iface & (pi == 0)]], rtol=1e-13)
     assert m.info["interface_bonds"] == iface.sum() and m.report.interface.rule == "arithmetic"
+    assert lattice.discretize(rve.homogeneous(MATS[0]), "sc", 2).report.interface is None  # no phases meet
 
 
 def test_end_groups_follow_each_ply_frame():
@@ -176,8 +177,10 @@ def test_report_is_typed_read_only_and_json_safe():
         json.dumps(m.report.scalars())
         with pytest.raises(TypeError):
             m.info["particles"] = 0
-    gb = poly.report.grain_boundaries
-    assert comp.report.grain_boundaries is None and poly.report.interface is None
+    gb = poly.report
+    assert isinstance(comp.report, lattice.LatticeReport) and isinstance(gb, lattice.RotatedGrainsReport)
+    assert isinstance(comp.report, lattice.BuildReport) and isinstance(gb, lattice.BuildReport)
+    assert comp.info["method"] == "lattice" and poly.info["method"] == "rotated grains"
     assert gb.gb_bonds == int((poly.kind == lattice.BOND_GRAIN_BOUNDARY).sum()) == poly.info["gb_bonds"]
     assert math.isclose(gb.gb_fraction, poly.info["gb_fraction"]) and gb.gb_mask.shape == (poly.n_particles,)
     assert np.array_equal(poly.kind == lattice.BOND_GRAIN_BOUNDARY,

@@ -11,7 +11,7 @@ import lattice
 import rve
 import solvers
 from lattice import ModelTooLargeError
-from lattice.grains import bond_cutoffs, discretize_grains
+from lattice import bond_cutoffs, discretize_grains
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from solvers.operators import assemble_stiffness
@@ -412,7 +412,7 @@ def test_discretize_defaults_to_the_hydrostatic_balance_for_copper():
         m = discretize_rotated(p, "bcc", 8)
         raw = discretize_rotated(p, "bcc", 8, boundaries={"compensation": "none"})
     assert m.info["gb_compensation"] == "balance" and raw.info["gb_compensation"] == "none"
-    assert m.report.grain_boundaries.balance is not None and raw.report.grain_boundaries.balance is None
+    assert m.report.balance is not None and raw.report.balance is None
     changed = m.k != raw.k
     assert changed.any() and np.all(m.k[changed] > 0)
     irregular = m.info["irregular_mask"]

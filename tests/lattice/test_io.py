@@ -51,13 +51,18 @@ def _polycrystal_bcc():
     return lattice.discretize(rve.polycrystal(4, W, seed=1, hard_core=0.3), "bcc", 6)
 
 
+def _polycrystal_rotated_3d():
+    return lattice.discretize(rve.polycrystal(4, W, seed=1, hard_core=0.3), "bcc", 6,
+                              boundaries={"lattice": "rotated"})
+
+
 def _composite_hex_2d():
     scene = rve.spheres(0.3, n=5, matrix=MATRIX, inclusion=SPHERE, seed=0, dim=2, mc_sweeps=20)
     return lattice.discretize(scene, "hex", 16)
 
 
-@pytest.mark.parametrize("build", [_composite_bcc, _polycrystal_bcc, _composite_hex_2d],
-                         ids=["composite-bcc", "polycrystal-bcc", "composite-hex-2d"])
+@pytest.mark.parametrize("build", [_composite_bcc, _polycrystal_bcc, _polycrystal_rotated_3d, _composite_hex_2d],
+                         ids=["composite-bcc", "polycrystal-bcc", "polycrystal-rotated", "composite-hex-2d"])
 def test_round_trip_is_lossless_and_gives_the_same_C(build, tmp_path):
     model = build()
     path = save_h5(model, tmp_path / "model.h5", extra={"u": np.arange(6.0).reshape(2, 3)})
@@ -77,14 +82,14 @@ def test_round_trip_is_lossless_and_gives_the_same_C(build, tmp_path):
 
 def test_report_arrays_and_nested_dataclasses_are_stored_as_groups_and_datasets(tmp_path):
     model = _polycrystal_bcc()
-    gb = model.report.grain_boundaries
+    gb = model.report
     assert isinstance(gb.gb_mask, np.ndarray)  # what the old writer turned into a repr
     save_h5(model, tmp_path / "m.h5")
     with h5py.File(tmp_path / "m.h5", "r") as f:
-        node = f["model/report/grain_boundaries"]
+        node = f["model/report"]
         assert isinstance(node["gb_mask"], h5py.Dataset) and node["gb_mask"].dtype == bool
         assert isinstance(node["calibration/structure/vectors"], h5py.Dataset)
-        assert node.attrs["__vcpm_class__"] == "lattice.report:GrainBoundaryReport"
+        assert node.attrs["__vcpm_class__"] == f"lattice.report:{type(gb).__name__}"
         assert node["balance"].attrs["__vcpm_type__"] == "mappingproxy"
         for name, obj in _walk(f):  # no opaque (pickled) blobs anywhere
             if isinstance(obj, h5py.Dataset):
