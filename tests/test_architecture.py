@@ -60,53 +60,115 @@ def test_every_package_is_listed_for_installation():
     assert found <= listed, f"packages missing from pyproject.toml: {sorted(found - listed)}"
 
 
-def _module_name(path: Path) -> str:
-    rel = path.relative_to(ROOT).with_suffix("")
+def _module_name(path: Path, root: Path = ROOT) -> str:
+    rel = path.relative_to(root).with_suffix("")
     parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
     return ".".join(parts)
 
 
-def _module_level_imports(path: Path, package: str) -> set[str]:
-    """Project modules imported at module level (function-local imports cannot form load-time circles)."""
+def _project_imports(path: Path, packages, root: Path = ROOT, module_level: bool = False) -> set[str]:
+    """Project modules ``path`` imports anywhere (module level, functions, methods: the whole AST;
+    only the module's top-level statements with ``module_level``), relative imports resolved;
+    ``from pkg import name`` counts ``pkg`` and, if it is one, ``pkg.name``."""
     tree = ast.parse(path.read_text())
-    here = _module_name(path)
+    nodes = tree.body if module_level else ast.walk(tree)
+    here = _module_name(path, root)
     base = here if path.name == "__init__.py" else here.rsplit(".", 1)[0]
     out = set()
-    for node in tree.body:
+    for node in nodes:
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom):
             if node.level:
-                root = base.split(".")
-                root = root[: len(root) - (node.level - 1)]
-                mod = ".".join(root + ([node.module] if node.module else []))
+                root_parts = base.split(".")
+                root_parts = root_parts[: len(root_parts) - (node.level - 1)]
+                mod = ".".join(root_parts + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
             out.add(mod)
             out.update(f"{mod}.{a.name}" for a in node.names)  # `from . import x` imports module x
-    return {m for m in out if m.split(".")[0] in LAYERS}
+    return {m for m in out if m.split(".")[0] in packages}
 
 
-def test_no_import_circle_between_modules():
-    modules = {_module_name(p): p for layer in LAYERS for p in (ROOT / layer).rglob("*.py")}
-    graph = {m: {d for d in _module_level_imports(p, m) if d in modules and d != m} for m, p in modules.items()}
-    # a package's __init__ re-exports its modules: an edge module -> its own package is not a circle
-    # of definitions, so leave those out, then look for a cycle by depth-first search
-    for m in graph:
-        graph[m] = {d for d in graph[m] if not m.startswith(d + ".")}
-    state, stack = {}, []
+def import_graph(packages, root: Path = ROOT, module_level: bool = False) -> dict[str, set[str]]:
+    """module -> project modules it imports (function-level imports included unless ``module_level``).
 
-    def visit(m):
-        state[m] = 1
-        stack.append(m)
-        for d in sorted(graph[m]):
-            if state.get(d) == 1:
-                raise AssertionError("import circle: " + " -> ".join(stack[stack.index(d):] + [d]))
-            if d not in state:
-                visit(d)
-        stack.pop()
-        state[m] = 2
+    A package's ``__init__`` re-exports its modules: an edge from a module to a package that
+    contains it is the module's own package being loaded first, not a circle of definitions, so
+    those edges are left out.
+    """
+    modules = {_module_name(p, root): p for pkg in packages for p in (root / pkg).rglob("*.py")}
+    graph = {}
+    for m, p in modules.items():
+        deps = {d for d in _project_imports(p, packages, root, module_level) if d in modules and d != m}
+        graph[m] = {d for d in deps if not m.startswith(d + ".")}
+    return graph
 
-    for m in sorted(graph):
-        if m not in state:
-            visit(m)
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of ``graph`` as ``[a, b, ..., a]``, or None (iterative depth-first search)."""
+    state = {}
+    for start in sorted(graph):
+        if start in state:
+            continue
+        stack = [(start, iter(sorted(graph[start])))]
+        path = [start]
+        state[start] = 1
+        while stack:
+            node, deps = stack[-1]
+            for d in deps:
+                if state.get(d) == 1:
+                    return path[path.index(d):] + [d]
+                if d not in state and d in graph:
+                    state[d] = 1
+                    path.append(d)
+                    stack.append((d, iter(sorted(graph[d]))))
+                    break
+            else:
+                stack.pop()
+                path.pop()
+                state[node] = 2
+    return None
+
+
+def _cycle_message(cycle) -> str:
+    return "import circle (module or function level): " + " -> ".join(cycle)
+
+
+#: The studies.cli <-> studies.cli_strength circle is removed on another branch of issue 19.
+STUDIES_CIRCLE = pytest.mark.xfail(strict=True, reason="studies.cli <-> cli_strength circle, removed on branch i19stu")
+
+
+@pytest.mark.parametrize("packages", [
+    pytest.param(("rve", "lattice", "solvers"), id="rve-lattice-solvers"),
+    pytest.param(tuple(LAYERS), id="all-packages", marks=STUDIES_CIRCLE),
+])
+def test_no_import_circle_between_modules(packages):
+    """No circle in the import graph of the project's modules, function-level imports included
+    (a lazy import back into a caller is a circle of dependencies even when it loads)."""
+    cycle = find_cycle(import_graph(packages))
+    assert cycle is None, _cycle_message(cycle)
+
+
+def test_no_module_level_import_circle_in_any_package():
+    """Load-time circles (module-level imports only), all four packages."""
+    cycle = find_cycle(import_graph(LAYERS, module_level=True))
+    assert cycle is None, _cycle_message(cycle)
+
+
+def test_the_cycle_detector_finds_a_planted_function_level_circle(tmp_path):
+    pkg = tmp_path / "planted"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("def f():\n    from .b import g\n    return g()\n")
+    (pkg / "b.py").write_text("def g():\n    from planted import a\n    return a\n")
+    (pkg / "c.py").write_text("import planted.a\n")
+    assert find_cycle(import_graph(["planted"], root=tmp_path, module_level=True)) is None  # lazy imports only
+    graph = import_graph(["planted"], root=tmp_path)
+    assert graph["planted.a"] == {"planted.b"} and graph["planted.b"] == {"planted.a"}
+    cycle = find_cycle(graph)
+    assert cycle is not None and set(cycle) == {"planted.a", "planted.b"} and cycle[0] == cycle[-1]
+    assert "planted.a -> planted.b -> planted.a" in _cycle_message(find_cycle({"planted.a": {"planted.b"},
+                                                                               "planted.b": {"planted.a"}}))
+    (pkg / "b.py").write_text("def g():\n    return 1\n")
+    assert find_cycle(import_graph(["planted"], root=tmp_path)) is None
