@@ -31,12 +31,7 @@ boundary zone, bordered by the energy constraint). The ``eps`` term keeps the ma
 conditioned and lets the balance give way where no positive balance exists (a particle whose
 bonds all lie in a half-space, on the face of a gap wider than the cutoff: its equations are
 left out and it is counted as ``one_sided_particles``). ``eps`` trades the residual (and so the
-``K`` error) against the cost; measured on 100-grain Cu at 24 cells (K error, balance time)::
-
-    _REG    0.01: -0.05 %, 4.5 s    0.1: -0.18 %, 3.4 s    0.3: -0.56 %, 2.6 s    1: -1.8 %
-
-and ``_REG = 0.03`` gives -0.10 % at 32 cells. (Without ``eps`` the same model needs thousands of
-CG iterations: the springs of near-one-sided stars go to zero.)
+``K`` error) against the cost (``_REG``; measured in ``docs/design/grain_boundaries.md``).
 
 ``affine_balance`` puts the residual forces of all strain modes (hydrostatic first, then a
 deviatoric basis orthonormal in the strain-tensor inner product, scaled by ``_DEV_WEIGHT``) into

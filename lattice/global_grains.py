@@ -1,8 +1,9 @@
 """Polycrystals on one global lattice: each grain's rotated crystal carried by direction springs.
 
 ``discretize(polycrystal, "bcc", cells, shells=4, boundaries={"lattice": "global"})`` (or
-``"fcc"`` with 3 shells) builds the polycrystal on one *unrotated* periodic lattice instead of one
-rotated lattice per grain (``lattice.grains``):
+``"fcc"`` with 3 shells; the default of a 3D cubic polycrystal) builds the polycrystal on one
+*unrotated* periodic lattice instead of one rotated lattice per grain (``lattice.grains``);
+:func:`build_global_grains` is the builder ``lattice.discretize`` chooses:
 
 1. **Sites and grains.** The full periodic lattice (sites at quarter points, as for every global
    lattice scene); each site takes the grain of the tessellation at its position. No site is
@@ -17,49 +18,33 @@ rotated lattice per grain (``lattice.grains``):
 3. **Boundaries.** A bond whose two ends lie in different grains is a grain-boundary bond
    (``BOND_GRAIN_BOUNDARY``: what ``alpha_GB`` strength criteria weaken). Its spring is the mean of
    the grains' springs for its direction weighted by the length of the bond inside each grain
-   (16 samples along the bond; a bond through a third grain counts it too); each end keeps its
-   own grain's volumetric weight. Under a uniform strain a boundary bond then carries the energy
-   of the crystal that fills it. Measured against the exact laminate of Cu and Fe bicrystals
-   (``tests/lattice/test_global_grains.py``) this length weighting lowers the error by a third
-   against the plain mean of the two ends' grains (Cu tilt 36.87 deg at 16 cells 0.53 -> 0.36 %
-   before the balance, Fe 0.53 -> 0.37 %), and the Fe / Cu polycrystal's G excess by 40 %.
+   (``BOUNDARY_SAMPLES`` samples along the bond; a bond through a third grain counts it too); each
+   end keeps its own grain's volumetric weight. Under a uniform strain a boundary bond then
+   carries the energy of the crystal that fills it.
 4. **Compensation.** The boundary springs do not balance the forces at a boundary particle under a
    hydrostatic strain (the grains share the hydrostatic stress but not the per-direction
-   springs), so ``K`` comes out slightly low (Fe, 40 grains: -0.5 / -0.3 % at 16 / 24 cells).
-   ``compensation='auto'`` (default) runs the hydrostatic balance of ``lattice.gb_balance`` on the
-   particles with a boundary bond when the crystal's hydrostatic stress is hydrostatic (cubic,
-   isotropic); bonds whose fitted spring is not positive (Cu needs a few slightly negative ones)
-   are left as they are. ``K`` is then exact (-0.000 % in every benchmark case). ``'none'``
-   leaves the springs alone.
-
+   springs), so ``K`` comes out slightly low. ``compensation='auto'`` (default) runs the
+   hydrostatic balance of ``lattice.gb_balance`` on the particles with a boundary bond when the
+   crystal's hydrostatic stress is hydrostatic (cubic, isotropic); bonds whose fitted spring is
+   not positive are left as they are. ``K`` is then exact. ``'none'`` leaves the springs alone.
 5. **Boundary lines.** A boundary bond is one spring under the mean of its two grains' strains,
    where the continuum of the two crystals stores each part of it under its own grain's strain;
-   the difference is first order in the strain jump and makes the lattice stiff at boundaries (a
-   Voigt-like mixture over about one bond length: +1.1 % in G for Cu at 32 cells). For each boundary
-   bond that crosses one boundary between two grains and whose line continues by a whole bond
-   inside each of them (70-77 % of the boundary bonds at 24-32 cells), ``BoundaryLines`` records
-   those two collinear bonds, which read each grain's strain along the bond, and the coefficients
-   of the missing energy (``lattice.model.BoundaryLines`` has the formula). ``solvers.homogenize``
-   adds that energy at the relaxed solution (a first-order perturbation of the minimum; minimizing
-   it instead overshoots) and returns the corrected ``C`` beside ``C_lattice``. It vanishes under
-   uniform strains, so ``K`` stays exact; on the exact laminate field of a bicrystal it turns the
-   lattice energy into the continuum energy (Cu tilt: 0.52 -> 0.035 %).
+   the difference is first order in the strain jump and makes the lattice stiff at boundaries.
+   For each boundary bond that crosses one boundary between two grains and whose line continues
+   by a whole bond inside each of them, ``BoundaryLines`` records those two collinear bonds, which
+   read each grain's strain along the bond, and the coefficients of the missing energy
+   (``lattice.model.BoundaryLines`` has the formula). ``solvers.homogenize`` adds that energy at
+   the relaxed solution (a first-order perturbation of the minimum) and returns the corrected
+   ``C`` beside ``C_lattice``. It vanishes under uniform strains, so ``K`` stays exact.
 
-Why: the rotated-lattice boundaries are a disordered zone a few spacings thick that relaxes in
-shear, and G converges from below at first order in 1 / cells (W, nearly isotropic, -2.2 % at 32
-cells); here a grain is never disordered, a polycrystal of isotropic grains is the homogeneous
-lattice, and a single rotated grain is its crystal exactly. Measured against the continuum limit
-of the same grains (40 grains, 3 seeds; BENCHMARKS.md "Global lattice"): with the boundary
-correction G at 32 cells is within 0.05 % for Cu, Fe, W and Al (bcc, 4 shells; 16 cells: Cu
-+0.72..+0.75 %, Fe +0.51..+0.53 %, 24 cells: within 0.16 %; fcc, 3 shells: within 0.22 % at 16
-cells, 0.05 % at 20), inside the Hashin-Shtrikman bounds of Cu and Fe from 16
-cells, K exact; the lattice's own G (``C_lattice``) is +1.1 % (Cu) and +0.7 % (Fe) off at 32 cells,
-first order and regular (``solvers.homogenize_extrapolated`` extrapolates it). Bicrystals against
-their exact laminate: G within 0.13 % at 16 cells (uncorrected up to 0.69 %), the largest
-component error 0.008-0.43 %. What it gives up: grains have no lattice orientation of
-their own (the cleavage planes of the rotated lattices), the lattice has 50 (bcc) or 42 (fcc)
-bonds per particle instead of 14 (3.5 times the solve time at equal cells), it is 3D only, and
-strength runs (``solvers.fracture``) use the lattice's own energy (no correction).
+A grain is never disordered here, a polycrystal of isotropic grains is the homogeneous lattice,
+and a single rotated grain is its crystal exactly. What it gives up: grains have no lattice
+orientation of their own (the cleavage planes of the rotated lattices), the lattice has 50 (bcc)
+or 42 (fcc) bonds per particle instead of 14, it is 3D only, and strength runs
+(``solvers.fracture``) use the lattice's own energy (no correction). The report is a
+``lattice.report.GlobalGrainsReport``. The measurements behind these choices (bicrystals against
+their exact laminate, convergence against the continuum limit) are in
+``docs/design/grain_boundaries.md``.
 """
 
 from __future__ import annotations

@@ -180,7 +180,7 @@ def _merge_seam_pairs(X, grain, box, thr):
 
 
 def _delete_overlaps(X, grain, box, thr):
-    """3D overlap deletion (see the module docstring); returns the keep mask and the pair count."""
+    """3D overlap deletion (``docs/design/grain_boundaries.md`` item 2); returns the keep mask and the pair count."""
     n = X.shape[0]
     alive = np.ones(n, dtype=bool)
     if n < 2:
@@ -234,7 +234,7 @@ def _fill_gaps(X, grain, reserve, box, thr):
 
 
 def _replace_clusters(X, grain, box, thr):
-    """2D cluster replacement by the periodic centroid (see the module docstring)."""
+    """2D cluster replacement by the periodic centroid (``docs/design/grain_boundaries.md`` item 2)."""
     n_pairs_total = 0
     for _ in range(_MAX_REPLACE_ROUNDS):
         n = X.shape[0]
@@ -318,7 +318,7 @@ AFFINE_GAP = 1e-3
 #: +8.1 % against +0.04 %; ``benchmarks/bench_grain_poisson.py``, BENCHMARKS.md).
 AFFINE_MAX_POISSON = 0.35
 #: In 3D a gap site is added only where no particle is closer than this many neighbour distances
-#: (the 2D rule, the overlap threshold 0.6, adds poorly bonded sites there; measured in item 2).
+#: (the 2D rule, the overlap threshold 0.6, adds poorly bonded sites there; measured in ``docs/design/grain_boundaries.md`` item 2).
 FILL_MIN_DISTANCE_3D = 0.8
 
 
@@ -401,9 +401,9 @@ def _grain_plan(scene, structure, shells, cells):
 
 
 def _grain_sites(scene, st, a, thr, fill_gaps):
-    """Sites and phases steps: fill every grain with its lattice (item 1), resolve overlaps
-    (item 2: deletion in 3D, cluster replacement in 2D), refill gaps. Returns positions, grain of
-    each particle and the counts of the report."""
+    """Sites and phases steps (``docs/design/grain_boundaries.md`` items 1-2): fill every grain with
+    its lattice, resolve overlaps (deletion in 3D, cluster replacement in 2D), refill gaps.
+    Returns positions, grain of each particle and the counts of the report."""
     d = st.dim
     box = np.asarray(scene.box, float)
     fill = (d == 2) if fill_gaps is None else bool(fill_gaps)

@@ -60,7 +60,7 @@ class GrainBoundaries:
     rule : {'mean', 'min', 'max'}
         Spring of a bond across a boundary from the two grains' springs (Fig. 3.3.6).
     compensation : {'auto', 'balance', 'affine', 'energy', 'none'}
-        Boundary compensation (``lattice.grains`` item 6); 'auto' picks by the crystal.
+        Boundary compensation (``docs/design/grain_boundaries.md`` item 6); 'auto' picks by the crystal.
     fill_gaps : bool or None
         Refill the gaps overlap resolution leaves; None: on in 2D, off in 3D.
     lattice : {'auto', 'rotated', 'global'}
