@@ -170,12 +170,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         Neighbour shells (default of the structure). The hexagonal fourth shell (two chiral
         volumetric cells) is not supported.
     boundaries : lattice.GrainBoundaries, optional
-        ``threshold`` (overlap distance in particle radii ``R = r_nn / 2``, in (0, 2); default 1.2),
-        ``rule`` ('mean', 'min', 'max': spring of a bond across a boundary), ``compensation``
-        ('auto' is 'affine' for (nearly) isotropic crystals (Voigt and Reuss shear moduli within ``AFFINE_GAP``, Poisson's ratio at most ``AFFINE_MAX_POISSON``), 'balance' for
-        other crystals whose hydrostatic stress is hydrostatic (cubic, square-symmetric 2D) and
-        'none' otherwise), ``fill_gaps`` (default on in 2D, off in 3D), ``lattice``
-        ('rotated': ``lattice.grains``; 'global': ``lattice.global_grains``, to which the call is handed).
+        The grain-boundary options (``threshold``, ``rule``, ``compensation``, ``fill_gaps``,
+        ``lattice``: each explained on ``GrainBoundaries``); ``lattice='global'`` (or 'auto' where
+        it applies) hands the call to ``lattice.global_grains``.
     max_memory : float, optional
         Refuse models estimated above this many bytes (default: available memory).
     check_stability : bool
@@ -203,12 +200,11 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     Warns
     -----
     UserWarning
-        When the mean grain is smaller than about three lattice spacings (the message gives the
-        grain size in spacings), when grains end up without particles, and when floating
-        clusters are removed.
+        Grains smaller than about three lattice spacings, grains without particles, floating
+        clusters removed.
     lattice.gb_balance.BoundaryBalanceWarning (a UserWarning)
         After 'balance' / 'affine', when the balanced model still relaxes more than
-        ``RELAXATION_WARN`` (1 %) of the hydrostatic energy: K is too soft by at least that share
+        ``RELAXATION_WARN`` (1 %) of the hydrostatic energy
         (the share is ``info['gb_balance']['hydrostatic_relaxation']``).
     """
     if not isinstance(scene, Polycrystal):

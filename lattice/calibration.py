@@ -25,6 +25,24 @@ dissertation prints an extra factor 1/2 in front of this sum; the closed forms 2
 parameters together: per shell, per direction, ...), solves it for the target and accepts the
 result only when it reproduces the target exactly and the lattice is stable: the Bloch-wave
 (dynamical) matrix ``D(q)`` must be positive semi-definite over the whole Brillouin zone.
+
+Per-direction springs (``calibrate_directions``): write ``C = S + N`` with ``S`` the fully
+symmetric part of the tensor (15 components) and ``N`` the rest (6). Springs give ``sum_b k_b l_b^2 n_b^(x)4 / V_p``, which is fully
+symmetric; a volumetric weight ``t`` on a whole cubic shell gives ``c t delta (x) delta`` (the shell's
+``sum l_b n_b n_b`` is isotropic), whose non-symmetric part is ``c t (delta(x)delta - J)`` with
+``J = sym(delta (x) delta)``. So ``C`` is representable iff ``N`` is isotropic, i.e. ``N`` is
+``(C12 - C44)``-like: true for every rotation of a cubic or isotropic crystal (for cubic
+``C = C12 dd + C44 (d_ik d_jl + d_il d_jk) + (C11 - C12 - 2 C44) sum_i e_i^(x)4`` and only the first
+two terms carry a non-symmetric part, both isotropic), and ``t`` is then the same for every
+rotation. ``S`` needs bond directions whose ``n^(x)4`` span all 15 dimensions: under the cubic
+group the fully symmetric tensors hold an irreducible part ``T1`` (in the l = 4 harmonics) that
+the <100>, <110> and <111> directions cannot produce; the bcc <311> shell (4th) and the fcc <211>
+shell (3rd) can (``DIRECTION_SHELLS``). The fit then has a 10- (bcc) or 6-dimensional (fcc)
+null space; of the exact fits it takes the one closest to shell-uniform springs of the
+orientation average of ``C`` (rotation covariant: a rotation by a symmetry of the lattice
+permutes the springs), with every spring non-negative when some exact fit allows it (a
+linear programme decides), otherwise with the smallest possible negative spring and a
+Bloch-wave stability check.
 """
 
 from __future__ import annotations
@@ -411,28 +429,9 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
         raise CalibrationError(
             f"{structure!r} is a {st.dim}D lattice and needs a ({nv}, {nv}) stiffness; got {target.shape}."
         )
-    tried, exact_not_unique = [], []
-    for scheme in SCHEMES[st.name]:
-        if not _applicable(st, scheme):
-            continue
-        k, tau, resid, unique = _solve_scheme(st, scheme, target, spacing, thickness)
-        if resid < 1e-9 and unique:
-            break
-        if resid < 1e-9:
-            exact_not_unique.append(scheme)
-        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}" + ("" if unique else ", not unique"))
-    else:
-        raise CalibrationError(_not_calibrated(material, plane, st, target, tried, exact_not_unique))
+    k, tau, scheme = _first_exact_scheme(material, plane, st, target, spacing, thickness)
     if check_stability:
-        stable, ratio = _is_stable(st, k, tau, spacing)
-        if not stable:
-            neg = [f"k[{g}] = {k[g]:.3g}" for g in range(st.n_groups) if k[g] < 0]
-            detail = f" Negative springs: {', '.join(sorted(set(neg)))}." if neg else ""
-            raise CalibrationError(
-                f"The {st.name} lattice with {st.n_shells} shell(s) calibrated to {_describe(material)} is unstable: its "
-                f"Bloch-wave matrix has a negative eigenvalue ({ratio:.3g} of the largest).{detail}"
-                + _use(_alternatives(material, plane, st))
-            )
+        _check_calibrated_stability(material, plane, st, k, tau, spacing)
     if np.any(k < 0):
         warnings.warn(
             f"the {st.name} lattice calibrated to {_describe(material)} has negative spring parameters "
@@ -442,6 +441,34 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
             stacklevel=2,
         )
     return BondParameters(st, k, tau, float(spacing), float(thickness), scheme, target)
+
+
+def _first_exact_scheme(material, plane, st, target, spacing, thickness) -> tuple:
+    """(k, tau, scheme) of the first tie scheme of ``SCHEMES[st.name]`` that reproduces ``target``
+    exactly with a unique solution; refuses (naming the alternatives) when none does."""
+    tried, exact_not_unique = [], []
+    for scheme in SCHEMES[st.name]:
+        if not _applicable(st, scheme):
+            continue
+        k, tau, resid, unique = _solve_scheme(st, scheme, target, spacing, thickness)
+        if resid < 1e-9 and unique:
+            return k, tau, scheme
+        if resid < 1e-9:
+            exact_not_unique.append(scheme)
+        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}" + ("" if unique else ", not unique"))
+    raise CalibrationError(_not_calibrated(material, plane, st, target, tried, exact_not_unique))
+
+
+def _check_calibrated_stability(material, plane, st, k, tau, spacing) -> None:
+    stable, ratio = _is_stable(st, k, tau, spacing)
+    if not stable:
+        neg = [f"k[{g}] = {k[g]:.3g}" for g in range(st.n_groups) if k[g] < 0]
+        detail = f" Negative springs: {', '.join(sorted(set(neg)))}." if neg else ""
+        raise CalibrationError(
+            f"The {st.name} lattice with {st.n_shells} shell(s) calibrated to {_describe(material)} is unstable: its "
+            f"Bloch-wave matrix has a negative eigenvalue ({ratio:.3g} of the largest).{detail}"
+            + _use(_alternatives(material, plane, st))
+        )
 
 
 #: Lengths (cell edge, 2D thickness) that calibrate accepts [m]. With moduli within
@@ -509,23 +536,7 @@ def calibrate_directions(stiffness, structure: str = "bcc", *, shells: int | Non
     For a stiffness given in the *lattice* frame, typically a cubic crystal rotated onto an
     unrotated lattice (the global-lattice polycrystal, ``lattice.global_grains``).
 
-    Derivation. Write ``C = S + N`` with ``S`` the fully symmetric part of the tensor (15
-    components) and ``N`` the rest (6). Springs give ``sum_b k_b l_b^2 n_b^(x)4 / V_p``, which is fully
-    symmetric; a volumetric weight ``t`` on a whole cubic shell gives ``c t delta (x) delta`` (the shell's
-    ``sum l_b n_b n_b`` is isotropic), whose non-symmetric part is ``c t (delta(x)delta - J)`` with
-    ``J = sym(delta (x) delta)``. So ``C`` is representable iff ``N`` is isotropic, i.e. ``N`` is
-    ``(C12 - C44)``-like: true for every rotation of a cubic or isotropic crystal (for cubic
-    ``C = C12 dd + C44 (d_ik d_jl + d_il d_jk) + (C11 - C12 - 2 C44) sum_i e_i^(x)4`` and only the first
-    two terms carry a non-symmetric part, both isotropic), and ``t`` is then the same for every
-    rotation. ``S`` needs bond directions whose ``n^(x)4`` span all 15 dimensions: under the cubic
-    group the fully symmetric tensors hold an irreducible part ``T1`` (in the l = 4 harmonics) that
-    the <100>, <110> and <111> directions cannot produce; the bcc <311> shell (4th) and the fcc <211>
-    shell (3rd) can (``DIRECTION_SHELLS``). The fit then has a 10- (bcc) or 6-dimensional (fcc)
-    null space; of the exact fits it takes the one closest to shell-uniform springs of the
-    orientation average of ``C`` (rotation covariant: a rotation by a symmetry of the lattice
-    permutes the springs), with every spring non-negative when some exact fit allows it (a
-    linear programme decides), otherwise with the smallest possible negative spring and a
-    Bloch-wave stability check.
+    The derivation is in the module docstring (*Per-direction springs*).
 
     Raises
     ------
@@ -533,8 +544,6 @@ def calibrate_directions(stiffness, structure: str = "bcc", *, shells: int | Non
         Too few shells, a non-symmetric part that is not isotropic (e.g. a hexagonal crystal), no
         exact fit, or (with ``check_stability``) an unstable lattice.
     """
-    from scipy.optimize import linprog, lsq_linear
-
     st = get_structure(structure, shells)
     if st.dim != 3 or st.name not in DIRECTION_SHELLS or st.n_shells < DIRECTION_SHELLS[st.name]:
         need = ", ".join(f"{n!r} with shells >= {s}" for n, s in DIRECTION_SHELLS.items())
@@ -565,31 +574,44 @@ def calibrate_directions(stiffness, structure: str = "bcc", *, shells: int | Non
             "isotropic crystals only); use the rotated-lattice polycrystal instead."
         )
     if y[:G].min() < 0.0:
-        # The largest smallest spring of any exact fit (variables k, t, m; maximize m; k >= m).
-        lp = linprog(np.r_[np.zeros(G + 1), -1.0], A_ub=np.c_[-np.eye(G), np.zeros(G), np.ones(G)], b_ub=np.zeros(G),
-                     A_eq=np.c_[Ar, np.zeros(len(cr))], b_eq=cr, bounds=[(None, None)] * (G + 1) + [(None, 1.0)],
-                     method="highs")
-        if lp.status != 0:
-            raise CalibrationError(f"no exact direction fit found ({lp.message}).")
-        # A small positive floor when positive fits exist (no spring exactly zero), else just below the
-        # least negative one (room for the distance to the reference).
-        best, room = float(lp.x[-1]), 1e-3 * float(np.mean(ref[:G]))
-        low = np.full(G, min(0.5 * best, room) if best > 0 else best - room)
-        # Closest exact fit with k >= low: bounded least squares (active set, deterministic) with the
-        # equations weighted 1e5 above the distance, then projected back onto them exactly.
-        W = 1e5
-        res = lsq_linear(np.vstack([W * Ar, np.eye(G + 1)]), np.r_[W * cr, ref], method="bvls",
-                         bounds=(np.r_[low, -np.inf], np.full(G + 1, np.inf)), tol=1e-14)
-        y = res.x + np.linalg.lstsq(Ar, cr - Ar @ res.x, rcond=None)[0]
-        if np.linalg.norm(A @ y - c) > 1e-9 * np.linalg.norm(c) or np.any(y[:G] < low - 1e-3 * room):
-            raise CalibrationError(f"the direction fit did not converge ({res.message}).")
+        y = _bounded_direction_fit(A, c, Ar, cr, ref, G)
     k = y[:G] * scale * spacing
     tau = np.where(st.shell[st.half] == 0, y[G], 0.0) * scale * spacing
     if check_stability and (k.min() < 0.0 or tau.min() < 0.0):
-        stable, ratio = _is_stable(st, k, tau, spacing)
-        if not stable:
-            raise CalibrationError(
-                f"the {st.name} lattice with {st.n_shells} shells fitted to this stiffness is unstable (Bloch-wave "
-                f"matrix eigenvalue {ratio:.3g} of the largest; smallest spring {k.min():.3g} N/m)."
-            )
+        _check_direction_stability(st, k, tau, spacing)
     return BondParameters(st, k, tau, float(spacing), 1.0, "direction", C.copy())
+
+
+def _bounded_direction_fit(A, c, Ar, cr, ref, G: int) -> np.ndarray:
+    """The exact direction fit closest to ``ref`` whose smallest spring is as large as any exact fit
+    allows (``calibrate_directions``: a linear programme, then bounded least squares)."""
+    from scipy.optimize import linprog, lsq_linear
+
+    # The largest smallest spring of any exact fit (variables k, t, m; maximize m; k >= m).
+    lp = linprog(np.r_[np.zeros(G + 1), -1.0], A_ub=np.c_[-np.eye(G), np.zeros(G), np.ones(G)], b_ub=np.zeros(G),
+                 A_eq=np.c_[Ar, np.zeros(len(cr))], b_eq=cr, bounds=[(None, None)] * (G + 1) + [(None, 1.0)],
+                 method="highs")
+    if lp.status != 0:
+        raise CalibrationError(f"no exact direction fit found ({lp.message}).")
+    # A small positive floor when positive fits exist (no spring exactly zero), else just below the
+    # least negative one (room for the distance to the reference).
+    best, room = float(lp.x[-1]), 1e-3 * float(np.mean(ref[:G]))
+    low = np.full(G, min(0.5 * best, room) if best > 0 else best - room)
+    # Closest exact fit with k >= low: bounded least squares (active set, deterministic) with the
+    # equations weighted 1e5 above the distance, then projected back onto them exactly.
+    W = 1e5
+    res = lsq_linear(np.vstack([W * Ar, np.eye(G + 1)]), np.r_[W * cr, ref], method="bvls",
+                     bounds=(np.r_[low, -np.inf], np.full(G + 1, np.inf)), tol=1e-14)
+    y = res.x + np.linalg.lstsq(Ar, cr - Ar @ res.x, rcond=None)[0]
+    if np.linalg.norm(A @ y - c) > 1e-9 * np.linalg.norm(c) or np.any(y[:G] < low - 1e-3 * room):
+        raise CalibrationError(f"the direction fit did not converge ({res.message}).")
+    return y
+
+
+def _check_direction_stability(st, k, tau, spacing) -> None:
+    stable, ratio = _is_stable(st, k, tau, spacing)
+    if not stable:
+        raise CalibrationError(
+            f"the {st.name} lattice with {st.n_shells} shells fitted to this stiffness is unstable (Bloch-wave "
+            f"matrix eigenvalue {ratio:.3g} of the largest; smallest spring {k.min():.3g} N/m)."
+        )

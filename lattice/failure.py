@@ -81,8 +81,9 @@ import numpy as np
 from rve._validation import as_real_array
 from rve.errors import InputError
 from rve.materials import Material
+from rve.tensors import rotate_stiffness
 
-from .calibration import calibrate
+from .calibration import calibrate, calibrate_directions
 from .model import BOND_GRAIN_BOUNDARY, BOND_INTERFACE, ParticleModel
 from .structures import Structure, get_structure
 
@@ -509,9 +510,6 @@ def _global_grain_threshold(c: TensileStrength, g: int, scene, model: ParticleMo
     global_grains``) under ``sigma_t`` along the grain's crystal ``direction`` breaks its most loaded
     bond (the calibration of :func:`calibrate_threshold`, with the rotated crystal on the unrotated
     lattice)."""
-    from .calibration import calibrate_directions  # a global-lattice build only
-    from rve.tensors import rotate_stiffness
-
     rotations = getattr(scene, "rotations", None)
     if rotations is None or getattr(scene, "crystal", None) is None:
         raise InputError("a TensileStrength on a global-lattice polycrystal is calibrated per grain on the grain's "

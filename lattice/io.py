@@ -36,7 +36,9 @@ import numpy as np
 from rve.errors import InputError
 
 from .model import ParticleModel
+from .options import check_flag
 from .report import BuildReport
+from .structures import get_structure
 
 __all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "load_h5_arrays", "ModelFileError", "vcpm_version",
            "H5_FORMAT", "H5_FORMAT_VERSION"]
@@ -66,7 +68,6 @@ def to_pyvista(model: ParticleModel, point_data: dict | None = None, bonds: bool
     """
     import pyvista as pv
 
-    from .options import check_flag
 
     if not isinstance(model, ParticleModel):
         raise TypeError(f"`model` must be a lattice.ParticleModel; got {type(model).__name__}.")
@@ -359,8 +360,6 @@ def _check_field_types(cls, values: dict, where: str) -> None:
 
 def _check_canonical_structure(obj, where: str):
     """A stored ``Structure`` must be the built-in one of its name and shells (returned instead)."""
-    from .structures import get_structure
-
     try:
         ref = get_structure(obj.name, obj.n_shells)
     except (TypeError, ValueError) as exc:

@@ -281,6 +281,10 @@ class ParticleModel:
         if pinned.size and not np.array_equal(comp[pinned], np.arange(pinned.size)):
             raise ValueError("`pinned` must hold one particle of each component c at position c "
                              "(component[pinned] == 0, 1, ...).")
+        self._check_attachments(n, d, m)
+
+    def _check_attachments(self, n: int, d: int, m: int) -> None:
+        """The optional ``embedding`` and ``boundary_lines`` fit a model of n particles, d axes, m bonds."""
         if self.embedding is not None:
             if not isinstance(self.embedding, LatticeEmbedding):
                 raise TypeError(f"`embedding` must be a LatticeEmbedding or None; got {type(self.embedding).__name__}.")

@@ -164,6 +164,20 @@ def get_structure(name: str, n_shells: int | None = None) -> Structure:
     return _build_structure(name, n_shells)
 
 
+def _pair_directions(vecs: np.ndarray) -> tuple:
+    """Direction groups pairing each bond vector +n with -n: (group of each vector, first vector of each group)."""
+    z = len(vecs)
+    group = -np.ones(z, dtype=np.int64)
+    half = []
+    for i in range(z):
+        if group[i] >= 0:
+            continue
+        j = int(np.argmin(np.linalg.norm(vecs + vecs[i], axis=1)))
+        group[i] = group[j] = len(half)
+        half.append(i)
+    return group, half
+
+
 @lru_cache(maxsize=None)
 def _build_structure(name: str, n_shells: int) -> Structure:
     cell, basis = _cell_and_basis(name)
@@ -187,15 +201,7 @@ def _build_structure(name: str, n_shells: int) -> Structure:
     order = np.lexsort((*(vecs[:, d] for d in reversed(range(dim))), shell))
     vecs, shell = vecs[order], shell[order]
     z = len(vecs)
-    # direction groups: pair +n with -n
-    group = -np.ones(z, dtype=np.int64)
-    half = []
-    for i in range(z):
-        if group[i] >= 0:
-            continue
-        j = int(np.argmin(np.linalg.norm(vecs + vecs[i], axis=1)))
-        group[i] = group[j] = len(half)
-        half.append(i)
+    group, half = _pair_directions(vecs)
     # volumetric cells: orbits under proper rotations, within each shell
     rots = _point_rotations(name)
     vcell = -np.ones(z, dtype=np.int64)
