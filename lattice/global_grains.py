@@ -1,8 +1,9 @@
 """Polycrystals on one global lattice: each grain's rotated crystal carried by direction springs.
 
 ``discretize(polycrystal, "bcc", cells, shells=4, boundaries={"lattice": "global"})`` (or
-``"fcc"`` with 3 shells) builds the polycrystal on one *unrotated* periodic lattice instead of one
-rotated lattice per grain (``lattice.grains``):
+``"fcc"`` with 3 shells; the default of a 3D cubic polycrystal) builds the polycrystal on one
+*unrotated* periodic lattice instead of one rotated lattice per grain (``lattice.grains``);
+:func:`build_global_grains` is the builder ``lattice.discretize`` chooses:
 
 1. **Sites and grains.** The full periodic lattice (sites at quarter points, as for every global
    lattice scene); each site takes the grain of the tessellation at its position. No site is
@@ -17,49 +18,33 @@ rotated lattice per grain (``lattice.grains``):
 3. **Boundaries.** A bond whose two ends lie in different grains is a grain-boundary bond
    (``BOND_GRAIN_BOUNDARY``: what ``alpha_GB`` strength criteria weaken). Its spring is the mean of
    the grains' springs for its direction weighted by the length of the bond inside each grain
-   (16 samples along the bond; a bond through a third grain counts it too); each end keeps its
-   own grain's volumetric weight. Under a uniform strain a boundary bond then carries the energy
-   of the crystal that fills it. Measured against the exact laminate of Cu and Fe bicrystals
-   (``tests/lattice/test_global_grains.py``) this length weighting lowers the error by a third
-   against the plain mean of the two ends' grains (Cu tilt 36.87 deg at 16 cells 0.53 -> 0.36 %
-   before the balance, Fe 0.53 -> 0.37 %), and the Fe / Cu polycrystal's G excess by 40 %.
+   (``BOUNDARY_SAMPLES`` samples along the bond; a bond through a third grain counts it too); each
+   end keeps its own grain's volumetric weight. Under a uniform strain a boundary bond then
+   carries the energy of the crystal that fills it.
 4. **Compensation.** The boundary springs do not balance the forces at a boundary particle under a
    hydrostatic strain (the grains share the hydrostatic stress but not the per-direction
-   springs), so ``K`` comes out slightly low (Fe, 40 grains: -0.5 / -0.3 % at 16 / 24 cells).
-   ``compensation='auto'`` (default) runs the hydrostatic balance of ``lattice.gb_balance`` on the
-   particles with a boundary bond when the crystal's hydrostatic stress is hydrostatic (cubic,
-   isotropic); bonds whose fitted spring is not positive (Cu needs a few slightly negative ones)
-   are left as they are. ``K`` is then exact (-0.000 % in every benchmark case). ``'none'``
-   leaves the springs alone.
-
+   springs), so ``K`` comes out slightly low. ``compensation='auto'`` (default) runs the
+   hydrostatic balance of ``lattice.gb_balance`` on the particles with a boundary bond when the
+   crystal's hydrostatic stress is hydrostatic (cubic, isotropic); bonds whose fitted spring is
+   not positive are left as they are. ``K`` is then exact. ``'none'`` leaves the springs alone.
 5. **Boundary lines.** A boundary bond is one spring under the mean of its two grains' strains,
    where the continuum of the two crystals stores each part of it under its own grain's strain;
-   the difference is first order in the strain jump and makes the lattice stiff at boundaries (a
-   Voigt-like mixture over about one bond length: +1.1 % in G for Cu at 32 cells). For each boundary
-   bond that crosses one boundary between two grains and whose line continues by a whole bond
-   inside each of them (70-77 % of the boundary bonds at 24-32 cells), ``BoundaryLines`` records
-   those two collinear bonds, which read each grain's strain along the bond, and the coefficients
-   of the missing energy (``lattice.model.BoundaryLines`` has the formula). ``solvers.homogenize``
-   adds that energy at the relaxed solution (a first-order perturbation of the minimum; minimizing
-   it instead overshoots) and returns the corrected ``C`` beside ``C_lattice``. It vanishes under
-   uniform strains, so ``K`` stays exact; on the exact laminate field of a bicrystal it turns the
-   lattice energy into the continuum energy (Cu tilt: 0.52 -> 0.035 %).
+   the difference is first order in the strain jump and makes the lattice stiff at boundaries.
+   For each boundary bond that crosses one boundary between two grains and whose line continues
+   by a whole bond inside each of them, ``BoundaryLines`` records those two collinear bonds, which
+   read each grain's strain along the bond, and the coefficients of the missing energy
+   (``lattice.model.BoundaryLines`` has the formula). ``solvers.homogenize`` adds that energy at
+   the relaxed solution (a first-order perturbation of the minimum) and returns the corrected
+   ``C`` beside ``C_lattice``. It vanishes under uniform strains, so ``K`` stays exact.
 
-Why: the rotated-lattice boundaries are a disordered zone a few spacings thick that relaxes in
-shear, and G converges from below at first order in 1 / cells (W, nearly isotropic, -2.2 % at 32
-cells); here a grain is never disordered, a polycrystal of isotropic grains is the homogeneous
-lattice, and a single rotated grain is its crystal exactly. Measured against the continuum limit
-of the same grains (40 grains, 3 seeds; BENCHMARKS.md "Global lattice"): with the boundary
-correction G at 32 cells is within 0.05 % for Cu, Fe, W and Al (bcc, 4 shells; 16 cells: Cu
-+0.72..+0.75 %, Fe +0.51..+0.53 %, 24 cells: within 0.16 %; fcc, 3 shells: within 0.22 % at 16
-cells, 0.05 % at 20), inside the Hashin-Shtrikman bounds of Cu and Fe from 16
-cells, K exact; the lattice's own G (``C_lattice``) is +1.1 % (Cu) and +0.7 % (Fe) off at 32 cells,
-first order and regular (``solvers.homogenize_extrapolated`` extrapolates it). Bicrystals against
-their exact laminate: G within 0.13 % at 16 cells (uncorrected up to 0.69 %), the largest
-component error 0.008-0.43 %. What it gives up: grains have no lattice orientation of
-their own (the cleavage planes of the rotated lattices), the lattice has 50 (bcc) or 42 (fcc)
-bonds per particle instead of 14 (3.5 times the solve time at equal cells), it is 3D only, and
-strength runs (``solvers.fracture``) use the lattice's own energy (no correction).
+A grain is never disordered here, a polycrystal of isotropic grains is the homogeneous lattice,
+and a single rotated grain is its crystal exactly. What it gives up: grains have no lattice
+orientation of their own (the cleavage planes of the rotated lattices), the lattice has 50 (bcc)
+or 42 (fcc) bonds per particle instead of 14, it is 3D only, and strength runs
+(``solvers.fracture``) use the lattice's own energy (no correction). The report is a
+``lattice.report.GlobalGrainsReport``. The measurements behind these choices (bicrystals against
+their exact laminate, convergence against the continuum limit) are in
+``docs/design/grain_boundaries.md``.
 """
 
 from __future__ import annotations
@@ -76,10 +61,12 @@ from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
 from .graph import assemble, remove_floating
 from .memory import check_memory, estimate_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BoundaryLines, LatticeEmbedding, ParticleModel
-from .options import check_dimension, resolve_cells
-from .report import BuildReport, GrainBoundaryReport
+from .options import GrainBoundaries, check_dimension, resolve_cells
+from .report import GlobalGrainsReport
+from .steps import (PhaseParameters, boundary_particles, bulk_parameters, check_grains, check_relaxation, grain_sizes,
+                    lattice_graph, report_counts)
 
-__all__ = ["discretize_global_grains", "grain_direction_springs"]
+__all__ = ["build_global_grains", "grain_direction_springs", "BOUNDARY_SAMPLES"]
 
 
 def grain_direction_springs(scene, st, spacing: float, check_stability: bool = True) -> tuple:
@@ -184,53 +171,31 @@ def _plan(scene, structure, shells, cells):
     return st, ncell, a, grid
 
 
-def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = None, *, shells: int | None = None,
-                             boundaries=None, max_memory: float | None = None,
-                             check_stability: bool = True) -> ParticleModel:
-    """Particle model of a 3D polycrystal on one global lattice (module docstring).
+def build_global_grains(scene, structure, cells, shells, opts: GrainBoundaries, max_memory,
+                        check_stability) -> ParticleModel:
+    """Builder of a 3D polycrystal on one global lattice (the steps of the module docstring).
 
-    Usually called through ``lattice.discretize(poly, "bcc", cells, boundaries={"lattice": "global"})``;
-    ``shells`` defaults to 4 for bcc and 3 for fcc. Returns an on-lattice model (``embedding``
-    set, so the FFT preconditioner and the direct solver apply) whose ``phase`` is the grain of
-    each particle; ``report.grain_boundaries`` has ``method='global lattice'``.
-
-    Raises
-    ------
-    InputError
-        A 2D scene, a structure or shell count whose directions cannot carry a rotated crystal, a
-        box of too few cells, overlap options (``threshold``, ``rule``, ``fill_gaps``).
-    lattice.CalibrationError
-        A crystal whose rotated stiffness cannot be represented (not cubic or isotropic) or is unstable.
-    lattice.BalanceError
-        ``compensation='balance'`` where some boundary spring is not positive.
+    Returns an on-lattice model (``embedding`` set, so the FFT preconditioner and the direct solver
+    apply) whose ``phase`` is the grain of each particle, with a ``GlobalGrainsReport``.
     """
-    from .build import PhaseParameters, _bulk_parameters, lattice_graph  # build imports this module's caller
-    from .grains import _check_grains, _check_relaxation, _grain_sizes
-    from .options import as_grain_boundaries
-
-    opts = as_grain_boundaries(boundaries)
-    if opts.lattice != "global":
-        opts = dataclasses.replace(opts, lattice="global")
     st, ncell, a, grid = _plan(scene, structure, shells, cells)
     est = estimate_memory(st.name, grid, st.n_shells)
     check_memory(est, max_memory, f"a {st.name} global-lattice polycrystal with {grid.tolist()} cells")
-    size = _grain_sizes(scene, st, a)
+    size = grain_sizes(scene, st, a)
     crystal, Kg, Tg = grain_direction_springs(scene, st, a, check_stability)
     graph = lattice_graph(st, grid, a, offset=0.25)
     n_sites = graph.n_particles
     scale = np.asarray(scene.box, float) / graph.box
     graph.phase = np.asarray(scene.phase_at(graph.positions * scale), dtype=np.int64)
-    G = st.n_groups
-    _bulk_parameters(graph, PhaseParameters((), Kg, Tg, np.tile(np.arange(G), (scene.n_grains, 1))))
+    bulk_parameters(graph, PhaseParameters((), Kg, Tg, np.tile(np.arange(st.n_groups), (scene.n_grains, 1))))
     cross = graph.phase[graph.i] != graph.phase[graph.j]
     ib = np.flatnonzero(cross)
     grains = _boundary_springs(graph, scene, scale, Kg, ib)
     lines = _boundary_lines(graph, a, Kg, ib, grains)
     graph.kind = np.where(cross, BOND_GRAIN_BOUNDARY, BOND_BULK).astype(np.int8)
     component, pinned = remove_floating(graph, complete=True, stacklevel=4)
-    gb_mask = np.zeros(graph.n_particles, dtype=bool)
-    gb_mask[graph.i[cross]] = gb_mask[graph.j[cross]] = True
-    counts = _check_grains(graph.phase, scene.n_grains)
+    gb_mask = boundary_particles(graph, cross)
+    counts = check_grains(graph.phase, scene.n_grains)
     C = crystal.target
     compensation = opts.compensation
     if compensation == "auto":
@@ -238,18 +203,11 @@ def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = 
     graph.rotation = np.eye(3)
     weights = counts / counts.sum()
     reference = BondParameters(st, weights @ Kg, weights @ Tg, a, 1.0, "reference")
-    gbr = GrainBoundaryReport(
-        particle_radius=0.5 * st.nn_distance * a, threshold_R=0.0, rule="mean", method="global lattice",
-        bond_cutoffs=tuple(st.shell_lengths().tolist()), candidates=n_sites, filled=n_sites, overlap_pairs=0,
-        removed_overlaps=0, gap_sites_added=0, gb_bonds=int(cross.sum()), gb_mask=gb_mask, irregular_mask=gb_mask,
-        grain_particles=counts, empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)),
-        grain_size_spacings=float(size.mean()), number_density_ratio=1.0, compensation=compensation,
-        compensation_factor=1.0, balance=None, calibration=crystal,
-    )
-    report = BuildReport(
-        structure=st.name, shells=st.n_shells, cells=ncell, spacing=a, sites=n_sites, particles=graph.n_particles,
-        bonds=graph.n_bonds, components=graph.counts["components"], removed_floating=graph.counts["removed_floating"],
-        memory_estimate_bytes=est["bytes"], schemes=("direction",), grain_boundaries=gbr,
+    report = GlobalGrainsReport(
+        **report_counts(st, ncell, a, n_sites, graph, est["bytes"], ("direction",)),
+        particle_radius=0.5 * st.nn_distance * a, gb_bonds=int(cross.sum()), gb_mask=gb_mask, grain_particles=counts,
+        empty_grains=tuple(int(g) for g in np.flatnonzero(counts == 0)), grain_size_spacings=float(size.mean()),
+        compensation=compensation, balance=None, calibration=crystal,
     )
     embedding = LatticeEmbedding(grid, graph.site, graph.rotation, reference, n_sites)
     model = assemble(graph, component, pinned, structure=st.name, shells=st.n_shells, spacing=a,
@@ -261,8 +219,7 @@ def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = 
         # A full lattice has no one-sided particle: the balance leaves no residual force (checked by
         # the balance itself), so the 30-step relaxation check of the rotated build (a third of
         # this build's time at 32 cells) runs only when some particle stayed unbalanced.
-        record["hydrostatic_relaxation"] = (_check_relaxation(model, record, compensation)
+        record["hydrostatic_relaxation"] = (check_relaxation(model, record, compensation)
                                             if record["unbalanced_particles"] else 0.0)
-        report = dataclasses.replace(report, grain_boundaries=dataclasses.replace(gbr, balance=record))
-        model = dataclasses.replace(model, report=report)
+        model = dataclasses.replace(model, report=dataclasses.replace(report, balance=record))
     return model

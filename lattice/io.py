@@ -36,6 +36,9 @@ import numpy as np
 from rve.errors import InputError
 
 from .model import ParticleModel
+from .options import check_flag
+from .report import BuildReport
+from .structures import get_structure
 
 __all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "load_h5_arrays", "ModelFileError", "vcpm_version",
            "H5_FORMAT", "H5_FORMAT_VERSION"]
@@ -43,7 +46,7 @@ __all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "loa
 #: Value of the root attribute ``vcpm_format`` of files written by ``save_h5``.
 H5_FORMAT = "vcpm.ParticleModel"
 #: Layout version; ``load_h5`` refuses any other. Raise it when the layout (not the model) changes.
-H5_FORMAT_VERSION = 1
+H5_FORMAT_VERSION = 2  # 2: one report type per build method (lattice.report)
 
 _TYPE = "__vcpm_type__"
 _CLASS = "__vcpm_class__"
@@ -65,7 +68,6 @@ def to_pyvista(model: ParticleModel, point_data: dict | None = None, bonds: bool
     """
     import pyvista as pv
 
-    from .options import check_flag
 
     if not isinstance(model, ParticleModel):
         raise TypeError(f"`model` must be a lattice.ParticleModel; got {type(model).__name__}.")
@@ -358,8 +360,6 @@ def _check_field_types(cls, values: dict, where: str) -> None:
 
 def _check_canonical_structure(obj, where: str):
     """A stored ``Structure`` must be the built-in one of its name and shells (returned instead)."""
-    from .structures import get_structure
-
     try:
         ref = get_structure(obj.name, obj.n_shells)
     except (TypeError, ValueError) as exc:
@@ -573,8 +573,6 @@ def _read(path, what):
 
 def _check_report(model: ParticleModel) -> None:
     """The build report agrees with the model it describes (every build makes it so)."""
-    from .report import BuildReport
-
     r = model.report
     if not isinstance(r, BuildReport):
         return
