@@ -1,4 +1,4 @@
-"""The bound self-check on the validation sets of BENCHMARKS.md (issue 18).
+"""The bound self-check on the validation sets of BENCHMARKS.md .
 
 Runs the composite validation set (the Table 4.5.1 composite: 30 and 50 spheres, phi 0.1 / 0.3 /
 0.5, three seeds, 12 and 24 bcc cells, series rule, K and G from eq. 4.5.4) and the polycrystal set
@@ -30,7 +30,8 @@ def _run(scene, structure, cells, only):
 
 def _row(label, m, h, wall):
     b = m.bounds
-    hs = f"[{b.K_hs_lower / 1e9:8.3f}, {b.K_hs_upper / 1e9:8.3f}] [{b.G_hs_lower / 1e9:8.3f}, {b.G_hs_upper / 1e9:8.3f}]"
+    hs = (f"[{b.K_hs_lower / 1e9:8.3f}, {b.K_hs_upper / 1e9:8.3f}] "
+          f"[{b.G_hs_lower / 1e9:8.3f}, {b.G_hs_upper / 1e9:8.3f}]")
     v = h.info["bounds_violation"] or "inside"
     print(f"{label:34} {h.K / 1e9:9.3f} {h.G / 1e9:9.3f}  {hs}  {wall:6.1f}  {v}", flush=True)
     return bool(h.info["bounds_violation"])

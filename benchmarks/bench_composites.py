@@ -4,7 +4,7 @@ Run ``python benchmarks/bench_composites.py`` (``--quick``: only the 30-sphere p
 cells-16 composite). Reported:
 
 1. packing time of ``rve.composite.spheres`` for phi = 0.55 with 30 spheres and phi = 0.60 with
-   500 spheres (project target: each below 10 s on a 2-core machine), second call timed (the
+   500 spheres (target: each below 10 s on a 2-core machine), second call timed (the
    first compiles / loads the numba kernels);
 2. the dissertation RVE (30 spheres, phi = 0.3, Table 4.5.1 phases) on bcc lattices of
    ``--cells`` (default 16 and 32): build time, homogenization time (full C, six load cases),

@@ -4,9 +4,10 @@ Run ``python benchmarks/bench_explicit_threads.py`` (homogeneous aluminium-like 
 bcc in 3D and hex in 2D, undamped velocity Verlet at 0.5 x ``stable_time_step``). Each row times
 ``--steps`` steps after a warm-up (the first calls compile), best and mean of ``--repeat``; ``threads=None``
 with ``numba.set_num_threads`` so that the driver's own 'auto' guard is out of the way. Prints DOF,
-microseconds per step (best, mean) for 1 and 2 threads and the ratio of the means; ``solvers.explicit.SERIAL_MAX_DOF`` is
-set from it (the DOF count above which two threads start to pay). The load of the machine matters:
-with busy cores two threads lose far more (the shared 2-core machine of this project: up to 60x).
+microseconds per step (best, mean) for 1 and 2 threads and the ratio of the means;
+``solvers.explicit.SERIAL_MAX_DOF`` is set from it (the DOF count above which two threads start to
+pay). The load of the machine matters: with busy cores two threads lose far more (BENCHMARKS.md gives
+the measured ratios).
 """
 
 from __future__ import annotations

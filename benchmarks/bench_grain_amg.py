@@ -65,7 +65,8 @@ def measure(cells: int, grains: int, seed: int = 0, smoothers=SMOOTHERS) -> dict
         t2 = time.perf_counter()
         h = solvers.homogenize(m, method="cg", preconditioner=M, rtol=1e-6)
         t3 = time.perf_counter()
-        out["rows"].append({"smoother": name, "setup_s": t1 - t0, "vcycle_s": t2 - t1, "homogenize_s": t3 - t2 + t1 - t0,
+        out["rows"].append({"smoother": name, "setup_s": t1 - t0, "vcycle_s": t2 - t1,
+                            "homogenize_s": t3 - t2 + t1 - t0,
                             "iterations": h.solve_info.n_iter, "K": h.K, "G": h.G})
     return out
 
@@ -80,7 +81,8 @@ def main(argv=None) -> None:
     r = measure(args.cells, args.grains, args.seed, args.smoothers)
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; {args.grains} grains, Cu, bcc, "
           f"{args.cells} cells, {r['particles']} particles")
-    print(f"auxiliary matrix: numba blocks {r['assembly_s']:.2f} s, sparse triple product {r['triple_product_s']:.2f} s, "
+    print(f"auxiliary matrix: numba blocks {r['assembly_s']:.2f} s, "
+          f"sparse triple product {r['triple_product_s']:.2f} s, "
           f"max difference {r['assembly_difference']:.1e}")
     print(f"{'smoother':>16} {'setup s':>8} {'V-cycle s':>10} {'homog s':>8} {'iters':>6} {'K GPa':>8} {'G GPa':>8}")
     for row in r["rows"]:

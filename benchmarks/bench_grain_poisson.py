@@ -23,7 +23,8 @@ def main(argv=None) -> None:
     ap.add_argument("--nu", type=float, nargs="+", default=[-0.5, 0.1, 0.3, 0.45, 0.49])
     ap.add_argument("--grains", type=int, default=4)
     args = ap.parse_args(argv)
-    print(f"{'nu':>5} {'cells':>5} " + " ".join(f"{c + ' K %':>12} {c + ' G %':>12}" for c in ("none", "balance", "affine")))
+    rules = ("none", "balance", "affine")
+    print(f"{'nu':>5} {'cells':>5} " + " ".join(f"{c + ' K %':>12} {c + ' G %':>12}" for c in rules))
     for nu in args.nu:
         p = rve.polycrystal(args.grains, rve.Isotropic(E=100e9, nu=nu), seed=0, hard_core=0.3)
         b = rve.bounds(p)

@@ -1,4 +1,4 @@
-"""Interface rules against the bounds when the matrix's Poisson ratio falls below zero (issue 18).
+"""Interface rules against the bounds when the matrix's Poisson ratio falls below zero.
 
 8 spheres of E = 450 GPa, nu = 0.17 at phi = 0.3 (seed 0) in a matrix of E = 70 GPa and the given
 nu, bcc, K and G from the two loadings of eq. 4.5.4. Prints K and G of the 'series' and 'particle'

@@ -68,9 +68,11 @@ def main(argv=None) -> None:
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        print(f"{r['cells']:>5} {r['particles']:>9} {r['gb_fraction']:>7.3f} {r['build_s']:>7.1f} {r['amg_setup_s']:>6.1f} "
+        print(f"{r['cells']:>5} {r['particles']:>9} {r['gb_fraction']:>7.3f} {r['build_s']:>7.1f} "
+              f"{r['amg_setup_s']:>6.1f} "
               f"{r['homogenize_s']:>7.1f} {r['iterations']:>5} {r['peak_rss_GiB']:>8.2f} {r['K_GPa']:>8.2f} "
-              f"{100 * (r['K_GPa'] / ref['K_GPa'] - 1):>6.2f} {r['G_GPa']:>7.2f} {100 * (r['G_GPa'] / ref['G_GPa'] - 1):>6.2f}")
+              f"{100 * (r['K_GPa'] / ref['K_GPa'] - 1):>6.2f} {r['G_GPa']:>7.2f} "
+              f"{100 * (r['G_GPa'] / ref['G_GPa'] - 1):>6.2f}")
     print(f"K exact {ref['K_exact']:.2f} GPa; G HS bounds [{ref['G_hs'][0]:.2f}, {ref['G_hs'][1]:.2f}] GPa")
     if len(rows) >= 2:
         a, b = rows[-2], rows[-1]

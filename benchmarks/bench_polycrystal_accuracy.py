@@ -1,4 +1,4 @@
-"""Benchmark (issue 12): lattice K and G of a polycrystal against the continuum limit of the SAME grains.
+"""Benchmark: lattice K and G of a polycrystal against the continuum limit of the SAME grains.
 
 Run ``python benchmarks/bench_polycrystal_accuracy.py`` (options ``--crystals Cu Fe``,
 ``--seeds 0``, ``--cells 16 24 32``, ``--spectral-res 64 96``; ``--quick`` for a smoke run;
@@ -7,14 +7,14 @@ seed at these resolutions for both discretizations of ``solvers.spectral``).
 
 For every crystal (``rve.material``: Cu, Fe, W, Al) and seed the scene is
 ``rve.polycrystal(40, crystal, seed=s, hard_core=0.3)`` (random texture; the settings of the
-"Validation table (Cu, Al, Fe, W; issue 3)" in BENCHMARKS.md: bcc lattice, 2 shells, default
+polycrystal validation table in BENCHMARKS.md: bcc lattice, 2 shells, default
 grain-boundary treatment, CG with ``solvers.GrainAMGPreconditioner``), but with the full C
 (6 load cases) instead of ``only="KG"``: a 40-grain aggregate is not isotropic, so which G is
 compared matters (see below).
 
-* **Lattice**: ``lattice.discretize(scene, "bcc", cells, boundaries={"lattice": "rotated"})`` and ``solvers.homogenize`` (full C)
-  at each ``--cells``; build (discretize) and solve (AMG setup + CG) wall times, CG iterations,
-  grain-boundary particle fraction.
+* **Lattice**: ``lattice.discretize(scene, "bcc", cells, boundaries={"lattice": "rotated"})`` and
+  ``solvers.homogenize`` (full C) at each ``--cells``; build (discretize) and solve (AMG setup + CG)
+  wall times, CG iterations, grain-boundary particle fraction.
 * **Continuum**: ``solvers.spectral_homogenize_scene`` (FFT-Galerkin, rotated Willot scheme) on
   the grain label image (voxel centre -> nearest seed under the periodic minimum image) at the
   ``--spectral-res`` resolutions. The continuum limit is the first-order Richardson
@@ -32,7 +32,7 @@ Reported per lattice run: ``dK`` and ``dG`` in % against the continuum limit (``
 of ``C_lattice``, the lattice's own energy; the "limit" row extrapolates the uncorrected values), and whether G
 lies inside the Hashin-Shtrikman bounds of a random cubic aggregate (``rve.bounds``; relative
 slack ``HS_SLACK = 1e-6``, W's bounds being 5e-8 apart). A final
-table states the issue's targets (G within 0.5 % of the continuum at 32 cells, G never outside
+table states the accuracy targets (G within 0.5 % of the continuum at 32 cells, G never outside
 HS from 16 cells, K within 0.2 %) per crystal. The machine may be shared: the load average
 (``os.getloadavg``) is printed beside the times.
 """
@@ -102,13 +102,15 @@ def convergence(name: str, seed: int, resolutions, rtol: float) -> None:
     print(f"# spectral convergence: {name}, seed {seed}, {GRAINS} grains; G HS bounds [{b['G_hs_lower'] / 1e9:.3f}, "
           f"{b['G_hs_upper'] / 1e9:.3f}] GPa; {os.cpu_count()} cores, {load()}")
     print()
-    print("| voxels | discretization | K GPa | G GPa (isotropic part) | G_4.5.4 GPa | CG iters (6 loads) | time s | load |")
+    print("| voxels | discretization | K GPa | G GPa (isotropic part) | G_4.5.4 GPa | CG iters (6 loads) "
+          "| time s | load |")
     print("|---:|---|---:|---:|---:|---:|---:|---:|")
     for n in sorted(set(resolutions)):
         for disc in solvers.SPECTRAL_DISCRETIZATIONS:
             t0 = time.perf_counter()
             r = solvers.spectral_homogenize_scene(scene, n, rtol=rtol, discretization=disc)
-            print(f"| {n}^3 | {disc} | {r.K / 1e9:.3f} | {r.G / 1e9:.4f} | {kg_loadings(r.C)[1] / 1e9:.4f} | {sum(r.n_iter)} | "
+            print(f"| {n}^3 | {disc} | {r.K / 1e9:.3f} | {r.G / 1e9:.4f} | {kg_loadings(r.C)[1] / 1e9:.4f} | "
+                  f"{sum(r.n_iter)} | "
                   f"{time.perf_counter() - t0:.1f} | {load()} |", flush=True)
 
 
@@ -148,9 +150,11 @@ def main(argv=None) -> None:
     ap.add_argument("--convergence", type=int, nargs="+", default=None, metavar="N",
                     help="only the continuum: first crystal and seed at these voxel resolutions, both discretizations")
     ap.add_argument("--lattice", default="rotated", choices=["rotated", "global"],
-                    help="grain lattices: one rotated lattice per grain (bcc, 2 shells) or one global lattice (bcc, 4 shells)")
+                    help="grain lattices: one rotated lattice per grain (bcc, 2 shells) "
+                         "or one global lattice (bcc, 4 shells)")
     ap.add_argument("--structure", default="bcc", choices=["bcc", "fcc"],
-                    help="lattice of --lattice global: bcc (4 shells, 2 particles per cell) or fcc (3 shells, 4 per cell)")
+                    help="lattice of --lattice global: bcc (4 shells, 2 particles per cell) "
+                         "or fcc (3 shells, 4 per cell)")
     ap.add_argument("--continuum-limits", default=None, metavar="JSON",
                     help="read the continuum limits (GPa, keys 'crystal/seed') instead of computing them, e.g. "
                          "benchmarks/results/polycrystal_continuum.json")
@@ -192,13 +196,14 @@ def main(argv=None) -> None:
                                          ("G454_err", "G454_err"))}})
             c_rows = ref["rows"]
             Gc, Kc = ref["G_lim"], ref["K_lim"]
-            print(f"## {name}, seed {seed}: G HS bounds [{lo / 1e9:.3f}, {hi / 1e9:.3f}] GPa, K exact {K0 / 1e9:.3f} GPa")
+            print(f"## {name}, seed {seed}: G HS bounds [{lo / 1e9:.3f}, {hi / 1e9:.3f}] GPa, "
+                  f"K exact {K0 / 1e9:.3f} GPa")
             print()
             print("| continuum voxels | K GPa | G GPa (isotropic part) | G_4.5.4 GPa | CG iters (6 loads) | time s |")
             print("|---:|---:|---:|---:|---:|---:|")
             for r in c_rows:
-                print(f"| {r['n']}^3 | {r['K'] / 1e9:.3f} | {r['G'] / 1e9:.4f} | {r['G454'] / 1e9:.4f} | {r['iters']} | "
-                      f"{r['time']:.1f} |")
+                print(f"| {r['n']}^3 | {r['K'] / 1e9:.3f} | {r['G'] / 1e9:.4f} | {r['G454'] / 1e9:.4f} | "
+                      f"{r['iters']} | {r['time']:.1f} |")
             print(f"| limit | {Kc / 1e9:.3f} | **{Gc / 1e9:.4f}** ± {ref['G_err'] / 1e9:.4f} "
                   f"({100 * ref['G_err'] / Gc:.3f} %) | {ref['G454_lim'] / 1e9:.4f} ± {ref['G454_err'] / 1e9:.4f} | | "
                   f"{load()} |")
@@ -206,10 +211,11 @@ def main(argv=None) -> None:
             print()
             change = (f"change {res[-2]}->{res[-1]} voxels: {100 * (c_rows[-1]['G'] / c_rows[-2]['G'] - 1):+.3f} %; "
                       if c_rows else "")
-            print(f"continuum G {'inside' if inside_c else 'OUTSIDE'} HS; {change}K - K_exact: {100 * (Kc / K0 - 1):+.2e} %")
+            print(f"continuum G {'inside' if inside_c else 'OUTSIDE'} HS; "
+                  f"{change}K - K_exact: {100 * (Kc / K0 - 1):+.2e} %")
             print()
-            print("| cells | particles | GB frac | build s | solve s | CG iters | K GPa | dK % | G GPa | dG % | G in HS | "
-                  "dG_4.5.4 % | dG uncorrected % | load |")
+            print("| cells | particles | GB frac | build s | solve s | CG iters | K GPa | dK % | G GPa | dG % "
+                  "| G in HS | dG_4.5.4 % | dG uncorrected % | load |")
             print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|---:|---:|---:|")
             runs = []
             for c in cells:
@@ -225,20 +231,21 @@ def main(argv=None) -> None:
                 a, z = runs[-2], runs[-1]
                 K_l, G_l = (richardson(a[q], z[q], a["cells"], z["cells"])[0] for q in ("K_lattice", "G_lattice"))
                 print(f"| {a['cells']}->{z['cells']} limit | | | | | | {K_l / 1e9:.3f} | {100 * (K_l / Kc - 1):+.3f} | "
-                      f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | {'yes' if inside_hs(G_l, lo, hi) else 'NO'} | | | |")
+                      f"{G_l / 1e9:.3f} | {100 * (G_l / Gc - 1):+.3f} | "
+                      f"{'yes' if inside_hs(G_l, lo, hi) else 'NO'} | | | |")
             print(flush=True)
             summary.append((name, seed, runs, Gc, Kc, lo, hi, inside_c))
 
-    print("## Issue 12 targets")
+    print("## Accuracy targets")
     print()
-    print(f"| crystal | seed | max abs dK % (all cells) | dG % at {TARGET_CELLS} cells | G inside HS at every cells >= 16 | "
-          "continuum G inside HS |")
+    print(f"| crystal | seed | max abs dK % (all cells) | dG % at {TARGET_CELLS} cells "
+          "| G inside HS at every cells >= 16 | continuum G inside HS |")
     print("|---|---:|---:|---:|:---:|:---:|")
     for name, seed, runs, Gc, Kc, lo, hi, inside_c in summary:
         dK = max(abs(100 * (r["K"] / Kc - 1)) for r in runs)
         at = [r for r in runs if r["cells"] == TARGET_CELLS]
-        dG = f"{100 * (at[0]['G'] / Gc - 1):+.3f} ({'met' if abs(100 * (at[0]['G'] / Gc - 1)) <= TARGET_G_PCT else 'NOT met'})" \
-            if at else "not run"
+        dG_at = 100 * (at[0]['G'] / Gc - 1) if at else None
+        dG = f"{dG_at:+.3f} ({'met' if abs(dG_at) <= TARGET_G_PCT else 'NOT met'})" if at else "not run"
         hs = [inside_hs(r["G"], lo, hi) for r in runs if r["cells"] >= 16]
         print(f"| {name} | {seed} | {dK:.3f} ({'met' if dK <= TARGET_K_PCT else 'NOT met'}) | {dG} | "
               f"{'yes' if hs and all(hs) else 'NO'} | {'yes' if inside_c else 'NO'} |")

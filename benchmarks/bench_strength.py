@@ -66,7 +66,8 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
                  status=np.array(r.status))
     return {
         "cells": cells, "particles": m.n_particles, "dof": m.n_dof, "bonds": m.n_bonds, "method": r.info["method"],
-        "preconditioner": r.info["preconditioner"], "rtol": rtol, "events": r.info["events"], "solves": r.info["solves"],
+        "preconditioner": r.info["preconditioner"], "rtol": rtol, "events": r.info["events"],
+        "solves": r.info["solves"],
         "iterations": r.info["iterations"], "it_per_solve": r.info["iterations"] / max(r.info["solves"], 1),
         "pc_builds": r.info["preconditioner_builds"], "build_s": t_build, "wall_s": wall,
         "s_per_solve": wall / max(r.info["solves"], 1), "cpu_s": cpu,
@@ -118,7 +119,8 @@ def main(argv=None) -> int:
     if a.one is not None:
         cells, method, pc, rtol, me, ms, th = a.one
         row = _case(int(cells), method, pc, float(rtol), None if me == "None" else int(me),
-                    None if ms == "None" else float(ms), None if th == "None" else ("auto" if th == "auto" else int(th)),
+                    None if ms == "None" else float(ms),
+                    None if th == "None" else ("auto" if th == "auto" else int(th)),
                     a.save, a.rhs)
         print(json.dumps(row))
         return 0
@@ -132,8 +134,8 @@ def main(argv=None) -> int:
                                          str(a.threads)]))
             print(_table(rows[-1:]).splitlines()[-1], flush=True)
         ref = rows[0]["sequence_hash"]
-        print("same break sequence as the direct solver:", [r["sequence_hash"] == ref and r["broken"] == rows[0]["broken"]
-                                                             for r in rows])
+        same = [r["sequence_hash"] == ref and r["broken"] == rows[0]["broken"] for r in rows]
+        print("same break sequence as the direct solver:", same)
     else:
         for cells in a.cells:
             rows.append(_run_subprocess([str(cells), a.method, a.preconditioner, repr(a.rtol), str(a.max_events),

@@ -45,7 +45,8 @@ def _cases():
            "3d_mixedq_cg": (m3, critW, loading.mixed({0: 1.0}, {1: 2e10, 2: 0.0, 3: 0.0, 4: 0.0, 5: 1e10}),
                          F(max_events=80)),
         "3d_strain_cg": (m3, crit, loading.strain_path([1, -0.3, -0.3, 0, 0, 0]), F(max_events=80)),
-        "3d_ux_fft": (m3, crit, loading.uniaxial_stress([1, 0, 0]), F(method="cg", preconditioner="fft", max_events=80)),
+        "3d_ux_fft": (m3, crit, loading.uniaxial_stress([1, 0, 0]),
+                      F(method="cg", preconditioner="fft", max_events=80)),
     }
 
 

@@ -1,8 +1,9 @@
-"""Figure: polycrystal G error against 1 / cells, rotated lattices against the global lattice (issue 12).
+"""Figure: polycrystal G error against 1 / cells, rotated lattices against the global lattice.
 
 Reads the printed outputs of ``bench_polycrystal_accuracy.py`` in
 ``benchmarks/results/polycrystal_accuracy.md`` (rotated) and ``polycrystal_accuracy_global.md``
-(global: the corrected ``dG %`` and the lattice's own ``dG uncorrected %``) and writes ``docs/figures/polycrystal_accuracy.png``:
+(global: the corrected ``dG %`` and the lattice's own ``dG uncorrected %``) and writes
+``docs/figures/polycrystal_accuracy.png``:
 
     python benchmarks/plot_polycrystal_accuracy.py [-o docs/figures/polycrystal_accuracy.png]
 """

@@ -8,8 +8,14 @@ import numpy as np
 import pytest
 
 from rve.correlation import (
-    RVESizeCheck, TwoPointCorrelation, penetrable_spheres_s2, percus_yevick_s2,
-    percus_yevick_structure_factor, rve_size_criterion, two_point_correlation, two_point_correlation_bf,
+    RVESizeCheck,
+    TwoPointCorrelation,
+    penetrable_spheres_s2,
+    percus_yevick_s2,
+    percus_yevick_structure_factor,
+    rve_size_criterion,
+    two_point_correlation,
+    two_point_correlation_bf,
 )
 from rve.packing import pack_spheres, voxelize_spheres
 

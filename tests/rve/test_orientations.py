@@ -10,9 +10,17 @@ from scipy import stats
 from scipy.spatial.transform import Rotation
 
 from rve.orientations import (
-    CUBIC_MAX_DISORIENTATION, CUBIC_SYMMETRY, MACKENZIE_CUBIC_MEAN, MisorientationStatistics,
-    misorientation_angles, misorientation_statistics, random_angles_2d, random_orientations,
-    textured_angles_2d, textured_orientations, wrap_bunge,
+    CUBIC_MAX_DISORIENTATION,
+    CUBIC_SYMMETRY,
+    MACKENZIE_CUBIC_MEAN,
+    MisorientationStatistics,
+    misorientation_angles,
+    misorientation_statistics,
+    random_angles_2d,
+    random_orientations,
+    textured_angles_2d,
+    textured_orientations,
+    wrap_bunge,
 )
 from rve.tensors import euler_from_matrix, rotation_matrix
 

@@ -22,7 +22,6 @@ from rve.packing import (
     voxelize_spheres,
 )
 
-
 # ---------------------------------------------------------------------------------------------
 # naive references (independent of cKDTree and of the numba kernels)
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import rve
-from rve import Cubic, Isotropic, estimates, tensors
+from rve import Isotropic, estimates, tensors
 from rve.polycrystal import Polycrystal, polycrystal
 from tests.conftest import METALS
 
