@@ -156,10 +156,6 @@ class CaseContext:
         return self._homog[only]
 
 
-def _gpa(x):
-    return float(x) / 1e9
-
-
 def _model_columns(ctx: CaseContext) -> dict:
     from rve.composite import Spheres
 
@@ -179,25 +175,25 @@ def _model_columns(ctx: CaseContext) -> dict:
 RESULT_NAMES = frozenset({"nu", "phi", "fractions"})
 
 #: Entries of ``Homogenization.to_record`` that the ``KG`` computation stores, and ``C`` with the
-#: stiffness entries and its checks: a new column is one entry here. Moduli are stored in GPa,
-#: the unit of the study tables (``X_Pa`` -> ``X_GPa``). ``bounds_violation``: the bound K, G or
-#: C_ij violates ('' inside every bound); ``bounds_excess``: its relative amount (0 inside).
+#: stiffness entries and its checks: a new column is one entry here. Columns are SI with the unit
+#: in the name (``K_Pa``; ``studies.units`` gives GPa at the presentation edge).
+#: ``bounds_violation``: the bound K, G or C_ij violates ('' inside every bound);
+#: ``bounds_excess``: its relative amount (0 inside).
 KG_COLUMNS = ("K_Pa", "G_Pa", "E_Pa", "nu")
 C_CHECK_COLUMNS = ("virial_mismatch", "min_eigenvalue_ratio")
 BOUND_CHECK_COLUMNS = ("bounds_violation", "bounds_excess")
 
 
 def _stored(rec: dict, keys) -> dict:
-    """Entries ``keys`` of a ``to_record()`` as study columns (``_Pa`` scalars as ``_GPa``)."""
-    return {(k[:-3] + "_GPa" if k.endswith("_Pa") else k): (_gpa(rec[k]) if k.endswith("_Pa") else rec[k])
-            for k in keys}
+    """Entries ``keys`` of a ``to_record()`` (study columns)."""
+    return {k: rec[k] for k in keys}
 
 
 def compute_C(ctx: CaseContext) -> dict:
-    """Full stiffness C (Voigt, GPa), its isotropic part K, G and the energy/virial checks."""
+    """Full stiffness C (Voigt, Pa), its isotropic part K, G and the energy/virial checks."""
     rec = ctx.homogenize(None).to_record()
     cij = [k for k in rec if len(k) == 6 and k.startswith("C") and k.endswith("_Pa") and k[1:3].isdigit()]
-    out = {**_stored(rec, KG_COLUMNS + tuple(cij)), "C_GPa": rec["C_Pa"] / 1e9,
+    out = {**_stored(rec, KG_COLUMNS + tuple(cij)), "C_Pa": rec["C_Pa"],
            **_stored(rec, C_CHECK_COLUMNS + BOUND_CHECK_COLUMNS)}
     out.update(_model_columns(ctx))
     return out
@@ -219,28 +215,26 @@ def _is_bound_key(k: str) -> bool:
     return k.endswith(_BOUND_SUFFIXES) or k in _EXACT_KEYS or k == "C_exact"
 
 
+def _pa(v):
+    """A modulus of ``rve.bounds`` as a stored value in Pa (float, or a float array for C)."""
+    return float(v) if np.ndim(v) == 0 else np.asarray(v, float)
+
+
 def compute_bounds(ctx: CaseContext) -> dict:
-    """Voigt, Reuss, Hill, Hashin-Shtrikman bounds and exact values of the scene (GPa)."""
-    out = {}
-    for k, v in ctx.bounds.items():
-        if not _is_bound_key(k):
-            continue
-        if np.ndim(v) == 0:
-            out[f"{k}_GPa"] = _gpa(v)
-        else:
-            out[f"{k}_GPa"] = np.asarray(v, float) / 1e9  # C_voigt, C_reuss, C_exact as (6, 6) arrays
+    """Voigt, Reuss, Hill, Hashin-Shtrikman bounds and exact values of the scene (Pa)."""
+    out = {f"{k}_Pa": _pa(v) for k, v in ctx.bounds.items() if _is_bound_key(k)}  # C_voigt, ... (6, 6) arrays
     out["fractions"] = np.asarray(ctx.bounds["fractions"], float)
     return out
 
 
 def compute_estimates(ctx: CaseContext) -> dict:
-    """Closed-form estimates of the scene: dilute, Mori-Tanaka, self-consistent (GPa) and descriptors."""
+    """Closed-form estimates of the scene: dilute, Mori-Tanaka, self-consistent (Pa) and descriptors."""
     out = {}
     for k, v in ctx.bounds.items():
         if _is_bound_key(k) or k == "fractions" or np.ndim(v) != 0:
             continue
         if k[:2] in ("K_", "G_", "E_"):
-            out[f"{k}_GPa"] = _gpa(v)
+            out[f"{k}_Pa"] = float(v)
         else:
             out[k] = v.item() if isinstance(v, np.generic) else v
     return out
@@ -271,6 +265,7 @@ def compute_s2(ctx: CaseContext, *, grid: int = 64, phase: int = 1, bins: int | 
     return out
 
 
-for _name, _func in (("C", compute_C), ("KG", compute_KG), ("bounds", compute_bounds),
-                     ("estimates", compute_estimates), ("s2", compute_s2)):
-    register_computation(_name, _func)
+#: Versions of the built-in computations (2: SI columns, ``studies.migrations.RESULT_MIGRATIONS``).
+for _name, _func, _version in (("C", compute_C, 2), ("KG", compute_KG, 2), ("bounds", compute_bounds, 2),
+                               ("estimates", compute_estimates, 2), ("s2", compute_s2, 1)):
+    register_computation(_name, _func, version=_version)

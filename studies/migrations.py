@@ -15,15 +15,26 @@ left alone (``LatticeOptions.canonical`` migrates its section by itself).
 Adding an option with a default that keeps results unchanged: an entry that drops the option at
 that default. Changing results of existing parameters: an entry that marks the affected cases
 (an extra key), so their old results are not reused.
+
+Stored results
+--------------
+A computation that changes its columns bumps its version (part of the case key, so a study run
+again recomputes its cases) and adds an entry to :data:`RESULT_MIGRATIONS`: a stored record of an
+earlier version is brought into the current columns when a store is read (:func:`migrate_record`,
+used by ``studies.store.Store.load``), so old stores still load and report with the current
+names. Version 2 of ``C``, ``KG``, ``bounds``, ``estimates`` and ``strength`` moved the columns
+from GPa and MPa to SI (``K_GPa`` -> ``K_Pa``, ``strength_MPa`` -> ``strength_Pa``, ...).
 """
 
 from __future__ import annotations
 
 import copy
+import json
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 
-__all__ = ["Migration", "MIGRATIONS", "migrate"]
+__all__ = ["Migration", "MIGRATIONS", "migrate", "ResultMigration", "RESULT_MIGRATIONS", "migrate_record"]
 
 
 @dataclass(frozen=True, slots=True)
@@ -95,3 +106,75 @@ def migrate(params: dict, migrations: tuple[Migration, ...] = MIGRATIONS) -> dic
         out = m.apply(out)
         last = m.version
     return out
+
+
+# ------------------------------------------------------------------------------------------------
+# stored results
+
+
+@dataclass(frozen=True, slots=True)
+class ResultMigration:
+    """Records of ``computation`` stored before its ``version``: ``apply(record) -> record`` (pure)."""
+
+    computation: str
+    version: int
+    description: str
+    apply: Callable[[dict], dict]
+
+
+#: Columns of the homogenization computations (C, KG, bounds, estimates) that were stored in GPa.
+_MODULUS_GPA = re.compile(r"^[KGEC]\w*_GPa$")
+
+
+def _scaled(value, factor: float):
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    return value * factor
+
+
+def _moduli_to_pa(rec: dict) -> dict:
+    return {(k[:-4] + "_Pa" if _MODULUS_GPA.match(k) else k): (_scaled(v, 1e9) if _MODULUS_GPA.match(k) else v)
+            for k, v in rec.items()}
+
+
+#: Strength columns before version 2 of the computation: (SI name, factor).
+_STRENGTH_V1 = {"strength_MPa": ("strength_Pa", 1e6), "first_break_MPa": ("first_break_Pa", 1e6),
+                "E_path_GPa": ("initial_stiffness_Pa", 1e9), "dissipated_J_m3": ("dissipated_energy_J_m3", 1.0),
+                "curve_stress_MPa": ("curve_stress_Pa", 1e6)}
+
+
+def _strength_to_si(rec: dict) -> dict:
+    return {_STRENGTH_V1.get(k, (k,))[0]: (_scaled(v, _STRENGTH_V1[k][1]) if k in _STRENGTH_V1 else v)
+            for k, v in rec.items()}
+
+
+_SI = "columns in SI (units in the names) instead of GPa"
+RESULT_MIGRATIONS: tuple[ResultMigration, ...] = (
+    ResultMigration("C", 2, _SI + ": K_Pa, G_Pa, E_Pa, C11_Pa ..., the array C_Pa", _moduli_to_pa),
+    ResultMigration("KG", 2, _SI + ": K_Pa, G_Pa, E_Pa", _moduli_to_pa),
+    ResultMigration("bounds", 2, _SI + ": K_voigt_Pa, ..., the arrays C_voigt_Pa, C_reuss_Pa, C_exact_Pa",
+                    _moduli_to_pa),
+    ResultMigration("estimates", 2, _SI + ": K_mt_Pa, G_sc_Pa, ...", _moduli_to_pa),
+    ResultMigration("strength", 2, "FractureResult.to_record names in SI: strength_Pa, first_break_Pa, "
+                    "initial_stiffness_Pa (was E_path_GPa), dissipated_energy_J_m3 (was dissipated_J_m3), "
+                    "curve_stress_Pa", _strength_to_si),
+)
+
+
+def _computation_versions(rec: dict) -> dict:
+    try:
+        compute = json.loads(rec["params_json"])["compute"]
+        return {c[0]: int(c[1]) for c in compute}
+    except (KeyError, TypeError, ValueError, IndexError):
+        return {}
+
+
+def migrate_record(rec: dict, migrations: tuple[ResultMigration, ...] = RESULT_MIGRATIONS) -> dict:
+    """A stored case record in the current columns of its computations: every entry whose
+    computation the case ran at an earlier version, applied in order (the record itself when none
+    applies; records without ``params_json`` are left alone)."""
+    versions = _computation_versions(rec)
+    for m in migrations:
+        if m.computation in versions and versions[m.computation] < m.version:
+            rec = m.apply(rec)
+    return rec

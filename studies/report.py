@@ -25,7 +25,9 @@ Sections (each only where the store has the data):
 * **Strength** - a hook: :func:`register_report_section` adds or replaces sections.
 
 Every number comes from the store: the page aggregates stored values (means, spreads over seeds,
-Richardson limits of stored results) and never recomputes a scene, a model or a bound.
+Richardson limits of stored results) and never recomputes a scene, a model or a bound. The store
+holds SI columns (``K_Pa``); the page, its figures and CSV tables show moduli in GPa and strength
+stresses in MPa (``K_GPa``, ``strength_MPa``; :mod:`studies.units`), the one place they are converted.
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ from rve.errors import InputError
 
 from .convergence import observed_order, richardson
 from .store import Store, StoreError
+from .units import display_frame, display_name, display_unit
 
 __all__ = ["write_report", "ReportOutputError", "register_report_section", "Section",
            "ReportContext", "report_sections"]
@@ -737,6 +740,7 @@ def _build(st: Store, spec: dict, out: Path) -> list:
     df = st.load([c["key"] for c in spec["cases"]]) if "cases" in spec else st.load()
     if not len(df):
         raise StoreError(f"store {str(st.path)!r} holds no case of study {spec.get('name')!r}; run the study first.")
+    df, spec = display_frame(df), {**spec, "report": _display_settings(spec.get("report") or {})}
     ok = df[df["status"] == "ok"].reset_index(drop=True)
     axes = spec.get("axes", [])
     seed = next((a["column"] for a in axes if a["kind"] == "seed"), None)
@@ -751,6 +755,19 @@ def _build(st: Store, spec: dict, out: Path) -> list:
         for name, table, _, _ in sec.tables:
             table[scalar_columns(table)].to_csv(out / f"{name}.csv", index=False)
     return sections
+
+
+def _display_settings(report: dict) -> dict:
+    """The [report] settings with the presentation names and units of the page (``K_Pa`` ->
+    ``K_GPa``); the GPa names of study files written before SI columns stay as they are."""
+    def shown(k, v):
+        unit = display_unit(k)
+        return (display_name(k), v / unit[1] if isinstance(v, (int, float)) and not isinstance(v, bool) else v) \
+            if unit else (k, v)
+
+    refs = [dict(shown(k, v) for k, v in r.items()) for r in report.get("reference") or []]
+    qs = report.get("quantities")
+    return {**report, "reference": refs, "quantities": None if qs is None else [display_name(q) for q in qs]}
 
 
 def _default_quantities(ok: pd.DataFrame) -> list[str]:

@@ -32,7 +32,7 @@ A study is a TOML file (or the same structure as a Python dict)::
 
     [report]                          # optional: speed-versus-error grouping and external points
     method = "lattice.structure"
-    reference = [{ label = "FFT 128^3", wall_time_s = 40.0, K_GPa = 81.6 }]
+    reference = [{ label = "FFT 128^3", wall_time_s = 40.0, K_Pa = 81.6e9 }]
 
 With ``[study] scene_file = "scene.toml"`` the template is that scene file (relative to the
 study file); a ``[lattice]`` or ``[solve]`` section of the study replaces the file's section.
@@ -88,6 +88,7 @@ import json
 import math
 import numbers
 import os
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -103,6 +104,7 @@ from ._scenecheck import check_scene_values
 from .scenefile import SECTIONS, _read, check_scene_data
 from .strengthfile import strength_from_dict
 from .store import STORE_FORMAT_VERSION
+from .units import si_name
 
 __all__ = ["Study", "Axis", "Case", "LatticeOptions", "SolverOptions", "StudyError", "load_study",
            "case_key", "canonical_json"]
@@ -300,7 +302,40 @@ _ALIASES = {"seeds": "scene.seed", "resolutions": "lattice.cells"}
 _STUDY_KEYS = ("study", "axes", "compute", "report") + SECTIONS
 _AXES_KEYS = ("grid", "zip", "seeds", "resolutions")
 _REPORT_KEYS = ("method", "reference", "quantities")
-_REFERENCE_KEYS = ("label", "wall_time_s", "K_GPa", "G_GPa", "K_err_pct", "G_err_pct", "note")
+_REFERENCE_KEYS = ("label", "wall_time_s", "K_Pa", "G_Pa", "K_err_pct", "G_err_pct", "note")
+#: Names of the report settings before SI columns, read as the SI ones with a deprecation warning.
+_GPA_REFERENCE_KEYS = ("K_GPa", "G_GPa")
+
+
+def _si_column(name: str, where: str) -> str:
+    """A column name of the [report] settings in SI: a GPa/MPa name (``K_GPa``, the name before
+    SI columns) is read as its SI column (``K_Pa``) with a deprecation warning."""
+    si, factor = si_name(name)
+    if factor != 1.0:
+        warnings.warn(f"{where}: {name!r} is the name of a column before SI columns; it reads as {si!r} "
+                      f"(give {si!r}; the report still shows {name!r}).", FutureWarning, stacklevel=4)
+    return si
+
+
+def _reference(i: int, r) -> dict:
+    """Reference entry ``i`` of [report] `reference`, checked, with values in SI (``K_Pa``, ``G_Pa``;
+    the older ``K_GPa``, ``G_GPa`` are converted, with a deprecation warning)."""
+    where = f"[report] `reference` entry {i}"
+    if not isinstance(r, Mapping):
+        raise StudyError(f"{where} must be a table; got {r!r}.")
+    _refuse_unknown(r, _REFERENCE_KEYS + _GPA_REFERENCE_KEYS, where)
+    for req in ("label", "wall_time_s"):
+        if req not in r:
+            raise StudyError(f"{where} needs `{req}`.")
+    if not set(r) & {"K_Pa", "G_Pa", "K_GPa", "G_GPa", "K_err_pct", "G_err_pct"}:
+        raise StudyError(f"{where} needs a value (K_Pa, G_Pa) or an error (K_err_pct, G_err_pct).")
+    out = {}
+    for k, v in r.items():
+        si = _si_column(k, where) if k in _GPA_REFERENCE_KEYS else k
+        if si in out:
+            raise StudyError(f"{where} gives {si!r} twice (as {si!r} and {k!r}); give {si!r} only.")
+        out[si] = v * si_name(k)[1] if k in _GPA_REFERENCE_KEYS and isinstance(v, numbers.Real) else v
+    return out
 
 
 def canonical_json(obj) -> str:
@@ -521,21 +556,14 @@ class Study:
         refs = spec.get("reference", [])
         if not isinstance(refs, list):
             raise StudyError(f"[report] `reference` must be a list of tables; got {type(refs).__name__}.")
-        for i, r in enumerate(refs):
-            if not isinstance(r, Mapping):
-                raise StudyError(f"[report] `reference` entry {i} must be a table; got {r!r}.")
-            _refuse_unknown(r, _REFERENCE_KEYS, f"[report] `reference` entry {i}")
-            for req in ("label", "wall_time_s"):
-                if req not in r:
-                    raise StudyError(f"[report] `reference` entry {i} needs `{req}`.")
-            if not set(r) & {"K_GPa", "G_GPa", "K_err_pct", "G_err_pct"}:
-                raise StudyError(f"[report] `reference` entry {i} needs a value (K_GPa, G_GPa) or an error "
-                                 "(K_err_pct, G_err_pct).")
+        refs = [_reference(i, r) for i, r in enumerate(refs)]
         column = next((a.column for a in axes if method in (a.path, a.column)), None)
         quantities = spec.get("quantities")
         if quantities is not None and (not isinstance(quantities, list) or not all(isinstance(q, str) for q in quantities)):
             raise StudyError(f"[report] `quantities` must be a list of column names; got {quantities!r}.")
-        return {"method": column, "reference": [dict(r) for r in refs], "quantities": quantities}
+        if quantities is not None:
+            quantities = [_si_column(q, "[report] `quantities`") for q in quantities]
+        return {"method": column, "reference": refs, "quantities": quantities}
 
     # -- cases ----------------------------------------------------------------------------------
     def _combinations(self):

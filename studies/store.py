@@ -65,6 +65,7 @@ import numpy as np
 
 from rve.errors import InputError
 
+from .migrations import migrate_record
 from .provenance import vcpm_version
 
 __all__ = [
@@ -389,13 +390,15 @@ class Store:
         """All cases (or those in ``keys``, in that order) as a pandas DataFrame, one row per case.
 
         Array columns hold numpy arrays. Every file's checksum is verified; a damaged file
-        raises :class:`StoreCorruptError`.
+        raises :class:`StoreCorruptError`. Records of an earlier version of a computation are in
+        its current columns (``studies.migrations.migrate_record``: SI names of old GPa columns).
         """
         import pandas as pd
 
         files = self._files()
         everything = keys is None
-        rows = [self.read_case(k, self._file_of(k, files)) for k in (sorted(files) if everything else keys) if k in files]
+        rows = [migrate_record(self.read_case(k, self._file_of(k, files)))
+                for k in (sorted(files) if everything else keys) if k in files]
         df = pd.DataFrame(rows)
         if "case_index" in df and everything:
             df = df.sort_values(["case_index", "key"], kind="stable").reset_index(drop=True)
@@ -458,10 +461,10 @@ def load(store, *, study_only: bool = False):
     Returns
     -------
     pandas.DataFrame
-        Axis columns, results (moduli in GPa), ``status`` ('ok' / 'failed'), ``error_type`` and
+        Axis columns, results (SI, the unit in the name: ``K_Pa``), ``status`` ('ok' / 'failed'), ``error_type`` and
         ``error_message`` of failed cases, and the provenance columns (``vcpm_version``,
         ``git_commit``, ``numpy_version``, ..., ``host``, ``wall_s``, ``peak_rss_MiB``,
-        ``solver_*``). Array results (``C_GPa``, ``s2``, ...) are numpy arrays in object columns.
+        ``solver_*``). Array results (``C_Pa``, ``s2``, ...) are numpy arrays in object columns.
     """
     st = store if isinstance(store, Store) else Store(store)
     if study_only:

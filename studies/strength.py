@@ -1,7 +1,7 @@
 """Strength studies: stress-strain curves to complete failure of periodic RVEs, as pandas tables.
 
 Every study is a pure ``run_strength_case(params) -> dict`` mapped over a grid with
-:func:`studies.sweeps.sweep` (one row per run; stresses in MPa, energies in J/m^3, ``seed`` and
+:func:`studies.sweeps.sweep` (one row per run; SI columns: stresses in Pa, energies in J and J/m^3, ``seed`` and
 ``vcpm_version`` recorded); :func:`summarize` gives mean and spread over seeds.
 
 * :func:`volume_fraction_study` - tensile strength against the sphere fraction (0.1-0.5) for the
@@ -132,7 +132,9 @@ def energy_scaled_alpha(alpha: float, spacing: float, spacing_ref: float) -> flo
 
 
 def run_strength_case(params) -> dict:
-    """One strength run: a flat dict of results (stresses in MPa, energies in J/m^3).
+    """One strength run: a flat dict of results in SI (:func:`strength_columns`: ``strength_Pa`` (the
+    peak), ``first_break_Pa``, ``initial_stiffness_Pa``, ``dissipated_energy_J_m3``, ...), with
+    ``broken_interface_fraction``, ``build_s``, ``fracture_s`` and ``spacing_m``.
 
     ``params`` is a :class:`StrengthCase` or a dict of its fields (any other key is refused).
     """
@@ -149,24 +151,30 @@ def run_strength_case(params) -> dict:
     settings = fracture.FractureSettings(method=c.method, max_events=c.max_events)
     r = fracture.run(model, c.criteria(scene, model.spacing), loading.uniaxial_stress(n, dim), materials=scene,
                      settings=settings)
-    V = model.volume
-    kinds = r.broken["kind"].value_counts()
-    nb = max(len(r.broken), 1)
-    first = r.curve[r.curve.stage == "critical"]
-    return {
-        "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak,
-        "first_break_MPa": float(first.stress.iloc[0]) / 1e6 if len(first) else np.nan,
-        "E_path_GPa": r.initial_stiffness / 1e9, "dissipated_J_m3": r.dissipated_energy / V,
-        "broken": len(r.broken), "bonds": model.n_bonds, "particles": model.n_particles,
-        "broken_interface_fraction": float(kinds.get("interface", 0)) / nb,
-        "broken_gb_fraction": float(kinds.get("grain boundary", 0)) / nb,
-        "events": r.info["events"], "solves": r.info["solves"], "iterations": r.info["iterations"],
-        "status": r.status, "n_floating": r.info["n_floating"], "build_s": t_build, "fracture_s": r.info["wall_time"],
-        "spacing_um": model.spacing * 1e6,
-    }
+    return {**strength_columns(r), "broken_interface_fraction": r.to_record()["broken_interface"] / max(len(r.broken), 1),
+            "build_s": t_build, "fracture_s": r.info["wall_time"], "spacing_m": model.spacing}
 
 
-def summarize(df: pd.DataFrame, by, values=("strength_MPa", "dissipated_J_m3")) -> pd.DataFrame:
+#: Entries of ``FractureResult.to_record()`` that strength tables and the ``strength`` computation
+#: store (SI, the unit in the name), and the ones they store under another name (the runner of a
+#: study writes ``status`` and ``solver_*`` itself).
+STRENGTH_COLUMNS = ("strength_Pa", "strain_at_peak", "first_break_Pa", "initial_stiffness_Pa", "dissipated_energy_J",
+                    "dissipated_energy_J_m3", "broken", "broken_bulk", "broken_interface", "broken_grain_boundary",
+                    "events", "n_floating", "particles", "bonds")
+STRENGTH_RENAMED = {"status": "fracture_status", "solves": "fracture_solves", "solver_iterations": "iterations"}
+
+
+def strength_columns(r) -> dict:
+    """The strength columns of a ``solvers.fracture.FractureResult`` (from its ``to_record()``), with
+    ``broken_gb_fraction`` (broken grain-boundary bonds per broken bond)."""
+    rec = r.to_record()
+    out = {k: rec[k] for k in STRENGTH_COLUMNS}
+    out.update({new: rec[old] for old, new in STRENGTH_RENAMED.items()})
+    out["broken_gb_fraction"] = rec["broken_grain_boundary"] / max(rec["broken"], 1)
+    return out
+
+
+def summarize(df: pd.DataFrame, by, values=("strength_Pa", "dissipated_energy_J_m3")) -> pd.DataFrame:
     """Mean, standard deviation, min, max and count of ``values`` grouped by the columns ``by``."""
     by = [by] if isinstance(by, str) else list(by)
     out = df.groupby(by)[list(values)].agg(["mean", "std", "min", "max", "count"])
@@ -305,8 +313,9 @@ def compute_strength(ctx, *, max_events: int | None = None) -> dict:
     The study template carries a ``[strength]`` section (``studies.strengthfile``: criteria per
     material, interface and grain-boundary rules, load path, stop rule); axes may vary any of its
     keys (``strength.materials.matrix.alpha``, ``strength.grain_boundary``, ...). Returns the
-    strength, the strain at peak, the initial slope, the dissipated energy per volume, the broken
-    bonds by kind, the solver's counters, and the curve (``curve_strain``, ``curve_stress_MPa``).
+    columns of :func:`strength_columns` (SI: ``strength_Pa`` the peak, ``first_break_Pa``, the initial
+    slope ``initial_stiffness_Pa``, the dissipated energy ``dissipated_energy_J`` and per volume, the
+    broken bonds by kind, the solver's counters) and the curve (``curve_strain``, ``curve_stress_Pa``).
     """
     from dataclasses import replace
 
@@ -325,20 +334,8 @@ def compute_strength(ctx, *, max_events: int | None = None) -> dict:
     ctx.diagnostics.append({"only": "strength", "method": r.info.get("method", ""),
                             "preconditioner": r.info.get("preconditioner") or "", "iterations": int(r.info["iterations"]),
                             "residual": 0.0, "converged": True})
-    kinds = r.broken["kind"].value_counts()
-    nb = len(r.broken)
-    first = r.curve[r.curve.stage == "critical"]
-    return {
-        "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak,
-        "first_break_MPa": float(first.stress.iloc[0]) / 1e6 if len(first) else float("nan"),
-        "E_path_GPa": r.initial_stiffness / 1e9, "dissipated_J_m3": r.dissipated_energy / model.volume,
-        "broken": nb, "broken_bulk": int(kinds.get("bulk", 0)), "broken_interface": int(kinds.get("interface", 0)),
-        "broken_grain_boundary": int(kinds.get("grain boundary", 0)),
-        "broken_gb_fraction": float(kinds.get("grain boundary", 0)) / max(nb, 1),
-        "events": int(r.info["events"]), "fracture_solves": int(r.info["solves"]), "fracture_status": r.status,
-        "n_floating": int(r.info["n_floating"]), "particles": model.n_particles, "bonds": model.n_bonds,
-        "curve_strain": r.curve["strain"].to_numpy(float), "curve_stress_MPa": r.curve["stress"].to_numpy(float) / 1e6,
-    }
+    return {**strength_columns(r), "curve_strain": r.curve["strain"].to_numpy(float),
+            "curve_stress_Pa": r.curve["stress"].to_numpy(float)}
 
 
 def strength_report_section(ctx):
@@ -349,7 +346,8 @@ def strength_report_section(ctx):
     if "strength_MPa" not in ctx.ok or ctx.ok["strength_MPa"].isna().all():
         return None
     keys = ctx.groups(method=False)
-    cols = [c for c in ("strength_MPa", "strain_at_peak", "first_break_MPa", "E_path_GPa", "dissipated_J_m3",
+    cols = [c for c in ("strength_MPa", "strain_at_peak", "first_break_MPa", "initial_stiffness_GPa",
+                        "dissipated_energy_J_m3",
                         "broken", "broken_interface", "broken_grain_boundary", "broken_gb_fraction", "events",
                         "fracture_solves", "fracture_status") if c in ctx.ok]
     extra = [c for c in (ctx.resolution,) if c and c not in keys]
@@ -396,7 +394,7 @@ def _register() -> None:
     from .computations import computations, register_computation
 
     if "strength" not in computations():
-        register_computation("strength", compute_strength)
+        register_computation("strength", compute_strength, version=2)
     register_report_section("strength", strength_report_section, replace=True)
 
 
