@@ -75,15 +75,16 @@ column for ``KG``), every scalar bound under its JSON name (``K_voigt_Pa``, ``ph
 array-valued bounds ``C_voigt``, ``C_reuss``, ``C_exact`` and ``fractions`` are in the JSON only)
 and the solver entries as ``solver_<key>`` (``solver_method``, ``solver_residual_norm_N``, ...).
 
-``vcpm converge -o FILE.csv`` writes one row per resolution (moduli in GPa, as in the printed
-table): ``cells``, ``structure``, ``only`` (empty for the full C, or ``KG``), ``rtol`` (CG
-tolerance), ``particles``, ``gb_fraction`` (fraction of particles at grain boundaries, 0 without
-grains), ``gb_compensation`` (empty without grains), ``K_GPa``, ``G_GPa``, ``K_lattice_GPa``,
-``G_lattice_GPa`` (without the boundary correction of a global-lattice polycrystal; else equal),
-``wall_time_s``, ``vcpm_version``, and from the second row the first-order Richardson limits of the
-lattice values ``K_limit_GPa``, ``G_limit_GPa`` with ``K_err_GPa``, ``G_err_GPa`` (distance of this row from the limit), from the
-third ``K_limit_change_GPa``, ``G_limit_change_GPa`` and ``G_order`` (observed order); empty cells
-where a value is not defined. See ``studies.polycrystal.resolution``.
+``vcpm converge -o FILE.csv`` writes one row per resolution (moduli in Pa, the unit in the name;
+the printed table shows them in GPa): ``cells``, ``structure``, ``only`` (empty for the full C, or
+``KG``), ``rtol`` (CG tolerance), ``particles``, ``gb_fraction`` (fraction of particles at grain
+boundaries, 0 without grains), ``gb_compensation`` (empty without grains), ``K_Pa``, ``G_Pa``,
+``K_lattice_Pa``, ``G_lattice_Pa`` (without the boundary correction of a global-lattice
+polycrystal; else equal), ``wall_time_s``, ``vcpm_version``, and from the second row the
+first-order Richardson limits of the lattice values ``K_limit_Pa``, ``G_limit_Pa`` with
+``K_err_Pa``, ``G_err_Pa`` (distance of this row from the limit), from the third
+``K_limit_change_Pa``, ``G_limit_change_Pa`` and ``G_order`` (observed order); empty cells where a
+value is not defined. See ``studies.polycrystal.resolution``.
 
 Adding subcommands
 ------------------
@@ -109,6 +110,7 @@ from .cli_strength import register as register_strength
 from .cli_studies import register as register_studies
 from .outputs import add_output_argument, atomic_output, write_text
 from .provenance import vcpm_version
+from .units import display_frame
 
 __all__ = ["main", "build_parser", "register", "REGISTRARS", "run_scene", "format_report",
            "homogenization_record", "csv_row", "EXIT_FAILED", "EXIT_INPUT", "EXIT_INTERNAL", "EXIT_INTERRUPTED"]
@@ -377,15 +379,15 @@ def _converge(args) -> int:
     progress = args.progress or bool(solve.get("progress", False))
     df = resolution(scene, args.cells, structure=structure, only=solve.get("only"),
                     rtol=solve.get("rtol", 1e-8), progress=progress, **disc)
-    b = rve.bounds(scene)
-    corrected = not np.allclose(df["G_GPa"], df["G_lattice_GPa"], rtol=1e-12, atol=0)
+    b, shown = rve.bounds(scene), display_frame(df)  # the printed table and the figure in GPa, the CSV in Pa
+    corrected = not np.allclose(df["G_Pa"], df["G_lattice_Pa"], rtol=1e-12, atol=0)
     cols = [c for c in ("cells", "particles", "gb_fraction", "K_GPa", "G_GPa",
                         *(("G_lattice_GPa",) if corrected else ()), "K_limit_GPa", "K_err_GPa",
-                        "G_limit_GPa", "G_err_GPa", "G_limit_change_GPa", "G_order") if c in df]
+                        "G_limit_GPa", "G_err_GPa", "G_limit_change_GPa", "G_order") if c in shown]
     print(f"{args.scene}: {structure}, first-order Richardson limits from successive resolutions (GPa)"
           + ("; G_GPa has the boundary correction, the limits extrapolate the lattice's own G_lattice_GPa"
              if corrected else ""))
-    print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    print(shown[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     refs = [f"{k} {b[k] / 1e9:.3f}" for k in ("K_exact_cubic", "K_hs_lower", "K_hs_upper", "G_hs_lower",
                                                "G_hs_upper", "G_sc", "G_hill") if k in b and np.ndim(b[k]) == 0]
     print("references [GPa]: " + ", ".join(refs))
@@ -396,15 +398,15 @@ def _converge(args) -> int:
         ref = None
         if hs is not None and hs[1] - hs[0] < 1e-3 * hs[0]:  # bounds too close to shade: one line
             hs, ref = None, 0.5 * (hs[0] + hs[1])
-        ax = plot_extrapolation(df, "G_lattice_GPa", "G_limit_GPa", band=hs, reference=ref, ylabel="G [GPa]")
+        ax = plot_extrapolation(shown, "G_lattice_GPa", "G_limit_GPa", band=hs, reference=ref, ylabel="G [GPa]")
         if corrected:
-            ax.plot(1.0 / df["cells"].to_numpy(float), df["G_GPa"], "D", label="boundary-corrected")
+            ax.plot(1.0 / shown["cells"].to_numpy(float), shown["G_GPa"], "D", label="boundary-corrected")
             ax.legend(frameon=False)
         with atomic_output(args.figure, force=args.force, option="--figure") as tmp:
             save(ax, tmp)
         print(f"wrote {args.figure}")
     if args.output:
-        text = df.drop(columns=["C_GPa"], errors="ignore").to_csv(index=False)
+        text = df.drop(columns=["C_Pa"], errors="ignore").to_csv(index=False)
         write_text(args.output, text, force=args.force, option="-o/--output")
         print(f"wrote {args.output}")
     return 0

@@ -2,7 +2,8 @@
 
 Every study is a pure ``run_composite_case(params) -> dict`` mapped over a parameter grid with
 :func:`studies.sweeps.sweep`; the functions print a summary table and return the full DataFrame
-(one row per run, moduli in GPa, ``seed`` and ``vcpm_version`` recorded).
+(one row per run, results in SI with the unit in the name (``K_Pa``), ``seed`` and
+``vcpm_version`` recorded; the printed tables are in GPa).
 
 * :func:`validation_study` - the dissertation's phases (matrix E = 70 GPa, nu = 0.3; spheres
   E = 450 GPa, nu = 0.17), volume fractions 0.1-0.5, 30 and 50 spheres, several seeds and two
@@ -43,6 +44,7 @@ from rve.errors import InputError
 from ._cases import case_from_mapping, check_positive_int
 from .convergence import richardson
 from .sweeps import grid, sweep
+from .units import display_frame
 
 __all__ = [
     "MATRIX",
@@ -149,8 +151,14 @@ def model_summary(scene, model) -> dict:
 
 
 def estimate_columns(b: dict) -> dict:
-    """The bound and estimate entries of ``rve.bounds`` that a composite table carries, in GPa."""
-    return {f"{k}_GPa": b[k] / 1e9 for k in _BOUND_KEYS if k in b}
+    """The bound and estimate entries of ``rve.bounds`` that a composite table carries, in Pa."""
+    return {f"{k}_Pa": float(b[k]) for k in _BOUND_KEYS if k in b}
+
+
+def _print_table(df: pd.DataFrame, cols, digits: int) -> None:
+    """Print columns ``cols`` of an SI table in the presentation units (``K_Pa`` as ``K_GPa``)."""
+    shown = display_frame(df[list(cols)])
+    print(shown.to_string(index=False, float_format=lambda v: f"{v:.{digits}f}"))
 
 
 def run_composite_case(params) -> dict:
@@ -168,8 +176,8 @@ def run_composite_case(params) -> dict:
     Returns
     -------
     dict
-        ``K_GPa``, ``G_GPa``, the bounds and estimates in GPa (``K_hs_lower_GPa``, ...,
-        ``K_mt_GPa``, ``K_sc_GPa``, ``K_dilute_GPa``, ...), ``phi_exact``, ``phi_discrete``,
+        ``K_Pa``, ``G_Pa`` (from ``Homogenization.to_record()``), the bounds and estimates in Pa
+        (``K_hs_lower_Pa``, ..., ``K_mt_Pa``, ``K_sc_Pa``, ``K_dilute_Pa``, ...), ``phi_exact``, ``phi_discrete``,
         ``particles``, ``removed_floating``, ``components``, ``n_iter``, ``build_s``, ``solve_s``.
     """
     import time
@@ -184,9 +192,10 @@ def run_composite_case(params) -> dict:
     t1 = time.perf_counter()
     h = solvers.homogenize(model, only=case.only)
     t2 = time.perf_counter()
+    rec = h.to_record()
     out = {
-        "K_GPa": h.K / 1e9,
-        "G_GPa": h.G / 1e9,
+        "K_Pa": rec["K_Pa"],
+        "G_Pa": rec["G_Pa"],
         **model_summary(scene, model),
         "n_iter": int(np.max(h.solve_info.n_iter)) if h.solve_info.n_iter is not None else 0,
         "build_s": t1 - t0,
@@ -197,20 +206,42 @@ def run_composite_case(params) -> dict:
 
 
 def validation_summary(df: pd.DataFrame) -> pd.DataFrame:
-    """Per (phi, n, cells): mean and spread over seeds of K and G, HS bounds, inside flags."""
+    """Per (phi, n, cells): mean and spread over seeds of K and G, HS bounds (Pa), inside flags."""
     keys = ["phi", "n", "cells"] + (["interface"] if "interface" in df else [])
     g = df.groupby(keys)
     s = g.agg(
-        K_mean=("K_GPa", "mean"), K_std=("K_GPa", "std"), G_mean=("G_GPa", "mean"), G_std=("G_GPa", "std"),
-        K_lo=("K_hs_lower_GPa", "mean"), K_hi=("K_hs_upper_GPa", "mean"),
-        G_lo=("G_hs_lower_GPa", "mean"), G_hi=("G_hs_upper_GPa", "mean"),
+        K_mean_Pa=("K_Pa", "mean"), K_std_Pa=("K_Pa", "std"), G_mean_Pa=("G_Pa", "mean"), G_std_Pa=("G_Pa", "std"),
+        K_lo_Pa=("K_hs_lower_Pa", "mean"), K_hi_Pa=("K_hs_upper_Pa", "mean"),
+        G_lo_Pa=("G_hs_lower_Pa", "mean"), G_hi_Pa=("G_hs_upper_Pa", "mean"),
         seeds=("seed", "nunique"), phi_discrete=("phi_discrete", "mean"),
     ).reset_index()
-    s["K_in_HS"] = [bool(all(lo <= k <= hi for k in grp["K_GPa"])) for (_, grp), lo, hi in
-                    zip(g, s["K_lo"], s["K_hi"])]
-    s["G_in_HS"] = [bool(all(lo <= x <= hi for x in grp["G_GPa"])) for (_, grp), lo, hi in
-                    zip(g, s["G_lo"], s["G_hi"])]
+    s["K_in_HS"] = [bool(all(lo <= k <= hi for k in grp["K_Pa"])) for (_, grp), lo, hi in
+                    zip(g, s["K_lo_Pa"], s["K_hi_Pa"])]
+    s["G_in_HS"] = [bool(all(lo <= x <= hi for x in grp["G_Pa"])) for (_, grp), lo, hi in
+                    zip(g, s["G_lo_Pa"], s["G_hi_Pa"])]
     return s
+
+
+def _print_validation(df: pd.DataFrame, structure: str, interface: str, seeds, cells) -> None:
+    """The summary table of :func:`validation_study` and the change with resolution (GPa)."""
+    s = validation_summary(df)
+    cols = ["phi", "n", "cells", "K_mean_Pa", "K_std_Pa", "K_lo_Pa", "K_hi_Pa", "K_in_HS", "G_mean_Pa", "G_std_Pa",
+            "G_lo_Pa", "G_hi_Pa", "G_in_HS"]
+    print(f"Validation ({structure}, interface={interface!r}, {len(seeds)} seeds; GPa)")
+    _print_table(s, cols, 2)
+    if len(cells) < 2:
+        return
+    c1, c2 = sorted(cells)[-2:]
+    a = s[s.cells == c1].set_index(["phi", "n"])
+    b = s[s.cells == c2].set_index(["phi", "n"])
+    conv = pd.DataFrame({
+        f"dK_{c1}->{c2}_Pa": b.K_mean_Pa - a.K_mean_Pa, f"dG_{c1}->{c2}_Pa": b.G_mean_Pa - a.G_mean_Pa,
+        "K_limit_Pa": b.K_mean_Pa + (b.K_mean_Pa - a.K_mean_Pa) * c1 / (c2 - c1),
+        "G_limit_Pa": b.G_mean_Pa + (b.G_mean_Pa - a.G_mean_Pa) * c1 / (c2 - c1),
+        "K_lo_Pa": b.K_lo_Pa, "K_hi_Pa": b.K_hi_Pa, "G_lo_Pa": b.G_lo_Pa, "G_hi_Pa": b.G_hi_Pa,
+    }).reset_index()
+    print("Change with resolution and O(h) Richardson limit (GPa)")
+    _print_table(conv, conv.columns, 2)
 
 
 def validation_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), n_spheres=(30, 50), seeds=(0, 1, 2), cells=(16, 32), *,
@@ -237,23 +268,7 @@ def validation_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), n_spheres=(30, 50), seeds=(
                  only=[only], mc_sweeps=[mc_sweeps])
     df = sweep(cases, run_composite_case, progress=progress)
     if verbose:
-        s = validation_summary(df)
-        cols = ["phi", "n", "cells", "K_mean", "K_std", "K_lo", "K_hi", "K_in_HS", "G_mean", "G_std", "G_lo",
-                "G_hi", "G_in_HS"]
-        print(f"Validation ({structure}, interface={interface!r}, {len(seeds)} seeds; GPa)")
-        print(s[cols].to_string(index=False, float_format=lambda v: f"{v:.2f}"))
-        if len(cells) >= 2:
-            c1, c2 = sorted(cells)[-2:]
-            a = s[s.cells == c1].set_index(["phi", "n"])
-            b = s[s.cells == c2].set_index(["phi", "n"])
-            conv = pd.DataFrame({
-                f"dK_{c1}->{c2}": b.K_mean - a.K_mean, f"dG_{c1}->{c2}": b.G_mean - a.G_mean,
-                "K_limit_GPa": b.K_mean + (b.K_mean - a.K_mean) * c1 / (c2 - c1),
-                "G_limit_GPa": b.G_mean + (b.G_mean - a.G_mean) * c1 / (c2 - c1),
-                "K_lo": b.K_lo, "K_hi": b.K_hi, "G_lo": b.G_lo, "G_hi": b.G_hi,
-            }).reset_index()
-            print("Change with resolution and O(h) Richardson limit (GPa)")
-            print(conv.to_string(index=False, float_format=lambda v: f"{v:.2f}"))
+        _print_validation(df, structure, interface, seeds, cells)
     return df
 
 
@@ -262,7 +277,7 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
     """One sphere at volume fraction ``phi`` against the Eshelby dilute estimate.
 
     The sphere (radius ``(3 phi / 4 pi)**(1/3)`` of a unit box) sits at ``center``. Columns add
-    ``dK_GPa = K - K_m`` and ``dG_GPa``, their Eshelby values and, per interface rule, the
+    ``dK_Pa = K - K_m`` and ``dG_Pa``, their Eshelby values and, per interface rule, the
     Richardson limit and error estimate from each pair of successive resolutions.
     """
     R = (3.0 * phi / (4.0 * np.pi)) ** (1.0 / 3.0)
@@ -270,27 +285,27 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
     df = sweep(cases, run_composite_case, progress=progress).drop(columns=["centers", "radii"])
     df.insert(0, "phi", phi)
     df.insert(1, "n", 1)
-    Km = rve.Isotropic(MATRIX["E_m_GPa"], MATRIX["nu_m"]).K
-    Gm = rve.Isotropic(MATRIX["E_m_GPa"], MATRIX["nu_m"]).G
-    df["dK_GPa"] = df.K_GPa - Km
-    df["dG_GPa"] = df.G_GPa - Gm
-    df["dK_eshelby_GPa"] = df.K_dilute_GPa - Km
-    df["dG_eshelby_GPa"] = df.G_dilute_GPa - Gm
-    for col in ("K_limit_GPa", "K_err_GPa", "G_limit_GPa", "G_err_GPa"):
+    matrix = rve.Isotropic(MATRIX["E_m_GPa"] * 1e9, MATRIX["nu_m"])
+    Km, Gm = matrix.K, matrix.G
+    df["dK_Pa"] = df.K_Pa - Km
+    df["dG_Pa"] = df.G_Pa - Gm
+    df["dK_eshelby_Pa"] = df.K_dilute_Pa - Km
+    df["dG_eshelby_Pa"] = df.G_dilute_Pa - Gm
+    for col in ("K_limit_Pa", "K_err_Pa", "G_limit_Pa", "G_err_Pa"):
         df[col] = np.nan
     for rule, grp in df.groupby("interface"):
         grp = grp.sort_values("cells")
         idx = grp.index.to_list()
         for a, b in zip(idx[:-1], idx[1:]):
             for m in ("K", "G"):
-                lim, err = richardson(df.at[a, f"{m}_GPa"], df.at[b, f"{m}_GPa"], df.at[a, "cells"], df.at[b, "cells"])
-                df.at[b, f"{m}_limit_GPa"] = lim
-                df.at[b, f"{m}_err_GPa"] = err
+                lim, err = richardson(df.at[a, f"{m}_Pa"], df.at[b, f"{m}_Pa"], df.at[a, "cells"], df.at[b, "cells"])
+                df.at[b, f"{m}_limit_Pa"] = lim
+                df.at[b, f"{m}_err_Pa"] = err
     if verbose:
         print(f"Dilute limit: one sphere, phi = {phi}, R = {R:.4f} box ({structure}); GPa")
-        cols = ["interface", "cells", "phi_discrete", "dK_GPa", "dK_eshelby_GPa", "K_limit_GPa", "K_err_GPa",
-                "K_dilute_GPa", "dG_GPa", "dG_eshelby_GPa", "G_limit_GPa", "G_err_GPa", "G_dilute_GPa"]
-        print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.4f}"))
+        cols = ["interface", "cells", "phi_discrete", "dK_Pa", "dK_eshelby_Pa", "K_limit_Pa", "K_err_Pa",
+                "K_dilute_Pa", "dG_Pa", "dG_eshelby_Pa", "G_limit_Pa", "G_err_Pa", "G_dilute_Pa"]
+        _print_table(df, cols, 4)
     return df
 
 
@@ -301,10 +316,11 @@ def interface_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), interfaces=tuple(lattice.INT
     df = sweep(cases, run_composite_case, progress=progress)
     if verbose:
         print(f"Interface rules ({n} spheres, seed {seed}, {structure}); GPa")
-        t = df.pivot_table(index=["phi", "cells"], columns="interface", values=["K_GPa", "G_GPa"])
+        shown = display_frame(df)
+        t = shown.pivot_table(index=["phi", "cells"], columns="interface", values=["K_GPa", "G_GPa"])
         t.columns = [f"{a[0]}_{b}" for a, b in t.columns]
-        bnd = df.groupby(["phi", "cells"])[["K_hs_lower_GPa", "K_hs_upper_GPa", "G_hs_lower_GPa",
-                                            "G_hs_upper_GPa"]].first()
+        bnd = shown.groupby(["phi", "cells"])[["K_hs_lower_GPa", "K_hs_upper_GPa", "G_hs_lower_GPa",
+                                               "G_hs_upper_GPa"]].first()
         print(t.join(bnd).reset_index().to_string(index=False, float_format=lambda v: f"{v:.2f}"))
     return df
 
@@ -325,7 +341,7 @@ def inclusion_property_study(phi=0.3, E_ratios=(1.0, 2.0, 4.0, 6.43, 10.0), nu_r
     df = sweep(rows, lambda p: run_composite_case({k: v for k, v in p.items() if k not in labels}), progress=progress)
     if verbose:
         print(f"Inclusion properties (phi = {phi}, {n} spheres, cells {cells}, {interface!r}); GPa")
-        cols = ["varied", "ratio", "E_i_GPa", "nu_i", "K_GPa", "K_hs_lower_GPa", "K_hs_upper_GPa", "G_GPa",
-                "G_hs_lower_GPa", "G_hs_upper_GPa"]
-        print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        cols = ["varied", "ratio", "E_i_GPa", "nu_i", "K_Pa", "K_hs_lower_Pa", "K_hs_upper_Pa", "G_Pa",
+                "G_hs_lower_Pa", "G_hs_upper_Pa"]
+        _print_table(df, cols, 3)
     return df

@@ -172,12 +172,12 @@ def _run_resolution(p: dict) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         model = lattice.discretize(scene, p["structure"], p["cells"], **p.pop("discretize_kw"))
-    h = _homogenize(model, only=p["only"], rtol=p["rtol"])
+    rec = _homogenize(model, only=p["only"], rtol=p["rtol"]).to_record()
     out = {"particles": model.n_particles, "gb_fraction": model.info.get("gb_fraction", 0.0),
-           "gb_compensation": model.info.get("gb_compensation", ""), "K_GPa": h.K / 1e9, "G_GPa": h.G / 1e9,
-           "K_lattice_GPa": h.info.get("K_lattice", h.K) / 1e9, "G_lattice_GPa": h.info.get("G_lattice", h.G) / 1e9}
-    if h.C is not None:
-        out["C_GPa"] = (h.C / 1e9).tolist()
+           "gb_compensation": model.info.get("gb_compensation", ""), "K_Pa": rec["K_Pa"], "G_Pa": rec["G_Pa"],
+           "K_lattice_Pa": rec.get("K_lattice_Pa", rec["K_Pa"]), "G_lattice_Pa": rec.get("G_lattice_Pa", rec["G_Pa"])}
+    if "C_Pa" in rec:
+        out["C_Pa"] = rec["C_Pa"].tolist()
     return out
 
 
@@ -206,15 +206,15 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
     Returns
     -------
     pandas.DataFrame
-        One row per resolution: ``cells``, ``particles``, ``gb_fraction``, ``K_GPa``, ``G_GPa``
-        (``C_GPa`` as nested lists for the full C), ``K_lattice_GPa``, ``G_lattice_GPa`` (the
-        lattice's own values: equal to ``K_GPa``, ``G_GPa`` except on a global-lattice polycrystal,
-        whose ``G_GPa`` has the boundary correction of ``solvers.homogenize``, which removes the
-        first-order term itself); from the second row on ``K_limit_GPa``, ``G_limit_GPa`` (limit of
-        the lattice's own values from this row and the one before) and ``K_err_GPa``, ``G_err_GPa``
-        (``|limit - this row's lattice value|``); from the third on ``K_limit_change_GPa``, ``G_limit_change_GPa``
+        One row per resolution, in SI (from ``Homogenization.to_record()``): ``cells``,
+        ``particles``, ``gb_fraction``, ``K_Pa``, ``G_Pa`` (``C_Pa`` as nested lists for the full
+        C), ``K_lattice_Pa``, ``G_lattice_Pa`` (the lattice's own values: equal to ``K_Pa``,
+        ``G_Pa`` except on a global-lattice polycrystal, whose ``G_Pa`` has the boundary correction
+        of ``solvers.homogenize``, which removes the first-order term itself); from the second row on ``K_limit_Pa``, ``G_limit_Pa`` (limit of
+        the lattice's own values from this row and the one before) and ``K_err_Pa``, ``G_err_Pa``
+        (``|limit - this row's lattice value|``); from the third on ``K_limit_change_Pa``, ``G_limit_change_Pa``
         (change of the limit from the previous pair) and ``G_order`` (observed order of the last
-        three rows, 1 for a first-order error). The last row's ``*_limit_GPa`` is the estimate.
+        three rows, 1 for a first-order error). The last row's ``*_limit_Pa`` is the estimate.
 
     Raises
     ------
@@ -228,17 +228,17 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
               "discretize_kw": dict(discretize_kw)} for c in cells]
     df = sweep(cases, _run_resolution, progress=progress).drop(columns=["scene", "discretize_kw"], errors="ignore")
     for m in ("K", "G"):
-        x = df[f"{m}_lattice_GPa"].to_numpy()
+        x = df[f"{m}_lattice_Pa"].to_numpy()
         lim = np.full(len(df), np.nan)
         err = np.full(len(df), np.nan)
         for i in range(1, len(df)):
             lim[i], err[i] = richardson(x[i - 1], x[i], cells[i - 1], cells[i])
-        df[f"{m}_limit_GPa"] = lim
-        df[f"{m}_err_GPa"] = err
-        df[f"{m}_limit_change_GPa"] = np.r_[np.nan, np.nan, np.abs(np.diff(lim[1:]))] if len(df) > 2 else np.nan
+        df[f"{m}_limit_Pa"] = lim
+        df[f"{m}_err_Pa"] = err
+        df[f"{m}_limit_change_Pa"] = np.r_[np.nan, np.nan, np.abs(np.diff(lim[1:]))] if len(df) > 2 else np.nan
     order = np.full(len(df), np.nan)
     for i in range(2, len(df)):
-        order[i] = observed_order(df["G_lattice_GPa"].to_numpy()[i - 2:i + 1], cells[i - 2:i + 1])
+        order[i] = observed_order(df["G_lattice_Pa"].to_numpy()[i - 2:i + 1], cells[i - 2:i + 1])
     df["G_order"] = order
     return df
 

@@ -41,6 +41,8 @@ def to_display(column: str, value):
         return value
     if isinstance(value, np.ndarray):
         return value / unit[1]
+    if isinstance(value, list):  # nested lists of numbers (the C of ``polycrystal.resolution``)
+        return (np.asarray(value, float) / unit[1]).tolist()
     if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
         return float(value) / unit[1]
     return value
