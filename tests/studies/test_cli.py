@@ -280,7 +280,7 @@ def test_converge_prints_limits_writes_csv_and_refuses_bad_input(tmp_path, capsy
     assert "Richardson" in text and "G_hill 159.958" in text
     df = pd.read_csv(out)
     assert df.cells.tolist() == [6, 8] and (df.gb_compensation == "affine").all()
-    assert df.G_limit_GPa.iloc[1] == pytest.approx(richardson(df.G_GPa.iloc[0], df.G_GPa.iloc[1], 6, 8)[0])
+    assert df.G_limit_Pa.iloc[1] == pytest.approx(richardson(df.G_Pa.iloc[0], df.G_Pa.iloc[1], 6, 8)[0])
     before = out.read_text()
     assert main(["converge", str(example), "--cells", "6", "8", "-o", str(out)]) == 2  # no --force
     assert out.read_text() == before

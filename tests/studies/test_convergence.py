@@ -43,13 +43,13 @@ def test_resolution_study_columns_and_limits():
     p = rve.polycrystal(2, METALS["Cu"], seed=0, hard_core=0.3)
     df = sp.resolution(p, cells=(8, 4, 6), only="KG", boundaries={"compensation": "none", "lattice": "rotated"})
     assert df.cells.tolist() == [4, 6, 8]
-    assert np.isnan(df.G_limit_GPa.iloc[0]) and np.isnan(df.G_limit_change_GPa.iloc[1])
+    assert np.isnan(df.G_limit_Pa.iloc[0]) and np.isnan(df.G_limit_change_Pa.iloc[1])
     for i in (1, 2):
         c0, c1 = df.cells.iloc[i - 1], df.cells.iloc[i]
-        lim, err = richardson(df.G_GPa.iloc[i - 1], df.G_GPa.iloc[i], c0, c1)
-        assert df.G_limit_GPa.iloc[i] == pytest.approx(lim) and df.G_err_GPa.iloc[i] == pytest.approx(err)
-    assert df.G_limit_change_GPa.iloc[2] == pytest.approx(abs(df.G_limit_GPa.iloc[2] - df.G_limit_GPa.iloc[1]))
-    assert (df.gb_compensation == "none").all() and "C_GPa" not in df
+        lim, err = richardson(df.G_Pa.iloc[i - 1], df.G_Pa.iloc[i], c0, c1)
+        assert df.G_limit_Pa.iloc[i] == pytest.approx(lim) and df.G_err_Pa.iloc[i] == pytest.approx(err)
+    assert df.G_limit_change_Pa.iloc[2] == pytest.approx(abs(df.G_limit_Pa.iloc[2] - df.G_limit_Pa.iloc[1]))
+    assert (df.gb_compensation == "none").all() and "C_Pa" not in df
     with pytest.raises(ValueError, match="at least two distinct resolutions"):
         sp.resolution(p, cells=(6, 6))
 

@@ -32,9 +32,9 @@ RECORD_KEYS = ["vcpm_version", "scene", "scene_type", "dim", "structure", "cells
                "particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "bounds_violation", "bounds_excess",
                "C_Pa", "bounds", "solver",
                "wall_time_s"]
-CONVERGE_COLUMNS = ["cells", "structure", "only", "rtol", "particles", "gb_fraction", "gb_compensation", "K_GPa",
-                    "G_GPa", "K_lattice_GPa", "G_lattice_GPa", "wall_time_s", "vcpm_version", "K_limit_GPa", "K_err_GPa", "K_limit_change_GPa",
-                    "G_limit_GPa", "G_err_GPa", "G_limit_change_GPa", "G_order"]
+CONVERGE_COLUMNS = ["cells", "structure", "only", "rtol", "particles", "gb_fraction", "gb_compensation", "K_Pa",
+                    "G_Pa", "K_lattice_Pa", "G_lattice_Pa", "wall_time_s", "vcpm_version", "K_limit_Pa", "K_err_Pa",
+                    "K_limit_change_Pa", "G_limit_Pa", "G_err_Pa", "G_limit_change_Pa", "G_order"]
 ids = [p.stem for p in EXAMPLES]
 #: the polycrystal example builds one lattice per grain and balances its boundaries: 2-10 s
 TIMED = [pytest.param(p, marks=pytest.mark.slow) if p.stem == "polycrystal" else p for p in EXAMPLES]
@@ -103,9 +103,9 @@ def test_example_converge(example, tmp_path, capsys):
     df = pd.read_csv(out)
     assert list(df.columns) == CONVERGE_COLUMNS
     assert df.cells.tolist() == [8, 12] and df.particles.iloc[1] > df.particles.iloc[0]
-    assert np.isnan(df.G_limit_GPa.iloc[0]) and np.isfinite(df.G_limit_GPa.iloc[1])
+    assert np.isnan(df.G_limit_Pa.iloc[0]) and np.isfinite(df.G_limit_Pa.iloc[1])
     # the limit extrapolates the lattice's own values (the boundary correction removes the first-order term)
-    G = df.G_lattice_GPa
-    assert df.G_limit_GPa.iloc[1] == pytest.approx(G[1] + (G[1] - G[0]) * (1 / 12) / (1 / 8 - 1 / 12), rel=1e-6)
-    assert (example.stem == "polycrystal_global") != np.allclose(df.G_GPa, G, rtol=1e-12, atol=0)
+    G = df.G_lattice_Pa
+    assert df.G_limit_Pa.iloc[1] == pytest.approx(G[1] + (G[1] - G[0]) * (1 / 12) / (1 / 8 - 1 / 12), rel=1e-6)
+    assert (example.stem == "polycrystal_global") != np.allclose(df.G_Pa, G, rtol=1e-12, atol=0)
     assert "Richardson" in capsys.readouterr().out

@@ -12,6 +12,7 @@ import pytest
 import studies
 from studies.cli_studies import main as cli_main
 from studies.report import scalar_columns
+from studies.units import display_frame
 from studies.study import run_study
 from tests.studies import study_helpers as H
 
@@ -45,7 +46,7 @@ def report(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("report")
     study = H.tiny_study(compute={"KG": {}, "bounds": {}, "estimates": {}, "s2": {"grid": 24}},
                          phis=(0.1, 0.2), seeds=(0, 1), cells=(4, 6, 8))
-    study["report"] = {"reference": [{"label": "external", "wall_time_s": 0.5, "K_GPa": 70.0}]}
+    study["report"] = {"reference": [{"label": "external", "wall_time_s": 0.5, "K_Pa": 70e9}]}
     run_study(study, tmp / "store", progress=False)
     assert cli_main(["report", str(tmp / "store"), "-o", str(tmp / "out"), "--markdown"]) == 0
     return tmp / "store", tmp / "out"
@@ -69,8 +70,9 @@ def test_html_parses_and_every_referenced_file_exists(report):
 
 @pytest.mark.slow
 def test_report_tables_equal_the_store(report):
+    """The tables show the store's SI columns in GPa (studies.units: the one conversion)."""
     store, out = report
-    df = studies.load(store)
+    df = display_frame(studies.load(store))
     cases = pd.read_csv(out / "cases.csv")
     cols = scalar_columns(df)
     assert list(cases.columns) == cols and len(cases) == len(df) == 12

@@ -179,10 +179,10 @@ def test_run_strength_case_and_summary():
     rows = [run_strength_case({"scene": "composite", "dim": 2, "cells": 12, "phi": 0.3, "n": 5, "seed": s,
                                "rule": "arithmetic"}) for s in (0, 1)]
     df = pd.DataFrame([{**r, "seed": s} for s, r in zip((0, 1), rows)])
-    assert np.all(df.strength_MPa > 0) and np.all(df.broken > 0)
-    assert np.all(df.first_break_MPa <= df.strength_MPa)
+    assert np.all(df.strength_Pa > 0) and np.all(df.broken > 0)
+    assert np.all(df.first_break_Pa <= df.strength_Pa)
     s = summarize(df.assign(phi=0.3), "phi")
-    assert s.strength_MPa_count.iloc[0] == 2
+    assert s.strength_Pa_count.iloc[0] == 2
 
 
 def test_demo_and_plot(tmp_path):

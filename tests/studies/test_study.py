@@ -19,7 +19,7 @@ from studies.study import LatticeOptions, SolverOptions, StudyError, load_study,
 from tests.studies import study_helpers as H
 
 ROOT = Path(__file__).resolve().parents[2]
-VALUE_COLUMNS = ["K_GPa", "G_GPa", "E_GPa", "nu", "particles", "phi_discrete", "K_hs_lower_GPa", "G_hs_upper_GPa"]
+VALUE_COLUMNS = ["K_Pa", "G_Pa", "E_Pa", "nu", "particles", "phi_discrete", "K_hs_lower_Pa", "G_hs_upper_Pa"]
 
 
 def _counts(log: Path) -> list[int]:
@@ -153,7 +153,7 @@ def test_study_case_equals_run_composite_case(tmp_path):
     df = run_study(H.tiny_study(phis=(0.2,), compute=("KG", "bounds", "estimates")), tmp_path / "s", progress=False)
     r = df.iloc[0]
     ref = studies.run_composite_case({"phi": 0.2, "n": 8, "seed": 0, "cells": 4, "mc_sweeps": 50})
-    for k in ("K_GPa", "G_GPa", "phi_discrete", "particles", "K_hs_lower_GPa", "G_mt_GPa", "K_sc_GPa"):
+    for k in ("K_Pa", "G_Pa", "phi_discrete", "particles", "K_hs_lower_Pa", "G_mt_Pa", "K_sc_Pa"):
         assert r[k] == pytest.approx(ref[k], rel=1e-12, abs=0), k
     with pytest.raises(studies.composites.CompositeCaseError, match=r"unknown keys \['sead'\]; valid keys are"):
         studies.run_composite_case({"phi": 0.2, "n": 8, "sead": 0, "cells": 4})
@@ -171,7 +171,7 @@ def test_run_twice_computes_each_case_once_and_rows_carry_provenance(tmp_path):
     pd.testing.assert_frame_equal(df1, df2)
     assert (df1.status == "ok").all() and len(df1) == 4
     r = df1.iloc[0]
-    assert r.K_reuss_GPa <= r.K_GPa <= r.K_voigt_GPa  # 4 cells: the discrete fraction is off, HS too tight
+    assert r.K_reuss_Pa <= r.K_Pa <= r.K_voigt_Pa  # 4 cells: the discrete fraction is off, HS too tight
     for col in ("vcpm_version", "numpy_version", "scipy_version", "numba_version", "numba_threads", "host",
                 "wall_s", "peak_rss_MiB", "solver_method", "solver_preconditioner", "solver_iterations",
                 "solver_residual", "git_commit"):
@@ -211,7 +211,7 @@ def test_a_failing_case_is_recorded_and_the_rest_complete_then_retry(tmp_path):
     assert bad.error_traceback and "Traceback" in bad.error_traceback
     files = list((tmp_path / "store" / "cases").iterdir())
     assert len(files) == 3  # the retried cases replaced their failure records
-    assert df.iloc[0].K_GPa > 0 and df.iloc[0].flaky_ok
+    assert df.iloc[0].K_Pa > 0 and df.iloc[0].flaky_ok
 
 
 @pytest.mark.slow

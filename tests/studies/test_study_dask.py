@@ -7,8 +7,8 @@ from studies.cli_studies import main as cli_main
 from studies.study import SchedulerError, run_study
 from tests.studies import study_helpers as H
 
-VALUE_COLUMNS = ["volume_fraction", "seed", "cells", "K_GPa", "G_GPa", "E_GPa", "nu", "particles", "bonds",
-                 "phi_discrete", "K_hs_lower_GPa", "K_mt_GPa", "status", "key"]
+VALUE_COLUMNS = ["volume_fraction", "seed", "cells", "K_Pa", "G_Pa", "E_Pa", "nu", "particles", "bonds",
+                 "phi_discrete", "K_hs_lower_Pa", "K_mt_Pa", "status", "key"]
 
 
 @pytest.fixture(scope="module")

@@ -26,14 +26,14 @@ TEMPLATE = {
 def test_strength_study_runs_stores_curves_and_reports(tmp_path):
     df = run_study(TEMPLATE, tmp_path / "st", progress=False)
     ok = df[df.status == "ok"]
-    assert len(ok) == 4 and (ok.strength_MPa > 0).all()
-    assert all(isinstance(c, np.ndarray) and c.size > 2 for c in ok.curve_stress_MPa)
+    assert len(ok) == 4 and (ok.strength_Pa > 0).all()
+    assert all(isinstance(c, np.ndarray) and c.size > 2 for c in ok.curve_stress_Pa)
     # a weaker matrix gives a weaker composite, seed by seed
-    piv = ok.pivot_table(index="seed", columns="alpha", values="strength_MPa")  # axis column: the last path key
+    piv = ok.pivot_table(index="seed", columns="alpha", values="strength_Pa")  # axis column: the last path key
     assert (piv[3e-4] < piv[4e-4]).all()
     # what the strength section reads equals the direct run of the same case
     again = run_study(TEMPLATE, tmp_path / "st", progress=False)
-    assert (again.strength_MPa.to_numpy() == df.strength_MPa.to_numpy()).all()
+    assert (again.strength_Pa.to_numpy() == df.strength_Pa.to_numpy()).all()
     out = studies.write_report(tmp_path / "st", tmp_path / "rep")
     text = out.read_text()
     html.parser.HTMLParser().feed(text)
