@@ -1,7 +1,8 @@
 """Polycrystal studies (Chen 2015, Secs. 3.3 and 3.5): validation, 2D grain-boundary rules, texture.
 
 Each study is a pure ``run_case(params) -> dict`` mapped over a grid with ``studies.sweeps.sweep``
-and returns a DataFrame (moduli in GPa, errors in %); ``print_table`` prints it. Models are
+and returns a DataFrame (moduli in Pa, the unit in the name, errors in %); ``print_table`` prints
+it (moduli in GPa). Models are
 homogenized by CG with the ``solvers.GrainAMGPreconditioner`` (sparse direct factorization of
 off-lattice models fills in badly).
 
@@ -39,6 +40,7 @@ from rve.errors import InputError
 from ._cases import case_from_mapping, check_choice, check_positive_int
 from .convergence import observed_order, richardson
 from .sweeps import grid, sweep
+from .units import display_frame
 
 __all__ = ["CRYSTALS", "AL_2D", "PolycrystalCaseError", "ValidationCase", "GrainBoundary2DCase", "TextureCase",
            "SeamCase", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
@@ -142,8 +144,8 @@ def _run_validation(p) -> dict:
         "particles": model.n_particles,
         "gb_fraction": model.info["gb_fraction"],
         "grain_size_spacings": model.info["grain_size_spacings"],
-        "K_GPa": h.K / 1e9, "K_exact_GPa": K0 / 1e9, "K_err_pct": 100 * (h.K / K0 - 1),
-        "G_GPa": h.G / 1e9, "G_hs_lower_GPa": lo / 1e9, "G_hs_upper_GPa": hi / 1e9, "G_sc_GPa": b["G_sc"] / 1e9,
+        "K_Pa": float(h.K), "K_exact_Pa": K0, "K_err_pct": 100 * (h.K / K0 - 1),
+        "G_Pa": float(h.G), "G_hs_lower_Pa": lo, "G_hs_upper_Pa": hi, "G_sc_Pa": b["G_sc"],
         "G_vs_hs_pct": 100 * (h.G / lo - 1 if h.G < lo else (h.G / hi - 1 if h.G > hi else 0.0)),
         "cg_iterations": h.solve_info.n_iter,
     }
@@ -160,8 +162,8 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     keys = ["crystal", "cells", "grains"]
     agg = df.groupby(keys).agg(
         K_err_mean_pct=("K_err_pct", "mean"), K_err_std_pct=("K_err_pct", "std"),
-        G_mean_GPa=("G_GPa", "mean"), G_std_GPa=("G_GPa", "std"),
-        G_hs_lower_GPa=("G_hs_lower_GPa", "first"), G_hs_upper_GPa=("G_hs_upper_GPa", "first"),
+        G_mean_Pa=("G_Pa", "mean"), G_std_Pa=("G_Pa", "std"),
+        G_hs_lower_Pa=("G_hs_lower_Pa", "first"), G_hs_upper_Pa=("G_hs_upper_Pa", "first"),
         G_vs_hs_mean_pct=("G_vs_hs_pct", "mean"), gb_fraction=("gb_fraction", "mean"),
     )
     return agg.reset_index()
@@ -254,20 +256,20 @@ def summarize_limits(df: pd.DataFrame) -> pd.DataFrame:
     if c1 is None:
         raise ValueError("`summarize_limits` needs a validation table with at least two resolutions.")
     keys = ["crystal", "grains", "seed"]
-    piv = df.pivot_table(index=keys, columns="cells", values=["K_GPa", "G_GPa"])
-    first = df.groupby(keys)[["K_exact_GPa", "G_hs_lower_GPa", "G_hs_upper_GPa"]].first()
+    piv = df.pivot_table(index=keys, columns="cells", values=["K_Pa", "G_Pa"])
+    first = df.groupby(keys)[["K_exact_Pa", "G_hs_lower_Pa", "G_hs_upper_Pa"]].first()
     t = pd.DataFrame({
-        "K_limit_GPa": richardson(piv[("K_GPa", c1)], piv[("K_GPa", c2)], c1, c2)[0],
-        "G_limit_GPa": richardson(piv[("G_GPa", c1)], piv[("G_GPa", c2)], c1, c2)[0],
-        "G_fine": piv[("G_GPa", c2)],
+        "K_limit_Pa": richardson(piv[("K_Pa", c1)], piv[("K_Pa", c2)], c1, c2)[0],
+        "G_limit_Pa": richardson(piv[("G_Pa", c1)], piv[("G_Pa", c2)], c1, c2)[0],
+        "G_fine": piv[("G_Pa", c2)],
     }, index=piv.index).join(first).reset_index()
-    t["K_limit_err_pct"] = 100 * (t.K_limit_GPa / t.K_exact_GPa - 1)
+    t["K_limit_err_pct"] = 100 * (t.K_limit_Pa / t.K_exact_Pa - 1)
     agg = t.groupby(["crystal", "grains"]).agg(
-        K_limit_err_mean_pct=("K_limit_err_pct", "mean"), G_fine_mean_GPa=("G_fine", "mean"),
-        G_limit_mean_GPa=("G_limit_GPa", "mean"), G_limit_std_GPa=("G_limit_GPa", "std"),
-        G_hs_lower_GPa=("G_hs_lower_GPa", "first"), G_hs_upper_GPa=("G_hs_upper_GPa", "first"),
+        K_limit_err_mean_pct=("K_limit_err_pct", "mean"), G_fine_mean_Pa=("G_fine", "mean"),
+        G_limit_mean_Pa=("G_limit_Pa", "mean"), G_limit_std_Pa=("G_limit_Pa", "std"),
+        G_hs_lower_Pa=("G_hs_lower_Pa", "first"), G_hs_upper_Pa=("G_hs_upper_Pa", "first"),
     ).reset_index()
-    g, lo, hi = agg.G_limit_mean_GPa, agg.G_hs_lower_GPa, agg.G_hs_upper_GPa
+    g, lo, hi = agg.G_limit_mean_Pa, agg.G_hs_lower_Pa, agg.G_hs_upper_Pa
     agg["G_limit_vs_hs_pct"] = np.where(g < lo, 100 * (g / lo - 1), np.where(g > hi, 100 * (g / hi - 1), 0.0))
     agg.insert(2, "cells", f"{c1}->{c2}")
     return agg
@@ -283,7 +285,7 @@ def _run_gb_2d(p) -> dict:
     b = rve.bounds(scene)
     return {
         "particles": model.n_particles, "gb_fraction": model.info["gb_fraction"],
-        "K_GPa": h.K / 1e9, "G_GPa": h.G / 1e9,
+        "K_Pa": float(h.K), "G_Pa": float(h.G),
         "K_over_exact": h.K / b["K_exact_cubic"],
         "G_over_hs_lower": h.G / b["G_hs_lower"], "G_over_hs_upper": h.G / b["G_hs_upper"],
     }
@@ -306,10 +308,10 @@ def _run_texture(p) -> dict:
     b = rve.bounds(scene)
     C_rot = rve.tensors.rotate_stiffness(crystal.stiffness, rve.tensors.rotation_matrix(np.asarray(o)))
     return {
-        "C11_GPa": h.C[0, 0] / 1e9, "C66_GPa": h.C[5, 5] / 1e9,
-        "C11_voigt_GPa": b["C_voigt"][0, 0] / 1e9, "C11_reuss_GPa": b["C_reuss"][0, 0] / 1e9,
-        "C66_voigt_GPa": b["C_voigt"][5, 5] / 1e9, "C66_reuss_GPa": b["C_reuss"][5, 5] / 1e9,
-        "C11_crystal_GPa": C_rot[0, 0] / 1e9, "C66_crystal_GPa": C_rot[5, 5] / 1e9,
+        "C11_Pa": h.C[0, 0], "C66_Pa": h.C[5, 5],
+        "C11_voigt_Pa": b["C_voigt"][0, 0], "C11_reuss_Pa": b["C_reuss"][0, 0],
+        "C66_voigt_Pa": b["C_voigt"][5, 5], "C66_reuss_Pa": b["C_reuss"][5, 5],
+        "C11_crystal_Pa": C_rot[0, 0], "C66_crystal_Pa": C_rot[5, 5],
         "C_err_vs_crystal_pct": 100 * float(np.abs(h.C - C_rot).max() / np.abs(C_rot).max()),
     }
 
@@ -342,10 +344,10 @@ def seam(cells=(6, 8, 12, 16), crystal="Cu", angles=(0.3, 0.7, 1.1), *, progress
 
 
 def print_table(df: pd.DataFrame, columns=None) -> None:
-    """Print ``df`` (selected ``columns``) with 3 significant decimals."""
+    """Print ``df`` (selected ``columns``) with 3 decimals, moduli in GPa (``K_Pa`` as ``K_GPa``)."""
     cols = [c for c in (columns or df.columns) if c not in ("vcpm_version",)]
     with pd.option_context("display.width", 200, "display.max_columns", 40):
-        print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        print(display_frame(df[cols]).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
 
 
 if __name__ == "__main__":  # pragma: no cover

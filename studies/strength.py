@@ -1,19 +1,12 @@
 """Strength studies: stress-strain curves to complete failure of periodic RVEs, as pandas tables.
 
-Every study is a pure ``run_strength_case(params) -> dict`` mapped over a grid with
-:func:`studies.sweeps.sweep` (one row per run; SI columns: stresses in Pa, energies in J and J/m^3, ``seed`` and
-``vcpm_version`` recorded); :func:`summarize` gives mean and spread over seeds.
+A run is a pure ``run_strength_case(params) -> dict`` (SI columns: stresses in Pa, energies in J
+and J/m^3); :func:`summarize` gives mean and spread over seeds.
 
-* :func:`volume_fraction_study` - tensile strength against the sphere fraction (0.1-0.5) for the
-  arithmetic and harmonic interface rules of the critical stretch, ``alpha_matrix = 4e-4``,
-  ``alpha_particle = 8e-4`` (dissertation eq. 4.5.5, Fig. 4.5.7);
-* :func:`inclusion_size_study` - against the number of spheres at a fixed fraction (Fig. 4.5.8);
-* :func:`polycrystal_study` - grain-boundary strength ``alpha_GB`` (1e-4, 5e-4, 1e-3) against peak
-  stress and the fraction of broken bonds on grain boundaries (Figs. 3.3.8-3.3.9);
-* :func:`anisotropy_study` - strength of a homogeneous lattice against the loading direction, for
-  each lattice and shell count (the failure-surface anisotropy);
-* :func:`resolution_study` - strength and dissipated energy of a composite against the lattice
-  resolution (a critical stretch makes both depend on the spacing).
+Parameter studies of strength are study files (``studies.spec``: a scene template with a
+``[strength]`` section and the ``strength`` computation, run by ``vcpm sweep`` into a store);
+:func:`run_strength_case` over :func:`studies.sweeps.grid` with :func:`studies.sweeps.sweep` gives
+an in-memory table of the built-in composite, polycrystal and homogeneous cases.
 
 :func:`plot_curve` draws a stress-strain curve (matplotlib) and :func:`demo` runs a small case in
 a few seconds and returns printable text (for ``vcpm demo``).
@@ -36,10 +29,9 @@ from rve.errors import InputError
 from solvers import fracture, loading
 
 from ._cases import case_from_mapping, check_choice
-from .sweeps import grid, sweep
 
-__all__ = ["StrengthCase", "StrengthCaseError", "run_strength_case", "summarize", "volume_fraction_study", "inclusion_size_study", "polycrystal_study",
-           "anisotropy_study", "resolution_study", "energy_scaled_alpha", "plot_curve", "plot_summary", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
+__all__ = ["StrengthCase", "StrengthCaseError", "run_strength_case", "strength_columns", "summarize",
+           "energy_scaled_alpha", "plot_curve", "plot_summary", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
 
 #: Critical stretches of the dissertation's composite study (eq. 4.5.5).
 ALPHA_MATRIX, ALPHA_PARTICLE = 4e-4, 8e-4
@@ -180,50 +172,6 @@ def summarize(df: pd.DataFrame, by, values=("strength_Pa", "dissipated_energy_J_
     out = df.groupby(by)[list(values)].agg(["mean", "std", "min", "max", "count"])
     out.columns = [f"{v}_{s}" for v, s in out.columns]
     return out.reset_index()
-
-
-def volume_fraction_study(fractions=(0.1, 0.2, 0.3, 0.4, 0.5), rules=("arithmetic", "harmonic"), seeds=(0, 1, 2),
-                          cells: int = 12, dim: int = 3, n: int = 30, progress: bool = False, **extra) -> pd.DataFrame:
-    """Strength against sphere fraction for the interface rules (Fig. 4.5.7)."""
-    cases = [dict(c, scene="composite", dim=dim, cells=cells, n=n, **extra)
-             for c in grid(phi=fractions, rule=rules, seed=seeds)]
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def inclusion_size_study(counts=(10, 20, 30, 50), phi: float = 0.3, seeds=(0, 1, 2), cells: int = 12, dim: int = 3,
-                         progress: bool = False, **extra) -> pd.DataFrame:
-    """Strength against the number of spheres (inclusion size) at a fixed fraction (Fig. 4.5.8)."""
-    cases = [dict(c, scene="composite", dim=dim, cells=cells, phi=phi, **extra) for c in grid(n=counts, seed=seeds)]
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def polycrystal_study(alpha_gb=(1e-4, 5e-4, 1e-3), seeds=(0, 1, 2), cells: int = 12, dim: int = 2, grains: int = 12,
-                      progress: bool = False, **extra) -> pd.DataFrame:
-    """Peak stress and the fraction of broken bonds on grain boundaries against ``alpha_GB`` (Figs. 3.3.8-3.3.9)."""
-    cases = [dict(c, scene="polycrystal", dim=dim, cells=cells, grains=grains, **extra)
-             for c in grid(alpha_gb=alpha_gb, seed=seeds)]
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def anisotropy_study(lattices=(("sc", 2), ("bcc", 2), ("fcc", 2), ("hex", 1), ("hex", 2), ("hex", 3), ("hex", 4),
-                               ("square", 2)), angles=None, cells: int = 2, progress: bool = False) -> pd.DataFrame:
-    """Strength of a homogeneous lattice (sigma_t = 50 MPa calibrated along x) against the direction in x-y."""
-    angles = np.linspace(0, np.pi / 2, 7) if angles is None else angles
-    cases = []
-    for st, sh in lattices:
-        dim = lattice.get_structure(st, sh).dim
-        for a in angles:
-            cases.append(dict(scene="homogeneous", dim=dim, structure=st, shells=sh, cells=cells, angle=float(a), seed=0))
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def resolution_study(cells=(8, 12, 16), seeds=(0, 1), phi: float = 0.3, n: int = 10, dim: int = 3,
-                     scalings=("constant", "energy"), progress: bool = False, **extra) -> pd.DataFrame:
-    """Strength and dissipated energy of the composite against the lattice resolution, for a constant
-    critical stretch and for the fracture-energy-scaled one (:func:`energy_scaled_alpha`)."""
-    cases = [dict(c, scene="composite", dim=dim, phi=phi, n=n, **extra)
-             for c in grid(cells=cells, seed=seeds, alpha_scaling=scalings)]
-    return sweep(cases, run_strength_case, progress=progress)
 
 
 def _pyplot():

@@ -25,5 +25,5 @@ def test_gb_rules_2d_runs_one_row_per_rule():
     df = sp.gb_rules_2d(cells=(8,), grains=(3,), seeds=(0,), rules=("mean", "min", "max"))
     assert list(df.gb_rule) == ["mean", "min", "max"]
     assert df.K_over_exact.between(0.99, 1.01).all()  # K of a cubic (square-symmetric) aggregate is exact
-    g = dict(zip(df.gb_rule, df.G_GPa))
+    g = dict(zip(df.gb_rule, df.G_Pa))
     assert g["min"] < g["mean"] < g["max"]  # the weaker boundary spring gives the softer aggregate
