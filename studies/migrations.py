@@ -150,14 +150,15 @@ def _strength_to_si(rec: dict) -> dict:
 
 _SI = "columns in SI (units in the names) instead of GPa"
 RESULT_MIGRATIONS: tuple[ResultMigration, ...] = (
+    # strength first: its E_path_GPa is not a modulus column of the homogenizations
+    ResultMigration("strength", 2, "FractureResult.to_record names in SI: strength_Pa, first_break_Pa, "
+                    "initial_stiffness_Pa (was E_path_GPa), dissipated_energy_J_m3 (was dissipated_J_m3), "
+                    "curve_stress_Pa", _strength_to_si),
     ResultMigration("C", 2, _SI + ": K_Pa, G_Pa, E_Pa, C11_Pa ..., the array C_Pa", _moduli_to_pa),
     ResultMigration("KG", 2, _SI + ": K_Pa, G_Pa, E_Pa", _moduli_to_pa),
     ResultMigration("bounds", 2, _SI + ": K_voigt_Pa, ..., the arrays C_voigt_Pa, C_reuss_Pa, C_exact_Pa",
                     _moduli_to_pa),
     ResultMigration("estimates", 2, _SI + ": K_mt_Pa, G_sc_Pa, ...", _moduli_to_pa),
-    ResultMigration("strength", 2, "FractureResult.to_record names in SI: strength_Pa, first_break_Pa, "
-                    "initial_stiffness_Pa (was E_path_GPa), dissipated_energy_J_m3 (was dissipated_J_m3), "
-                    "curve_stress_Pa", _strength_to_si),
 )
 
 
