@@ -65,7 +65,8 @@ def plot_extrapolation(df, value: str = "G_GPa", limit: str | None = None, *, ba
                        ax=None, ylabel: str | None = None):
     """A modulus against ``1 / cells`` with the first-order line of the two finest runs to ``h = 0``.
 
-    ``df`` is a ``studies.polycrystal.resolution`` table; ``limit`` (default ``value`` with
+    ``df`` is a ``studies.polycrystal.resolution`` table in the units to draw, usually GPa
+    (``studies.units.display_frame``: ``G_Pa`` as ``G_GPa``); ``limit`` (default ``value`` with
     ``_GPa`` -> ``_limit_GPa``) is its Richardson column, drawn at ``1 / cells = 0``. ``band``
     ``(lo, hi)`` shades bounds (e.g. Hashin-Shtrikman), ``reference`` draws an exact value.
     """
