@@ -1,7 +1,8 @@
 """Polycrystal studies (Chen 2015, Secs. 3.3 and 3.5): validation, 2D grain-boundary rules, texture.
 
 Each study is a pure ``run_case(params) -> dict`` mapped over a grid with ``studies.sweeps.sweep``
-and returns a DataFrame (moduli in GPa, errors in %); ``print_table`` prints it. Models are
+and returns a DataFrame (moduli in Pa, the unit in the name, errors in %); ``print_table`` prints
+it (moduli in GPa). Models are
 homogenized by CG with the ``solvers.GrainAMGPreconditioner`` (sparse direct factorization of
 off-lattice models fills in badly).
 
@@ -39,6 +40,7 @@ from rve.errors import InputError
 from ._cases import case_from_mapping, check_choice, check_positive_int
 from .convergence import observed_order, richardson
 from .sweeps import grid, sweep
+from .units import display_frame
 
 __all__ = ["CRYSTALS", "AL_2D", "PolycrystalCaseError", "ValidationCase", "GrainBoundary2DCase", "TextureCase",
            "SeamCase", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
@@ -142,8 +144,8 @@ def _run_validation(p) -> dict:
         "particles": model.n_particles,
         "gb_fraction": model.info["gb_fraction"],
         "grain_size_spacings": model.info["grain_size_spacings"],
-        "K_GPa": h.K / 1e9, "K_exact_GPa": K0 / 1e9, "K_err_pct": 100 * (h.K / K0 - 1),
-        "G_GPa": h.G / 1e9, "G_hs_lower_GPa": lo / 1e9, "G_hs_upper_GPa": hi / 1e9, "G_sc_GPa": b["G_sc"] / 1e9,
+        "K_Pa": float(h.K), "K_exact_Pa": K0, "K_err_pct": 100 * (h.K / K0 - 1),
+        "G_Pa": float(h.G), "G_hs_lower_Pa": lo, "G_hs_upper_Pa": hi, "G_sc_Pa": b["G_sc"],
         "G_vs_hs_pct": 100 * (h.G / lo - 1 if h.G < lo else (h.G / hi - 1 if h.G > hi else 0.0)),
         "cg_iterations": h.solve_info.n_iter,
     }
@@ -160,8 +162,8 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     keys = ["crystal", "cells", "grains"]
     agg = df.groupby(keys).agg(
         K_err_mean_pct=("K_err_pct", "mean"), K_err_std_pct=("K_err_pct", "std"),
-        G_mean_GPa=("G_GPa", "mean"), G_std_GPa=("G_GPa", "std"),
-        G_hs_lower_GPa=("G_hs_lower_GPa", "first"), G_hs_upper_GPa=("G_hs_upper_GPa", "first"),
+        G_mean_Pa=("G_Pa", "mean"), G_std_Pa=("G_Pa", "std"),
+        G_hs_lower_Pa=("G_hs_lower_Pa", "first"), G_hs_upper_Pa=("G_hs_upper_Pa", "first"),
         G_vs_hs_mean_pct=("G_vs_hs_pct", "mean"), gb_fraction=("gb_fraction", "mean"),
     )
     return agg.reset_index()
@@ -172,12 +174,12 @@ def _run_resolution(p: dict) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         model = lattice.discretize(scene, p["structure"], p["cells"], **p.pop("discretize_kw"))
-    h = _homogenize(model, only=p["only"], rtol=p["rtol"])
+    rec = _homogenize(model, only=p["only"], rtol=p["rtol"]).to_record()
     out = {"particles": model.n_particles, "gb_fraction": model.info.get("gb_fraction", 0.0),
-           "gb_compensation": model.info.get("gb_compensation", ""), "K_GPa": h.K / 1e9, "G_GPa": h.G / 1e9,
-           "K_lattice_GPa": h.info.get("K_lattice", h.K) / 1e9, "G_lattice_GPa": h.info.get("G_lattice", h.G) / 1e9}
-    if h.C is not None:
-        out["C_GPa"] = (h.C / 1e9).tolist()
+           "gb_compensation": model.info.get("gb_compensation", ""), "K_Pa": rec["K_Pa"], "G_Pa": rec["G_Pa"],
+           "K_lattice_Pa": rec.get("K_lattice_Pa", rec["K_Pa"]), "G_lattice_Pa": rec.get("G_lattice_Pa", rec["G_Pa"])}
+    if "C_Pa" in rec:
+        out["C_Pa"] = rec["C_Pa"].tolist()
     return out
 
 
@@ -206,15 +208,15 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
     Returns
     -------
     pandas.DataFrame
-        One row per resolution: ``cells``, ``particles``, ``gb_fraction``, ``K_GPa``, ``G_GPa``
-        (``C_GPa`` as nested lists for the full C), ``K_lattice_GPa``, ``G_lattice_GPa`` (the
-        lattice's own values: equal to ``K_GPa``, ``G_GPa`` except on a global-lattice polycrystal,
-        whose ``G_GPa`` has the boundary correction of ``solvers.homogenize``, which removes the
-        first-order term itself); from the second row on ``K_limit_GPa``, ``G_limit_GPa`` (limit of
-        the lattice's own values from this row and the one before) and ``K_err_GPa``, ``G_err_GPa``
-        (``|limit - this row's lattice value|``); from the third on ``K_limit_change_GPa``, ``G_limit_change_GPa``
+        One row per resolution, in SI (from ``Homogenization.to_record()``): ``cells``,
+        ``particles``, ``gb_fraction``, ``K_Pa``, ``G_Pa`` (``C_Pa`` as nested lists for the full
+        C), ``K_lattice_Pa``, ``G_lattice_Pa`` (the lattice's own values: equal to ``K_Pa``,
+        ``G_Pa`` except on a global-lattice polycrystal, whose ``G_Pa`` has the boundary correction
+        of ``solvers.homogenize``, which removes the first-order term itself); from the second row on ``K_limit_Pa``, ``G_limit_Pa`` (limit of
+        the lattice's own values from this row and the one before) and ``K_err_Pa``, ``G_err_Pa``
+        (``|limit - this row's lattice value|``); from the third on ``K_limit_change_Pa``, ``G_limit_change_Pa``
         (change of the limit from the previous pair) and ``G_order`` (observed order of the last
-        three rows, 1 for a first-order error). The last row's ``*_limit_GPa`` is the estimate.
+        three rows, 1 for a first-order error). The last row's ``*_limit_Pa`` is the estimate.
 
     Raises
     ------
@@ -228,17 +230,17 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
               "discretize_kw": dict(discretize_kw)} for c in cells]
     df = sweep(cases, _run_resolution, progress=progress).drop(columns=["scene", "discretize_kw"], errors="ignore")
     for m in ("K", "G"):
-        x = df[f"{m}_lattice_GPa"].to_numpy()
+        x = df[f"{m}_lattice_Pa"].to_numpy()
         lim = np.full(len(df), np.nan)
         err = np.full(len(df), np.nan)
         for i in range(1, len(df)):
             lim[i], err[i] = richardson(x[i - 1], x[i], cells[i - 1], cells[i])
-        df[f"{m}_limit_GPa"] = lim
-        df[f"{m}_err_GPa"] = err
-        df[f"{m}_limit_change_GPa"] = np.r_[np.nan, np.nan, np.abs(np.diff(lim[1:]))] if len(df) > 2 else np.nan
+        df[f"{m}_limit_Pa"] = lim
+        df[f"{m}_err_Pa"] = err
+        df[f"{m}_limit_change_Pa"] = np.r_[np.nan, np.nan, np.abs(np.diff(lim[1:]))] if len(df) > 2 else np.nan
     order = np.full(len(df), np.nan)
     for i in range(2, len(df)):
-        order[i] = observed_order(df["G_lattice_GPa"].to_numpy()[i - 2:i + 1], cells[i - 2:i + 1])
+        order[i] = observed_order(df["G_lattice_Pa"].to_numpy()[i - 2:i + 1], cells[i - 2:i + 1])
     df["G_order"] = order
     return df
 
@@ -254,20 +256,20 @@ def summarize_limits(df: pd.DataFrame) -> pd.DataFrame:
     if c1 is None:
         raise ValueError("`summarize_limits` needs a validation table with at least two resolutions.")
     keys = ["crystal", "grains", "seed"]
-    piv = df.pivot_table(index=keys, columns="cells", values=["K_GPa", "G_GPa"])
-    first = df.groupby(keys)[["K_exact_GPa", "G_hs_lower_GPa", "G_hs_upper_GPa"]].first()
+    piv = df.pivot_table(index=keys, columns="cells", values=["K_Pa", "G_Pa"])
+    first = df.groupby(keys)[["K_exact_Pa", "G_hs_lower_Pa", "G_hs_upper_Pa"]].first()
     t = pd.DataFrame({
-        "K_limit_GPa": richardson(piv[("K_GPa", c1)], piv[("K_GPa", c2)], c1, c2)[0],
-        "G_limit_GPa": richardson(piv[("G_GPa", c1)], piv[("G_GPa", c2)], c1, c2)[0],
-        "G_fine": piv[("G_GPa", c2)],
+        "K_limit_Pa": richardson(piv[("K_Pa", c1)], piv[("K_Pa", c2)], c1, c2)[0],
+        "G_limit_Pa": richardson(piv[("G_Pa", c1)], piv[("G_Pa", c2)], c1, c2)[0],
+        "G_fine": piv[("G_Pa", c2)],
     }, index=piv.index).join(first).reset_index()
-    t["K_limit_err_pct"] = 100 * (t.K_limit_GPa / t.K_exact_GPa - 1)
+    t["K_limit_err_pct"] = 100 * (t.K_limit_Pa / t.K_exact_Pa - 1)
     agg = t.groupby(["crystal", "grains"]).agg(
-        K_limit_err_mean_pct=("K_limit_err_pct", "mean"), G_fine_mean_GPa=("G_fine", "mean"),
-        G_limit_mean_GPa=("G_limit_GPa", "mean"), G_limit_std_GPa=("G_limit_GPa", "std"),
-        G_hs_lower_GPa=("G_hs_lower_GPa", "first"), G_hs_upper_GPa=("G_hs_upper_GPa", "first"),
+        K_limit_err_mean_pct=("K_limit_err_pct", "mean"), G_fine_mean_Pa=("G_fine", "mean"),
+        G_limit_mean_Pa=("G_limit_Pa", "mean"), G_limit_std_Pa=("G_limit_Pa", "std"),
+        G_hs_lower_Pa=("G_hs_lower_Pa", "first"), G_hs_upper_Pa=("G_hs_upper_Pa", "first"),
     ).reset_index()
-    g, lo, hi = agg.G_limit_mean_GPa, agg.G_hs_lower_GPa, agg.G_hs_upper_GPa
+    g, lo, hi = agg.G_limit_mean_Pa, agg.G_hs_lower_Pa, agg.G_hs_upper_Pa
     agg["G_limit_vs_hs_pct"] = np.where(g < lo, 100 * (g / lo - 1), np.where(g > hi, 100 * (g / hi - 1), 0.0))
     agg.insert(2, "cells", f"{c1}->{c2}")
     return agg
@@ -283,7 +285,7 @@ def _run_gb_2d(p) -> dict:
     b = rve.bounds(scene)
     return {
         "particles": model.n_particles, "gb_fraction": model.info["gb_fraction"],
-        "K_GPa": h.K / 1e9, "G_GPa": h.G / 1e9,
+        "K_Pa": float(h.K), "G_Pa": float(h.G),
         "K_over_exact": h.K / b["K_exact_cubic"],
         "G_over_hs_lower": h.G / b["G_hs_lower"], "G_over_hs_upper": h.G / b["G_hs_upper"],
     }
@@ -306,10 +308,10 @@ def _run_texture(p) -> dict:
     b = rve.bounds(scene)
     C_rot = rve.tensors.rotate_stiffness(crystal.stiffness, rve.tensors.rotation_matrix(np.asarray(o)))
     return {
-        "C11_GPa": h.C[0, 0] / 1e9, "C66_GPa": h.C[5, 5] / 1e9,
-        "C11_voigt_GPa": b["C_voigt"][0, 0] / 1e9, "C11_reuss_GPa": b["C_reuss"][0, 0] / 1e9,
-        "C66_voigt_GPa": b["C_voigt"][5, 5] / 1e9, "C66_reuss_GPa": b["C_reuss"][5, 5] / 1e9,
-        "C11_crystal_GPa": C_rot[0, 0] / 1e9, "C66_crystal_GPa": C_rot[5, 5] / 1e9,
+        "C11_Pa": h.C[0, 0], "C66_Pa": h.C[5, 5],
+        "C11_voigt_Pa": b["C_voigt"][0, 0], "C11_reuss_Pa": b["C_reuss"][0, 0],
+        "C66_voigt_Pa": b["C_voigt"][5, 5], "C66_reuss_Pa": b["C_reuss"][5, 5],
+        "C11_crystal_Pa": C_rot[0, 0], "C66_crystal_Pa": C_rot[5, 5],
         "C_err_vs_crystal_pct": 100 * float(np.abs(h.C - C_rot).max() / np.abs(C_rot).max()),
     }
 
@@ -342,10 +344,10 @@ def seam(cells=(6, 8, 12, 16), crystal="Cu", angles=(0.3, 0.7, 1.1), *, progress
 
 
 def print_table(df: pd.DataFrame, columns=None) -> None:
-    """Print ``df`` (selected ``columns``) with 3 significant decimals."""
+    """Print ``df`` (selected ``columns``) with 3 decimals, moduli in GPa (``K_Pa`` as ``K_GPa``)."""
     cols = [c for c in (columns or df.columns) if c not in ("vcpm_version",)]
     with pd.option_context("display.width", 200, "display.max_columns", 40):
-        print(df[cols].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+        print(display_frame(df[cols]).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
 
 
 if __name__ == "__main__":  # pragma: no cover

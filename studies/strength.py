@@ -1,19 +1,12 @@
 """Strength studies: stress-strain curves to complete failure of periodic RVEs, as pandas tables.
 
-Every study is a pure ``run_strength_case(params) -> dict`` mapped over a grid with
-:func:`studies.sweeps.sweep` (one row per run; stresses in MPa, energies in J/m^3, ``seed`` and
-``vcpm_version`` recorded); :func:`summarize` gives mean and spread over seeds.
+A run is a pure ``run_strength_case(params) -> dict`` (SI columns: stresses in Pa, energies in J
+and J/m^3); :func:`summarize` gives mean and spread over seeds.
 
-* :func:`volume_fraction_study` - tensile strength against the sphere fraction (0.1-0.5) for the
-  arithmetic and harmonic interface rules of the critical stretch, ``alpha_matrix = 4e-4``,
-  ``alpha_particle = 8e-4`` (dissertation eq. 4.5.5, Fig. 4.5.7);
-* :func:`inclusion_size_study` - against the number of spheres at a fixed fraction (Fig. 4.5.8);
-* :func:`polycrystal_study` - grain-boundary strength ``alpha_GB`` (1e-4, 5e-4, 1e-3) against peak
-  stress and the fraction of broken bonds on grain boundaries (Figs. 3.3.8-3.3.9);
-* :func:`anisotropy_study` - strength of a homogeneous lattice against the loading direction, for
-  each lattice and shell count (the failure-surface anisotropy);
-* :func:`resolution_study` - strength and dissipated energy of a composite against the lattice
-  resolution (a critical stretch makes both depend on the spacing).
+Parameter studies of strength are study files (``studies.spec``: a scene template with a
+``[strength]`` section and the ``strength`` computation, run by ``vcpm sweep`` into a store);
+:func:`run_strength_case` over :func:`studies.sweeps.grid` with :func:`studies.sweeps.sweep` gives
+an in-memory table of the built-in composite, polycrystal and homogeneous cases.
 
 :func:`plot_curve` draws a stress-strain curve (matplotlib) and :func:`demo` runs a small case in
 a few seconds and returns printable text (for ``vcpm demo``).
@@ -36,10 +29,9 @@ from rve.errors import InputError
 from solvers import fracture, loading
 
 from ._cases import case_from_mapping, check_choice
-from .sweeps import grid, sweep
 
-__all__ = ["StrengthCase", "StrengthCaseError", "run_strength_case", "summarize", "volume_fraction_study", "inclusion_size_study", "polycrystal_study",
-           "anisotropy_study", "resolution_study", "energy_scaled_alpha", "plot_curve", "plot_summary", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
+__all__ = ["StrengthCase", "StrengthCaseError", "run_strength_case", "strength_columns", "summarize",
+           "energy_scaled_alpha", "plot_curve", "plot_summary", "demo", "ALPHA_MATRIX", "ALPHA_PARTICLE"]
 
 #: Critical stretches of the dissertation's composite study (eq. 4.5.5).
 ALPHA_MATRIX, ALPHA_PARTICLE = 4e-4, 8e-4
@@ -132,7 +124,9 @@ def energy_scaled_alpha(alpha: float, spacing: float, spacing_ref: float) -> flo
 
 
 def run_strength_case(params) -> dict:
-    """One strength run: a flat dict of results (stresses in MPa, energies in J/m^3).
+    """One strength run: a flat dict of results in SI (:func:`strength_columns`: ``strength_Pa`` (the
+    peak), ``first_break_Pa``, ``initial_stiffness_Pa``, ``dissipated_energy_J_m3``, ...), with
+    ``broken_interface_fraction``, ``build_s``, ``fracture_s`` and ``spacing_m``.
 
     ``params`` is a :class:`StrengthCase` or a dict of its fields (any other key is refused).
     """
@@ -149,73 +143,35 @@ def run_strength_case(params) -> dict:
     settings = fracture.FractureSettings(method=c.method, max_events=c.max_events)
     r = fracture.run(model, c.criteria(scene, model.spacing), loading.uniaxial_stress(n, dim), materials=scene,
                      settings=settings)
-    V = model.volume
-    kinds = r.broken["kind"].value_counts()
-    nb = max(len(r.broken), 1)
-    first = r.curve[r.curve.stage == "critical"]
-    return {
-        "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak,
-        "first_break_MPa": float(first.stress.iloc[0]) / 1e6 if len(first) else np.nan,
-        "E_path_GPa": r.initial_stiffness / 1e9, "dissipated_J_m3": r.dissipated_energy / V,
-        "broken": len(r.broken), "bonds": model.n_bonds, "particles": model.n_particles,
-        "broken_interface_fraction": float(kinds.get("interface", 0)) / nb,
-        "broken_gb_fraction": float(kinds.get("grain boundary", 0)) / nb,
-        "events": r.info["events"], "solves": r.info["solves"], "iterations": r.info["iterations"],
-        "status": r.status, "n_floating": r.info["n_floating"], "build_s": t_build, "fracture_s": r.info["wall_time"],
-        "spacing_um": model.spacing * 1e6,
-    }
+    return {**strength_columns(r), "broken_interface_fraction": r.to_record()["broken_interface"] / max(len(r.broken), 1),
+            "build_s": t_build, "fracture_s": r.info["wall_time"], "spacing_m": model.spacing}
 
 
-def summarize(df: pd.DataFrame, by, values=("strength_MPa", "dissipated_J_m3")) -> pd.DataFrame:
+#: Entries of ``FractureResult.to_record()`` that strength tables and the ``strength`` computation
+#: store (SI, the unit in the name), and the ones they store under another name (the runner of a
+#: study writes ``status`` and ``solver_*`` itself).
+STRENGTH_COLUMNS = ("strength_Pa", "strain_at_peak", "first_break_Pa", "initial_stiffness_Pa", "dissipated_energy_J",
+                    "dissipated_energy_J_m3", "broken", "broken_bulk", "broken_interface", "broken_grain_boundary",
+                    "events", "n_floating", "particles", "bonds")
+STRENGTH_RENAMED = {"status": "fracture_status", "solves": "fracture_solves", "solver_iterations": "iterations"}
+
+
+def strength_columns(r) -> dict:
+    """The strength columns of a ``solvers.fracture.FractureResult`` (from its ``to_record()``), with
+    ``broken_gb_fraction`` (broken grain-boundary bonds per broken bond)."""
+    rec = r.to_record()
+    out = {k: rec[k] for k in STRENGTH_COLUMNS}
+    out.update({new: rec[old] for old, new in STRENGTH_RENAMED.items()})
+    out["broken_gb_fraction"] = rec["broken_grain_boundary"] / max(rec["broken"], 1)
+    return out
+
+
+def summarize(df: pd.DataFrame, by, values=("strength_Pa", "dissipated_energy_J_m3")) -> pd.DataFrame:
     """Mean, standard deviation, min, max and count of ``values`` grouped by the columns ``by``."""
     by = [by] if isinstance(by, str) else list(by)
     out = df.groupby(by)[list(values)].agg(["mean", "std", "min", "max", "count"])
     out.columns = [f"{v}_{s}" for v, s in out.columns]
     return out.reset_index()
-
-
-def volume_fraction_study(fractions=(0.1, 0.2, 0.3, 0.4, 0.5), rules=("arithmetic", "harmonic"), seeds=(0, 1, 2),
-                          cells: int = 12, dim: int = 3, n: int = 30, progress: bool = False, **extra) -> pd.DataFrame:
-    """Strength against sphere fraction for the interface rules (Fig. 4.5.7)."""
-    cases = [dict(c, scene="composite", dim=dim, cells=cells, n=n, **extra)
-             for c in grid(phi=fractions, rule=rules, seed=seeds)]
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def inclusion_size_study(counts=(10, 20, 30, 50), phi: float = 0.3, seeds=(0, 1, 2), cells: int = 12, dim: int = 3,
-                         progress: bool = False, **extra) -> pd.DataFrame:
-    """Strength against the number of spheres (inclusion size) at a fixed fraction (Fig. 4.5.8)."""
-    cases = [dict(c, scene="composite", dim=dim, cells=cells, phi=phi, **extra) for c in grid(n=counts, seed=seeds)]
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def polycrystal_study(alpha_gb=(1e-4, 5e-4, 1e-3), seeds=(0, 1, 2), cells: int = 12, dim: int = 2, grains: int = 12,
-                      progress: bool = False, **extra) -> pd.DataFrame:
-    """Peak stress and the fraction of broken bonds on grain boundaries against ``alpha_GB`` (Figs. 3.3.8-3.3.9)."""
-    cases = [dict(c, scene="polycrystal", dim=dim, cells=cells, grains=grains, **extra)
-             for c in grid(alpha_gb=alpha_gb, seed=seeds)]
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def anisotropy_study(lattices=(("sc", 2), ("bcc", 2), ("fcc", 2), ("hex", 1), ("hex", 2), ("hex", 3), ("hex", 4),
-                               ("square", 2)), angles=None, cells: int = 2, progress: bool = False) -> pd.DataFrame:
-    """Strength of a homogeneous lattice (sigma_t = 50 MPa calibrated along x) against the direction in x-y."""
-    angles = np.linspace(0, np.pi / 2, 7) if angles is None else angles
-    cases = []
-    for st, sh in lattices:
-        dim = lattice.get_structure(st, sh).dim
-        for a in angles:
-            cases.append(dict(scene="homogeneous", dim=dim, structure=st, shells=sh, cells=cells, angle=float(a), seed=0))
-    return sweep(cases, run_strength_case, progress=progress)
-
-
-def resolution_study(cells=(8, 12, 16), seeds=(0, 1), phi: float = 0.3, n: int = 10, dim: int = 3,
-                     scalings=("constant", "energy"), progress: bool = False, **extra) -> pd.DataFrame:
-    """Strength and dissipated energy of the composite against the lattice resolution, for a constant
-    critical stretch and for the fracture-energy-scaled one (:func:`energy_scaled_alpha`)."""
-    cases = [dict(c, scene="composite", dim=dim, phi=phi, n=n, **extra)
-             for c in grid(cells=cells, seed=seeds, alpha_scaling=scalings)]
-    return sweep(cases, run_strength_case, progress=progress)
 
 
 def _pyplot():
@@ -305,8 +261,9 @@ def compute_strength(ctx, *, max_events: int | None = None) -> dict:
     The study template carries a ``[strength]`` section (``studies.strengthfile``: criteria per
     material, interface and grain-boundary rules, load path, stop rule); axes may vary any of its
     keys (``strength.materials.matrix.alpha``, ``strength.grain_boundary``, ...). Returns the
-    strength, the strain at peak, the initial slope, the dissipated energy per volume, the broken
-    bonds by kind, the solver's counters, and the curve (``curve_strain``, ``curve_stress_MPa``).
+    columns of :func:`strength_columns` (SI: ``strength_Pa`` the peak, ``first_break_Pa``, the initial
+    slope ``initial_stiffness_Pa``, the dissipated energy ``dissipated_energy_J`` and per volume, the
+    broken bonds by kind, the solver's counters) and the curve (``curve_strain``, ``curve_stress_Pa``).
     """
     from dataclasses import replace
 
@@ -325,20 +282,8 @@ def compute_strength(ctx, *, max_events: int | None = None) -> dict:
     ctx.diagnostics.append({"only": "strength", "method": r.info.get("method", ""),
                             "preconditioner": r.info.get("preconditioner") or "", "iterations": int(r.info["iterations"]),
                             "residual": 0.0, "converged": True})
-    kinds = r.broken["kind"].value_counts()
-    nb = len(r.broken)
-    first = r.curve[r.curve.stage == "critical"]
-    return {
-        "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak,
-        "first_break_MPa": float(first.stress.iloc[0]) / 1e6 if len(first) else float("nan"),
-        "E_path_GPa": r.initial_stiffness / 1e9, "dissipated_J_m3": r.dissipated_energy / model.volume,
-        "broken": nb, "broken_bulk": int(kinds.get("bulk", 0)), "broken_interface": int(kinds.get("interface", 0)),
-        "broken_grain_boundary": int(kinds.get("grain boundary", 0)),
-        "broken_gb_fraction": float(kinds.get("grain boundary", 0)) / max(nb, 1),
-        "events": int(r.info["events"]), "fracture_solves": int(r.info["solves"]), "fracture_status": r.status,
-        "n_floating": int(r.info["n_floating"]), "particles": model.n_particles, "bonds": model.n_bonds,
-        "curve_strain": r.curve["strain"].to_numpy(float), "curve_stress_MPa": r.curve["stress"].to_numpy(float) / 1e6,
-    }
+    return {**strength_columns(r), "curve_strain": r.curve["strain"].to_numpy(float),
+            "curve_stress_Pa": r.curve["stress"].to_numpy(float)}
 
 
 def strength_report_section(ctx):
@@ -349,7 +294,8 @@ def strength_report_section(ctx):
     if "strength_MPa" not in ctx.ok or ctx.ok["strength_MPa"].isna().all():
         return None
     keys = ctx.groups(method=False)
-    cols = [c for c in ("strength_MPa", "strain_at_peak", "first_break_MPa", "E_path_GPa", "dissipated_J_m3",
+    cols = [c for c in ("strength_MPa", "strain_at_peak", "first_break_MPa", "initial_stiffness_GPa",
+                        "dissipated_energy_J_m3",
                         "broken", "broken_interface", "broken_grain_boundary", "broken_gb_fraction", "events",
                         "fracture_solves", "fracture_status") if c in ctx.ok]
     extra = [c for c in (ctx.resolution,) if c and c not in keys]
@@ -396,7 +342,7 @@ def _register() -> None:
     from .computations import computations, register_computation
 
     if "strength" not in computations():
-        register_computation("strength", compute_strength)
+        register_computation("strength", compute_strength, version=2)
     register_report_section("strength", strength_report_section, replace=True)
 
 
