@@ -135,18 +135,10 @@ def _cycle_message(cycle) -> str:
     return "import circle (module or function level): " + " -> ".join(cycle)
 
 
-#: The studies.cli <-> studies.cli_strength circle is removed on another branch of issue 19.
-STUDIES_CIRCLE = pytest.mark.xfail(strict=True, reason="studies.cli <-> cli_strength circle, removed on branch i19stu")
-
-
-@pytest.mark.parametrize("packages", [
-    pytest.param(("rve", "lattice", "solvers"), id="rve-lattice-solvers"),
-    pytest.param(tuple(LAYERS), id="all-packages", marks=STUDIES_CIRCLE),
-])
-def test_no_import_circle_between_modules(packages):
+def test_no_import_circle_between_modules():
     """No circle in the import graph of the project's modules, function-level imports included
     (a lazy import back into a caller is a circle of dependencies even when it loads)."""
-    cycle = find_cycle(import_graph(packages))
+    cycle = find_cycle(import_graph(tuple(LAYERS)))
     assert cycle is None, _cycle_message(cycle)
 
 
