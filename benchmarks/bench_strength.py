@@ -16,6 +16,10 @@ process and prints its row as JSON; ``--save FILE.npz`` also writes its break se
 (to compare two versions of the solver bond by bond). ``--rhs path|unit`` picks
 ``FractureSettings.rhs`` (default 'auto': one right-hand side per solve with CG).
 
+``--baseline DIR`` runs every case also with ``PYTHONPATH=DIR`` (a checkout of another version, e.g.
+``git worktree add ../base <commit>``), case by case after this tree's run, prints the speed-up and
+checks that both break the same bonds in the same events.
+
 ``--compare CELLS`` runs the solver variants on one size (direct, PCG with the FFT or the grain-AMG
 preconditioner at rtol 1e-6 / 1e-8 / 1e-10) and checks that the break sequence is the same.
 """
@@ -48,6 +52,8 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
     s = spheres(0.3, n=30, matrix=rve.Isotropic(E=70e9, nu=0.3), inclusion=rve.Isotropic(E=450e9, nu=0.17), seed=0)
     crit = FailureCriteria((CriticalStretch(4e-4), CriticalStretch(8e-4)), interface="arithmetic")
     path = loading.uniaxial_stress([1, 0, 0])
+    if rtol is None:
+        rtol = fracture.FractureSettings().rtol
     settings = fracture.FractureSettings(method=method, preconditioner=preconditioner, rtol=rtol,
                                          max_events=max_events, threads=threads, rhs=rhs)
     warm = lattice.discretize(s, "bcc", cells=8)  # compile / load the kernels, not timed
@@ -70,7 +76,7 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
         "solves": r.info["solves"],
         "iterations": r.info["iterations"], "it_per_solve": r.info["iterations"] / max(r.info["solves"], 1),
         "pc_builds": r.info["preconditioner_builds"], "build_s": t_build, "wall_s": wall,
-        "s_per_solve": wall / max(r.info["solves"], 1), "cpu_s": cpu,
+        "s_per_solve": wall / max(r.info["solves"], 1), "s_per_break": wall / max(len(r.broken), 1), "cpu_s": cpu,
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "rss_before_MiB": rss0,
         "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak, "broken": len(r.broken),
         "status": r.status, "sequence_hash": int(np.sum(seq[:, 0] * (1 + seq[:, 1]) % 1000003)) if len(seq) else 0,
@@ -78,8 +84,8 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
     }
 
 
-def _run_subprocess(args: list[str]) -> dict:
-    env = {**os.environ, "PYTHONPATH": ROOT}
+def _run_subprocess(args: list[str], tree: str = ROOT) -> dict:
+    env = {**os.environ, "PYTHONPATH": tree}
     p = subprocess.run([sys.executable, os.path.abspath(__file__), "--one", *args], env=env, capture_output=True,
                        text=True)
     if p.returncode != 0:
@@ -88,13 +94,14 @@ def _run_subprocess(args: list[str]) -> dict:
 
 
 def _table(rows) -> str:
-    cols = ["cells", "dof", "method", "preconditioner", "rtol", "events", "solves", "it_per_solve", "wall_s",
-            "s_per_solve", "peak_rss_MiB", "strength_MPa", "strain_at_peak", "broken", "status", "load_avg"]
+    cols = ["tree", "cells", "dof", "method", "preconditioner", "rtol", "events", "solves", "it_per_solve", "wall_s",
+            "s_per_solve", "s_per_break", "peak_rss_MiB", "strength_MPa", "strain_at_peak", "broken", "status",
+            "load_avg"]
     out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         vals = []
         for c in cols:
-            v = r[c]
+            v = r.get(c, "")
             vals.append(f"{v:.4g}" if isinstance(v, float) else str(v))
         out.append("| " + " | ".join(vals) + " |")
     return "\n".join(out)
@@ -105,7 +112,10 @@ def main(argv=None) -> int:
     ap.add_argument("--cells", type=int, nargs="+", default=[16, 24, 32])
     ap.add_argument("--method", default="auto")
     ap.add_argument("--preconditioner", default="auto")
-    ap.add_argument("--rtol", type=float, default=1e-8)
+    ap.add_argument("--rtol", type=float, default=None, help="CG tolerance (default: FractureSettings' default)")
+    ap.add_argument("--baseline", default=None, metavar="DIR",
+                    help="also run every case with PYTHONPATH=DIR (a checkout of another version: the solver to "
+                         "compare with), alternating with this tree, and check that the break sequences agree")
     ap.add_argument("--max-events", type=int, default=None)
     ap.add_argument("--max-seconds", type=float, default=None)
     ap.add_argument("--threads", default="auto")
@@ -118,7 +128,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     if a.one is not None:
         cells, method, pc, rtol, me, ms, th = a.one
-        row = _case(int(cells), method, pc, float(rtol), None if me == "None" else int(me),
+        row = _case(int(cells), method, pc, None if rtol == "None" else float(rtol), None if me == "None" else int(me),
                     None if ms == "None" else float(ms),
                     None if th == "None" else ("auto" if th == "auto" else int(th)),
                     a.save, a.rhs)
@@ -137,10 +147,18 @@ def main(argv=None) -> int:
         same = [r["sequence_hash"] == ref and r["broken"] == rows[0]["broken"] for r in rows]
         print("same break sequence as the direct solver:", same)
     else:
+        trees = [("this", ROOT)] + ([("baseline", os.path.abspath(a.baseline))] if a.baseline else [])
         for cells in a.cells:
-            rows.append(_run_subprocess([str(cells), a.method, a.preconditioner, repr(a.rtol), str(a.max_events),
-                                         str(a.max_seconds), str(a.threads), "--rhs", a.rhs]))
-            print(_table(rows[-1:]).splitlines()[-1], flush=True)
+            for label, tree in trees:
+                row = _run_subprocess([str(cells), a.method, a.preconditioner, repr(a.rtol), str(a.max_events),
+                                       str(a.max_seconds), str(a.threads), "--rhs", a.rhs], tree)
+                rows.append({"tree": label, **row})
+                print(_table(rows[-1:]).splitlines()[-1], flush=True)
+            if a.baseline:
+                new, base = rows[-2], rows[-1]
+                print(f"cells {cells}: speed-up {base['wall_s'] / new['wall_s']:.2f}, same break sequence: "
+                      f"{new['sequence_hash'] == base['sequence_hash'] and new['broken'] == base['broken']}",
+                      flush=True)
     print()
     print(_table(rows))
     return 0

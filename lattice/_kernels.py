@@ -101,52 +101,52 @@ def energies(dl, k, S, P, out_e):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def hessian_apply_fused(v, bonds, nvec, k, tau, w, vcell, inc_ptr, inc_bond, inc_end, S, P, out):
-    """Fused Hessian action ``out = K v`` in the particle-major layout v, out (n, nr, d).
+def hessian_apply_bonds(v, bonds, nvec, k, tau, w, vcell, inc_ptr, inc_bond, inc_end, dl, S, P, g, out):
+    """Hessian action ``out = K v`` in the batch layout v, out (nr, n, d), in four race-free passes.
 
-    Two race-free passes over the incidence lists, recomputing half elongations on the fly instead
-    of storing them: (1) per-particle volumetric sums S, P (n, nr, G), (2) per-particle forces.
-    Same result as ``bond_dl`` -> ``cell_sums`` -> ``bond_gradient`` -> ``particle_forces`` (negated),
-    with a fraction of the memory traffic.
+    (1) half elongations per bond, (2) volumetric sums per particle, (3) bond gradients per bond,
+    (4) forces per particle. Each half elongation is computed once and the bond arrays are read in
+    order: half the time of a two-pass kernel that recomputes the elongations from both ends in both
+    passes (same sums in the same order, so the same bits; docs/design/solvers.md). Buffers dl, g
+    (nr, m) and S, P (nr, n, G) are overwritten.
     """
+    nr = v.shape[0]
+    m = bonds.shape[0]
     n = inc_ptr.shape[0] - 1
-    nr = v.shape[1]
     d = v.shape[2]
     G = S.shape[2]
+    for b in prange(m):
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        for r in range(nr):
+            s = 0.0
+            for a in range(d):
+                s += nvec[b, a] * (v[r, j, a] - v[r, i, a])
+            dl[r, b] = 0.5 * s
     for p in prange(n):
         for r in range(nr):
             for c in range(G):
-                S[p, r, c] = 0.0
-                P[p, r, c] = 0.0
-        for t in range(inc_ptr[p], inc_ptr[p + 1]):
-            b = inc_bond[t]
-            i = bonds[b, 0]
-            j = bonds[b, 1]
-            c = vcell[b]
-            te = tau[b, inc_end[t]]
-            we = w[b, inc_end[t]]
-            for r in range(nr):
-                s = 0.0
-                for a in range(d):
-                    s += nvec[b, a] * (v[j, r, a] - v[i, r, a])
-                S[p, r, c] += we * 0.5 * s
-                P[p, r, c] += te * 0.5 * s
+                S[r, p, c] = 0.0
+                P[r, p, c] = 0.0
+            for t in range(inc_ptr[p], inc_ptr[p + 1]):
+                b = inc_bond[t]
+                e = inc_end[t]
+                x = dl[r, b]
+                S[r, p, vcell[b]] += w[b, e] * x
+                P[r, p, vcell[b]] += tau[b, e] * x
+    for b in prange(m):
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        c = vcell[b]
+        for r in range(nr):
+            g[r, b] = (2.0 * k[b] * dl[r, b] + 0.5 * (tau[b, 0] * S[r, i, c] + w[b, 0] * P[r, i, c])
+                       + 0.5 * (tau[b, 1] * S[r, j, c] + w[b, 1] * P[r, j, c]))
     for p in prange(n):
         for r in range(nr):
             for a in range(d):
-                out[p, r, a] = 0.0
-        for t in range(inc_ptr[p], inc_ptr[p + 1]):
-            b = inc_bond[t]
-            i = bonds[b, 0]
-            j = bonds[b, 1]
-            c = vcell[b]
-            sgn = -0.5 if inc_end[t] == 0 else 0.5
-            for r in range(nr):
-                s = 0.0
+                out[r, p, a] = 0.0
+            for t in range(inc_ptr[p], inc_ptr[p + 1]):
+                b = inc_bond[t]
+                h = -0.5 * g[r, b] if inc_end[t] == 0 else 0.5 * g[r, b]
                 for a in range(d):
-                    s += nvec[b, a] * (v[j, r, a] - v[i, r, a])
-                dl = 0.5 * s
-                g = (2.0 * k[b] * dl + 0.5 * (tau[b, 0] * S[i, r, c] + w[b, 0] * P[i, r, c])
-                     + 0.5 * (tau[b, 1] * S[j, r, c] + w[b, 1] * P[j, r, c]))
-                for a in range(d):
-                    out[p, r, a] += sgn * g * nvec[b, a]
+                    out[r, p, a] += h * nvec[b, a]

@@ -161,19 +161,20 @@ class Evaluator:
     def hessian_apply(self, v: np.ndarray) -> np.ndarray:
         """``K v`` for a batch v (nr, n, d) (the energy is quadratic, so K is constant).
 
-        Uses the fused two-pass kernel in particle-major layout; ``hessian_apply_reference``
-        composes the energy kernels instead (tests check they agree).
+        One four-pass kernel with preallocated buffers (``_kernels.hessian_apply_bonds``);
+        ``hessian_apply_reference`` composes the energy kernels instead (tests check they agree).
         """
-        v = np.asarray(v, dtype=np.float64)
+        v = np.ascontiguousarray(v, dtype=np.float64)
         nr, n, d = v.shape
-        vt = np.ascontiguousarray(v.transpose(1, 0, 2))
-        if self._buf is None or self._buf[0].shape[1] != nr:
-            self._buf = (np.empty((n, nr, self.G)), np.empty((n, nr, self.G)), np.empty((n, nr, d)))
-        S, P, out = self._buf
         m = self.model
-        _kernels.hessian_apply_fused(vt, m.bonds, self.nvec, self.k, self.tau, self.w, m.vcell, self.inc_ptr,
-                                     self.inc_bond, self.inc_end, S, P, out)
-        return np.ascontiguousarray(out.transpose(1, 0, 2))
+        if self._buf is None or self._buf[0].shape[0] != nr:
+            self._buf = (np.empty((nr, m.n_bonds)), np.empty((nr, m.n_bonds)), np.empty((nr, n, self.G)),
+                         np.empty((nr, n, self.G)))
+        dl, g, S, P = self._buf
+        out = np.empty((nr, n, d))
+        _kernels.hessian_apply_bonds(v, m.bonds, self.nvec, self.k, self.tau, self.w, m.vcell, self.inc_ptr,
+                                     self.inc_bond, self.inc_end, dl, S, P, g, out)
+        return out
 
     def hessian_apply_reference(self, v: np.ndarray) -> np.ndarray:
         """``K v`` composed from the energy kernels (reference for the fused kernel)."""

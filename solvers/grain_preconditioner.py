@@ -173,7 +173,8 @@ class GrainAMGPreconditioner:
         self.setup_time = time.perf_counter() - t0
 
     def _smooth(self, lvl: int, X: np.ndarray, B: np.ndarray, forward: bool) -> None:
-        """One smoothing step on level ``lvl`` for the C-ordered (N_l, nr) block, in place."""
+        """One smoothing step on level ``lvl`` for the C-ordered (N_l, nr) block, in place (the
+        ``forward`` step is the pre-smoothing, from ``X = 0``)."""
         A_l = self._levels[lvl][0]
         n = X.shape[0]
         if self.smoother == "gauss_seidel":  # symmetric sweep: forward, then backward
@@ -194,7 +195,7 @@ class GrainAMGPreconditioner:
         theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
         sigma = theta / delta
         rho_k = 1.0 / sigma
-        Rk = dinv * (B - A_l @ X)
+        Rk = dinv * B if forward else dinv * (B - A_l @ X)  # the pre-smoothing starts from X = 0
         D = Rk / theta
         X += D
         for _ in range(1):

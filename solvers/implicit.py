@@ -37,7 +37,8 @@ from .operators import StiffnessOperator, assemble_stiffness
 from .options import METHODS, PRECONDITIONERS, SolveOptions, _check_options
 from .preconditioners import build_preconditioner
 
-__all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF"]
+__all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF", "DIRECT_LIMIT_DOF",
+           "check_direct_size"]
 
 #: 'auto' uses the sparse direct solver up to this many free DOFs (per dimension), CG above
 #: (docs/design/solvers.md, "Direct or CG").
@@ -98,6 +99,22 @@ def auto_preconditioner(model: ParticleModel) -> str:
     k = np.abs(model.k[model.k != 0])
     contrast = float(k.max() / k.min()) if k.size else 1.0
     return "fft" if full and contrast <= FFT_MAX_CONTRAST else "grain-amg"
+
+
+#: Most free DOFs a sparse LU factorization is attempted on when ``method='direct'`` is asked for:
+#: the factor of a periodic 3D lattice fills in fast (2.9 million nonzeros at 2,055 DOFs on bcc,
+#: about 0.7 GB extrapolated to 12,000), so a larger model is refused before any work instead of
+#: running out of memory; CG has no such limit.
+DIRECT_LIMIT_DOF = {2: 100_000, 3: 12_000}
+
+
+def check_direct_size(model: ParticleModel, option: str = "method") -> None:
+    """Refuse a direct factorization of a model above ``DIRECT_LIMIT_DOF`` (before any work)."""
+    n = model.n_particles * model.dim
+    limit = DIRECT_LIMIT_DOF[model.dim]
+    if n > limit:
+        raise SolverInputError(f"`{option}='direct'` on a {model.dim}D model of {n:,} DOFs: a sparse factorization "
+                               f"above {limit:,} DOFs could exhaust memory; use {option}='cg' (or 'auto').")
 
 
 #: Relative size of the tether ``delta = TETHER * mean(diag K)`` added to a direct factorization
@@ -205,6 +222,7 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
         method = "cg" if cg_only or free_dofs.size > DIRECT_MAX_DOF[model.dim] else "direct"
     t0 = time.perf_counter()
     if method == "direct":
+        check_direct_size(model)
         return _solve_direct(model, F, free_dofs, bonds, f_scale, t0)
     return _solve_cg(model, F, fixed, bonds, evaluator, preconditioner, rtol, atol, f_scale, maxiter, check,
                      progress, x0, free_dofs, t0)

@@ -78,7 +78,7 @@ that was never stopped (the same curve and broken bonds, tested).
 
 Linear solver per round (measured in BENCHMARKS.md and benchmarks/results/strength_perf.md):
 sparse direct (``splu``, a new factorization per round, the unit responses) for 2D models up to
-``solvers.implicit.DIRECT_MAX_DOF`` DOFs, else PCG (path solves, above) warm-started from the
+``solvers.fracture.settings.DIRECT_MAX_DOF`` (1,200) DOFs, else PCG (path solves, above) warm-started from the
 previous state with the grain-AMG preconditioner (built on the current damage and rebuilt when a
 solve needs more than ``rebuild_factor`` times the iterations of the first solve after the last
 build; 'fft', the reference medium, never needs a rebuild but needs five times more iterations).

@@ -11,10 +11,10 @@ from rve._validation import as_real_array
 from rve.errors import InputError
 
 from .._validation import as_choice
-from ..implicit import DIRECT_MAX_DOF
+from ..implicit import check_direct_size
 from ..loading import LoadPath, _complement
 from ..preconditioners import PreconditionerCache
-from .settings import AMG_MAX_COARSE, AMG_SMOOTHER, FractureSettings
+from .settings import AMG_MAX_COARSE, AMG_SMOOTHER, DIRECT_MAX_DOF, FractureSettings
 
 __all__ = ["FractureProblem", "make_problem"]
 
@@ -86,7 +86,7 @@ class FractureProblem:
 def _solver(model: ParticleModel, settings: FractureSettings) -> tuple:
     """(method, preconditioner name) of a run; CG-only options with the direct solver are refused."""
     free = model.n_particles * model.dim
-    auto_direct = model.dim == 2 and free <= DIRECT_MAX_DOF[2]
+    auto_direct = model.dim == 2 and free <= DIRECT_MAX_DOF
     method = settings.method if settings.method != "auto" else ("direct" if auto_direct else "cg")
     name = None
     if method == "cg":
@@ -94,6 +94,8 @@ def _solver(model: ParticleModel, settings: FractureSettings) -> tuple:
     if method == "direct" and settings.cg_options:
         raise InputError(f"{' and '.join(settings.cg_options)} apply only to CG, but method='auto' picks the direct "
                          f"solver for this {model.dim}D model of {free:,} DOFs; set method='cg' or drop them.")
+    if method == "direct":
+        check_direct_size(model)
     if settings.rhs == "path" and method != "cg":
         raise InputError("`rhs='path'` (one right-hand side per solve) needs method='cg'; use rhs='unit' or 'auto' "
                          "with the direct solver.")

@@ -9,7 +9,7 @@ from rve.errors import InputError
 from .._validation import as_choice, as_count, as_real_in
 from ..options import METHODS, PRECONDITIONERS
 
-__all__ = ["FractureSettings", "STATUSES", "RHS_MODES"]
+__all__ = ["FractureSettings", "STATUSES", "RHS_MODES", "DIRECT_MAX_DOF"]
 
 #: Coarsest-level size (block rows) of the grain-AMG hierarchy built by the driver.
 AMG_MAX_COARSE = 64
@@ -17,6 +17,9 @@ AMG_MAX_COARSE = 64
 #: hierarchy with a zero diagonal on some level (heavy damage) gets 'gauss_seidel_fb'.
 AMG_SMOOTHER = "chebyshev"
 
+#: Largest 2D model (DOFs) that ``method='auto'`` solves with the sparse direct solver: a run refactors
+#: at every solve, and above about 1,000 DOFs warm-started PCG is faster (docs/design/solvers.md).
+DIRECT_MAX_DOF = 1_200
 #: Below this many DOFs ``threads='auto'`` runs the kernels on one thread.
 SERIAL_MAX_DOF = 20_000
 
@@ -50,7 +53,7 @@ class FractureSettings:
     Attributes
     ----------
     method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver for 2D models up to
-        ``DIRECT_MAX_DOF`` DOFs and PCG otherwise (docs/design/solvers.md).
+        ``DIRECT_MAX_DOF`` (1,200) DOFs and warm-started PCG otherwise (docs/design/solvers.md).
     preconditioner : for CG: 'auto' (= 'grain-amg') or a name of ``solvers.PRECONDITIONERS``
         (checked: a misspelt name is refused with the closest valid one; it is refused with
         ``method='direct'``, and at :func:`init` when 'auto' picks the direct solver). Grain AMG is

@@ -268,10 +268,13 @@ def test_same_seed_same_curve_with_one_or_two_threads(tmp_path):
 
 
 @pytest.mark.slow
-def test_killed_run_resumes_from_its_checkpoint_with_the_same_curve(tmp_path):
+@pytest.mark.parametrize("solver", ["method='cg', rtol=1e-8", "method='direct'", "method='cg', rhs='unit'"],
+                         ids=["cg-path", "direct", "cg-unit"])
+def test_killed_run_resumes_from_its_checkpoint_with_the_same_curve(tmp_path, solver):
+    """SIGKILL in the middle of a run, resume from the checkpoint: the same curve, on every solver path."""
     ck = tmp_path / "run.npz"
     full = tmp_path / "full.csv"
-    body = ("import sys\nr = fracture.run(m, crit, path, settings=fracture.FractureSettings(method='cg', rtol=1e-8),"
+    body = (f"import sys\nr = fracture.run(m, crit, path, settings=fracture.FractureSettings({solver}),"
             " checkpoint=CK, checkpoint_every=2, resume=RESUME)\nr.curve.to_csv(OUT, index=False)\n")
     p = _run_py(_script(f"CK = {str(tmp_path / 'ref.npz')!r}; RESUME = False; OUT = {str(full)!r}\n" + body))
     assert p.returncode == 0, p.stderr

@@ -531,3 +531,40 @@ def test_criteria_for_bond_kinds_the_model_lacks_are_reported(composite_2d, bcc)
         warnings.simplefilter("error")
         bond_thresholds(mb, FailureCriteria(c, interface="harmonic"))  # a rule (the default or not) is fine
         bond_thresholds(m, FailureCriteria((c, c), interface=CriticalStretch(1e-4)))
+
+
+# -- the direct solver's size limit and the automatic choice ----------------------------------------------------------
+
+def test_a_direct_factorization_too_large_is_refused_before_any_solve(bcc, monkeypatch):
+    """Above ``DIRECT_LIMIT_DOF`` ``method='direct'`` is refused with the remedy, before anything is solved
+    (the real limits, 12,000 DOFs in 3D, are lowered here to the test model's size)."""
+    import solvers
+    from solvers import implicit
+    from solvers.fracture import events
+
+    def no_solve(*a, **k):
+        raise AssertionError("a solve ran before the refusal")
+
+    _, m = bcc
+    monkeypatch.setitem(implicit.DIRECT_LIMIT_DOF, 3, m.n_dof - 1)
+    monkeypatch.setattr(events, "solve_state", no_solve)
+    crit = FailureCriteria((CriticalStretch(4e-4),))
+    with pytest.raises(InputError, match=r"`method='direct'` on a 3D model of .* DOFs.*use method='cg'") as e:
+        fracture.init(m, crit, loading.uniaxial_stress([1, 0, 0]), settings=fracture.FractureSettings(method="direct"))
+    assert "\n" not in str(e.value)
+    with pytest.raises(InputError, match=r"`method='direct'`"):
+        solvers.solve(m, np.zeros((1, m.n_particles, 3)), method="direct")
+    # 'auto' never picks a direct factorization for a 3D fracture run
+    monkeypatch.undo()
+    st = fracture.init(m, crit, loading.uniaxial_stress([1, 0, 0]))
+    assert st.problem.method == "cg"
+
+
+@pytest.mark.parametrize("cells,method", [(12, "direct"), (33, "cg")])
+def test_auto_picks_the_direct_solver_only_for_small_2d_runs(cells, method):
+    from solvers.fracture.settings import DIRECT_MAX_DOF
+
+    m = lattice.discretize(rve.homogeneous(AL, dim=2, box=1e-3), "hex", cells=cells)
+    assert (m.n_dof <= DIRECT_MAX_DOF) == (method == "direct")
+    st = fracture.init(m, FailureCriteria((CriticalStretch(4e-4),)), loading.uniaxial_stress([1, 0], 2))
+    assert st.problem.method == method
