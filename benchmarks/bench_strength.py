@@ -77,6 +77,7 @@ def _case(cells: int, method: str, preconditioner: str, rtol: float, max_events,
         "iterations": r.info["iterations"], "it_per_solve": r.info["iterations"] / max(r.info["solves"], 1),
         "pc_builds": r.info["preconditioner_builds"], "build_s": t_build, "wall_s": wall,
         "s_per_solve": wall / max(r.info["solves"], 1), "s_per_break": wall / max(len(r.broken), 1), "cpu_s": cpu,
+        "cpu_per_solve": cpu / max(r.info["solves"], 1),
         "peak_rss_MiB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "rss_before_MiB": rss0,
         "strength_MPa": r.strength / 1e6, "strain_at_peak": r.strain_at_peak, "broken": len(r.broken),
         "status": r.status, "sequence_hash": int(np.sum(seq[:, 0] * (1 + seq[:, 1]) % 1000003)) if len(seq) else 0,
@@ -95,8 +96,8 @@ def _run_subprocess(args: list[str], tree: str = ROOT) -> dict:
 
 def _table(rows) -> str:
     cols = ["tree", "cells", "dof", "method", "preconditioner", "rtol", "events", "solves", "it_per_solve", "wall_s",
-            "s_per_solve", "s_per_break", "peak_rss_MiB", "strength_MPa", "strain_at_peak", "broken", "status",
-            "load_avg"]
+            "cpu_s", "s_per_solve", "cpu_per_solve", "s_per_break", "peak_rss_MiB", "strength_MPa", "strain_at_peak",
+            "broken", "status", "load_avg"]
     out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for r in rows:
         vals = []
