@@ -1,19 +1,44 @@
-"""Direction bias of lattice strength: first-break and peak uniaxial strength of an isotropic material
-(E = 70 GPa, nu = 0.25, one critical stretch on every bond, calibrated to 100 MPa first break along
-[100]) over quasi-uniform directions on the sphere, for every 3D lattice and shell count.
+"""Direction bias of lattice strength, and three ideas to reduce it (issue 20, item 3).
 
-``python benchmarks/bench_direction_bias.py [N_DIRECTIONS]`` (default 500) prints one row per lattice:
-max/min of the first-break and of the peak stress over the directions, the directions where they
-occur, and the seconds it took. The perfect lattice breaks by direction groups on affine states
-(``lattice.failure.perfect_lattice_strength``), so every direction costs a few small evaluations.
-The directions are [100], [110], [111], [210], [211] and ``N`` Fibonacci points on the half sphere.
+An isotropic block (E = 70 GPa, nu = 0.25), one critical stretch on every bond, calibrated to a first
+break of 100 MPa along [100] (``TensileStrength(100e6)``, i.e. ``alpha = 1/700`` on every lattice:
+each has a bond along [100], which carries the axial strain sigma/E), is loaded in uniaxial tension
+along many directions. The perfect lattice breaks by whole direction groups on affine states
+(``lattice.failure.perfect_lattice_strength``), so one direction costs a few 6 x 6 solves.
+
+``python benchmarks/bench_direction_bias.py [N_DIRECTIONS [SECTION ...]]`` (default 500, all of table, bcc3, fits,
+principal; about half an hour on the loaded 2-core machine, most of it the fits) prints
+
+1. the anisotropy table: first-break and peak stress, max/min and range over ``N`` Fibonacci
+   directions on the half sphere (a direction and its opposite load alike), and the refined
+   extremes: the first break in closed form (``alpha E / ((1 + nu) c - nu)``, ``c`` the largest
+   ``(n_b . m)^2`` over the bond directions, minimised over the sphere), the peak on a grid of the
+   fundamental triangle [100]-[110]-[111] (the response has the cube's symmetry) plus Nelder-Mead;
+2. per-shell threshold factors fitted to minimise the spread of the peak (the first-break spread
+   cannot be lowered by any per-group thresholds: ``tests/lattice/test_direction_bias.py``);
+3. a criterion on the particle's principal strain instead of single bonds, on the perfect lattice.
+
+Lattices: sc 2, bcc 2, fcc 2 (``lattice.calibrate``), bcc 4 and fcc 3 (one spring per direction,
+``lattice.calibration.calibrate_directions``, the springs of the global-lattice polycrystal) and
+bcc 3, which reproduces an isotropic stiffness with a one-parameter family of shell springs
+(``calibrate`` refuses it as not unique): ``k = (3 t, 28 + t, 28 - t) GPa m`` for the <111>, <100>,
+<110> shells, ``0 <= t <= 28`` (t = 28 is bcc 2); the table takes t = 14 and the range over t.
+
+The fast per-group curve (``GroupLattice``) is checked against ``lattice.failure._perfect_curve``
+(the model-based route, itself tested against the fracture solver) on 20 directions per lattice.
 """
+
+from __future__ import annotations
 
 import sys
 import time
 import warnings
 
 import numpy as np
+
+E, NU, SIGMA = 70e9, 0.25, 100e6
+ALPHA = SIGMA / E
+_E0 = np.eye(6)[0]
 
 
 def fibonacci_directions(n: int) -> np.ndarray:
@@ -25,43 +50,325 @@ def fibonacci_directions(n: int) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-def main(n: int) -> None:
+def zone_directions(n: int) -> np.ndarray:
+    """Grid of the fundamental triangle [100]-[110]-[111] (edges and corners included), (n+1)(n+2)/2 points."""
+    A, B, C = np.eye(3)[0], np.array([1.0, 1, 0]) / 2**0.5, np.ones(3) / 3**0.5
+    pts = [i * A + j * B + (n - i - j) * C for i in range(n + 1) for j in range(n + 1 - i)]
+    pts = np.array(pts)
+    return pts / np.linalg.norm(pts, axis=1)[:, None]
+
+
+def to_zone(m: np.ndarray) -> np.ndarray:
+    """The image of ``m`` in the fundamental triangle (|components| sorted, descending)."""
+    return -np.sort(-np.abs(m), axis=-1)
+
+
+class GroupLattice:
+    """Affine states of a perfect lattice with some direction groups broken (the energy of
+    ``lattice.calibration``: a broken bond drops out of its springs and of its volumetric cell)."""
+
+    def __init__(self, params):
+        from lattice.calibration import bond_strain_rows
+
+        st = params.structure
+        v = st.vectors * params.spacing
+        L = np.linalg.norm(v, axis=1)
+        self.structure, self.group, self.vcell = st, st.group, st.vcell
+        self.lc = bond_strain_rows(v / L[:, None]) * (0.5 * L)[:, None]  # l_b c_b
+        self.c_rep = bond_strain_rows(v[st.half] / L[st.half, None])  # bond strain rows of each group
+        k, tau = params.k[st.group], params.tau[st.group]
+        V = st.particle_volume * params.spacing**3
+        G, nc = st.n_groups, st.n_vcells
+        # per group: spring stiffness (6, 6); per cell and group: sums of tau l c and of l c (6,)
+        self.Kg = np.zeros((G, 6, 6))
+        self.Pg, self.Sg = np.zeros((nc, G, 6)), np.zeros((nc, G, 6))
+        for b in range(len(v)):
+            g, c = st.group[b], st.vcell[b]
+            self.Kg[g] += k[b] * np.outer(self.lc[b], self.lc[b]) / V
+            self.Pg[c, g] += tau[b] * self.lc[b] / np.sqrt(V)
+            self.Sg[c, g] += self.lc[b] / np.sqrt(V)
+        self.volumetric = bool(np.any(tau != 0))
+
+    def stiffness(self, intact: np.ndarray) -> np.ndarray:
+        """Secant Voigt stiffness of the lattice whose groups ``intact`` (bool per group) remain."""
+        w = intact.astype(float)
+        C = np.tensordot(w, self.Kg, axes=1)
+        if self.volumetric:
+            P, S = self.Pg.transpose(0, 2, 1) @ w, self.Sg.transpose(0, 2, 1) @ w  # (cells, 6)
+            C = C + 0.5 * (P.T @ S + S.T @ P)
+        return C
+
+    def response(self, intact: np.ndarray, N: np.ndarray, Q: np.ndarray):
+        """(group strains, path stress, strain) per unit axial strain of the uniaxial stress ``N``
+        (``Q``: the stresses orthogonal to it, which vanish), or None when the groups cannot carry it."""
+        C = self.stiffness(intact)
+        M = np.vstack([N[None, :], Q @ C])
+        sv = np.linalg.svd(M, compute_uv=False)
+        if not sv.min() > 1e-12 * sv.max():
+            return None
+        e = np.linalg.solve(M, _E0)
+        return self.c_rep @ e, float(e @ C @ e), e
+
+
+def stress_dyad(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Voigt stress of ``m (x) m`` and the five stresses orthogonal to it."""
+    from lattice.failure import _stress_voigt
+
+    N = _stress_voigt(np.asarray(m, float))
+    return N, np.linalg.svd(N[None, :])[2][1:]
+
+
+def perfect_curve(gl: GroupLattice, m: np.ndarray, alpha: np.ndarray) -> tuple[float, float]:
+    """(first break, peak) of ``lattice.failure._perfect_curve`` (stretch), on groups."""
+    from lattice.failure import _STOP_RATIO, _TIE_TOL
+
+    N, Q = stress_dyad(m)
+    intact = np.ones(gl.structure.n_groups, dtype=bool)
+    first, peak = None, 0.0
+    while True:
+        resp = gl.response(intact, N, Q)
+        if resp is None:
+            return first, peak
+        mu = resp[0]
+        live = intact & (mu > 1e-9 * np.abs(mu[intact]).max())
+        r = np.where(live, mu / alpha, 0.0)
+        if not r.max() > 0:
+            return first, peak
+        lam = 1.0 / float(r.max())
+        first = lam * resp[1] if first is None else first
+        peak = max(peak, lam * resp[1])
+        over = r >= (1.0 - _TIE_TOL) * r.max()
+        while over.any():  # the avalanche at this axial strain
+            intact &= ~over
+            resp = gl.response(intact, N, Q)
+            if resp is None or lam * resp[1] <= _STOP_RATIO * peak:
+                return first, peak
+            over = intact & (resp[0] > 0) & (lam * resp[0] >= (1.0 - _TIE_TOL) * alpha)
+
+
+def principal_strain_curve(gl: GroupLattice, m: np.ndarray, eps_c: float, kappa: float) -> tuple[float, float]:
+    """(first break, peak) of a particle criterion: when the principal strain of a particle (the
+    affine strain: any fit of an affine field returns it) reaches ``eps_c``, its bonds in tension with
+    a strain of at least ``kappa`` times the principal strain break (every particle alike)."""
+    from lattice.failure import _STOP_RATIO, _TIE_TOL
+    from rve.tensors import strain_tensor_from_voigt
+
+    N, Q = stress_dyad(m)
+    intact = np.ones(gl.structure.n_groups, dtype=bool)
+    first, peak, lam = None, 0.0, 0.0
+    while True:
+        resp = gl.response(intact, N, Q)
+        if resp is None:
+            return first, peak
+        s, s_hat, e = resp
+        e1 = float(np.linalg.eigvalsh(strain_tensor_from_voigt(e))[-1])
+        lam = max(lam, eps_c / e1)  # the axial strain never decreases along the path
+        if lam * s_hat < _STOP_RATIO * peak:
+            return first, peak
+        first = lam * s_hat if first is None else first
+        peak = max(peak, lam * s_hat)
+        brk = intact & (s > 0) & (s >= kappa * e1 * (1.0 - _TIE_TOL))
+        if not brk.any():
+            return first, peak
+        intact &= ~brk
+
+
+def lattices():
+    """(label, BondParameters, how, bonds per particle) of every 3D lattice and shell count."""
     import rve
-    from lattice.calibration import CalibrationError, calibrate, calibrate_directions
+    from lattice.calibration import BondParameters, calibrate, calibrate_directions
+    from lattice.structures import get_structure
+
+    mat = rve.Isotropic(E=E, nu=NU)
+    out = []
+    for name, shells in (("sc", 2), ("bcc", 2), ("bcc", 3), ("bcc", 4), ("fcc", 2), ("fcc", 3)):
+        st = get_structure(name, shells)
+        if (name, shells) == ("bcc", 3):
+            p, how = bcc3_params(14e9), "shell springs, t = 14 (not unique)"
+        elif shells == 2:
+            p, how = calibrate(mat, name, shells=shells), "springs + volumetric"
+        else:
+            p, how = calibrate_directions(mat.stiffness_for(3), name, shells=shells), "direction springs"
+        out.append((f"{name} {shells}", p, how, len(st.vectors)))
+    assert isinstance(out[0][1], BondParameters)
+    return out
+
+
+def bcc3_params(t: float):
+    """bcc 3 shells with springs (3 t, 28e9 + t, 28e9 - t) N/m per shell (cell edge 1 m), tau = 0:
+    the one-parameter family reproducing E = 70 GPa, nu = 0.25 (the shell fit's null space)."""
+    from lattice.calibration import BondParameters
+    from lattice.structures import get_structure
+
+    st = get_structure("bcc", 3)
+    k_shell = np.array([3 * t, 28e9 + t, 28e9 - t])
+    return BondParameters(st, k_shell[st.shell[st.half]], np.zeros(st.n_groups), 1.0)
+
+
+def first_break_sup(st) -> tuple[float, np.ndarray]:
+    """(smallest c over the sphere, where): c(m) = max_b (n_b . m)^2 (closed form of the first break)."""
+    from scipy.optimize import minimize
+
+    u = st.vectors[st.half] / np.linalg.norm(st.vectors[st.half], axis=1)[:, None]
+    m = to_zone(fibonacci_directions(40000))
+    c = ((m @ u.T) ** 2).max(axis=1)
+    best = (np.inf, None)
+    for i in np.argsort(c)[:5]:
+        f = lambda x: float(((u @ (x / np.linalg.norm(x))) ** 2).max())
+        r = minimize(f, m[i], method="Nelder-Mead", options=dict(xatol=1e-12, fatol=1e-15, maxiter=5000))
+        best = min(best, (r.fun, to_zone(r.x / np.linalg.norm(r.x))), key=lambda t: t[0])
+    return best
+
+
+def first_break_closed_form(c: float) -> float:
+    return ALPHA * E / ((1 + NU) * c - NU)
+
+
+def peak_extremes(gl: GroupLattice, alpha: np.ndarray, n_grid: int = 40) -> tuple:
+    """((min, where), (max, where)) of the peak over the fundamental triangle: grid then Nelder-Mead."""
+    from scipy.optimize import minimize
+
+    Z = zone_directions(n_grid)
+    pk = np.array([perfect_curve(gl, d, alpha)[1] for d in Z])
+    out = []
+    for sign in (1.0, -1.0):
+        f = lambda x: sign * perfect_curve(gl, x / np.linalg.norm(x), alpha)[1]
+        best = (sign * pk).argmin()
+        r = minimize(f, Z[best], method="Nelder-Mead", options=dict(xatol=1e-6, fatol=1e-3, maxiter=400))
+        val, where = (r.fun, r.x) if r.fun < sign * pk[best] else (sign * pk[best], Z[best])
+        out.append((sign * val, to_zone(where / np.linalg.norm(where))))
+    return tuple(out)
+
+
+def check_against_model(gl: GroupLattice, params, alpha: np.ndarray) -> float:
+    """Largest relative difference of (first, peak) to ``lattice.failure._perfect_curve`` on 20 directions."""
     from lattice.failure import _perfect_curve
 
-    warnings.simplefilter("ignore")
-    mat = rve.Isotropic(E=70e9, nu=0.25)
+    err = 0.0
+    for d in fibonacci_directions(20):
+        a = np.array(perfect_curve(gl, d, alpha))
+        b = np.array(_perfect_curve(params, d, alpha, "stretch"))
+        err = max(err, float(np.abs(a - b).max() / b.max()))
+    return err
+
+
+def fmt_dir(m) -> str:
+    m = np.asarray(m, float)
+    return "[" + " ".join(f"{x:.3f}" for x in m) + "]"
+
+
+def table(n: int) -> None:
     dirs = fibonacci_directions(n)
-    print(f"{n} directions; isotropic E = 70 GPa, nu = 0.25; one critical stretch calibrated to a first break of "
-          "100 MPa along [100]")
-    print("| lattice | shells | first break max/min (range, MPa) | peak max/min (range, MPa) | peak/first along "
-          "[100] | weakest direction | s |")
-    print("|---|---|---|---|---|---|---|")
-    special = np.array([[1, 0, 0], [1, 1, 0], [1, 1, 1], [2, 1, 0], [2, 1, 1]], float)
-    dirs = np.vstack([special / np.linalg.norm(special, axis=1)[:, None], dirs])
-    for structure, shells in (("sc", 2), ("bcc", 2), ("bcc", 3), ("bcc", 4), ("fcc", 2), ("fcc", 3)):
+    print(f"\n## 1. Anisotropy: {n} Fibonacci directions on the half sphere; refined extremes\n")
+    print("| lattice | springs | bonds/particle | first break max/min (min-max MPa) | refined max/min (strongest "
+          "direction) | peak max/min (min-max MPa) | refined (min, max MPa) | peak/first [100] | check | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for label, p, how, z in lattices():
         t0 = time.perf_counter()
-        try:
-            params = calibrate(mat, structure, shells=shells)
-            how = "springs + volumetric"
-        except CalibrationError:  # more shells: one spring per bond direction (lattice.calibrate_directions)
-            try:
-                params = calibrate_directions(mat.stiffness_for(3), structure, shells=shells)
-                how = "direction springs"
-            except CalibrationError as exc:
-                print(f"| {structure} | {shells} | not representable: {str(exc)[:90]} | | | | |", flush=True)
-                continue
-        unit = np.ones(params.structure.n_groups)
-        f1 = _perfect_curve(params, np.eye(3)[0], unit, "stretch")[0]
-        alpha = unit * (100e6 / f1)  # first break 100 MPa along [100] (the curve is linear in the thresholds)
-        res = np.array([_perfect_curve(params, d, alpha, "stretch") for d in dirs])
-        f, p = res[:, 0], res[:, 1]
-        weak = np.round(dirs[np.argmin(f)], 3).tolist()
-        print(f"| {structure} | {shells} ({how}) | {f.max() / f.min():.3f} ({f.min() / 1e6:.1f}-{f.max() / 1e6:.1f}) | "
-              f"{p.max() / p.min():.3f} ({p.min() / 1e6:.1f}-{p.max() / 1e6:.1f}) | {p[0] / f[0]:.3f} | {weak} | "
-              f"{time.perf_counter() - t0:.1f} |", flush=True)
+        gl = GroupLattice(p)
+        alpha = np.full(p.structure.n_groups, ALPHA)
+        res = np.array([perfect_curve(gl, d, alpha) for d in dirs])
+        f, pk = res[:, 0], res[:, 1]
+        c_min, where = first_break_sup(p.structure)
+        f_sup = first_break_closed_form(c_min) / (ALPHA * E)
+        (p_lo, w_lo), (p_hi, w_hi) = peak_extremes(gl, alpha)
+        along = perfect_curve(gl, np.eye(3)[0], alpha)
+        err = check_against_model(gl, p, alpha)
+        print(f"| {label} | {how} | {z} | {f.max() / f.min():.3f} ({f.min() / 1e6:.1f}-{f.max() / 1e6:.1f}) | "
+              f"{f_sup:.4f} ({fmt_dir(where)}) | {pk.max() / pk.min():.3f} ({pk.min() / 1e6:.1f}-{pk.max() / 1e6:.1f}) | "
+              f"{p_hi / p_lo:.3f} ({p_lo / 1e6:.1f} at {fmt_dir(w_lo)}, {p_hi / 1e6:.1f} at {fmt_dir(w_hi)}) | "
+              f"{along[1] / along[0]:.3f} | {err:.0e} | {time.perf_counter() - t0:.1f} |", flush=True)
+
+
+def bcc3_family() -> None:
+    print("\n## bcc 3: the peak depends on the free spring t (the first break does not)\n")
+    print("| t [GPa m] | springs <111>, <100>, <110> | first max/min | peak max/min (min-max MPa) |")
+    print("|---|---|---|---|")
+    Z = zone_directions(30)
+    for t in (2e9, 7e9, 14e9, 21e9, 27e9):
+        p = bcc3_params(t)
+        gl = GroupLattice(p)
+        alpha = np.full(p.structure.n_groups, ALPHA)
+        res = np.array([perfect_curve(gl, d, alpha) for d in Z])
+        f, pk = res[:, 0], res[:, 1]
+        print(f"| {t / 1e9:g} | {3 * t / 1e9:g}, {28 + t / 1e9:g}, {28 - t / 1e9:g} | {f.max() / f.min():.3f} | "
+              f"{pk.max() / pk.min():.3f} ({pk.min() / 1e6:.1f}-{pk.max() / 1e6:.1f}) |", flush=True)
+
+
+def spread(gl: GroupLattice, factors: np.ndarray, Z: np.ndarray) -> tuple[float, float, float, float]:
+    """(first max/min, peak max/min, min first, min peak) over ``Z`` with per-shell factors."""
+    alpha = ALPHA * factors[gl.structure.shell[gl.structure.half]]
+    res = np.array([perfect_curve(gl, d, alpha) for d in Z])
+    return (res[:, 0].max() / res[:, 0].min(), res[:, 1].max() / res[:, 1].min(), res[:, 0].min(), res[:, 1].min())
+
+
+def fit_shell_factors(gl: GroupLattice, Z: np.ndarray) -> tuple[np.ndarray, float]:
+    """Per-shell factors (the first shell's is 1) minimising the peak max/min over ``Z``: a grid of
+    factors 0.5-1.4 per free shell, then Nelder-Mead on their logarithms from the best grid point."""
+    from itertools import product
+
+    from scipy.optimize import minimize
+
+    ns = gl.structure.n_shells
+    obj = lambda x: spread(gl, np.exp(np.r_[0.0, x]), Z)[1]
+    grid = [np.array(x) for x in product(np.log([0.5, 0.7, 1.0, 1.4]), repeat=ns - 1)]
+    vals = [obj(x) for x in grid]
+    x0 = grid[int(np.argmin(vals))]
+    r = minimize(obj, x0, method="Nelder-Mead", options=dict(xatol=1e-3, fatol=1e-5, maxfev=80 * (ns - 1),
+                                                              initial_simplex=x0 + np.vstack([np.zeros(ns - 1),
+                                                                                              0.15 * np.eye(ns - 1)])))
+    best = (r.fun, r.x) if r.fun < min(vals) else (min(vals), x0)
+    return np.exp(np.r_[0.0, best[1]]), best[0]
+
+
+def shell_factor_fits() -> None:
+    print("\n## 2. Per-shell thresholds fitted to the peak spread (fit on a 10-step triangle grid, "
+          "checked on a 40-step one)\n")
+    print("| lattice | factors per shell | first max/min | peak max/min | min first, min peak [MPa] | uniform: first, "
+          "peak max/min | s |")
+    print("|---|---|---|---|---|---|---|")
+    Zfit, Zchk = zone_directions(10), zone_directions(40)
+    for label, p, how, z in lattices():
+        t0 = time.perf_counter()
+        gl = GroupLattice(p)
+        factors, _ = fit_shell_factors(gl, Zfit)
+        f, pk, f0, p0 = spread(gl, factors, Zchk)
+        fu, pu, *_ = spread(gl, np.ones(p.structure.n_shells), Zchk)
+        print(f"| {label} | {', '.join(f'{x:.3f}' for x in factors)} | {f:.3f} | {pk:.3f} | {f0 / 1e6:.1f}, "
+              f"{p0 / 1e6:.1f} | {fu:.3f}, {pu:.3f} | {time.perf_counter() - t0:.1f} |", flush=True)
+
+
+def principal_strain() -> None:
+    print("\n## 3. Particle principal-strain criterion on the perfect lattice (eps_c = 1/700; 20-step triangle "
+          "grid, 231 directions)\n")
+    print("| lattice | kappa = 0: first, peak max/min | kappa = 0.5 | kappa = 0.8 | first break [MPa] |")
+    print("|---|---|---|---|---|")
+    Z = zone_directions(20)
+    for label, p, how, z in lattices():
+        gl = GroupLattice(p)
+        cells, f_all = [], []
+        for kappa in (0.0, 0.5, 0.8):
+            res = np.array([principal_strain_curve(gl, d, ALPHA, kappa) for d in Z])
+            f_all.append(res[:, 0])
+            cells.append(f"{res[:, 0].max() / res[:, 0].min():.4f}, {res[:, 1].max() / res[:, 1].min():.3f}")
+        f_all = np.concatenate(f_all)
+        print(f"| {label} | {' | '.join(cells)} | {f_all.min() / 1e6:.3f}-{f_all.max() / 1e6:.3f} |", flush=True)
+
+
+SECTIONS = ("table", "bcc3", "fits", "principal")
+
+
+def main(n: int, sections=SECTIONS) -> None:
+    warnings.simplefilter("ignore")
+    print(f"isotropic E = 70 GPa, nu = 0.25; alpha = 1/700 on every bond (= TensileStrength(100e6), first break "
+          "along [100]); uniaxial stress")
+    run = {"table": lambda: table(n), "bcc3": bcc3_family, "fits": shell_factor_fits, "principal": principal_strain}
+    for name in sections:
+        t0 = time.perf_counter()
+        run[name]()
+        print(f"\n({name}: {time.perf_counter() - t0:.0f} s)", flush=True)
 
 
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 500)
+    args = sys.argv[1:]
+    main(int(args[0]) if args else 500, tuple(args[1:]) or SECTIONS)

@@ -340,14 +340,28 @@ def _target_for(material, dim, plane):
 
 
 def _calibrates(material, plane, st: Structure) -> bool:
-    """True if some scheme reproduces ``material`` on ``st`` exactly, uniquely and stably."""
+    """True if some scheme reproduces ``material`` on ``st`` exactly, uniquely and stably (or, on the
+    direction-spring lattices, by the direction fit of :func:`calibrate_directions`)."""
     target = _target_for(material, st.dim, plane)
     for scheme in SCHEMES[st.name]:
         if _applicable(st, scheme):
             k, tau, resid, unique = _solve_scheme(st, scheme, target, 1.0, 1.0)
             if resid < 1e-9 and unique:
                 return _is_stable(st, k, tau, 1.0)[0]
-    return False
+    return _direction_fallback(st, target, 1.0, True) is not None
+
+
+def _direction_fallback(st: Structure, target, spacing: float, check_stability: bool):
+    """``(k, tau)`` of :func:`calibrate_directions` on a lattice whose shells span every fully symmetric
+    4th-order tensor (bcc 4, fcc 3: ``DIRECTION_SHELLS``), where one spring per shell is not unique;
+    None on other lattices or when the direction fit refuses the stiffness."""
+    if st.dim != 3 or st.n_shells < DIRECTION_SHELLS.get(st.name, MAX_SHELLS[st.name] + 1):
+        return None
+    try:
+        p = calibrate_directions(target, st.name, shells=st.n_shells, spacing=spacing, check_stability=check_stability)
+    except CalibrationError:
+        return None
+    return p.k, p.tau
 
 
 def _alternatives(material, plane, st: Structure) -> list[str]:
@@ -415,7 +429,12 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
     Notes
     -----
     Tie schemes are tried in the order of ``SCHEMES[structure]``; the first one whose linear map
-    reproduces the target to 1e-9 relative with a unique solution wins.
+    reproduces the target to 1e-9 relative with a unique solution wins. On bcc with 4 shells and fcc
+    with 3 (``DIRECTION_SHELLS``) one spring per shell is never unique for a cubic or isotropic
+    stiffness; there the springs are the direction fit of :func:`calibrate_directions` (scheme
+    ``'direction'``: one spring per direction group, one volumetric weight on the first shell, the
+    exact fit closest to shell-uniform springs), the lattice of a global-lattice polycrystal's grains.
+    bcc with 3 shells stays refused (its one-parameter family of shell fits has no natural member).
     """
     st = get_structure(structure, shells)
     spacing = _positive_length(spacing, "spacing")
@@ -456,6 +475,10 @@ def _first_exact_scheme(material, plane, st, target, spacing, thickness) -> tupl
         if resid < 1e-9:
             exact_not_unique.append(scheme)
         tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}" + ("" if unique else ", not unique"))
+    # The stability check of the direction fit is calibrate's own (after this function).
+    fallback = _direction_fallback(st, target, spacing, False)
+    if fallback is not None:
+        return fallback[0], fallback[1], "direction"
     raise CalibrationError(_not_calibrated(material, plane, st, target, tried, exact_not_unique))
 
 
@@ -496,12 +519,15 @@ def _not_calibrated(material, plane, st: Structure, target, tried: list[str], ex
                "parameters and the stiffness fixes fewer, so the springs are undetermined. Calibrate with fewer "
                "shells." + _use(alternatives))
         if st.name in DIRECTION_SHELLS and st.n_shells >= DIRECTION_SHELLS[st.name]:
-            msg += (f" ({st.n_shells} shells on {st.name} serve the global-lattice polycrystal, whose per-direction "
-                    "springs lattice.calibrate_directions fits: discretize(polycrystal, boundaries={'lattice': "
-                    "'global'}).)")
+            msg += (f" (On {st.name} with {st.n_shells} shells calibrate falls back on the per-direction springs of "
+                    "lattice.calibrate_directions, which refuses this stiffness too: unstable, or a part that is not "
+                    "fully symmetric and not isotropic.)")
         return msg
     msg = (f"The stiffness of {_describe(material)} cannot be represented by the {st.name} lattice with {st.n_shells} "
            "shell(s). Tried: " + "; ".join(tried) + ".")
+    if alternatives and not _aligned(target):  # a rotated crystal: the direction-spring lattices take it
+        return msg + _use(alternatives)[:-1] + (" (one spring per bond direction), or give the material in its "
+                                                "principal (crystal) frame and orient it with Euler angles.")
     if alternatives:
         return msg + _use(alternatives)
     if not _aligned(target):

@@ -5,7 +5,7 @@ import pytest
 
 import lattice
 from lattice import CalibrationError, calibrate, get_structure, stiffness_from_bonds
-from lattice.calibration import bloch_eigenvalues
+from lattice.calibration import bloch_eigenvalues, calibrate_directions
 from rve import Anisotropic, Cubic, Isotropic, MaterialError, tensors
 from tests.conftest import METALS, PLY, POISSON, rel_err
 
@@ -289,19 +289,38 @@ def test_bad_inputs():
 # -- messages that say what is wrong and what to use (issue 18 defect 3) -------------------------------------
 
 
-@pytest.mark.parametrize("structure, shells", [("bcc", 3), ("bcc", 4), ("fcc", 3)])
-def test_too_many_shells_is_called_not_unique_with_the_remedy(structure, shells):
+def test_too_many_shells_is_called_not_unique_with_the_remedy():
     """An isotropic (or cubic) stiffness fixes 3 constants; one spring per shell plus T gives more
     parameters with 3+ shells, so the fit is exact but not unique (it was "not representable",
-    with 2D lattices suggested for a 3D material)."""
+    with 2D lattices suggested for a 3D material). bcc 3 has no direction fit to fall back on."""
     with pytest.raises(CalibrationError) as err:
-        calibrate(Isotropic(E=E, nu=0.3), structure, shells=shells)
+        calibrate(Isotropic(E=E, nu=0.3), "bcc", shells=3)
     msg = str(err.value)
-    assert "exactly, but not uniquely" in msg and f"has {shells + 1} free parameters" in msg
-    assert f"Try shells=2 on '{structure}' (the default)" in msg
+    assert "exactly, but not uniquely" in msg and "has 4 free parameters" in msg
+    assert "Try shells=2 on 'bcc' (the default)" in msg
     assert "cannot be represented" not in msg and "'hex'" not in msg and "'square'" not in msg
-    if (structure, shells) in (("bcc", 4), ("fcc", 3)):
-        assert "calibrate_directions" in msg and "boundaries={'lattice': 'global'}" in msg
+
+
+@pytest.mark.parametrize("structure, shells", [("bcc", 4), ("fcc", 3)])
+@pytest.mark.parametrize("nu", [0.0, 0.25, 0.3, 0.45])
+def test_direction_spring_lattices_calibrate_isotropic_and_cubic_materials_by_the_direction_fit(structure, shells, nu):
+    """On bcc 4 and fcc 3 one spring per shell is not unique; calibrate takes the direction fit of
+    calibrate_directions (the springs of a global-lattice polycrystal's grains), which reproduces
+    the stiffness exactly with non-negative springs."""
+    mats = (Isotropic(E=E, nu=nu),) + ((METALS["Cu"],) if structure == "bcc" else ())  # Cu on fcc: k < 0
+    for mat in mats:
+        p = calibrate(mat, structure, shells=shells, spacing=2e-4)
+        q = calibrate_directions(mat.stiffness_for(3), structure, shells=shells, spacing=2e-4)
+        assert p.scheme == "direction" and np.array_equal(p.k, q.k) and np.array_equal(p.tau, q.tau)
+        assert rel_err(p.stiffness, mat.stiffness_for(3)) < 1e-10
+        assert p.k.min() >= 0
+
+
+def test_a_direction_fit_that_is_unstable_is_refused_with_the_alternatives():
+    with pytest.raises(CalibrationError, match="unstable.*Try shells=2 on 'bcc'"):
+        calibrate(Isotropic(E=E, nu=-0.5), "bcc", shells=4)
+    with pytest.raises(CalibrationError, match="cannot be represented"):  # not cubic: no direction fit either
+        calibrate(PLY, "fcc", shells=3)
 
 
 def test_suggestions_are_lattices_of_the_same_dimension():
