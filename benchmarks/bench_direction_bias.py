@@ -18,11 +18,13 @@ principal; about half an hour on the loaded 2-core machine, most of it the fits)
    cannot be lowered by any per-group thresholds: ``tests/lattice/test_direction_bias.py``);
 3. a criterion on the particle's principal strain instead of single bonds, on the perfect lattice.
 
-Lattices: sc 2, bcc 2, fcc 2 (``lattice.calibrate``), bcc 4 and fcc 3 (one spring per direction,
-``lattice.calibration.calibrate_directions``, the springs of the global-lattice polycrystal) and
-bcc 3, which reproduces an isotropic stiffness with a one-parameter family of shell springs
-(``calibrate`` refuses it as not unique): ``k = (3 t, 28 + t, 28 - t) GPa m`` for the <111>, <100>,
-<110> shells, ``0 <= t <= 28`` (t = 28 is bcc 2); the table takes t = 14 and the range over t.
+Lattices: sc 2, bcc 2, fcc 2, and bcc 3, bcc 4, fcc 3, whose one-spring-per-shell fits of an isotropic
+stiffness are not unique: ``lattice.calibrate`` takes the member with equal bond-strain stiffness
+``k l^2`` over the shells ('shell-equal'); bcc 4 and fcc 3 also with the direction fit of
+``lattice.calibration.calibrate_directions`` (the springs of the global-lattice polycrystal). The
+bcc 3 family at nu = 1/4 is ``k = (3 t, 28 + t, 28 - t) GPa m`` for the <111>, <100>,
+<110> shells, ``0 <= t <= 28`` (t = 28 is bcc 2); calibrate takes t = 11.9 (equal k l^2), and the
+peak is shown over t.
 
 The fast per-group curve (``GroupLattice``) is checked against ``lattice.failure._perfect_curve``
 (the model-based route, itself tested against the fracture solver) on 20 directions per lattice.
@@ -173,24 +175,23 @@ def principal_strain_curve(gl: GroupLattice, m: np.ndarray, eps_c: float, kappa:
         intact &= ~brk
 
 
-def lattices():
-    """(label, BondParameters, how, bonds per particle) of every 3D lattice and shell count."""
+def lattices(nu: float = NU, direction_fits: bool = True):
+    """(label, BondParameters, how, bonds per particle) of every 3D lattice and shell count: the springs
+    of ``lattice.calibrate`` (bcc 3-4 and fcc 3: the shell fit with equal k l^2), and on bcc 4 and
+    fcc 3 also the direction fit of ``calibrate_directions`` (the global-lattice polycrystal's)."""
     import rve
-    from lattice.calibration import BondParameters, calibrate, calibrate_directions
+    from lattice.calibration import calibrate, calibrate_directions
     from lattice.structures import get_structure
 
-    mat = rve.Isotropic(E=E, nu=NU)
+    mat = rve.Isotropic(E=E, nu=nu)
     out = []
     for name, shells in (("sc", 2), ("bcc", 2), ("bcc", 3), ("bcc", 4), ("fcc", 2), ("fcc", 3)):
-        st = get_structure(name, shells)
-        if (name, shells) == ("bcc", 3):
-            p, how = bcc3_params(14e9), "shell springs, t = 14 (not unique)"
-        elif shells == 2:
-            p, how = calibrate(mat, name, shells=shells), "springs + volumetric"
-        else:
-            p, how = calibrate_directions(mat.stiffness_for(3), name, shells=shells), "direction springs"
-        out.append((f"{name} {shells}", p, how, len(st.vectors)))
-    assert isinstance(out[0][1], BondParameters)
+        z = len(get_structure(name, shells).vectors)
+        p = calibrate(mat, name, shells=shells)
+        out.append((f"{name} {shells}", p, p.scheme, z))
+        if direction_fits and shells >= 3 and (name, shells) != ("bcc", 3):
+            out.append((f"{name} {shells}", calibrate_directions(mat.stiffness_for(3), name, shells=shells),
+                        "direction fit", z))
     return out
 
 
@@ -355,14 +356,69 @@ def principal_strain() -> None:
         print(f"| {label} | {' | '.join(cells)} | {f_all.min() / 1e6:.3f}-{f_all.max() / 1e6:.3f} |", flush=True)
 
 
-SECTIONS = ("table", "bcc3", "fits", "principal")
+def spring_split() -> None:
+    print("\n## Spring split on bcc 3, bcc 4, fcc 3 (free where one spring per shell is not unique): first, peak "
+          "max/min over a 20-step triangle grid (231 directions)\n")
+    print("| nu | bcc 3 shell-equal | bcc 4 shell-equal | bcc 4 direction fit | fcc 3 shell-equal | fcc 3 direction fit |")
+    print("|---|---|---|---|---|---|")
+    Z = zone_directions(20)
+    for nu in (0.0, 0.2, 0.25, 0.3, 0.38, 0.45):
+        cells = []
+        for label, p, how, z in lattices(nu):
+            if p.structure.n_shells < 3:
+                continue
+            gl = GroupLattice(p)
+            res = np.array([perfect_curve(gl, d, np.full(p.structure.n_groups, ALPHA)) for d in Z])
+            tag = "" if how in ("shell-equal", "direction fit") else f" ({how})"
+            cells.append(f"{res[:, 0].max() / res[:, 0].min():.3f}, {res[:, 1].max() / res[:, 1].min():.3f}{tag}")
+        print(f"| {nu:g} | " + " | ".join(cells) + " |", flush=True)
+
+
+def cost(cells_bcc: int = 12, max_events: int = 40) -> None:
+    """Wall time per solve of the fracture solver on the 30-sphere composite of bench_strength.py
+    (phi = 0.3, alpha 4e-4 / 8e-4, arithmetic) at about the same particle count on every lattice."""
+    import lattice
+    import rve
+    from lattice.failure import CriticalStretch, FailureCriteria
+    from solvers import fracture, loading
+
+    n_target = 2 * cells_bcc**3
+    print(f"\n## Cost: first {max_events} events of the 30-sphere composite at ~{n_target} particles, one thread\n")
+    print("| lattice | scheme | cells | particles | bonds | bonds/particle | solves | CG it/solve | s/solve | "
+          "relative | first break [MPa] | load avg |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    scene = rve.spheres(0.3, n=30, matrix=rve.Isotropic(E=70e9, nu=0.3), inclusion=rve.Isotropic(E=450e9, nu=0.17),
+                        seed=0)
+    crit = FailureCriteria((CriticalStretch(4e-4), CriticalStretch(8e-4)), interface="arithmetic")
+    settings = fracture.FractureSettings(max_events=max_events, threads=1)
+    base = None
+    for name, shells in (("bcc", 2), ("sc", 2), ("fcc", 2), ("bcc", 3), ("bcc", 4), ("fcc", 3)):
+        per_cell = {"sc": 1, "bcc": 2, "fcc": 4}[name]
+        cells = int(round((n_target / per_cell) ** (1 / 3)))
+        m = lattice.discretize(scene, name, cells=cells, shells=shells)
+        fracture.run(m, crit, loading.uniaxial_stress([1, 0, 0]),
+                     settings=fracture.FractureSettings(max_events=2, threads=1))  # compile, warm caches
+        t0 = time.perf_counter()
+        r = fracture.run(m, crit, loading.uniaxial_stress([1, 0, 0]), settings=settings)
+        per = (time.perf_counter() - t0) / max(r.info["solves"], 1)
+        base = per if base is None else base
+        import os
+
+        print(f"| {name} {shells} | {'/'.join(m.report.schemes)} | {cells} | {m.n_particles} | {m.n_bonds} | "
+              f"{m.n_bonds / m.n_particles * 2:.0f} | {r.info['solves']} | "
+              f"{r.info['iterations'] / max(r.info['solves'], 1):.1f} | {per:.3f} | {per / base:.2f} | "
+              f"{r.first_break / 1e6:.1f} | {os.getloadavg()[0]:.1f} |", flush=True)
+
+
+SECTIONS = ("table", "bcc3", "split", "fits", "principal", "cost")
 
 
 def main(n: int, sections=SECTIONS) -> None:
     warnings.simplefilter("ignore")
     print(f"isotropic E = 70 GPa, nu = 0.25; alpha = 1/700 on every bond (= TensileStrength(100e6), first break "
           "along [100]); uniaxial stress")
-    run = {"table": lambda: table(n), "bcc3": bcc3_family, "fits": shell_factor_fits, "principal": principal_strain}
+    run = {"table": lambda: table(n), "bcc3": bcc3_family, "split": spring_split, "fits": shell_factor_fits,
+           "principal": principal_strain, "cost": cost}
     for name in sections:
         t0 = time.perf_counter()
         run[name]()

@@ -92,6 +92,7 @@ _SCHEME_TEXT = {
     "shared": "one spring and one volumetric T for all shells (isotropic stiffness)",
     "orthotropic": "springs per axis and per face diagonal, T per axis (orthotropic in the lattice frame)",
     "direction": "spring and T per bond direction (general 2D anisotropy; first shell only)",
+    "shell-equal": "one spring per shell and one T, the exact fit with k l^2 closest to equal over the shells",
 }
 
 
@@ -340,28 +341,62 @@ def _target_for(material, dim, plane):
 
 
 def _calibrates(material, plane, st: Structure) -> bool:
-    """True if some scheme reproduces ``material`` on ``st`` exactly, uniquely and stably (or, on the
-    direction-spring lattices, by the direction fit of :func:`calibrate_directions`)."""
+    """True if some scheme reproduces ``material`` on ``st`` exactly, uniquely and stably (or by one of
+    the rules of :func:`calibrate` for a fit that is not unique)."""
     target = _target_for(material, st.dim, plane)
     for scheme in SCHEMES[st.name]:
         if _applicable(st, scheme):
             k, tau, resid, unique = _solve_scheme(st, scheme, target, 1.0, 1.0)
             if resid < 1e-9 and unique:
                 return _is_stable(st, k, tau, 1.0)[0]
-    return _direction_fallback(st, target, 1.0, True) is not None
+    return _not_unique_rule(st, target, 1.0) is not None
 
 
-def _direction_fallback(st: Structure, target, spacing: float, check_stability: bool):
-    """``(k, tau)`` of :func:`calibrate_directions` on a lattice whose shells span every fully symmetric
-    4th-order tensor (bcc 4, fcc 3: ``DIRECTION_SHELLS``), where one spring per shell is not unique;
-    None on other lattices or when the direction fit refuses the stiffness."""
-    if st.dim != 3 or st.n_shells < DIRECTION_SHELLS.get(st.name, MAX_SHELLS[st.name] + 1):
+def _not_unique_rule(st: Structure, target, spacing: float):
+    """``(k, tau, scheme)`` for a cubic lattice whose one-spring-per-shell fit is exact but not unique
+    (bcc 3-4, fcc 3 shells with a cubic or isotropic stiffness), else None:
+
+    1. ``'shell-equal'``: the exact shell fit whose bond-strain stiffnesses ``k_s l_s^2`` (the energy
+       ``1/2 k l^2 s^2`` of a bond of strain ``s``) are closest to equal over the shells, if all its
+       springs are non-negative and the lattice is stable (it gives the least direction-biased peak
+       strength; ``benchmarks/bench_direction_bias.py``);
+    2. ``'direction'``: the direction fit of :func:`calibrate_directions` (bcc 4, fcc 3; any stability).
+    """
+    if st.dim != 3 or not _solve_scheme(st, "shell", target, spacing, 1.0)[2] < 1e-9:
         return None
-    try:
-        p = calibrate_directions(target, st.name, shells=st.n_shells, spacing=spacing, check_stability=check_stability)
+    member = _equal_strain_member(st, target, spacing)
+    if member is not None:
+        return member[0], member[1], "shell-equal"
+    if st.n_shells < DIRECTION_SHELLS.get(st.name, MAX_SHELLS[st.name] + 1):
+        return None
+    try:  # its stability is checked by calibrate (check_stability)
+        p = calibrate_directions(target, st.name, shells=st.n_shells, spacing=spacing, check_stability=False)
     except CalibrationError:
         return None
-    return p.k, p.tau
+    return p.k, p.tau, "direction"
+
+
+def _equal_strain_member(st: Structure, target, spacing: float):
+    """Rule 1 of :func:`_not_unique_rule`: ``(k, tau)`` or None."""
+    Dk, Dt = _design(st, spacing, 1.0)
+    iu = np.triu_indices(6)
+    M = _tie_matrix(st, "shell")
+    A = np.concatenate([Dk, Dt], axis=2)[iu] @ M
+    c = target[iu]
+    q, *_ = np.linalg.lstsq(A, c, rcond=None)
+    _, sv, Vt = np.linalg.svd(A)
+    null = Vt[int(np.sum(sv > 1e-10 * sv[0])):]  # exact fits: q + a @ null
+    ns = st.n_shells
+    l2 = (0.5 * spacing * st.shell_lengths()) ** 2
+    # min over a and K of sum_s ((q + a @ null)_s l_s^2 - K)^2: linear least squares in (a, K)
+    design = np.c_[null[:, :ns].T * l2[:, None], -np.ones(ns)]
+    a = np.linalg.lstsq(design, -q[:ns] * l2, rcond=None)[0][:-1]
+    x = M @ (q + a @ null)
+    G = st.n_groups
+    k, tau = x[:G], x[G:]
+    if k.min() < 0 or not _is_stable(st, k, tau, spacing)[0]:
+        return None
+    return k, tau
 
 
 def _alternatives(material, plane, st: Structure) -> list[str]:
@@ -429,12 +464,14 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
     Notes
     -----
     Tie schemes are tried in the order of ``SCHEMES[structure]``; the first one whose linear map
-    reproduces the target to 1e-9 relative with a unique solution wins. On bcc with 4 shells and fcc
-    with 3 (``DIRECTION_SHELLS``) one spring per shell is never unique for a cubic or isotropic
-    stiffness; there the springs are the direction fit of :func:`calibrate_directions` (scheme
-    ``'direction'``: one spring per direction group, one volumetric weight on the first shell, the
-    exact fit closest to shell-uniform springs), the lattice of a global-lattice polycrystal's grains.
-    bcc with 3 shells stays refused (its one-parameter family of shell fits has no natural member).
+    reproduces the target to 1e-9 relative with a unique solution wins. On bcc with 3 or 4 shells
+    and fcc with 3, one spring per shell is exact but not unique for a cubic or isotropic stiffness
+    (a family of 1, 2 and 1 free parameters); there calibrate takes the exact fit whose bond-strain
+    stiffnesses ``k_s l_s^2`` are closest to equal over the shells (scheme ``'shell-equal'``), when
+    its springs are non-negative and the lattice stable, else (bcc 4, fcc 3) the direction fit of
+    :func:`calibrate_directions` (scheme ``'direction'``, the springs of a global-lattice
+    polycrystal's grains). The equal rule gives the least direction-biased peak strength of the
+    perfect lattice (``benchmarks/bench_direction_bias.py``, docs/strength.md).
     """
     st = get_structure(structure, shells)
     spacing = _positive_length(spacing, "spacing")
@@ -475,10 +512,10 @@ def _first_exact_scheme(material, plane, st, target, spacing, thickness) -> tupl
         if resid < 1e-9:
             exact_not_unique.append(scheme)
         tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}" + ("" if unique else ", not unique"))
-    # The stability check of the direction fit is calibrate's own (after this function).
-    fallback = _direction_fallback(st, target, spacing, False)
-    if fallback is not None:
-        return fallback[0], fallback[1], "direction"
+    if exact_not_unique:
+        rule = _not_unique_rule(st, target, spacing)
+        if rule is not None:
+            return rule
     raise CalibrationError(_not_calibrated(material, plane, st, target, tried, exact_not_unique))
 
 
@@ -519,15 +556,12 @@ def _not_calibrated(material, plane, st: Structure, target, tried: list[str], ex
                "parameters and the stiffness fixes fewer, so the springs are undetermined. Calibrate with fewer "
                "shells." + _use(alternatives))
         if st.name in DIRECTION_SHELLS and st.n_shells >= DIRECTION_SHELLS[st.name]:
-            msg += (f" (On {st.name} with {st.n_shells} shells calibrate falls back on the per-direction springs of "
-                    "lattice.calibrate_directions, which refuses this stiffness too: unstable, or a part that is not "
-                    "fully symmetric and not isotropic.)")
+            msg += (f" (Neither the shell fit with equal k l^2 nor the per-direction springs of "
+                    "lattice.calibrate_directions, which calibrate tries next on this lattice, is non-negative and "
+                    "stable.)")
         return msg
     msg = (f"The stiffness of {_describe(material)} cannot be represented by the {st.name} lattice with {st.n_shells} "
            "shell(s). Tried: " + "; ".join(tried) + ".")
-    if alternatives and not _aligned(target):  # a rotated crystal: the direction-spring lattices take it
-        return msg + _use(alternatives)[:-1] + (" (one spring per bond direction), or give the material in its "
-                                                "principal (crystal) frame and orient it with Euler angles.")
     if alternatives:
         return msg + _use(alternatives)
     if not _aligned(target):

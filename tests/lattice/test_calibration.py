@@ -281,7 +281,7 @@ def test_bad_inputs():
     with pytest.raises(ValueError, match="must be one of 'sc', 'bcc'"):
         calibrate(Isotropic(E=E, nu=0.3), "hcp")
     with pytest.raises(ValueError, match="shells"):
-        calibrate(Isotropic(E=E, nu=0.3), "bcc", shells=3)
+        calibrate(Isotropic(E=E, nu=0.3), "bcc", shells=5)
     with pytest.raises(CalibrationError, match="2D lattice"):
         calibrate(np.eye(6) * 1e9, "hex")
 
@@ -289,36 +289,53 @@ def test_bad_inputs():
 # -- messages that say what is wrong and what to use (issue 18 defect 3) -------------------------------------
 
 
-def test_too_many_shells_is_called_not_unique_with_the_remedy():
-    """An isotropic (or cubic) stiffness fixes 3 constants; one spring per shell plus T gives more
-    parameters with 3+ shells, so the fit is exact but not unique (it was "not representable",
-    with 2D lattices suggested for a 3D material). bcc 3 has no direction fit to fall back on."""
-    with pytest.raises(CalibrationError) as err:
-        calibrate(Isotropic(E=E, nu=0.3), "bcc", shells=3)
-    msg = str(err.value)
-    assert "exactly, but not uniquely" in msg and "has 4 free parameters" in msg
-    assert "Try shells=2 on 'bcc' (the default)" in msg
-    assert "cannot be represented" not in msg and "'hex'" not in msg and "'square'" not in msg
+def test_bcc_3_takes_the_shell_fit_with_equal_bond_strain_stiffness():
+    """An isotropic stiffness fixes 3 constants; bcc 3 has one spring per shell (<111>, <100>, <110>)
+    and T, so its exact fits form a family (it was refused as not unique). At nu = 1/4 (T = 0) they
+    are k = (3 t, 28e9 + t, 28e9 - t) * E / 70e9 N/m (cell edge 1 m): every member reproduces the
+    stiffness (checked here by the inverse map). calibrate takes the member whose k_s l_s^2 are
+    closest to equal (least squares over t and the common value), here minimised by hand."""
+    mat = Isotropic(E=70e9, nu=0.25)
+    st = get_structure("bcc", 3)
+    shells = st.shell[st.half]
+    member = lambda t: np.array([3 * t, 28e9 + t, 28e9 - t])
+    for t in (0.0, 10e9, 28e9):
+        assert rel_err(stiffness_from_bonds(st, member(t)[shells], np.zeros(st.n_groups)), mat.stiffness) < 1e-12
+    l2 = (0.5 * np.array([np.sqrt(3) / 2, 1.0, np.sqrt(2)])) ** 2
+    # k_s l_s^2 = u_s + t v_s; min over t, K of sum (u_s + t v_s - K)^2: centre over s, then 1-D least squares
+    u, v = np.array([0.0, 28e9, 28e9]) * l2, np.array([3.0, 1.0, -1.0]) * l2
+    t_best = -np.dot(u - u.mean(), v - v.mean()) / np.dot(v - v.mean(), v - v.mean())
+    p = calibrate(mat, "bcc", shells=3)
+    assert p.scheme == "shell-equal"
+    assert rel_err(p.k, member(t_best)[shells]) < 1e-10 and np.abs(p.tau).max() < 1e-6 * p.k.max()
 
 
-@pytest.mark.parametrize("structure, shells", [("bcc", 4), ("fcc", 3)])
+@pytest.mark.parametrize("structure, shells", [("bcc", 3), ("bcc", 4), ("fcc", 3)])
 @pytest.mark.parametrize("nu", [0.0, 0.25, 0.3, 0.45])
-def test_direction_spring_lattices_calibrate_isotropic_and_cubic_materials_by_the_direction_fit(structure, shells, nu):
-    """On bcc 4 and fcc 3 one spring per shell is not unique; calibrate takes the direction fit of
-    calibrate_directions (the springs of a global-lattice polycrystal's grains), which reproduces
-    the stiffness exactly with non-negative springs."""
-    mats = (Isotropic(E=E, nu=nu),) + ((METALS["Cu"],) if structure == "bcc" else ())  # Cu on fcc: k < 0
-    for mat in mats:
-        p = calibrate(mat, structure, shells=shells, spacing=2e-4)
-        q = calibrate_directions(mat.stiffness_for(3), structure, shells=shells, spacing=2e-4)
-        assert p.scheme == "direction" and np.array_equal(p.k, q.k) and np.array_equal(p.tau, q.tau)
-        assert rel_err(p.stiffness, mat.stiffness_for(3)) < 1e-10
-        assert p.k.min() >= 0
+def test_shells_whose_fit_is_not_unique_calibrate_exactly_with_positive_springs(structure, shells, nu):
+    mat = Isotropic(E=E, nu=nu)
+    p = calibrate(mat, structure, shells=shells, spacing=2e-4)
+    assert p.scheme == "shell-equal" and p.k.min() > 0
+    assert rel_err(p.stiffness, mat.stiffness) < 1e-10
+    assert lattice.calibration._is_stable(p.structure, p.k, p.tau, 2e-4)[0]
 
 
-def test_a_direction_fit_that_is_unstable_is_refused_with_the_alternatives():
-    with pytest.raises(CalibrationError, match="unstable.*Try shells=2 on 'bcc'"):
-        calibrate(Isotropic(E=E, nu=-0.5), "bcc", shells=4)
+def test_cu_on_bcc_4_falls_back_on_the_direction_fit():
+    """Cu's equal-k l^2 shell fit has a negative <100> spring; the direction fit of calibrate_directions
+    (the springs of a global-lattice grain) is non-negative."""
+    p = calibrate(METALS["Cu"], "bcc", shells=4, spacing=2e-4)
+    q = calibrate_directions(METALS["Cu"].stiffness, "bcc", shells=4, spacing=2e-4)
+    assert p.scheme == "direction" and np.array_equal(p.k, q.k) and np.array_equal(p.tau, q.tau)
+    assert p.k.min() >= 0 and rel_err(p.stiffness, METALS["Cu"].stiffness) < 1e-10
+
+
+def test_a_rotated_crystal_is_not_taken_by_the_rules_of_a_fit_that_is_not_unique():
+    """The rules apply where one spring per shell is exact; a rotated crystal needs calibrate_directions."""
+    from scipy.spatial.transform import Rotation
+
+    C = tensors.rotate_stiffness(METALS["Cu"].stiffness, Rotation.from_euler("ZXZ", [0.3, 0.2, 0.1]).as_matrix())
+    with pytest.raises(CalibrationError, match="cannot be represented"):
+        calibrate(C, "bcc", shells=4)
     with pytest.raises(CalibrationError, match="cannot be represented"):  # not cubic: no direction fit either
         calibrate(PLY, "fcc", shells=3)
 
