@@ -6,24 +6,29 @@ each has a bond along [100], which carries the axial strain sigma/E), is loaded 
 along many directions. The perfect lattice breaks by whole direction groups on affine states
 (``lattice.failure.perfect_lattice_strength``), so one direction costs a few 6 x 6 solves.
 
-``python benchmarks/bench_direction_bias.py [N_DIRECTIONS [SECTION ...]]`` (default 500, all of table, bcc3, fits,
-principal; about half an hour on the loaded 2-core machine, most of it the fits) prints
+``python benchmarks/bench_direction_bias.py [N_DIRECTIONS [SECTION ...]]`` (default 500 and every
+section; about 21 minutes on the 2-core machine at load 5-7, most of it ``fits`` and ``cost``) prints
 
-1. the anisotropy table: first-break and peak stress, max/min and range over ``N`` Fibonacci
-   directions on the half sphere (a direction and its opposite load alike), and the refined
-   extremes: the first break in closed form (``alpha E / ((1 + nu) c - nu)``, ``c`` the largest
-   ``(n_b . m)^2`` over the bond directions, minimised over the sphere), the peak on a grid of the
-   fundamental triangle [100]-[110]-[111] (the response has the cube's symmetry) plus Nelder-Mead;
-2. per-shell threshold factors fitted to minimise the spread of the peak (the first-break spread
-   cannot be lowered by any per-group thresholds: ``tests/lattice/test_direction_bias.py``);
-3. a criterion on the particle's principal strain instead of single bonds, on the perfect lattice.
+1. ``table``: first-break and peak stress, max/min and range over ``N`` Fibonacci directions on the
+   half sphere (a direction and its opposite load alike), and the refined extremes: the first break
+   in closed form (``alpha E / ((1 + nu) c - nu)``, ``c`` the largest ``(n_b . m)^2`` over the bond
+   directions, minimised over the sphere), the peak on a grid of the fundamental triangle
+   [100]-[110]-[111] (the response has the cube's symmetry) plus Nelder-Mead;
+2. ``bcc3``: the peak over bcc 3's family of spring splits; ``split``: first and peak spread over nu,
+   and with the two spring rules of bcc 4 and fcc 3;
+3. ``fits``: per-shell threshold factors fitted to minimise the spread of the peak (the first-break
+   spread cannot be lowered by any per-group thresholds: ``tests/lattice/test_direction_bias.py``);
+4. ``principal``: a criterion on the particle's principal strain instead of single bonds, on the
+   perfect lattice;
+5. ``cost``: time per solve of the fracture solver on the 30-sphere composite of ``bench_strength.py``
+   at about the same particle count on every lattice.
 
 Lattices: sc 2, bcc 2, fcc 2, and bcc 3, bcc 4, fcc 3, whose one-spring-per-shell fits of an isotropic
 stiffness are not unique: ``lattice.calibrate`` takes the member with equal bond-strain stiffness
 ``k l^2`` over the shells ('shell-equal'); bcc 4 and fcc 3 also with the direction fit of
 ``lattice.calibration.calibrate_directions`` (the springs of the global-lattice polycrystal). The
 bcc 3 family at nu = 1/4 is ``k = (3 t, 28 + t, 28 - t) GPa m`` for the <111>, <100>,
-<110> shells, ``0 <= t <= 28`` (t = 28 is bcc 2); calibrate takes t = 11.9 (equal k l^2), and the
+<110> shells, ``0 <= t <= 28`` (t = 28 is bcc 2); calibrate takes t = 12.5 (equal k l^2), and the
 peak is shown over t.
 
 The fast per-group curve (``GroupLattice``) is checked against ``lattice.failure._perfect_curve``
@@ -233,7 +238,9 @@ def peak_extremes(gl: GroupLattice, alpha: np.ndarray, n_grid: int = 40) -> tupl
     pk = np.array([perfect_curve(gl, d, alpha)[1] for d in Z])
     out = []
     for sign in (1.0, -1.0):
-        f = lambda x: sign * perfect_curve(gl, x / np.linalg.norm(x), alpha)[1]
+        def f(x, sign=sign):
+            return sign * perfect_curve(gl, x / np.linalg.norm(x), alpha)[1]
+
         best = (sign * pk).argmin()
         r = minimize(f, Z[best], method="Nelder-Mead", options=dict(xatol=1e-6, fatol=1e-3, maxiter=400))
         val, where = (r.fun, r.x) if r.fun < sign * pk[best] else (sign * pk[best], Z[best])
@@ -276,7 +283,8 @@ def table(n: int) -> None:
         along = perfect_curve(gl, np.eye(3)[0], alpha)
         err = check_against_model(gl, p, alpha)
         print(f"| {label} | {how} | {z} | {f.max() / f.min():.3f} ({f.min() / 1e6:.1f}-{f.max() / 1e6:.1f}) | "
-              f"{f_sup:.4f} ({fmt_dir(where)}) | {pk.max() / pk.min():.3f} ({pk.min() / 1e6:.1f}-{pk.max() / 1e6:.1f}) | "
+              f"{f_sup:.4f} ({fmt_dir(where)}) | "
+              f"{pk.max() / pk.min():.3f} ({pk.min() / 1e6:.1f}-{pk.max() / 1e6:.1f}) | "
               f"{p_hi / p_lo:.3f} ({p_lo / 1e6:.1f} at {fmt_dir(w_lo)}, {p_hi / 1e6:.1f} at {fmt_dir(w_hi)}) | "
               f"{along[1] / along[0]:.3f} | {err:.0e} | {time.perf_counter() - t0:.1f} |", flush=True)
 
@@ -329,7 +337,7 @@ def shell_factor_fits() -> None:
           "peak max/min | s |")
     print("|---|---|---|---|---|---|---|")
     Zfit, Zchk = zone_directions(10), zone_directions(40)
-    for label, p, how, z in lattices():
+    for label, p, _how, _z in lattices():
         t0 = time.perf_counter()
         gl = GroupLattice(p)
         factors, _ = fit_shell_factors(gl, Zfit)
@@ -345,7 +353,7 @@ def principal_strain() -> None:
     print("| lattice | kappa = 0: first, peak max/min | kappa = 0.5 | kappa = 0.8 | first break [MPa] |")
     print("|---|---|---|---|---|")
     Z = zone_directions(20)
-    for label, p, how, z in lattices():
+    for label, p, how, _z in lattices():
         gl = GroupLattice(p)
         cells, f_all = [], []
         for kappa in (0.0, 0.5, 0.8):
@@ -353,23 +361,23 @@ def principal_strain() -> None:
             f_all.append(res[:, 0])
             cells.append(f"{res[:, 0].max() / res[:, 0].min():.4f}, {res[:, 1].max() / res[:, 1].min():.3f}")
         f_all = np.concatenate(f_all)
-        print(f"| {label} | {' | '.join(cells)} | {f_all.min() / 1e6:.3f}-{f_all.max() / 1e6:.3f} |", flush=True)
+        print(f"| {label} ({how}) | {' | '.join(cells)} | {f_all.min() / 1e6:.3f}-{f_all.max() / 1e6:.3f} |",
+              flush=True)
 
 
 def spring_split() -> None:
-    print("\n## Spring split on bcc 3, bcc 4, fcc 3 (free where one spring per shell is not unique): first, peak "
-          "max/min over a 20-step triangle grid (231 directions)\n")
-    print("| nu | bcc 3 shell-equal | bcc 4 shell-equal | bcc 4 direction fit | fcc 3 shell-equal | fcc 3 direction fit |")
-    print("|---|---|---|---|---|---|")
+    print("\n## Over nu, and the spring split of bcc 3, bcc 4, fcc 3 (free where one spring per shell is not "
+          "unique): first, peak max/min over a 20-step triangle grid (231 directions)\n")
+    labels = [f"{label} {how}" for label, _p, how, _z in lattices()]
+    print("| nu | " + " | ".join(labels) + " |")
+    print("|---|" + "---|" * len(labels))
     Z = zone_directions(20)
     for nu in (0.0, 0.2, 0.25, 0.3, 0.38, 0.45):
         cells = []
-        for label, p, how, z in lattices(nu):
-            if p.structure.n_shells < 3:
-                continue
+        for label, p, how, _z in lattices(nu):
             gl = GroupLattice(p)
             res = np.array([perfect_curve(gl, d, np.full(p.structure.n_groups, ALPHA)) for d in Z])
-            tag = "" if how in ("shell-equal", "direction fit") else f" ({how})"
+            tag = "" if f"{label} {how}" in labels else f" ({how})"
             cells.append(f"{res[:, 0].max() / res[:, 0].min():.3f}, {res[:, 1].max() / res[:, 1].min():.3f}{tag}")
         print(f"| {nu:g} | " + " | ".join(cells) + " |", flush=True)
 
@@ -415,7 +423,7 @@ SECTIONS = ("table", "bcc3", "split", "fits", "principal", "cost")
 
 def main(n: int, sections=SECTIONS) -> None:
     warnings.simplefilter("ignore")
-    print(f"isotropic E = 70 GPa, nu = 0.25; alpha = 1/700 on every bond (= TensileStrength(100e6), first break "
+    print("isotropic E = 70 GPa, nu = 0.25; alpha = 1/700 on every bond (= TensileStrength(100e6), first break "
           "along [100]); uniaxial stress")
     run = {"table": lambda: table(n), "bcc3": bcc3_family, "split": spring_split, "fits": shell_factor_fits,
            "principal": principal_strain, "cost": cost}

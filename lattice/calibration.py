@@ -555,10 +555,11 @@ def _not_calibrated(material, plane, st: Structure, target, tried: list[str], ex
                f"its {exact_not_unique[0]!r} scheme ({_SCHEME_TEXT[exact_not_unique[0]]}) has {M.shape[1]} free "
                "parameters and the stiffness fixes fewer, so the springs are undetermined. Calibrate with fewer "
                "shells." + _use(alternatives))
-        if st.name in DIRECTION_SHELLS and st.n_shells >= DIRECTION_SHELLS[st.name]:
-            msg += (f" (Neither the shell fit with equal k l^2 nor the per-direction springs of "
-                    "lattice.calibrate_directions, which calibrate tries next on this lattice, is non-negative and "
-                    "stable.)")
+        if st.dim == 3:
+            rules = "the shell fit with equal k l^2"
+            if st.n_shells >= DIRECTION_SHELLS.get(st.name, MAX_SHELLS[st.name] + 1):
+                rules += " and the per-direction springs of lattice.calibrate_directions"
+            msg += f" (Tried next: {rules}; not non-negative and stable.)"
         return msg
     msg = (f"The stiffness of {_describe(material)} cannot be represented by the {st.name} lattice with {st.n_shells} "
            "shell(s). Tried: " + "; ".join(tried) + ".")

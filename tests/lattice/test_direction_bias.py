@@ -109,3 +109,21 @@ def test_per_shell_thresholds_never_lower_the_first_break_spread(structure, shel
         hi = perfect_lattice_strength(CriticalStretch(alpha), MAT, structure, shells=shells, direction=strongest)[0]
         assert lo == pytest.approx(ALPHA * factors.min() * E, rel=1e-9)
         assert hi / lo >= uniform[1] / uniform[0] * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("structure, shells, direction", [("bcc", 4, (2, 1, 0)), ("fcc", 3, (1, 1, 1)),
+                                                          ("bcc", 3, (1, 1, 1))])
+def test_the_shell_equal_lattices_fail_as_the_fracture_solver_says_on_a_block(structure, shells, direction):
+    """An independent route: the event-driven fracture solver on a periodic block built by
+    ``discretize`` (with the 'shell-equal' springs of ``calibrate``) gives the perfect lattice's first
+    break and peak."""
+    import lattice
+    from lattice.failure import FailureCriteria
+    from solvers import fracture, loading
+
+    scene = rve.homogeneous(MAT)
+    m = lattice.discretize(scene, structure, cells=3, shells=shells)
+    assert m.report.schemes == ("shell-equal",)
+    first, peak = perfect_lattice_strength(CriticalStretch(ALPHA), MAT, structure, shells=shells, direction=direction)
+    r = fracture.run(m, FailureCriteria(CriticalStretch(ALPHA)), loading.uniaxial_stress(direction))
+    assert r.first_break == pytest.approx(first, rel=1e-6) and r.strength == pytest.approx(peak, rel=1e-6)
