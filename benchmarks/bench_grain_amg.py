@@ -28,7 +28,7 @@ import solvers
 from rve import material
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner, auxiliary_matrix, lumped_bond_diagonal
-from solvers.operators import elongation_matrix
+from lattice.energy import elongation_matrix
 
 CU = material("Cu")
 

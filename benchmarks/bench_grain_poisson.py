@@ -15,6 +15,8 @@ import warnings
 import lattice
 import rve
 import solvers
+import lattice.gb_balance
+import solvers.grain_preconditioner
 
 
 def main(argv=None) -> None:
@@ -36,9 +38,9 @@ def main(argv=None) -> None:
                         warnings.simplefilter("ignore", UserWarning)
                         m = lattice.discretize(p, "bcc", cells, boundaries={"compensation": comp})
                     h = solvers.homogenize(m, only="KG", method="cg",
-                                           preconditioner=solvers.GrainAMGPreconditioner(m), rtol=1e-8)
+                                           preconditioner=solvers.grain_preconditioner.GrainAMGPreconditioner(m), rtol=1e-8)
                     cols += [f"{100 * (h.K / b['K_voigt'] - 1):12.2f}", f"{100 * (h.G / b['G_voigt'] - 1):12.2f}"]
-                except lattice.BalanceError:
+                except lattice.gb_balance.BalanceError:
                     cols += [f"{'BalanceError':>12}", f"{'':>12}"]
             print(f"{nu:5.2f} {cells:5d} " + " ".join(cols), flush=True)
 

@@ -1,6 +1,6 @@
 """Speed, memory and convergence of the full-C homogenization of a 30-sphere voxel composite.
 
-Scene: 30 non-overlapping spheres at volume fraction 0.3 (``rve.pack_spheres(0.3, n=30, seed=0)``),
+Scene: 30 non-overlapping spheres at volume fraction 0.3 (``rve.packing.pack_spheres(0.3, n=30, seed=0)``),
 voxelized at one voxel per lattice cell; matrix E = 70 GPa, nu = 0.3; spheres E = 450 GPa,
 nu = 0.17; bcc lattice, periodic boundary conditions, six load cases, default solver
 (FFT-preconditioned CG). Each size runs in a fresh subprocess so that the peak resident memory
@@ -28,14 +28,15 @@ def run_one(cells: int) -> dict:
 
     import lattice
     import rve
+    import rve.packing
     import solvers
 
     matrix = rve.material("composite_matrix")  # Table 4.5.1
     sphere = rve.material("composite_particle")
-    pk = rve.pack_spheres(0.3, n=30, seed=0)
+    pk = rve.packing.pack_spheres(0.3, n=30, seed=0)
 
     def scene(n):
-        lab = (rve.voxelize_spheres(pk.centers, pk.radii, pk.box, (n,) * 3) > 0).astype(np.int64)
+        lab = (rve.packing.voxelize_spheres(pk.centers, pk.radii, pk.box, (n,) * 3) > 0).astype(np.int64)
         return rve.voxels(lab, [matrix, sphere], voxel_size=1.0 / n)
 
     solvers.homogenize(lattice.discretize(scene(6), "bcc", cells=6), method="cg")  # JIT warm-up

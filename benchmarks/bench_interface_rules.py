@@ -15,6 +15,7 @@ import numpy as np
 import lattice
 import rve
 import solvers
+import lattice.options
 
 PLY = rve.material("carbon_epoxy_ply")
 MATRIX = rve.material("composite_matrix")  # Table 4.5.1
@@ -35,7 +36,7 @@ CASES = [
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--cells", type=int, nargs="+", default=[4, 8, 16, 32])
-    ap.add_argument("--rules", nargs="+", default=list(lattice.INTERFACE_RULES))
+    ap.add_argument("--rules", nargs="+", default=list(lattice.options.INTERFACE_RULES))
     args = ap.parse_args()
     print(f"{'laminate':32} {'lattice':7} {'rule':11} " + " ".join(f"{'cells=' + str(c):>13}" for c in args.cells))
     for title, plies, struct in CASES:

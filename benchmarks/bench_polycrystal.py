@@ -3,7 +3,7 @@
 Run ``python benchmarks/bench_polycrystal.py`` (``--quick``: cells 12 and 16 with 20 grains, for
 CI; ``--cells 24 32`` to choose). For each resolution it reports the build time
 (``lattice.discretize``), the homogenization time of the full C (6 load cases, CG with the
-``solvers.GrainAMGPreconditioner``, setup included), the CG iterations, the peak resident memory
+``solvers.grain_preconditioner.GrainAMGPreconditioner``, setup included), the CG iterations, the peak resident memory
 of the process so far (``resource.getrusage(RUSAGE_SELF).ru_maxrss``, a high-water mark, so it is
 monotone over the rows), particles, grain-boundary fraction, K and G, and their change against
 the finest run. The first call of the numba kernels is warmed up on a tiny model and not timed.
@@ -24,7 +24,7 @@ import solvers
 from rve import material
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner
-from studies.convergence import richardson
+from solvers.convergence import richardson
 
 CU = material("Cu")
 

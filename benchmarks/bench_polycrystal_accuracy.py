@@ -8,7 +8,7 @@ seed at these resolutions for both discretizations of ``solvers.spectral``).
 For every crystal (``rve.material``: Cu, Fe, W, Al) and seed the scene is
 ``rve.polycrystal(40, crystal, seed=s, hard_core=0.3)`` (random texture; the settings of the
 polycrystal validation table in BENCHMARKS.md: bcc lattice, 2 shells, default
-grain-boundary treatment, CG with ``solvers.GrainAMGPreconditioner``), but with the full C
+grain-boundary treatment, CG with ``solvers.grain_preconditioner.GrainAMGPreconditioner``), but with the full C
 (6 load cases) instead of ``only="KG"``: a 40-grain aggregate is not isotropic, so which G is
 compared matters (see below).
 
@@ -52,7 +52,8 @@ import rve
 import solvers
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
-from studies.convergence import richardson
+from solvers.convergence import richardson
+import solvers.spectral
 
 E1 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 E2 = np.array([-1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
@@ -106,7 +107,7 @@ def convergence(name: str, seed: int, resolutions, rtol: float) -> None:
           "| time s | load |")
     print("|---:|---|---:|---:|---:|---:|---:|---:|")
     for n in sorted(set(resolutions)):
-        for disc in solvers.SPECTRAL_DISCRETIZATIONS:
+        for disc in solvers.spectral.SPECTRAL_DISCRETIZATIONS:
             t0 = time.perf_counter()
             r = solvers.spectral_homogenize_scene(scene, n, rtol=rtol, discretization=disc)
             print(f"| {n}^3 | {disc} | {r.K / 1e9:.3f} | {r.G / 1e9:.4f} | {kg_loadings(r.C)[1] / 1e9:.4f} | "
@@ -144,7 +145,7 @@ def main(argv=None) -> None:
     ap.add_argument("--cells", type=int, nargs="+", default=[16, 24, 32, 48])
     ap.add_argument("--spectral-res", type=int, nargs="+", default=[64, 96],
                     help="voxel resolutions of the continuum reference (two or more; the two finest extrapolate)")
-    ap.add_argument("--discretization", default="rotated", choices=list(solvers.SPECTRAL_DISCRETIZATIONS))
+    ap.add_argument("--discretization", default="rotated", choices=list(solvers.spectral.SPECTRAL_DISCRETIZATIONS))
     ap.add_argument("--rtol", type=float, default=1e-6, help="lattice CG tolerance")
     ap.add_argument("--spectral-rtol", type=float, default=1e-8)
     ap.add_argument("--convergence", type=int, nargs="+", default=None, metavar="N",

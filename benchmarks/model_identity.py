@@ -27,7 +27,9 @@ from pathlib import Path
 import numpy as np
 
 import lattice
+from lattice.options import INTERFACE_RULES
 import rve
+
 
 ISO = rve.Isotropic(E=70e9, nu=0.3)
 STIFF = rve.Isotropic(E=450e9, nu=0.17)
@@ -50,7 +52,7 @@ def scenes() -> dict:
     }
     sph3 = rve.spheres(0.2, n=4, matrix=ISO, inclusion=STIFF, seed=0, mc_sweeps=20)
     sph2 = rve.spheres(0.3, n=5, matrix=ISO, inclusion=STIFF, seed=0, dim=2, mc_sweeps=20)
-    for rule in lattice.INTERFACE_RULES:
+    for rule in INTERFACE_RULES:
         out[f"spheres_3d_{rule}"] = (sph3, dict(structure="bcc", cells=10, interface=rule))
         out[f"spheres_2d_{rule}"] = (sph2, dict(structure="hex", cells=16, interface=rule))
     poly3 = rve.polycrystal(4, CU, seed=0, hard_core=0.3)
@@ -107,13 +109,23 @@ def model_arrays(model) -> dict:
     return out
 
 
+def _builder(name):
+    """``lattice.discretize``, or a named build of ``lattice.build`` (package level in trees before
+    issue 19, so that ``save`` runs on both sides of a comparison)."""
+    if name is None:
+        return lattice.discretize
+    import lattice.build
+
+    return getattr(lattice.build, name, None) or getattr(lattice, name)
+
+
 def save(directory: Path) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     for name, (scene, kw) in scenes().items():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             kw = dict(kw)
-            model = getattr(lattice, kw.pop("build", "discretize"))(scene, **kw)
+            model = _builder(kw.pop("build", None))(scene, **kw)
         arrays = model_arrays(model)
         np.savez(directory / f"{name}.npz", **arrays)
         print(f"{name}: {model.n_particles} particles, {model.n_bonds} bonds, {len(arrays)} arrays")

@@ -41,7 +41,6 @@ from rve.scene import Homogeneous, Scene
 
 from .global_grains import build_global_grains
 from .grains import build_rotated_grains
-from .memory import ModelTooLargeError, estimate_memory
 from .model import ParticleModel
 from .one_lattice import (MAX_BOX_STRETCH, MIN_SPHERE_CELLS, BoxStretchWarning, build_lattice, lattice_plan,
                           perfect_lattice)
@@ -50,9 +49,7 @@ from .options import (INTERFACE_RULES, GrainBoundaries, as_grain_boundaries, che
 from .references import model_bounds
 from .steps import lattice_graph
 
-__all__ = ["discretize", "discretize_grains", "discretize_global_grains", "BUILDERS", "builder_for",
-           "estimate_memory", "perfect_lattice", "lattice_plan", "lattice_graph", "ModelTooLargeError",
-           "INTERFACE_RULES", "MIN_SPHERE_CELLS", "MAX_BOX_STRETCH", "BoxStretchWarning"]
+__all__ = ["discretize", "discretize_grains", "discretize_global_grains", "BUILDERS", "builder_for"]
 
 #: The builder of each (scene type, lattice mode); :func:`builder_for` looks a scene up by its MRO.
 BUILDERS = {
@@ -104,7 +101,7 @@ def discretize(scene: Scene, structure: str = "bcc", cells: int | None = None, *
         orientation the global lattice cannot carry.
     ModelTooLargeError
         The memory estimate exceeds ``max_memory`` (checked before any heavy work).
-    lattice.CalibrationError
+    lattice.calibration.CalibrationError
         A phase cannot be represented on (or is unstable on) this lattice.
     """
     if not isinstance(scene, Scene):
@@ -192,9 +189,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         Wrong dimension, a box shorter than twice the bond cutoff, an unsupported shell count.
     ModelTooLargeError
         The memory estimate exceeds ``max_memory``.
-    lattice.CalibrationError
+    lattice.calibration.CalibrationError
         The crystal cannot be represented on (or is unstable on) the lattice.
-    lattice.BalanceError
+    lattice.gb_balance.BalanceError
         The boundary springs cannot be balanced (e.g. nearly incompressible grains).
 
     Warns
@@ -228,9 +225,9 @@ def discretize_global_grains(scene, structure: str = "bcc", cells: int | None = 
     InputError
         A 2D scene, a structure or shell count whose directions cannot carry a rotated crystal, a
         box of too few cells, overlap options (``threshold``, ``rule``, ``fill_gaps``).
-    lattice.CalibrationError
+    lattice.calibration.CalibrationError
         A crystal whose rotated stiffness cannot be represented (not cubic or isotropic) or is unstable.
-    lattice.BalanceError
+    lattice.gb_balance.BalanceError
         ``compensation='balance'`` where some boundary spring is not positive.
     """
     if not isinstance(scene, Polycrystal):

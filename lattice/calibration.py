@@ -71,7 +71,6 @@ __all__ = [
     "SCHEMES",
     "bond_strain_rows",
     "calibrate_directions",
-    "DIRECTION_SHELLS",
 ]
 
 
@@ -197,7 +196,7 @@ def stiffness_from_bonds(structure: Structure, k, tau, spacing: float = 1.0, thi
 def _group_values(structure, k, tau) -> tuple[np.ndarray, np.ndarray]:
     """``k`` and ``tau`` as finite float arrays of one value per direction group of ``structure``."""
     if not isinstance(structure, Structure):
-        raise TypeError(f"`structure` must be a lattice.Structure (lattice.get_structure); got {type(structure).__name__}.")
+        raise TypeError(f"`structure` must be a lattice.structures.Structure (lattice.structures.get_structure); got {type(structure).__name__}.")
     out = []
     for name, v in (("k", k), ("tau", tau)):
         a = as_real_array(v, name)

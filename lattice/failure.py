@@ -123,7 +123,7 @@ def _per_group(name: str, value, structure: Structure) -> np.ndarray:
     if arr.shape != (G,):
         raise InputError(
             f"`{name}` has {arr.size} entries but the {structure.name} lattice with {structure.n_shells} shell(s) has "
-            f"{G} direction groups; give one value or {G} (numbered as lattice.get_structure"
+            f"{G} direction groups; give one value or {G} (numbered as lattice.structures.get_structure"
             f"({structure.name!r}, {structure.n_shells}).group)."
         )
     return arr
@@ -487,7 +487,7 @@ _STOP_RATIO = 0.01
 def _perfect_curve(params, n: np.ndarray, values: np.ndarray, measure: str) -> tuple[float, float]:
     """(first-break, peak) uniaxial stress along ``n`` of the perfect lattice of ``params`` with the
     per-group thresholds ``values``: the events of ``solvers.fracture`` on affine states."""
-    from .build import perfect_lattice  # the model of the perfect lattice (build imports this module's users)
+    from .one_lattice import perfect_lattice  # the model of the perfect lattice (build imports this module's users)
     from .energy import Evaluator, voigt_size
     from .state import BondState
 

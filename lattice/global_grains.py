@@ -56,7 +56,8 @@ import numpy as np
 from rve.errors import InputError
 from rve.tensors import rotate_stiffness
 
-from .calibration import DIRECTION_SHELLS, BondParameters, _target_for, calibrate_directions
+from .calibration import BondParameters, _target_for, calibrate_directions
+from .structures import DIRECTION_SHELLS
 from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
 from .graph import assemble, remove_floating
 from .memory import check_memory, estimate_memory

@@ -29,9 +29,9 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from rve.errors import InputError
-from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt
+from rve.estimates import isotropic_moduli_reuss
 from rve.periodic import min_image as _min_image, wrap as _wrap
-from rve.tensors import young_poisson_from_bulk_shear
+from rve.tensors import bulk_shear_from_stiffness, young_poisson_from_bulk_shear
 
 from .calibration import calibrate
 from .gb_balance import affine_balance, hydrostatic_balance, is_hydrostatically_isotropic
@@ -325,7 +325,7 @@ FILL_MIN_DISTANCE_3D = 0.8
 def _auto_compensation(C) -> str:
     if not is_hydrostatically_isotropic(C):
         return "none"
-    K_V, G_V = isotropic_moduli_voigt(C)
+    K_V, G_V = bulk_shear_from_stiffness(C)
     G_R = isotropic_moduli_reuss(C)[1]
     # 3D Poisson's ratio; in 2D the in-plane one of the area bulk and shear moduli
     nu = young_poisson_from_bulk_shear(K_V, G_V)[1] if np.shape(C) == (6, 6) else (K_V - G_V) / (K_V + G_V)

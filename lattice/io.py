@@ -70,7 +70,7 @@ def to_pyvista(model: ParticleModel, point_data: dict | None = None, bonds: bool
 
 
     if not isinstance(model, ParticleModel):
-        raise TypeError(f"`model` must be a lattice.ParticleModel; got {type(model).__name__}.")
+        raise TypeError(f"`model` must be a lattice.model.ParticleModel; got {type(model).__name__}.")
     check_flag(bonds, "bonds")
     if point_data is not None and not isinstance(point_data, Mapping):
         raise TypeError(f"`point_data` must be a dict of name -> (n,) or (n, d) array; got {type(point_data).__name__}.")
@@ -495,7 +495,7 @@ def save_h5(model: ParticleModel, path, extra: dict | None = None) -> Path:
     import h5py
 
     if not isinstance(model, ParticleModel):
-        raise TypeError(f"`model` must be a lattice.ParticleModel; got {type(model).__name__}.")
+        raise TypeError(f"`model` must be a lattice.model.ParticleModel; got {type(model).__name__}.")
     path = _check_directory(path)
     extra = _check_extra(extra)
 

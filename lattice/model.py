@@ -119,7 +119,7 @@ class LatticeEmbedding:
         if np.abs(R @ R.T - np.eye(d)).max() > 1e-9 or np.linalg.det(R) < 0:
             raise ValueError(f"`rotation` must be a proper rotation matrix (R R^T = I, det R = +1); got {R.tolist()}.")
         if self.reference is not None and not hasattr(self.reference, "structure"):
-            raise TypeError(f"`reference` must be None or lattice.BondParameters; got {type(self.reference).__name__}.")
+            raise TypeError(f"`reference` must be None or lattice.calibration.BondParameters; got {type(self.reference).__name__}.")
 
     @property
     def complete(self) -> bool:

@@ -292,7 +292,7 @@ def perfect_lattice(params: BondParameters, grid, rotation=None) -> ParticleMode
     rotation (lattice -> sample frame) or None. Checked before the lattice is built.
     """
     if not isinstance(params, BondParameters):
-        raise TypeError(f"`params` must be lattice.BondParameters (from lattice.calibrate); got {type(params).__name__}.")
+        raise TypeError(f"`params` must be lattice.calibration.BondParameters (from lattice.calibrate); got {type(params).__name__}.")
     st = params.structure
     d = st.dim
     counts = np.asarray(grid)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import estimates
+from .estimates._common import _voigt_moduli
 from ._validation import as_real_array
 from .errors import InputError
 from .scene import Homogeneous, Laminate, Scene
@@ -57,7 +58,7 @@ def bounds(scene: Scene, *, fractions=None) -> dict:
     """Voigt/Reuss/Hill, Hashin-Shtrikman (isotropic phases) and exact values for ``scene``.
 
     ``fractions`` (one per phase, summing to at most 1, the rest void) replaces the scene's phase
-    fractions, e.g. by the particle fractions of a discretized model (``lattice.ModelBounds``).
+    fractions, e.g. by the particle fractions of a discretized model (``lattice.references.ModelBounds``).
     """
     if not isinstance(scene, Scene):
         raise TypeError(f"`scene` must be a scene from rve; got {type(scene).__name__}.")
@@ -69,7 +70,7 @@ def bounds(scene: Scene, *, fractions=None) -> dict:
     out["fractions"] = f
     iso = all(p is None or p.material.symmetry == "isotropic" for p in scene.phases)
     if iso:
-        KG = [estimates.isotropic_moduli_voigt(C) for C in Cs]
+        KG = [_voigt_moduli(C) for C in Cs]
         hs = estimates.hashin_shtrikman_isotropic([k for k, _ in KG], [g for _, g in KG], f, dim=scene.dim)
         out.update(hs)
     if isinstance(scene, Laminate):

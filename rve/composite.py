@@ -67,6 +67,7 @@ from scipy.spatial import cKDTree
 
 from . import correlation as _corr
 from . import estimates
+from .estimates._common import _voigt_moduli
 from .errors import InputError
 from .materials import Material, as_material
 from .packing import Packing, pack_spheres, packing_from_arrays, sphere_volume, voxelize_spheres
@@ -134,7 +135,7 @@ class Spheres(Scene):
     box : (dim,) float64 ndarray
         Periodic box edge lengths [m].
     phases : tuple
-        ``(matrix, inclusion_1, ..., inclusion_m)``; entries are :class:`rve.Phase` or None.
+        ``(matrix, inclusion_1, ..., inclusion_m)``; entries are :class:`rve.scene.Phase` or None.
     plane : str
         'strain' or 'stress' (2D only).
     centers : (n, dim) float64 ndarray
@@ -298,7 +299,7 @@ class Spheres(Scene):
                 continue
             if ph.material.symmetry != "isotropic":
                 return None
-            KG.append(estimates.isotropic_moduli_voigt(ph.stiffness(self.dim, self.plane)))
+            KG.append(_voigt_moduli(ph.stiffness(self.dim, self.plane)))
         return np.array(KG)
 
     def extra_bounds(self, fractions=None) -> dict:
@@ -456,7 +457,7 @@ def spheres(
     CompositeError (ValueError)
         Inconsistent arguments (both or neither of a fraction and given centres, a gap given
         twice, a phase assignment out of range, ...).
-    ValueError, rve.PackingError
+    ValueError, rve.packing.PackingError
         From the packer: a fraction at or above random close packing, spheres too large for the
         box, a jammed target (with the fraction reached), overlapping given spheres.
     TypeError
@@ -566,7 +567,7 @@ def two_point_correlation(scene_or_image, grid=None, phase=1, bins=None, r_max=N
 
     Parameters
     ----------
-    scene_or_image : rve.Scene or ndarray
+    scene_or_image : rve.scene.Scene or ndarray
         A scene (voxelized with ``phase_at`` at the voxel centres of ``grid``; spheres use their
         exact ``voxelize``) or a periodic label / boolean image (passed through).
     grid : None, int or tuple of ints, optional
@@ -585,7 +586,7 @@ def two_point_correlation(scene_or_image, grid=None, phase=1, bins=None, r_max=N
 
     Returns
     -------
-    rve.TwoPointCorrelation
+    rve.correlation.TwoPointCorrelation
         ``r``, ``S2``, ``bin_edges``, ``counts``, ``phi`` (= ``S2(0)`` of the image), ``box``;
         ``.plot()`` draws S2 against r and ``.to_frame()`` gives a DataFrame.
 

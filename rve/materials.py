@@ -2,9 +2,9 @@
 
 Each material is a small frozen dataclass that validates itself and exposes its stiffness in its
 own (crystal / material) frame as a Voigt matrix in Pa, order 11, 22, 33, 23, 13, 12 with
-engineering shear (see ``rve.tensors``). They are re-exported by ``lattice`` (``lattice.Isotropic``
-etc.) because the lattice calibration is what consumes them; they live here, in the bottom layer,
-because scenes and bounds need them too and ``rve`` imports nothing from the layers above it.
+engineering shear (see ``rve.tensors``). Their one public home is the package level of ``rve``
+(``rve.Isotropic`` etc.): the lattice calibration consumes them, but they live here, in the bottom
+layer, because scenes and bounds need them too and ``rve`` imports nothing from the layers above it.
 
 Examples
 --------

@@ -248,13 +248,13 @@ def young_poisson_from_bulk_shear(K: float, G: float, dim: int = 3, plane: str =
 
 
 def bulk_shear_from_stiffness(C: np.ndarray) -> tuple[float, float]:
-    """Voigt isotropic projection (K_V, G_V) of a Voigt stiffness, 3D or 2D.
+    """Voigt isotropic projection (K_V, G_V) of a Voigt stiffness, 3D or 2D: the one name of it.
 
     Parameters
     ----------
     C : (6, 6) or (3, 3) array_like
-        Voigt stiffness [Pa] (no symmetry or definiteness check: this is the projection only; the
-        validating wrapper is ``rve.estimates.isotropic_moduli_voigt``).
+        Voigt stiffness [Pa] (no symmetry or definiteness check: this is the projection only; a
+        void's zero matrix gives (0, 0)).
 
     Returns
     -------
@@ -264,13 +264,18 @@ def bulk_shear_from_stiffness(C: np.ndarray) -> tuple[float, float]:
 
     Notes
     -----
-    The isotropic tensor closest to ``C`` (its average over all rotations) has
+    The isotropic projection ``C_iso = 3K J + 2G K`` (3D, ``J = I(x)I / 3``, ``K = I - J``) of a
+    fourth-order tensor is its average over all rotations, ``K_V = C_iijj / 9``,
+    ``G_V = (C_ijij - C_iijj / 3) / 10``. In 2D ``C_iso = 2 K2 J + 2 G2 K`` with ``J = I(x)I / 2``
+    (trace 1) and ``K = I - J`` (trace 2), so ``K2 = C_iijj / 4`` and ``G2 = (C_ijij - C_iijj / 2) / 4``
+    with ``C_ijij = C11 + C22 + 2 C66``. In Voigt components:
 
         3D:  K_V = (C11 + C22 + C33 + 2 (C12 + C13 + C23)) / 9
              G_V = (C11 + C22 + C33 - (C12 + C13 + C23) + 3 (C44 + C55 + C66)) / 15
         2D:  K2_V = (C11 + C22 + 2 C12) / 4,     G2_V = (C11 + C22 - 2 C12 + 4 C66) / 8
 
-    (derivation in ``rve.estimates.isotropic_moduli_voigt``). Rotations leave both unchanged.
+    which return (K2, G2) for ``C11 = C22 = K2 + G2``, ``C12 = K2 - G2``, ``C66 = G2``. Rotations
+    leave both unchanged. The Reuss projection is ``rve.estimates.isotropic_moduli_reuss``.
 
     Examples
     --------

@@ -68,7 +68,6 @@ from .periodic import min_image, wrap
 from . import _hardsphere_kernels as _kern
 
 __all__ = [
-    "GenerationError",
     "Seeds",
     "GrainStatistics",
     "DENSEST_PACKING",

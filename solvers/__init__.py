@@ -1,33 +1,25 @@
-"""Solvers: stiffness operators, preconditioners, static solves and homogenization."""
+"""Solvers: static solves, homogenization, extrapolation, fracture and the continuum reference.
 
-from rve.errors import InputError, VcpmError
+The package level holds what a user calls: ``homogenize`` and its options, ``solve``, the
+two-resolution extrapolation and the Richardson limit, the ``fracture`` package with the load
+path constructors, and the spectral continuum reference. Everything else is reached by its
+module (``solvers.homogenize.Homogenization``, ``solvers.options.METHODS``,
+``solvers.constraints.BOUNDARY_CONDITIONS``, ``solvers.preconditioners``, ``solvers.operators``,
+``solvers.explicit``, ``solvers.loading.LoadPath``, ...); errors come from ``rve.errors``.
+"""
 
-from .errors import ConvergenceError, SolverInputError
-from .explicit import (ExplicitState, RelaxInfo, adaptive_relaxation, kinetic_damping, particle_masses, relax,
-                       stable_time_step, verlet)
-from .homogenize import BOUNDARY_CONDITIONS, Homogenization, homogenize, isotropic_part, young_poisson
+from . import fracture
 from .convergence import observed_order, richardson
-from .extrapolate import Extrapolation, homogenize_extrapolated, lattice_moduli
-from .grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
-from . import fracture, loading
-from .fracture import FractureResult, FractureSettings, FractureState
-from .loading import LoadPath, shear, strain_path, stress_path, uniaxial_strain, uniaxial_stress
-from .implicit import METHODS, PRECONDITIONERS, SolveInfo, solve
+from .extrapolate import homogenize_extrapolated
+from .homogenize import homogenize
+from .implicit import solve
+from .loading import shear, strain_path, stress_path, uniaxial_strain, uniaxial_stress
 from .options import HomogenizeOptions, SolveOptions
-from .operators import StiffnessOperator, assemble_stiffness
-from .preconditioners import AMGPreconditioner, FFTPreconditioner, JacobiPreconditioner
-from .spectral import (SPECTRAL_DISCRETIZATIONS, SpectralHomogenization, spectral_homogenize,
-                       spectral_homogenize_scene, voxelize_scene)
+from .spectral import spectral_homogenize, spectral_homogenize_scene
 
 __all__ = [
-    "VcpmError", "InputError",
-    "verlet", "kinetic_damping", "adaptive_relaxation", "relax", "particle_masses", "stable_time_step",
-    "ExplicitState", "RelaxInfo",
-    "ConvergenceError", "SolverInputError", "homogenize", "Homogenization", "BOUNDARY_CONDITIONS",
-    "isotropic_part", "young_poisson", "solve", "SolveInfo", "SolveOptions", "HomogenizeOptions", "METHODS", "PRECONDITIONERS",
-    "GrainAMGPreconditioner", "auxiliary_matrix", "StiffnessOperator", "assemble_stiffness", "FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner",
-    "fracture", "loading", "FractureResult", "FractureSettings", "FractureState", "LoadPath", "uniaxial_stress",
-    "uniaxial_strain", "shear", "strain_path", "stress_path",
-    "spectral_homogenize", "spectral_homogenize_scene", "voxelize_scene", "SpectralHomogenization",
-    "SPECTRAL_DISCRETIZATIONS", "Extrapolation", "homogenize_extrapolated", "lattice_moduli", "richardson", "observed_order",
+    "homogenize", "HomogenizeOptions", "solve", "SolveOptions",
+    "homogenize_extrapolated", "richardson", "observed_order",
+    "fracture", "uniaxial_stress", "uniaxial_strain", "shear", "strain_path", "stress_path",
+    "spectral_homogenize", "spectral_homogenize_scene",
 ]

@@ -1,8 +1,8 @@
 """Solver exceptions (members of the one hierarchy of ``rve.errors``)."""
 
-from rve.errors import ConvergenceError, InputError
+from rve.errors import InputError
 
-__all__ = ["ConvergenceError", "SolverInputError"]
+__all__ = ["SolverInputError"]
 
 
 class SolverInputError(InputError):

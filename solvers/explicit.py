@@ -67,9 +67,10 @@ from lattice.energy import Evaluator, voigt_size
 from lattice.model import ParticleModel
 from lattice.state import BondState, MechanicalState
 from lattice.structures import get_structure
+from rve.errors import ConvergenceError
 from rve._validation import as_int, as_real, as_real_array, readonly_copy
 
-from .errors import ConvergenceError, SolverInputError
+from .errors import SolverInputError
 from .constraints import as_fixed
 
 __all__ = ["ExplicitState", "RelaxInfo", "particle_masses", "stiffness_row_sums", "stable_time_step",
@@ -129,7 +130,7 @@ class RelaxInfo:
 
 def _check_model(model) -> ParticleModel:
     if not isinstance(model, ParticleModel):
-        raise TypeError(f"`model` must be a lattice.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
+        raise TypeError(f"`model` must be a lattice.model.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
     return model
 
 
@@ -630,7 +631,7 @@ def _relax_loop(init, step, forces, e, u0, method, rtol, f_scale, max_steps, pro
             if state.kinetic > _BLOWUP * energy0:
                 raise ConvergenceError(
                     f"dynamic relaxation ({method}) became unstable at step {state.mechanical.step}: the kinetic "
-                    f"energy grew to {state.kinetic:.3g} J; lower `dt` below solvers.stable_time_step(...)."
+                    f"energy grew to {state.kinetic:.3g} J; lower `dt` below solvers.explicit.stable_time_step(...)."
                 )
     finally:
         if bar is not None:

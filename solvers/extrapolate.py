@@ -27,9 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from rve.errors import InputError
+from rve.tensors import bulk_shear_from_stiffness
 
 from .convergence import richardson
-from .homogenize import Homogenization, homogenize, isotropic_part
+from .homogenize import Homogenization, homogenize
 
 __all__ = ["Extrapolation", "homogenize_extrapolated", "extrapolate", "lattice_moduli"]
 
@@ -130,6 +131,6 @@ def extrapolate(coarse: Homogenization, fine: Homogenization, cells_coarse: int,
     if Cc is not None and Cf is not None:
         C, _ = richardson(Cc, Cf, cells_coarse, cells_fine)
         C = 0.5 * (C + C.T)
-        K, G = isotropic_part(C)
+        K, G = bulk_shear_from_stiffness(C)
     return Extrapolation(C=C, K=float(K), G=float(G), K_err=float(K_err), G_err=float(G_err),
                          cells=(int(cells_coarse), int(cells_fine)), coarse=coarse, fine=fine, times=tuple(times))

@@ -56,14 +56,10 @@ from .errors import SolverInputError
 from .implicit import SolveInfo, solve
 from .options import HomogenizeOptions, _check_options
 
-__all__ = ["Homogenization", "homogenize", "BOUNDARY_CONDITIONS", "isotropic_part", "young_poisson"]
+__all__ = ["Homogenization", "homogenize"]
 
 
 _D = HomogenizeOptions()  # the defaults of homogenize's keywords
-
-# One implementation of each formula lives in rve.tensors; the solver names stay importable here.
-isotropic_part = bulk_shear_from_stiffness  # Voigt isotropic projection (K, G); 2D: area moduli
-young_poisson = young_poisson_from_bulk_shear  # (K, G, dim=3, plane="strain") -> (E, nu)
 
 
 @dataclass(frozen=True)
@@ -78,7 +74,7 @@ class Homogenization:
     strains : (nr, nv) applied macroscopic strains; energies : (nr,) relaxed energies [J]
     C_virial : the force route (volume-averaged virial stress per unit strain), or None
     bc : 'periodic' or 'kubc'
-    solve_info : ``solvers.SolveInfo`` of the batched solve
+    solve_info : ``solvers.implicit.SolveInfo`` of the batched solve
     info : dict with ``particles``, ``bonds``, ``dof``, ``load_cases``, ``n_fixed`` (counts),
         ``setup_time`` and ``wall_time`` [s], and for the full C ``virial_mismatch`` (max
         ``|C_virial - C|`` over max ``|C|``: zero at exact equilibrium), ``virial_asymmetry``
@@ -192,7 +188,7 @@ def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -
 def _check_inputs(model, bc, strain, progress, boundary_correction, bonds, method, preconditioner, rtol, maxiter):
     """Every argument of ``homogenize`` checked before any work."""
     if not isinstance(model, ParticleModel):
-        raise TypeError(f"`model` must be a lattice.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
+        raise TypeError(f"`model` must be a lattice.model.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
     if bc not in BOUNDARY_CONDITIONS:
         raise SolverInputError(f"`bc` must be one of {', '.join(map(repr, BOUNDARY_CONDITIONS))}; got {bc!r}.")
     if isinstance(strain, bool) or not isinstance(strain, (int, float, np.integer, np.floating)) or not (
@@ -202,7 +198,7 @@ def _check_inputs(model, bc, strain, progress, boundary_correction, bonds, metho
         if not isinstance(flag, (bool, np.bool_)):
             raise TypeError(f"`{name}` must be True or False; got {flag!r}.")
     if bonds is not None and not isinstance(bonds, BondState):
-        raise TypeError(f"`bonds` must be a lattice.BondState or None; got {type(bonds).__name__}.")
+        raise TypeError(f"`bonds` must be a lattice.state.BondState or None; got {type(bonds).__name__}.")
     _check_options(method, preconditioner, rtol, 0.0, 0.0, maxiter)  # before any work, not only inside solve
 
 
@@ -255,7 +251,7 @@ def _moduli_full(model, ev, dl, energies, Q, strain, Ve2):
         C = C_lat + 2.0 * Q / Ve2
         corr = {"boundary_lines": model.boundary_lines.n_lines,
                 "boundary_correction": float(np.abs(C - C_lat).max() / scale)}
-        corr["K_lattice"], corr["G_lattice"] = (float(x) for x in isotropic_part(C_lat))
+        corr["K_lattice"], corr["G_lattice"] = (float(x) for x in bulk_shear_from_stiffness(C_lat))
     eig = np.linalg.eigvalsh(C)
     info = {
         "virial_mismatch": float(np.abs(C_vir - C_lat).max() / scale),
@@ -263,7 +259,7 @@ def _moduli_full(model, ev, dl, energies, Q, strain, Ve2):
         "min_eigenvalue_ratio": float(eig.min() / eig.max()),
         **corr,
     }
-    K, G = isotropic_part(C)
+    K, G = bulk_shear_from_stiffness(C)
     return C, C_vir, C_lat, K, G, info
 
 
@@ -279,7 +275,7 @@ def homogenize(model: ParticleModel, bc: str = _D.bc, only: str | None = _D.only
 
     Parameters
     ----------
-    model : a ``lattice.ParticleModel`` from ``lattice.discretize``.
+    model : a ``lattice.model.ParticleModel`` from ``lattice.discretize``.
     bc : 'periodic' (default) or 'kubc' (uniform displacement on the boundary particles).
     only : None for the full C (6 solves in 3D, 3 in 2D) or 'KG' for K and G from 2 solves.
     method, preconditioner, rtol, maxiter : passed to ``solvers.solve``. The default rtol = 1e-6
@@ -296,7 +292,7 @@ def homogenize(model: ParticleModel, bc: str = _D.bc, only: str | None = _D.only
     ------
     ValueError
         Unknown ``bc`` / ``only``, or a model that is not a ``ParticleModel``.
-    solvers.ConvergenceError
+    rve.errors.ConvergenceError
         The iterative solver did not converge (no result is returned).
     """
     _check_inputs(model, bc, strain, progress, boundary_correction, bonds, method, preconditioner, rtol, maxiter)
@@ -321,7 +317,7 @@ def homogenize(model: ParticleModel, bc: str = _D.bc, only: str | None = _D.only
         C, C_vir, C_lat, K, G, info = _moduli_kg(model, energies, Q, Ve2)
     else:
         C, C_vir, C_lat, K, G, info = _moduli_full(model, ev, dl, energies, Q, strain, Ve2)
-    E_, nu = young_poisson(K, G, dim, model.plane)
+    E_, nu = young_poisson_from_bulk_shear(K, G, dim, model.plane)
     info.update(_check_bounds(model, bc, bonds, K, G, C))
     info.update({"particles": model.n_particles, "bonds": model.n_bonds, "dof": model.n_dof, "load_cases": nr,
                  "setup_time": t_setup, "wall_time": time.perf_counter() - t0, "n_fixed": int(fixed.sum())})

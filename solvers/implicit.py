@@ -24,6 +24,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from rve.errors import ConvergenceError
 from lattice.energy import Evaluator
 from lattice.structures import get_structure
 from lattice.model import ParticleModel
@@ -31,13 +32,13 @@ from lattice.state import BondState
 
 from . import _kernels
 from .constraints import as_fixed
-from .errors import ConvergenceError, SolverInputError
+from .errors import SolverInputError
 from .krylov import pcg
 from .operators import StiffnessOperator, assemble_stiffness
 from .options import METHODS, PRECONDITIONERS, SolveOptions, _check_options
 from .preconditioners import build_preconditioner
 
-__all__ = ["SolveInfo", "solve", "METHODS", "PRECONDITIONERS", "DIRECT_MAX_DOF"]
+__all__ = ["SolveInfo", "solve", "DIRECT_MAX_DOF"]
 
 #: 'auto' uses the sparse direct solver up to this many free DOFs (per dimension), CG above
 #: (docs/design/solvers.md, "Direct or CG").

@@ -16,7 +16,7 @@ from lattice.energy import Evaluator, elongation_matrix
 from lattice.model import ParticleModel
 from lattice.state import BondState, effective_parameters
 
-__all__ = ["StiffnessOperator", "assemble_stiffness", "elongation_matrix", "bond_hessian"]
+__all__ = ["StiffnessOperator", "assemble_stiffness", "bond_hessian"]
 
 
 class StiffnessOperator(LinearOperator):

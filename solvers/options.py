@@ -19,7 +19,7 @@ from ._validation import as_flag
 from .constraints import BOUNDARY_CONDITIONS
 from .errors import SolverInputError
 
-__all__ = ["SolveOptions", "HomogenizeOptions", "from_mapping", "METHODS", "PRECONDITIONERS"]
+__all__ = ["SolveOptions", "HomogenizeOptions", "METHODS", "PRECONDITIONERS"]
 
 METHODS = ("auto", "direct", "cg")
 PRECONDITIONERS = ("auto", "fft", "grain-amg", "amg", "jacobi", "none")

@@ -34,7 +34,7 @@ import os
 import numpy as np
 import scipy.fft as sfft
 
-from lattice.build import perfect_lattice
+from lattice.one_lattice import perfect_lattice
 from lattice.energy import Evaluator
 from lattice.model import ParticleModel
 from lattice.state import BondState

@@ -1,26 +1,16 @@
-"""Studies: sweeps to pandas tables, bound comparisons, speed-versus-error reports, the CLI."""
+"""Studies: study files run into a resumable store, reports, and the ``vcpm`` command line.
 
-from . import polycrystal
-from .composites import (
-    dilute_study,
-    inclusion_property_study,
-    interface_study,
-    richardson,
-    run_composite_case,
-    validation_study,
-    validation_summary,
-)
-from . import strength
-from .report import register_report_section, write_report
-from .store import Store, StoreCorruptError, StoreError, StoreVersionError, load
+The package level holds what a user calls: load and run a study, load its store, write its
+report, and register a computation or a report section. The study families and helpers are
+reached by their modules (``studies.polycrystal``, ``studies.strength``, ``studies.composites``,
+``studies.sweeps``, ``studies.store.Store``, ...).
+"""
+
 from .computations import register_computation
+from .report import register_report_section, write_report
 from .runners import run_study
-from .spec import Study, StudyError, load_study
-from .sweeps import grid, sweep
+from .spec import Study, load_study
+from .store import load
 
-__all__ = [
-    "grid", "sweep", "polycrystal", "run_composite_case", "validation_study", "validation_summary",
-    "dilute_study", "interface_study", "inclusion_property_study", "richardson", "strength",
-    "run_study", "load", "load_study", "Study", "StudyError", "register_computation", "write_report",
-    "register_report_section", "Store", "StoreError", "StoreCorruptError", "StoreVersionError",
-]
+__all__ = ["load_study", "Study", "run_study", "load", "write_report", "register_computation",
+           "register_report_section"]

@@ -1,6 +1,6 @@
 """Cheap checks of the ``[scene]`` values of a study case: types and ranges, no geometry generated.
 
-A study checks every case before the first one runs (``studies.study.Study.cases``). The scene
+A study checks every case before the first one runs (``studies.spec.Study.cases``). The scene
 constructors of ``rve`` validate their arguments and then generate the geometry; for a laminate
 or a homogeneous block that is instant, so those scenes are built through
 ``studies.scenefile.read_scene_data`` (the very validation of a single scene file). Packing
@@ -17,7 +17,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from lattice import STRUCTURES
+from lattice.structures import STRUCTURES
 from rve._validation import as_box, as_dim, as_int, as_real, as_real_array
 from rve.packing import MAX_SPHERES, MAX_VOLUME_FRACTION
 from rve.polycrystal import MAX_GRAINS

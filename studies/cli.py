@@ -413,10 +413,11 @@ def _converge(args) -> int:
 
 
 def _info(args) -> int:
-    import lattice
+    import lattice.structures
 
     print(f"vcpm {vcpm_version()}")
-    print("lattices: " + ", ".join(f"{s} (default shells {lattice.structures.DEFAULT_SHELLS[s]})" for s in lattice.STRUCTURES))
+    structures = lattice.structures
+    print("lattices: " + ", ".join(f"{s} (default shells {structures.DEFAULT_SHELLS[s]})" for s in structures.STRUCTURES))
     print("conventions: Voigt 11,22,33,23,13,12 with engineering shear; SI units; Bunge ZXZ Euler angles (rad)")
     return 0
 

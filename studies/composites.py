@@ -42,9 +42,10 @@ from rve.composite import spheres
 from rve.errors import InputError
 
 from ._cases import case_from_mapping, check_positive_int
-from .convergence import richardson
+from solvers.convergence import richardson
 from .sweeps import grid, sweep
 from .units import display_frame
+import lattice.options
 
 __all__ = [
     "MATRIX",
@@ -59,7 +60,6 @@ __all__ = [
     "dilute_study",
     "interface_study",
     "inclusion_property_study",
-    "richardson",
 ]
 
 #: Table 4.5.1 of the dissertation.
@@ -309,7 +309,7 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
     return df
 
 
-def interface_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), interfaces=tuple(lattice.INTERFACE_RULES), cells=(16, 24), *,
+def interface_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), interfaces=tuple(lattice.options.INTERFACE_RULES), cells=(16, 24), *,
                     n=30, seed=0, structure="bcc", verbose=True, progress=False) -> pd.DataFrame:
     """Fig. 4.5.4: K and G against volume fraction for each interface rule, with HS bounds."""
     cases = grid(phi=phis, interface=interfaces, cells=cells, n=[n], seed=[seed], structure=[structure])

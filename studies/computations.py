@@ -244,12 +244,13 @@ def compute_s2(ctx: CaseContext, *, grid: int = 64, phase: int = 1, bins: int | 
     """Two-point correlation S2 of a phase on a ``grid``-voxel image; Percus-Yevick for equal spheres.
 
     Returns ``s2_r`` (bin mean distance, box units), ``s2`` and, for a monodisperse sphere
-    scene, ``s2_py`` (:func:`rve.percus_yevick_s2` at the same ``r`` and the image's fraction)
+    scene, ``s2_py`` (:func:`rve.correlation.percus_yevick_s2` at the same ``r`` and the image's fraction)
     and the RVE-size check of :func:`rve.rve_size_criterion` (``s2_max_dev_py``,
     ``s2_correlation_length``, ``rve_size_passed``).
     """
     import rve
     from rve.composite import Spheres
+    from rve.correlation import percus_yevick_s2
 
     scene = ctx.scene
     c = rve.two_point_correlation(scene, grid=grid, phase=phase, bins=bins)
@@ -258,7 +259,7 @@ def compute_s2(ctx: CaseContext, *, grid: int = 64, phase: int = 1, bins: int | 
     R = None
     if isinstance(scene, Spheres) and np.ptp(scene.radii) <= 1e-12 * scene.radii.max():
         R = float(scene.radii[0])
-        out["s2_py"] = rve.percus_yevick_s2(c.r[ok], R, c.phi)
+        out["s2_py"] = percus_yevick_s2(c.r[ok], R, c.phi)
     chk = rve.rve_size_criterion(c, radius=R)
     out.update({"s2_correlation_length": chk.correlation_length, "s2_max_dev_py": chk.max_theory_deviation,
                 "rve_size_passed": chk.passed, "s2_radius": R})

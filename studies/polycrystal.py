@@ -3,7 +3,7 @@
 Each study is a pure ``run_case(params) -> dict`` mapped over a grid with ``studies.sweeps.sweep``
 and returns a DataFrame (moduli in Pa, the unit in the name, errors in %); ``print_table`` prints
 it (moduli in GPa). Models are
-homogenized by CG with the ``solvers.GrainAMGPreconditioner`` (sparse direct factorization of
+homogenized by CG with the ``solvers.grain_preconditioner.GrainAMGPreconditioner`` (sparse direct factorization of
 off-lattice models fills in badly).
 
 * :func:`validation` -- random 3D polycrystals: ``K`` against the exact ``(C11 + 2 C12) / 3`` and
@@ -38,9 +38,10 @@ from lattice.options import GB_RULES
 from rve.errors import InputError
 
 from ._cases import case_from_mapping, check_choice, check_positive_int
-from .convergence import observed_order, richardson
+from solvers.convergence import observed_order, richardson
 from .sweeps import grid, sweep
 from .units import display_frame
+import lattice.build
 
 __all__ = ["CRYSTALS", "AL_2D", "PolycrystalCaseError", "ValidationCase", "GrainBoundary2DCase", "TextureCase",
            "SeamCase", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
@@ -189,7 +190,7 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
 
     The boundary zone of a polycrystal (and the seam of a rotated grain) is a layer of fixed
     thickness in lattice spacings, so its volume fraction and the error it causes fall as
-    ``1 / cells``; ``studies.convergence`` removes that term.
+    ``1 / cells``; ``solvers.convergence`` removes that term.
 
     Parameters
     ----------
@@ -249,7 +250,7 @@ def summarize_limits(df: pd.DataFrame) -> pd.DataFrame:
     """Richardson limits of a :func:`validation` table, per crystal and grain count.
 
     For each seed the limit of K and G comes from the two finest resolutions in ``df``
-    (``studies.convergence.richardson``); the table gives their mean and spread over seeds, the K
+    (``solvers.convergence.richardson``); the table gives their mean and spread over seeds, the K
     error against the exact value and the distance of the mean G limit outside the HS bounds.
     """
     c1, c2 = sorted(df["cells"].unique())[-2:] if df["cells"].nunique() >= 2 else (None, None)
@@ -330,7 +331,7 @@ def _run_seam(p) -> dict:
     scene = polycrystal(1, crystal, orientations=np.asarray(c.angles, float)[None])
     # the seam of one rotated lattice against its own image (lattice.discretize builds one grain on the
     # crystal's own lattice instead, which has none)
-    model = lattice.discretize_grains(scene, "bcc", c.cells, boundaries=ROTATED)
+    model = lattice.build.discretize_grains(scene, "bcc", c.cells, boundaries=ROTATED)
     h = _homogenize(model)
     C_rot = scene.phases[0].stiffness(3)
     return {"particles": model.n_particles, "irregular_fraction": model.info["irregular_fraction"],

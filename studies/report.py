@@ -17,7 +17,7 @@ Sections (each only where the store has the data):
   self-consistent and Mori-Tanaka estimates.
 * **Resolution** - each result against ``1 / cells`` with the first-order Richardson limit of the
   two finest resolutions and its error estimate ``|X_limit - X_finest|``
-  (:mod:`studies.convergence`), the observed order from three resolutions.
+  (:mod:`solvers.convergence`), the observed order from three resolutions.
 * **Speed against error** - per method and resolution the mean wall time against the estimated
   discretization error ``|X(cells) - X_limit| / |X_limit|`` (for C: ``max |C_ij - C_ij,limit| /
   max |C_inf|``), with the external reference points of the study file.
@@ -49,7 +49,7 @@ import pandas as pd
 
 from rve.errors import InputError
 
-from .convergence import observed_order, richardson
+from solvers.convergence import observed_order, richardson
 from .store import Store, StoreError
 from .units import display_frame, display_name, display_unit
 
@@ -357,7 +357,7 @@ def _section_resolution(ctx: ReportContext) -> Section | None:
     s.paragraphs.append(
         "With a discretization error of first order in the lattice spacing h = box / cells (a staircase interface), "
         "the two finest resolutions give the limit X_limit = X2 + (X2 - X1) h2 / (h1 - h2) and the error estimate "
-        "|X_limit - X2| of the finer run (<code>studies.convergence</code>). With three or more resolutions the "
+        "|X_limit - X2| of the finer run (<code>solvers.convergence</code>). With three or more resolutions the "
         "observed order p of X(h) = X_limit + c h<sup>p</sup> tests that assumption (1 = first order).")
     s.tables.append(("resolution", t, "Values per resolution, Richardson limit and error estimate per case group.",
                      list(t.columns)))

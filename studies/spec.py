@@ -105,6 +105,7 @@ from .scenefile import SECTIONS, _read, check_scene_data
 from .strengthfile import strength_from_dict
 from .store import STORE_FORMAT_VERSION
 from .units import si_name
+import lattice.structures
 
 __all__ = ["Study", "Axis", "Case", "LatticeOptions", "SolverOptions", "StudyError", "load_study",
            "case_key", "canonical_json"]
@@ -148,7 +149,9 @@ class LatticeOptions:
     max_memory: float | None = field(default=_default(lattice.discretize, "max_memory"), compare=False)
 
     def __post_init__(self) -> None:
-        from lattice import INTERFACE_RULES, STRUCTURES, GrainBoundaries
+        from lattice import GrainBoundaries
+        from lattice.options import INTERFACE_RULES
+        from lattice.structures import STRUCTURES
 
         if self.structure not in STRUCTURES:
             raise StudyError(f"[lattice] `structure` must be one of {', '.join(map(repr, STRUCTURES))}; "
@@ -161,7 +164,7 @@ class LatticeOptions:
             raise StudyError(f"[lattice] `cells` must be a positive integer; got {self.cells!r}.")
         if self.shells is not None:
             try:
-                lattice.get_structure(self.structure, self.shells)  # the lattice's own check (cached, cheap)
+                lattice.structures.get_structure(self.structure, self.shells)  # the lattice's own check (cached, cheap)
             except (TypeError, ValueError) as exc:
                 raise StudyError(f"[lattice] {exc}") from None
         if not isinstance(self.check_stability, bool):
@@ -208,7 +211,8 @@ class SolverOptions:
     boundary_correction: bool = _default(solvers.homogenize, "boundary_correction")
 
     def __post_init__(self) -> None:
-        from solvers import BOUNDARY_CONDITIONS, METHODS, PRECONDITIONERS
+        from solvers.constraints import BOUNDARY_CONDITIONS
+        from solvers.options import METHODS, PRECONDITIONERS
 
         for name, valid in (("bc", BOUNDARY_CONDITIONS), ("method", METHODS), ("preconditioner", PRECONDITIONERS)):
             if getattr(self, name) not in valid:

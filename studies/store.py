@@ -16,7 +16,7 @@ which is ignored and removed the next time the store is opened for writing, so n
 but the case that was running and nothing is duplicated.
 
 ``<key>`` is the case key (a hash of the case's canonical parameters, the code version and the
-solver options, see ``studies.study``); ``<digest>`` is the first 16 hex digits of the SHA-256 of
+solver options, see ``studies.spec``); ``<digest>`` is the first 16 hex digits of the SHA-256 of
 the file's bytes. Reading a case recomputes the digest; a file whose bytes do not match its name
 (a truncated copy, a flipped bit, an edit) raises :class:`StoreCorruptError` naming the file, and is
 never read silently.

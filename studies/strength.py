@@ -252,7 +252,7 @@ def demo(cells: int = 16, seed: int = 0) -> str:
     return head + "\n" + r.summary()
 
 
-# -- strength in study files (studies.study) and their reports (studies.report) -----------------
+# -- strength in study files (studies.spec) and their reports (studies.report) -----------------
 
 
 def compute_strength(ctx, *, max_events: int | None = None) -> dict:

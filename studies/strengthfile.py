@@ -69,7 +69,7 @@ from lattice.failure import (INTERFACE_RULES, MEASURES, CriticalForce, CriticalS
                              TensileStrength, Weibull)
 from rve.errors import InputError
 from solvers.fracture import FractureSettings
-from solvers.implicit import METHODS, PRECONDITIONERS
+from solvers.options import METHODS, PRECONDITIONERS
 from solvers.loading import LOADS, load_path, shear
 
 __all__ = ["StrengthSpec", "strength_from_dict", "StrengthFileError", "STRENGTH_KEYS", "LOAD_PATH_KEYS"]

@@ -55,7 +55,8 @@ def discretize_rotated(scene, *args, boundaries=None, **kw):
     ``lattice.discretize`` puts 3D cubic polycrystals on the global lattice and one grain on its
     crystal's own lattice, so a one-grain scene goes to ``discretize_grains`` directly (its seam).
     """
-    from lattice import GrainBoundaries, discretize, discretize_grains
+    from lattice import GrainBoundaries, discretize
+    from lattice.build import discretize_grains
     from lattice.options import as_grain_boundaries
 
     import dataclasses

@@ -164,3 +164,64 @@ def test_the_cycle_detector_finds_a_planted_function_level_circle(tmp_path):
                                                                                "planted.b": {"planted.a"}}))
     (pkg / "b.py").write_text("def g():\n    return 1\n")
     assert find_cycle(import_graph(["planted"], root=tmp_path)) is None
+
+
+# -- the public API: one home per name ---------------------------------------------------------
+
+def _exports():
+    """(package, name, object) of every name of the four packages' ``__all__``."""
+    import importlib
+
+    for pkg in LAYERS:
+        mod = importlib.import_module(pkg)
+        for name in mod.__all__:
+            yield pkg, name, getattr(mod, name)
+
+
+def test_no_object_is_exported_by_two_packages():
+    """Materials come from ``rve``, the Richardson limit from ``solvers``, ...: never from two packages."""
+    import inspect
+
+    seen = {}
+    for pkg, name, obj in _exports():
+        if not (inspect.isclass(obj) or inspect.isfunction(obj)):
+            continue
+        assert id(obj) not in seen, f"{pkg}.{name} is exported again as {seen[id(obj)]}"
+        seen[id(obj)] = f"{pkg}.{name}"
+
+
+def test_packages_export_no_error_classes():
+    """Errors live in ``rve.errors`` (the topic subclasses in their modules); warnings a user filters
+    stay at package level."""
+    for pkg, name, obj in _exports():
+        is_error = isinstance(obj, type) and issubclass(obj, Exception) and not issubclass(obj, Warning)
+        assert not is_error, f"{pkg}.{name} exports an error class: reach it by its module (rve.errors, ...)"
+
+
+def _module_all(tree) -> list[str]:
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "__all__" for t in node.targets):
+            return list(ast.literal_eval(node.value))
+    return []
+
+
+def test_a_module_all_lists_only_what_the_module_defines():
+    """A module's ``__all__`` names what it defines, or what it publishes from a private module of
+    its package (``studies.cli`` and the exit codes of ``studies._cli_common``); re-exports of
+    another public module would give a name two homes."""
+    for layer in LAYERS:
+        for path in (ROOT / layer).rglob("*.py"):
+            if path.name == "__init__.py":
+                continue
+            tree = ast.parse(path.read_text())
+            defined, private = set(), set()
+            for node in tree.body:
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+                    defined.add(node.name)
+                elif isinstance(node, (ast.Assign, ast.AnnAssign)):
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    defined.update(n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name))
+                elif isinstance(node, ast.ImportFrom) and node.level and (node.module or "").startswith("_"):
+                    private.update(a.asname or a.name for a in node.names)
+            foreign = [n for n in _module_all(tree) if n not in defined | private]
+            assert not foreign, f"{path.relative_to(ROOT)} re-exports {foreign} from a public module"

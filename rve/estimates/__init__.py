@@ -80,7 +80,7 @@ Examples
 from __future__ import annotations
 
 from ._bounds import hashin_shtrikman_isotropic, polycrystal_voigt_reuss_hill, voigt_reuss_hill
-from ._common import SelfConsistentError, isotropic_moduli_reuss, isotropic_moduli_voigt, stiffness_from_bulk_shear
+from ._common import SelfConsistentError, isotropic_moduli_reuss, stiffness_from_bulk_shear
 from ._inclusions import dilute_spheres, mori_tanaka_spheres, self_consistent_spheres
 from ._laminate import laminate_exact
 from ._polycrystal import hashin_shtrikman_cubic_polycrystal, self_consistent_cubic_polycrystal
@@ -88,7 +88,6 @@ from ._polycrystal import hashin_shtrikman_cubic_polycrystal, self_consistent_cu
 __all__ = [
     "SelfConsistentError",
     "stiffness_from_bulk_shear",
-    "isotropic_moduli_voigt",
     "isotropic_moduli_reuss",
     "voigt_reuss_hill",
     "polycrystal_voigt_reuss_hill",

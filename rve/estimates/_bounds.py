@@ -22,8 +22,8 @@ from ._common import (
     _check_dim,
     _hs_form,
     _shear_constraint,
+    _voigt_moduli,
     isotropic_moduli_reuss,
-    isotropic_moduli_voigt,
 )
 
 
@@ -37,7 +37,7 @@ def _vrh_from_stacks(Cs: np.ndarray, f: np.ndarray) -> dict:
         S = np.linalg.inv(Cs[present])
         C_reuss = np.linalg.inv(np.einsum("n,nij->ij", f[present], S))
         C_reuss = 0.5 * (C_reuss + C_reuss.T)
-    K_v, G_v = isotropic_moduli_voigt(C_voigt)
+    K_v, G_v = _voigt_moduli(C_voigt)
     K_r, G_r = isotropic_moduli_reuss(C_reuss)
     return {
         "C_voigt": C_voigt,
@@ -76,7 +76,7 @@ def voigt_reuss_hill(stiffnesses, fractions) -> dict:
     Notes
     -----
     ``C_voigt = sum f_r C_r`` (uniform strain), ``C_reuss = (sum f_r C_r^-1)^-1`` (uniform stress).
-    ``K_voigt, G_voigt`` are the Voigt projection (``isotropic_moduli_voigt``) of ``C_voigt`` and
+    ``K_voigt, G_voigt`` are the Voigt projection (``rve.tensors.bulk_shear_from_stiffness``) of ``C_voigt`` and
     ``K_reuss, G_reuss`` the Reuss projection of ``C_reuss``; both projections are linear (in C,
     respectively S), so they equal ``sum f_r K_V,r`` and ``(sum f_r / K_R,r)^-1``. Hill's value is
     the arithmetic mean. For any microstructure ``C_reuss <= C_eff <= C_voigt`` in the Loewner order.

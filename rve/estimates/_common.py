@@ -215,45 +215,8 @@ def stiffness_from_bulk_shear(K: float, G: float, dim: int = 3) -> np.ndarray:
     return C
 
 
-def isotropic_moduli_voigt(C) -> tuple[float, float]:
-    """Voigt isotropic projection (K_V, G_V) of one stiffness, validated.
-
-    The input is checked (finite, symmetric, positive definite or the zero matrix of a void) and
-    projected by ``rve.tensors.bulk_shear_from_stiffness``, the one implementation.
-
-    Parameters
-    ----------
-    C : (6, 6) or (3, 3) array_like
-        Voigt stiffness [Pa], symmetric positive definite, or the zero matrix (void).
-
-    Returns
-    -------
-    K_V, G_V : float
-        Bulk and shear modulus [Pa] (2D: area bulk modulus ``K2`` and in-plane shear ``G2``).
-
-    Notes
-    -----
-    The isotropic projection ``C_iso = 3K J + 2G K`` (3D, ``J = I(x)I / 3``, ``K = I - J``) of a
-    fourth-order tensor is its average over all rotations, ``K_V = C_iijj / 9``,
-    ``G_V = (C_ijij - C_iijj / 3) / 10``; in Voigt components
-
-        K_V = (C11 + C22 + C33 + 2 (C12 + C13 + C23)) / 9
-        G_V = (C11 + C22 + C33 - (C12 + C13 + C23) + 3 (C44 + C55 + C66)) / 15.
-
-    In 2D ``C_iso = 2 K2 J + 2 G2 K`` with ``J = I(x)I / 2`` (trace 1) and ``K = I - J`` (trace 2),
-    so ``K2 = C_iijj / 4`` and ``G2 = (C_ijij - C_iijj / 2) / 4`` with ``C_ijij = C11 + C22 + 2 C66``:
-
-        K2_V = (C11 + C22 + 2 C12) / 4
-        G2_V = (C11 + C22 - 2 C12 + 4 C66) / 8,
-
-    which return (K2, G2) for ``C11 = C22 = K2 + G2``, ``C12 = K2 - G2``, ``C66 = G2`` and equal
-    the average over in-plane rotations of any 2D stiffness.
-
-    Examples
-    --------
-    >>> isotropic_moduli_voigt(stiffness_from_bulk_shear(5.0, 2.0))
-    (5.0, 2.0)
-    """
+def _voigt_moduli(C) -> tuple[float, float]:
+    """``rve.tensors.bulk_shear_from_stiffness`` of a validated (and so exactly symmetric) stiffness."""
     return tensors.bulk_shear_from_stiffness(_as_stiffness(C, "C", allow_void=True))
 
 

@@ -137,7 +137,7 @@ def _check_settings(settings) -> None:
 def _check_thresholds(thresholds, model) -> np.ndarray:
     t = as_real_array(thresholds, "thresholds", finite=False)
     if t.shape != (model.n_bonds,):
-        raise InputError(f"`thresholds` must have shape ({model.n_bonds},) (one per bond, lattice.bond_thresholds); "
+        raise InputError(f"`thresholds` must have shape ({model.n_bonds},) (one per bond, lattice.failure.bond_thresholds); "
                          f"got shape {t.shape}.")
     if not np.all(np.isfinite(t) & (t > 0)):
         bad = ~(np.isfinite(t) & (t > 0))

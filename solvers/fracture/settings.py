@@ -51,7 +51,7 @@ class FractureSettings:
     ----------
     method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver for 2D models up to
         ``DIRECT_MAX_DOF`` DOFs and PCG otherwise (docs/design/solvers.md).
-    preconditioner : for CG: 'auto' (= 'grain-amg') or a name of ``solvers.PRECONDITIONERS``
+    preconditioner : for CG: 'auto' (= 'grain-amg') or a name of ``solvers.options.PRECONDITIONERS``
         (checked: a misspelt name is refused with the closest valid one; it is refused with
         ``method='direct'``, and at :func:`init` when 'auto' picks the direct solver). Grain AMG is
         about twice as fast per solve as FFT and damage does not erode it (docs/design/solvers.md).

@@ -9,11 +9,18 @@ import pytest
 
 import lattice
 import rve
-from lattice import GrainBoundaries, ModelTooLargeError, estimate_memory, get_structure
-from lattice.build import lattice_graph, lattice_plan
+from lattice import GrainBoundaries, estimate_memory
+from lattice.memory import ModelTooLargeError
+from lattice.structures import get_structure
+from lattice.one_lattice import lattice_plan
+from lattice.steps import lattice_graph
 from lattice.graph import remove_floating
 from lattice.interfaces import RULES
 from tests.conftest import METALS, PLY, two_phase_labels, discretize_rotated
+import lattice.model
+import lattice.one_lattice
+import lattice.options
+import lattice.report
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 
@@ -78,7 +85,7 @@ def test_interface_rule_is_checked_and_refused_where_it_does_not_apply():
         lattice.discretize(lam, "bcc", 4, interface="geometric")
     with pytest.raises(ValueError, match="does not apply to a homogeneous scene"):
         lattice.discretize(rve.homogeneous(MATS[0]), "bcc", 2, interface="harmonic")
-    assert tuple(RULES) == lattice.INTERFACE_RULES
+    assert tuple(RULES) == lattice.options.INTERFACE_RULES
 
 
 # -- the steps ---------------------------------------------------------------------------------------------
@@ -147,7 +154,7 @@ def test_interface_bonds_are_marked_and_get_the_rule():
     k0 = lattice.calibrate(MATS[0], "sc", spacing=m.spacing).k
     k1 = lattice.calibrate(MATS[1], "sc", spacing=m.spacing).k
     pi, pj = m.phase[m.bonds[:, 0]], m.phase[m.bonds[:, 1]]
-    iface = m.kind == lattice.BOND_INTERFACE
+    iface = m.kind == lattice.model.BOND_INTERFACE
     assert np.array_equal(iface, pi != pj) and iface.any()
     np.testing.assert_allclose(m.k[iface], 0.5 * (k0 + k1)[m.group[iface]], rtol=1e-13)
     np.testing.assert_allclose(m.k[~iface & (pi == 0)], k0[m.group[~iface & (pi == 0)]], rtol=1e-13)
@@ -178,12 +185,12 @@ def test_report_is_typed_read_only_and_json_safe():
         with pytest.raises(TypeError):
             m.info["particles"] = 0
     gb = poly.report
-    assert isinstance(comp.report, lattice.LatticeReport) and isinstance(gb, lattice.RotatedGrainsReport)
-    assert isinstance(comp.report, lattice.BuildReport) and isinstance(gb, lattice.BuildReport)
+    assert isinstance(comp.report, lattice.report.LatticeReport) and isinstance(gb, lattice.report.RotatedGrainsReport)
+    assert isinstance(comp.report, lattice.report.BuildReport) and isinstance(gb, lattice.report.BuildReport)
     assert comp.info["method"] == "lattice" and poly.info["method"] == "rotated grains"
-    assert gb.gb_bonds == int((poly.kind == lattice.BOND_GRAIN_BOUNDARY).sum()) == poly.info["gb_bonds"]
+    assert gb.gb_bonds == int((poly.kind == lattice.model.BOND_GRAIN_BOUNDARY).sum()) == poly.info["gb_bonds"]
     assert math.isclose(gb.gb_fraction, poly.info["gb_fraction"]) and gb.gb_mask.shape == (poly.n_particles,)
-    assert np.array_equal(poly.kind == lattice.BOND_GRAIN_BOUNDARY,
+    assert np.array_equal(poly.kind == lattice.model.BOND_GRAIN_BOUNDARY,
                           poly.phase[poly.bonds[:, 0]] != poly.phase[poly.bonds[:, 1]])
     assert comp.embedding is not None and poly.embedding is None and comp.on_lattice and not poly.on_lattice
 
@@ -199,9 +206,9 @@ def test_a_scene_stretched_onto_whole_cells_warns_at_the_call_with_the_amount_an
     """16 hex cells along x of a square box leave 9.24 cells along y; the model has 9, so the scene
     is squeezed by 2.57 % in y. The warning says so, points at this line, and offers cells and a box
     that fit."""
-    with pytest.warns(lattice.build.BoxStretchWarning) as record:
+    with pytest.warns(lattice.BoxStretchWarning) as record:
         m = lattice.discretize(_spheres_2d(), "hex", 16)
-    (w,) = [r for r in record if r.category is lattice.build.BoxStretchWarning]
+    (w,) = [r for r in record if r.category is lattice.BoxStretchWarning]
     assert w.filename == __file__
     msg = str(w.message)
     assert "2.57 % shorter along y (9.24 cells in the scene, 9 in the model)" in msg
@@ -213,14 +220,14 @@ def test_a_scene_stretched_onto_whole_cells_warns_at_the_call_with_the_amount_an
 @pytest.mark.parametrize("box, cells", [((1.0, 9 * math.sqrt(3) / 16), 16), (1.0, 26)])
 def test_a_box_of_whole_cells_or_a_fitting_cells_value_does_not_warn(box, cells):
     with warnings.catch_warnings():
-        warnings.simplefilter("error", lattice.build.BoxStretchWarning)
+        warnings.simplefilter("error", lattice.BoxStretchWarning)
         m = lattice.discretize(_spheres_2d(box), "hex", cells)
-    assert abs(m.info["box_scale"][1] - 1) <= lattice.build.MAX_BOX_STRETCH
+    assert abs(m.info["box_scale"][1] - 1) <= lattice.one_lattice.MAX_BOX_STRETCH
 
 
 def test_homogeneous_axes_are_not_stretched_geometry():
     """A homogeneous block or a laminate's in-plane axes have no geometry: no warning there."""
     with warnings.catch_warnings():
-        warnings.simplefilter("error", lattice.build.BoxStretchWarning)
+        warnings.simplefilter("error", lattice.BoxStretchWarning)
         lattice.discretize(rve.homogeneous(MATS[0], dim=2), "hex", 4)
         lattice.discretize(rve.laminate([(MATS[0], 0.5, 0.0), (MATS[1], 0.5, 0.0)], box=(1.0, 1.3, 1.0)), "bcc", 4)

@@ -19,6 +19,7 @@ from lattice.structures import MAX_SHELLS, STRUCTURES
 
 from .. import corruptions as bad
 from ..rve.test_constructor_properties import _expect_refusal
+import lattice.structures
 
 SETTINGS = settings(max_examples=300, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -36,7 +37,7 @@ OTHER = st.one_of(st.none(), st.just(object()), st.just(np.array([1, 2])), st.co
 
 def _corruptions(scene, base):
     """(argument, strategy of invalid values) for ``discretize(scene, **base)``."""
-    wrong_dim = [s for s in STRUCTURES if lattice.get_structure(s).dim != scene.dim]
+    wrong_dim = [s for s in STRUCTURES if lattice.structures.get_structure(s).dim != scene.dim]
     out = [
         ("structure", st.one_of(bad.choice(STRUCTURES), st.sampled_from(wrong_dim), OTHER.filter(lambda v: v is not None))),
         ("cells", st.one_of(bad.integer(lo=1), st.just(10**9), st.just(np.float64(2.0)), st.just(np.bool_(True)),
@@ -86,6 +87,6 @@ def test_every_base_call_is_valid(name):
     (dict(check_stability=0), TypeError, "`check_stability` must be True or False; got int 0"),
 ])
 def test_bools_strings_and_floats_are_not_taken_as_options(kwargs, error, match):
-    lattice.get_structure("bcc", 1), lattice.get_structure("bcc", 2)  # cached: True == 1 and 2.0 == 2 would hit them
+    lattice.structures.get_structure("bcc", 1), lattice.structures.get_structure("bcc", 2)  # cached: True == 1 and 2.0 == 2 would hit them
     with pytest.raises(error, match=match):
         lattice.discretize(rve.homogeneous(ISO), **{"structure": "bcc", "cells": 2, **kwargs})

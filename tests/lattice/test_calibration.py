@@ -4,9 +4,12 @@ import numpy as np
 import pytest
 
 import lattice
-from lattice import CalibrationError, calibrate, get_structure, stiffness_from_bonds
+from lattice import calibrate
+from lattice.calibration import CalibrationError, stiffness_from_bonds
+from lattice.structures import get_structure
 from lattice.calibration import bloch_eigenvalues
-from rve import Anisotropic, Cubic, Isotropic, MaterialError, tensors
+from rve import Anisotropic, Cubic, Isotropic, tensors
+from rve.materials import MaterialError
 from tests.conftest import METALS, PLY, POISSON, rel_err
 
 E = 70e9
@@ -182,7 +185,7 @@ def test_orthotropic_scheme_reduces_to_shell_scheme():
 
 def _bloch_vs_assembled(structure, mat, N, plane="strain"):
     from rve.scene import homogeneous
-    from solvers import assemble_stiffness
+    from solvers.operators import assemble_stiffness
 
     dim = 3 if structure in ("sc", "bcc", "fcc") else 2
     model = lattice.discretize(homogeneous(mat, dim=dim, plane=plane), structure, cells=N)

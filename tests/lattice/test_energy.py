@@ -6,7 +6,7 @@ import pytest
 import lattice
 from lattice import Evaluator
 from rve import Isotropic, scene
-from solvers import StiffnessOperator, assemble_stiffness
+from solvers.operators import StiffnessOperator, assemble_stiffness
 from tests.conftest import PLY, two_phase_labels
 from tests.reference import energy_naive
 

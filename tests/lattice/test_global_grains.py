@@ -23,6 +23,8 @@ from rve.materials import Cubic, Isotropic
 from rve.polycrystal import polycrystal
 from rve.tensors import rotate_stiffness
 from tests.conftest import METALS
+import lattice.model
+import rve.tensors
 
 GLOBAL = {"lattice": "global"}
 ROTATIONS = Rotation.random(12, random_state=7).as_matrix()
@@ -189,7 +191,7 @@ def test_cu_with_negative_springs_is_balanced_around_them_and_stays_stable():
 def test_boundary_bonds_are_the_bonds_between_grains():
     m = _build(polycrystal(8, METALS["Fe"], seed=2), 8)
     cross = m.phase[m.bonds[:, 0]] != m.phase[m.bonds[:, 1]]
-    assert np.array_equal(m.kind == lattice.BOND_GRAIN_BOUNDARY, cross)
+    assert np.array_equal(m.kind == lattice.model.BOND_GRAIN_BOUNDARY, cross)
     assert m.info["gb_method"] == "global lattice" and m.info["gb_bonds"] == int(cross.sum())
     assert m.on_lattice and m.n_particles == 2 * 8**3
 
@@ -260,7 +262,7 @@ def test_bicrystal_against_the_exact_laminate(name, case):
                                normal=2)
         h = solvers.homogenize(_build(p, cells), method="cg", rtol=1e-10)
         err.append(_rel(h.C_lattice, C_lam))
-        G_lam = solvers.isotropic_part(C_lam)[1]
+        G_lam = rve.tensors.bulk_shear_from_stiffness(C_lam)[1]
         dG.append((100 * (h.G / G_lam - 1), 100 * (h.info["G_lattice"] / G_lam - 1), 100 * _rel(h.C, C_lam)))
     print(f"{name} {case}: {100 * err[0]:.3f} / {100 * err[1]:.3f} %; 16 cells G {dG[1][0]:+.3f} / {dG[1][1]:+.3f} %, "
           f"corrected max {dG[1][2]:.3f} %")
@@ -318,12 +320,13 @@ def test_balanced_global_lattice_passes_the_hydrostatic_patch_test():
 def test_strength_thresholds_on_the_global_lattice_are_scalar_or_calibrated_per_grain():
     """Grain-boundary bonds are identifiable (alpha_GB applies); per-direction values would be assigned
     in the wrong frame: refused. A TensileStrength is calibrated per grain (tests/lattice/test_failure.py)."""
-    from lattice import CriticalStretch, FailureCriteria, TensileStrength, bond_thresholds
+    from lattice import CriticalStretch, FailureCriteria, TensileStrength
+    from lattice.failure import bond_thresholds
 
     p = polycrystal(6, METALS["Fe"], seed=0)
     m = _build(p, 8)
     t = bond_thresholds(m, FailureCriteria(CriticalStretch(1e-3), grain_boundary=CriticalStretch(4e-4)))
-    gb = m.kind == lattice.BOND_GRAIN_BOUNDARY
+    gb = m.kind == lattice.model.BOND_GRAIN_BOUNDARY
     assert np.all(t[gb] == 4e-4) and np.all(t[~gb] == 1e-3)
     t = bond_thresholds(m, FailureCriteria(TensileStrength(1e9)), materials=p)
     assert np.all(t > 0)
@@ -353,5 +356,5 @@ def test_fracture_runs_on_the_global_lattice_and_weak_boundaries_break_first():
     r = fracture.run(m, FailureCriteria(CriticalStretch(2e-3), grain_boundary=CriticalStretch(1e-3)),
                      loading.uniaxial_stress((1, 0, 0), 3), settings=fracture.FractureSettings(max_events=3))
     bonds = r.broken.bond.values
-    assert bonds.size >= 3 and np.all(m.kind[bonds] == lattice.BOND_GRAIN_BOUNDARY)
+    assert bonds.size >= 3 and np.all(m.kind[bonds] == lattice.model.BOND_GRAIN_BOUNDARY)
     assert r.curve.stress.max() > 0

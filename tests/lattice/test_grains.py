@@ -10,8 +10,9 @@ from scipy.spatial import cKDTree
 import lattice
 import rve
 import solvers
-from lattice import ModelTooLargeError
-from lattice import bond_cutoffs, discretize_grains
+from lattice.memory import ModelTooLargeError
+from lattice.grains import bond_cutoffs
+from lattice.build import discretize_grains
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from solvers.operators import assemble_stiffness
@@ -274,7 +275,7 @@ def test_auxiliary_matrix_assembly_equals_the_sparse_product(poly_model):
     ``fixed`` rows and columns are the ones dropped; the kernels' py_func give the same blocks."""
     from solvers import _kernels
     from solvers.grain_preconditioner import lumped_bond_diagonal
-    from solvers.operators import elongation_matrix
+    from lattice.energy import elongation_matrix
 
     _, m = poly_model
     B = elongation_matrix(m)

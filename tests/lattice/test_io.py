@@ -12,6 +12,8 @@ import lattice
 import rve
 import solvers
 from lattice.io import H5_FORMAT_VERSION, ModelFileError, load_h5, load_h5_arrays, load_h5_extra, save_h5
+import lattice.calibration
+import solvers.implicit
 
 MATRIX = rve.Isotropic(E=70e9, nu=0.3)
 SPHERE = rve.Isotropic(E=450e9, nu=0.17)
@@ -70,7 +72,7 @@ def test_round_trip_is_lossless_and_gives_the_same_C(build, tmp_path):
     _same(model, back)
     # the fields the old writer dropped are really there (one-lattice models carry the FFT reference)
     if model.on_lattice:
-        assert isinstance(back.embedding.reference, lattice.BondParameters)
+        assert isinstance(back.embedding.reference, lattice.calibration.BondParameters)
         assert back.embedding.rotation.shape == (model.dim,) * 2
     assert np.array_equal(back.w, model.w)
     assert type(back.report) is type(model.report) and dict(back.info).keys() == dict(model.info).keys()
@@ -102,7 +104,7 @@ def test_report_arrays_and_nested_dataclasses_are_stored_as_groups_and_datasets(
 def test_any_nested_vcpm_dataclass_str_arrays_and_none_round_trip(tmp_path):
     """The walk is generic: a SolveInfo (solvers) in place of the report, str arrays, None, tuples."""
     model = _composite_hex_2d()
-    extra = solvers.SolveInfo(True, 3, (1e-9, 2e-9), "cg", "jacobi", 0.1, 0.2)
+    extra = solvers.implicit.SolveInfo(True, 3, (1e-9, 2e-9), "cg", "jacobi", 0.1, 0.2)
     odd = dataclasses.replace(model, report=extra)
     save_h5(odd, tmp_path / "m.h5")
     _same(odd, load_h5(tmp_path / "m.h5"))

@@ -9,7 +9,7 @@ import pytest
 
 import lattice
 import rve
-from lattice import LatticeEmbedding
+from lattice.model import LatticeEmbedding
 
 ISO = rve.Isotropic(E=70e9, nu=0.3)
 MODEL = lattice.discretize(rve.voxels(np.array([[0, 1], [1, 0]]), [ISO, rve.Isotropic(E=450e9, nu=0.17)]),

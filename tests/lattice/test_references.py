@@ -13,8 +13,13 @@ import lattice.io
 import rve
 import solvers
 from lattice.references import BOUNDS_RTOL, HS_RTOL, BoundsWarning, ModelBounds
-from rve.estimates import isotropic_moduli_reuss, isotropic_moduli_voigt, laminate_exact, voigt_reuss_hill
+from rve.estimates import isotropic_moduli_reuss, laminate_exact, voigt_reuss_hill
+from rve.tensors import bulk_shear_from_stiffness
 from tests.conftest import METALS
+import lattice.model
+import lattice.state
+import rve.errors
+import rve.materials
 
 MATRIX = rve.Isotropic(70e9, 0.3)
 SPHERE = rve.Isotropic(450e9, 0.17)
@@ -53,13 +58,13 @@ def test_exact_laminates_lie_inside_the_voigt_reuss_bounds_the_check_uses(data):
     n = draw(st.integers(2, 4))
     try:
         plies = [(_random_phase(draw), draw(st.floats(0.05, 1.0)), draw(st.floats(0.0, 180.0))) for _ in range(n)]
-    except rve.MaterialError:
+    except rve.materials.MaterialError:
         return  # an inadmissible orthotropic ply (not positive definite)
     tot = sum(f for _, f, _ in plies)
     plies = [(m, f / tot, a) for m, f, a in plies]
     scene = rve.laminate(plies, normal=draw(st.sampled_from(["x", "y", "z"])))
     C = rve.bounds(scene)["C_exact"]
-    K, G = isotropic_moduli_voigt(C)
+    K, G = bulk_shear_from_stiffness(C)
     b = rve.bounds(scene)
     mb = ModelBounds(fractions=b["fractions"], K_voigt=b["K_voigt"], K_reuss=b["K_reuss"], G_voigt=b["G_voigt"],
                      G_reuss=b["G_reuss"], C_voigt=b["C_voigt"], C_reuss=b["C_reuss"])
@@ -130,7 +135,7 @@ def test_an_auxetic_matrix_trips_the_check_with_the_series_rule_and_not_with_the
 def test_a_deliberately_too_stiff_interface_trips_the_check():
     """A wrong interface rule (interface springs ten times too stiff) gives K above its HS upper bound."""
     m = lattice.discretize(_spheres(), "bcc", 8)
-    bad = dataclasses.replace(m, k=np.where(m.kind == lattice.BOND_INTERFACE, 10.0 * m.k, m.k))
+    bad = dataclasses.replace(m, k=np.where(m.kind == lattice.model.BOND_INTERFACE, 10.0 * m.k, m.k))
     with pytest.warns(BoundsWarning, match="HS upper"):
         h = solvers.homogenize(bad, only="KG")
     assert "above HS upper" in h.info["bounds_violation"]
@@ -151,8 +156,8 @@ def test_kubc_is_checked_against_voigt_reuss_only_and_damaged_models_not_at_all(
     h = _quiet_homogenize(m, bc="kubc", only="KG")  # an apparent stiffness: above the effective one, so no HS
     assert h.info["bounds_checked"] == "K,G" and h.info["bounds"].hs == ""
     assert _quiet_homogenize(m, only="KG").info["bounds"].hs.startswith("random spheres")
-    bad = dataclasses.replace(m, k=np.where(m.kind == lattice.BOND_INTERFACE, 10.0 * m.k, m.k))
-    bonds = lattice.BondState.intact_all(m).with_broken(np.arange(10))
+    bad = dataclasses.replace(m, k=np.where(m.kind == lattice.model.BOND_INTERFACE, 10.0 * m.k, m.k))
+    bonds = lattice.state.BondState.intact_all(m).with_broken(np.arange(10))
     with warnings.catch_warnings():
         warnings.simplefilter("error", BoundsWarning)
         hd = solvers.homogenize(bad, only="KG", bonds=bonds)  # the bounds are the intact microstructure's
@@ -234,7 +239,7 @@ def test_indefinite_stiffness_is_named_as_such():
     """nu = -0.99 matrix with the series rule: CG meets negative curvature; the message says the model
     is unstable and points at the interface rule (issue 18: it spoke of a loose fragment)."""
     m = lattice.discretize(_spheres(-0.99), "bcc", 8)
-    with pytest.raises(lattice.ConvergenceError, match="indefinite.*interface='particle'"):
+    with pytest.raises(rve.errors.ConvergenceError, match="indefinite.*interface='particle'"):
         solvers.homogenize(m, only="KG", preconditioner="none")
 
 
@@ -243,7 +248,7 @@ def test_indefinite_stiffness_is_named_as_such():
     ({"progress": 1}, TypeError, "`progress` must be True or False"),
     ({"strain": True}, ValueError, "`strain` must be a positive number"),
     ({"strain": float("nan")}, ValueError, "`strain` must be a positive number"),
-    ({"bonds": "none"}, TypeError, "`bonds` must be a lattice.BondState"),
+    ({"bonds": "none"}, TypeError, "`bonds` must be a lattice.state.BondState"),
     ({"rtol": "1e-6"}, ValueError, "`rtol` must be a finite number"),
     ({"maxiter": 1.5}, ValueError, "`maxiter` must be None or an integer"),
     ({"preconditioner": "ilu"}, ValueError, "`preconditioner` must be one of"),

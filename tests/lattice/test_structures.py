@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lattice import get_structure
+from lattice.structures import get_structure
 
 # (structure, shells) -> neighbours per shell, from the geometry of each lattice
 COORDINATION = {("sc", 2): [6, 12], ("bcc", 2): [8, 6], ("fcc", 2): [12, 6], ("square", 2): [4, 4],

@@ -17,6 +17,8 @@ from rve.composite import (
 )
 from rve.correlation import percus_yevick_s2, rve_size_criterion, two_point_correlation_bf
 from rve.packing import PackingError, find_overlaps
+import rve.correlation
+import rve.scene
 
 MATRIX = rve.material("composite_matrix")  # Table 4.5.1
 SPHERE = rve.material("composite_particle")
@@ -46,7 +48,7 @@ def scene30():
 @pytest.mark.parametrize("phi, n, poly", [(0.1, 30, None), (0.3, 50, None), (0.45, 40, 0.2), (0.55, 30, None)])
 def test_fraction_exact_no_overlaps_and_shapes(phi, n, poly):
     s = spheres(phi, n=n, matrix=MATRIX, inclusion=SPHERE, seed=2, polydispersity=poly, mc_sweeps=100)
-    assert isinstance(s, Spheres) and isinstance(s, rve.Scene)
+    assert isinstance(s, Spheres) and isinstance(s, rve.scene.Scene)
     assert s.centers.shape == (n, 3) and s.radii.shape == (n,) and s.box.shape == (3,)
     assert abs(s.volume_fraction - phi) <= 1e-9
     assert abs(s.phase_fractions()[1] - phi) <= 1e-9 and abs(s.phase_fractions().sum() - 1) <= 1e-12
@@ -123,9 +125,9 @@ def test_jammed_target_reports_fraction_reached():
 
 @pytest.mark.parametrize("structure", ["sc", "bcc", "fcc", "hex", "square"])
 def test_nearest_neighbour_distance_matches_lattice_structures(structure):
-    import lattice
+    from lattice.structures import get_structure
 
-    st = lattice.get_structure(structure)
+    st = get_structure(structure)
     cells = 12
     box = 0.3
     a = box / (cells * st.cell[0, 0])  # the spacing lattice.discretize uses
@@ -334,7 +336,7 @@ def test_s2_of_generic_scene_through_phase_at():
     c = two_point_correlation(lam, grid=(16, 8, 8), phase=1)
     img = np.zeros((16, 8, 8), dtype=int)
     img[8:] = 1  # voxel centres (i + 1/2)/16 >= 1/2 lie in the second ply
-    ref = rve.two_point_correlation_image(img, 1, voxel_size=(1 / 16, 1 / 8, 1 / 8))
+    ref = rve.correlation.two_point_correlation(img, 1, voxel_size=(1 / 16, 1 / 8, 1 / 8))
     np.testing.assert_allclose(c.S2, ref.S2, atol=1e-12)
     assert c.S2[0] == pytest.approx(0.5)
 

@@ -15,6 +15,7 @@ from rve import Cubic, Orthotropic, material
 from rve import estimates as est
 from rve.materials import MaterialError
 from rve.tensors import (
+    bulk_shear_from_stiffness,
     bulk_shear_from_young_poisson,
     isotropic_stiffness,
     isotropic_stiffness_2d,
@@ -57,7 +58,7 @@ def random_phases(rng, n, lo=1.0, hi=1000.0):
 def test_projections_of_isotropic_stiffness_return_its_moduli(dim):
     K, G = 80 * GPa, 30 * GPa
     C = est.stiffness_from_bulk_shear(K, G, dim=dim)
-    assert close(est.isotropic_moduli_voigt(C), (K, G))
+    assert close(bulk_shear_from_stiffness(C), (K, G))
     assert close(est.isotropic_moduli_reuss(C), (K, G))
 
 
@@ -68,7 +69,7 @@ def test_stiffness_from_bulk_shear_matches_tensors_conventions():
     # 2D area bulk modulus: K + G/3 in plane strain, E / (2 (1 - nu)) in plane stress
     for plane, K2 in (("strain", K + G / 3.0), ("stress", E / (2.0 * (1.0 - nu)))):
         C2 = isotropic_stiffness_2d(E, nu, plane)
-        assert close(est.isotropic_moduli_voigt(C2), (K2, G))
+        assert close(bulk_shear_from_stiffness(C2), (K2, G))
         assert close(est.stiffness_from_bulk_shear(K2, G, dim=2), C2, atol=1e-3)
 
 
@@ -84,7 +85,7 @@ def test_2d_projections_equal_exact_in_plane_rotation_average():
     K_v, G_v = (Cv[0, 0] + Cv[0, 1]) / 2, Cv[2, 2]
     K_r, G_r = 1.0 / (2.0 * (Sv[0, 0] + Sv[0, 1])), 1.0 / Sv[2, 2]
     assert close(Cv[0, 0] - Cv[0, 1], 2 * Cv[2, 2], rtol=1e-10)  # the average is isotropic
-    assert close(est.isotropic_moduli_voigt(C), (K_v, G_v), rtol=1e-10)
+    assert close(bulk_shear_from_stiffness(C), (K_v, G_v), rtol=1e-10)
     assert close(est.isotropic_moduli_reuss(C), (K_r, G_r), rtol=1e-10)
 
 
@@ -99,7 +100,7 @@ def test_3d_projections_match_random_orientation_average():
     G_v = np.mean(np.diag(Cv)[3:])
     K_r = 1.0 / (3 * np.mean([Sv[i, i] + 2 * Sv[i, (i + 1) % 3] for i in range(3)]))
     G_r = 1.0 / np.mean(np.diag(Sv)[3:])
-    assert close(est.isotropic_moduli_voigt(C), (K_v, G_v), rtol=0.03)
+    assert close(bulk_shear_from_stiffness(C), (K_v, G_v), rtol=0.03)
     assert close(est.isotropic_moduli_reuss(C), (K_r, G_r), rtol=0.03)
 
 
@@ -109,7 +110,7 @@ def test_projections_of_void_are_zero_and_reuss_below_voigt():
     for n in (3, 6):
         for _ in range(5):
             C = random_spd(rng, n)
-            Kv, Gv = est.isotropic_moduli_voigt(C)
+            Kv, Gv = bulk_shear_from_stiffness(C)
             Kr, Gr = est.isotropic_moduli_reuss(C)
             assert 0 < Kr <= Kv * (1 + 1e-12) and 0 < Gr <= Gv * (1 + 1e-12)
 
@@ -549,7 +550,7 @@ def test_bad_fractions_raise():
 
 def test_bad_shapes_raise():
     with pytest.raises(ValueError, match=r"must be a \(6, 6\) or \(3, 3\) Voigt matrix; got shape \(4, 4\)"):
-        est.isotropic_moduli_voigt(np.eye(4))
+        bulk_shear_from_stiffness(np.eye(4))
     with pytest.raises(ValueError, match="all \\(6, 6\\) or all \\(3, 3\\)"):
         est.voigt_reuss_hill([np.eye(6), np.eye(3)], [0.5, 0.5])
     with pytest.raises(ValueError, match=r"`rotations` must have shape \(n, 3, 3\)"):

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import rve
+import rve.materials
 
 ISO = rve.Isotropic(E=70e9, nu=0.3)
 W = rve.Cubic(C11=522.4e9, C12=204.4e9, C44=160.6e9)
@@ -80,13 +81,13 @@ def test_huge_counts_are_refused_before_any_allocation():
 
 
 def test_moduli_that_overflow_or_underflow_float64_are_refused():
-    with pytest.raises(rve.MaterialError, match="`E` must be at most 1e\\+30 Pa"):
+    with pytest.raises(rve.materials.MaterialError, match="`E` must be at most 1e\\+30 Pa"):
         rve.Isotropic(E=1e308, nu=0.3)  # its stiffness was inf
-    with pytest.raises(rve.MaterialError, match="`C11` must be at most"):
+    with pytest.raises(rve.materials.MaterialError, match="`C11` must be at most"):
         rve.Cubic(C11=10**400, C12=1.0, C44=1.0)  # was: OverflowError
-    with pytest.raises(rve.MaterialError, match="compliance"):
+    with pytest.raises(rve.materials.MaterialError, match="compliance"):
         rve.Isotropic(E=1e-320, nu=0.3)
-    with pytest.raises(rve.MaterialError, match="compliance is not finite"):
+    with pytest.raises(rve.materials.MaterialError, match="compliance is not finite"):
         rve.Orthotropic(E1=1e-320, E2=1e9, E3=1e9, nu12=0.3, nu13=0.3, nu23=0.3, G12=1e9, G13=1e9, G23=1e9)
     with pytest.raises(TypeError, match="`C` must be a real number or an array"):
         rve.Anisotropic(C=np.full((6, 6), "1e9"))  # numeric strings were converted

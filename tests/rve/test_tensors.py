@@ -5,6 +5,8 @@ crystal, rotated stiffnesses (the projection is a rotation invariant) and the pl
 plane-stress reductions of ``rve.tensors.plane_stiffness``.
 """
 
+import sys
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -87,12 +89,16 @@ def test_materials_use_the_one_projection():
     assert al.bulk_modulus == pytest.approx(al.K, rel=1e-13)
 
 
-def test_solver_names_are_the_rve_implementations():
-    assert solvers.isotropic_part is bulk_shear_from_stiffness
-    assert solvers.young_poisson is young_poisson_from_bulk_shear
-    from solvers.homogenize import isotropic_part, young_poisson
+def test_the_isotropic_projection_has_one_name():
+    """``rve.tensors.bulk_shear_from_stiffness``; the solvers and the estimates use it, under no other name."""
+    import rve.estimates
+    from solvers.homogenize import homogenize  # noqa: F401 (loads the module)
 
-    assert isotropic_part is bulk_shear_from_stiffness and young_poisson is young_poisson_from_bulk_shear
+    homogenize_module = sys.modules["solvers.homogenize"]
+    for ns in (rve.estimates, solvers, homogenize_module):
+        assert not {"isotropic_part", "young_poisson", "isotropic_moduli_voigt"} & set(dir(ns)), ns.__name__
+    assert homogenize_module.bulk_shear_from_stiffness is bulk_shear_from_stiffness
+    assert homogenize_module.young_poisson_from_bulk_shear is young_poisson_from_bulk_shear
 
 
 @pytest.mark.parametrize(

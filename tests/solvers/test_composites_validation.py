@@ -24,7 +24,8 @@ import rve
 import solvers
 from rve import Isotropic
 from rve.composite import spheres
-from studies.composites import richardson
+from solvers.convergence import richardson
+import lattice.options
 
 MATRIX = Isotropic(E=70e9, nu=0.3)
 SPHERE = Isotropic(E=450e9, nu=0.17)
@@ -86,10 +87,10 @@ def test_interface_rules_converge_to_one_limit_inside_hs_bounds():
     lim = {}
     spread = {}
     for cells in (12, 24):
-        vals = {r: run(0.3, 30, 0, cells, r)[0] for r in lattice.INTERFACE_RULES}
+        vals = {r: run(0.3, 30, 0, cells, r)[0] for r in lattice.options.INTERFACE_RULES}
         spread[cells] = max(v.K for v in vals.values()) - min(v.K for v in vals.values())
     assert spread[24] < 0.6 * spread[12]
-    for r in lattice.INTERFACE_RULES:
+    for r in lattice.options.INTERFACE_RULES:
         c, f = run(0.3, 30, 0, 12, r)[0], run(0.3, 30, 0, 24, r)[0]
         lim[r] = (richardson(c.K, f.K, 12, 24)[0], richardson(c.G, f.G, 12, 24)[0])
     Kl = np.array([v[0] for v in lim.values()])

@@ -9,10 +9,11 @@ import lattice
 import rve
 import solvers
 from lattice import Evaluator
-from solvers import assemble_stiffness
+from solvers.operators import assemble_stiffness
 from solvers.explicit import (continuum_time_step, particle_masses, relax, stable_time_step, stiffness_row_sums,
                               verlet)
 from tests.conftest import two_phase_labels
+import rve.errors
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 RHO = [2700.0, 3900.0]
@@ -61,7 +62,7 @@ def test_stable_time_step_is_below_the_exact_limit_and_the_limit_is_sharp():
         e = step.forces.energy(s.mechanical.u, s.mechanical.strain) + s.kinetic
         assert bool(e < 10 * e0) == (factor < 1), (factor, e / e0)
         if factor > 1:  # the growing run ends in an error that names the stable step, never in NaN
-            with pytest.raises(solvers.ConvergenceError, match=f"probably above the stable one.*{dt_safe:.6g}"):
+            with pytest.raises(rve.errors.ConvergenceError, match=f"probably above the stable one.*{dt_safe:.6g}"):
                 for _ in range(5000):
                     s = step(s)
     # eq. 4.3.3 (2 R / v_p, continuum) is of the same order as the exact lattice limit
@@ -137,7 +138,7 @@ def test_dynamic_relaxation_reaches_the_implicit_solution(method):
 
 def test_dynamic_relaxation_raises_when_it_does_not_converge():
     m = _composite()
-    with pytest.raises(solvers.ConvergenceError, match="did not converge in 20 steps"):
+    with pytest.raises(rve.errors.ConvergenceError, match="did not converge in 20 steps"):
         relax(m, _affine_load(m), max_steps=20)
 
 

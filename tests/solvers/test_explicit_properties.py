@@ -24,6 +24,7 @@ from lattice.energy import voigt_size
 from solvers import explicit as ex
 
 from .. import corruptions as bad
+import rve.errors
 
 SETTINGS = settings(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
@@ -237,5 +238,5 @@ def test_every_base_call_is_valid(model):
                        "relax": ("rtol", 1e-8), "relax-kinetic": ("dt", base["dt"])}.get(stage, ("dt", base["dt"]))
         try:
             _call(stage, name, value, base)
-        except solvers.ConvergenceError as exc:  # relax with max_steps=1 on a composite
+        except rve.errors.ConvergenceError as exc:  # relax with max_steps=1 on a composite
             assert stage.startswith("relax") and "did not converge in 1 steps" in str(exc)

@@ -14,9 +14,10 @@ import lattice
 import rve
 import solvers
 from lattice import Evaluator
-from solvers import assemble_stiffness
+from solvers.operators import assemble_stiffness
 from solvers import explicit as ex
 from tests.conftest import two_phase_labels
+import rve.errors
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 RHO = [2700.0, 3900.0]
@@ -226,7 +227,7 @@ def test_the_damped_stability_limit_is_sharp():
     assert step.forces.energy(s.mechanical.u, s.mechanical.strain) + s.kinetic < e0
     init, step = ex.verlet(m, w, 1.1 * dt_exact, damping=c, dt_limit=2 * dt_exact)
     s = init(u=u0)
-    with pytest.raises(solvers.ConvergenceError, match="blew up at step .* probably above the stable one"):
+    with pytest.raises(rve.errors.ConvergenceError, match="blew up at step .* probably above the stable one"):
         for _ in range(20_000):
             s = step(s)
 
@@ -243,7 +244,7 @@ def test_a_blow_up_raises_a_runtime_error_giving_the_stable_step_instead_of_nan(
         for _ in range(5000):
             s = step(s)
             assert np.all(np.isfinite(s.mechanical.u)) and np.all(np.isfinite(s.mechanical.v))
-    assert isinstance(err.value, solvers.ConvergenceError)
+    assert isinstance(err.value, rve.errors.ConvergenceError)
 
 
 # -- 2. convergence measured on the physical force scale -----------------------------------------------
@@ -340,7 +341,7 @@ def test_threads_are_set_during_each_call_and_restored(threads, inside):
         with pytest.raises(ValueError):
             step(s, strain=[np.nan] * 6)
         assert numba.get_num_threads() == 2
-        with pytest.raises(solvers.ConvergenceError):  # restored after a failed run too
+        with pytest.raises(rve.errors.ConvergenceError):  # restored after a failed run too
             ex.relax(_composite(), _strain(m), max_steps=3, threads=threads)
         assert numba.get_num_threads() == 2
     finally:

@@ -11,6 +11,7 @@ import solvers
 from rve.errors import InputError
 from rve.polycrystal import polycrystal
 from tests.conftest import METALS
+import rve.tensors
 
 GLOBAL = {"shells": 4, "boundaries": {"lattice": "global"}}
 
@@ -30,7 +31,7 @@ def test_the_limit_is_the_richardson_limit_of_the_two_runs():
     assert all(not np.allclose(r.C, r.C_lattice) for r in runs)
     C = runs[1].C_lattice + (runs[1].C_lattice - runs[0].C_lattice) * (1 / 8) / (1 / 6 - 1 / 8)
     assert np.allclose(x.C, C, rtol=0, atol=1e-9 * np.abs(C).max())
-    assert np.allclose([x.K, x.G], solvers.isotropic_part(C), rtol=1e-12)
+    assert np.allclose([x.K, x.G], rve.tensors.bulk_shear_from_stiffness(C), rtol=1e-12)
     assert x.G_err == pytest.approx(abs(x.G - runs[1].info["G_lattice"]), rel=1e-9)
     assert x.cells == (6, 8) and x.fine.G == pytest.approx(runs[1].G, rel=1e-12)
     assert x.cost_ratio > 1.0

@@ -23,6 +23,7 @@ from rve.errors import InputError
 from solvers import homogenize, loading
 from solvers import fracture
 from tests.conftest import METALS, PLY
+import lattice.structures
 
 ROOT = Path(__file__).resolve().parents[2]
 AL = rve.Isotropic(E=70e9, nu=0.3)
@@ -31,7 +32,7 @@ LATTICES = [("sc", 2), ("bcc", 2), ("fcc", 2), ("hex", 1), ("hex", 2), ("hex", 3
 
 
 def _homogeneous(structure, shells, mat=AL, cells=2):
-    dim = lattice.get_structure(structure, shells).dim
+    dim = lattice.structures.get_structure(structure, shells).dim
     scene = rve.homogeneous(mat, dim=dim, box=1e-3)
     return scene, lattice.discretize(scene, structure, cells=cells, shells=shells)
 
@@ -171,7 +172,7 @@ def test_cross_ply_laminate_converges_to_laminate_theory():
     e = np.zeros(6)
     e[I] = eI
     e[O] = np.linalg.solve(Cs[0][np.ix_(O, O)], sO - Cs[0][np.ix_(O, I)] @ eI)
-    st = lattice.get_structure("sc", 2)
+    st = lattice.structures.get_structure("sc", 2)
     nb = st.vectors[st.half] / np.linalg.norm(st.vectors[st.half], axis=1)[:, None]
     crit = FailureCriteria((TensileStrength(40e6, direction=(0, 0, 1)), TensileStrength(60e6, direction=(0, 0, 1))))
     alpha = bond_thresholds(lattice.discretize(rve.homogeneous(PLY), "sc", cells=2), FailureCriteria(

@@ -10,8 +10,10 @@ import lattice
 import rve
 import solvers
 from rve import Cubic, Isotropic, tensors
-from solvers import ConvergenceError, homogenize
+from solvers import homogenize
+from rve.errors import ConvergenceError
 from tests.conftest import METALS, PLY, POISSON, rel_err, two_phase_labels
+import lattice.memory
 
 MATRIX = Isotropic(E=70e9, nu=0.3)
 SPHERE = Isotropic(E=450e9, nu=0.17)
@@ -228,7 +230,7 @@ def test_bad_inputs():
         lattice.discretize(rve.voxels(lab, [mat, SPHERE]), "sc", cells=2)
     with pytest.raises(ValueError, match="add a material"):
         rve.voxels(lab, [mat])
-    with pytest.raises(lattice.ModelTooLargeError, match="GiB"):
+    with pytest.raises(lattice.memory.ModelTooLargeError, match="GiB"):
         lattice.discretize(rve.voxels(lab, [mat, SPHERE]), "bcc", cells=64, max_memory=1e6)
     model = lattice.discretize(rve.homogeneous(mat), "bcc")
     with pytest.raises(ValueError, match="`bc` must be one of"):

@@ -11,7 +11,10 @@ import rve
 import solvers
 from lattice import Evaluator
 from lattice.state import BondState
-from solvers import ConvergenceError, SolverInputError, assemble_stiffness, solve
+from solvers import solve
+from rve.errors import ConvergenceError
+from solvers.errors import SolverInputError
+from solvers.operators import assemble_stiffness
 from tests.conftest import two_phase_labels
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]

@@ -5,7 +5,7 @@ import signal
 import time
 from pathlib import Path
 
-from studies.study import register_computation
+from studies.computations import register_computation
 
 
 def count(ctx, *, log: str):

@@ -269,7 +269,7 @@ def test_demo_runs_all_three_scenes_and_a_strength_run(capsys):
 
 
 def test_converge_prints_limits_writes_csv_and_refuses_bad_input(tmp_path, capsys):
-    from studies.convergence import richardson
+    from solvers.convergence import richardson
 
     example = Path(__file__).resolve().parents[2] / "examples" / "polycrystal.toml"
     out = tmp_path / "conv.csv"

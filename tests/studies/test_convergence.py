@@ -1,10 +1,10 @@
-"""Richardson extrapolation (studies.convergence) and the polycrystal resolution study."""
+"""Richardson extrapolation (solvers.convergence) and the polycrystal resolution study."""
 
 import numpy as np
 import pytest
 
 import rve
-from studies.convergence import observed_order, richardson
+from solvers.convergence import observed_order, richardson
 from tests.conftest import METALS
 
 

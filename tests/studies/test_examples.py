@@ -48,7 +48,7 @@ def test_there_are_examples():
 @pytest.mark.parametrize("study", STUDIES, ids=[p.stem for p in STUDIES])
 def test_study_examples_load(study):
     """Every study file in examples/ resolves all its cases (scene, lattice, solver, computations)."""
-    from studies.study import load_study
+    from studies.spec import load_study
 
     s = load_study(study)
     assert len(s.cases()) >= 2

@@ -13,7 +13,7 @@ import studies
 from studies.cli_studies import main as cli_main
 from studies.report import scalar_columns
 from studies.units import display_frame
-from studies.study import run_study
+from studies.runners import run_study
 from tests.studies import study_helpers as H
 
 CHROMIUM = next((p for p in ("/usr/bin/chromium", shutil.which("chromium") or "", shutil.which("chromium-browser") or "")
@@ -90,7 +90,7 @@ def test_report_tables_equal_the_store(report):
         assert row.K_hs_lower_GPa == pytest.approx(g.K_hs_lower_GPa.mean(), rel=1e-14)
     r = pd.read_csv(out / "resolution.csv")
     one = df[(df.volume_fraction == 0.2) & (df.seed == 1)].sort_values("cells")
-    lim, err = studies.richardson(one.G_GPa.iloc[1], one.G_GPa.iloc[2], 6, 8)
+    lim, err = solvers.richardson(one.G_GPa.iloc[1], one.G_GPa.iloc[2], 6, 8)
     row = r[(r.volume_fraction == 0.2) & (r.seed == 1) & (r.quantity == "G_GPa")].iloc[0]
     assert row["cells=4"] == one.G_GPa.iloc[0] and row.limit == pytest.approx(lim, rel=1e-14)
     assert row.error_estimate == pytest.approx(err, rel=1e-12)
@@ -161,6 +161,7 @@ import os  # noqa: E402 - grouped with the tests that use them
 import sys  # noqa: E402
 
 import studies.report as R  # noqa: E402
+import solvers
 
 REPORT_MARKER = ".vcpm-report"  # spelled out: the tests define the file name users may rely on
 

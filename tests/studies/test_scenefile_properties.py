@@ -30,6 +30,7 @@ from studies.scenefile import lattice_keys, load_scene_file, scene_keys, solve_k
 
 from .. import corruptions as bad
 from .scenefiles import ISO_A, ISO_B, SCENE_TYPES, W, labels_file, valid_scene, write_scene
+import solvers.options
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 FORMATS = st.sampled_from(["toml", "json"])
@@ -167,7 +168,7 @@ def lattice_and_solve(draw, dim):
     disc = {"structure": draw(st.sampled_from(["sc", "bcc", "fcc"] if dim == 3 else ["hex", "square"])),
             "cells": draw(st.integers(1, 64))}
     solve = {"only": draw(st.sampled_from(["full", "KG"])), "rtol": draw(st.floats(1e-12, 1e-3)),
-             "method": draw(st.sampled_from(list(solvers.METHODS)))}
+             "method": draw(st.sampled_from(list(solvers.options.METHODS)))}
     return disc, solve
 
 

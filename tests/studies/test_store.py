@@ -16,7 +16,7 @@ from studies.store import (
     StoreVersionError,
     load,
 )
-from studies.study import run_study
+from studies.runners import run_study
 from tests.studies import study_helpers as H
 
 KEY = "0123456789abcdef0123"

@@ -26,7 +26,7 @@ import lattice
 import rve
 from lattice.failure import INTERFACE_RULES, CriticalForce, CriticalStretch, TensileStrength
 from solvers import fracture
-from solvers.implicit import METHODS, PRECONDITIONERS
+from solvers.options import METHODS, PRECONDITIONERS
 from solvers.loading import LOADS
 from studies.scenefile import read_scene_file
 from studies.strengthfile import STRENGTH_KEYS, StrengthFileError, strength_from_dict

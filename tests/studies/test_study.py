@@ -15,7 +15,8 @@ import pandas as pd
 import pytest
 
 import studies
-from studies.study import LatticeOptions, SolverOptions, StudyError, load_study, run_study
+from studies.spec import LatticeOptions, SolverOptions, StudyError, load_study
+from studies.runners import run_study
 from tests.studies import study_helpers as H
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -152,11 +153,11 @@ def test_study_case_equals_run_composite_case(tmp_path):
     """The registry's KG of a sphere scene is the same computation as run_composite_case."""
     df = run_study(H.tiny_study(phis=(0.2,), compute=("KG", "bounds", "estimates")), tmp_path / "s", progress=False)
     r = df.iloc[0]
-    ref = studies.run_composite_case({"phi": 0.2, "n": 8, "seed": 0, "cells": 4, "mc_sweeps": 50})
+    ref = studies.composites.run_composite_case({"phi": 0.2, "n": 8, "seed": 0, "cells": 4, "mc_sweeps": 50})
     for k in ("K_Pa", "G_Pa", "phi_discrete", "particles", "K_hs_lower_Pa", "G_mt_Pa", "K_sc_Pa"):
         assert r[k] == pytest.approx(ref[k], rel=1e-12, abs=0), k
     with pytest.raises(studies.composites.CompositeCaseError, match=r"unknown keys \['sead'\]; valid keys are"):
-        studies.run_composite_case({"phi": 0.2, "n": 8, "sead": 0, "cells": 4})
+        studies.composites.run_composite_case({"phi": 0.2, "n": 8, "sead": 0, "cells": 4})
 
 
 # -- the runner ------------------------------------------------------------------------------------
@@ -225,7 +226,7 @@ def test_sigkill_mid_case_then_rerun_equals_an_uninterrupted_run(tmp_path):
     sfile = tmp_path / "study.json"
     sfile.write_text(json.dumps(study))
     (marks / "hang").touch()
-    code = ("import sys; import tests.studies.study_helpers; from studies.study import run_study; "
+    code = ("import sys; import tests.studies.study_helpers; from studies.runners import run_study; "
             "run_study(sys.argv[1], sys.argv[2], progress=False)")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     proc = subprocess.Popen([sys.executable, "-c", code, str(sfile), str(tmp_path / "store")], cwd=ROOT, env=env)
@@ -251,6 +252,7 @@ def test_sigkill_mid_case_then_rerun_equals_an_uninterrupted_run(tmp_path):
 
 import hypothesis.strategies as hst  # noqa: E402 - grouped with the tests that use them
 from hypothesis import given, settings  # noqa: E402
+import studies.composites
 
 BAD_AXIS_VALUES = [  # (axis path or alias, good value, bad value, what the message says)
     ("scene.volume_fraction", 0.2, 2.0, "`volume_fraction` must be < 0.64"),
@@ -405,7 +407,7 @@ def test_an_unstorable_result_is_a_failed_case_and_the_sweep_goes_on(kind, text,
 
 
 def test_a_result_named_like_a_runner_column_is_a_failed_case(tmp_path):
-    from studies.study import register_computation
+    from studies.computations import register_computation
 
     register_computation("shadows_wall", lambda ctx: {"wall_s": 0.0}, replace=True)
     df = run_study(H.tiny_study(phis=(0.1,), compute=("shadows_wall",)), tmp_path / "store", progress=False)
@@ -437,7 +439,7 @@ def test_an_axis_named_like_a_result_keeps_its_values(tmp_path):
     """Issue 18 (left by the store fix): an axis on `materials.sphere.nu` was the column `nu`, which
     KG's computed Poisson's ratio then replaced. Such an axis is named by its path; a custom result
     that still changes an axis column fails its case."""
-    from studies.study import register_computation
+    from studies.computations import register_computation
 
     study = H.tiny_study(phis=(0.2,), compute=("KG",))
     study["axes"]["grid"] = {"materials.sphere.nu": [0.17, 0.25]}

@@ -4,7 +4,7 @@ import pandas as pd
 import pytest
 
 from studies.cli_studies import main as cli_main
-from studies.study import SchedulerError, run_study
+from studies.runners import SchedulerError, run_study
 from tests.studies import study_helpers as H
 
 VALUE_COLUMNS = ["volume_fraction", "seed", "cells", "K_Pa", "G_Pa", "E_Pa", "nu", "particles", "bonds",

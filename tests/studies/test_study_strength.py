@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import studies
-from studies.study import Study, StudyError, run_study
+from studies.spec import Study, StudyError
+from studies.runners import run_study
 
 TEMPLATE = {
     "compute": ["strength"],

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from studies.study import run_study
+from studies.runners import run_study
 from tests.studies import study_helpers as H
 
 ROOT = Path(__file__).resolve().parents[2]

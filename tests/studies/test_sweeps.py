@@ -1,9 +1,9 @@
-"""studies.sweep: the in-memory map of a pure run_case over a parameter grid."""
+"""studies.sweeps.sweep: the in-memory map of a pure run_case over a parameter grid."""
 
 import pandas as pd
 import pytest
 
-from studies import grid, sweep
+from studies.sweeps import grid, sweep
 
 
 def test_grid_is_the_cartesian_product_in_axis_order():
