@@ -14,8 +14,8 @@ import warnings
 import lattice
 import rve
 import solvers
-from rve import material
 import solvers.grain_preconditioner
+from rve import material
 
 W = material("W")
 
@@ -32,7 +32,8 @@ def main(argv=None) -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
             m = lattice.discretize(p, "bcc", args.cells, boundaries={"threshold": thr})
-        h = solvers.homogenize(m, method="cg", preconditioner=solvers.grain_preconditioner.GrainAMGPreconditioner(m), rtol=1e-8)
+        pc = solvers.grain_preconditioner.GrainAMGPreconditioner(m)
+        h = solvers.homogenize(m, method="cg", preconditioner=pc, rtol=1e-8)
         print(f"{thr:6.2f} {m.n_particles:9d} {m.info['gb_fraction']:7.3f} "
               f"{m.info['gb_balance']['one_sided_particles']:9d} {100 * (h.K / b['K_exact_cubic'] - 1):8.3f} "
               f"{100 * (h.G / b['G_hill'] - 1):8.3f}", flush=True)

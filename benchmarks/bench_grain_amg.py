@@ -25,10 +25,10 @@ import scipy.sparse as sp
 
 import lattice
 import solvers
+from lattice.energy import elongation_matrix
 from rve import material
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner, auxiliary_matrix, lumped_bond_diagonal
-from lattice.energy import elongation_matrix
 
 CU = material("Cu")
 

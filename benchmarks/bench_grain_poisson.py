@@ -13,9 +13,9 @@ import argparse
 import warnings
 
 import lattice
+import lattice.gb_balance
 import rve
 import solvers
-import lattice.gb_balance
 import solvers.grain_preconditioner
 
 
@@ -38,7 +38,8 @@ def main(argv=None) -> None:
                         warnings.simplefilter("ignore", UserWarning)
                         m = lattice.discretize(p, "bcc", cells, boundaries={"compensation": comp})
                     h = solvers.homogenize(m, only="KG", method="cg",
-                                           preconditioner=solvers.grain_preconditioner.GrainAMGPreconditioner(m), rtol=1e-8)
+                                           preconditioner=solvers.grain_preconditioner.GrainAMGPreconditioner(m),
+                                           rtol=1e-8)
                     cols += [f"{100 * (h.K / b['K_voigt'] - 1):12.2f}", f"{100 * (h.G / b['G_voigt'] - 1):12.2f}"]
                 except lattice.gb_balance.BalanceError:
                     cols += [f"{'BalanceError':>12}", f"{'':>12}"]

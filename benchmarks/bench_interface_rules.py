@@ -13,9 +13,9 @@ import argparse
 import numpy as np
 
 import lattice
+import lattice.options
 import rve
 import solvers
-import lattice.options
 
 PLY = rve.material("carbon_epoxy_ply")
 MATRIX = rve.material("composite_matrix")  # Table 4.5.1

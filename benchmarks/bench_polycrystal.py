@@ -23,8 +23,8 @@ import rve
 import solvers
 from rve import material
 from rve.polycrystal import polycrystal
-from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner
 from solvers.convergence import richardson
+from solvers.grain_preconditioner import SMOOTHERS, GrainAMGPreconditioner
 
 CU = material("Cu")
 

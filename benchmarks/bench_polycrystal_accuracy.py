@@ -50,10 +50,10 @@ import numpy as np
 import lattice
 import rve
 import solvers
-from rve.polycrystal import polycrystal
-from solvers.grain_preconditioner import GrainAMGPreconditioner
-from solvers.convergence import richardson
 import solvers.spectral
+from rve.polycrystal import polycrystal
+from solvers.convergence import richardson
+from solvers.grain_preconditioner import GrainAMGPreconditioner
 
 E1 = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
 E2 = np.array([-1.0, 1.0, 1.0, 0.0, 0.0, 0.0])

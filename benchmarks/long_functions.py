@@ -30,8 +30,9 @@ def function_lengths(package: str):
                 if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef)):
                     total = child.end_lineno - child.lineno + 1
                     body = child.body
-                    doc = body[0] if body and isinstance(body[0], ast.Expr) and isinstance(
-                        getattr(body[0], "value", None), ast.Constant) and isinstance(body[0].value.value, str) else None
+                    first = body[0] if body and isinstance(body[0], ast.Expr) else None
+                    value = getattr(first, "value", None)
+                    doc = first if isinstance(value, ast.Constant) and isinstance(value.value, str) else None
                     code = total - (doc.end_lineno - doc.lineno + 1 if doc else 0)
                     yield path.relative_to(ROOT), name, total, code
                 if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):

@@ -27,9 +27,8 @@ from pathlib import Path
 import numpy as np
 
 import lattice
-from lattice.options import INTERFACE_RULES
 import rve
-
+from lattice.options import INTERFACE_RULES
 
 ISO = rve.Isotropic(E=70e9, nu=0.3)
 STIFF = rve.Isotropic(E=450e9, nu=0.17)
@@ -114,9 +113,9 @@ def _builder(name):
     issue 19, so that ``save`` runs on both sides of a comparison)."""
     if name is None:
         return lattice.discretize
-    import lattice.build
+    from lattice import build
 
-    return getattr(lattice.build, name, None) or getattr(lattice, name)
+    return getattr(build, name, None) or getattr(lattice, name)
 
 
 def save(directory: Path) -> None:
@@ -147,7 +146,7 @@ def compare(a: Path, b: Path, allow_missing: set) -> int:
         with np.load(pa) as za, np.load(pb) as zb:
             ka, kb = set(za.files), set(zb.files)
             diff = [k for k in sorted(ka & kb) if not _same(za[k], zb[k])]
-            missing = sorted((ka ^ kb))
+            missing = sorted(ka ^ kb)
             bad_missing = [k for k in missing if k.split(".", 1)[-1].split(".")[0] not in allow_missing]
             status = "identical" if not diff and not bad_missing else "DIFFERS"
             print(f"{name}: {status} ({len(ka & kb)} common arrays)")

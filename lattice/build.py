@@ -42,12 +42,17 @@ from rve.scene import Homogeneous, Scene
 from .global_grains import build_global_grains
 from .grains import build_rotated_grains
 from .model import ParticleModel
-from .one_lattice import (MAX_BOX_STRETCH, MIN_SPHERE_CELLS, BoxStretchWarning, build_lattice, lattice_plan,
-                          perfect_lattice)
-from .options import (INTERFACE_RULES, GrainBoundaries, as_grain_boundaries, check_flag, check_interface_rule,
-                      resolve_grain_lattice)
+from .one_lattice import (
+    build_lattice,
+)
+from .options import (
+    GrainBoundaries,
+    as_grain_boundaries,
+    check_flag,
+    check_interface_rule,
+    resolve_grain_lattice,
+)
 from .references import model_bounds
-from .steps import lattice_graph
 
 __all__ = ["discretize", "discretize_grains", "discretize_global_grains", "BUILDERS", "builder_for"]
 
@@ -180,8 +185,9 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     ParticleModel
         Off-lattice model (no ``embedding``); ``phase`` is the grain of each particle, ``kind``
         marks grain-boundary bonds; ``report`` (a ``RotatedGrainsReport``; a ``GlobalGrainsReport``
-        on the global lattice) holds the diagnostics (``gb_mask``, ``irregular_mask``, ``overlap_pairs``, ``removed_overlaps``, ``gap_sites_added``,
-        ``empty_grains``, ``grain_size_spacings``, the balance's Newton record ...).
+        on the global lattice) holds the diagnostics (``gb_mask``, ``irregular_mask``,
+        ``overlap_pairs``, ``removed_overlaps``, ``gap_sites_added``, ``empty_grains``,
+        ``grain_size_spacings``, the balance's Newton record ...).
 
     Raises
     ------

@@ -26,38 +26,37 @@ parameters together: per shell, per direction, ...), solves it for the target an
 result only when it reproduces the target exactly and the lattice is stable: the Bloch-wave
 (dynamical) matrix ``D(q)`` must be positive semi-definite over the whole Brillouin zone.
 
-Per-direction springs (``calibrate_directions``): write ``C = S + N`` with ``S`` the fully
-symmetric part of the tensor (15 components) and ``N`` the rest (6). Springs give ``sum_b k_b l_b^2 n_b^(x)4 / V_p``, which is fully
-symmetric; a volumetric weight ``t`` on a whole cubic shell gives ``c t delta (x) delta`` (the shell's
-``sum l_b n_b n_b`` is isotropic), whose non-symmetric part is ``c t (delta(x)delta - J)`` with
-``J = sym(delta (x) delta)``. So ``C`` is representable iff ``N`` is isotropic, i.e. ``N`` is
-``(C12 - C44)``-like: true for every rotation of a cubic or isotropic crystal (for cubic
+Per-direction springs (``calibrate_directions``): write ``C = S + N`` with ``S`` the fully symmetric
+part of the tensor (15 components) and ``N`` the rest (6). Springs give
+``sum_b k_b l_b^2 n_b^(x)4 / V_p``, which is fully symmetric; a volumetric weight ``t`` on a whole
+cubic shell gives ``c t delta (x) delta`` (the shell's ``sum l_b n_b n_b`` is isotropic), whose
+non-symmetric part is ``c t (delta(x)delta - J)`` with ``J = sym(delta (x) delta)``. So ``C`` is
+representable iff ``N`` is isotropic, i.e. ``N`` is ``(C12 - C44)``-like: true for every rotation of
+a cubic or isotropic crystal (for cubic
 ``C = C12 dd + C44 (d_ik d_jl + d_il d_jk) + (C11 - C12 - 2 C44) sum_i e_i^(x)4`` and only the first
 two terms carry a non-symmetric part, both isotropic), and ``t`` is then the same for every
-rotation. ``S`` needs bond directions whose ``n^(x)4`` span all 15 dimensions: under the cubic
-group the fully symmetric tensors hold an irreducible part ``T1`` (in the l = 4 harmonics) that
-the <100>, <110> and <111> directions cannot produce; the bcc <311> shell (4th) and the fcc <211>
-shell (3rd) can (``DIRECTION_SHELLS``). The fit then has a 10- (bcc) or 6-dimensional (fcc)
-null space; of the exact fits it takes the one closest to shell-uniform springs of the
-orientation average of ``C`` (rotation covariant: a rotation by a symmetry of the lattice
-permutes the springs), with every spring non-negative when some exact fit allows it (a
-linear programme decides), otherwise with the smallest possible negative spring and a
-Bloch-wave stability check.
+rotation. ``S`` needs bond directions whose ``n^(x)4`` span all 15 dimensions: under the cubic group
+the fully symmetric tensors hold an irreducible part ``T1`` (in the l = 4 harmonics) that the <100>,
+<110> and <111> directions cannot produce; the bcc <311> shell (4th) and the fcc <211> shell (3rd)
+can (``DIRECTION_SHELLS``). The fit then has a 10- (bcc) or 6-dimensional (fcc) null space; of the
+exact fits it takes the one closest to shell-uniform springs of the orientation average of ``C``
+(rotation covariant: a rotation by a symmetry of the lattice permutes the springs), with every
+spring non-negative when some exact fit allows it (a linear programme decides), otherwise with the
+smallest possible negative spring and a Bloch-wave stability check.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import warnings
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
 from rve._validation import as_int, as_real, as_real_array
+from rve.errors import InputError
 from rve.materials import Isotropic, Material, as_material
 from rve.tensors import bulk_shear_from_stiffness
-from rve.errors import InputError
 
 from .options import check_flag
 from .structures import DIRECTION_SHELLS, MAX_SHELLS, STRUCTURES, Structure, get_structure
@@ -143,7 +142,7 @@ class BondParameters:
         """Affine-strain stiffness of the perfect lattice, Voigt, lattice frame [Pa]."""
         return stiffness_from_bonds(self.structure, self.k, self.tau, self.spacing, self.thickness)
 
-    def scaled(self, factor: float) -> "BondParameters":
+    def scaled(self, factor: float) -> BondParameters:
         """Parameters of a material ``factor`` times stiffer."""
         return BondParameters(self.structure, self.k * factor, self.tau * factor, self.spacing,
                               self.thickness, self.scheme,
@@ -196,7 +195,8 @@ def stiffness_from_bonds(structure: Structure, k, tau, spacing: float = 1.0, thi
 def _group_values(structure, k, tau) -> tuple[np.ndarray, np.ndarray]:
     """``k`` and ``tau`` as finite float arrays of one value per direction group of ``structure``."""
     if not isinstance(structure, Structure):
-        raise TypeError(f"`structure` must be a lattice.structures.Structure (lattice.structures.get_structure); got {type(structure).__name__}.")
+        raise TypeError("`structure` must be a lattice.structures.Structure (lattice.structures.get_structure); got "
+                        f"{type(structure).__name__}.")
     out = []
     for name, v in (("k", k), ("tau", tau)):
         a = as_real_array(v, name)
@@ -409,7 +409,8 @@ def calibrate(material, structure: str = "bcc", *, shells: int | None = None, sp
         and lattices of the same dimension that do calibrate it.
     TypeError, ValueError (InputError)
         A bool, string, non-finite number or a length outside ``LENGTH_RANGE`` for ``spacing``
-        or ``thickness``, ``check_stability`` not a bool, an unknown ``plane``, a ``material`` that is neither a Material nor a valid Voigt array.
+        or ``thickness``, ``check_stability`` not a bool, an unknown ``plane``, a ``material``
+        that is neither a Material nor a valid Voigt array.
 
     Notes
     -----
@@ -454,7 +455,8 @@ def _first_exact_scheme(material, plane, st, target, spacing, thickness) -> tupl
             return k, tau, scheme
         if resid < 1e-9:
             exact_not_unique.append(scheme)
-        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit {resid:.2e}" + ("" if unique else ", not unique"))
+        tried.append(f"{scheme} ({_SCHEME_TEXT[scheme]}): relative misfit "
+                     f"{resid:.2e}" + ("" if unique else ", not unique"))
     raise CalibrationError(_not_calibrated(material, plane, st, target, tried, exact_not_unique))
 
 
@@ -490,7 +492,8 @@ def _not_calibrated(material, plane, st: Structure, target, tried: list[str], ex
     alternatives = _alternatives(material, plane, st)
     if exact_not_unique:
         M = _tie_matrix(st, exact_not_unique[0])
-        msg = (f"The {st.name} lattice with {st.n_shells} shell(s) reproduces {_describe(material)} exactly, but not uniquely: "
+        msg = (f"The {st.name} lattice with {st.n_shells} shell(s) reproduces {_describe(material)} exactly, but not "
+               "uniquely: "
                f"its {exact_not_unique[0]!r} scheme ({_SCHEME_TEXT[exact_not_unique[0]]}) has {M.shape[1]} free "
                "parameters and the stiffness fixes fewer, so the springs are undetermined. Calibrate with fewer "
                "shells." + _use(alternatives))

@@ -100,7 +100,7 @@ class Evaluator:
         self.G = max(int(model.n_vcells), 1)
         self._buf = None
 
-    def with_bonds(self, bonds: BondState | None) -> "Evaluator":
+    def with_bonds(self, bonds: BondState | None) -> Evaluator:
         """An evaluator of the same model with another bond state, sharing the incidence lists and ``A``.
 
         Equal to ``Evaluator(model, bonds)`` (tested) without redoing the setup: drivers that break

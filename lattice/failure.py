@@ -109,7 +109,8 @@ def _positive_values(name: str, value) -> float | tuple:
         raise TypeError(f"`{name}` must be a number or a sequence of numbers; got {type(value).__name__} {value!r}.")
     arr = as_real_array(value, name, finite=False)  # refuses bools, strings and ragged nesting, naming `name`
     if arr.ndim != 1 or arr.size == 0:
-        raise InputError(f"`{name}` must be a number or a 1-D sequence (one value per direction group); got shape {arr.shape}.")
+        raise InputError(f"`{name}` must be a number or a 1-D sequence (one value per direction group); got shape "
+                         f"{arr.shape}.")
     if not (np.all(np.isfinite(arr)) and np.all(arr > 0)):
         raise InputError(f"every entry of `{name}` must be positive and finite; got {arr.tolist()}.")
     return tuple(float(x) for x in arr)
@@ -273,7 +274,8 @@ def _check_criterion(name: str, c, allow_none: bool = False):
     if c is None and allow_none:
         return None
     if not isinstance(c, _CRITERIA):
-        raise TypeError(f"`{name}` must be a CriticalStretch, CriticalForce or TensileStrength; got {type(c).__name__}.")
+        raise TypeError(f"`{name}` must be a CriticalStretch, CriticalForce or TensileStrength; got "
+                        f"{type(c).__name__}.")
     return c
 
 
@@ -334,7 +336,8 @@ class FailureCriteria:
             raise TypeError(f"`disorder` must be None or a Weibull; got {type(self.disorder).__name__}.")
         measures = {c.measure for c in self._criteria()}
         if len(measures) > 1:
-            raise InputError(f"all criteria must use one measure (all 'stretch' or all 'force'); got {sorted(measures)}.")
+            raise InputError("all criteria must use one measure (all 'stretch' or all 'force'); got "
+                             f"{sorted(measures)}.")
 
     def _criteria(self):
         out = list(self.phases) if isinstance(self.phases, tuple) else [self.phases]
@@ -359,8 +362,10 @@ def check_fracture_lattice(k: np.ndarray, what: str = "the model") -> None:
     k = np.asarray(k, float)
     if k.size and np.any(k < 0):
         raise InputError(
-            f"{what} has negative spring parameters (min k = {k.min():.4g} N/m on {int(np.count_nonzero(k < 0))} bonds), "
-            "so bond-breaking criteria are meaningless (a compressed negative spring stores less energy than an intact one). "
+            f"{what} has negative spring parameters (min k = {k.min():.4g} N/m on {int(np.count_nonzero(k < 0))} "
+            "bonds), "
+            "so bond-breaking criteria are meaningless (a compressed negative spring stores less energy than an "
+            "intact one). "
             "Use a lattice with positive springs for this material (e.g. 'bcc' instead of 'fcc' for cubic crystals "
             "with C11 < C12 + C44), or a material the lattice represents with positive springs."
         )
@@ -369,7 +374,8 @@ def check_fracture_lattice(k: np.ndarray, what: str = "the model") -> None:
 def _c(n: np.ndarray) -> np.ndarray:
     """Rows with n.eps.n = c . e_voigt (engineering shear)."""
     if n.shape[1] == 3:
-        return np.stack([n[:, 0] ** 2, n[:, 1] ** 2, n[:, 2] ** 2, n[:, 1] * n[:, 2], n[:, 0] * n[:, 2], n[:, 0] * n[:, 1]], 1)
+        return np.stack([n[:, 0] ** 2, n[:, 1] ** 2, n[:, 2] ** 2,
+                         n[:, 1] * n[:, 2], n[:, 0] * n[:, 2], n[:, 0] * n[:, 1]], 1)
     return np.stack([n[:, 0] ** 2, n[:, 1] ** 2, n[:, 0] * n[:, 1]], 1)
 
 
@@ -487,8 +493,8 @@ _STOP_RATIO = 0.01
 def _perfect_curve(params, n: np.ndarray, values: np.ndarray, measure: str) -> tuple[float, float]:
     """(first-break, peak) uniaxial stress along ``n`` of the perfect lattice of ``params`` with the
     per-group thresholds ``values``: the events of ``solvers.fracture`` on affine states."""
-    from .one_lattice import perfect_lattice  # the model of the perfect lattice (build imports this module's users)
     from .energy import Evaluator, voigt_size
+    from .one_lattice import perfect_lattice  # the model of the perfect lattice (build imports this module's users)
     from .state import BondState
 
     st = params.structure
@@ -708,7 +714,6 @@ def bond_thresholds(model: ParticleModel, criteria: FailureCriteria, materials=N
         raise TypeError(f"`criteria` must be a FailureCriteria; got {type(criteria).__name__}.")
     check_fracture_lattice(model.k, f"the {model.structure} model")
     _check_global_lattice(model, criteria)
-    st = get_structure(model.structure, model.shells)
     table = _group_table(model, criteria, materials)
     pi, pj = model.phase[model.bonds[:, 0]], model.phase[model.bonds[:, 1]]
     ti = table[pi, model.end_groups[:, 0]]

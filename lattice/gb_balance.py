@@ -247,7 +247,7 @@ class _Solver:
         for r, guess in zip(rhs, x0 or [None] * len(rhs)):
             count = [0]
 
-            def cb(_):
+            def cb(_, count=count):
                 count[0] += 1
 
             x, _ = spla.cg(J, r.ravel(), x0=None if guess is None else guess.ravel(), M=M, rtol=rtol,

@@ -57,15 +57,23 @@ from rve.errors import InputError
 from rve.tensors import rotate_stiffness
 
 from .calibration import BondParameters, _target_for, calibrate_directions
-from .structures import DIRECTION_SHELLS
 from .gb_balance import hydrostatic_balance, is_hydrostatically_isotropic
 from .graph import assemble, remove_floating
 from .memory import check_memory, estimate_memory
 from .model import BOND_BULK, BOND_GRAIN_BOUNDARY, BoundaryLines, LatticeEmbedding, ParticleModel
 from .options import GrainBoundaries, check_dimension, resolve_cells
 from .report import GlobalGrainsReport
-from .steps import (PhaseParameters, boundary_particles, bulk_parameters, check_grains, check_relaxation, grain_sizes,
-                    lattice_graph, report_counts)
+from .steps import (
+    PhaseParameters,
+    boundary_particles,
+    bulk_parameters,
+    check_grains,
+    check_relaxation,
+    grain_sizes,
+    lattice_graph,
+    report_counts,
+)
+from .structures import DIRECTION_SHELLS
 
 __all__ = ["build_global_grains", "grain_direction_springs", "BOUNDARY_SAMPLES"]
 

@@ -30,7 +30,8 @@ from scipy.spatial import cKDTree
 
 from rve.errors import InputError
 from rve.estimates import isotropic_moduli_reuss
-from rve.periodic import min_image as _min_image, wrap as _wrap
+from rve.periodic import min_image as _min_image
+from rve.periodic import wrap as _wrap
 from rve.tensors import bulk_shear_from_stiffness, young_poisson_from_bulk_shear
 
 from .calibration import calibrate
@@ -123,7 +124,8 @@ def _fill_grains(scene, st, a, reserve_depth: float = 0.0):
             c = cells[start:start + (1 << 18)]
             yy = ((c[:, None, :] + st.basis[None, :, :]) * edge * a).reshape(-1, d)
             delta = yy @ R.T - seeds[g]
-            inside = np.all((delta >= lo[g]) & (delta < hi[g]) & (delta >= -half + shift) & (delta < half + shift), axis=1)
+            inside = np.all((delta >= lo[g]) & (delta < hi[g]) & (delta >= -half + shift) & (delta < half + shift),
+                            axis=1)
             delta = delta[inside]
             n_candidates += delta.shape[0]
             x = _wrap(seeds[g] + delta, box)
@@ -318,7 +320,8 @@ AFFINE_GAP = 1e-3
 #: +8.1 % against +0.04 %; ``benchmarks/bench_grain_poisson.py``, BENCHMARKS.md).
 AFFINE_MAX_POISSON = 0.35
 #: In 3D a gap site is added only where no particle is closer than this many neighbour distances
-#: (the 2D rule, the overlap threshold 0.6, adds poorly bonded sites there; measured in ``docs/design/grain_boundaries.md`` item 2).
+#: (the 2D rule, the overlap threshold 0.6, adds poorly bonded sites there; measured in
+#: ``docs/design/grain_boundaries.md`` item 2).
 FILL_MIN_DISTANCE_3D = 0.8
 
 
@@ -419,7 +422,8 @@ def _grain_sites(scene, st, a, thr, fill_gaps):
         removed = n_filled - X.shape[0]
     n_gap = 0
     if fill:
-        X, grain, n_gap = _fill_gaps(X, grain, reserve, box, thr if d == 2 else FILL_MIN_DISTANCE_3D * st.nn_distance * a)
+        min_distance = thr if d == 2 else FILL_MIN_DISTANCE_3D * st.nn_distance * a
+        X, grain, n_gap = _fill_gaps(X, grain, reserve, box, min_distance)
     return X, grain, {"candidates": int(n_candidates), "filled": int(n_filled), "overlap_pairs": int(n_overlap),
                       "removed": int(removed), "gap_sites_added": int(n_gap)}
 

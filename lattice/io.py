@@ -40,8 +40,8 @@ from .options import check_flag
 from .report import BuildReport
 from .structures import get_structure
 
-__all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "load_h5_arrays", "ModelFileError", "vcpm_version",
-           "H5_FORMAT", "H5_FORMAT_VERSION"]
+__all__ = ["to_pyvista", "save_vtk", "save_h5", "load_h5", "load_h5_extra", "load_h5_arrays", "ModelFileError",
+           "vcpm_version", "H5_FORMAT", "H5_FORMAT_VERSION"]
 
 #: Value of the root attribute ``vcpm_format`` of files written by ``save_h5``.
 H5_FORMAT = "vcpm.ParticleModel"
@@ -73,7 +73,8 @@ def to_pyvista(model: ParticleModel, point_data: dict | None = None, bonds: bool
         raise TypeError(f"`model` must be a lattice.model.ParticleModel; got {type(model).__name__}.")
     check_flag(bonds, "bonds")
     if point_data is not None and not isinstance(point_data, Mapping):
-        raise TypeError(f"`point_data` must be a dict of name -> (n,) or (n, d) array; got {type(point_data).__name__}.")
+        raise TypeError("`point_data` must be a dict of name -> (n,) or (n, d) array; got "
+                        f"{type(point_data).__name__}.")
     x = model.positions
     if model.dim == 2:
         x = np.column_stack([x, np.zeros(len(x))])
@@ -175,7 +176,8 @@ def _check_unicode(text: str, what: str) -> None:
     try:
         text.encode("utf-8")
     except UnicodeEncodeError:
-        raise ValueError(f"{what} is not valid Unicode (a lone surrogate) and has no UTF-8 form; fix the text.") from None
+        raise ValueError(f"{what} is not valid Unicode (a lone surrogate) and has no UTF-8 form; fix the "
+                         "text.") from None
 
 
 def _check_str_array(value: np.ndarray, where: str) -> None:
@@ -454,7 +456,8 @@ def _check_extra(extra) -> dict:
         try:
             a = np.asarray(value)
         except (TypeError, ValueError):  # ragged nesting
-            raise TypeError(f"`extra[{key!r}]` must be array_like (a regular array); got {type(value).__name__}.") from None
+            raise TypeError(f"`extra[{key!r}]` must be array_like (a regular array); got "
+                            f"{type(value).__name__}.") from None
         if a.dtype.kind not in "biufcU":
             raise TypeError(f"`extra[{key!r}]` must be an array of numbers, bools or str; got dtype {a.dtype} "
                             f"({type(value).__name__}). Convert it (e.g. np.asarray(x, dtype=float)) first.")
@@ -532,7 +535,8 @@ def _open_checked(path):
         written_by = f.attrs.get("vcpm_version")
     except (OSError, KeyError, RuntimeError) as exc:
         f.close()
-        raise ModelFileError(f"{str(path)!r}: its root attributes cannot be read ({exc}); the file is damaged.") from None
+        raise ModelFileError(f"{str(path)!r}: its root attributes cannot be read ({exc}); the file is "
+                             "damaged.") from None
     if not (isinstance(fmt, str) and fmt == H5_FORMAT and isinstance(version, np.integer)
             and int(version) == H5_FORMAT_VERSION):
         f.close()
@@ -543,7 +547,8 @@ def _open_checked(path):
                 "re-create it with this version's save_h5."
             )
         raise ModelFileError(
-            f"{str(path)!r} has format {_scalar(fmt)!r} version {_scalar(version)!r}; this vcpm reads {H5_FORMAT!r} version "
+            f"{str(path)!r} has format {_scalar(fmt)!r} version {_scalar(version)!r}; this vcpm reads {H5_FORMAT!r} "
+            "version "
             f"{H5_FORMAT_VERSION}. Re-create the file with this version's save_h5."
         )
     if not isinstance(written_by, str):
@@ -568,7 +573,8 @@ def _read(path, what):
         except ModelFileError as exc:
             raise ModelFileError(f"{str(path)!r} is damaged or edited: {exc}") from None
         except _READ_ERRORS as exc:
-            raise ModelFileError(f"{str(path)!r} is damaged: reading it failed ({type(exc).__name__}: {exc}).") from None
+            raise ModelFileError(f"{str(path)!r} is damaged: reading it failed ({type(exc).__name__}: "
+                                 f"{exc}).") from None
 
 
 def _check_report(model: ParticleModel) -> None:

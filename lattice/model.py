@@ -8,11 +8,12 @@ Energy (small-strain, linearized bond elongation; SI units)::
 
 ``k_b`` is the per-end spring parameter (each of the two particles of a bond counts
 ``1/2 k_b dl_b**2``), ``tau`` and ``w`` have one column per bond end (``w = 1`` in a perfect
-lattice; at an interface, ``w`` is the softening of the bond's spring and ``tau = T w``, so that
-the volumetric term ``1/2 T (sum w dl)^2`` of an isotropic phase stays positive semi-definite), ``d_b = x_j + shift_b @ cell - x_i`` is
-the reference bond vector, ``E`` the macroscopic strain and ``u`` the periodic fluctuation. A
-particle whose neighbour shell is incomplete (at a void, a free surface or a grain boundary) sums
-its volumetric term over the bonds it has; nothing is renormalized.
+lattice; at an interface, ``w`` is the softening of the bond's spring and ``tau = T w``, so that the
+volumetric term ``1/2 T (sum w dl)^2`` of an isotropic phase stays positive semi-definite),
+``d_b = x_j + shift_b @ cell - x_i`` is the reference bond vector, ``E`` the macroscopic strain and
+``u`` the periodic fluctuation. A particle whose neighbour shell is incomplete (at a void, a free
+surface or a grain boundary) sums its volumetric term over the bonds it has; nothing is
+renormalized.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from rve._validation import as_int, as_real
 
 from .structures import STRUCTURES, get_structure
 
-__all__ = ["ParticleModel", "LatticeEmbedding", "BoundaryLines", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE", "BOND_GRAIN_BOUNDARY"]
+__all__ = ["ParticleModel", "LatticeEmbedding", "BoundaryLines", "BOND_KINDS", "BOND_BULK", "BOND_INTERFACE",
+           "BOND_GRAIN_BOUNDARY"]
 
 #: Bond kinds (``ParticleModel.kind``): inside one phase, between two phases (or through a third
 #: one), across a grain boundary of a polycrystal.
@@ -119,7 +121,8 @@ class LatticeEmbedding:
         if np.abs(R @ R.T - np.eye(d)).max() > 1e-9 or np.linalg.det(R) < 0:
             raise ValueError(f"`rotation` must be a proper rotation matrix (R R^T = I, det R = +1); got {R.tolist()}.")
         if self.reference is not None and not hasattr(self.reference, "structure"):
-            raise TypeError(f"`reference` must be None or lattice.calibration.BondParameters; got {type(self.reference).__name__}.")
+            raise TypeError("`reference` must be None or lattice.calibration.BondParameters; got "
+                            f"{type(self.reference).__name__}.")
 
     @property
     def complete(self) -> bool:
@@ -289,7 +292,8 @@ class ParticleModel:
             if not isinstance(self.embedding, LatticeEmbedding):
                 raise TypeError(f"`embedding` must be a LatticeEmbedding or None; got {type(self.embedding).__name__}.")
             if self.embedding.site.size != n:
-                raise ValueError(f"`embedding.site` must have one entry per particle ({n}); got {self.embedding.site.size}.")
+                raise ValueError(f"`embedding.site` must have one entry per particle ({n}); got "
+                                 f"{self.embedding.site.size}.")
             if self.embedding.grid.size != d:
                 raise ValueError(f"`embedding.grid` must have {d} entries; got {self.embedding.grid.size}.")
         lines = self.boundary_lines

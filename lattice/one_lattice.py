@@ -99,7 +99,8 @@ def _(scene: Laminate, st: Structure, ncell: int) -> LatticePlan:
     grid[scene.normal] = ncell
     hetero = np.zeros(st.dim, dtype=bool)
     hetero[scene.normal] = True
-    return LatticePlan(grid, float(scene.box[scene.normal] / (ncell * edge[scene.normal])), _first_oriented(scene), hetero)
+    spacing = float(scene.box[scene.normal] / (ncell * edge[scene.normal]))
+    return LatticePlan(grid, spacing, _first_oriented(scene), hetero)
 
 
 def _check_plan(plan: LatticePlan, st: Structure, ncell: int) -> None:
@@ -292,7 +293,8 @@ def perfect_lattice(params: BondParameters, grid, rotation=None) -> ParticleMode
     rotation (lattice -> sample frame) or None. Checked before the lattice is built.
     """
     if not isinstance(params, BondParameters):
-        raise TypeError(f"`params` must be lattice.calibration.BondParameters (from lattice.calibrate); got {type(params).__name__}.")
+        raise TypeError("`params` must be lattice.calibration.BondParameters (from lattice.calibrate); got "
+                        f"{type(params).__name__}.")
     st = params.structure
     d = st.dim
     counts = np.asarray(grid)

@@ -19,8 +19,8 @@ from rve.scene import Homogeneous, Scene
 
 from .structures import DIRECTION_SHELLS, Structure, get_structure
 
-__all__ = ["resolve_cells", "check_dimension", "DEFAULT_CELLS", "GrainBoundaries", "GB_RULES", "GB_COMPENSATIONS", "DEFAULT_GB_THRESHOLD", "INTERFACE_RULES",
-           "GRAIN_LATTICES", "resolve_grain_lattice",
+__all__ = ["resolve_cells", "check_dimension", "DEFAULT_CELLS", "GrainBoundaries", "GB_RULES", "GB_COMPENSATIONS",
+           "DEFAULT_GB_THRESHOLD", "INTERFACE_RULES", "GRAIN_LATTICES", "resolve_grain_lattice",
            "as_grain_boundaries", "check_interface_rule", "check_flag"]
 
 GB_RULES = ("mean", "min", "max")
@@ -64,18 +64,19 @@ class GrainBoundaries:
     fill_gaps : bool or None
         Refill the gaps overlap resolution leaves; None: on in 2D, off in 3D.
     lattice : {'auto', 'rotated', 'global'}
-        'rotated': one rotated lattice per grain, boundaries by overlap resolution (Chen 2015,
-        Secs. 3.3-3.5; ``lattice.grains``). 'global': one unrotated 3D lattice, each grain's rotated
+        'rotated': one rotated lattice per grain, boundaries by overlap resolution (Chen 2015, Secs.
+        3.3-3.5; ``lattice.grains``). 'global': one unrotated 3D lattice, each grain's rotated
         crystal in per-direction springs (``lattice.global_grains``; needs bcc with 4 shells or fcc
         with 3). ``threshold``, ``rule`` and ``fill_gaps`` are overlap options and must keep their
         defaults there; ``compensation`` is 'auto', 'balance' or 'none'. 'auto' (default,
         :func:`resolve_grain_lattice`): 'global' where it applies (3D, a cubic or isotropic crystal,
         'bcc' or 'fcc' with the default shells, overlap options at their defaults; whatever
-        ``cells``, so that a resolution study stays on one kind of lattice), because only there do the elastic constants stay inside the Hashin-Shtrikman
-        bounds at practical resolutions (Fe, 40 grains: G within 0.8 % of the continuum at 16
-        cells, where the rotated lattices are 3.4 % low and below the HS lower bound up to 48
-        cells); 'rotated' elsewhere. Strength runs that calibrate a ``TensileStrength`` per grain
-        or give per-direction thresholds need 'rotated' (the grains' own bond directions).
+        ``cells``, so that a resolution study stays on one kind of lattice), because only there do
+        the elastic constants stay inside the Hashin-Shtrikman bounds at practical resolutions (Fe,
+        40 grains: G within 0.8 % of the continuum at 16 cells, where the rotated lattices are 3.4 %
+        low and below the HS lower bound up to 48 cells); 'rotated' elsewhere. Strength runs that
+        calibrate a ``TensileStrength`` per grain or give per-direction thresholds need 'rotated'
+        (the grains' own bond directions).
     """
 
     threshold: float = DEFAULT_GB_THRESHOLD
@@ -125,7 +126,8 @@ def as_grain_boundaries(value) -> GrainBoundaries:
         valid = [f.name for f in fields(GrainBoundaries)]
         unknown = [k for k in value if k not in valid]
         if unknown:
-            hints = [f" (did you mean {m[0]!r}?)" if (m := get_close_matches(str(k), valid, 1)) else "" for k in unknown]
+            hints = [f" (did you mean {m[0]!r}?)" if (m := get_close_matches(str(k), valid, 1)) else ""
+                     for k in unknown]
             raise InputError(
                 "unknown grain-boundary option(s) " + ", ".join(f"{k!r}{h}" for k, h in zip(unknown, hints))
                 + f"; valid: {', '.join(valid)}."
@@ -173,5 +175,6 @@ def check_dimension(structure: str, shells, scene: Scene) -> Structure:
     st = get_structure(structure, shells)
     if st.dim != scene.dim:
         lat = "'sc', 'bcc', 'fcc'" if scene.dim == 3 else "'hex', 'square'"
-        raise InputError(f"`structure` {structure!r} is a {st.dim}D lattice but the scene is {scene.dim}D; use one of {lat}.")
+        raise InputError(f"`structure` {structure!r} is a {st.dim}D lattice but the scene is {scene.dim}D; use one of "
+                         f"{lat}.")
     return st

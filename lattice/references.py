@@ -42,8 +42,8 @@ import numpy as np
 
 from rve._validation import as_real_array
 from rve.bounds import bounds as scene_bounds
-from rve.polycrystal import Polycrystal
 from rve.composite import Spheres
+from rve.polycrystal import Polycrystal
 from rve.scene import Homogeneous, Scene
 
 from .report import GlobalGrainsReport, RotatedGrainsReport

@@ -60,7 +60,7 @@ class BondState:
         object.__setattr__(self, "intact", readonly_copy(a))
 
     @classmethod
-    def intact_all(cls, model_or_count) -> "BondState":
+    def intact_all(cls, model_or_count) -> BondState:
         """Every bond intact; takes a model or a bond count."""
         m = model_or_count.n_bonds if isinstance(model_or_count, ParticleModel) else int(model_or_count)
         return cls(np.ones(m, dtype=bool))
@@ -78,7 +78,7 @@ class BondState:
         """Indices of the broken bonds, ascending."""
         return np.flatnonzero(~self.intact)
 
-    def with_broken(self, bonds) -> "BondState":
+    def with_broken(self, bonds) -> BondState:
         """A new state with ``bonds`` (indices or an (m,) mask) broken as well."""
         b = np.asarray(bonds)
         new = self.intact.copy()
@@ -93,7 +93,7 @@ class BondState:
             new[idx] = False
         return BondState(new)
 
-    def check(self, model: ParticleModel) -> "BondState":
+    def check(self, model: ParticleModel) -> BondState:
         """Return self after checking that it belongs to ``model`` (same bond count)."""
         if self.intact.size != model.n_bonds:
             raise InputError(f"the bond state has {self.intact.size} bonds but the model has {model.n_bonds}; "
@@ -200,7 +200,7 @@ class MechanicalState:
             object.__setattr__(self, name, readonly_copy(a))
 
     @classmethod
-    def initial(cls, model: ParticleModel, bonds: BondState | None = None) -> "MechanicalState":
+    def initial(cls, model: ParticleModel, bonds: BondState | None = None) -> MechanicalState:
         """The reference state: no displacement, no velocity, no strain, all (or ``bonds``) intact."""
         nv = 6 if model.dim == 3 else 3
         z = np.zeros((model.n_particles, model.dim))

@@ -27,7 +27,7 @@ eq. 2.3.22).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -178,7 +178,7 @@ def _pair_directions(vecs: np.ndarray) -> tuple:
     return group, half
 
 
-@lru_cache(maxsize=None)
+@cache
 def _build_structure(name: str, n_shells: int) -> Structure:
     cell, basis = _cell_and_basis(name)
     dim = cell.shape[0]

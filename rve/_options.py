@@ -33,7 +33,8 @@ def from_mapping(cls, value, *, name: str | None = None, error=InputError):
         valid = [f.name for f in dataclasses.fields(cls) if f.init]
         unknown = [k for k in value if k not in valid]
         if unknown:
-            hints = [f" (did you mean {m[0]!r}?)" if (m := get_close_matches(str(k), valid, 1)) else "" for k in unknown]
+            hints = [f" (did you mean {m[0]!r}?)" if (m := get_close_matches(str(k), valid, 1)) else ""
+                     for k in unknown]
             raise error(f"unknown {label} option(s) " + ", ".join(f"{k!r}{h}" for k, h in zip(unknown, hints))
                         + f"; valid: {', '.join(valid)}.")
         return cls(**value)

@@ -17,9 +17,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import estimates
-from .estimates._common import _voigt_moduli
 from ._validation import as_real_array
 from .errors import InputError
+from .estimates._common import _voigt_moduli
 from .scene import Homogeneous, Laminate, Scene
 
 __all__ = ["bounds", "phase_stiffnesses"]

@@ -67,11 +67,12 @@ from scipy.spatial import cKDTree
 
 from . import correlation as _corr
 from . import estimates
-from .estimates._common import _voigt_moduli
 from .errors import InputError
+from .estimates._common import _voigt_moduli
 from .materials import Material, as_material
 from .packing import Packing, pack_spheres, packing_from_arrays, sphere_volume, voxelize_spheres
-from .periodic import min_image as _min_image, wrap as _wrap
+from .periodic import min_image as _min_image
+from .periodic import wrap as _wrap
 from .scene import Phase, Scene, _as_box, _check_dim, _check_material_dim, _check_plane
 
 __all__ = ["Spheres", "spheres", "two_point_correlation", "nearest_neighbour_distance", "CompositeError"]
@@ -497,7 +498,8 @@ def spheres(
         if cells is None:
             raise CompositeError("`min_gap_spacings` needs `cells` (lattice cells along x) to convert to a length.")
         if _STRUCTURE_DIM.get(structure, d) != d:
-            raise CompositeError(f"`structure` {structure!r} is a {_STRUCTURE_DIM[structure]}D lattice; the scene is {d}D.")
+            raise CompositeError(f"`structure` {structure!r} is a {_STRUCTURE_DIM[structure]}D lattice; the scene is "
+                                 f"{d}D.")
         min_gap = float(min_gap_spacings) * nearest_neighbour_distance(structure, cells, _as_box(box, d))
     # -- spheres --------------------------------------------------------------------------------
     if centers is not None:
@@ -516,7 +518,8 @@ def spheres(
         pk = packing_from_arrays(c, radii, box, min_gap=min_gap)
     else:
         if radii is not None:
-            raise CompositeError("`radii` must come with `centers`; to pack, give `volume_fraction` and `n` or `radius`.")
+            raise CompositeError("`radii` must come with `centers`; to pack, give `volume_fraction` and `n` or "
+                                 "`radius`.")
         if volume_fraction is None:
             raise CompositeError("give `volume_fraction` (with `n` or `radius`) to pack, or `centers` and `radii`.")
         pk = pack_spheres(volume_fraction, n, radius, box=box, dim=d, polydispersity=polydispersity,

@@ -183,7 +183,7 @@ class Isotropic(Material):
         return tensors.bulk_shear_from_young_poisson(self.E, self.nu)[1]
 
     @classmethod
-    def from_bulk_shear(cls, K: float, G: float) -> "Isotropic":
+    def from_bulk_shear(cls, K: float, G: float) -> Isotropic:
         """Construct from bulk modulus ``K`` and shear modulus ``G`` [Pa]."""
         E, nu = tensors.young_poisson_from_bulk_shear(float(K), float(G))
         return cls(E=E, nu=nu)

@@ -57,10 +57,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import _hardsphere_kernels as _k
 from ._validation import as_box, as_dim, as_int, as_real, as_seed
 from .errors import GenerationError
 from .periodic import min_image, wrap
-from . import _hardsphere_kernels as _k
 
 __all__ = [
     "MAX_VOLUME_FRACTION",

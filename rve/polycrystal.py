@@ -215,7 +215,8 @@ def _orientations(spec, n: int, dim: int, seed: int):
             raise type(exc)(f"`orientations` texture: {exc}") from None
     a = np.asarray(spec)
     if a.dtype.kind not in "iuf":
-        raise TypeError(f"`orientations` must be 'random', a texture mapping or a real array; got {type(spec).__name__}.")
+        raise TypeError("`orientations` must be 'random', a texture mapping or a real array; got "
+                        f"{type(spec).__name__}.")
     want = (n, 3) if dim == 3 else (n,)
     if a.shape != want:
         raise ValueError(f"`orientations` array must have shape {want} (radians); got {a.shape}.")
@@ -313,5 +314,5 @@ def polycrystal(n_grains: int, crystal, *, dim: int = 3, seed: int = 0, hard_cor
         # a grain below the voxel resolution: give it a tiny positive share so fractions stay defined
         vol = np.where(vol > 0, vol, 1e-12 * vol.sum())
     return Polycrystal(dim=dim, box=_readonly_float(b), phases=phases, plane=plane, crystal=mat, seeds=seeds,
-                       angles=_readonly_float(angles), volumes=_readonly_float(vol), textured=np.array(mask, dtype=bool),
-                       resolution=tuple(stats.resolution))
+                       angles=_readonly_float(angles), volumes=_readonly_float(vol),
+                       textured=np.array(mask, dtype=bool), resolution=tuple(stats.resolution))

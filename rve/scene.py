@@ -14,13 +14,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import tensors
 from ._validation import as_box, as_dim, as_real, as_real_array
+from .materials import Material, MaterialError, as_material
 
 # names kept for modules that import them from here
 _as_box = as_box
 _check_dim = as_dim
-from . import tensors
-from .materials import Material, MaterialError, as_material
 
 __all__ = ["Phase", "Scene", "Homogeneous", "Laminate", "Voxels", "homogeneous", "laminate", "voxels"]
 
@@ -95,7 +95,8 @@ def _rotation_from(orientation, dim: int, name: str = "orientation") -> np.ndarr
         return tensors.rotation_matrix(o)
     if o.shape == (3, 3):
         if not np.allclose(o @ o.T, np.eye(3), atol=1e-10) or np.linalg.det(o) < 0:
-            raise ValueError(f"`{name}` as a 3x3 matrix must be a proper rotation (R R^T = I, det R = 1); got {o.tolist()}.")
+            raise ValueError(f"`{name}` as a 3x3 matrix must be a proper rotation (R R^T = I, det R = 1); got "
+                             f"{o.tolist()}.")
         return o
     raise ValueError(
         f"`{name}` must be Bunge ZXZ angles (phi1, Phi, phi2) in radians or a 3x3 rotation; got {orientation!r}."

@@ -62,10 +62,10 @@ from types import MappingProxyType
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import _hardsphere_kernels as _kern
 from ._validation import as_box, as_dim, as_int, as_real, as_seed, readonly_copy
 from .errors import GenerationError
 from .periodic import min_image, wrap
-from . import _hardsphere_kernels as _kern
 
 __all__ = [
     "Seeds",

@@ -85,7 +85,8 @@ def periodic(model: ParticleModel, bonds: BondState | None = None) -> Constraint
 def _periodic(model: ParticleModel, bonds):
     """(Constraints, component, pinned) of the periodic conditions of ``bonds``."""
     if bonds is None or bonds.n_broken == 0:
-        return Constraints(as_fixed(model), np.zeros(model.n_particles, dtype=bool), bonds), model.component, model.pinned
+        intact = Constraints(as_fixed(model), np.zeros(model.n_particles, dtype=bool), bonds)
+        return intact, model.component, model.pinned
     conn = connectivity(model, bonds)
     floating = np.asarray(conn.floating, dtype=bool).copy()
     active = bonds.intact & ~floating[model.bonds[:, 0]] & ~floating[model.bonds[:, 1]]

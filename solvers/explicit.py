@@ -67,11 +67,11 @@ from lattice.energy import Evaluator, voigt_size
 from lattice.model import ParticleModel
 from lattice.state import BondState, MechanicalState
 from lattice.structures import get_structure
-from rve.errors import ConvergenceError
 from rve._validation import as_int, as_real, as_real_array, readonly_copy
+from rve.errors import ConvergenceError
 
-from .errors import SolverInputError
 from .constraints import as_fixed
+from .errors import SolverInputError
 
 __all__ = ["ExplicitState", "RelaxInfo", "particle_masses", "stiffness_row_sums", "stable_time_step",
            "continuum_time_step", "verlet", "kinetic_damping", "adaptive_relaxation", "relax", "RELAX_METHODS",
@@ -106,7 +106,8 @@ class ExplicitState:
 
     def __post_init__(self) -> None:
         if not isinstance(self.mechanical, MechanicalState):
-            raise TypeError(f"`mechanical` must be a lattice.state.MechanicalState; got {type(self.mechanical).__name__}.")
+            raise TypeError("`mechanical` must be a lattice.state.MechanicalState; got "
+                            f"{type(self.mechanical).__name__}.")
         for name in ("force", "accel"):
             a = readonly_copy(getattr(self, name), np.float64)
             if a.shape != self.mechanical.u.shape:
@@ -130,7 +131,8 @@ class RelaxInfo:
 
 def _check_model(model) -> ParticleModel:
     if not isinstance(model, ParticleModel):
-        raise TypeError(f"`model` must be a lattice.model.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
+        raise TypeError("`model` must be a lattice.model.ParticleModel (from lattice.discretize); got "
+                        f"{type(model).__name__}.")
     return model
 
 

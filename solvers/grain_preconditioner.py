@@ -52,7 +52,6 @@ from lattice.state import BondState, effective_parameters
 
 from . import _kernels
 from .constraints import as_fixed
-from .errors import SolverInputError
 
 __all__ = ["GrainAMGPreconditioner", "auxiliary_matrix", "SMOOTHERS"]
 

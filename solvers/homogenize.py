@@ -142,7 +142,8 @@ class Homogenization:
         return rec
 
     def summary(self) -> str:
-        lines = [f"K = {self.K / 1e9:.4f} GPa, G = {self.G / 1e9:.4f} GPa, E = {self.E / 1e9:.4f} GPa, nu = {self.nu:.4f}"]
+        lines = [f"K = {self.K / 1e9:.4f} GPa, G = {self.G / 1e9:.4f} GPa, E = {self.E / 1e9:.4f} GPa, nu = "
+                 f"{self.nu:.4f}"]
         if self.C is not None:
             lines.append("C [GPa] (Voigt 11,22,33,23,13,12):" if self.C.shape[0] == 6 else "C [GPa] (11,22,12):")
             lines += ["  " + " ".join(f"{v:10.4f}" for v in row) for row in self.C / 1e9]
@@ -188,7 +189,8 @@ def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -
 def _check_inputs(model, bc, strain, progress, boundary_correction, bonds, method, preconditioner, rtol, maxiter):
     """Every argument of ``homogenize`` checked before any work."""
     if not isinstance(model, ParticleModel):
-        raise TypeError(f"`model` must be a lattice.model.ParticleModel (from lattice.discretize); got {type(model).__name__}.")
+        raise TypeError("`model` must be a lattice.model.ParticleModel (from lattice.discretize); got "
+                        f"{type(model).__name__}.")
     if bc not in BOUNDARY_CONDITIONS:
         raise SolverInputError(f"`bc` must be one of {', '.join(map(repr, BOUNDARY_CONDITIONS))}; got {bc!r}.")
     if isinstance(strain, bool) or not isinstance(strain, (int, float, np.integer, np.floating)) or not (

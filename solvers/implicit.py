@@ -24,18 +24,18 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from rve.errors import ConvergenceError
 from lattice.energy import Evaluator
-from lattice.structures import get_structure
 from lattice.model import ParticleModel
 from lattice.state import BondState
+from lattice.structures import get_structure
+from rve.errors import ConvergenceError
 
 from . import _kernels
 from .constraints import as_fixed
 from .errors import SolverInputError
 from .krylov import pcg
 from .operators import StiffnessOperator, assemble_stiffness
-from .options import METHODS, PRECONDITIONERS, SolveOptions, _check_options
+from .options import SolveOptions, _check_options
 from .preconditioners import build_preconditioner
 
 __all__ = ["SolveInfo", "solve", "DIRECT_MAX_DOF"]
@@ -173,11 +173,11 @@ def solve(model: ParticleModel, F: np.ndarray, *, fixed: np.ndarray | None = Non
     ----------
     fixed : (n,) bool, particles whose displacement is held at zero (default: ``model.pinned``).
     method : 'auto', 'direct' or 'cg'. 'auto' is the sparse direct solver up to
-        ``DIRECT_MAX_DOF[dim]`` free DOFs (1,000 in 3D, 6,000 in 2D) and CG above, and CG whenever a CG-only option (``preconditioner`` other than
-        'auto', ``maxiter``) is given. A direct factorization that is exactly singular (a
-        mechanism, e.g. a particle held by one bond at a pore) gets a tether
-        ``TETHER * mean(diag K)`` on the free DOFs and iterative refinement against the exact
-        matrix; it must reach ``DIRECT_RTOL`` or ``ConvergenceError`` is raised.
+        ``DIRECT_MAX_DOF[dim]`` free DOFs (1,000 in 3D, 6,000 in 2D) and CG above, and CG whenever a
+        CG-only option (``preconditioner`` other than 'auto', ``maxiter``) is given. A direct
+        factorization that is exactly singular (a mechanism, e.g. a particle held by one bond at a
+        pore) gets a tether ``TETHER * mean(diag K)`` on the free DOFs and iterative refinement
+        against the exact matrix; it must reach ``DIRECT_RTOL`` or ``ConvergenceError`` is raised.
     preconditioner : for CG: 'auto' ('fft' on a global lattice, else 'grain-amg'), 'fft',
         'grain-amg' (AMG on a sparse auxiliary matrix, memory-lean), 'amg' (AMG on the assembled
         matrix), 'jacobi', 'none', or a callable ``M(R) -> Z`` on (nr, n, d) batches (with an optional

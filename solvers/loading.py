@@ -27,16 +27,16 @@ The scalar strain of a path is ``lambda`` itself and its scalar stress is the wo
 ``s = sigma . e / lambda`` (``sigma . de = s dlambda`` along the ray), so that the initial slope of
 the curve is ``e_hat . C e_hat``:
 
-========================  ==================================  ============================  =========================
-constructor               constraints                         lambda                        s
-========================  ==================================  ============================  =========================
-``uniaxial_stress(n)``    ``N . e = lambda``, ``sigma || N``  ``n.eps.n``                   ``n.sigma.n``; slope 1/(N.S.N)
-``uniaxial_strain(n)``    ``e = lambda n (x) n``              ``n.eps.n``                   ``n.sigma.n``
-``shear(i, j)``           ``e = lambda gamma_ij``             ``gamma_ij``                  ``sigma_ij``
-``strain_path(E)``        ``e = lambda E``                    multiplier of ``E``           ``sigma . E``
-``stress_path(S)``        ``S . e = lambda``, ``sigma || S``  ``S . e``                     ``sigma = s S``
-``mixed(strain, stress)`` per Voigt component                 multiplier                    ``sigma . e / lambda``
-========================  ==================================  ============================  =========================
+========================  ==================================  ===================  ================================
+constructor               constraints                         lambda               s
+========================  ==================================  ===================  ================================
+``uniaxial_stress(n)``    ``N . e = lambda``, ``sigma || N``  ``n.eps.n``          ``n.sigma.n``; slope 1/(N.S.N)
+``uniaxial_strain(n)``    ``e = lambda n (x) n``              ``n.eps.n``          ``n.sigma.n``
+``shear(i, j)``           ``e = lambda gamma_ij``             ``gamma_ij``         ``sigma_ij``
+``strain_path(E)``        ``e = lambda E``                    multiplier of ``E``  ``sigma . E``
+``stress_path(S)``        ``S . e = lambda``, ``sigma || S``  ``S . e``            ``sigma = s S``
+``mixed(strain, stress)`` per Voigt component                 multiplier           ``sigma . e / lambda``
+========================  ==================================  ===================  ================================
 
 (``N`` is the Voigt stress of ``n (x) n``; ``uniaxial_stress`` controls the axial strain, so the
 softening branch and snap-backs are followed: the lateral stresses stay exactly zero.) A pure

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rve._options import from_mapping, to_mapping
+from rve._options import to_mapping
 
 from ._validation import as_flag
 from .constraints import BOUNDARY_CONDITIONS
@@ -34,10 +34,12 @@ def _check_options(method, preconditioner, rtol, atol, f_scale, maxiter):
             f"got {preconditioner!r}."
         )
     for name, v in (("rtol", rtol), ("atol", atol), ("f_scale", f_scale)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v < 0:
+        if (isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating))
+                or not np.isfinite(v) or v < 0):
             raise SolverInputError(f"`{name}` must be a finite number >= 0; got {v!r}.")
     if rtol >= 1:
-        raise SolverInputError(f"`rtol` must be < 1 (a relative residual reduction); got {rtol!r}. Typical: 1e-6 to 1e-10.")
+        raise SolverInputError(f"`rtol` must be < 1 (a relative residual reduction); got {rtol!r}. Typical: 1e-6 to "
+                               "1e-10.")
     if not (rtol > 0 or atol > 0):
         raise SolverInputError(f"`rtol` or `atol` must be > 0; got rtol={rtol}, atol={atol}.")
     if maxiter is not None and (isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or maxiter < 1):

@@ -34,9 +34,9 @@ import os
 import numpy as np
 import scipy.fft as sfft
 
-from lattice.one_lattice import perfect_lattice
 from lattice.energy import Evaluator
 from lattice.model import ParticleModel
+from lattice.one_lattice import perfect_lattice
 from lattice.state import BondState
 from lattice.structures import get_structure
 from rve.errors import ConvergenceError
@@ -46,7 +46,8 @@ from .constraints import periodic
 from .grain_preconditioner import GrainAMGPreconditioner
 from .operators import assemble_stiffness
 
-__all__ = ["FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner", "build_preconditioner", "PreconditionerCache", "AMG_SEED"]
+__all__ = ["FFTPreconditioner", "AMGPreconditioner", "JacobiPreconditioner", "build_preconditioner",
+           "PreconditionerCache", "AMG_SEED"]
 
 #: Seed of numpy's global generator while pyamg builds a hierarchy (reproducible preconditioners;
 #: the caller's generator state is restored afterwards).
@@ -178,12 +179,14 @@ class _Identity:
 class _seeded:
     """Context: numpy's global generator seeded with ``AMG_SEED``, its state restored afterwards."""
 
+    # pyamg draws its random candidate vectors from numpy's global generator: seeding that one is
+    # the point here, so the legacy calls are deliberate.
     def __enter__(self):
-        self._saved = np.random.get_state()
-        np.random.seed(AMG_SEED)
+        self._saved = np.random.get_state()  # noqa: NPY002
+        np.random.seed(AMG_SEED)  # noqa: NPY002
 
     def __exit__(self, *exc):
-        np.random.set_state(self._saved)
+        np.random.set_state(self._saved)  # noqa: NPY002
         return False
 
 

@@ -111,7 +111,7 @@ import numpy as np
 import scipy.fft
 from scipy.sparse.linalg import LinearOperator, cg
 
-from rve.errors import ConvergenceError, InputError
+from rve.errors import ConvergenceError
 from rve.tensors import bulk_shear_from_stiffness
 
 from .errors import SolverInputError

@@ -69,11 +69,13 @@ dimensionless, counts or text:
                     absolute), ``C_limit_Pa`` (full C only), ``wall_time_coarse_s``; JSON only
 ==================  ============================================================================
 
-``-o FILE.csv`` writes one row with the same scalar keys: the scalars above (the scalar ``extrapolation`` entries as ``extrapolation_<key>``), ``Cij_Pa`` for the
-upper triangle of C (Voigt indices 1-6; in 2D 1, 2, 6, so C66 is the in-plane shear as in 3D; only with ``only = full``: there is no empty C
-column for ``KG``), every scalar bound under its JSON name (``K_voigt_Pa``, ``phi``, ...; the
-array-valued bounds ``C_voigt``, ``C_reuss``, ``C_exact`` and ``fractions`` are in the JSON only)
-and the solver entries as ``solver_<key>`` (``solver_method``, ``solver_residual_norm_N``, ...).
+``-o FILE.csv`` writes one row with the same scalar keys: the scalars above (the scalar
+``extrapolation`` entries as ``extrapolation_<key>``), ``Cij_Pa`` for the upper triangle of C (Voigt
+indices 1-6; in 2D 1, 2, 6, so C66 is the in-plane shear as in 3D; only with ``only = full``: there
+is no empty C column for ``KG``), every scalar bound under its JSON name (``K_voigt_Pa``, ``phi``,
+...; the array-valued bounds ``C_voigt``, ``C_reuss``, ``C_exact`` and ``fractions`` are in the JSON
+only) and the solver entries as ``solver_<key>`` (``solver_method``, ``solver_residual_norm_N``,
+...).
 
 ``vcpm converge -o FILE.csv`` writes one row per resolution (moduli in Pa, the unit in the name;
 the printed table shows them in GPa): ``cells``, ``structure``, ``only`` (empty for the full C, or
@@ -275,9 +277,10 @@ def _demo(args) -> int:
     _, res, b = run_scene(pc, {"structure": "bcc", "cells": cells}, {})
     print("\n" + format_report("copper polycrystal, 20 grains, random texture, bcc", res, b))
     err = res.K / b["K_exact_cubic"] - 1
+    how = ("one global lattice with per-grain direction springs" if res.info.get("boundary_lines") is not None
+           else "rotated grain lattices, G converges from below")
     print(f"    K exact for any cubic polycrystal: {b['K_exact_cubic'] / 1e9:.3f} GPa "
-          f"(lattice {100 * err:+.2f} %; {'one global lattice with per-grain direction springs' if res.info.get('boundary_lines') is not None else 'rotated grain lattices, G converges from below'}, "
-          "see README 'Polycrystals')")
+          f"(lattice {100 * err:+.2f} %; {how}, see README 'Polycrystals')")
     from .strength import demo as strength_demo
 
     head, _, body = strength_demo(cells=max(cells, 12)).partition("\n")
@@ -417,7 +420,8 @@ def _info(args) -> int:
 
     print(f"vcpm {vcpm_version()}")
     structures = lattice.structures
-    print("lattices: " + ", ".join(f"{s} (default shells {structures.DEFAULT_SHELLS[s]})" for s in structures.STRUCTURES))
+    print("lattices: " + ", ".join(f"{s} (default shells "
+                                   f"{structures.DEFAULT_SHELLS[s]})" for s in structures.STRUCTURES))
     print("conventions: Voigt 11,22,33,23,13,12 with engineering shear; SI units; Bunge ZXZ Euler angles (rad)")
     return 0
 
@@ -443,11 +447,13 @@ def register(subparsers) -> None:
     h.add_argument("--progress", action="store_true", help="show solver progress")
     h.set_defaults(func=_homogenize, inputs=("scene",))
 
-    c = subparsers.add_parser("converge", help="homogenize a scene file at several resolutions with the Richardson limit")
+    c = subparsers.add_parser("converge", help="homogenize a scene file at several resolutions with the Richardson "
+                                               "limit")
     c.add_argument("scene", help="scene file (.toml or .json)")
     c.add_argument("--cells", type=int, nargs="+", required=True, help="two or more resolutions, e.g. 12 24")
     add_output_argument(c, "-o", "--output", suffixes=(".csv",), help="write the table to this file")
-    add_output_argument(c, "--figure", suffixes=_figure_suffixes, help="also plot G against 1 / cells with the limit (.png, .pdf, ...)")
+    add_output_argument(c, "--figure", suffixes=_figure_suffixes, help="also plot G against 1 / cells with the limit "
+                                                                       "(.png, .pdf, ...)")
     c.add_argument("--progress", action="store_true", help="show solver progress")
     c.set_defaults(func=_converge, inputs=("scene",))
 

@@ -38,14 +38,14 @@ import pandas as pd
 import lattice
 import rve
 import solvers
+from lattice.options import INTERFACE_RULES
 from rve.composite import spheres
 from rve.errors import InputError
+from solvers.convergence import richardson
 
 from ._cases import case_from_mapping, check_positive_int
-from solvers.convergence import richardson
 from .sweeps import grid, sweep
 from .units import display_frame
-import lattice.options
 
 __all__ = [
     "MATRIX",
@@ -112,7 +112,7 @@ class CompositeCase:
             object.__setattr__(self, "radii", float(r) if np.ndim(r) == 0 else tuple(float(x) for x in r))
 
     @classmethod
-    def from_dict(cls, params: Mapping) -> "CompositeCase":
+    def from_dict(cls, params: Mapping) -> CompositeCase:
         """Parameters from a dict; unknown keys are refused with the valid ones listed."""
         return case_from_mapping(cls, params, CompositeCaseError, "composite case")
 
@@ -293,7 +293,7 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
     df["dG_eshelby_Pa"] = df.G_dilute_Pa - Gm
     for col in ("K_limit_Pa", "K_err_Pa", "G_limit_Pa", "G_err_Pa"):
         df[col] = np.nan
-    for rule, grp in df.groupby("interface"):
+    for _rule, grp in df.groupby("interface"):
         grp = grp.sort_values("cells")
         idx = grp.index.to_list()
         for a, b in zip(idx[:-1], idx[1:]):
@@ -309,7 +309,7 @@ def dilute_study(phi=0.01, cells=(16, 24, 32), interfaces=("series", "harmonic")
     return df
 
 
-def interface_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), interfaces=tuple(lattice.options.INTERFACE_RULES), cells=(16, 24), *,
+def interface_study(phis=(0.1, 0.2, 0.3, 0.4, 0.5), interfaces=tuple(INTERFACE_RULES), cells=(16, 24), *,
                     n=30, seed=0, structure="bcc", verbose=True, progress=False) -> pd.DataFrame:
     """Fig. 4.5.4: K and G against volume fraction for each interface rule, with HS bounds."""
     cases = grid(phi=phis, interface=interfaces, cells=cells, n=[n], seed=[seed], structure=[structure])

@@ -149,7 +149,8 @@ class CaseContext:
             self.diagnostics.append({
                 "only": "C" if only is None else only, "method": si.method, "preconditioner": si.preconditioner,
                 "iterations": int(np.max(si.n_iter)) if si.n_iter is not None else 0,
-                "residual": float(np.max(si.residual_norm)) if si.residual_norm is not None and len(si.residual_norm) else 0.0,
+                "residual": (float(np.max(si.residual_norm))
+                             if si.residual_norm is not None and len(si.residual_norm) else 0.0),
                 "converged": bool(np.all(si.converged)),
             })
             self._homog[only] = h

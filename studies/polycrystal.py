@@ -29,22 +29,22 @@ import numpy as np
 import pandas as pd
 
 import lattice
+import lattice.build
 import rve
 import solvers
-from rve.polycrystal import polycrystal
-from solvers.grain_preconditioner import GrainAMGPreconditioner
-
 from lattice.options import GB_RULES
 from rve.errors import InputError
+from rve.polycrystal import polycrystal
+from solvers.convergence import observed_order, richardson
+from solvers.grain_preconditioner import GrainAMGPreconditioner
 
 from ._cases import case_from_mapping, check_choice, check_positive_int
-from solvers.convergence import observed_order, richardson
 from .sweeps import grid, sweep
 from .units import display_frame
-import lattice.build
 
 __all__ = ["CRYSTALS", "AL_2D", "PolycrystalCaseError", "ValidationCase", "GrainBoundary2DCase", "TextureCase",
-           "SeamCase", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam", "print_table"]
+           "SeamCase", "validation", "summarize", "summarize_limits", "resolution", "gb_rules_2d", "texture", "seam",
+           "print_table"]
 
 #: Single crystals of the studies (``rve.library``: Table 3.5.3 metals and the Zener-8 test crystal).
 CRYSTALS = {name: rve.material(name) for name in ("Cu", "Al", "Fe", "W", "Zener8")}
@@ -213,11 +213,12 @@ def resolution(scene, cells=(12, 24), *, structure: str = "bcc", only=None, rtol
         ``particles``, ``gb_fraction``, ``K_Pa``, ``G_Pa`` (``C_Pa`` as nested lists for the full
         C), ``K_lattice_Pa``, ``G_lattice_Pa`` (the lattice's own values: equal to ``K_Pa``,
         ``G_Pa`` except on a global-lattice polycrystal, whose ``G_Pa`` has the boundary correction
-        of ``solvers.homogenize``, which removes the first-order term itself); from the second row on ``K_limit_Pa``, ``G_limit_Pa`` (limit of
-        the lattice's own values from this row and the one before) and ``K_err_Pa``, ``G_err_Pa``
-        (``|limit - this row's lattice value|``); from the third on ``K_limit_change_Pa``, ``G_limit_change_Pa``
-        (change of the limit from the previous pair) and ``G_order`` (observed order of the last
-        three rows, 1 for a first-order error). The last row's ``*_limit_Pa`` is the estimate.
+        of ``solvers.homogenize``, which removes the first-order term itself); from the second row
+        on ``K_limit_Pa``, ``G_limit_Pa`` (limit of the lattice's own values from this row and the
+        one before) and ``K_err_Pa``, ``G_err_Pa`` (``|limit - this row's lattice value|``); from
+        the third on ``K_limit_change_Pa``, ``G_limit_change_Pa`` (change of the limit from the
+        previous pair) and ``G_order`` (observed order of the last three rows, 1 for a first-order
+        error). The last row's ``*_limit_Pa`` is the estimate.
 
     Raises
     ------
@@ -292,7 +293,8 @@ def _run_gb_2d(p) -> dict:
     }
 
 
-def gb_rules_2d(cells=(24, 48), grains=(20,), seeds=(0,), rules=("mean", "min", "max"), *, progress=False) -> pd.DataFrame:
+def gb_rules_2d(cells=(24, 48), grains=(20,), seeds=(0,), rules=("mean", "min", "max"), *,
+                progress=False) -> pd.DataFrame:
     """2D hex aluminium (eq. 3.3.14): K, G normalized by the 2D bounds for the three GB rules."""
     return sweep(grid(gb_rule=rules, cells=cells, grains=grains, seed=seeds), _run_gb_2d, progress=progress)
 

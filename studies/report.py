@@ -48,8 +48,8 @@ import numpy as np
 import pandas as pd
 
 from rve.errors import InputError
-
 from solvers.convergence import observed_order, richardson
+
 from .store import Store, StoreError
 from .units import display_frame, display_name, display_unit
 
@@ -484,7 +484,8 @@ def _section_speed(ctx: ReportContext) -> Section | None:
     ax.set_ylabel("estimated error [%]")
     ax.grid(True, which="both", lw=0.3, alpha=0.5)
     ax.legend(fontsize=7, frameon=False)
-    s.figures.append(ctx.figure(fig, "speed_vs_error", "Estimated error against wall time; labels: cells per box edge."))
+    s.figures.append(ctx.figure(fig, "speed_vs_error", "Estimated error against wall time; labels: cells per box "
+                                                       "edge."))
     return s
 
 

@@ -57,11 +57,11 @@ raises one ``SceneFileError`` (a ``ValueError``) whose message names the file, s
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 import difflib
 import inspect
 import json
 import typing
+from dataclasses import dataclass
 from pathlib import Path
 from types import NoneType, UnionType
 
@@ -70,8 +70,9 @@ import numpy as np
 import rve
 from rve.errors import GenerationError, InputError
 
-__all__ = ["load_scene_file", "read_scene_file", "read_scene_data", "SceneFile", "scene_from_data", "check_scene_data", "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES",
-           "MATERIAL_TYPES", "LABEL_SUFFIXES", "scene_keys", "lattice_keys", "solve_keys", "input_files"]
+__all__ = ["load_scene_file", "read_scene_file", "read_scene_data", "SceneFile", "scene_from_data", "check_scene_data",
+           "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES", "MATERIAL_TYPES", "LABEL_SUFFIXES",
+           "scene_keys", "lattice_keys", "solve_keys", "input_files"]
 
 
 class SceneFileError(InputError):
@@ -138,7 +139,8 @@ def _no_nulls(where: str, table: dict) -> None:
 
 def _accepts(value, hint) -> bool:
     """Does ``value`` (from TOML/JSON) fit the annotation ``hint``? Unknown hints accept anything."""
-    options = typing.get_args(hint) if isinstance(hint, UnionType) or typing.get_origin(hint) is typing.Union else (hint,)
+    union = isinstance(hint, UnionType) or typing.get_origin(hint) is typing.Union
+    options = typing.get_args(hint) if union else (hint,)
     for t in options:
         if t is NoneType:
             continue
@@ -199,7 +201,8 @@ def material_from_dict(name: str, spec: dict):
     if not isinstance(kind, str) or kind not in MATERIAL_TYPES:
         close = difflib.get_close_matches(str(kind), list(MATERIAL_TYPES), n=1) if isinstance(kind, str) else []
         hint = f" Did you mean {close[0]!r}?" if close else ""
-        raise SceneFileError(f"{where}: `type` must be one of {', '.join(map(repr, MATERIAL_TYPES))}; got {kind!r}.{hint}")
+        raise SceneFileError(f"{where}: `type` must be one of {', '.join(map(repr, MATERIAL_TYPES))}; got "
+                             f"{kind!r}.{hint}")
     cls = MATERIAL_TYPES[kind]
     keys = [f.name for f in dataclasses.fields(cls) if f.init]
     _unknown(f"{where} ({kind})", [k for k in spec if k != "type"], keys)
@@ -217,7 +220,8 @@ def material_from_dict(name: str, spec: dict):
 
 def _materials(section) -> dict:
     if not isinstance(section, dict):
-        raise SceneFileError(f"[materials] must be a table of named materials; got {type(section).__name__} {section!r}.")
+        raise SceneFileError(f"[materials] must be a table of named materials; got {type(section).__name__} "
+                             f"{section!r}.")
     if not section:
         raise SceneFileError("[materials] is empty; define at least one material.")
     if VOID in section:
@@ -271,12 +275,14 @@ def _plies(materials: dict, value) -> list:
 
 def _labels(base: Path, value) -> np.ndarray:
     if not isinstance(value, str) or not value:
-        raise SceneFileError(f"[scene]: `labels` must be the path of a label image ({', '.join(LABEL_SUFFIXES)}); got {value!r}.")
+        raise SceneFileError(f"[scene]: `labels` must be the path of a label image ({', '.join(LABEL_SUFFIXES)}); got "
+                             f"{value!r}.")
     path = (base / value).resolve()
     if path.suffix.lower() not in LABEL_SUFFIXES:
         raise SceneFileError(f"[scene]: `labels` must end in {', '.join(LABEL_SUFFIXES)}; got {value!r}.")
     if not path.exists():
-        raise SceneFileError(f"[scene]: `labels` file {str(path)!r} does not exist (relative paths start at the scene file).")
+        raise SceneFileError(f"[scene]: `labels` file {str(path)!r} does not exist (relative paths start at the scene "
+                             "file).")
     if path.is_dir():
         raise SceneFileError(f"[scene]: `labels` {str(path)!r} is a directory, not a label image.")
     try:
@@ -321,7 +327,8 @@ def _scene(spec, materials: dict, base: Path):
     elif kind == "spheres":
         args["matrix"] = _material(materials, args["matrix"], "matrix")
         inc = args["inclusion"]
-        args["inclusion"] = _material_list(materials, inc, "inclusion") if isinstance(inc, list) else _material(materials, inc, "inclusion")
+        args["inclusion"] = (_material_list(materials, inc, "inclusion") if isinstance(inc, list)
+                             else _material(materials, inc, "inclusion"))
     else:
         args["crystal"] = _material(materials, args["crystal"], "crystal")
     try:

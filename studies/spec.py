@@ -94,18 +94,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import lattice
+import lattice.structures
 import solvers
 from rve.errors import InputError
 
+from ._scenecheck import check_scene_values
 from .computations import EXCLUSIVE, RESULT_NAMES, computations
 from .migrations import migrate
 from .provenance import vcpm_version
-from ._scenecheck import check_scene_values
 from .scenefile import SECTIONS, _read, check_scene_data
-from .strengthfile import strength_from_dict
 from .store import STORE_FORMAT_VERSION
+from .strengthfile import strength_from_dict
 from .units import si_name
-import lattice.structures
 
 __all__ = ["Study", "Axis", "Case", "LatticeOptions", "SolverOptions", "StudyError", "load_study",
            "case_key", "canonical_json"]
@@ -389,7 +389,7 @@ def _get_path(data: dict, path: str):
     return node
 
 
-def _check_kind(ax: "Axis", value, template: dict) -> None:
+def _check_kind(ax: Axis, value, template: dict) -> None:
     """A scalar axis value must be of the kind (bool, number or string) of the template's scalar
     it replaces: a bool is never a number, a number never a name. Lists and tables may replace
     scalars (``inclusion``, ``polydispersity``, ``box`` take both); values and ranges are checked
@@ -402,7 +402,7 @@ def _check_kind(ax: "Axis", value, template: dict) -> None:
                          f"got {_json_kind(value)} {value!r}.")
 
 
-def _axis_name(ax: "Axis") -> str:
+def _axis_name(ax: Axis) -> str:
     alias = {"seed": "seeds", "resolution": "resolutions"}.get(ax.kind)
     return f"`{alias}` (`{ax.path}`)" if alias else f"`{ax.path}`"
 
@@ -439,7 +439,7 @@ class Study:
 
     # -- construction ---------------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data: Mapping, base_dir=".", default_name: str = "study") -> "Study":
+    def from_dict(cls, data: Mapping, base_dir=".", default_name: str = "study") -> Study:
         """Validate a study dict (the structure of a study TOML file)."""
         if not isinstance(data, Mapping):
             raise TypeError(f"a study must be a dict (or a TOML file); got {type(data).__name__}.")
@@ -563,7 +563,8 @@ class Study:
         refs = [_reference(i, r) for i, r in enumerate(refs)]
         column = next((a.column for a in axes if method in (a.path, a.column)), None)
         quantities = spec.get("quantities")
-        if quantities is not None and (not isinstance(quantities, list) or not all(isinstance(q, str) for q in quantities)):
+        names = isinstance(quantities, list) and all(isinstance(q, str) for q in quantities)
+        if quantities is not None and not names:
             raise StudyError(f"[report] `quantities` must be a list of column names; got {quantities!r}.")
         if quantities is not None:
             quantities = [_si_column(q, "[report] `quantities`") for q in quantities]

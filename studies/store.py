@@ -138,7 +138,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 #: numpy dtype kinds an array column may have: bool, signed and unsigned integers, floats, complex.
@@ -236,7 +236,8 @@ class Store:
         try:
             meta = json.loads(marker.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise StoreCorruptError(f"store marker {marker} is corrupt ({exc}); restore it or start a new store.") from None
+            raise StoreCorruptError(f"store marker {marker} is corrupt ({exc}); restore it or start a new "
+                                    "store.") from None
         if not isinstance(meta, dict) or meta.get("format") != _FORMAT_NAME:
             raise StoreError(f"{marker} is not a vcpm study store marker; got {str(meta)[:80]!r}.")
         ver = meta.get("format_version")
@@ -263,7 +264,8 @@ class Store:
             except BlockingIOError:
                 fh.seek(0)
                 raise StoreLockedError(f"store {str(self.path)!r} is being written by another run "
-                                       f"({fh.read().strip() or 'unknown process'}); wait for it or use another store.") from None
+                                       f"({fh.read().strip() or 'unknown process'}); wait for it or use another "
+                                       "store.") from None
             fh.seek(0)
             fh.truncate()
             fh.write(f"pid {os.getpid()} on {os.uname().nodename}\n")

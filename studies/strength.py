@@ -87,14 +87,14 @@ class StrengthCase:
             raise StrengthCaseError(f"`dim` must be 2 or 3; got {self.dim!r}.")
 
     @classmethod
-    def from_dict(cls, params) -> "StrengthCase":
+    def from_dict(cls, params) -> StrengthCase:
         """Parameters from a dict; unknown keys are refused with the valid ones listed."""
         return case_from_mapping(cls, params, StrengthCaseError, "strength case")
 
     def build_scene(self):
         if self.scene == "composite":
-            return spheres(self.phi, n=int(self.n), matrix=MATRIX, inclusion=PARTICLE, seed=int(self.seed), dim=self.dim,
-                           box=1e-3)
+            return spheres(self.phi, n=int(self.n), matrix=MATRIX, inclusion=PARTICLE, seed=int(self.seed),
+                           dim=self.dim, box=1e-3)
         if self.scene == "polycrystal":
             return rve.polycrystal(int(self.grains), CRYSTAL, dim=self.dim, seed=int(self.seed), box=1e-3)
         return rve.homogeneous(MATRIX, dim=self.dim, box=1e-3)
@@ -143,7 +143,8 @@ def run_strength_case(params) -> dict:
     settings = fracture.FractureSettings(method=c.method, max_events=c.max_events)
     r = fracture.run(model, c.criteria(scene, model.spacing), loading.uniaxial_stress(n, dim), materials=scene,
                      settings=settings)
-    return {**strength_columns(r), "broken_interface_fraction": r.to_record()["broken_interface"] / max(len(r.broken), 1),
+    return {**strength_columns(r),
+            "broken_interface_fraction": r.to_record()["broken_interface"] / max(len(r.broken), 1),
             "build_s": t_build, "fracture_s": r.info["wall_time"], "spacing_m": model.spacing}
 
 
@@ -280,7 +281,8 @@ def compute_strength(ctx, *, max_events: int | None = None) -> dict:
     r = fracture.run(model, spec.criteria_for(f.scene), spec.path(model.dim), materials=f.scene, settings=settings)
     ctx.timings["solve_s"] += time.perf_counter() - t0
     ctx.diagnostics.append({"only": "strength", "method": r.info.get("method", ""),
-                            "preconditioner": r.info.get("preconditioner") or "", "iterations": int(r.info["iterations"]),
+                            "preconditioner": r.info.get("preconditioner") or "",
+                            "iterations": int(r.info["iterations"]),
                             "residual": 0.0, "converged": True})
     return {**strength_columns(r), "curve_strain": r.curve["strain"].to_numpy(float),
             "curve_stress_Pa": r.curve["stress"].to_numpy(float)}
@@ -338,8 +340,8 @@ def strength_report_section(ctx):
 
 
 def _register() -> None:
-    from .report import register_report_section
     from .computations import computations, register_computation
+    from .report import register_report_section
 
     if "strength" not in computations():
         register_computation("strength", compute_strength, version=2)

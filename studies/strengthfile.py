@@ -65,12 +65,19 @@ import math
 import numbers
 from dataclasses import dataclass, field, replace
 
-from lattice.failure import (INTERFACE_RULES, MEASURES, CriticalForce, CriticalStretch, FailureCriteria,
-                             TensileStrength, Weibull)
+from lattice.failure import (
+    INTERFACE_RULES,
+    MEASURES,
+    CriticalForce,
+    CriticalStretch,
+    FailureCriteria,
+    TensileStrength,
+    Weibull,
+)
 from rve.errors import InputError
 from solvers.fracture import FractureSettings
-from solvers.options import METHODS, PRECONDITIONERS
 from solvers.loading import LOADS, load_path, shear
+from solvers.options import METHODS, PRECONDITIONERS
 
 __all__ = ["StrengthSpec", "strength_from_dict", "StrengthFileError", "STRENGTH_KEYS", "LOAD_PATH_KEYS"]
 
@@ -241,7 +248,8 @@ def _criterion(name: str, spec, measure: str):
         raise StrengthFileError(f"{where}: {exc}") from None
     if c.measure != measure:
         raise StrengthFileError(f"{where} gives `{key}` (a {c.measure} criterion) but [strength] `measure` is "
-                                f"{measure!r}; use `{'alpha' if measure == 'stretch' else 'force'}` or change `measure`.")
+                                f"{measure!r}; use `{'alpha' if measure == 'stretch' else 'force'}` or change "
+                                "`measure`.")
     return c
 
 
@@ -262,7 +270,8 @@ def _disorder(value):
     if missing:
         raise StrengthFileError(f"{where} needs `weibull` (the modulus) and an explicit `seed`; missing "
                                 f"{', '.join(f'`{k}`' for k in missing)}.")
-    return Weibull(_real(where, "weibull", value["weibull"], positive=True), seed=_integer(where, "seed", value["seed"], 0))
+    modulus = _real(where, "weibull", value["weibull"], positive=True)
+    return Weibull(modulus, seed=_integer(where, "seed", value["seed"], 0))
 
 
 def _settings(sec: dict) -> FractureSettings:
@@ -372,7 +381,7 @@ class StrengthSpec:
                                disorder=self.disorder)
 
     def override(self, *, load: str | None = None, direction=None, plane=None, max_events: int | None = None,
-                 option=lambda key: "--" + key.replace("_", "-")) -> "StrengthSpec":
+                 option=lambda key: "--" + key.replace("_", "-")) -> StrengthSpec:
         """A copy with the given values replacing the file's (the command line's ``--load`` etc.).
 
         ``option(key)`` names an overriding value in messages. The combination is checked as the

@@ -3,6 +3,8 @@ import os
 import numpy as np
 import pytest
 
+from rve import Isotropic, material
+
 
 def pytest_configure(config):
     """Under pytest-xdist (``-n``) each worker runs numba's kernels on one thread: the workers
@@ -14,7 +16,6 @@ def pytest_configure(config):
 
         numba.set_num_threads(1)
 
-from rve import Isotropic, material
 
 # Single-crystal constants [Pa] of the dissertation's Table 3.5.3 crystals (rve.library, sources there).
 METALS = {name: material(name) for name in ("Al", "Cu", "W", "Fe")}
@@ -55,11 +56,11 @@ def discretize_rotated(scene, *args, boundaries=None, **kw):
     ``lattice.discretize`` puts 3D cubic polycrystals on the global lattice and one grain on its
     crystal's own lattice, so a one-grain scene goes to ``discretize_grains`` directly (its seam).
     """
-    from lattice import GrainBoundaries, discretize
+    import dataclasses
+
+    from lattice import discretize
     from lattice.build import discretize_grains
     from lattice.options import as_grain_boundaries
-
-    import dataclasses
 
     opts = dataclasses.replace(as_grain_boundaries(boundaries), lattice="rotated")
     if scene.n_grains == 1:

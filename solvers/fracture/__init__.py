@@ -90,20 +90,6 @@ The CG stopping rule of the unit responses is ``||f - K w|| <= rtol max(||f||, f
 
 from __future__ import annotations
 
-import contextlib
-import json
-import math
-import os
-import time
-from dataclasses import dataclass, field, replace
-
-import numpy as np
-
-from lattice.energy import Evaluator, voigt_size
-from lattice.failure import MEASURES, FailureCriteria, bond_measure, bond_thresholds, check_fracture_lattice
-from lattice.model import BOND_KINDS, ParticleModel
-from lattice.state import BondState, connectivity
-
 from .checkpoints import CheckpointError, load_checkpoint, save_checkpoint
 from .driver import run, strength
 from .events import FractureState, init, step

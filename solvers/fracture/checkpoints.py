@@ -141,7 +141,8 @@ def _read_meta(raw: np.ndarray, bad) -> dict:
         v = meta[k]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (k != "initial_stiffness"
                                                                                           and v < 0):
-            raise bad(f"has metadata `{k}` = {v!r}, not a finite number" + (" >= 0" if k != "initial_stiffness" else ""))
+            raise bad(f"has metadata `{k}` = {v!r}, not a finite "
+                      "number" + (" >= 0" if k != "initial_stiffness" else ""))
     if not isinstance(meta["fingerprint"], str) or meta["status"] not in STATUSES:
         raise bad(f"has metadata fingerprint {meta['fingerprint']!r} / status {meta['status']!r} of the wrong kind")
     rows = meta["rows"]
@@ -218,7 +219,8 @@ def load_checkpoint(path, problem: FractureProblem) -> FractureState:
     path = checkpoint_path(path)
     arrays, meta = _read_checkpoint(path)
     path_solve = _check_checkpoint(path, arrays, meta, problem)
-    intact, broken_at, responses, built = arrays["intact"], arrays["broken_at"], arrays["responses"], arrays["pc_built_on"]
+    intact, broken_at = arrays["intact"], arrays["broken_at"]
+    responses, built = arrays["responses"], arrays["pc_built_on"]
     broken_at = broken_at.astype(np.int64)
     beta = arrays["beta"] if path_solve else None
     bonds = BondState(intact)

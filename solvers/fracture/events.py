@@ -52,7 +52,7 @@ class FractureState:
     problem: FractureProblem
     bonds: BondState
     broken_at: np.ndarray
-    solution: "Solution"
+    solution: Solution
     load: float = 0.0
     event: int = 0
     status: str = "loading"
@@ -192,7 +192,8 @@ class _Avalanche:
     n_new: int = 0
 
     def resolve(self, pb: FractureProblem, prev, unit: bool = False):
-        self.solved, self.built, self.base, rebuilt = solve_state(pb, self.bonds, prev, self.built, self.base, unit=unit)
+        self.solved, self.built, self.base, rebuilt = solve_state(pb, self.bonds, prev, self.built, self.base,
+                                                                  unit=unit)
         self.builds += int(rebuilt)
         self.solves += 1
         self.iterations += self.solved.iterations

@@ -78,8 +78,8 @@ class FractureProblem:
         the right-hand sides, the preconditioner and its rebuild rule) or the meaning of the solver state
         the checkpoint holds. The limits (max_events, max_load, max_seconds), maxiter and threads may change."""
         st = self.settings
-        return {"stop_ratio": st.stop_ratio, "tie_tol": st.tie_tol, "rtol": st.rtol, "rebuild_factor": st.rebuild_factor,
-                "method": self.method, "rhs": "path" if self.path_rhs else "unit",
+        return {"stop_ratio": st.stop_ratio, "tie_tol": st.tie_tol, "rtol": st.rtol,
+                "rebuild_factor": st.rebuild_factor, "method": self.method, "rhs": "path" if self.path_rhs else "unit",
                 "preconditioner": self.preconditioner_name, "measure": self.measure}
 
 
@@ -137,7 +137,8 @@ def _check_settings(settings) -> None:
 def _check_thresholds(thresholds, model) -> np.ndarray:
     t = as_real_array(thresholds, "thresholds", finite=False)
     if t.shape != (model.n_bonds,):
-        raise InputError(f"`thresholds` must have shape ({model.n_bonds},) (one per bond, lattice.failure.bond_thresholds); "
+        raise InputError(f"`thresholds` must have shape ({model.n_bonds},) (one per bond, "
+                         "lattice.failure.bond_thresholds); "
                          f"got shape {t.shape}.")
     if not np.all(np.isfinite(t) & (t > 0)):
         bad = ~(np.isfinite(t) & (t > 0))

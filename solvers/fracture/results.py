@@ -86,8 +86,10 @@ class FractureResult:
             f"strength (peak stress) = {self.strength / 1e6:.4f} MPa at strain {self.strain_at_peak:.6g}",
             f"first break at stress = {self.first_break / 1e6:.4f} MPa",
             f"initial stiffness along the path = {self.initial_stiffness / 1e9:.4f} GPa",
-            f"dissipated energy = {self.dissipated_energy:.6g} J ({self.dissipated_energy / i.get('volume', 1.0):.6g} J/m^3)",
-            f"broken bonds: {len(self.broken)} of {i.get('bonds', 0)} ({ktxt}); floating particles: {i.get('n_floating', 0)}",
+            f"dissipated energy = {self.dissipated_energy:.6g} J ({self.dissipated_energy / i.get('volume', 1.0):.6g} "
+            "J/m^3)",
+            f"broken bonds: {len(self.broken)} of {i.get('bonds', 0)} ({ktxt}); floating particles: "
+            f"{i.get('n_floating', 0)}",
             f"events: {i.get('events', 0)}, solves: {i.get('solves', 0)}, CG iterations: {i.get('iterations', 0)} "
             f"({i.get('method', '')}{'/' + i['preconditioner'] if i.get('preconditioner') else ''}), "
             f"wall time {i.get('wall_time', 0.0):.2f} s",
@@ -116,7 +118,8 @@ def result(state: FractureState) -> FractureResult:
                             stress=row[f"stress_{stage}"], **{f"e_{c}": e[k] for k, c in enumerate(names)},
                             **{f"s_{c}": s[k] for k, c in enumerate(names)},
                             broken=row["broken"] if stage == "relaxed" else 0,
-                            broken_total=row["broken_total"] if stage == "relaxed" else row["broken_total"] - row["broken"],
+                            broken_total=(row["broken_total"] if stage == "relaxed"
+                                          else row["broken_total"] - row["broken"]),
                             stored_energy=row[f"energy_{stage}"], dissipated_energy=D,
                             solves=row["solves"] if stage == "relaxed" else 0,
                             iterations=row["iterations"] if stage == "relaxed" else 0))

@@ -53,7 +53,7 @@ class Solution:
     beta: np.ndarray | None = None
     along_path: bool = False
 
-    def path_response(self, problem: "FractureProblem"):
+    def path_response(self, problem: FractureProblem):
         """``(mu, dl, g, sigma, s)`` per unit load along the path, or None."""
         if self.e_hat is None:
             return None
@@ -64,7 +64,7 @@ class Solution:
         sigma = (g @ problem.evaluator.A) / problem.model.volume
         return mu, dl, g, sigma, float(self.e_hat @ sigma)
 
-    def freeze(self) -> "Solution":
+    def freeze(self) -> Solution:
         for a in (self.responses, self.dl, self.g, self.C, self.e_hat, self.floating, self.beta):
             if a is not None:
                 a.setflags(write=False)
@@ -200,7 +200,8 @@ class PathOperator:
         and ``||r_beta|| <= rtol max(||f_beta||, b_scale)`` (the stress-constraint rows, J).
         """
         b_u, b_b = self.rhs[0, :self.nu], self.rhs[0, self.nu:]
-        tol = np.array([[rtol * max(float(np.linalg.norm(b_u)), u_scale), rtol * max(float(np.linalg.norm(b_b)), b_scale)]])
+        tol = np.array([[rtol * max(float(np.linalg.norm(b_u)), u_scale),
+                         rtol * max(float(np.linalg.norm(b_b)), b_scale)]])
         X0 = None if x0 is None else np.concatenate([np.ravel(x0[0]), np.asarray(x0[1], float)])[None]
         out = pcg(self, self.preconditioner(M), self.rhs, tol, x0=X0, maxiter=maxiter, fixed=self.fixed,
                   blocks=self.blocks)

@@ -90,7 +90,7 @@ def test_bicrystal_is_two_slabs_with_planar_boundaries():
     cross = m.phase[m.bonds[:, 0]] != m.phase[m.bonds[:, 1]]
     assert cross.any()
     # every boundary bond straddles one of the two planes
-    zi, zj = z[m.bonds[cross, 0]], z[m.bonds[cross, 1]]
+    zi = z[m.bonds[cross, 0]]
     near = np.minimum(np.minimum(zi, 1 - zi), np.abs(zi - 0.5))
     assert near.max() < 1.21 / 10  # within the bond cutoff (1.207 a) of a plane
 

@@ -8,19 +8,19 @@ import numpy as np
 import pytest
 
 import lattice
-import rve
-from lattice import GrainBoundaries, estimate_memory
-from lattice.memory import ModelTooLargeError
-from lattice.structures import get_structure
-from lattice.one_lattice import lattice_plan
-from lattice.steps import lattice_graph
-from lattice.graph import remove_floating
-from lattice.interfaces import RULES
-from tests.conftest import METALS, PLY, two_phase_labels, discretize_rotated
 import lattice.model
 import lattice.one_lattice
 import lattice.options
 import lattice.report
+import rve
+from lattice import GrainBoundaries, estimate_memory
+from lattice.graph import remove_floating
+from lattice.interfaces import RULES
+from lattice.memory import ModelTooLargeError
+from lattice.one_lattice import lattice_plan
+from lattice.steps import lattice_graph
+from lattice.structures import get_structure
+from tests.conftest import METALS, PLY, discretize_rotated, two_phase_labels
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 

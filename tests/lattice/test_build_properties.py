@@ -13,13 +13,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 
 import lattice
+import lattice.structures
 import rve
 from lattice.options import INTERFACE_RULES
 from lattice.structures import MAX_SHELLS, STRUCTURES
 
 from .. import corruptions as bad
 from ..rve.test_constructor_properties import _expect_refusal
-import lattice.structures
 
 SETTINGS = settings(max_examples=300, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow])

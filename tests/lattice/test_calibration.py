@@ -5,9 +5,8 @@ import pytest
 
 import lattice
 from lattice import calibrate
-from lattice.calibration import CalibrationError, stiffness_from_bonds
+from lattice.calibration import CalibrationError, bloch_eigenvalues, stiffness_from_bonds
 from lattice.structures import get_structure
-from lattice.calibration import bloch_eigenvalues
 from rve import Anisotropic, Cubic, Isotropic, tensors
 from rve.materials import MaterialError
 from tests.conftest import METALS, PLY, POISSON, rel_err

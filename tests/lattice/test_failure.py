@@ -8,8 +8,16 @@ import pytest
 
 import lattice
 import rve
-from lattice.failure import (CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull,
-                             bond_thresholds, calibrate_threshold, perfect_lattice_measures)
+from lattice.failure import (
+    CriticalForce,
+    CriticalStretch,
+    FailureCriteria,
+    TensileStrength,
+    Weibull,
+    bond_thresholds,
+    calibrate_threshold,
+    perfect_lattice_measures,
+)
 from lattice.structures import get_structure
 from rve.errors import InputError
 from tests.conftest import METALS

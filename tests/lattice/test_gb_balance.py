@@ -55,7 +55,7 @@ def test_affine_hydrostatic_state_is_an_equilibrium_with_the_crystal_energy(cu_p
             assert U == pytest.approx(U_exact, rel=1e-9)
         else:  # the raw boundaries miss energy (so the check above can fail)
             assert U < 0.95 * U_exact
-    print("rms residual force / max bond gradient: raw %.3g, balanced %.3g" % (rms_of[False], rms_of[True]))
+    print(f"rms residual force / max bond gradient: raw {rms_of[False]:.3g}, balanced {rms_of[True]:.3g}")
     assert rms_of[True] < 0.2 * rms_of[False]
 
 
@@ -334,8 +334,9 @@ def test_isotropic_modes_are_an_orthonormal_deviatoric_basis_whose_sum_is_rotati
     """sum_m e_m e_m^T over the deviatoric modes is the deviatoric projector (in the tensor
     inner product), so it commutes with every rotation; the former basis of unit Voigt entries
     (tensor norms^2 2, 6 and 1/2) does not, which made the affine balance favour some axes."""
-    from lattice.gb_balance import isotropic_modes, strain_metric
     from scipy.spatial.transform import Rotation
+
+    from lattice.gb_balance import isotropic_modes, strain_metric
 
     W = np.diag(strain_metric(dim))
     modes = isotropic_modes(dim)

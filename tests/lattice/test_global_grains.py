@@ -14,6 +14,8 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 import lattice
+import lattice.model
+import rve.tensors
 import solvers
 from lattice.calibration import CalibrationError, bloch_eigenvalues, calibrate_directions, stiffness_from_bonds
 from lattice.structures import _cubic_rotations, get_structure
@@ -23,8 +25,6 @@ from rve.materials import Cubic, Isotropic
 from rve.polycrystal import polycrystal
 from rve.tensors import rotate_stiffness
 from tests.conftest import METALS
-import lattice.model
-import rve.tensors
 
 GLOBAL = {"lattice": "global"}
 ROTATIONS = Rotation.random(12, random_state=7).as_matrix()

@@ -3,20 +3,20 @@
 import warnings
 
 import numpy as np
-import scipy.sparse as sp
 import pytest
+import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
 import lattice
 import rve
 import solvers
-from lattice.memory import ModelTooLargeError
-from lattice.grains import bond_cutoffs
 from lattice.build import discretize_grains
+from lattice.grains import bond_cutoffs
+from lattice.memory import ModelTooLargeError
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
 from solvers.operators import assemble_stiffness
-from tests.conftest import METALS, rel_err, discretize_rotated
+from tests.conftest import METALS, discretize_rotated, rel_err
 
 CU = METALS["Cu"]
 AL2D = np.array([[108.24, 62.16, 0], [62.16, 108.24, 0], [0, 0, 28.41]]) * 1e9  # eq. 3.3.14
@@ -273,9 +273,9 @@ def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
 def test_auxiliary_matrix_assembly_equals_the_sparse_product(poly_model):
     """The numba block assembly is ``B^T diag(h) B`` (scipy product), exactly symmetric, and its
     ``fixed`` rows and columns are the ones dropped; the kernels' py_func give the same blocks."""
+    from lattice.energy import elongation_matrix
     from solvers import _kernels
     from solvers.grain_preconditioner import lumped_bond_diagonal
-    from lattice.energy import elongation_matrix
 
     _, m = poly_model
     B = elongation_matrix(m)

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 import lattice
+import lattice.calibration
 import rve
 import solvers
-from lattice.io import H5_FORMAT_VERSION, ModelFileError, load_h5, load_h5_arrays, load_h5_extra, save_h5
-import lattice.calibration
 import solvers.implicit
+from lattice.io import H5_FORMAT_VERSION, ModelFileError, load_h5, load_h5_arrays, load_h5_extra, save_h5
 
 MATRIX = rve.Isotropic(E=70e9, nu=0.3)
 SPHERE = rve.Isotropic(E=450e9, nu=0.17)

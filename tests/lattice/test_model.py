@@ -36,7 +36,7 @@ def _set(name, index, value):
     (lambda: _with(k=MODEL.k > 0), TypeError, "`k` must be an array of real numbers; got dtype bool"),
     (lambda: _set("bonds", (0, 1), MODEL.n_particles), ValueError, "`bonds` must lie in 0..15"),
     (lambda: _set("bonds", (0, 1), -1), ValueError, "`bonds` must lie in 0..15"),
-    (lambda: _with(k=MODEL.k[:-1]), ValueError, r"`k` must have shape \(%d,\)" % MODEL.n_bonds),
+    (lambda: _with(k=MODEL.k[:-1]), ValueError, rf"`k` must have shape \({MODEL.n_bonds},\)"),
     (lambda: _with(bonds=MODEL.bonds[:, 0]), ValueError, r"`bonds` must have shape \(None, 2\)"),
     (lambda: _set("kind", 0, 3), ValueError, "`kind` must lie in 0..2"),
     (lambda: _with(kind=np.full(MODEL.n_bonds, 300)), ValueError, "`kind` must hold int8 values"),

@@ -6,20 +6,20 @@ import warnings
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import lattice
 import lattice.io
-import rve
-import solvers
-from lattice.references import BOUNDS_RTOL, HS_RTOL, BoundsWarning, ModelBounds
-from rve.estimates import isotropic_moduli_reuss, laminate_exact, voigt_reuss_hill
-from rve.tensors import bulk_shear_from_stiffness
-from tests.conftest import METALS
 import lattice.model
 import lattice.state
+import rve
 import rve.errors
 import rve.materials
+import solvers
+from lattice.references import BOUNDS_RTOL, HS_RTOL, BoundsWarning, ModelBounds
+from rve.tensors import bulk_shear_from_stiffness
+from tests.conftest import METALS
 
 MATRIX = rve.Isotropic(70e9, 0.3)
 SPHERE = rve.Isotropic(450e9, 0.17)

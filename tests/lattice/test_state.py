@@ -10,7 +10,7 @@ import rve
 from lattice import Evaluator
 from lattice.state import BondState, MechanicalState, connectivity, effective_parameters
 from solvers.operators import StiffnessOperator, assemble_stiffness
-from tests.conftest import METALS, two_phase_labels, discretize_rotated
+from tests.conftest import METALS, discretize_rotated, two_phase_labels
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 

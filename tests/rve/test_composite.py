@@ -7,6 +7,8 @@ import numpy as np
 import pytest
 
 import rve
+import rve.correlation
+import rve.scene
 from rve import Isotropic
 from rve.composite import (
     CompositeError,
@@ -17,8 +19,6 @@ from rve.composite import (
 )
 from rve.correlation import percus_yevick_s2, rve_size_criterion, two_point_correlation_bf
 from rve.packing import PackingError, find_overlaps
-import rve.correlation
-import rve.scene
 
 MATRIX = rve.material("composite_matrix")  # Table 4.5.1
 SPHERE = rve.material("composite_particle")

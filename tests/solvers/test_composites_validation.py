@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 
 import lattice
+import lattice.options
 import rve
 import solvers
 from rve import Isotropic
 from rve.composite import spheres
 from solvers.convergence import richardson
-import lattice.options
 
 MATRIX = Isotropic(E=70e9, nu=0.3)
 SPHERE = Isotropic(E=450e9, nu=0.17)
@@ -33,14 +33,14 @@ SPHERE = Isotropic(E=450e9, nu=0.17)
 pytestmark = pytest.mark.slow
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def scene(phi, n, seed, inclusion="sphere", gap=None):
     inc = {"sphere": SPHERE, "void": None, "rigid": Isotropic(E=70e12, nu=0.3)}[inclusion]
     kw = dict(min_gap_spacings=gap, cells=32) if gap else {}
     return spheres(phi, n=n, matrix=MATRIX, inclusion=inc, seed=seed, **kw)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def run(phi, n, seed, cells, rule="series", inclusion="sphere", gap=None):
     s = scene(phi, n, seed, inclusion, gap)
     with warnings.catch_warnings():

@@ -19,12 +19,11 @@ from hypothesis import HealthCheck, given, settings
 
 import lattice
 import rve
-import solvers
+import rve.errors
 from lattice.energy import voigt_size
 from solvers import explicit as ex
 
 from .. import corruptions as bad
-import rve.errors
 
 SETTINGS = settings(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]

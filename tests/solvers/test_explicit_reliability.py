@@ -12,12 +12,12 @@ import scipy.sparse.linalg as spla
 
 import lattice
 import rve
+import rve.errors
 import solvers
 from lattice import Evaluator
-from solvers.operators import assemble_stiffness
 from solvers import explicit as ex
+from solvers.operators import assemble_stiffness
 from tests.conftest import two_phase_labels
-import rve.errors
 
 MATS = [rve.Isotropic(E=70e9, nu=0.3), rve.Isotropic(E=450e9, nu=0.17)]
 RHO = [2700.0, 3900.0]

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 import lattice
+import rve.tensors
 import solvers
 from rve.errors import InputError
 from rve.polycrystal import polycrystal
 from tests.conftest import METALS
-import rve.tensors
 
 GLOBAL = {"shells": 4, "boundaries": {"lattice": "global"}}
 

@@ -14,16 +14,15 @@ import pandas as pd
 import pytest
 
 import lattice
+import lattice.structures
 import rve
-from lattice.failure import CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull, bond_thresholds
+from lattice.failure import CriticalStretch, FailureCriteria, TensileStrength, Weibull, bond_thresholds
 from lattice.failure import _c as bond_strain_rows
 from lattice.state import BondState
 from rve.composite import spheres
 from rve.errors import InputError
-from solvers import homogenize, loading
-from solvers import fracture
+from solvers import fracture, homogenize, loading
 from tests.conftest import METALS, PLY
-import lattice.structures
 
 ROOT = Path(__file__).resolve().parents[2]
 AL = rve.Isotropic(E=70e9, nu=0.3)

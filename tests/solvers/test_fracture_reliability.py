@@ -1,18 +1,14 @@
 """Reliability of the strength solver (issue 18): unit invariance, input checks, resumable limits, checkpoint files."""
 
 import json
-import os
-import re
 import warnings
-import zipfile
 
 import numpy as np
 import pytest
 
 import lattice
 import rve
-from lattice.failure import (CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull,
-                             bond_thresholds)
+from lattice.failure import CriticalForce, CriticalStretch, FailureCriteria, TensileStrength, Weibull, bond_thresholds
 from rve.composite import spheres
 from rve.errors import InputError
 from solvers import fracture, loading

@@ -7,13 +7,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import lattice
-import rve
-import solvers
-from rve import Cubic, Isotropic, tensors
-from solvers import homogenize
-from rve.errors import ConvergenceError
-from tests.conftest import METALS, PLY, POISSON, rel_err, two_phase_labels
 import lattice.memory
+import rve
+from rve import Isotropic, tensors
+from rve.errors import ConvergenceError
+from solvers import homogenize
+from tests.conftest import METALS, PLY, POISSON, rel_err, two_phase_labels
 
 MATRIX = Isotropic(E=70e9, nu=0.3)
 SPHERE = Isotropic(E=450e9, nu=0.17)

@@ -23,7 +23,7 @@ import solvers
 from rve import Cubic
 from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
-from tests.conftest import METALS, rel_err, discretize_rotated
+from tests.conftest import METALS, discretize_rotated, rel_err
 
 ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
 

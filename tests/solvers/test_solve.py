@@ -11,8 +11,8 @@ import rve
 import solvers
 from lattice import Evaluator
 from lattice.state import BondState
-from solvers import solve
 from rve.errors import ConvergenceError
+from solvers import solve
 from solvers.errors import SolverInputError
 from solvers.operators import assemble_stiffness
 from tests.conftest import two_phase_labels

@@ -8,8 +8,13 @@ from rve import Isotropic, estimates, tensors
 from rve.errors import ConvergenceError, InputError
 from rve.polycrystal import polycrystal
 from solvers import spectral
-from solvers.spectral import (SPECTRAL_DISCRETIZATIONS, compatibility_projection, spectral_homogenize,
-                              spectral_homogenize_scene, voxelize_scene)
+from solvers.spectral import (
+    SPECTRAL_DISCRETIZATIONS,
+    compatibility_projection,
+    spectral_homogenize,
+    spectral_homogenize_scene,
+    voxelize_scene,
+)
 from tests.conftest import METALS, PLY, rel_err, two_phase_labels
 
 CU = METALS["Cu"].stiffness_for(3)

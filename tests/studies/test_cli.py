@@ -77,7 +77,7 @@ def test_json_record_has_the_documented_keys_and_units(laminate, tmp_path):
     assert rec["scene_type"] == "laminate" and rec["cells"] == 8 and rec["particles"] == 8 and rec["dof"] == 24
     assert rec["spacing_m"] == pytest.approx(1 / 8) and rec["only"] == "full" and rec["solver"]["converged"] is True
     assert np.array(rec["C_Pa"]).shape == (6, 6)
-    for key, value in rec["bounds"].items():
+    for key in rec["bounds"]:
         assert key.endswith("_Pa") or key in DIMENSIONLESS_BOUNDS, key
         assert not (key.endswith("_Pa") and key.split("_")[0] not in ("K", "G", "E", "C")), key
     assert rec["bounds"]["fractions"] == [0.5, 0.5]
@@ -204,7 +204,7 @@ def test_registered_subcommands_get_their_outputs_checked_and_errors_turned_into
     def run(args):
         calls.append(args.kind)
         if args.kind == "warn":
-            warnings.warn("a recoverable issue\nover two lines", UserWarning)
+            warnings.warn("a recoverable issue\nover two lines", UserWarning, stacklevel=2)
         if args.kind == "bug":
             [][1]
         write_text(args.output, "x", force=args.force)

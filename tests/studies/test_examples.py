@@ -60,7 +60,7 @@ def _unit_ok(key: str) -> bool:
         return True
     if key.endswith("_Pa"):
         return key[0] in "KGEC"
-    return not key[0] in "KGE" or not key[1] == "_"
+    return key[0] not in "KGE" or not key[1] == "_"
 
 
 @pytest.mark.parametrize("example", TIMED, ids=ids)

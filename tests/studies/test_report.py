@@ -9,11 +9,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import solvers
 import studies
 from studies.cli_studies import main as cli_main
 from studies.report import scalar_columns
-from studies.units import display_frame
 from studies.runners import run_study
+from studies.units import display_frame
 from tests.studies import study_helpers as H
 
 CHROMIUM = next((p for p in ("/usr/bin/chromium", shutil.which("chromium") or "", shutil.which("chromium-browser") or "")
@@ -161,7 +162,6 @@ import os  # noqa: E402 - grouped with the tests that use them
 import sys  # noqa: E402
 
 import studies.report as R  # noqa: E402
-import solvers
 
 REPORT_MARKER = ".vcpm-report"  # spelled out: the tests define the file name users may rely on
 

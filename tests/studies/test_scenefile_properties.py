@@ -24,13 +24,13 @@ from hypothesis import HealthCheck, given, settings
 import lattice
 import rve
 import solvers
+import solvers.options
 from rve.packing import MAX_SPHERES
 from rve.polycrystal import MAX_GRAINS
 from studies.scenefile import lattice_keys, load_scene_file, scene_keys, solve_keys
 
 from .. import corruptions as bad
 from .scenefiles import ISO_A, ISO_B, SCENE_TYPES, W, labels_file, valid_scene, write_scene
-import solvers.options
 
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 FORMATS = st.sampled_from(["toml", "json"])

@@ -7,6 +7,7 @@ import os
 import numpy as np
 import pytest
 
+from studies.runners import run_study
 from studies.store import (
     STORE_FORMAT_VERSION,
     Store,
@@ -16,7 +17,6 @@ from studies.store import (
     StoreVersionError,
     load,
 )
-from studies.runners import run_study
 from tests.studies import study_helpers as H
 
 KEY = "0123456789abcdef0123"

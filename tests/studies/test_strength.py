@@ -188,8 +188,8 @@ def test_run_strength_case_and_summary():
 def test_demo_and_plot(tmp_path):
     text = demo(cells=10)
     assert "strength (peak stress)" in text
-    from solvers import fracture, loading
     import lattice
+    from solvers import fracture, loading
 
     scene = rve.homogeneous(MATS["matrix"], dim=2)
     m = lattice.discretize(scene, "square", cells=2)

@@ -26,8 +26,8 @@ import lattice
 import rve
 from lattice.failure import INTERFACE_RULES, CriticalForce, CriticalStretch, TensileStrength
 from solvers import fracture
-from solvers.options import METHODS, PRECONDITIONERS
 from solvers.loading import LOADS
+from solvers.options import METHODS, PRECONDITIONERS
 from studies.scenefile import read_scene_file
 from studies.strengthfile import STRENGTH_KEYS, StrengthFileError, strength_from_dict
 

@@ -15,8 +15,9 @@ import pandas as pd
 import pytest
 
 import studies
-from studies.spec import LatticeOptions, SolverOptions, StudyError, load_study
+import studies.composites
 from studies.runners import run_study
+from studies.spec import LatticeOptions, SolverOptions, StudyError, load_study
 from tests.studies import study_helpers as H
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -252,7 +253,6 @@ def test_sigkill_mid_case_then_rerun_equals_an_uninterrupted_run(tmp_path):
 
 import hypothesis.strategies as hst  # noqa: E402 - grouped with the tests that use them
 from hypothesis import given, settings  # noqa: E402
-import studies.composites
 
 BAD_AXIS_VALUES = [  # (axis path or alias, good value, bad value, what the message says)
     ("scene.volume_fraction", 0.2, 2.0, "`volume_fraction` must be < 0.64"),

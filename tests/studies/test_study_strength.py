@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import studies
-from studies.spec import Study, StudyError
 from studies.runners import run_study
+from studies.spec import Study, StudyError
 
 TEMPLATE = {
     "compute": ["strength"],
