@@ -28,6 +28,7 @@ import numpy as np
 
 import lattice
 import rve
+from lattice.options import INTERFACE_RULES
 
 ISO = rve.Isotropic(E=70e9, nu=0.3)
 STIFF = rve.Isotropic(E=450e9, nu=0.17)
@@ -50,7 +51,7 @@ def scenes() -> dict:
     }
     sph3 = rve.spheres(0.2, n=4, matrix=ISO, inclusion=STIFF, seed=0, mc_sweeps=20)
     sph2 = rve.spheres(0.3, n=5, matrix=ISO, inclusion=STIFF, seed=0, dim=2, mc_sweeps=20)
-    for rule in lattice.INTERFACE_RULES:
+    for rule in INTERFACE_RULES:
         out[f"spheres_3d_{rule}"] = (sph3, dict(structure="bcc", cells=10, interface=rule))
         out[f"spheres_2d_{rule}"] = (sph2, dict(structure="hex", cells=16, interface=rule))
     poly3 = rve.polycrystal(4, CU, seed=0, hard_core=0.3)
@@ -107,13 +108,23 @@ def model_arrays(model) -> dict:
     return out
 
 
+def _builder(name):
+    """``lattice.discretize``, or a named build of ``lattice.build`` (package level in trees before
+    issue 19, so that ``save`` runs on both sides of a comparison)."""
+    if name is None:
+        return lattice.discretize
+    from lattice import build
+
+    return getattr(build, name, None) or getattr(lattice, name)
+
+
 def save(directory: Path) -> None:
     directory.mkdir(parents=True, exist_ok=True)
     for name, (scene, kw) in scenes().items():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             kw = dict(kw)
-            model = getattr(lattice, kw.pop("build", "discretize"))(scene, **kw)
+            model = _builder(kw.pop("build", None))(scene, **kw)
         arrays = model_arrays(model)
         np.savez(directory / f"{name}.npz", **arrays)
         print(f"{name}: {model.n_particles} particles, {model.n_bonds} bonds, {len(arrays)} arrays")
@@ -135,7 +146,7 @@ def compare(a: Path, b: Path, allow_missing: set) -> int:
         with np.load(pa) as za, np.load(pb) as zb:
             ka, kb = set(za.files), set(zb.files)
             diff = [k for k in sorted(ka & kb) if not _same(za[k], zb[k])]
-            missing = sorted((ka ^ kb))
+            missing = sorted(ka ^ kb)
             bad_missing = [k for k in missing if k.split(".", 1)[-1].split(".")[0] not in allow_missing]
             status = "identical" if not diff and not bad_missing else "DIFFERS"
             print(f"{name}: {status} ({len(ka & kb)} common arrays)")

@@ -68,9 +68,11 @@ from scipy.spatial import cKDTree
 from . import correlation as _corr
 from . import estimates
 from .errors import InputError
+from .estimates._common import _voigt_moduli
 from .materials import Material, as_material
 from .packing import Packing, pack_spheres, packing_from_arrays, sphere_volume, voxelize_spheres
-from .periodic import min_image as _min_image, wrap as _wrap
+from .periodic import min_image as _min_image
+from .periodic import wrap as _wrap
 from .scene import Phase, Scene, _as_box, _check_dim, _check_material_dim, _check_plane
 
 __all__ = ["Spheres", "spheres", "two_point_correlation", "nearest_neighbour_distance", "CompositeError"]
@@ -134,7 +136,7 @@ class Spheres(Scene):
     box : (dim,) float64 ndarray
         Periodic box edge lengths [m].
     phases : tuple
-        ``(matrix, inclusion_1, ..., inclusion_m)``; entries are :class:`rve.Phase` or None.
+        ``(matrix, inclusion_1, ..., inclusion_m)``; entries are :class:`rve.scene.Phase` or None.
     plane : str
         'strain' or 'stress' (2D only).
     centers : (n, dim) float64 ndarray
@@ -298,7 +300,7 @@ class Spheres(Scene):
                 continue
             if ph.material.symmetry != "isotropic":
                 return None
-            KG.append(estimates.isotropic_moduli_voigt(ph.stiffness(self.dim, self.plane)))
+            KG.append(_voigt_moduli(ph.stiffness(self.dim, self.plane)))
         return np.array(KG)
 
     def extra_bounds(self, fractions=None) -> dict:
@@ -456,7 +458,7 @@ def spheres(
     CompositeError (ValueError)
         Inconsistent arguments (both or neither of a fraction and given centres, a gap given
         twice, a phase assignment out of range, ...).
-    ValueError, rve.PackingError
+    ValueError, rve.packing.PackingError
         From the packer: a fraction at or above random close packing, spheres too large for the
         box, a jammed target (with the fraction reached), overlapping given spheres.
     TypeError
@@ -496,7 +498,8 @@ def spheres(
         if cells is None:
             raise CompositeError("`min_gap_spacings` needs `cells` (lattice cells along x) to convert to a length.")
         if _STRUCTURE_DIM.get(structure, d) != d:
-            raise CompositeError(f"`structure` {structure!r} is a {_STRUCTURE_DIM[structure]}D lattice; the scene is {d}D.")
+            raise CompositeError(f"`structure` {structure!r} is a {_STRUCTURE_DIM[structure]}D lattice; the scene is "
+                                 f"{d}D.")
         min_gap = float(min_gap_spacings) * nearest_neighbour_distance(structure, cells, _as_box(box, d))
     # -- spheres --------------------------------------------------------------------------------
     if centers is not None:
@@ -515,7 +518,8 @@ def spheres(
         pk = packing_from_arrays(c, radii, box, min_gap=min_gap)
     else:
         if radii is not None:
-            raise CompositeError("`radii` must come with `centers`; to pack, give `volume_fraction` and `n` or `radius`.")
+            raise CompositeError("`radii` must come with `centers`; to pack, give `volume_fraction` and `n` or "
+                                 "`radius`.")
         if volume_fraction is None:
             raise CompositeError("give `volume_fraction` (with `n` or `radius`) to pack, or `centers` and `radii`.")
         pk = pack_spheres(volume_fraction, n, radius, box=box, dim=d, polydispersity=polydispersity,
@@ -566,7 +570,7 @@ def two_point_correlation(scene_or_image, grid=None, phase=1, bins=None, r_max=N
 
     Parameters
     ----------
-    scene_or_image : rve.Scene or ndarray
+    scene_or_image : rve.scene.Scene or ndarray
         A scene (voxelized with ``phase_at`` at the voxel centres of ``grid``; spheres use their
         exact ``voxelize``) or a periodic label / boolean image (passed through).
     grid : None, int or tuple of ints, optional
@@ -585,7 +589,7 @@ def two_point_correlation(scene_or_image, grid=None, phase=1, bins=None, r_max=N
 
     Returns
     -------
-    rve.TwoPointCorrelation
+    rve.correlation.TwoPointCorrelation
         ``r``, ``S2``, ``bin_edges``, ``counts``, ``phi`` (= ``S2(0)`` of the image), ``box``;
         ``.plot()`` draws S2 against r and ``.to_frame()`` gives a DataFrame.
 

@@ -16,7 +16,7 @@ which is ignored and removed the next time the store is opened for writing, so n
 but the case that was running and nothing is duplicated.
 
 ``<key>`` is the case key (a hash of the case's canonical parameters, the code version and the
-solver options, see ``studies.study``); ``<digest>`` is the first 16 hex digits of the SHA-256 of
+solver options, see ``studies.spec``); ``<digest>`` is the first 16 hex digits of the SHA-256 of
 the file's bytes. Reading a case recomputes the digest; a file whose bytes do not match its name
 (a truncated copy, a flipped bit, an edit) raises :class:`StoreCorruptError` naming the file, and is
 never read silently.
@@ -138,7 +138,7 @@ def atomic_write_bytes(path, data: bytes) -> Path:
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 #: numpy dtype kinds an array column may have: bool, signed and unsigned integers, floats, complex.
@@ -236,7 +236,8 @@ class Store:
         try:
             meta = json.loads(marker.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise StoreCorruptError(f"store marker {marker} is corrupt ({exc}); restore it or start a new store.") from None
+            raise StoreCorruptError(f"store marker {marker} is corrupt ({exc}); restore it or start a new "
+                                    "store.") from None
         if not isinstance(meta, dict) or meta.get("format") != _FORMAT_NAME:
             raise StoreError(f"{marker} is not a vcpm study store marker; got {str(meta)[:80]!r}.")
         ver = meta.get("format_version")
@@ -263,7 +264,8 @@ class Store:
             except BlockingIOError:
                 fh.seek(0)
                 raise StoreLockedError(f"store {str(self.path)!r} is being written by another run "
-                                       f"({fh.read().strip() or 'unknown process'}); wait for it or use another store.") from None
+                                       f"({fh.read().strip() or 'unknown process'}); wait for it or use another "
+                                       "store.") from None
             fh.seek(0)
             fh.truncate()
             fh.write(f"pid {os.getpid()} on {os.uname().nodename}\n")

@@ -19,7 +19,7 @@ from hypothesis import HealthCheck, given, settings
 
 import lattice
 import rve
-import solvers
+import rve.errors
 from lattice.energy import voigt_size
 from solvers import explicit as ex
 
@@ -237,5 +237,5 @@ def test_every_base_call_is_valid(model):
                        "relax": ("rtol", 1e-8), "relax-kinetic": ("dt", base["dt"])}.get(stage, ("dt", base["dt"]))
         try:
             _call(stage, name, value, base)
-        except solvers.ConvergenceError as exc:  # relax with max_steps=1 on a composite
+        except rve.errors.ConvergenceError as exc:  # relax with max_steps=1 on a composite
             assert stage.startswith("relax") and "did not converge in 1 steps" in str(exc)

@@ -7,10 +7,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 import lattice
+import lattice.memory
 import rve
-import solvers
-from rve import Cubic, Isotropic, tensors
-from solvers import ConvergenceError, homogenize
+from rve import Isotropic, tensors
+from rve.errors import ConvergenceError
+from solvers import homogenize
 from tests.conftest import METALS, PLY, POISSON, rel_err, two_phase_labels
 
 MATRIX = Isotropic(E=70e9, nu=0.3)
@@ -228,7 +229,7 @@ def test_bad_inputs():
         lattice.discretize(rve.voxels(lab, [mat, SPHERE]), "sc", cells=2)
     with pytest.raises(ValueError, match="add a material"):
         rve.voxels(lab, [mat])
-    with pytest.raises(lattice.ModelTooLargeError, match="GiB"):
+    with pytest.raises(lattice.memory.ModelTooLargeError, match="GiB"):
         lattice.discretize(rve.voxels(lab, [mat, SPHERE]), "bcc", cells=64, max_memory=1e6)
     model = lattice.discretize(rve.homogeneous(mat), "bcc")
     with pytest.raises(ValueError, match="`bc` must be one of"):

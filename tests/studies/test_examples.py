@@ -48,7 +48,7 @@ def test_there_are_examples():
 @pytest.mark.parametrize("study", STUDIES, ids=[p.stem for p in STUDIES])
 def test_study_examples_load(study):
     """Every study file in examples/ resolves all its cases (scene, lattice, solver, computations)."""
-    from studies.study import load_study
+    from studies.spec import load_study
 
     s = load_study(study)
     assert len(s.cases()) >= 2
@@ -60,7 +60,7 @@ def _unit_ok(key: str) -> bool:
         return True
     if key.endswith("_Pa"):
         return key[0] in "KGEC"
-    return not key[0] in "KGE" or not key[1] == "_"
+    return key[0] not in "KGE" or not key[1] == "_"
 
 
 @pytest.mark.parametrize("example", TIMED, ids=ids)

@@ -24,6 +24,7 @@ from hypothesis import HealthCheck, given, settings
 import lattice
 import rve
 import solvers
+import solvers.options
 from rve.packing import MAX_SPHERES
 from rve.polycrystal import MAX_GRAINS
 from studies.scenefile import lattice_keys, load_scene_file, scene_keys, solve_keys
@@ -167,7 +168,7 @@ def lattice_and_solve(draw, dim):
     disc = {"structure": draw(st.sampled_from(["sc", "bcc", "fcc"] if dim == 3 else ["hex", "square"])),
             "cells": draw(st.integers(1, 64))}
     solve = {"only": draw(st.sampled_from(["full", "KG"])), "rtol": draw(st.floats(1e-12, 1e-3)),
-             "method": draw(st.sampled_from(list(solvers.METHODS)))}
+             "method": draw(st.sampled_from(list(solvers.options.METHODS)))}
     return disc, solve
 
 
