@@ -431,6 +431,232 @@ def _verify_hard_core(points: np.ndarray, box: np.ndarray, diameters: np.ndarray
     return float(np.min(r / (0.5 * (diameters[pairs[:, 0]] + diameters[pairs[:, 1]]))))
 
 
+def _hard_core_fraction(phi: float, dim: int) -> None:
+    """Check the target hard-core fraction ``phi``: >= 0 and below the densest packing."""
+    if phi < 0.0:
+        raise ValueError(f"`hard_core` must be >= 0; got {phi}.")
+    dense = DENSEST_PACKING[dim]
+    if phi >= dense:
+        raise GenerationError(
+            f"`hard_core` must be < {dense:.4f} (the densest packing in {dim}D); got {phi}. "
+            f"Disordered compression jams below about {_PRACTICAL_LIMIT[dim]}; "
+            f"use hard_core <= {_PRACTICAL_LIMIT[dim] - 0.05:.2f}."
+        )
+
+
+def _rsa_fraction(rsa_fraction, dim: int) -> float:
+    """Packing fraction of the random sequential addition: the default of ``dim`` or checked."""
+    if rsa_fraction is None:
+        return _RSA_FRACTION[dim]
+    phi_rsa = as_real(rsa_fraction, "rsa_fraction")
+    if not 0.0 < phi_rsa < 0.5:
+        raise ValueError(f"`rsa_fraction` must be in (0, 0.5); got {phi_rsa}.")
+    return phi_rsa
+
+
+def _relative_diameters(diameters, n: int, phi: float) -> np.ndarray:
+    """Relative core diameters ``(n,)`` float: ones by default, else the checked ``diameters``."""
+    if diameters is None:
+        return np.ones(n)
+    rel = np.asarray(diameters)
+    if rel.dtype.kind not in "iuf":
+        raise TypeError(f"`diameters` must be a real array; got dtype {rel.dtype}.")
+    rel = rel.astype(float)
+    if rel.shape != (n,):
+        raise ValueError(f"`diameters` must have shape ({n},); got {rel.shape}.")
+    if not np.all(np.isfinite(rel)) or np.any(rel <= 0.0):
+        raise ValueError("`diameters` must be finite and > 0 (relative core diameters).")
+    if phi == 0.0:
+        raise ValueError(
+            "`diameters` needs `hard_core` > 0 (the cores are scaled to that packing "
+            "fraction); got hard_core=0."
+        )
+    return rel
+
+
+def _core_fraction(scale: float, rel: np.ndarray, dim: int, volume: float) -> float:
+    """Packing fraction of cores of diameters ``scale * rel`` in a box of ``volume``."""
+    return float(_ball_volume(scale * rel, dim).sum() / volume)
+
+
+def _target_scale(phi: float, rel: np.ndarray, box: np.ndarray, dim: int) -> float:
+    """Size factor ``s`` of the diameters ``s * rel`` at fraction ``phi``; the largest core must fit."""
+    volume = float(np.prod(box))
+    n = rel.shape[0]
+    scale_target = (phi * volume / float(_ball_volume(rel, dim).sum())) ** (1.0 / dim)
+    rmax = float(rel.max())
+    # A core must not overlap its own periodic image: d_i (1 + tol) <= min(box).
+    scale_cap = float(box.min()) / (rmax * (1.0 + _TOL))
+    if scale_target > scale_cap:
+        raise GenerationError(
+            f"`hard_core` {phi} cannot be reached with {n} seed(s) in this box: the largest core "
+            f"must fit in the box (diameter <= min(box)), which caps the fraction at "
+            f"{_core_fraction(scale_cap, rel, dim, volume):.4f} (the most that can be reached); lower "
+            "`hard_core` or use more seeds."
+        )
+    return scale_target
+
+
+class _HardCoreMC:
+    """State of one :func:`hard_core_seeds` run: cores of relative diameters ``rel`` embedded in 3D
+    (z = 0 in 2D) at positions ``x3``, the cell grids, the random generator and the adaptive trial
+    step of the Monte Carlo sweeps.
+
+    Contact rule of the kernels: ``r_ij < (s / 2) (rel_i + rel_j) (1 + margin)`` for size factor
+    ``s``.
+    """
+
+    def __init__(self, rel: np.ndarray, box: np.ndarray, dim: int, scale_target: float,
+                 rng: np.random.Generator) -> None:
+        self.rel, self.dim, self.n, self.rng = rel, dim, rel.shape[0], rng
+        self.rmax = float(rel.max())
+        self.box3 = np.ones(3)
+        self.box3[:dim] = box
+        self.x3 = np.zeros((self.n, 3))
+        self.grids = _CellGrids(self.box3, dim, self.n)
+        # moves longer than a core diameter are almost always rejected in dense packings
+        self.step_max = min(0.25 * float(box.min()), scale_target * self.rmax)
+        self.mean_d = math.nan
+        self.step = math.nan
+        self.last_rate = math.nan
+
+    def rsa(self, scale: float, phi: float, phi0: float) -> int:
+        """Random sequential addition at size factor ``scale``, largest cores first; candidates used."""
+        n, dim, box3 = self.n, self.dim, self.box3
+        order = np.argsort(-self.rel, kind="stable").astype(np.int64)
+        nc, nbr = self.grids(scale * self.rmax * (1.0 + _TOL))
+        head, nxt, cell = self.grids.lists(nc)
+        placed, used_total = 0, 0
+        budget = 2000 * n + 10000
+        while placed < n:
+            m = max(64, 2 * (n - placed))
+            cand = self.rng.random((m, 3)) * box3
+            cand = np.where(cand >= box3, 0.0, cand)
+            if dim == 2:
+                cand[:, 2] = 0.0
+            placed, used = _kern.rsa_place(self.x3, placed, order, self.rel, 0.5 * scale, 1.0 + _TOL, box3, nc, nbr,
+                                           head, nxt, cell, cand)
+            used_total += used
+            if placed < n and used_total >= budget:
+                raise GenerationError(
+                    f"`hard_core` {phi} not reached: random sequential addition placed only {placed} of "
+                    f"{n} cores at fraction {phi0:.3f} after {used_total} attempts (reached 0); lower "
+                    "`rsa_fraction` or make `diameters` less disperse."
+                )
+        return used_total
+
+    def start_sweeps(self, scale: float) -> None:
+        """Initial trial step, a quarter of the mean core diameter at size factor ``scale``."""
+        self.mean_d = float(self.rel.mean())
+        self.step = 0.25 * scale * self.mean_d
+
+    def sweep(self, scale: float) -> None:
+        """One Monte Carlo sweep at size factor ``scale``, then adapt the step to 30-50 % acceptance."""
+        n = self.n
+        nc_, nbr_ = self.grids(scale * self.rmax * (1.0 + _TOL))
+        perm = self.rng.permutation(n).astype(np.int64)
+        disp = self.rng.uniform(-1.0, 1.0, size=(n, 3))
+        if self.dim == 2:
+            disp[:, 2] = 0.0
+        acc = int(_kern.hard_sphere_mc(self.x3, self.box3, self.rel, 0.5 * scale, 1.0 + _TOL, nc_, nbr_, perm, disp,
+                                       self.step))
+        self.last_rate = acc / n
+        step = self.step
+        if self.last_rate < 0.3:
+            step *= 0.8
+        elif self.last_rate > 0.5:
+            step *= 1.25
+        self.step = min(max(step, 1e-12 * scale * self.mean_d), self.step_max)
+
+    def relax(self, scale: float, budget: int) -> int:
+        """Remove the overlaps at size factor ``scale`` (< 0 when ``budget`` iterations do not suffice)."""
+        nc, nbr = self.grids(scale * self.rmax * (1.0 + _RELAX_MARGIN))
+        head, nxt, cell = self.grids.lists(nc)
+        return int(_kern.relax_overlaps(self.x3, self.rel, 0.5 * scale, 1.0 + _RELAX_MARGIN, _OVERSHOOT, self.box3,
+                                        nc, nbr, head, nxt, cell, budget))
+
+    def compress(self, scale: float, scale_target: float, phi: float, sweeps: int,
+                 fraction) -> tuple[float, int, int]:
+        """Compression in stages from ``scale`` to ``scale_target``; (scale, budget used, stages).
+
+        A stage grows the cores, removes the overlaps this creates by collective rearrangement,
+        then shakes the packing with a few Monte Carlo sweeps at the new size. A stage that cannot
+        be relaxed is undone and retried with half the growth.
+        """
+        dim = self.dim
+        used = 0  # compression budget spent: relaxation iterations + Monte Carlo sweeps
+        n_stages = 0
+        dphi = _STAGE
+        phi_good = fraction(scale)
+        x_good = self.x3.copy()
+        while scale < scale_target:
+            phi_next = min(phi, phi_good + dphi)
+            s_next = scale_target if phi_next >= phi else scale_target * (phi_next / phi) ** (1.0 / dim)
+            left = sweeps - used
+            if left <= 0:
+                raise GenerationError(
+                    f"`hard_core` {phi} not reached within `sweeps`={sweeps} (reached {phi_good:.4f}); "
+                    "raise `sweeps` or lower `hard_core`."
+                )
+            budget = min(_RELAX_ITER, left)
+            it = self.relax(s_next, budget)
+            used += budget if it < 0 else it
+            if it < 0:
+                self.x3[:] = x_good
+                dphi *= 0.5
+                if dphi < _MIN_STAGE or used >= sweeps:
+                    why = "stalled (the packing jams)" if used < sweeps else f"ran out of `sweeps`={sweeps}"
+                    raise GenerationError(
+                        f"`hard_core` {phi} not reached: compression {why} after {used} sweeps "
+                        f"(reached {phi_good:.4f}). Lower `hard_core` (disordered packings jam near "
+                        f"{_PRACTICAL_LIMIT[dim]} in {dim}D) or raise `sweeps`."
+                    )
+                continue
+            scale = s_next
+            phi_good = fraction(scale)
+            n_stages += 1
+            for _ in range(_STAGE_SWEEPS):
+                self.sweep(scale)
+            used += _STAGE_SWEEPS
+            x_good[:] = self.x3
+            dphi = min(2.0 * dphi, _STAGE)
+        return scale, used, n_stages
+
+
+def _poisson_seeds(n: int, box: np.ndarray, laguerre: bool, seed: int, rng: np.random.Generator) -> Seeds:
+    """Poisson seeds: no hard core (``hard_core = 0``)."""
+    return Seeds(
+        points=_poisson_points(n, box, rng),
+        box=box,
+        hard_core_achieved=0.0,
+        diameters=np.zeros(n),
+        weights=np.zeros(n) if laguerre else None,
+        seed=seed,
+        info={"method": "poisson"},
+    )
+
+
+def _hard_core_result(mc: _HardCoreMC, box: np.ndarray, scale: float, laguerre: bool, seed: int,
+                      hard_core_achieved: float, info: dict) -> Seeds:
+    """Seeds from the final packing, checked for overlaps independently of the kernels."""
+    pts = np.ascontiguousarray(mc.x3[:, :mc.dim])
+    pts = wrap(pts, box)
+    d_abs = scale * mc.rel
+    ratio = _verify_hard_core(pts, box, d_abs)
+    if ratio < 1.0:  # pragma: no cover - guards the kernels, cannot be triggered by input
+        raise RuntimeError(f"internal error: hard cores overlap after generation (min ratio {ratio}).")
+    info = {**info, "acceptance": float(mc.last_rate), "step": float(mc.step), "min_distance_ratio": float(ratio)}
+    return Seeds(
+        points=pts,
+        box=box,
+        hard_core_achieved=hard_core_achieved,
+        diameters=d_abs,
+        weights=(0.5 * d_abs) ** 2 if laguerre else None,
+        seed=seed,
+        info=info,
+    )
+
+
 def hard_core_seeds(
     n: int,
     box=1.0,
@@ -529,178 +755,32 @@ def hard_core_seeds(
     seed_ = as_seed(seed)
     sweeps = as_int(sweeps, "sweeps", 0)
     equilibration_sweeps = as_int(equilibration_sweeps, "equilibration_sweeps", 0)
-    if phi < 0.0:
-        raise ValueError(f"`hard_core` must be >= 0; got {phi}.")
-    dense = DENSEST_PACKING[dim]
-    if phi >= dense:
-        raise GenerationError(
-            f"`hard_core` must be < {dense:.4f} (the densest packing in {dim}D); got {phi}. "
-            f"Disordered compression jams below about {_PRACTICAL_LIMIT[dim]}; "
-            f"use hard_core <= {_PRACTICAL_LIMIT[dim] - 0.05:.2f}."
-        )
-    if rsa_fraction is None:
-        phi_rsa = _RSA_FRACTION[dim]
-    else:
-        phi_rsa = as_real(rsa_fraction, "rsa_fraction")
-        if not 0.0 < phi_rsa < 0.5:
-            raise ValueError(f"`rsa_fraction` must be in (0, 0.5); got {phi_rsa}.")
-    if diameters is None:
-        rel = np.ones(n)
-    else:
-        rel = np.asarray(diameters)
-        if rel.dtype.kind not in "iuf":
-            raise TypeError(f"`diameters` must be a real array; got dtype {rel.dtype}.")
-        rel = rel.astype(float)
-        if rel.shape != (n,):
-            raise ValueError(f"`diameters` must have shape ({n},); got {rel.shape}.")
-        if not np.all(np.isfinite(rel)) or np.any(rel <= 0.0):
-            raise ValueError("`diameters` must be finite and > 0 (relative core diameters).")
-        if phi == 0.0:
-            raise ValueError(
-                "`diameters` needs `hard_core` > 0 (the cores are scaled to that packing "
-                "fraction); got hard_core=0."
-            )
+    _hard_core_fraction(phi, dim)
+    phi_rsa = _rsa_fraction(rsa_fraction, dim)
+    rel = _relative_diameters(diameters, n, phi)
     if not isinstance(laguerre, (bool, np.bool_)):
         raise TypeError(f"`laguerre` must be a bool; got {type(laguerre).__name__}.")
 
     rng = np.random.default_rng(seed_)
+    if phi == 0.0:
+        return _poisson_seeds(n, b, laguerre, seed_, rng)
     volume = float(np.prod(b))
 
-    if phi == 0.0:
-        pts = _poisson_points(n, b, rng)
-        return Seeds(
-            points=pts,
-            box=b,
-            hard_core_achieved=0.0,
-            diameters=np.zeros(n),
-            weights=np.zeros(n) if laguerre else None,
-            seed=seed_,
-            info={"method": "poisson"},
-        )
-
     def fraction(scale: float) -> float:
-        return float(_ball_volume(scale * rel, dim).sum() / volume)
+        return _core_fraction(scale, rel, dim, volume)
 
-    scale_target = (phi * volume / float(_ball_volume(rel, dim).sum())) ** (1.0 / dim)
-    rmax = float(rel.max())
-    # A core must not overlap its own periodic image: d_i (1 + tol) <= min(box).
-    scale_cap = float(b.min()) / (rmax * (1.0 + _TOL))
-    if scale_target > scale_cap:
-        raise GenerationError(
-            f"`hard_core` {phi} cannot be reached with {n} seed(s) in this box: the largest core "
-            f"must fit in the box (diameter <= min(box)), which caps the fraction at "
-            f"{fraction(scale_cap):.4f} (the most that can be reached); lower `hard_core` or use "
-            "more seeds."
-        )
-
-    box3 = np.ones(3)
-    box3[:dim] = b
-    x3 = np.zeros((n, 3))
-    # Contact rule of the kernels: r_ij < (s / 2) (rel_i + rel_j) (1 + margin) for size factor s.
-    grids = _CellGrids(box3, dim, n)
-
+    scale_target = _target_scale(phi, rel, b, dim)
+    mc = _HardCoreMC(rel, b, dim, scale_target, rng)
     # 1. Random sequential addition at a low fraction, largest cores first.
     phi0 = min(phi, phi_rsa)
     scale = scale_target * (phi0 / phi) ** (1.0 / dim)
-    order = np.argsort(-rel, kind="stable").astype(np.int64)
-    nc, nbr = grids(scale * rmax * (1.0 + _TOL))
-    head, nxt, cell = grids.lists(nc)
-    placed, used_total = 0, 0
-    budget = 2000 * n + 10000
-    while placed < n:
-        m = max(64, 2 * (n - placed))
-        cand = rng.random((m, 3)) * box3
-        cand = np.where(cand >= box3, 0.0, cand)
-        if dim == 2:
-            cand[:, 2] = 0.0
-        placed, used = _kern.rsa_place(x3, placed, order, rel, 0.5 * scale, 1.0 + _TOL, box3, nc, nbr, head, nxt,
-                                       cell, cand)
-        used_total += used
-        if placed < n and used_total >= budget:
-            raise GenerationError(
-                f"`hard_core` {phi} not reached: random sequential addition placed only {placed} of "
-                f"{n} cores at fraction {phi0:.3f} after {used_total} attempts (reached 0); lower "
-                "`rsa_fraction` or make `diameters` less disperse."
-            )
-
-    # 2. Compression in stages: grow the cores, remove the overlaps this creates by collective
-    # rearrangement, then shake the packing with a few Monte Carlo sweeps at the new size. A
-    # stage that cannot be relaxed is undone and retried with half the growth.
-    mean_d = float(rel.mean())
-    step = 0.25 * scale * mean_d
-    # moves longer than a core diameter are almost always rejected in dense packings
-    step_max = min(0.25 * float(b.min()), scale_target * rmax)
-    last_rate = math.nan
-
-    def sweep(scale: float, step: float) -> int:
-        nc_, nbr_ = grids(scale * rmax * (1.0 + _TOL))
-        perm = rng.permutation(n).astype(np.int64)
-        disp = rng.uniform(-1.0, 1.0, size=(n, 3))
-        if dim == 2:
-            disp[:, 2] = 0.0
-        return int(_kern.hard_sphere_mc(x3, box3, rel, 0.5 * scale, 1.0 + _TOL, nc_, nbr_, perm, disp, step))
-
-    def adapt(step: float, rate: float, scale: float) -> float:
-        if rate < 0.3:
-            step *= 0.8
-        elif rate > 0.5:
-            step *= 1.25
-        return min(max(step, 1e-12 * scale * mean_d), step_max)
-
-    used = 0  # compression budget spent: relaxation iterations + Monte Carlo sweeps
-    n_stages = 0
-    dphi = _STAGE
-    phi_good = fraction(scale)
-    x_good = x3.copy()
-    while scale < scale_target:
-        phi_next = min(phi, phi_good + dphi)
-        s_next = scale_target if phi_next >= phi else scale_target * (phi_next / phi) ** (1.0 / dim)
-        left = sweeps - used
-        if left <= 0:
-            raise GenerationError(
-                f"`hard_core` {phi} not reached within `sweeps`={sweeps} (reached {phi_good:.4f}); "
-                "raise `sweeps` or lower `hard_core`."
-            )
-        nc, nbr = grids(s_next * rmax * (1.0 + _RELAX_MARGIN))
-        head, nxt, cell = grids.lists(nc)
-        budget = min(_RELAX_ITER, left)
-        it = int(_kern.relax_overlaps(x3, rel, 0.5 * s_next, 1.0 + _RELAX_MARGIN, _OVERSHOOT, box3, nc, nbr, head,
-                                      nxt, cell, budget))
-        used += budget if it < 0 else it
-        if it < 0:
-            x3[:] = x_good
-            dphi *= 0.5
-            if dphi < _MIN_STAGE or used >= sweeps:
-                why = "stalled (the packing jams)" if used < sweeps else f"ran out of `sweeps`={sweeps}"
-                raise GenerationError(
-                    f"`hard_core` {phi} not reached: compression {why} after {used} sweeps "
-                    f"(reached {phi_good:.4f}). Lower `hard_core` (disordered packings jam near "
-                    f"{_PRACTICAL_LIMIT[dim]} in {dim}D) or raise `sweeps`."
-                )
-            continue
-        scale = s_next
-        phi_good = fraction(scale)
-        n_stages += 1
-        for _ in range(_STAGE_SWEEPS):
-            acc = sweep(scale, step)
-            last_rate = acc / n
-            step = adapt(step, last_rate, scale)
-        used += _STAGE_SWEEPS
-        x_good[:] = x3
-        dphi = min(2.0 * dphi, _STAGE)
-
+    used_total = mc.rsa(scale, phi, phi0)
+    # 2. Compression in stages.
+    mc.start_sweeps(scale)
+    scale, used, n_stages = mc.compress(scale, scale_target, phi, sweeps, fraction)
     # 3. Equilibration at the target.
     for _ in range(equilibration_sweeps):
-        acc = sweep(scale, step)
-        last_rate = acc / n
-        step = adapt(step, last_rate, scale)
-
-    pts = np.ascontiguousarray(x3[:, :dim])
-    pts = wrap(pts, b)
-    d_abs = scale * rel
-    ratio = _verify_hard_core(pts, b, d_abs)
-    if ratio < 1.0:  # pragma: no cover - guards the kernels, cannot be triggered by input
-        raise RuntimeError(f"internal error: hard cores overlap after generation (min ratio {ratio}).")
+        mc.sweep(scale)
     info = {
         "method": "hard_core_mc",
         "rsa_fraction": phi0,
@@ -708,19 +788,8 @@ def hard_core_seeds(
         "compression_sweeps": int(used),
         "compression_stages": int(n_stages),
         "equilibration_sweeps": int(equilibration_sweeps),
-        "acceptance": float(last_rate),
-        "step": float(step),
-        "min_distance_ratio": float(ratio),
     }
-    return Seeds(
-        points=pts,
-        box=b,
-        hard_core_achieved=fraction(scale),
-        diameters=d_abs,
-        weights=(0.5 * d_abs) ** 2 if laguerre else None,
-        seed=seed_,
-        info=info,
-    )
+    return _hard_core_result(mc, b, scale, laguerre, seed_, fraction(scale), info)
 
 
 # --------------------------------------------------------------------------------------------
