@@ -552,20 +552,8 @@ def pack_spheres(
     t_start = time.perf_counter()
     d = as_dim(dim)
     b = as_box(box, d)
-    phi = as_real(volume_fraction, "volume_fraction")
-    limit = MAX_VOLUME_FRACTION[d]
-    if not phi > 0:
-        raise ValueError(f"`volume_fraction` must be > 0; got {phi}.")
-    if not phi < limit:
-        raise ValueError(f"`volume_fraction` must be < {limit} ({_LIMIT_NAMES[d]}, dim={d}); got {phi}.")
-    if n is not None:
-        n = as_int(n, "n", minimum=1)
-        if n > MAX_SPHERES:
-            raise ValueError(f"`n` must be <= {MAX_SPHERES} (rve.packing.MAX_SPHERES); got {n}.")
-    if radius is not None:
-        radius = as_real(radius, "radius")
-        if radius <= 0:
-            raise ValueError(f"`radius` must be > 0; got {radius}.")
+    phi = _check_fraction(volume_fraction, d)
+    n, radius = _check_count(n, radius)
     g = _check_min_gap(min_gap)
     seed = as_seed(seed)
     mc_sweeps = as_int(mc_sweeps, "mc_sweeps", minimum=0)
@@ -573,26 +561,9 @@ def pack_spheres(
 
     rng = np.random.default_rng(seed)
     volume = float(np.prod(b))
-    a, n, kind = _relative_radii(polydispersity, n, radius, phi, volume, d, rng)
-    c_d = float(sphere_volume(1.0, d))
-    scale = (phi * volume / (c_d * np.sum(a**d))) ** (1.0 / d)
-    radii = scale * a
-    _check_fits(radii, b, g)
-    phi_gap = float(np.sum(sphere_volume(radii + 0.5 * g, d)) / volume)
-    if g > 0 and not phi_gap < limit:
-        raise ValueError(
-            f"`min_gap` {g:g} too large: the spheres grown by half the gap would fill {phi_gap:.4g} "
-            f"of the box; that must be < {limit} ({_LIMIT_NAMES[d]}). Lower `min_gap` or the fraction."
-        )
-
-    # Work in units of the mean hard-core diameter, embedded in 3D (z = 0 for disks).
-    core = radii + 0.5 * g  # hard-core radius: contact at R_i + R_j + g
-    unit = 2.0 * float(core.mean())
-    box3 = np.ones(3)
-    box3[:d] = b / unit
-    core_u = core / unit
-    margin = 0.5 * float(b.min()) / (2.0 * float(core.max()))  # >= 1 by _check_fits
-    delta = min(_MAX_INFLATION, 0.5 * (margin - 1.0))
+    radii, kind = _target_radii(polydispersity, n, radius, phi, b, d, g, rng)
+    n = radii.shape[0]
+    unit, box3, core_u, delta = _mean_diameter_units(radii, b, g, d)
     info: dict = {"stages": ("random", "fire", "mc"), "polydispersity": kind, "inflation": delta}
     if radius is not None:
         info["radius_scale"] = float(radii.mean() / radius)
@@ -603,35 +574,127 @@ def pack_spheres(
     _k.wrap_positions(x, box3)
     stage_times = {"random": time.perf_counter() - t0}
 
-    # --- overlap removal (FIRE) ------------------------------------------------------------
     t0 = time.perf_counter()
+    steps, status = _fire_stage(x, box3, core_u, delta, d, max_relax_steps)
+    stage_times["fire"] = time.perf_counter() - t0
+    info["relax_steps"] = steps
+    if status != _k.RELAX_CONVERGED:
+        _raise_not_relaxed(wrap(x[:, :d] * unit, b), radii, b, g, phi, d, status, steps, max_relax_steps)
+
+    t0 = time.perf_counter()
+    accepted, step = _mc_stage(x, box3, core_u, d, mc_sweeps, rng)
+    stage_times["mc"] = time.perf_counter() - t0
+    info["mc_sweeps"] = mc_sweeps
+    info["mc_acceptance"] = accepted / (mc_sweeps * n) if mc_sweeps else float("nan")
+    info["mc_step"] = step
+
+    centers = _checked_centers(wrap(x[:, :d] * unit, b), radii, b, g, phi, d)
+    info["stage_times"] = stage_times
+    info["wall_time"] = time.perf_counter() - t_start
+    achieved = float(np.sum(sphere_volume(radii, d)) / volume)
+    return Packing(centers, radii, b, achieved, seed=seed, min_gap=g, info=info)
+
+
+def _check_fraction(volume_fraction, dim: int) -> float:
+    """The target fraction of :func:`pack_spheres`, in (0, MAX_VOLUME_FRACTION[dim])."""
+    phi = as_real(volume_fraction, "volume_fraction")
+    limit = MAX_VOLUME_FRACTION[dim]
+    if not phi > 0:
+        raise ValueError(f"`volume_fraction` must be > 0; got {phi}.")
+    if not phi < limit:
+        raise ValueError(f"`volume_fraction` must be < {limit} ({_LIMIT_NAMES[dim]}, dim={dim}); got {phi}.")
+    return phi
+
+
+def _check_count(n, radius) -> tuple:
+    """``n`` (int, at most MAX_SPHERES) and ``radius`` (float > 0) of :func:`pack_spheres`, or None."""
+    if n is not None:
+        n = as_int(n, "n", minimum=1)
+        if n > MAX_SPHERES:
+            raise ValueError(f"`n` must be <= {MAX_SPHERES} (rve.packing.MAX_SPHERES); got {n}.")
+    if radius is not None:
+        radius = as_real(radius, "radius")
+        if radius <= 0:
+            raise ValueError(f"`radius` must be > 0; got {radius}.")
+    return n, radius
+
+
+def _target_radii(polydispersity, n, radius, phi, box, dim, gap, rng) -> tuple[np.ndarray, str]:
+    """Radii at exactly fraction ``phi`` and the polydispersity kind, checked against the box and gap."""
+    volume = float(np.prod(box))
+    limit = MAX_VOLUME_FRACTION[dim]
+    a, n, kind = _relative_radii(polydispersity, n, radius, phi, volume, dim, rng)
+    c_d = float(sphere_volume(1.0, dim))
+    scale = (phi * volume / (c_d * np.sum(a**dim))) ** (1.0 / dim)
+    radii = scale * a
+    _check_fits(radii, box, gap)
+    phi_gap = float(np.sum(sphere_volume(radii + 0.5 * gap, dim)) / volume)
+    if gap > 0 and not phi_gap < limit:
+        raise ValueError(
+            f"`min_gap` {gap:g} too large: the spheres grown by half the gap would fill {phi_gap:.4g} "
+            f"of the box; that must be < {limit} ({_LIMIT_NAMES[dim]}). Lower `min_gap` or the fraction."
+        )
+    return radii, kind
+
+
+def _mean_diameter_units(radii, box, gap, dim) -> tuple[float, np.ndarray, np.ndarray, float]:
+    """Units of the mean hard-core diameter, embedded in 3D (z = 0 for disks).
+
+    (unit [m], box3 and hard-core radii ``core_u`` in that unit, relative inflation ``delta`` of
+    the soft contact in the FIRE stage).
+    """
+    core = radii + 0.5 * gap  # hard-core radius: contact at R_i + R_j + g
+    unit = 2.0 * float(core.mean())
+    box3 = np.ones(3)
+    box3[:dim] = box / unit
+    core_u = core / unit
+    margin = 0.5 * float(box.min()) / (2.0 * float(core.max()))  # >= 1 by _check_fits
+    delta = min(_MAX_INFLATION, 0.5 * (margin - 1.0))
+    return unit, box3, core_u, delta
+
+
+def _checked_centers(centers, radii, box, gap, phi, dim) -> np.ndarray:
+    """``centers``, after an independent check that no pair of spheres overlaps."""
+    bad = find_overlaps(centers, radii, box, gap)
+    if len(bad):  # cannot happen unless a kernel is wrong; never return an overlapping packing
+        raise PackingError(f"internal error: {len(bad)} overlapping pairs after packing; please report.",
+                           reached=_reached_fraction(centers, radii, box, gap, phi, dim))
+    return centers
+
+
+def _fire_stage(x, box3, core_u, delta, dim, max_relax_steps) -> tuple[int, int]:
+    """Overlap removal (FIRE) of the cores ``core_u`` inflated by ``1 + delta``; (steps, status)."""
     soft = core_u * (1.0 + delta)
-    nc = _cells(box3, 2.0 * float(soft.max()), d)
+    nc = _cells(box3, 2.0 * float(soft.max()), dim)
     stats = np.zeros(4)
     check_scale = (1.0 + 0.5 * delta) / (1.0 + delta)
     status = _k.fire_relax(x, box3, soft, nc, _k.neighbour_cells(nc), check_scale, max_relax_steps, 0.1, 1.0, 1e-9,
                            stats)
-    stage_times["fire"] = time.perf_counter() - t0
-    info["relax_steps"] = int(stats[0])
-    if status != _k.RELAX_CONVERGED:
-        centers = wrap(x[:, :d] * unit, b)
-        reached = _reached_fraction(centers, radii, b, g, phi, d)
-        why = "jammed (forces balanced with overlaps left)" if status == _k.RELAX_JAMMED else (
-            f"ran out of `max_relax_steps` = {max_relax_steps}")
-        raise PackingError(
-            f"`volume_fraction` {phi:g} not reached: overlap removal {why} after {int(stats[0])} "
-            f"steps (reached {reached:.4f} without overlaps). Lower the fraction (random close "
-            f"packing is about {limit} in {d}D), use more spheres, try another `seed` or raise "
-            "`max_relax_steps`.",
-            reached=reached,
-        )
+    return int(stats[0]), status
 
-    # --- hard-sphere Monte Carlo at the final radii -----------------------------------------
-    t0 = time.perf_counter()
-    nc = _cells(box3, 2.0 * float(core_u.max()) * _MC_SIGMA_SCALE * (1.0 + 1e-9), d)
+
+def _raise_not_relaxed(centers, radii, box, gap, phi, dim, status, steps, max_relax_steps):
+    """Raise the PackingError of an overlap removal that did not converge."""
+    limit = MAX_VOLUME_FRACTION[dim]
+    reached = _reached_fraction(centers, radii, box, gap, phi, dim)
+    why = "jammed (forces balanced with overlaps left)" if status == _k.RELAX_JAMMED else (
+        f"ran out of `max_relax_steps` = {max_relax_steps}")
+    raise PackingError(
+        f"`volume_fraction` {phi:g} not reached: overlap removal {why} after {steps} "
+        f"steps (reached {reached:.4f} without overlaps). Lower the fraction (random close "
+        f"packing is about {limit} in {dim}D), use more spheres, try another `seed` or raise "
+        "`max_relax_steps`.",
+        reached=reached,
+    )
+
+
+def _mc_stage(x, box3, core_u, dim, mc_sweeps, rng) -> tuple[int, float]:
+    """Hard-sphere Monte Carlo at the final radii, in blocks of sweeps; (accepted moves, final step)."""
+    n = x.shape[0]
+    nc = _cells(box3, 2.0 * float(core_u.max()) * _MC_SIGMA_SCALE * (1.0 + 1e-9), dim)
     nbr = _k.neighbour_cells(nc)
-    step = min(0.05, 0.25 * float(box3[:d].min()))
-    step_max = 0.25 * float(box3[:d].min())
+    step = min(0.05, 0.25 * float(box3[:dim].min()))
+    step_max = 0.25 * float(box3[:dim].min())
     accepted = 0
     done = 0
     while done < mc_sweeps:
@@ -639,26 +702,13 @@ def pack_spheres(
         m = sweeps * n
         idx = rng.integers(0, n, size=m, dtype=np.int64)
         disp = np.zeros((m, 3))
-        disp[:, :d] = rng.uniform(-1.0, 1.0, size=(m, d))
+        disp[:, :dim] = rng.uniform(-1.0, 1.0, size=(m, dim))
         acc = _k.hard_sphere_mc(x, box3, core_u, 1.0, _MC_SIGMA_SCALE, nc, nbr, idx, disp, step)
         accepted += acc
         done += sweeps
         rate = acc / m
         step = min(step_max, step * float(np.clip(rate / 0.35, 0.5, 2.0)) if rate > 0 else step * 0.5)
-    stage_times["mc"] = time.perf_counter() - t0
-    info["mc_sweeps"] = mc_sweeps
-    info["mc_acceptance"] = accepted / (mc_sweeps * n) if mc_sweeps else float("nan")
-    info["mc_step"] = step
-
-    centers = wrap(x[:, :d] * unit, b)
-    bad = find_overlaps(centers, radii, b, g)
-    if len(bad):  # cannot happen unless a kernel is wrong; never return an overlapping packing
-        raise PackingError(f"internal error: {len(bad)} overlapping pairs after packing; please report.",
-                           reached=_reached_fraction(centers, radii, b, g, phi, d))
-    info["stage_times"] = stage_times
-    info["wall_time"] = time.perf_counter() - t_start
-    achieved = float(np.sum(sphere_volume(radii, d)) / volume)
-    return Packing(centers, radii, b, achieved, seed=seed, min_gap=g, info=info)
+    return accepted, step
 
 
 def _cells(box3: np.ndarray, cutoff: float, dim: int) -> np.ndarray:
