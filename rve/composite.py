@@ -482,40 +482,16 @@ def spheres(
     for i, m in enumerate(incs):
         if m is not None:
             _check_material_dim(m, d, f"inclusion[{i}]")
-    # -- gap ------------------------------------------------------------------------------------
     if min_gap_spacings is not None:
-        if isinstance(min_gap_spacings, bool) or not isinstance(min_gap_spacings, numbers.Real):
-            raise TypeError(f"`min_gap_spacings` must be a real number; got {type(min_gap_spacings).__name__}.")
-        if not (math.isfinite(min_gap_spacings) and min_gap_spacings >= 0):
-            raise CompositeError(f"`min_gap_spacings` must be finite and >= 0; got {min_gap_spacings}.")
-        if min_gap not in (0, 0.0):
-            raise CompositeError(
-                f"give the gap once: `min_gap` ({min_gap}) as a length or `min_gap_spacings` "
-                f"({min_gap_spacings}) in lattice spacings, not both."
-            )
-        if cells is None:
-            raise CompositeError("`min_gap_spacings` needs `cells` (lattice cells along x) to convert to a length.")
-        if _STRUCTURE_DIM.get(structure, d) != d:
-            raise CompositeError(f"`structure` {structure!r} is a {_STRUCTURE_DIM[structure]}D lattice; the scene is {d}D.")
-        min_gap = float(min_gap_spacings) * nearest_neighbour_distance(structure, cells, _as_box(box, d))
-    # -- spheres --------------------------------------------------------------------------------
+        min_gap = _gap_from_spacings(min_gap_spacings, min_gap, cells, structure, box, d)
     if centers is not None:
         given = {k: v for k, v in (("volume_fraction", volume_fraction), ("n", n), ("radius", radius),
                                    ("polydispersity", polydispersity)) if v is not None}
-        if given:
-            raise CompositeError(
-                f"with given `centers`, {', '.join(f'`{k}`' for k in given)} must be None (the centres and "
-                "radii fix the spheres and their fraction)."
-            )
-        if radii is None:
-            raise CompositeError("`radii` must be given with `centers`.")
-        c = np.asarray(centers)
-        if c.ndim != 2 or c.shape[1] != d:
-            raise CompositeError(f"`centers` must have shape (n, {d}) for a {d}D scene; got {c.shape}.")
-        pk = packing_from_arrays(c, radii, box, min_gap=min_gap)
+        pk = _given_packing(centers, radii, box, d, min_gap, given)
     else:
         if radii is not None:
-            raise CompositeError("`radii` must come with `centers`; to pack, give `volume_fraction` and `n` or `radius`.")
+            raise CompositeError("`radii` must come with `centers`; to pack, give `volume_fraction` and `n` or "
+                                 "`radius`.")
         if volume_fraction is None:
             raise CompositeError("give `volume_fraction` (with `n` or `radius`) to pack, or `centers` and `radii`.")
         pk = pack_spheres(volume_fraction, n, radius, box=box, dim=d, polydispersity=polydispersity,
@@ -526,6 +502,40 @@ def spheres(
         phases.append(None if m is None else Phase(m, np.eye(d), name=f"inclusion{i}"))
     return Spheres(dim=d, box=_as_box(pk.box, d), phases=tuple(phases), plane=plane, centers=pk.centers,
                    radii=pk.radii, sphere_phase=lab, packing=pk)
+
+
+def _gap_from_spacings(min_gap_spacings, min_gap, cells, structure, box, dim: int) -> float:
+    """``min_gap_spacings`` first-neighbour distances of the lattice, as a length [m] (see :func:`spheres`)."""
+    if isinstance(min_gap_spacings, bool) or not isinstance(min_gap_spacings, numbers.Real):
+        raise TypeError(f"`min_gap_spacings` must be a real number; got {type(min_gap_spacings).__name__}.")
+    if not (math.isfinite(min_gap_spacings) and min_gap_spacings >= 0):
+        raise CompositeError(f"`min_gap_spacings` must be finite and >= 0; got {min_gap_spacings}.")
+    if min_gap not in (0, 0.0):
+        raise CompositeError(
+            f"give the gap once: `min_gap` ({min_gap}) as a length or `min_gap_spacings` "
+            f"({min_gap_spacings}) in lattice spacings, not both."
+        )
+    if cells is None:
+        raise CompositeError("`min_gap_spacings` needs `cells` (lattice cells along x) to convert to a length.")
+    if _STRUCTURE_DIM.get(structure, dim) != dim:
+        raise CompositeError(f"`structure` {structure!r} is a {_STRUCTURE_DIM[structure]}D lattice; the scene is "
+                             f"{dim}D.")
+    return float(min_gap_spacings) * nearest_neighbour_distance(structure, cells, _as_box(box, dim))
+
+
+def _given_packing(centers, radii, box, dim: int, min_gap: float, given: dict) -> Packing:
+    """Packing of user-given ``centers`` and ``radii``; ``given`` (packing arguments not None) must be empty."""
+    if given:
+        raise CompositeError(
+            f"with given `centers`, {', '.join(f'`{k}`' for k in given)} must be None (the centres and "
+            "radii fix the spheres and their fraction)."
+        )
+    if radii is None:
+        raise CompositeError("`radii` must be given with `centers`.")
+    c = np.asarray(centers)
+    if c.ndim != 2 or c.shape[1] != dim:
+        raise CompositeError(f"`centers` must have shape (n, {dim}) for a {dim}D scene; got {c.shape}.")
+    return packing_from_arrays(c, radii, box, min_gap=min_gap)
 
 
 # ----------------------------------------------------------------------------------------------
