@@ -634,26 +634,14 @@ def rve_size_criterion(
     ``L/2`` (beyond ``L/2`` a periodic S2 only sees the box's own images), and when its S2 is
     that of the intended material (here: equilibrium hard spheres, Percus-Yevick).
     """
-    if not isinstance(s2, TwoPointCorrelation):
-        raise TypeError(f"`s2` must be a TwoPointCorrelation; got {type(s2).__name__}.")
-    for name, val in (("tol", tol), ("max_decay_fraction", max_decay_fraction), ("theory_atol", theory_atol)):
-        if isinstance(val, bool) or not isinstance(val, numbers.Real) or not val > 0:
-            raise ValueError(f"`{name}` must be a positive number; got {val!r}.")
-    if max_decay_fraction > 1:
-        raise ValueError(f"`max_decay_fraction` must be <= 1; got {max_decay_fraction}.")
+    _check_size_criterion_args(s2, tol, max_decay_fraction, theory_atol)
     phi = s2.phi
     half = s2.r_valid
     ok = (s2.counts > 0) & (s2.r <= half)
     r = s2.r[ok]
     dev = np.abs(s2.S2[ok] - phi**2)
     thr = tol * phi * (1.0 - phi)
-    bad = np.nonzero(dev > thr)[0]
-    if bad.size == 0:
-        lc = float(r[0]) if r.size else math.inf
-    elif bad[-1] + 1 < r.size:
-        lc = float(r[bad[-1] + 1])
-    else:
-        lc = math.inf
+    lc = _decay_length(r, dev, thr)
     decay_passed = bool(lc <= max_decay_fraction * half)
     theory_passed = None
     dmax = math.nan
@@ -665,18 +653,7 @@ def rve_size_criterion(
         dmax = float(np.max(np.abs(s2.S2[ok][sel] - s_py)))
         theory_passed = bool(dmax <= theory_atol)
     passed = decay_passed and (theory_passed is not False)
-    parts = []
-    if math.isfinite(lc):
-        parts.append(
-            f"S2 decays to phi^2 = {phi**2:.4g} (|S2 - phi^2| <= {tol:g} phi(1-phi) = {thr:.3g}) from "
-            f"r = {lc:.4g} on, {100 * lc / half:.0f} % of half the box edge {half:.4g} "
-            f"(limit {100 * max_decay_fraction:.0f} %)"
-        )
-    else:
-        parts.append(
-            f"S2 has not decayed to phi^2 = {phi**2:.4g} within {tol:g} phi(1-phi) = {thr:.3g} by half the "
-            f"box edge {half:.4g} (last deviation {dev[-1]:.3g})"
-        )
+    parts = [_decay_message(phi, tol, thr, lc, half, max_decay_fraction, dev)]
     if theory_passed is not None:
         parts.append(
             f"max |S2 - S2_PY| for r >= R is {dmax:.3g} ({'<=' if theory_passed else '>'} {theory_atol:g})"
@@ -695,4 +672,39 @@ def rve_size_criterion(
         max_decay_fraction=float(max_decay_fraction),
         theory_atol=float(theory_atol),
         message=message,
+    )
+
+
+def _check_size_criterion_args(s2, tol, max_decay_fraction, theory_atol) -> None:
+    """Check the arguments of :func:`rve_size_criterion`."""
+    if not isinstance(s2, TwoPointCorrelation):
+        raise TypeError(f"`s2` must be a TwoPointCorrelation; got {type(s2).__name__}.")
+    for name, val in (("tol", tol), ("max_decay_fraction", max_decay_fraction), ("theory_atol", theory_atol)):
+        if isinstance(val, bool) or not isinstance(val, numbers.Real) or not val > 0:
+            raise ValueError(f"`{name}` must be a positive number; got {val!r}.")
+    if max_decay_fraction > 1:
+        raise ValueError(f"`max_decay_fraction` must be <= 1; got {max_decay_fraction}.")
+
+
+def _decay_length(r: np.ndarray, dev: np.ndarray, thr: float) -> float:
+    """First distance ``r`` from which on every deviation ``dev`` is <= ``thr`` (inf if none)."""
+    bad = np.nonzero(dev > thr)[0]
+    if bad.size == 0:
+        return float(r[0]) if r.size else math.inf
+    if bad[-1] + 1 < r.size:
+        return float(r[bad[-1] + 1])
+    return math.inf
+
+
+def _decay_message(phi, tol, thr, lc, half, max_decay_fraction, dev) -> str:
+    """The decay part of the :func:`rve_size_criterion` message."""
+    if math.isfinite(lc):
+        return (
+            f"S2 decays to phi^2 = {phi**2:.4g} (|S2 - phi^2| <= {tol:g} phi(1-phi) = {thr:.3g}) from "
+            f"r = {lc:.4g} on, {100 * lc / half:.0f} % of half the box edge {half:.4g} "
+            f"(limit {100 * max_decay_fraction:.0f} %)"
+        )
+    return (
+        f"S2 has not decayed to phi^2 = {phi**2:.4g} within {tol:g} phi(1-phi) = {thr:.3g} by half the "
+        f"box edge {half:.4g} (last deviation {dev[-1]:.3g})"
     )
