@@ -995,7 +995,6 @@ def grain_statistics(seeds: Seeds, resolution=None) -> GrainStatistics:
 
 
 def _statistics_from_image(img: np.ndarray, box: np.ndarray, n: int) -> GrainStatistics:
-    dim = img.ndim
     shp = img.shape
     h = box / np.asarray(shp)
     vvox = float(np.prod(h))
@@ -1010,6 +1009,32 @@ def _statistics_from_image(img: np.ndarray, box: np.ndarray, n: int) -> GrainSta
             RuntimeWarning,
             stacklevel=3,
         )
+    centroids = _grain_centroids(flat, shp, h, box, n, counts)
+    indptr, cols, ar = _grain_contacts(img, h, vvox, n)
+    mean = volumes.mean()
+    cv = float(volumes.std() / mean) if n > 1 else 0.0
+    return GrainStatistics(
+        volumes=volumes,
+        centroids=centroids,
+        neighbour_indptr=indptr,
+        neighbour_indices=cols.astype(np.int64),
+        contact_areas=ar,
+        volume_cv=cv,
+        resolution=shp,
+        voxel_volume=vvox,
+        box=box,
+    )
+
+
+def _grain_centroids(flat: np.ndarray, shp: tuple, h: np.ndarray, box: np.ndarray, n: int,
+                     counts: np.ndarray) -> np.ndarray:
+    """Periodic centroids ``(n, dim)`` of the grains of the flattened image ``flat`` (NaN if empty).
+
+    Per axis: the circular mean of the voxel centres gives a reference inside the grain, and the
+    mean minimum-image offset from it the centroid.
+    """
+    dim = len(shp)
+    empty = counts == 0
     safe = np.where(empty, 1.0, counts)
     centroids = np.full((n, dim), np.nan)
     for a in range(dim):
@@ -1025,9 +1050,18 @@ def _statistics_from_image(img: np.ndarray, box: np.ndarray, n: int) -> GrainSta
         c = c0 + np.bincount(flat, weights=dx, minlength=n) / safe
         c = wrap(c, box[a])
         centroids[:, a] = np.where(empty, np.nan, c)
+    return centroids
 
+
+def _grain_contacts(img: np.ndarray, h: np.ndarray, vvox: float, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Face neighbours of the grains of the periodic label image ``img`` in CSR form.
+
+    (indptr, neighbour indices, contact areas): the area of a pair sums the voxel faces between
+    its two grains.
+    """
+    flat = img.ravel()
     keys, areas = [], []
-    for a in range(dim):
+    for a in range(img.ndim):
         nb = np.roll(img, -1, axis=a).ravel()
         m = flat != nb
         lo = np.minimum(flat[m], nb[m])
@@ -1046,16 +1080,4 @@ def _statistics_from_image(img: np.ndarray, box: np.ndarray, n: int) -> GrainSta
     rows, cols, ar = rows[order], cols[order], ar[order]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    mean = volumes.mean()
-    cv = float(volumes.std() / mean) if n > 1 else 0.0
-    return GrainStatistics(
-        volumes=volumes,
-        centroids=centroids,
-        neighbour_indptr=indptr,
-        neighbour_indices=cols.astype(np.int64),
-        contact_areas=ar,
-        volume_cv=cv,
-        resolution=shp,
-        voxel_volume=vvox,
-        box=box,
-    )
+    return indptr, cols, ar
