@@ -206,17 +206,8 @@ class Voxels(Scene):
         return counts / self.labels.size
 
 
-def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientations=None) -> Voxels:
-    """A segmented 2D/3D label image; label ``i`` uses ``materials[i]``; ``-1`` or ``None`` is void.
-
-    Parameters
-    ----------
-    labels : (nx, ny[, nz]) integer array.
-    materials : sequence of materials (or ``None`` for voids), indexed by label.
-    voxel_size : edge of one voxel [m] (scalar or per axis).
-    plane : 'strain' or 'stress' for 2D images.
-    orientations : optional per-label orientation (Bunge angles / 2D angle).
-    """
+def _label_image(labels) -> np.ndarray:
+    """``labels`` as a new non-empty 2D or 3D int64 array (integral floats accepted)."""
     try:
         lab = np.asarray(labels)
     except ValueError:  # ragged nesting
@@ -230,8 +221,11 @@ def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientat
             raise TypeError(f"`labels` must be an integer array; got dtype {lab.dtype}.")
     if lab.size == 0:
         raise ValueError(f"`labels` must contain at least one voxel; got shape {lab.shape}.")
-    lab = lab.astype(np.int64)
-    dim = lab.ndim
+    return lab.astype(np.int64)
+
+
+def _material_list(materials) -> list:
+    """``materials`` (one material, or a non-empty list or tuple indexed by label) as a list."""
     if isinstance(materials, Material):
         mats = [materials]
     elif isinstance(materials, (list, tuple)):
@@ -243,6 +237,23 @@ def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientat
         )
     if not mats:
         raise ValueError("`materials` must hold at least one material (one per label).")
+    return mats
+
+
+def voxels(labels, materials, *, voxel_size=1.0, plane: str = "strain", orientations=None) -> Voxels:
+    """A segmented 2D/3D label image; label ``i`` uses ``materials[i]``; ``-1`` or ``None`` is void.
+
+    Parameters
+    ----------
+    labels : (nx, ny[, nz]) integer array.
+    materials : sequence of materials (or ``None`` for voids), indexed by label.
+    voxel_size : edge of one voxel [m] (scalar or per axis).
+    plane : 'strain' or 'stress' for 2D images.
+    orientations : optional per-label orientation (Bunge angles / 2D angle).
+    """
+    lab = _label_image(labels)
+    dim = lab.ndim
+    mats = _material_list(materials)
     if lab.min() < -1:
         raise ValueError(f"`labels` must be >= -1 (-1 = void); found {lab.min()}.")
     used = np.unique(lab[lab >= 0])
