@@ -125,9 +125,9 @@ def test_W_moduli_within_half_percent_after_richardson_extrapolation(seed):
     b = rve.bounds(p)
     df = resolution(p, cells=(12, 24), boundaries={"lattice": "rotated"})
     fine = df.iloc[-1]
-    print(f"seed {seed}: G 24 cells {100 * (fine.G_GPa * 1e9 / b['G_hill'] - 1):+.3f} %, "
-          f"limit {100 * (fine.G_rich_GPa * 1e9 / b['G_hill'] - 1):+.3f} %")
+    print(f"seed {seed}: G 24 cells {100 * (fine.G_Pa / b['G_hill'] - 1):+.3f} %, "
+          f"limit {100 * (fine.G_limit_Pa / b['G_hill'] - 1):+.3f} %")
     assert fine.gb_compensation == "affine"
-    assert fine.G_GPa * 1e9 < 0.99 * b["G_hill"]  # the single run misses the target ...
-    assert fine.G_rich_GPa * 1e9 == pytest.approx(b["G_hill"], rel=0.005)  # ... its limit meets it
-    assert fine.K_rich_GPa * 1e9 == pytest.approx(b["K_exact_cubic"], rel=0.005)
+    assert fine.G_Pa < 0.99 * b["G_hill"]  # the single run misses the target ...
+    assert fine.G_limit_Pa == pytest.approx(b["G_hill"], rel=0.005)  # ... its limit meets it
+    assert fine.K_limit_Pa == pytest.approx(b["K_exact_cubic"], rel=0.005)
