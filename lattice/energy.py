@@ -161,20 +161,23 @@ class Evaluator:
     def hessian_apply(self, v: np.ndarray) -> np.ndarray:
         """``K v`` for a batch v (nr, n, d) (the energy is quadratic, so K is constant).
 
-        One four-pass kernel with preallocated buffers (``_kernels.hessian_apply_bonds``);
-        ``hessian_apply_reference`` composes the energy kernels instead (tests check they agree).
+        The four energy kernels (elongations per bond, volumetric sums per particle, bond gradients
+        per bond, forces per particle) on buffers kept between calls: each elongation is computed
+        once, half the time of a two-pass kernel that recomputes them (docs/design/solvers.md).
         """
         v = np.ascontiguousarray(v, dtype=np.float64)
         nr, n, d = v.shape
         m = self.model
         if self._buf is None or self._buf[0].shape[0] != nr:
-            self._buf = (np.empty((nr, m.n_bonds)), np.empty((nr, m.n_bonds)), np.empty((nr, n, self.G)),
-                         np.empty((nr, n, self.G)))
-        dl, g, S, P = self._buf
+            self._buf = (np.zeros((nr, m.n_bonds)), np.empty((nr, m.n_bonds)), np.empty((nr, m.n_bonds)),
+                         np.empty((nr, n, self.G)), np.empty((nr, n, self.G)))
+        zero, dl, g, S, P = self._buf
         out = np.empty((nr, n, d))
-        _kernels.hessian_apply_bonds(v, m.bonds, self.nvec, self.k, self.tau, self.w, m.vcell, self.inc_ptr,
-                                     self.inc_bond, self.inc_end, dl, S, P, g, out)
-        return out
+        _kernels.bond_dl(v, m.bonds, self.nvec, zero, dl)
+        _kernels.cell_sums(dl, self.tau, self.w, m.vcell, self.inc_ptr, self.inc_bond, self.inc_end, S, P)
+        _kernels.bond_gradient(dl, self.k, self.tau, self.w, m.vcell, m.bonds, S, P, g)
+        _kernels.particle_forces(g, self.nvec, self.inc_ptr, self.inc_bond, self.inc_end, out)
+        return np.negative(out, out=out)
 
     def hessian_apply_reference(self, v: np.ndarray) -> np.ndarray:
         """``K v`` composed from the energy kernels (reference for the fused kernel)."""
