@@ -349,7 +349,8 @@ def _calibrates(material, plane, st: Structure) -> bool:
             k, tau, resid, unique = _solve_scheme(st, scheme, target, 1.0, 1.0)
             if resid < 1e-9 and unique:
                 return _is_stable(st, k, tau, 1.0)[0]
-    return _not_unique_rule(st, target, 1.0) is not None
+    rule = _not_unique_rule(st, target, 1.0)
+    return rule is not None and _is_stable(st, rule[0], rule[1], 1.0)[0]
 
 
 def _not_unique_rule(st: Structure, target, spacing: float):
