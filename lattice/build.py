@@ -206,9 +206,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
         Grains smaller than about three lattice spacings, grains without particles, floating
         clusters removed.
     lattice.gb_balance.BoundaryBalanceWarning (a UserWarning)
-        After 'balance' / 'affine', when the balanced model still relaxes more than
-        ``RELAXATION_WARN`` (1 %) of the hydrostatic energy
-        (the share is ``info['gb_balance']['hydrostatic_relaxation']``).
+        After 'balance' / 'affine', when the balanced model still relaxes more than ``RELAXATION_WARN``
+        (1 %) of the hydrostatic energy (the share is ``info['gb_balance']['hydrostatic_relaxation']``).
     """
     if not isinstance(scene, Polycrystal):
         raise TypeError(f"`scene` must be a polycrystal (rve.polycrystal); got {type(scene).__name__}.")

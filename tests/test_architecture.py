@@ -21,6 +21,7 @@ def _imports(path: Path) -> set[str]:
     return names
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("layer", LAYERS)
 def test_no_upward_imports(layer):
     above = set(LAYERS[LAYERS.index(layer) + 1:])
@@ -38,6 +39,7 @@ def test_fastmath_is_configured_in_one_place():
             assert not pattern.search(path.read_text()), f"hard-coded fastmath in {path.relative_to(ROOT)}"
 
 
+@pytest.mark.slow
 def test_pyvista_and_h5py_only_in_io_modules():
     for layer in LAYERS:
         for path in (ROOT / layer).rglob("*.py"):
@@ -135,6 +137,7 @@ def _cycle_message(cycle) -> str:
     return "import circle (module or function level): " + " -> ".join(cycle)
 
 
+@pytest.mark.slow
 def test_no_import_circle_between_modules():
     """No circle in the import graph of the project's modules, function-level imports included
     (a lazy import back into a caller is a circle of dependencies even when it loads)."""
@@ -205,6 +208,7 @@ def _module_all(tree) -> list[str]:
     return []
 
 
+@pytest.mark.slow
 def test_a_module_all_lists_only_what_the_module_defines():
     """A module's ``__all__`` names what it defines, or what it publishes from a private module of
     its package (``studies.cli`` and the exit codes of ``studies._cli_common``); re-exports of

@@ -19,8 +19,8 @@ README = ROOT / "README.md"
 FENCE = re.compile(r"^```(\w*)\n(.*?)^```\n", re.M | re.S)
 NUMBER = re.compile(r"[-+]?(?:\d[\d,]*\.?\d*|\.\d+)(?:[eE][-+]?\d+)?")
 TIMING = re.compile(r"\b\d+(?:\.\d+)? s\b")
-#: examples that take more than 5 s (a fracture run to complete failure)
-SLOW = ("fracture.run",)
+#: examples that build and solve a model: slow (2.6-37 s each in the full run on 2 shared cores)
+SLOW = ("lattice.discretize(", "fracture.run")
 
 
 def examples(path: Path) -> list[tuple[int, str, str | None]]:

@@ -82,6 +82,7 @@ def test_each_grain_alone_is_the_perfect_periodic_crystal(angles):
     assert np.abs(C - C0).max() < 1e-9 * np.abs(C0).max()
 
 
+@pytest.mark.slow
 def test_bicrystal_is_two_slabs_with_planar_boundaries():
     p = _bicrystal("mixed", 10)
     m = _build(p, 10)

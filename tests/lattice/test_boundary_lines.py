@@ -70,6 +70,7 @@ def _stiffness_of(model, dl, Q, eps0=1e-3):
     return C, C + 2 * Q / (V * eps0**2)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,case", [("Cu", "tilt36.87"), ("Fe", "general")])
 def test_the_exact_laminate_field_gets_the_continuum_energy(name, case):
     """The field of the exact laminate, put on the lattice: its lattice energy misses the energy of
@@ -91,6 +92,7 @@ def test_the_exact_laminate_field_gets_the_continuum_energy(name, case):
     assert err_corr < err_lat / 5 and err_corr < 4e-4
 
 
+@pytest.mark.slow
 def test_uniform_strains_get_no_correction():
     m = _global(polycrystal(8, METALS["Cu"], seed=1, hard_core=0.3), 8)
     ev = Evaluator(m)
@@ -100,6 +102,7 @@ def test_uniform_strains_get_no_correction():
     assert np.abs(Q).max() < 1e-12 * ev.energy_of(dl).max()
 
 
+@pytest.mark.slow
 def test_homogenize_reports_the_correction_and_leaves_it_out_on_request():
     m = _global(polycrystal(8, METALS["Fe"], seed=1, hard_core=0.3), 8)
     h = solvers.homogenize(m, method="direct")
@@ -122,6 +125,7 @@ def test_homogenize_reports_the_correction_and_leaves_it_out_on_request():
     assert kg.info["G_lattice"] == pytest.approx((9 * e2 @ h0.C @ e2 - e1 @ h0.C @ e1) / 48, rel=1e-8)
 
 
+@pytest.mark.slow
 def test_broken_bonds_drop_their_lines():
     m = _global(polycrystal(8, METALS["Fe"], seed=1, hard_core=0.3), 8)
     lines = m.boundary_lines.bonds
@@ -134,6 +138,7 @@ def test_broken_bonds_drop_their_lines():
     assert boundary_line_form(m, dl, bonds).shape == (1, 1) and h.C is not None
 
 
+@pytest.mark.slow
 def test_isotropic_grains_and_one_grain_need_no_correction():
     p1 = polycrystal(1, METALS["Cu"], orientations=np.array([[0.3, 0.9, 1.7]]))
     assert _global(p1, 6).boundary_lines.n_lines == 0
@@ -146,6 +151,7 @@ def test_isotropic_grains_and_one_grain_need_no_correction():
     assert np.abs(h.C - h.C_lattice).max() < 1e-9 * np.abs(h.C).max()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name,structure,cells,corrected,uncorrected", [
     ("Cu", "bcc", 16, 0.719, 2.215), ("Fe", "bcc", 16, 0.534, 1.425),
     pytest.param("Cu", "bcc", 24, 0.123, 1.483, marks=pytest.mark.slow),
@@ -169,6 +175,7 @@ def test_polycrystal_g_against_the_continuum_limit(name, structure, cells, corre
     assert h.K / (1e9 * ref["K"]) - 1 == pytest.approx(0, abs=2e-5)
 
 
+@pytest.mark.slow
 def test_the_command_line_says_the_correction_and_records_it(tmp_path, capsys):
     from studies.cli import main
 

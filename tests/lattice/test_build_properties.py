@@ -60,6 +60,7 @@ def _corruptions(scene, base):
 TARGETS = [(name, arg, strategy) for name, (scene, base) in SCENES.items() for arg, strategy in _corruptions(scene, base)]
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(data=st.data())
 def test_one_corrupted_keyword_is_refused_naming_it(data):

@@ -18,6 +18,7 @@ def _R(st, a=1.0):
     return st.nn_distance * a / 2  # dissertation's particle radius
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("nu", POISSON)
 def test_closed_forms_3d_isotropic(nu):
     """Eqs. 2.4.8 (sc), 2.4.10 (bcc), 2.4.12 (fcc); T identical for both shells."""
@@ -39,6 +40,7 @@ def test_closed_forms_3d_isotropic(nu):
         np.testing.assert_allclose(p.tau, T * R * E, rtol=1e-9, atol=1e-12 * R * E)
 
 
+@pytest.mark.slow
 def test_closed_form_bcc_cubic_3_5_7():
     """Eq. 3.5.7: (k1, k2, T) = R M (C11, C12, C44) for bcc."""
     s3 = np.sqrt(3)
@@ -221,6 +223,7 @@ def test_bloch_matrix_matches_assembled_stiffness(structure, mat):
     np.testing.assert_allclose(wK, wD, rtol=1e-8, atol=1e-8 * wK.max())
 
 
+@pytest.mark.slow
 def test_sc_cubic_zener_limit():
     """sc with a cubic crystal: stable below Zener ratio 2, refused above (negative axial spring)."""
     C11, C12 = 200e9, 100e9

@@ -82,6 +82,7 @@ def test_hessian_positive_semidefinite_with_translation_nullspace(name):
     assert n_zero == m.dim * int(m.component.max() + 1)
 
 
+@pytest.mark.slow
 def test_kernels_match_naive_loops_and_their_python_twins(rng):
     """Each numba kernel against explicit loops written independently (``tests.reference``), and
     its pure-Python body (``.py_func``, what a NUMBA_DISABLE_JIT coverage run executes) against both."""

@@ -39,6 +39,7 @@ def cu_pair():
     return p, _build(p, "bcc", 10, boundaries={"compensation": "none"}), _build(p, "bcc", 10, boundaries={"compensation": "balance"})
 
 
+@pytest.mark.slow
 def test_affine_hydrostatic_state_is_an_equilibrium_with_the_crystal_energy(cu_pair):
     p, raw, bal = cu_pair
     eh = hydrostatic_voigt(3)
@@ -72,6 +73,7 @@ def test_balance_keeps_springs_positive_and_touches_only_the_boundary(cu_pair):
     assert bal.info["gb_compensation"] == "balance"
 
 
+@pytest.mark.slow
 def test_smaller_regularization_leaves_a_smaller_K_error(monkeypatch):
     """The documented trade-off: the K error is set by _REG and vanishes with it."""
     import lattice.gb_balance as gbb
@@ -89,12 +91,14 @@ def test_smaller_regularization_leaves_a_smaller_K_error(monkeypatch):
     assert errs[1] < 1e-3
 
 
+@pytest.mark.slow
 def test_balance_is_deterministic(cu_pair):
     p, _, bal = cu_pair
     again = _build(p, "bcc", 10, boundaries={"compensation": "balance"})
     assert np.array_equal(again.k, bal.k)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("crystal", ["Cu", "Al", "Fe", "W", "Zener8"])
 def test_homogenized_K_is_the_exact_polycrystal_value(crystal):
     c = ZENER8 if crystal == "Zener8" else METALS[crystal]
@@ -110,6 +114,7 @@ def test_homogenized_K_is_the_exact_polycrystal_value(crystal):
     assert h0.K < 0.95 * K0  # without the balance the same scene is far off
 
 
+@pytest.mark.slow
 def test_tiny_grains_are_still_balanced():
     p = polycrystal(20, METALS["Cu"], seed=1, hard_core=0.3)
     with pytest.warns(UserWarning, match="lattice spacings across"):
@@ -118,6 +123,7 @@ def test_tiny_grains_are_still_balanced():
     assert h.K == pytest.approx(rve.bounds(p)["K_exact_cubic"], rel=5e-3)
 
 
+@pytest.mark.slow
 def test_2d_square_symmetric_aluminium_on_hex_approaches_the_exact_2d_bulk_modulus():
     """2D (cluster replacement) leaves gaps whose face particles cannot be balanced; the default
     gap filling removes them. Measured K / K_exact at 16 cells: balanced 0.9990 with the gaps
@@ -214,6 +220,7 @@ def _relaxation(m):
     return 1.0 - U_rel / U_aff
 
 
+@pytest.mark.slow
 def test_affine_balance_reduces_the_shear_relaxation_and_keeps_the_hydrostatic_energy(w_pair):
     """The boundary relaxation (affine energy minus the solved one) is what makes G soft; balancing
     all six modes cuts it in shear (measured 0.072 / 0.064 / 0.069 -> 0.050 / 0.044 / 0.049)."""
@@ -233,6 +240,7 @@ def test_affine_balance_reduces_the_shear_relaxation_and_keeps_the_hydrostatic_e
     assert aff.info["gb_balance"]["modes"] == 6 and hyd.info["gb_balance"]["modes"] == 1
 
 
+@pytest.mark.slow
 def test_affine_balance_reduces_the_shear_deficit_of_an_isotropic_polycrystal():
     """Isotropic grains: the exact polycrystal is the crystal, so every error is the boundary's
     (measured at 12 cells, G of the 'KG' loading: -2.47 % with the hydrostatic balance, -0.23 %
@@ -268,6 +276,7 @@ def test_auto_compensation_follows_the_crystal_anisotropy():
 # -- hard cases: Poisson's ratio of the grains ---------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("comp", ["balance", "affine"])
 def test_near_incompressible_grains_raise_a_balance_error_naming_the_spring_share(comp):
     """nu = 0.49: the springs carry 3 % of the hydrostatic energy, positive springs cannot balance
@@ -278,6 +287,7 @@ def test_near_incompressible_grains_raise_a_balance_error_naming_the_spring_shar
         _build(p, "bcc", 8, boundaries={"compensation": comp})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("nu, comp, measured", [(-0.5, "affine", (-23.5, -15.0)), (0.45, "balance", (10.6, -3.2))])
 def test_auxetic_and_high_poisson_grains_K_exact_and_G_error_shrinks(nu, comp, measured):
     """Isotropic grains (exact answer: the crystal). K stays within 1 %; the boundary error of G,
@@ -419,6 +429,7 @@ def test_2d_polycrystal_mirrored_across_the_diagonal_gives_the_mirrored_stiffnes
 # -- the patch-test check after the balance --------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_hydrostatic_relaxation_is_a_lower_bound_of_the_solved_relaxation(cu_pair):
     """On the raw boundaries (K 16 % low) the bound is checked against the solve: the released
     share 1 - U_relaxed / U_affine with U_relaxed = 9/2 K V from the homogenized K."""

@@ -43,9 +43,14 @@ def _build(scene, cells, **opts):
 # -- the direction fit ------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("structure,shells", [("bcc", 4), ("fcc", 3)])
-@pytest.mark.parametrize("name", ["Cu", "Fe", "W", "Al"])
-def test_direction_fit_reproduces_every_rotated_crystal_exactly(structure, shells, name):
+#: the cases measured above 1 s in the full run (Cu's fit needs negative springs and a stability check)
+_SLOW_FITS = {("Cu", "bcc"), ("Cu", "fcc"), ("Fe", "fcc")}
+
+
+@pytest.mark.parametrize("name, structure, shells", [
+    pytest.param(n, s, sh, marks=pytest.mark.slow) if (n, s) in _SLOW_FITS else (n, s, sh)
+    for n in ("Cu", "Fe", "W", "Al") for s, sh in (("bcc", 4), ("fcc", 3))])
+def test_direction_fit_reproduces_every_rotated_crystal_exactly(name, structure, shells):
     C0 = METALS[name].stiffness
     taus = []
     for R in ROTATIONS:
@@ -57,6 +62,7 @@ def test_direction_fit_reproduces_every_rotated_crystal_exactly(structure, shell
     assert np.ptp(taus) < 1e-9 * max(taus)
 
 
+@pytest.mark.slow
 def test_volumetric_weight_is_the_cauchy_deviation():
     """t on the first shell: c t (delta delta - J) = (C12 - C44)(delta delta - J), so t is zero
     exactly at the Cauchy relation C12 = C44 and has its sign."""
@@ -82,6 +88,7 @@ def test_direction_fit_is_covariant_under_the_lattice_symmetries():
             assert np.abs(kq[perm] - k).max() < 1e-6 * k.max()
 
 
+@pytest.mark.slow
 def test_springs_are_positive_for_fe_w_al_and_cu_is_stable():
     st = get_structure("bcc", 4)
     for name in ("Fe", "W", "Al"):
@@ -120,6 +127,7 @@ def test_direction_fit_refuses_what_it_cannot_represent():
         calibrate_directions(np.full((6, 6), np.nan), "bcc", shells=4)
 
 
+@pytest.mark.slow
 @settings(max_examples=25, deadline=None)
 @given(c11=st.floats(100.0, 500.0), r12=st.floats(-0.3, 0.9), a=st.floats(0.3, 4.0),
        q=st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1))
@@ -140,6 +148,7 @@ def test_direction_fit_is_exact_or_refused_for_any_rotated_cubic_crystal(c11, r1
 # -- models ------------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("angles", [(0.3, 0.9, 1.7), (2.2, 0.4, 0.1)])
 def test_one_rotated_grain_is_the_rotated_crystal_exactly(angles):
     """One grain on the global lattice is a perfect lattice with the fitted springs: C is the
@@ -151,6 +160,7 @@ def test_one_rotated_grain_is_the_rotated_crystal_exactly(angles):
     assert _rel(solvers.homogenize(m, method="direct").C, rotate_stiffness(METALS["Cu"].stiffness, p.rotations[0])) < 1e-9
 
 
+@pytest.mark.slow
 def test_isotropic_grains_are_the_homogeneous_solid():
     iso = Isotropic(E=200e9, nu=0.28)
     m = _build(polycrystal(12, iso, seed=3), 8)
@@ -158,6 +168,7 @@ def test_isotropic_grains_are_the_homogeneous_solid():
     assert _rel(solvers.homogenize(m, method="direct").C, iso.stiffness) < 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["Fe", "Al"])
 def test_two_grains_and_many_have_the_exact_cubic_bulk_modulus(name):
     """'auto' balances the boundary springs (all positive for Fe and Al): the hydrostatic patch
@@ -177,6 +188,7 @@ def test_two_grains_and_many_have_the_exact_cubic_bulk_modulus(name):
     assert deficit > 10 * err  # Fe 4e-3, Al 1e-4 (10 grains, 10 cells)
 
 
+@pytest.mark.slow
 def test_cu_with_negative_springs_is_balanced_around_them_and_stays_stable():
     """Cu's fit has a few slightly negative springs; the balance leaves those bonds alone and still
     makes K exact, and the model is stable (C positive definite)."""
@@ -188,6 +200,7 @@ def test_cu_with_negative_springs_is_balanced_around_them_and_stays_stable():
     assert np.linalg.eigvalsh(h.C).min() > 0
 
 
+@pytest.mark.slow
 def test_boundary_bonds_are_the_bonds_between_grains():
     m = _build(polycrystal(8, METALS["Fe"], seed=2), 8)
     cross = m.phase[m.bonds[:, 0]] != m.phase[m.bonds[:, 1]]
@@ -196,6 +209,7 @@ def test_boundary_bonds_are_the_bonds_between_grains():
     assert m.on_lattice and m.n_particles == 2 * 8**3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("crystal, compensation", [("Fe", "auto"), ("Fe", "none"), ("Cu", "auto")])
 def test_polycrystal_with_permuted_axes_gives_the_permuted_stiffness(crystal, compensation):
     """Axes (x, y, z) -> (y, z, x): seeds and orientations permuted; the lattice and its sites map
@@ -298,6 +312,7 @@ def test_global_lattice_options_that_do_not_apply_are_refused():
         lattice.discretize(polycrystal(4, METALS["Fe"], dim=2, seed=0), "hex", 8, boundaries=GLOBAL)
 
 
+@pytest.mark.slow
 def test_fcc_with_three_shells_is_a_global_lattice_too():
     p = polycrystal(1, METALS["Al"], orientations=np.array([[0.5, 1.0, 1.5]]))
     m = lattice.discretize(p, "fcc", 5, boundaries=GLOBAL)
@@ -305,6 +320,7 @@ def test_fcc_with_three_shells_is_a_global_lattice_too():
     assert _rel(solvers.homogenize(m, method="direct").C, rotate_stiffness(METALS["Al"].stiffness, p.rotations[0])) < 1e-9
 
 
+@pytest.mark.slow
 def test_balanced_global_lattice_passes_the_hydrostatic_patch_test():
     """What lets the global build skip the relaxation check of the rotated build: after the balance
     no particle is unbalanced and relaxing the residual forces releases (almost) nothing."""
@@ -317,6 +333,7 @@ def test_balanced_global_lattice_passes_the_hydrostatic_patch_test():
         assert hydrostatic_relaxation(m) < 1e-5
 
 
+@pytest.mark.slow
 def test_strength_thresholds_on_the_global_lattice_are_scalar_or_calibrated_per_grain():
     """Grain-boundary bonds are identifiable (alpha_GB applies); per-direction values would be assigned
     in the wrong frame: refused. A TensileStrength is calibrated per grain (tests/lattice/test_failure.py)."""
@@ -334,6 +351,7 @@ def test_strength_thresholds_on_the_global_lattice_are_scalar_or_calibrated_per_
         bond_thresholds(m, FailureCriteria(CriticalStretch(tuple([1e-3] * 25))))
 
 
+@pytest.mark.slow
 def test_global_model_round_trips_through_hdf5(tmp_path):
     from lattice.io import load_h5, save_h5
 
@@ -348,6 +366,7 @@ def test_global_model_round_trips_through_hdf5(tmp_path):
     assert _rel(C2, C1) < 1e-12
 
 
+@pytest.mark.slow
 def test_fracture_runs_on_the_global_lattice_and_weak_boundaries_break_first():
     from lattice import CriticalStretch, FailureCriteria
     from solvers import fracture, loading

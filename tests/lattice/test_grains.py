@@ -35,6 +35,7 @@ def test_one_grain_in_a_lattice_symmetry_orientation_is_the_perfect_crystal(angl
     assert rel_err(h.C, p.phases[0].stiffness(3)) < 1e-9
 
 
+@pytest.mark.slow
 def test_fully_textured_polycrystal_is_one_lattice():
     o = (0.0, 0.0, 0.0)
     p = polycrystal(6, CU, seed=1, orientations={"fraction": 1.0, "orientation": o})
@@ -44,6 +45,7 @@ def test_fully_textured_polycrystal_is_one_lattice():
     assert rel_err(solvers.homogenize(m).C, CU.stiffness) < 1e-9
 
 
+@pytest.mark.slow
 def test_general_rotation_leaves_a_seam_but_no_grain_boundary():
     p, m = _one_grain((0.3, 0.7, 1.1), 6)
     assert m.info["gb_particles"] == 0 and m.info["irregular_particles"] > 0
@@ -75,6 +77,7 @@ def _K_of(m):
 K_CU = (CU.stiffness[0, 0] + 2 * CU.stiffness[0, 1]) / 3  # cubic crystal: (C11 + 2 C12) / 3
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cells, c_err", [(8, 0.0598), (12, 0.0354)])
 def test_one_rotated_grain_is_the_crystal_in_K_at_low_resolution(cells, c_err):
     """Issue 9 defect 4: one rotated Cu grain (seed 0) at 8 / 12 cells was 21.5 / 27.5 % soft in
@@ -96,6 +99,7 @@ def test_one_rotated_grain_is_the_crystal_in_K_at_low_resolution(cells, c_err):
     assert np.abs(h.C - C0).max() / np.abs(C0).max() == pytest.approx(c_err, abs=2e-3)
 
 
+@pytest.mark.slow
 def test_two_grains_at_low_resolution_are_exact_in_K():
     """Issue 9 defect 4, 2 grains at 8 cells (seed 0): was -3.2 % (a grain against its own image
     across the box); measured now -0.05 %."""
@@ -103,6 +107,7 @@ def test_two_grains_at_low_resolution_are_exact_in_K():
     assert _K_of(m) == pytest.approx(K_CU, rel=1e-3)
 
 
+@pytest.mark.slow
 def test_unbalanced_boundaries_warn_with_the_K_deficit_the_solve_confirms():
     """Where the balance still fails, the build says so with the K deficit (a lower bound that
     the solve confirms): a 2D single hex grain of the square-symmetric Al crystal at 12 cells
@@ -183,6 +188,7 @@ def test_gb_diagnostics(poly_model):
     assert not m.on_lattice and m.site.size == 0
 
 
+@pytest.mark.slow
 def test_larger_threshold_deletes_more():
     from lattice.gb_balance import BoundaryBalanceWarning
 
@@ -208,6 +214,7 @@ def test_2d_cluster_replacement_leaves_no_overlap():
     assert 0.5 < h.K / p.extra_bounds()["K_exact_cubic"] < 1.05
 
 
+@pytest.mark.slow
 def test_tiny_grains_warn_with_size_in_spacings():
     p = polycrystal(40, CU, seed=0)
     with pytest.warns(UserWarning, match=r"lattice spacings across"):
@@ -253,6 +260,7 @@ def test_grain_boundary_options_are_rejected_for_global_lattice_scenes():
         lattice.discretize(rve.homogeneous(CU), "bcc", 2, interface="series")
 
 
+@pytest.mark.slow
 def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
     _, m = poly_model
     A = auxiliary_matrix(m)
@@ -270,6 +278,7 @@ def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
     assert h1.solve_info.preconditioner == "grain-amg"
 
 
+@pytest.mark.slow
 def test_auxiliary_matrix_assembly_equals_the_sparse_product(poly_model):
     """The numba block assembly is ``B^T diag(h) B`` (scipy product), exactly symmetric, and its
     ``fixed`` rows and columns are the ones dropped; the kernels' py_func give the same blocks."""
@@ -306,6 +315,7 @@ def test_auxiliary_matrix_assembly_equals_the_sparse_product(poly_model):
     assert np.array_equal(out[0][0], out[1][0]) and np.allclose(out[0][1], out[1][1], rtol=0, atol=1e-9 * h.max())
 
 
+@pytest.mark.slow
 def test_block_gauss_seidel_sweeps_each_column_like_pyamg(poly_model):
     from pyamg.relaxation.relaxation import gauss_seidel
 
@@ -349,6 +359,7 @@ def _reference_v_cycle(M, b, smoother):
     return cycle(0, b)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("smoother", ["gauss_seidel_fb", "gauss_seidel", "chebyshev"])
 def test_block_v_cycle_matches_the_column_v_cycle(poly_model, smoother):
     _, m = poly_model
@@ -422,6 +433,7 @@ def test_discretize_defaults_to_the_hydrostatic_balance_for_copper():
         lattice.discretize(rve.homogeneous(CU), "bcc", boundaries={"compensation": "energy"})
 
 
+@pytest.mark.slow
 def test_grain_amg_benchmark_measures_what_it_prints():
     """The benchmark's measurement function (its table is printed from these values): the numba
     assembly equals the sparse triple product, and both smoothers give the same moduli."""

@@ -63,7 +63,9 @@ def _composite_hex_2d():
     return lattice.discretize(scene, "hex", 16)
 
 
-@pytest.mark.parametrize("build", [_composite_bcc, _polycrystal_bcc, _polycrystal_rotated_3d, _composite_hex_2d],
+@pytest.mark.parametrize("build", [pytest.param(_composite_bcc, marks=pytest.mark.slow),
+                                   pytest.param(_polycrystal_bcc, marks=pytest.mark.slow),
+                                   pytest.param(_polycrystal_rotated_3d, marks=pytest.mark.slow), _composite_hex_2d],
                          ids=["composite-bcc", "polycrystal-bcc", "polycrystal-rotated", "composite-hex-2d"])
 def test_round_trip_is_lossless_and_gives_the_same_C(build, tmp_path):
     model = build()
@@ -82,6 +84,7 @@ def test_round_trip_is_lossless_and_gives_the_same_C(build, tmp_path):
     assert np.array_equal(load_h5_extra(path)["u"], np.arange(6.0).reshape(2, 3))
 
 
+@pytest.mark.slow
 def test_report_arrays_and_nested_dataclasses_are_stored_as_groups_and_datasets(tmp_path):
     model = _polycrystal_bcc()
     gb = model.report

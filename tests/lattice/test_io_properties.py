@@ -97,6 +97,7 @@ def _array(dtype):
     return hnp.arrays(dtype, hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=3), elements=elements)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, **SETTINGS)
 @given(extra=st.dictionaries(KEYS, DTYPES.flatmap(_array), max_size=4))
 def test_valid_extra_round_trips_exactly(extra):
@@ -167,6 +168,7 @@ def test_truncated_files_are_refused(fraction):
     _loads_or_names_the_file(path, may_load=False)
 
 
+@pytest.mark.slow
 @settings(max_examples=120, **SETTINGS)
 @given(changes=st.lists(st.tuples(st.integers(0, len(BASE_BYTES) - 1), st.integers(0, 255)), min_size=1, max_size=4))
 def test_random_bytes_are_refused_or_change_nothing(changes):
@@ -178,6 +180,7 @@ def test_random_bytes_are_refused_or_change_nothing(changes):
     _loads_or_names_the_file(path, may_load=True)  # loads only unchanged (checked)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, **SETTINGS)
 @given(node=st.sampled_from([n for n, _ in NODES]))
 def test_a_missing_group_or_dataset_is_refused(node):
@@ -187,6 +190,7 @@ def test_a_missing_group_or_dataset_is_refused(node):
     _loads_or_names_the_file(path, may_load=False)
 
 
+@pytest.mark.slow
 @settings(max_examples=60, **SETTINGS)
 @given(attr=st.sampled_from(ATTRS))
 def test_a_missing_attribute_is_refused(attr):
@@ -217,6 +221,7 @@ def _other_type(value):
 TYPED_ATTRS = [a for a in ATTRS if not a[1].isdigit()]
 
 
+@pytest.mark.slow
 @settings(max_examples=120, **SETTINGS)
 @given(data=st.data())
 def test_attributes_of_the_wrong_type_are_refused(data):
@@ -248,6 +253,7 @@ def _retyped(a: np.ndarray):
     return st.sampled_from([t for t in others if np.dtype(t) != a.dtype]).map(lambda t: _cast(a, t))
 
 
+@pytest.mark.slow
 @settings(max_examples=120, **SETTINGS)
 @given(data=st.data())
 def test_arrays_of_the_wrong_shape_or_dtype_are_refused(data):
@@ -321,6 +327,7 @@ def test_shells_stored_as_a_float_is_a_wrong_type(tmp_path):
         load_h5(path)
 
 
+@pytest.mark.slow
 def test_save_vtk_checks_its_arguments_and_writes_atomically(tmp_path, monkeypatch):
     import pyvista as pv
 

@@ -48,6 +48,7 @@ def _random_phase(draw):
                            G13=E / draw(st.floats(2.5, 20)), G23=E / draw(st.floats(2.5, 20)))
 
 
+@pytest.mark.slow
 @settings(derandomize=True, max_examples=60, deadline=None)
 @given(st.data())
 def test_exact_laminates_lie_inside_the_voigt_reuss_bounds_the_check_uses(data):
@@ -118,6 +119,7 @@ def test_bounds_survive_the_hdf5_round_trip(tmp_path):
 # -- the check in homogenize -----------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_an_auxetic_matrix_trips_the_check_with_the_series_rule_and_not_with_the_particle_rule():
     """nu = -0.95 matrix around stiff spheres (issue 18: K = 111 GPa against Voigt 73.8 GPa,
     silently). The series rule softens the negative volumetric term of interface particles more
@@ -132,6 +134,7 @@ def test_an_auxetic_matrix_trips_the_check_with_the_series_rule_and_not_with_the
     assert hp.K <= voigt["K_voigt"] and np.all(np.diag(hp.C) <= np.diag(voigt["C_voigt"]))
 
 
+@pytest.mark.slow
 def test_a_deliberately_too_stiff_interface_trips_the_check():
     """A wrong interface rule (interface springs ten times too stiff) gives K above its HS upper bound."""
     m = lattice.discretize(_spheres(), "bcc", 8)
@@ -141,6 +144,7 @@ def test_a_deliberately_too_stiff_interface_trips_the_check():
     assert "above HS upper" in h.info["bounds_violation"]
 
 
+@pytest.mark.slow
 def test_a_good_composite_passes_and_the_record_says_what_was_checked():
     m = lattice.discretize(_spheres(), "bcc", 12)
     with warnings.catch_warnings():
@@ -151,6 +155,7 @@ def test_a_good_composite_passes_and_the_record_says_what_was_checked():
     assert h.info["bounds_checked"] == "K,G,C11,C22,C33,C44,C55,C66" and hk.info["bounds_checked"] == "K,G"
 
 
+@pytest.mark.slow
 def test_kubc_is_checked_against_voigt_reuss_only_and_damaged_models_not_at_all():
     m = lattice.discretize(_spheres(), "bcc", 8)
     h = _quiet_homogenize(m, bc="kubc", only="KG")  # an apparent stiffness: above the effective one, so no HS
@@ -260,6 +265,7 @@ def test_homogenize_refuses_bad_options_before_any_work(kw, err, match):
         solvers.homogenize(m, **kw)
 
 
+@pytest.mark.slow
 def test_g_of_the_two_loadings_is_checked_as_an_estimate_and_the_warning_says_why():
     """G of only='KG' (eq. 4.5.4) is the isotropic G only for an isotropic RVE: 40 random Cu grains
     give 7 % less than the projection of the full C, below the HS lower bound, which the full C is

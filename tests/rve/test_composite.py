@@ -341,6 +341,7 @@ def test_s2_of_generic_scene_through_phase_at():
     assert c.S2[0] == pytest.approx(0.5)
 
 
+@pytest.mark.slow
 def test_s2_plot_one_call(scene30):
     import matplotlib
 

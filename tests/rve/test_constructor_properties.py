@@ -135,6 +135,7 @@ def _expect_refusal(func, kwargs, name):
     bad.expect_refusal(lambda: func(**kwargs), name, func.__name__, kwargs[name])
 
 
+@pytest.mark.slow
 @SETTINGS
 @given(data=st.data())
 def test_corrupted_arguments_are_refused_naming_them(data):
@@ -149,6 +150,7 @@ def test_every_base_call_is_valid(target):
     func(**base)
 
 
+@pytest.mark.slow
 @settings(SETTINGS, max_examples=200)
 @given(E=st.floats(1e-3, 1e30), nu=st.floats(-0.999, 0.499), c=st.floats(1e-3, 1e29))
 def test_valid_materials_have_finite_stiffness(E, nu, c):

@@ -93,6 +93,7 @@ def test_matrix_and_inclusion_s2_identity():
     np.testing.assert_allclose(mat.S2, 1 - 2 * inc.phi + inc.S2, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_penetrable_spheres_match_exp_minus_rho_v2():
     """Fully penetrable spheres: matrix S2 = exp(-rho V2(r)) (Torquato). Voxel centres sample the
     continuous structure exactly, so the voxel S2 is unbiased; the tolerance is 4 standard errors
@@ -155,6 +156,7 @@ def test_percus_yevick_converges_in_k_max():
     assert abs(b[0] - 0.4) < abs(a[0] - 0.4)
 
 
+@pytest.mark.slow
 def test_percus_yevick_integral_of_covariance():
     """int chi(r) d^3r = chi_hat(0) = rho m_hat(0)**2 S(0) = phi v S(0): checks the inverse
     transform against the PY compressibility S(0) = (1 - phi)**4 / (1 + 2 phi)**2."""
@@ -189,6 +191,7 @@ def _packing_s2(phi, n, grid, sweeps, seeds):
     return s2, np.mean(curves, axis=0), float(p.radii[0])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("phi, atol", [(0.3, 0.002), (0.5, 0.004)])
 def test_equilibrated_packing_matches_percus_yevick(phi, atol):
     """250 spheres, 2000 MC sweeps, 3 seeds, R = 5-6 voxels. Measured max deviations for r >= R

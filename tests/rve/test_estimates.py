@@ -89,6 +89,7 @@ def test_2d_projections_equal_exact_in_plane_rotation_average():
     assert close(est.isotropic_moduli_reuss(C), (K_r, G_r), rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_3d_projections_match_random_orientation_average():
     rng = np.random.default_rng(1234)
     C = random_spd(rng, 6)
@@ -369,7 +370,8 @@ def _laminate_by_energy_minimisation(Cs, f, normal):
     return C * scale
 
 
-@pytest.mark.parametrize(("dim", "normal"), [(3, 0), (3, 1), (3, 2), (2, 0), (2, 1)])
+@pytest.mark.parametrize(("dim", "normal"), [pytest.param(3, n, marks=pytest.mark.slow) for n in range(3)]
+                         + [(2, 0), (2, 1)])
 def test_laminate_isotropic_layers_match_energy_minimisation(dim, normal):
     C1 = est.stiffness_from_bulk_shear(60 * GPa, 25 * GPa, dim=dim)
     C2 = est.stiffness_from_bulk_shear(300 * GPa, 90 * GPa, dim=dim)
@@ -385,7 +387,7 @@ def test_laminate_isotropic_layers_match_energy_minimisation(dim, normal):
         assert close(C[a, a], G_series, rtol=1e-12)
 
 
-@pytest.mark.parametrize("dim", [3, 2])
+@pytest.mark.parametrize("dim", [pytest.param(3, marks=pytest.mark.slow), 2])
 def test_laminate_anisotropic_layers_match_energy_minimisation(dim):
     rng = np.random.default_rng(1234)
     n = 6 if dim == 3 else 3
@@ -442,6 +444,7 @@ def _numerical_average_moduli(C_crystal, n, rng):
     return np.mean(np.diag(Cv)[3:]), 1.0 / np.mean(np.diag(Sv)[3:])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("consts", [CU, AL, FE, LOW_C44])
 def test_cubic_hs_bounds_between_numerical_voigt_and_reuss(consts):
     C11, C12, C44 = consts
@@ -513,6 +516,7 @@ def test_2d_square_crystal_hs_and_sc_between_exact_in_plane_averages(consts):
     assert abs(0.5 * (sc - G1) / (G1 + z) + 0.5 * (sc - C66) / (C66 + z)) <= 1e-12
 
 
+@pytest.mark.slow
 def test_polycrystal_vrh_texture_and_weights():
     C = Cubic(*CU).stiffness
     rng = np.random.default_rng(1234)

@@ -244,6 +244,7 @@ def test_misorientation_is_symmetric_and_pairs_consistent():
     )
 
 
+@pytest.mark.slow
 def test_random_cubic_misorientation_follows_mackenzie():
     m = 20000
     omega = misorientation_angles(random_orientations(m, seed=11), random_orientations(m, seed=12))

@@ -149,6 +149,7 @@ def test_explicit_relative_radii():
     assert naive_overlaps(p.centers, p.radii, p.box).shape == (0, 2)
 
 
+@pytest.mark.slow
 def test_min_gap_honoured():
     p0 = pack_spheres(0.5, n=100, seed=2, mc_sweeps=200)
     gap = 0.1 * float(p0.radii[0])

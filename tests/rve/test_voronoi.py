@@ -215,6 +215,7 @@ def test_grain_labels_match_brute_force(dim, kind):
     np.testing.assert_array_equal(grain_labels(x, s), expected)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
 def test_laguerre_labels_exact_with_large_weight_spread(dim):
     # weights far beyond the seed spacing (and negative ones): many cells are empty, the
@@ -303,6 +304,7 @@ def test_statistics_volumes_sum_and_symmetric_neighbours():
     assert list(df.columns[:2]) == ["volume", "equivalent_diameter"] and len(df) == 60
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dim, n, res", [(2, 300, 240), (3, 150, 40)])
 def test_cell_volume_spread_decreases_with_hard_core(dim, n, res):
     cv = [grain_statistics(hard_core_seeds(n, dim=dim, hard_core=hc, seed=21), resolution=res).volume_cv
@@ -320,6 +322,7 @@ def test_poisson_voronoi_area_spread_matches_the_known_value():
     assert st.n_neighbours.mean() == pytest.approx(6.0, abs=0.15)
 
 
+@pytest.mark.slow
 def test_laguerre_grain_sizes_follow_core_sizes():
     rel = np.random.default_rng(0).lognormal(0.0, 0.3, 200)
     s = hard_core_seeds(200, dim=3, hard_core=0.45, diameters=rel, laguerre=True, seed=2)
@@ -427,7 +430,8 @@ def _random_x3(rng, n, dim, box3):
     return x
 
 
-@pytest.mark.parametrize("n", [40, 150])  # 3D: 40 gives two cells per axis (all visited), 150 the stencil
+@pytest.mark.parametrize("n", [40, pytest.param(150, marks=pytest.mark.slow)])  # 3D: 40 gives two cells per axis
+# (all visited), 150 the stencil
 @pytest.mark.parametrize("dim", [2, 3])
 def test_kernel_mc_sweep_matches_reference(dim, n):
     rng = np.random.default_rng(3)
@@ -466,6 +470,7 @@ def test_kernel_rsa_matches_reference(dim):
     np.testing.assert_array_equal(x, x_ref)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
 def test_kernel_relax_matches_reference(dim):
     rng = np.random.default_rng(5)

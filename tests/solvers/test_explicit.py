@@ -35,6 +35,7 @@ def test_row_sums_bound_the_assembled_gershgorin_sums():
     assert np.median(bound / exact) < 3.0  # a useful bound, not a huge one
 
 
+@pytest.mark.slow
 def test_stable_time_step_is_below_the_exact_limit_and_the_limit_is_sharp():
     """dt_safe <= 2 / omega_max (exact, from the eigenvalues of M^-1 K); Verlet stays bounded just
     below the exact limit and blows up just above it."""
@@ -69,6 +70,7 @@ def test_stable_time_step_is_below_the_exact_limit_and_the_limit_is_sharp():
     assert 0.2 < continuum_time_step(m, K0, G0, RHO[0]) / dt_exact < 5
 
 
+@pytest.mark.slow
 def test_verlet_conserves_energy_without_damping():
     m = _composite()
     mass = particle_masses(m, RHO)
@@ -117,6 +119,7 @@ def test_standing_wave_frequency_matches_the_continuum_wave_speed(polarization):
     assert t0 == pytest.approx(0.5 * np.pi / omega, rel=4e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", [pytest.param("adaptive", marks=pytest.mark.slow), "kinetic"])
 def test_dynamic_relaxation_reaches_the_implicit_solution(method):
     m = _composite()

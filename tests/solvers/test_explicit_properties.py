@@ -56,6 +56,7 @@ def _finite_state(s, m):
     assert math.isfinite(s.kinetic) and s.kinetic >= 0 and math.isfinite(s.damping)
 
 
+@pytest.mark.slow
 @settings(SETTINGS, max_examples=25)
 @given(data=st.data())
 def test_valid_input_runs_and_stays_finite(data):
@@ -217,6 +218,7 @@ def _call(stage, name, value, base):
     return init, step
 
 
+@pytest.mark.slow
 @settings(SETTINGS, max_examples=400)
 @given(data=st.data())
 def test_corrupted_arguments_are_refused_naming_them(data):

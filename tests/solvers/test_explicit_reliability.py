@@ -208,6 +208,7 @@ def _exact_omega_max(m, w):
     return float(np.sqrt(lam)), fixed
 
 
+@pytest.mark.slow
 def test_the_damped_stability_limit_is_sharp():
     """With ``C = c M`` Verlet is stable iff ``omega^2 dt^2 + 2 c dt < 4`` (module docstring): just below
     the exact damped limit the energy decays, above it the run blows up (and raises)."""
@@ -273,6 +274,7 @@ def test_relax_started_from_the_implicit_solution_returns_at_once(structure, met
     np.testing.assert_allclose(state.u, u_ref[0], rtol=0, atol=1e-9 * np.abs(u_ref).max())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("method", [pytest.param("adaptive", marks=pytest.mark.slow), "kinetic"])
 @pytest.mark.parametrize("structure", ["bcc", "hex"])
 def test_relaxed_energy_matches_the_homogenized_stiffness(structure, method):
@@ -287,6 +289,7 @@ def test_relaxed_energy_matches_the_homogenized_stiffness(structure, method):
     assert U == pytest.approx(0.5 * m.volume * e @ C @ e, rel=1e-10)
 
 
+@pytest.mark.slow
 def test_relax_tolerance_is_the_affine_bond_force_scale():
     m = _composite()
     e = _strain(m)
@@ -383,7 +386,7 @@ def test_results_do_not_depend_on_the_thread_count(driver):
 
 # -- 4. inputs never mutated; the state is immutable ------------------------------------------------------
 
-@pytest.mark.parametrize("driver", ["verlet", "kinetic", "adaptive", "relax"])
+@pytest.mark.parametrize("driver", ["verlet", "kinetic", "adaptive", pytest.param("relax", marks=pytest.mark.slow)])
 def test_inputs_are_not_mutated(driver):
     m = _composite()
     rng = np.random.default_rng(5)

@@ -20,6 +20,7 @@ def _scene():
     return polycrystal(10, METALS["Fe"], seed=3, hard_core=0.3)
 
 
+@pytest.mark.slow
 def test_the_limit_is_the_richardson_limit_of_the_two_runs():
     scene = _scene()
     with warnings.catch_warnings():
@@ -66,6 +67,7 @@ def test_bad_resolutions_are_refused_before_any_work():
         solvers.homogenize_extrapolated(scene, cells=16, discretize={"cells": 8})
 
 
+@pytest.mark.slow
 def test_cli_extrapolate_writes_the_limit_and_refuses_what_does_not_fit(tmp_path, capsys):
     from studies.cli import main
 

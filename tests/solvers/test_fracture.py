@@ -109,6 +109,7 @@ def test_initial_slope_equals_homogenized_stiffness_along_the_path_3d(composite_
         assert st.initial_stiffness == pytest.approx(1.0 / (N @ np.linalg.solve(h.C, N)), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_initial_slope_2d_and_lateral_stresses_stay_zero():
     _, m = _composite_2d()
     h = homogenize(m, rtol=1e-12)
@@ -128,6 +129,7 @@ def _without(model, keep):
     return dataclasses.replace(model, **fields)
 
 
+@pytest.mark.slow
 def test_driver_state_equals_the_model_built_without_its_broken_bonds():
     _, m = _composite_2d()
     path = loading.uniaxial_stress([1, 0], 2)
@@ -223,6 +225,7 @@ def test_warm_started_pcg_gives_the_direct_break_sequence():
         assert np.allclose(r.curve.stress, ref.curve.stress, rtol=0, atol=1e-6 * ref.strength), name
 
 
+@pytest.mark.slow
 def test_energy_balance_and_saw_tooth():
     _, m = _composite_2d(seed=2)
     r = fracture.run(m, CRIT, loading.uniaxial_stress([0, 1], 2))
@@ -314,6 +317,7 @@ def json_event(z):
 
 # -- hard cases ------------------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("contrast", [1e3, 1e-3])
 def test_stiffness_contrast_1e3(contrast):
     _, m = _composite_2d(seed=5, inclusion=rve.Isotropic(E=70e9 * contrast, nu=0.3))
@@ -323,6 +327,7 @@ def test_stiffness_contrast_1e3(contrast):
     assert np.array_equal(_sequence(cg), _sequence(ref))
 
 
+@pytest.mark.slow
 def test_voids_20_percent_run_to_failure():
     s, m = _composite_2d(seed=6, inclusion=None, phi=0.2, n=4)
     crit = FailureCriteria((CriticalStretch(4e-4), None))
@@ -339,6 +344,7 @@ def test_nearly_incompressible_phase():
     assert r.curve.stress.iloc[1] == pytest.approx(30e6, rel=1e-8)
 
 
+@pytest.mark.slow
 def test_ties_across_the_whole_lattice_are_deterministic():
     # a homogeneous lattice: every bond of the most stretched group reaches the threshold at once; they all break
     # in one event (tie rule), then the rest of the lattice carries on until it fails; twice the same
@@ -353,6 +359,7 @@ def test_ties_across_the_whole_lattice_are_deterministic():
         np.abs(m.unit_vectors[:, 0]) < 1e-12)  # every bond with an x component breaks; the y-z bonds carry nothing
 
 
+@pytest.mark.slow
 def test_a_crack_that_frees_a_cluster_holds_it_and_reports_it():
     # an inclusion of the matrix material with a weak interface: under a hydrostatic strain every bond of the hex
     # lattice has the same strain, so the whole interface ties and breaks in the first event and the inclusion
@@ -425,6 +432,7 @@ def _path_and_unit(m, crit, path, **kw):
             for rhs in ("path", "unit")]
 
 
+@pytest.mark.slow
 def test_one_rhs_path_solve_gives_the_unit_response_sequence_3d(composite_3d):
     # an oblique uniaxial stress couples every Voigt component; the bordered solve (one right-hand side) must
     # break the same bonds in the same events as the six unit responses with the secant C
@@ -437,6 +445,7 @@ def test_one_rhs_path_solve_gives_the_unit_response_sequence_3d(composite_3d):
     assert np.allclose(a.curve[cols], b.curve[cols], rtol=0, atol=1e-8 * np.abs(b.curve[cols].to_numpy()).max())
 
 
+@pytest.mark.slow
 def test_path_solve_with_stress_values_keeps_the_sequence_energy_balance_and_cut_status():
     # nonzero prescribed stress (q != 0: the external-work term V q.beta of the bordered energy) and a path that
     # ends 'cut': the final check by the unit responses decides as without path solves

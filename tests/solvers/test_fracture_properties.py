@@ -1,6 +1,7 @@
 """Property tests of the strength solver's inputs: random valid settings and load paths construct (and a few
 run); random corruption of one field gives one ValueError / TypeError that names the field."""
 
+import functools
 import math
 import warnings
 
@@ -14,12 +15,17 @@ import rve
 from lattice.failure import CriticalStretch, FailureCriteria
 from solvers import fracture, loading
 
+# every test runs fracture solves on random inputs (2-4 s each in the full run on 2 shared cores)
+pytestmark = pytest.mark.slow
+
 PROPERTY = settings(derandomize=True, max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 RUNS = settings(derandomize=True, max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 STRETCH = FailureCriteria(CriticalStretch(1e-3))
 
 
+@functools.cache
 def _models():
+    """A tiny homogeneous model per dimension, built on first use (not while collecting)."""
     out = {}
     for structure, dim, cells in (("bcc", 3, 2), ("hex", 2, 4)):
         scene = rve.homogeneous(rve.Isotropic(70e9, 0.3), dim=dim, box=1e-3)
@@ -27,11 +33,12 @@ def _models():
     return out
 
 
-MODELS = _models()
-#: first-break path stress of each model with the default settings
-FIRST_BREAK = {dim: fracture.run(m, STRETCH, loading.uniaxial_stress(np.eye(dim)[0], dim),
-                                 settings=fracture.FractureSettings(max_events=1)).curve.stress.iloc[1]
-               for dim, m in MODELS.items()}
+@functools.cache
+def _first_break(dim: int) -> float:
+    """First-break path stress of the ``dim`` model with the default settings."""
+    run = fracture.run(_models()[dim], STRETCH, loading.uniaxial_stress(np.eye(dim)[0], dim),
+                       settings=fracture.FractureSettings(max_events=1))
+    return run.curve.stress.iloc[1]
 
 
 # -- FractureSettings --------------------------------------------------------------------------------------------------
@@ -92,7 +99,7 @@ def test_one_corrupted_setting_gives_one_error_naming_it(kw, name, data):
 @RUNS
 @given(valid_settings(rtol_max=1e-7), st.sampled_from([3, 2]))
 def test_random_valid_settings_run_and_break_at_the_same_load(kw, dim):
-    m = MODELS[dim]
+    m = _models()[dim]
     kw = {**kw, "max_events": 2, "max_load": None}
     if "maxiter" in kw:
         kw["maxiter"] = None  # a valid but tiny maxiter makes CG raise ConvergenceError, as it must
@@ -101,7 +108,7 @@ def test_random_valid_settings_run_and_break_at_the_same_load(kw, dim):
     path = loading.uniaxial_stress(np.eye(dim)[0], dim)
     r = fracture.run(m, STRETCH, path, settings=fracture.FractureSettings(**kw))
     assert r.status in fracture.STATUSES and r.info["events"] >= 1
-    assert r.curve.stress.iloc[1] == pytest.approx(FIRST_BREAK[dim], rel=1e-6)
+    assert r.curve.stress.iloc[1] == pytest.approx(_first_break(dim), rel=1e-6)
     if kw["method"] != "direct" and r.info["method"] == "cg":
         want = kw.get("preconditioner", "auto")
         assert r.info["preconditioner"] == ("grain-amg" if want == "auto" else want)
@@ -162,7 +169,7 @@ def test_random_valid_load_paths_run(spec):
     p = _build(*spec)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        r = fracture.run(MODELS[p.dim], STRETCH, p, settings=fracture.FractureSettings(max_events=2))
+        r = fracture.run(_models()[p.dim], STRETCH, p, settings=fracture.FractureSettings(max_events=2))
     assert r.status in fracture.STATUSES
     assert math.isfinite(r.strength) and r.initial_stiffness > 0
 

@@ -163,6 +163,7 @@ def test_a_nan_load_never_reaches_the_solver(bcc):
 
 # -- 3. resume: limits continue exactly, other settings and bad files are refused --------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kw", [dict(method="cg"), dict(method="direct"), dict(method="cg", rhs="unit")])
 def test_a_run_stopped_by_max_events_resumes_exactly_as_an_uninterrupted_run(composite_2d, tmp_path, kw):
     _, m, crit = composite_2d
@@ -185,6 +186,7 @@ def test_a_run_stopped_by_max_events_resumes_exactly_as_an_uninterrupted_run(com
     assert rest.broken.equals(full.broken)
 
 
+@pytest.mark.slow
 def test_a_run_stopped_by_max_seconds_or_max_load_resumes(composite_2d, tmp_path):
     _, m, crit = composite_2d
     path = loading.uniaxial_stress([1, 0], 2)
@@ -201,6 +203,7 @@ def test_a_run_stopped_by_max_seconds_or_max_load_resumes(composite_2d, tmp_path
     assert r.curve.equals(full.curve) and r.broken.equals(full.broken) and r.status == full.status
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("change,name", [
     (dict(rtol=1e-8), "rtol"), (dict(tie_tol=1e-5), "tie_tol"), (dict(stop_ratio=0.05), "stop_ratio"),
     (dict(rhs="unit"), "rhs"), (dict(preconditioner="fft"), "preconditioner"), (dict(method="direct"), "method"),

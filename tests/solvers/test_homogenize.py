@@ -68,6 +68,7 @@ def test_2d_anisotropic_hex_in_plane_rotation():
         assert rel_err(h.C, tensors.rotate_stiffness(C, tensors.rotation_matrix_2d(theta))) < 1e-10
 
 
+@pytest.mark.slow
 def test_C_symmetric_positive_definite_and_KG_consistent():
     """The energy route fills C symmetrically by construction, so symmetry is tested on the force
     route: the virial-stress stiffness (column a = stress of load case a, never symmetrized) is
@@ -93,6 +94,7 @@ def test_C_symmetric_positive_definite_and_KG_consistent():
     assert kg.C is None and kg.solve_info is not None
 
 
+@pytest.mark.slow
 def test_direct_equals_cg_fft_and_amg():
     lab = two_phase_labels((6, 6, 6), seed=2)
     model = lattice.discretize(rve.voxels(lab, [MATRIX, SPHERE]), "bcc", cells=6)
@@ -119,6 +121,7 @@ def test_laminate_0_90_converges_to_exact(capsys):
     assert np.isclose(C_exact[0, 0], C_exact[1, 1])
 
 
+@pytest.mark.slow
 def test_kubc_stiffer_than_periodic():
     lab = two_phase_labels((8, 8, 8), seed=4)
     model = lattice.discretize(rve.voxels(lab, [MATRIX, SPHERE]), "bcc", cells=8)
@@ -157,6 +160,7 @@ def test_kubc_exact_for_homogeneous():
     assert rel_err(h.C, MATRIX.stiffness) < 1e-10
 
 
+@pytest.mark.slow
 def test_near_incompressible_nu_04999_composite_solves():
     """nu = 0.4999 next to a compressible phase: the solvers agree and C is positive definite."""
     mat = Isotropic(E=1e9, nu=0.4999)
@@ -182,6 +186,7 @@ def test_near_incompressible_laminate_converges_with_series_rule():
     assert errs[0] / errs[1] > 1.7 and errs[1] / errs[2] > 1.7
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("contrast", [1e3, 1e-3])
 def test_stiffness_contrast(contrast):
     inc = Isotropic(E=70e9 * contrast, nu=0.25)
@@ -196,6 +201,7 @@ def test_stiffness_contrast(contrast):
     assert b["G_reuss"] < h.G < b["G_voigt"]
 
 
+@pytest.mark.slow
 def test_voids_and_floating_island_removed():
     lab = two_phase_labels((10, 10, 10), seed=8, fraction=0.2)
     lab = np.where(lab == 1, -1, 0)

@@ -25,6 +25,9 @@ from rve.polycrystal import polycrystal
 from solvers.grain_preconditioner import GrainAMGPreconditioner
 from tests.conftest import METALS, discretize_rotated, rel_err
 
+# polycrystal physics validation at several resolutions (3.5-190 s per test in the full run on 2 shared cores)
+pytestmark = pytest.mark.slow
+
 ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
 
 
@@ -45,7 +48,6 @@ def test_fully_textured_polycrystal_is_the_rotated_crystal(name):
     assert rel_err(h.C, rve.bounds(p)["C_voigt"]) < 1e-9
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", ["Cu", "Al", "Fe", "W"])
 def test_random_polycrystal_K_is_exact_and_G_near_the_hs_bounds(name):
     """K within the issue's 1 % (measured <= 0.13 %); G below the HS upper bound and at most 6 %
@@ -57,7 +59,6 @@ def test_random_polycrystal_K_is_exact_and_G_near_the_hs_bounds(name):
     assert 0.94 * b["G_hs_lower"] < h.G < b["G_hs_upper"] * (1 + 1e-3)
 
 
-@pytest.mark.slow
 def test_copper_G_is_inside_the_hs_bounds():
     p = polycrystal(8, METALS["Cu"], seed=1, hard_core=0.3)
     _, h = _kg(p, 16)
@@ -65,7 +66,6 @@ def test_copper_G_is_inside_the_hs_bounds():
     assert b["G_hs_lower"] < h.G < b["G_hs_upper"]
 
 
-@pytest.mark.slow
 def test_tungsten_G_converges_from_below():
     """Isotropic grains: the whole G deficit is the boundary's, and it shrinks with resolution."""
     p = polycrystal(8, METALS["W"], seed=1, hard_core=0.3)
@@ -75,7 +75,6 @@ def test_tungsten_G_converges_from_below():
     assert errs[0] > errs[1] > errs[2] > 0
 
 
-@pytest.mark.slow
 def test_zener_ratio_8_crystal_on_bcc():
     assert ZENER8.zener_ratio == pytest.approx(8.0)
     p = polycrystal(8, ZENER8, seed=2, hard_core=0.3)
@@ -86,7 +85,6 @@ def test_zener_ratio_8_crystal_on_bcc():
     assert b["G_reuss"] < h.G < b["G_voigt"]
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_issue_target_K_within_1_percent(seed):
     p = polycrystal(4, METALS["Cu"], seed=seed, hard_core=0.3)
@@ -94,7 +92,6 @@ def test_issue_target_K_within_1_percent(seed):
     assert h.K == pytest.approx(rve.bounds(p)["K_exact_cubic"], rel=0.01)
 
 
-@pytest.mark.slow
 def test_issue_target_W_K_within_half_percent():
     p = polycrystal(8, METALS["W"], seed=0, hard_core=0.3)
     _, h = _kg(p, 16)
@@ -112,7 +109,6 @@ def test_issue_target_W_G_within_half_percent_of_isotropic_at_one_resolution():
     assert h.G == pytest.approx(rve.bounds(p)["G_hill"], rel=0.005) and h.info["bounds_violation"] == ""
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_W_moduli_within_half_percent_after_richardson_extrapolation(seed):
     """The boundary zone is a layer of fixed thickness in spacings, so the G deficit falls as
@@ -125,9 +121,9 @@ def test_W_moduli_within_half_percent_after_richardson_extrapolation(seed):
     b = rve.bounds(p)
     df = resolution(p, cells=(12, 24), boundaries={"lattice": "rotated"})
     fine = df.iloc[-1]
-    print(f"seed {seed}: G 24 cells {100 * (fine.G_GPa * 1e9 / b['G_hill'] - 1):+.3f} %, "
-          f"limit {100 * (fine.G_rich_GPa * 1e9 / b['G_hill'] - 1):+.3f} %")
+    print(f"seed {seed}: G 24 cells {100 * (fine.G_Pa / b['G_hill'] - 1):+.3f} %, "
+          f"limit {100 * (fine.G_limit_Pa / b['G_hill'] - 1):+.3f} %")
     assert fine.gb_compensation == "affine"
-    assert fine.G_GPa * 1e9 < 0.99 * b["G_hill"]  # the single run misses the target ...
-    assert fine.G_rich_GPa * 1e9 == pytest.approx(b["G_hill"], rel=0.005)  # ... its limit meets it
-    assert fine.K_rich_GPa * 1e9 == pytest.approx(b["K_exact_cubic"], rel=0.005)
+    assert fine.G_Pa < 0.99 * b["G_hill"]  # the single run misses the target ...
+    assert fine.G_limit_Pa == pytest.approx(b["G_hill"], rel=0.005)  # ... its limit meets it
+    assert fine.K_limit_Pa == pytest.approx(b["K_exact_cubic"], rel=0.005)

@@ -23,6 +23,7 @@ def _json_safe(rec):
     json.dumps({k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in rec.items()})
 
 
+@pytest.mark.slow
 def test_homogenization_record_has_units_in_its_keys_and_the_values_of_the_result(composite):
     _, m = composite
     h = solvers.homogenize(m)

@@ -39,7 +39,9 @@ def _load(model, rng, nr=2):
 
 
 CASES = ["spd", "contrast-1e3", "2d-hex"]
-METHODS = [("direct", "auto"), ("cg", "grain-amg"), ("cg", "amg"), ("cg", "jacobi"), ("cg", "fft")]
+#: pyamg's setup makes the AMG cases the slow ones (above 1 s in the full run)
+METHODS = [("direct", "auto"), pytest.param("cg", "grain-amg", marks=pytest.mark.slow),
+           pytest.param("cg", "amg", marks=pytest.mark.slow), ("cg", "jacobi"), ("cg", "fft")]
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -63,6 +65,7 @@ def test_residual_meets_the_stated_criterion_and_x0_is_untouched(case, method, p
     assert np.all(U[:, fixed] == 0.0)
 
 
+@pytest.mark.slow
 def test_warm_start_from_the_solution_takes_no_iteration(rng):
     model = _case("spd")
     F = _load(model, rng)
@@ -129,6 +132,7 @@ def test_free_particle_without_bonds_is_refused(rng):
         solve(model, _load(model, rng), bonds=BondState(~own))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_porous_composites_solve_with_the_default_solver(seed):
     """Issue 9 defect 3: pores leave particles held by too few bonds (mechanisms); the direct

@@ -141,6 +141,7 @@ def test_cubic_polycrystal_bulk_modulus_is_exact_and_scene_labels_are_the_grains
     assert _loewner_psd(CV - r.C, CV[0, 0]) > -1e-10 and _loewner_psd(r.C - CR, CV[0, 0]) > -1e-10
 
 
+@pytest.mark.slow
 def test_voxels_scene_equals_direct_call():
     lab = two_phase_labels((8, 8, 8), seed=4)
     scene = rve.voxels(lab, [Isotropic(E=70e9, nu=0.3), Isotropic(E=450e9, nu=0.17)])
@@ -154,6 +155,7 @@ def test_voxels_scene_equals_direct_call():
 # --------------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("disc", SPECTRAL_DISCRETIZATIONS)
 def test_random_two_phase_contrast_1e3_is_symmetric_pd_and_inside_voigt_reuss(disc):
     lab = two_phase_labels((10, 10, 10), seed=1, fraction=0.4)
@@ -168,6 +170,7 @@ def test_random_two_phase_contrast_1e3_is_symmetric_pd_and_inside_voigt_reuss(di
     assert r.C[0, 0] < 0.9 * CV[0, 0] and r.C[0, 0] > 1.5 * CR[0, 0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("dim", [2, 3])
 def test_void_phase_is_the_limit_of_a_vanishing_phase(dim):
     """Void (zero stiffness, and label -1) = limit of a compliant phase of relative stiffness 1e-7."""
@@ -197,6 +200,7 @@ def test_void_band_cutting_the_solid_gives_a_singular_stiffness():
     assert max(abs(r.C[1, 1]), abs(r.C[2, 2])) < 1e-8 * ISO_2D[0, 0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("disc", SPECTRAL_DISCRETIZATIONS)
 def test_rotating_the_image_90_degrees_about_z_rotates_C(disc):
     rng = np.random.default_rng(7)
@@ -223,6 +227,7 @@ def test_per_voxel_input_and_block_law_agree_with_label_input(monkeypatch):
     assert rel_err(spectral_homogenize((lab, Cl)).C, ref.C) < 1e-12
 
 
+@pytest.mark.slow
 def test_voxel_size_scale_does_not_matter_but_aspect_does():
     lab = two_phase_labels((8, 8, 8), seed=3)
     Cl = np.array([ISO, 20.0 * ISO])

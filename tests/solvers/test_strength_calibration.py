@@ -14,6 +14,7 @@ MAT = rve.Isotropic(E=70e9, nu=0.25)
 SIGMA = 100e6
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("structure, cells, direction", [("sc", 3, [1, 0, 0]), ("bcc", 3, [1, 0, 0]),
                                                         ("fcc", 2, [1, 0, 0]), ("sc", 3, [1, 1, 1]),
                                                         ("bcc", 3, [1, 1, 0]), ("hex", 6, [1, 0])])
@@ -47,6 +48,7 @@ def test_an_unknown_calibration_is_refused_with_the_choices():
         TensileStrength(SIGMA, calibrate="max")
 
 
+@pytest.mark.slow
 def test_a_global_lattice_grain_is_calibrated_on_its_rotated_crystal_to_first_break_or_peak():
     cu = rve.material("Cu")
     scene = rve.polycrystal(1, cu, seed=3)

@@ -99,6 +99,7 @@ def test_csv_row_has_cells_particles_and_no_empty_C_for_KG(laminate, tmp_path):
     assert all(c.endswith("_Pa") for c in cols if c.split("_")[0] in ("K", "G", "E"))
 
 
+@pytest.mark.slow
 def test_spheres_and_polycrystal_bounds_keep_dimensionless_names(tmp_path):
     for kind, dimless in (("spheres", "phi"), ("polycrystal", "n_grains")):
         path = write_scene(tmp_path, valid_scene(kind), name=kind)
@@ -260,6 +261,7 @@ def test_vtk_export_refuses_to_clobber(laminate, tmp_path, capsys):
     assert vtk.read_bytes() == before
 
 
+@pytest.mark.slow
 def test_demo_runs_all_three_scenes_and_a_strength_run(capsys):
     assert main(["demo", "--cells", "8"]) == 0
     out = capsys.readouterr().out
@@ -268,6 +270,7 @@ def test_demo_runs_all_three_scenes_and_a_strength_run(capsys):
     assert "strength (peak stress) =" in out and "stopped: complete failure" in out
 
 
+@pytest.mark.slow
 def test_converge_prints_limits_writes_csv_and_refuses_bad_input(tmp_path, capsys):
     from solvers.convergence import richardson
 

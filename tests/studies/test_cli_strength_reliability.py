@@ -179,6 +179,7 @@ def test_an_existing_checkpoint_gets_an_accurate_message(tmp_path, capsys):
     assert "--resume" in err and "--force" in err
 
 
+@pytest.mark.slow
 def test_resume_with_a_larger_max_events_continues_the_limited_run(tmp_path, capsys):
     scene, out, ck, _ = _limited_run(tmp_path, capsys)
     first = pd.read_csv(out)

@@ -16,6 +16,9 @@ import pytest
 
 from .scenefiles import dump_toml, labels_file, unwritable_dir, valid_scene
 
+# every test starts vcpm in fresh interpreters (9-35 s per test in the full run on 2 shared cores)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 

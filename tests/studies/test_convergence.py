@@ -37,6 +37,7 @@ def test_observed_order_of_non_monotone_data_is_nan_and_bad_input_raises():
         observed_order([1.0, 0.9, 0.8], [16, 8, 32])
 
 
+@pytest.mark.slow
 def test_resolution_study_columns_and_limits():
     import studies.polycrystal as sp
 

@@ -36,8 +36,9 @@ CONVERGE_COLUMNS = ["cells", "structure", "only", "rtol", "particles", "gb_fract
                     "G_Pa", "K_lattice_Pa", "G_lattice_Pa", "wall_time_s", "vcpm_version", "K_limit_Pa", "K_err_Pa",
                     "K_limit_change_Pa", "G_limit_Pa", "G_err_Pa", "G_limit_change_Pa", "G_order"]
 ids = [p.stem for p in EXAMPLES]
-#: the polycrystal example builds one lattice per grain and balances its boundaries: 2-10 s
-TIMED = [pytest.param(p, marks=pytest.mark.slow) if p.stem == "polycrystal" else p for p in EXAMPLES]
+#: the examples that build and solve thousands of particles: 2-10 s each in the full run on 2 shared cores
+TIMED = [pytest.param(p, marks=pytest.mark.slow) if p.stem in ("polycrystal", "polycrystal_global", "composite") else p
+         for p in EXAMPLES]
 
 
 def test_there_are_examples():

@@ -20,6 +20,7 @@ def test_bad_case_parameters_are_refused_before_any_work(run, params, match):
         run(params)
 
 
+@pytest.mark.slow
 def test_gb_rules_2d_runs_one_row_per_rule():
     # the sweep axis is the rule name; boundaries={"rule": ...} is built per case
     df = sp.gb_rules_2d(cells=(8,), grains=(3,), seeds=(0,), rules=("mean", "min", "max"))

@@ -179,6 +179,7 @@ def _snapshot(d: Path) -> dict:
     return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
 
 
+@pytest.mark.slow
 def test_an_existing_report_is_replaced_only_with_force_and_as_a_whole(small_store, tmp_path, capsys):
     out = tmp_path / "rep"
     assert cli_main(["report", str(small_store), "-o", str(out), "--markdown"]) == 0
@@ -194,6 +195,7 @@ def test_an_existing_report_is_replaced_only_with_force_and_as_a_whole(small_sto
     assert [p.name for p in tmp_path.iterdir()] == ["rep"]  # no temporary directory left beside it
 
 
+@pytest.mark.slow
 def test_a_directory_that_is_not_a_report_is_never_replaced(small_store, tmp_path, capsys):
     mine = tmp_path / "mine"
     mine.mkdir()
@@ -265,6 +267,7 @@ def test_a_killed_report_leaves_no_partial_report_and_an_old_one_intact(small_st
     assert _snapshot(out) == first  # the old report, untouched by the killed replacement
 
 
+@pytest.mark.slow
 def test_an_old_report_set_aside_by_a_killed_swap_comes_back(small_store, tmp_path):
     """Killed between moving the old report aside and moving the new one in: the next run restores it."""
     out = tmp_path / "rep"

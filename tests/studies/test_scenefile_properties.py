@@ -32,6 +32,9 @@ from studies.scenefile import lattice_keys, load_scene_file, scene_keys, solve_k
 from .. import corruptions as bad
 from .scenefiles import ISO_A, ISO_B, SCENE_TYPES, W, labels_file, valid_scene, write_scene
 
+# property tests over many random scene files (1.2-12 s per test in the full run on 2 shared cores)
+pytestmark = pytest.mark.slow
+
 SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 FORMATS = st.sampled_from(["toml", "json"])
 MATERIALS = {"a": rve.Isotropic(**{k: v for k, v in ISO_A.items() if k != "type"}),

@@ -175,6 +175,7 @@ def test_cli_writes_curve_figure_vtk_and_png(tmp_path):
     assert bad.returncode == 2 and ".csv" in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr
 
 
+@pytest.mark.slow
 def test_run_strength_case_and_summary():
     rows = [run_strength_case({"scene": "composite", "dim": 2, "cells": 12, "phi": 0.3, "n": 5, "seed": s,
                                "rule": "arithmetic"}) for s in (0, 1)]
@@ -185,6 +186,7 @@ def test_run_strength_case_and_summary():
     assert s.strength_Pa_count.iloc[0] == 2
 
 
+@pytest.mark.slow
 def test_demo_and_plot(tmp_path):
     text = demo(cells=10)
     assert "strength (peak stress)" in text

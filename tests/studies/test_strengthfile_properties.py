@@ -149,6 +149,7 @@ def _check_spec(spec, sec: dict) -> None:
     assert spec.given == frozenset(sec)
 
 
+@pytest.mark.slow
 @FAST
 @given(kind=st.sampled_from(list(MATERIALS)), data=st.data())
 def test_valid_sections_parse_into_their_spec(kind, data):
@@ -177,6 +178,7 @@ def _read(sec: dict, fmt: str):
         return read_scene_file(write_scene(Path(d), {**SPHERES_FILE, "strength": sec}, fmt))
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=25)
 @given(sec=sections("spheres"), fmt=st.sampled_from(["toml", "json"]))
 def test_valid_sections_load_through_the_scene_file_reader(sec, fmt):
@@ -198,6 +200,7 @@ def _tiny():
     return _TINY["scene"], _TINY["model"]
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=6)
 @given(sec=sections("spheres", dim=2, runnable=True))
 def test_random_valid_sections_run_on_a_tiny_model(sec):
@@ -321,6 +324,7 @@ def test_one_corrupted_key_gives_one_error_naming_it(target, data):
     assert bad.names_key(str(info.value), key), (how, key, str(info.value))
 
 
+@pytest.mark.slow
 @settings(FAST, max_examples=30)
 @given(case=corrupted())
 def test_the_scene_file_reader_reports_the_corrupted_key_with_the_file(case):

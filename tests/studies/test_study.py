@@ -164,6 +164,7 @@ def test_study_case_equals_run_composite_case(tmp_path):
 # -- the runner ------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_run_twice_computes_each_case_once_and_rows_carry_provenance(tmp_path):
     study, log = _with_counter(tmp_path, seeds=(0, 1))
     df1 = run_study(study, tmp_path / "store", progress=False)
@@ -183,6 +184,7 @@ def test_run_twice_computes_each_case_once_and_rows_carry_provenance(tmp_path):
     assert sorted(loaded.key) == sorted(df1.key)
 
 
+@pytest.mark.slow
 def test_extending_an_axis_runs_only_the_new_cases(tmp_path):
     study, log = _with_counter(tmp_path, phis=(0.1, 0.2))
     run_study(study, tmp_path / "store", progress=False)
@@ -196,6 +198,7 @@ def test_extending_an_axis_runs_only_the_new_cases(tmp_path):
     assert len(studies.load(tmp_path / "store")) == 6
 
 
+@pytest.mark.slow
 def test_a_failing_case_is_recorded_and_the_rest_complete_then_retry(tmp_path):
     marker = tmp_path / "fixed"
     study = H.tiny_study(phis=(0.1, 0.15, 0.2), compute={"KG": {}, "flaky": {"marker": str(marker)},
@@ -311,6 +314,7 @@ _BAD = {  # axis -> (a valid value, strategy of invalid values)
 }
 
 
+@pytest.mark.slow
 @settings(derandomize=True, max_examples=60, deadline=None)
 @given(data=hst.data())
 def test_random_corrupt_axis_values_are_refused_up_front_naming_the_axis(data):
@@ -341,6 +345,7 @@ def test_values_only_generation_can_refuse_still_fail_the_case_not_the_study(tmp
     assert len(s.cases()) == 1
 
 
+@pytest.mark.slow
 def test_a_scene_file_given_as_a_study_says_so(tmp_path):
     for name in ("composite.toml", "laminate.toml", "strength.toml"):
         with pytest.raises(StudyError, match=r"is a scene file .*`vcpm homogenize FILE` and `vcpm strength FILE` "
@@ -415,6 +420,7 @@ def test_a_result_named_like_a_runner_column_is_a_failed_case(tmp_path):
     assert df.wall_s[0] > 0  # the runner's own value
 
 
+@pytest.mark.slow
 def test_kg_and_c_records_carry_the_bounds_check_columns_of_homogenization_info(tmp_path, monkeypatch):
     """`bounds_violation` / `bounds_excess` come from `Homogenization.info` ('' and 0.0 when absent)."""
     import solvers
@@ -435,6 +441,7 @@ def test_kg_and_c_records_carry_the_bounds_check_columns_of_homogenization_info(
         assert df.bounds_violation[0] == "G_hs_upper" and df.bounds_excess[0] == 0.012, comp
 
 
+@pytest.mark.slow
 def test_an_axis_named_like_a_result_keeps_its_values(tmp_path):
     """Issue 18 (left by the store fix): an axis on `materials.sphere.nu` was the column `nu`, which
     KG's computed Poisson's ratio then replaced. Such an axis is named by its path; a custom result

@@ -7,6 +7,9 @@ from studies.cli_studies import main as cli_main
 from studies.runners import SchedulerError, run_study
 from tests.studies import study_helpers as H
 
+# local Dask clusters (2-46 s per test in the full run on 2 shared cores)
+pytestmark = pytest.mark.slow
+
 VALUE_COLUMNS = ["volume_fraction", "seed", "cells", "K_Pa", "G_Pa", "E_Pa", "nu", "particles", "bonds",
                  "phi_discrete", "K_hs_lower_Pa", "K_mt_Pa", "status", "key"]
 
@@ -24,7 +27,6 @@ def client():
     cluster.close()
 
 
-@pytest.mark.slow
 def test_dask_equals_serial_and_a_dying_worker_loses_only_its_case(client, tmp_path):
     marks = tmp_path / "marks"
     marks.mkdir()
@@ -56,7 +58,6 @@ def test_unreachable_scheduler_is_a_one_line_error(tmp_path, capsys):
     assert code == 2 and len(err) == 1 and err[0].startswith("error: cannot reach the Dask scheduler")
 
 
-@pytest.mark.slow
 def test_workers_option_starts_a_local_cluster_and_closes_it(tmp_path, capsys):
     import json
 

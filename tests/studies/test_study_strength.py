@@ -24,6 +24,7 @@ TEMPLATE = {
 }
 
 
+@pytest.mark.slow
 def test_strength_study_runs_stores_curves_and_reports(tmp_path):
     df = run_study(TEMPLATE, tmp_path / "st", progress=False)
     ok = df[df.status == "ok"]

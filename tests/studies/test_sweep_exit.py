@@ -21,6 +21,9 @@ import pytest
 from studies.runners import run_study
 from tests.studies import study_helpers as H
 
+# 2 x RUNS interpreter starts per test (81-95 s per test in the full run on 2 shared cores)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 #: `vcpm` with the test computations registered (for the hanging case of the SIGKILL scenario)
@@ -45,7 +48,6 @@ def stores(tmp_path_factory):
     return study, tmp / "complete", tmp / "truncated", victim
 
 
-@pytest.mark.slow  # 2 x RUNS interpreter starts (2-6 s each on a loaded machine)
 def test_sweep_exit_codes_are_exact_run_after_run(stores):
     study, complete, truncated, victim = stores
     for i in range(RUNS):
@@ -59,7 +61,6 @@ def test_sweep_exit_codes_are_exact_run_after_run(stores):
         assert good.stderr == "" and "2 reused" in good.stdout, (good.stdout, good.stderr)
 
 
-@pytest.mark.slow
 def test_a_resume_after_sigkill_exits_0(tmp_path):
     marks = tmp_path / "marks"
     marks.mkdir()

@@ -75,6 +75,7 @@ def test_report_gpa_names_read_as_si_with_a_deprecation_warning():
         load_study(d)
 
 
+@pytest.mark.slow
 def test_study_columns_are_si_and_the_report_shows_gpa(tmp_path):
     df = studies.run_study(H.tiny_study(phis=(0.1,), compute=("C", "bounds")), tmp_path / "s", progress=False)
     r = df.iloc[0]
