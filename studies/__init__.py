@@ -6,6 +6,8 @@ reached by their modules (``studies.polycrystal``, ``studies.strength``, ``studi
 ``studies.sweeps``, ``studies.store.Store``, ...).
 """
 
+# the study families that register computations and report sections when imported
+from . import strength  # noqa: F401 ('strength' computation and report section)
 from .computations import register_computation
 from .report import register_report_section, write_report
 from .runners import run_study

@@ -1,7 +1,12 @@
 """The modules of ``studies`` import each other without a circle, function-level imports included."""
 
 import ast
+import os
+import subprocess
+import sys
 from pathlib import Path
+
+import pytest
 
 STUDIES = Path(__file__).resolve().parents[2] / "studies"
 
@@ -54,3 +59,14 @@ def test_a_planted_circle_is_found():
     assert _cycle(g) is not None
     assert _cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert _cycle({"a": {"b"}, "b": set()}) is None
+
+
+@pytest.mark.slow  # a fresh interpreter (about 3 s)
+def test_import_studies_registers_every_built_in_computation():
+    """``import studies`` alone is enough to load any example study (the strength family registers
+    its computation when its module is imported)."""
+    code = ("import studies; from studies.computations import computations; "
+            "print(sorted(computations())); studies.load_study('examples/strength_study.toml')")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=STUDIES.parent,
+                         env={**os.environ, "PYTHONPATH": str(STUDIES.parent)}, check=True).stdout
+    assert "'strength'" in out
