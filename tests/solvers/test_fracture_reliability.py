@@ -559,7 +559,7 @@ def test_a_direct_factorization_too_large_is_refused_before_any_solve(bcc, monke
     assert st.problem.method == "cg"
 
 
-@pytest.mark.parametrize("cells,method", [(12, "direct"), (33, "cg")])
+@pytest.mark.parametrize("cells,method", [(12, "direct"), pytest.param(33, "cg", marks=pytest.mark.slow)])
 def test_auto_picks_the_direct_solver_only_for_small_2d_runs(cells, method):
     from solvers.fracture.settings import DIRECT_MAX_DOF
 
