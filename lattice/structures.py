@@ -31,10 +31,16 @@ from functools import cache
 
 import numpy as np
 
-__all__ = ["Structure", "STRUCTURES", "get_structure", "DEFAULT_SHELLS", "MAX_SHELLS", "DIRECTION_SHELLS"]
+__all__ = ["Structure", "STRUCTURES", "get_structure", "DEFAULT_SHELLS", "MAX_SHELLS", "DIRECTION_SHELLS",
+           "STRENGTH_SHELLS", "strength_shells"]
 
 STRUCTURES = ("sc", "bcc", "fcc", "hex", "square")
 DEFAULT_SHELLS = {"sc": 2, "bcc": 2, "fcc": 2, "hex": 1, "square": 2}
+#: Shells of a strength run on a 3D scene when none are given (:func:`strength_shells`): over all
+#: loading directions of an isotropic block the first-break stress of bcc 3 spreads by 1.37 (max/min)
+#: against 1.77 for bcc 2, at about 13 % more time per solve; bcc 4 (1.15) costs 2.75 times per
+#: solve and has 3.6 times the bonds, so it is a choice to make by hand (docs/strength.md).
+STRENGTH_SHELLS = {"bcc": 3}
 #: bcc 4 and fcc 3 shells are the smallest cubic neighbourhoods whose bond directions span every
 #: fully symmetric 4th-order tensor (``lattice.calibration.calibrate_directions``).
 MAX_SHELLS = {"sc": 2, "bcc": 4, "fcc": 3, "hex": 4, "square": 2}
@@ -136,6 +142,19 @@ def _point_rotations(name: str) -> np.ndarray:
     if name in ("sc", "bcc", "fcc"):
         return _cubic_rotations()
     return _planar_rotations(6 if name == "hex" else 4)
+
+
+def strength_shells(structure: str, shells: int | None, *, dim: int, polycrystal: bool = False) -> int | None:
+    """Shells of a strength run: ``shells`` when given, else ``STRENGTH_SHELLS[structure]`` for a 3D
+    scene that is not a polycrystal (whose grain boundaries are built for the default shells), else
+    None (``discretize``'s default).
+
+    >>> strength_shells("bcc", None, dim=3), strength_shells("bcc", 2, dim=3), strength_shells("sc", None, dim=3)
+    (3, 2, None)
+    """
+    if shells is not None or dim != 3 or polycrystal:
+        return shells
+    return STRENGTH_SHELLS.get(structure)
 
 
 def get_structure(name: str, n_shells: int | None = None) -> Structure:

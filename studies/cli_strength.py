@@ -236,6 +236,8 @@ def _write_extras(args, model, res) -> None:
 def run_strength(args) -> int:
     """Handler of ``vcpm strength`` (``args`` from the parser of :func:`register`)."""
     import lattice
+    from lattice.structures import strength_shells
+    from rve.polycrystal import Polycrystal
     from solvers import fracture
 
     from .outputs import OutputError, write_text
@@ -262,10 +264,15 @@ def run_strength(args) -> int:
     disc = dict(f.lattice)
     if args.cells is not None:
         disc["cells"] = args.cells
+    shells = strength_shells(disc.get("structure", "bcc"), disc.get("shells"), dim=f.scene.dim,
+                             polycrystal=isinstance(f.scene, Polycrystal))
+    if shells is not None:
+        disc["shells"] = shells  # the least direction-biased affordable lattice (lattice.structures)
     model = lattice.discretize(f.scene, **disc)
     res = fracture.run(model, criteria, path_, materials=f.scene, settings=spec.settings,
                        checkpoint=str(ck), resume=args.resume, progress=args.progress)
-    print(f"{path.name}: {model.n_particles:,} particles, {model.n_bonds:,} bonds ({model.structure})")
+    print(f"{path.name}: {model.n_particles:,} particles, {model.n_bonds:,} bonds ({model.structure}, "
+          f"{model.shells} shells)")
     print(res.summary())
     write_text(out, res.curve.to_csv(index=False), force=args.force, option="-o/--output")
     print(f"wrote {out}")

@@ -609,6 +609,11 @@ class Study:
             raise StudyError(_case_error(where, vals, exc)) from None
         if lat.cells is None:
             raise StudyError(f"{where}: give the lattice resolution, [lattice] `cells` or [axes] `resolutions`.")
+        if any(name == "strength" for name, _, _ in comp):  # the strength lattice (lattice.structures)
+            shells = lattice.structures.strength_shells(
+                lat.structure, lat.shells, dim=2 if lat.structure in ("hex", "square") else 3,
+                polycrystal=data["scene"].get("type") == "polycrystal")
+            lat = dataclasses.replace(lat, shells=shells)
         scene_json = canonical_json(scene_part)  # [strength] only when given: other keys stay as they were
         params = {"scene": json.loads(scene_json), "lattice": lat.params(), "solve": sol.kwargs(),
                   "compute": [list(c) for c in comp]}

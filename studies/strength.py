@@ -24,6 +24,7 @@ import pandas as pd
 import lattice
 import rve
 from lattice.failure import CriticalStretch, FailureCriteria, TensileStrength, Weibull
+from lattice.structures import strength_shells
 from rve.composite import spheres
 from rve.errors import InputError
 from solvers import fracture, loading
@@ -55,7 +56,9 @@ class StrengthCase:
     ``alpha_scaling`` 'constant' or 'energy' (:func:`energy_scaled_alpha` with the spacing of
     ``cells_ref`` cells as reference)), 'polycrystal' (``grains`` of iron with ``alpha`` inside
     and ``alpha_gb`` on the boundaries) or 'homogeneous' (``sigma_t``). ``angle``: loading
-    direction in the x-y plane [rad].
+    direction in the x-y plane [rad]. ``structure`` None: bcc in 3D, hex in 2D; ``shells`` None:
+    ``lattice.structures.strength_shells`` (3 on bcc for a 3D composite or block, the least
+    direction-biased affordable lattice; discretize's default otherwise).
     """
 
     scene: str = "composite"
@@ -133,11 +136,12 @@ def run_strength_case(params) -> dict:
     c = StrengthCase.from_dict(params)
     dim = c.dim
     structure = c.structure or ("bcc" if dim == 3 else "hex")
+    shells = strength_shells(structure, c.shells, dim=dim, polycrystal=c.scene == "polycrystal")
     scene = c.build_scene()
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        model = lattice.discretize(scene, structure, cells=int(c.cells), shells=c.shells)
+        model = lattice.discretize(scene, structure, cells=int(c.cells), shells=shells)
     t_build = time.perf_counter() - t0
     n = np.array([np.cos(c.angle), np.sin(c.angle), 0.0])[:dim]
     settings = fracture.FractureSettings(method=c.method, max_events=c.max_events)

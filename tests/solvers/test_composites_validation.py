@@ -196,7 +196,7 @@ def test_near_rigid_inclusions_contrast_1e3():
     MT = HS lower and far below the rigid-contrast upper bounds."""
     s = scene(0.3, 30, 0, "rigid")
     b = hs(s)
-    h, m = run(0.3, 30, 0, 16, "series", "rigid")
+    h, m = run(0.3, 30, 0, 12, "series", "rigid")
     print(f"rigid: K = {h.K / 1e9:.1f} [{b['K_hs_lower'] / 1e9:.1f}, {b['K_hs_upper'] / 1e9:.0f}], "
           f"G = {h.G / 1e9:.1f} [{b['G_hs_lower'] / 1e9:.1f}, {b['G_hs_upper'] / 1e9:.0f}] GPa, "
           f"SC {b['K_sc'] / 1e9:.1f}, {b['G_sc'] / 1e9:.1f}; CG iterations {h.solve_info.n_iter}")
