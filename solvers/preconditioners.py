@@ -240,8 +240,12 @@ class PreconditionerCache:
     still applies. A damage-independent one ('fft', 'none') is built once.
 
     Rebuild rule (:meth:`solve`): a solve with a preconditioner of older damage that fails, or needs
-    more than ``rebuild_factor`` times the iterations of the first solve after the last build (at
-    least 5), is repeated with a preconditioner built on the current damage.
+    more than ``rebuild_factor`` times the base (at least 5), is repeated with a preconditioner built
+    on the current damage. The base is the fewest iterations any solve with the current
+    preconditioner needed (solves that needed none do not count): the first solve after a build is
+    often a cold start, and an intact homogeneous block needs no iterations at all, so a base taken
+    from it would disable the rule (measured: a bcc Weibull block ran 520 events on the intact
+    block's preconditioner with 36 iterations per solve; 29 with this base, the same sequence).
     """
 
     def __init__(self, name: str, model: ParticleModel, *, rebuild_factor: float = 3.0, **options):
@@ -289,7 +293,10 @@ class PreconditionerCache:
         if self.damage_dependent and self.too_many(it, base_iters):
             built_on, rebuilt = _frozen(current), True
             out, it = attempt(self.get(built_on, fixed, bonds))
-        return out, built_on, int(it) if rebuilt else base_iters, rebuilt
+        base = 0 if rebuilt else base_iters
+        if it and (not base or it < base):
+            base = int(it)
+        return out, built_on, base, rebuilt
 
     def _mechanics(self, built_on):
         """(fixed, bonds) of the intact mask ``built_on``: its held particles (periodic constraints)."""

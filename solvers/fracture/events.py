@@ -46,7 +46,7 @@ class FractureState:
     rows : tuple of per-event records (dicts)
     solves, iterations : counters
     pc_built_on : (m,) bool intact mask the current preconditioner was built on
-    pc_base_iters : iterations of the first solve after the last preconditioner build
+    pc_base_iters : fewest iterations (> 0) of a solve with the current preconditioner (its rebuild rule)
     """
 
     problem: FractureProblem

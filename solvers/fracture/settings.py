@@ -65,7 +65,7 @@ class FractureSettings:
     stop_ratio : complete failure when the relaxed stress falls below ``stop_ratio`` times the peak.
     max_events, max_load : user limits (None: no limit).
     rebuild_factor : rebuild a damage-dependent preconditioner when a solve needs more than this
-        times the iterations of the first solve after the last build.
+        times the fewest iterations a solve with it needed (``solvers.preconditioners.PreconditionerCache``).
     maxiter : CG iteration limit per solve (None: solvers.solve's default; CG only, as ``preconditioner``).
     rhs : right-hand sides per solve for a path with stress constraints: 'path' (one: the bordered
         system of the fluctuation and the free macroscopic strains, module docstring), 'unit' (the
