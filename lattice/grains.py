@@ -100,8 +100,6 @@ def _fill_grains(scene, st, a, reserve_depth: float = 0.0):
     """Candidate sites of every grain's rotated lattice kept where the tessellation says so, and
     the reserve ``(x, grain)`` of sites up to ``reserve_depth`` outside their own cell (empty for 0)."""
     rxs, rgs = [], []
-    w_ = getattr(scene.seeds, "weights", None)
-    wts = np.zeros(scene.n_grains) if w_ is None else np.asarray(w_, float)
     d = st.dim
     edge = np.diag(st.cell)
     box = scene.box
@@ -135,11 +133,7 @@ def _fill_grains(scene, st, a, reserve_depth: float = 0.0):
             gs.append(np.full(int(keep.sum()), g, dtype=np.int64))
             if reserve_depth > 0.0:  # sites of g just outside its cell: candidates to fill gaps
                 out = np.flatnonzero(~keep)
-                h_ = ph[out]
-                sep = _min_image(seeds[h_] - seeds[g], box)
-                pg = np.sum(_min_image(x[out] - seeds[g], box) ** 2, axis=1) - wts[g]
-                ph_ = np.sum(_min_image(x[out] - seeds[h_], box) ** 2, axis=1) - wts[h_]
-                depth = (pg - ph_) / (2.0 * np.linalg.norm(sep, axis=1))
+                depth = scene.boundary_depth(x[out], g, ph[out])
                 near = out[depth <= reserve_depth]
                 rxs.append(x[near])
                 rgs.append(np.full(near.size, g, dtype=np.int64))

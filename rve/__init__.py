@@ -15,6 +15,7 @@ from . import errors, estimates, orientations, tensors
 from .bounds import bounds
 from .composite import spheres, two_point_correlation
 from .correlation import rve_size_criterion
+from .labels import polycrystal_from_labels
 from .library import material
 from .materials import Anisotropic, Cubic, Isotropic, Material, Orthotropic
 from .polycrystal import polycrystal
@@ -23,6 +24,6 @@ from .scene import homogeneous, laminate, voxels
 __all__ = [
     "errors", "tensors", "estimates", "orientations",
     "Material", "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "material",
-    "homogeneous", "laminate", "voxels", "spheres", "polycrystal",
+    "homogeneous", "laminate", "voxels", "spheres", "polycrystal", "polycrystal_from_labels",
     "bounds", "two_point_correlation", "rve_size_criterion",
 ]

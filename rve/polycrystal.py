@@ -54,6 +54,7 @@ from .orientations import (
     textured_angles_2d,
     textured_orientations,
 )
+from .periodic import min_image
 from .scene import Phase, Scene, _as_box, _check_dim, _check_plane
 from .voronoi import Seeds, grain_labels, grain_statistics, hard_core_seeds, label_image
 
@@ -123,6 +124,21 @@ class Polycrystal(Scene):
     def label_image(self, shape) -> np.ndarray:
         """Voxel image of grain indices (``rve.voronoi.label_image``)."""
         return label_image(self.seeds, shape)
+
+    def boundary_depth(self, points, grain: int, others) -> np.ndarray:
+        """Distance [m] of ``points`` (lying in the grains ``others``) beyond the boundary of ``grain``.
+
+        The rotated-lattice build (``lattice.grains``) keeps the sites of a grain's lattice up to
+        one neighbour distance outside it as candidates to fill gaps. Voronoi (Laguerre) cells:
+        the distance past the bisector (power) plane of the two seeds,
+        ``(|x - s_g|^2 - w_g - |x - s_h|^2 + w_h) / (2 |s_h - s_g|)`` (minimum images).
+        """
+        s, box = self.seeds.points, self.box
+        w = np.zeros(self.n_grains) if self.seeds.weights is None else np.asarray(self.seeds.weights, float)
+        sep = min_image(s[others] - s[grain], box)
+        pg = np.sum(min_image(points - s[grain], box) ** 2, axis=1) - w[grain]
+        ph = np.sum(min_image(points - s[others], box) ** 2, axis=1) - w[others]
+        return (pg - ph) / (2.0 * np.linalg.norm(sep, axis=1))
 
     def misorientation_statistics(self, *, neighbours: bool = True, resolution=None, bins=None):
         """Cubic disorientation statistics of neighbouring grains (or of all pairs).
