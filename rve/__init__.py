@@ -15,6 +15,7 @@ from . import errors, estimates, orientations, tensors
 from .bounds import bounds
 from .composite import spheres, two_point_correlation
 from .correlation import rve_size_criterion
+from .io import read_microstructure, write_damask, write_dream3d
 from .labels import polycrystal_from_labels
 from .library import material
 from .materials import Anisotropic, Cubic, Isotropic, Material, Orthotropic
@@ -26,4 +27,5 @@ __all__ = [
     "Material", "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "material",
     "homogeneous", "laminate", "voxels", "spheres", "polycrystal", "polycrystal_from_labels",
     "bounds", "two_point_correlation", "rve_size_criterion",
+    "read_microstructure", "write_damask", "write_dream3d",
 ]
