@@ -78,6 +78,7 @@ from __future__ import annotations
 
 import math
 import warnings
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -262,11 +263,17 @@ def _d3d_phases(f, dc, ids, dims, path, max_memory, feature_data, cell_data) -> 
     """Phase id of each feature id (None when the file has no Phases)."""
     key = f"{dc}/{feature_data}/Phases"
     if key in f:
-        return np.asarray(f[key][()]).reshape(-1).astype(np.int64)
+        ph = np.asarray(f[key][()])
+        if ph.dtype.kind not in "iu":
+            raise MicrostructureFileError(f"{path}: dataset '{key}' must hold integers; got {ph.dtype}.")
+        return ph.reshape(-1).astype(np.int64)
     key = f"{dc}/{cell_data}/Phases"
     if key not in f:
         return None
-    cells = _d3d_cells(f, key, dims, path, max_memory, 1).reshape(-1).astype(np.int64)
+    cells = _d3d_cells(f, key, dims, path, max_memory, 1).reshape(-1)
+    if cells.dtype.kind not in "iu":
+        raise MicrostructureFileError(f"{path}: dataset '{key}' must hold integers; got {cells.dtype}.")
+    cells = cells.astype(np.int64)
     flat = ids.ravel()
     ph = np.zeros(int(flat.max()) + 1, dtype=np.int64)
     ph[flat] = cells
@@ -315,7 +322,11 @@ def read_dream3d(path, crystal, *, data_container=None, cell_data="CellData", fe
     with f:
         dc = _data_container(f, data_container, p)
         dims, spacing = _d3d_geometry(f, dc, p, scale)
-        ids = _d3d_cells(f, f"{dc}/{cell_data}/FeatureIds", dims, p, max_memory, 1).astype(np.int64)
+        ids = _d3d_cells(f, f"{dc}/{cell_data}/FeatureIds", dims, p, max_memory, 1)
+        if ids.dtype.kind not in "iu":
+            raise MicrostructureFileError(f"{p}: dataset '{dc}/{cell_data}/FeatureIds' must hold integers; got "
+                                          f"{ids.dtype}.")
+        ids = ids.astype(np.int64)
         if np.any(ids <= 0):
             raise MicrostructureFileError(
                 f"{p}: '{dc}/{cell_data}/FeatureIds' holds {int(np.count_nonzero(ids <= 0))} voxel(s) of feature 0 "
@@ -454,7 +465,9 @@ def _ebsd_fields(p: Path, max_memory) -> dict:
     if p.suffix == ".npz":
         try:
             z = np.load(p, allow_pickle=False)
-        except (OSError, ValueError) as exc:
+            if not isinstance(z, np.lib.npyio.NpzFile):
+                raise ValueError("it holds one array, not named arrays")
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise MicrostructureFileError(f"{p}: not a readable .npz file ({exc}).") from None
         with z:
             check_image_memory(_npz_shape(z, "grain_ids", str(p)), f"{p}: 'grain_ids'", max_memory)

@@ -59,7 +59,7 @@ from .materials import Material, MaterialError, as_material
 from .orientations import wrap_bunge
 from .periodic import min_image
 from .polycrystal import MAX_GRAINS, Polycrystal
-from .scene import Phase, _check_plane
+from .scene import Phase
 from .voronoi import Seeds, _as_shape, _grain_centroids, _statistics_from_image
 
 __all__ = ["LabelPolycrystal", "polycrystal_from_labels", "DISCONNECTED"]
@@ -155,6 +155,18 @@ def _as_labels(labels, max_memory) -> np.ndarray:
         raise InputError(f"`labels` must be >= 0 (every voxel belongs to a grain; voids are not supported in a "
                          f"polycrystal); found {int(lab.min())}.")
     return lab
+
+
+def _voxel_box(voxel_size, shape) -> tuple[np.ndarray, np.ndarray]:
+    """(voxel edges, box) [m], both positive and finite (``InputError`` otherwise)."""
+    try:
+        vs = as_box(voxel_size, len(shape), "voxel_size")
+        box = as_box(vs * np.asarray(shape, float), len(shape), "box (labels.shape * voxel_size)")
+    except TypeError:
+        raise
+    except ValueError as exc:  # as_box raises plain ValueErrors; every refusal here is an InputError
+        raise InputError(str(exc)) from None
+    return vs, box
 
 
 def _as_orientations(orientations, dim: int, n_labels: int) -> np.ndarray:
@@ -337,11 +349,11 @@ def polycrystal_from_labels(labels, orientations, crystal, *, voxel_size=1.0, ph
     """
     lab = _as_labels(labels, max_memory)
     dim = lab.ndim
-    plane = _check_plane(plane)
-    if disconnected not in DISCONNECTED:
+    if not isinstance(plane, str) or plane not in ("strain", "stress"):
+        raise InputError(f"`plane` must be 'strain' or 'stress'; got {plane!r}.")
+    if not isinstance(disconnected, str) or disconnected not in DISCONNECTED:
         raise InputError(f"`disconnected` must be one of {DISCONNECTED}; got {disconnected!r}.")
-    vs = as_box(voxel_size, dim, "voxel_size")
-    box = as_box(vs * np.asarray(lab.shape, float), dim, "box (labels.shape * voxel_size)")
+    vs, box = _voxel_box(voxel_size, lab.shape)
     n_labels = int(lab.max()) + 1
     ang = _as_orientations(orientations, dim, n_labels)
     mats, label_phase = _as_crystals(crystal, phases, dim, n_labels)
