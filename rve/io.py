@@ -10,6 +10,7 @@ suffix                      reader               contents
 ``.dream3d``                :func:`read_dream3d`  DREAM.3D (SIMPL) HDF5 image geometry
 ``.vti``                    :func:`read_damask`   DAMASK geometry + ``material.yaml``
 ``.npz``, ``.h5``, ``.hdf5``  :func:`read_ebsd`     a 2D EBSD grain map (format below)
+``.tesr``                   :func:`read_neper`    a Neper raster tessellation
 ==========================  ===================  ==========================================
 
 Orientation conventions (every conversion goes through ``scipy.spatial.transform.Rotation``)
@@ -28,6 +29,9 @@ crystal -> sample (active); the Bunge orientation matrix ``g = R.T`` maps sample
   ``q`` and ``-q`` are the same rotation; the reader accepts both, the writer writes
   ``q0 >= 0``.
 * **EBSD maps**: the file states its unit (``unit`` = 'deg' or 'rad'); nothing is guessed.
+* **Neper** (``.tesr`` ``*ori``): passive by default; Bunge angles in degrees are vcpm's angles,
+  the passive quaternion is DAMASK's, ``rotmat`` is ``g``; ``:active`` gives the inverse
+  rotation, and formats 2.0-2.1 named the two the other way round (``rve._neper``).
 
 All Bunge angles are wrapped to ``phi1, phi2 in [0, 2 pi)``, ``Phi in [0, pi]`` (the same
 rotations, ``rve.orientations.wrap_bunge``).
@@ -94,7 +98,7 @@ from .materials import Cubic, Material
 from .polycrystal import Polycrystal
 
 __all__ = [
-    "read_microstructure", "read_dream3d", "read_damask", "read_ebsd",
+    "read_microstructure", "read_dream3d", "read_damask", "read_ebsd", "read_neper",
     "write_damask", "write_dream3d", "damask_quaternions", "rotations_from_damask_quaternions", "READERS",
 ]
 
@@ -538,6 +542,44 @@ def read_ebsd(path, crystal, *, layers=None, max_memory=None, disconnected="spli
                                    disconnected=disconnected)
 
 
+# -- Neper ------------------------------------------------------------------------------------------------
+
+
+def read_neper(path, crystal, *, length_scale=1.0, max_memory=None, disconnected="split") -> LabelPolycrystal:
+    """A polycrystal from a Neper raster tessellation (``.tesr``, format 2.0-2.2; ``rve._neper``).
+
+    Parameters
+    ----------
+    path : str or Path
+    crystal : Material
+    length_scale : float
+        Metres per file length unit (Neper's voxel sizes carry no unit).
+    max_memory, disconnected
+        As for :func:`rve.polycrystal_from_labels`.
+
+    Notes
+    -----
+    The cell orientations (``**cell *ori``) are required; every descriptor Neper writes except
+    the Kocks and Roe Euler angles is read, with Neper's conventions (passive by default; the
+    swapped names of formats 2.0 and 2.1; ``rve._neper`` has the derivation). Cell ``c`` of
+    ``**data`` (1..n) is grain ``c - 1`` when all cells are connected; void voxels (0) are
+    refused. A 2D file gives a 2D scene (rotations about z only).
+    """
+    from ._neper import read_tesr
+
+    p = _path(path)
+    scale = as_real(length_scale, "length_scale")
+    cells, R, n_cells, vsize = read_tesr(p, max_memory)
+    n = R.shape[0]
+    if cells.min() < 1 or cells.max() > n:
+        raise MicrostructureFileError(f"{p}: **data holds cells {int(cells.min())}..{int(cells.max())}; vcpm needs "
+                                      f"cells 1..{n} (no void voxel 0) with one *ori row each.")
+    angles = np.vstack([np.zeros((1, 3)), _bunge_from_matrices(R)])
+    mats = _crystals(crystal, [0], str(p))
+    return polycrystal_from_labels(cells, angles, mats, voxel_size=vsize * scale, max_memory=max_memory,
+                                   disconnected=disconnected)
+
+
 # -- writers --------------------------------------------------------------------------------------------
 
 
@@ -704,7 +746,8 @@ def write_dream3d(scene, path, *, resolution=None, orientations=None, crystal=No
 # -- dispatch -----------------------------------------------------------------------------------------------
 
 #: Reader of each file suffix (lower case).
-READERS = {".dream3d": read_dream3d, ".vti": read_damask, ".npz": read_ebsd, ".h5": read_ebsd, ".hdf5": read_ebsd}
+READERS = {".dream3d": read_dream3d, ".vti": read_damask, ".npz": read_ebsd, ".h5": read_ebsd, ".hdf5": read_ebsd,
+           ".tesr": read_neper}
 
 
 def read_microstructure(path, crystal=None, **options) -> LabelPolycrystal:

@@ -119,7 +119,7 @@ def _read(reader, path, *args, **kw):
 
 
 @FILES
-@given(data=st.binary(max_size=200), suffix=st.sampled_from([".dream3d", ".vti", ".npz", ".h5"]))
+@given(data=st.binary(max_size=200), suffix=st.sampled_from([".dream3d", ".vti", ".npz", ".h5", ".tesr"]))
 def test_random_bytes_in_any_format_raise_only_input_or_type_errors(data, suffix):
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / f"x{suffix}"
@@ -183,3 +183,21 @@ def test_corrupted_ebsd_maps_raise_only_input_or_type_errors(ids, euler, unit, s
         fields = {k: v for k, v in (("grain_ids", ids), ("euler", euler), ("step", step)) if v is not None}
         np.savez(path, unit=unit, **fields)
         _read(read_ebsd, path, CU, layers=layers)
+
+
+TESR_TOKENS = st.sampled_from(["***tesr", "**format", "2.0", "2.1", "2.2", "ascii", "binary8", "binary16", "**general",
+                               "2", "3", "1", "0", "-1", "4", "1.5", "nan", "**cell", "*id", "*ori", "*crysym", "cubic",
+                               "euler-bunge", "quaternion:active", "rotmat", "axis-angle", "e:passive", "**data",
+                               "*file", "x.raw", "***end", "*origin", "*hasvoid", "**oridata"])
+
+
+@FILES
+@given(tokens=st.lists(TESR_TOKENS, max_size=40), head=st.booleans())
+def test_corrupted_neper_tesr_raises_only_input_or_type_errors(tokens, head):
+    from rve.io import read_neper
+
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "x.tesr"
+        start = ["***tesr", "**format", "2.2", "**general", "3", "2", "2", "2", "1", "1", "1"] if head else []
+        path.write_text("\n".join(start + tokens))
+        _read(read_neper, path, CU)
