@@ -8,28 +8,17 @@ from __future__ import annotations
 
 import math
 import numbers
-import os
 
+from rve._memory import available_memory  # the one probe of the available memory (rve's image guard uses it too)
 from rve.errors import InputError
 
 from .structures import get_structure
 
-__all__ = ["ModelTooLargeError", "estimate_memory", "estimate_grain_memory", "check_memory", "available_memory"]
+__all__ = ["ModelTooLargeError", "estimate_memory", "estimate_grain_memory", "check_memory"]
 
 
 class ModelTooLargeError(InputError):
     """The requested model would not fit in memory."""
-
-
-def available_memory() -> int:
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except OSError:  # pragma: no cover - non-Linux
-        pass
-    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))  # pragma: no cover
 
 
 def _limit(max_memory) -> int | float:

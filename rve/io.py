@@ -59,7 +59,7 @@ The EBSD grain-map format (vcpm's own, simple)
 A 2D map of 3D orientations is a 2D scene only if every grain is rotated about z (Bunge
 ``Phi = 0``); ``layers=n`` extrudes it into a 3D columnar image of ``n`` voxels along z instead.
 
-Bad files raise ``MicrostructureFileError`` (an ``InputError``, defined in ``rve._vti``) with one line naming the file
+Bad files raise :class:`MicrostructureFileError` (an ``InputError``) with one line naming the file
 and the missing dataset or key. Arrays are read only after the memory guard
 (``rve._memory.check_image_memory``) accepted their size from the file's header.
 
@@ -98,7 +98,7 @@ from .materials import Cubic, Material
 from .polycrystal import Polycrystal
 
 __all__ = [
-    "read_microstructure", "read_dream3d", "read_damask", "read_ebsd", "read_neper",
+    "MicrostructureFileError", "read_microstructure", "read_dream3d", "read_damask", "read_ebsd", "read_neper",
     "write_damask", "write_dream3d", "damask_quaternions", "rotations_from_damask_quaternions", "READERS",
 ]
 

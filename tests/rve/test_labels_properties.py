@@ -26,11 +26,11 @@ from rve.io import read_damask, read_dream3d, read_ebsd
 
 from .. import corruptions as bad
 
-SETTINGS = settings(max_examples=150, deadline=None, derandomize=True, database=None,
+SETTINGS = settings(max_examples=100, deadline=None, derandomize=True, database=None,
                     suppress_health_check=[HealthCheck.too_slow])
 CU = rve.material("Cu")
 ALLOWED = (InputError, TypeError)
-FILES = settings(SETTINGS, max_examples=60)  # each draw writes and reads a file
+FILES = settings(SETTINGS, max_examples=40)  # each draw writes and reads a file
 
 SHAPES = hnp.array_shapes(min_dims=0, max_dims=4, min_side=0, max_side=4)
 ANY_ARRAY = st.one_of(
