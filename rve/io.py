@@ -339,15 +339,21 @@ def read_dream3d(path, crystal, *, data_container=None, cell_data="CellData", fe
         ang, key = _d3d_feature_angles(f, dc, ids, dims, p, max_memory, feature_data, cell_data)
         phases = _d3d_phases(f, dc, ids, dims, p, max_memory, feature_data, cell_data)
     ang = _radians(ang, angle_unit or "rad", f"{p}: '{key}'", stated=angle_unit is not None)
-    used = np.unique(ids)
-    ids_phase = None if phases is None else phases
-    if ids_phase is not None and ids_phase.size <= int(used.max()):
-        raise MicrostructureFileError(f"{p}: feature Phases has {ids_phase.size} entries; FeatureIds go up to "
-                                      f"{int(used.max())}.")
-    phase_ids = [1] if ids_phase is None else sorted(int(v) for v in np.unique(ids_phase[used]))
-    mats = _crystals(crystal, phase_ids, f"{p}")
-    index = None if ids_phase is None else np.clip(np.searchsorted(phase_ids, ids_phase), 0, len(phase_ids) - 1)
+    mats, index = _d3d_crystals(crystal, ids, phases, p)
     return _scene(ids, ang, mats, index, spacing, dim, str(p), max_memory=max_memory, disconnected=disconnected)
+
+
+def _d3d_crystals(crystal, ids: np.ndarray, phases, p: Path) -> tuple[list, np.ndarray | None]:
+    """(crystal of each phase used, index into them of every feature id); DREAM.3D phases start at 1."""
+    used = np.unique(ids)
+    if phases is None:
+        return _crystals(crystal, [1], str(p)), None
+    if phases.size <= int(used.max()):
+        raise MicrostructureFileError(f"{p}: feature Phases has {phases.size} entries; FeatureIds go up to "
+                                      f"{int(used.max())}.")
+    phase_ids = sorted(int(v) for v in np.unique(phases[used]))
+    index = np.clip(np.searchsorted(phase_ids, phases), 0, len(phase_ids) - 1)
+    return _crystals(crystal, phase_ids, str(p)), index
 
 
 # -- DAMASK ---------------------------------------------------------------------------------------------

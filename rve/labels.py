@@ -242,8 +242,8 @@ def _one_crystal(mats, used: np.ndarray, dim: int, plane: str) -> Material:
         if not np.array_equal(mats[int(u)].stiffness_for(dim, plane), C0):
             raise InputError(
                 f"the image uses phases {used.tolist()} with different crystals; a polycrystal scene carries one "
-                "crystal (the grain lattices calibrate one stiffness). Build a multiphase image on one global "
-                "lattice with rve.voxels(grain_image, materials, orientations=...) instead."
+                "crystal (both grain builders of lattice calibrate one stiffness), so a multiphase polycrystal is "
+                "not supported yet. Give the labels of one phase the same crystal, or split the image by phase."
             )
     return first
 

@@ -381,3 +381,31 @@ def test_vti_base64_written_here_is_read(tmp_path):
     write_material_yaml(tmp_path / "material.yaml", [[1.0, 0, 0, 0]] * 3)
     scene = read_damask(tmp_path / "b.vti", disconnected="keep")
     assert np.array_equal(scene.labels, mat)
+
+
+def test_dream3d_phases_map_to_crystals(tmp_path):
+    ids = np.ones((4, 4, 4), dtype=int)
+    ids[2:] = 2
+    write_dream3d_minimal(tmp_path / "p.dream3d", ids, avg_euler=np.zeros((3, 3)))
+    with h5py.File(tmp_path / "p.dream3d", "a") as f:
+        f["DataContainers/ImageDataContainer/CellFeatureData/Phases"] = np.array([[0], [1], [2]], dtype=np.int32)
+    al = rve.material("Al")
+    scene = read_dream3d(tmp_path / "p.dream3d", {1: CU, 2: CU})
+    assert scene.grain_phases.tolist() == [0, 1] and scene.crystal is CU
+    with pytest.raises(InputError, match="different crystals"):
+        read_dream3d(tmp_path / "p.dream3d", {1: CU, 2: al})
+    with pytest.raises(InputError, match="no entry for phase 2"):
+        read_dream3d(tmp_path / "p.dream3d", {1: CU})
+
+
+def test_written_dream3d_carries_the_simpl_attributes(tmp_path, voronoi_image):
+    path = rve.write_dream3d(voronoi_image[1], tmp_path / "s.dream3d", float_dtype="float32")
+    with h5py.File(path, "r") as f:
+        dc = f["DataContainers/DataContainer"]
+        assert dc["_SIMPL_GEOMETRY"].attrs["GeometryType"][0] == 0  # image geometry
+        assert dc["CellData"].attrs["AttributeMatrixType"][0] == 3
+        assert dc["CellData/FeatureIds"].attrs["ObjectType"] == b"DataArray<int32_t>"
+        assert dc["CellData/EulerAngles"].dtype == np.float32
+        assert list(dc["_SIMPL_GEOMETRY/DIMENSIONS"][()]) == [12, 12, 12]
+    back = read_dream3d(path, CU)  # float32 angles: the rotations agree to single precision only
+    assert np.abs(back.rotations - voronoi_image[1].rotations).max() < 1e-6
