@@ -365,6 +365,18 @@ def _yaml_get(d, key, where: str):
     return d[key]
 
 
+def _yaml_numbers(v, n: int, where: str, what: str) -> list:
+    """``n`` numbers of a YAML list; numeric strings count (YAML 1.1 reads ``1.5e9`` as a string)."""
+    try:
+        ok = isinstance(v, list) and len(v) == n and not any(isinstance(x, bool) for x in v)
+        out = [float(x) for x in v] if ok else None
+    except (TypeError, ValueError):
+        out = None
+    if out is None:
+        raise MicrostructureFileError(f"{where} must be {n} numbers ({what}); got {v!r}.")
+    return out
+
+
 def _damask_materials(doc, where: str) -> tuple[np.ndarray, list]:
     """(quaternion (n, 4), phase name) of every entry of ``material`` (one constituent each)."""
     entries = _yaml_get(doc, "material", where)
@@ -377,11 +389,7 @@ def _damask_materials(doc, where: str) -> tuple[np.ndarray, list]:
             raise MicrostructureFileError(f"{where}: material[{m}] has {len(cons) if isinstance(cons, list) else 0} "
                                           "constituents; a grain is one constituent (N_constituents: 1).")
         q = _yaml_get(cons[0], "O", f"{where}: material[{m}].constituents[0]")
-        if not (isinstance(q, list) and len(q) == 4 and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                            for v in q)):
-            raise MicrostructureFileError(f"{where}: material[{m}].constituents[0].O must be 4 numbers (a unit "
-                                          f"quaternion q0, q1, q2, q3); got {q!r}.")
-        qs.append(q)
+        qs.append(_yaml_numbers(q, 4, f"{where}: material[{m}].constituents[0].O", "a unit quaternion q0, q1, q2, q3"))
         names.append(str(_yaml_get(cons[0], "phase", f"{where}: material[{m}].constituents[0]")))
     return np.array(qs, dtype=float), names
 
@@ -400,10 +408,8 @@ def _damask_crystal(doc, name: str, where: str) -> Material:
             f"constants (lattice cF or cI, {', '.join(keys)}{'; missing ' + ', '.join(missing) if missing else ''}): "
             "pass crystal= instead."
         )
-    try:
-        c = [float(el[k]) for k in keys]
-    except (TypeError, ValueError):
-        raise MicrostructureFileError(f"{where}: phase.{name} elastic constants must be numbers (Pa).") from None
+    c = _yaml_numbers([el[k] for k in keys], 3, f"{where}: phase.{name}.mechanical.elastic C_11, C_12, C_44",
+                      "Pa")
     return Cubic(C11=c[0], C12=c[1], C44=c[2])
 
 

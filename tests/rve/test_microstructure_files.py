@@ -409,3 +409,16 @@ def test_written_dream3d_carries_the_simpl_attributes(tmp_path, voronoi_image):
         assert list(dc["_SIMPL_GEOMETRY/DIMENSIONS"][()]) == [12, 12, 12]
     back = read_dream3d(path, CU)  # float32 angles: the rotations agree to single precision only
     assert np.abs(back.rotations - voronoi_image[1].rotations).max() < 1e-6
+
+
+def test_damask_numbers_written_as_yaml_strings_are_read(tmp_path):
+    write_vti_ascii(tmp_path / "g.vti", np.zeros((2, 2, 2), dtype=int), (1, 1, 1))
+    (tmp_path / "material.yaml").write_text(
+        "phase:\n  Cu:\n    lattice: cF\n    mechanical:\n      elastic: {type: Hooke, C_11: 168.4e9, C_12: 121.4e9, "
+        "C_44: 75.4e9}\nmaterial:\n  - constituents:\n      - {phase: Cu, v: 1.0, O: [1, 0, 0, 0]}\n")
+    scene = read_damask(tmp_path / "g.vti")  # YAML 1.1 reads 168.4e9 as a string
+    assert scene.crystal.stiffness_for(3) == pytest.approx(CU.stiffness_for(3), rel=1e-15)
+    (tmp_path / "material.yaml").write_text((tmp_path / "material.yaml").read_text().replace("[1, 0, 0, 0]",
+                                                                                              "[1, 0, true, 0]"))
+    with pytest.raises(MicrostructureFileError, match=r"constituents\[0\]\.O must be 4 numbers"):
+        read_damask(tmp_path / "g.vti")
