@@ -59,11 +59,11 @@ def test_one_grain_image_is_the_rotated_single_crystal():
     assert p.n_grains == 1 and p.label_ids.tolist() == [7]
 
 
-@pytest.mark.slow
 def test_one_grain_image_on_the_global_lattice_is_the_rotated_single_crystal():
+    """8 cells (about 1 s); at 6 cells the same solve takes 20-30 s (1296 DOF, CG), so not 6."""
     p = one_grain()
     C_ref = rotated_by_hand(CU.stiffness_for(3, "strain"), ANGLES)
-    h = solvers.homogenize(lattice.discretize(p, "bcc", 6, boundaries={"lattice": "global"}))
+    h = solvers.homogenize(lattice.discretize(p, "bcc", 8, boundaries={"lattice": "global"}))
     assert np.abs(h.C - C_ref).max() <= 1e-9 * np.abs(C_ref).max()
 
 
@@ -75,7 +75,9 @@ def periodic_voronoi_image(poly, n):
     return cKDTree(poly.seeds.points, boxsize=poly.box).query(centres)[1].reshape((n,) * poly.dim), h
 
 
+@pytest.mark.slow
 def test_voronoi_polycrystal_and_its_label_image_agree_within_the_resolution_error():
+    """Two 1,024-particle global-lattice solves (3-10 s on the shared machine)."""
     poly = rve.polycrystal(8, CU, seed=2)
     img, h = periodic_voronoi_image(poly, 20)
     assert np.array_equal(img, poly.label_image(20))
