@@ -99,7 +99,8 @@ from .polycrystal import Polycrystal
 
 __all__ = [
     "MicrostructureFileError", "read_microstructure", "read_dream3d", "read_damask", "read_ebsd", "read_neper",
-    "write_damask", "write_dream3d", "damask_quaternions", "rotations_from_damask_quaternions", "READERS",
+    "write_damask", "write_dream3d", "write_ebsd", "write_neper", "damask_quaternions",
+    "rotations_from_damask_quaternions", "READERS",
 ]
 
 
@@ -596,7 +597,8 @@ def read_neper(path, crystal, *, length_scale=1.0, max_memory=None, disconnected
 
 
 def _as_scene(scene, resolution, orientations, crystal, voxel_size) -> tuple:
-    """(grain image (nx, ny, nz), crystal -> sample R (n, 3, 3), Bunge angles (n, 3), crystal, spacing (3,))."""
+    """(grain image (nx, ny, nz), crystal -> sample R (n, 3, 3), Bunge angles (n, 3), crystal, spacing (3,),
+    the scene's dimension)."""
     if isinstance(scene, Polycrystal):
         given = [k for k, v in (("orientations", orientations), ("crystal", crystal), ("voxel_size", voxel_size))
                  if v is not None]
@@ -621,7 +623,7 @@ def _as_scene(scene, resolution, orientations, crystal, voxel_size) -> tuple:
         angles = np.column_stack([scene.angles, np.zeros(n), np.zeros(n)])
     else:
         angles = np.asarray(scene.angles, float)
-    return labels, Rotation.from_euler("ZXZ", angles).as_matrix(), angles, scene.crystal, spacing
+    return labels, Rotation.from_euler("ZXZ", angles).as_matrix(), angles, scene.crystal, spacing, scene.dim
 
 
 def _fresh(path: Path, overwrite: bool) -> Path:
@@ -669,7 +671,7 @@ def write_damask(scene, directory, *, resolution=None, orientations=None, crysta
 
     from ._vti import write_vti
 
-    labels, R, _, cryst, spacing = _as_scene(scene, resolution, orientations, crystal, voxel_size)
+    labels, R, _, cryst, spacing, _ = _as_scene(scene, resolution, orientations, crystal, voxel_size)
     if lattice not in ("cF", "cI"):
         raise InputError(f"`lattice` must be 'cF' or 'cI'; got {lattice!r}.")
     hooke = _cubic_hooke(cryst)
@@ -720,7 +722,7 @@ def write_dream3d(scene, path, *, resolution=None, orientations=None, crystal=No
     """
     import h5py
 
-    labels, _, angles, cryst, spacing = _as_scene(scene, resolution, orientations, crystal, voxel_size)
+    labels, _, angles, cryst, spacing, _ = _as_scene(scene, resolution, orientations, crystal, voxel_size)
     fdt = np.dtype(float_dtype)
     if fdt not in (np.dtype("float32"), np.dtype("float64")):
         raise InputError(f"`float_dtype` must be 'float32' or 'float64'; got {float_dtype!r}.")
@@ -752,6 +754,55 @@ def write_dream3d(scene, path, *, resolution=None, orientations=None, crystal=No
         ens = _d3d_group(dc, "CellEnsembleData", 11, [2])
         _d3d_array(ens, "CrystalStructures", np.array([[999], [1 if cubic else 999]], dtype=np.uint32), dims, False)
         _d3d_array(ens, "PhaseTypes", np.array([[999], [0]], dtype=np.uint32), dims, False)
+    return p
+
+
+def write_ebsd(scene, path, *, orientations=None, crystal=None, voxel_size=None, overwrite: bool = False) -> Path:
+    """Write a 2D polycrystal as an EBSD grain map in vcpm's format (``.npz``, or HDF5 for ``.h5``/``.hdf5``).
+
+    ``scene`` as for :func:`write_damask` (2D). ``grain_ids`` = grain index, ``euler`` = Bunge
+    ``(theta, 0, 0)`` in radians with ``unit = 'rad'``, ``step`` = the pixel edges [m].
+    """
+    labels, _, angles, _, spacing, dim = _as_scene(scene, None, orientations, crystal, voxel_size)
+    if dim != 2:
+        raise InputError("an EBSD grain map is 2D; this is a 3D scene.")
+    p = _fresh(Path(path), overwrite)
+    ids, step = labels[:, :, 0].astype(np.int64), spacing[:2]
+    if p.suffix == ".npz":
+        with open(p, "wb") as fh:
+            np.savez(fh, grain_ids=ids, euler=angles, unit="rad", step=step)
+        return p
+    import h5py
+
+    with h5py.File(p, "w") as f:
+        f["grain_ids"] = ids
+        f["euler"] = angles
+        f["euler"].attrs["unit"] = "rad"
+        f.attrs["step"] = step
+    return p
+
+
+def write_neper(scene, path, *, resolution=None, orientations=None, crystal=None, voxel_size=None,
+                overwrite: bool = False) -> Path:
+    """Write a polycrystal as a Neper raster tessellation (``.tesr`` format 2.2, ascii).
+
+    ``scene`` as for :func:`write_damask`. Cells are grain index + 1, x fastest; ``*ori`` holds
+    ``euler-bunge:passive`` angles in degrees (17 significant digits) and ``*crysym`` is 'cubic'
+    for a cubic (or isotropic) crystal, else 'triclinic'. Voxel sizes in metres.
+    """
+    labels, _, angles, cryst, spacing, dim = _as_scene(scene, resolution, orientations, crystal, voxel_size)
+    p = _fresh(Path(path), overwrite)
+    img = labels[:, :, 0] if dim == 2 else labels
+    n = angles.shape[0]
+    lines = ["***tesr", " **format", "   2.2", " **general", f"   {dim}", "   " + " ".join(map(str, img.shape)),
+             "   " + " ".join(repr(float(v)) for v in spacing[:dim]), " **cell", f"   {n}", "  *id",
+             "   " + " ".join(str(g + 1) for g in range(n)), "  *ori", "   euler-bunge:passive"]
+    lines += ["   " + " ".join(repr(float(v)) for v in row) for row in np.degrees(angles)]
+    lines += ["  *crysym", "   " + ("cubic" if cryst.symmetry in ("cubic", "isotropic") else "triclinic"),
+              " **data", "   ascii"]
+    flat = (img.ravel(order="F") + 1).astype(np.int64)
+    lines += ["   " + " ".join(map(str, flat[i:i + 20])) for i in range(0, flat.size, 20)]
+    p.write_text("\n".join(lines + ["***end", ""]))
     return p
 
 

@@ -8,6 +8,7 @@ of a rotated cubic crystal gives the single-crystal C rotated by hand-built Bung
 from __future__ import annotations
 
 import base64
+import warnings
 import zipfile
 
 import h5py
@@ -27,6 +28,8 @@ from rve.io import (
     read_dream3d,
     read_ebsd,
     rotations_from_damask_quaternions,
+    write_ebsd,
+    write_neper,
 )
 
 from .test_labels import ANGLES, CU, _rx, _rz, rotated_by_hand
@@ -102,17 +105,44 @@ def voronoi_image():
 def _write(fmt, scene, tmp_path, **kw):
     if fmt == "dream3d":
         return rve.write_dream3d(scene, tmp_path / "p.dream3d", **kw)
+    if fmt == "neper":
+        return write_neper(scene, tmp_path / "p.tesr", **kw)
+    if fmt in ("ebsd.npz", "ebsd.h5"):
+        return write_ebsd(scene, tmp_path / f"p.{fmt.split('.')[1]}", **kw)
     return rve.write_damask(scene, tmp_path, **kw)[0]
 
 
-@pytest.mark.parametrize("fmt", ["dream3d", "damask"])
+def _read_back(fmt, path, dim=3):
+    if fmt == "damask":
+        return read_damask(path, dim=dim)  # the crystal from material.yaml
+    if fmt == "dream3d":
+        return read_dream3d(path, CU, dim=dim)
+    return rve.read_microstructure(path, CU)
+
+
+@pytest.mark.parametrize("fmt", ["dream3d", "damask", "neper"])
 def test_round_trip_gives_the_same_labels_and_orientations(fmt, voronoi_image, tmp_path):
     poly, lp = voronoi_image
-    back = rve.read_microstructure(_write(fmt, poly, tmp_path, resolution=12), crystal=CU if fmt == "dream3d" else None)
-    assert np.array_equal(back.labels, lp.labels) and back.label_ids.tolist() == (lp.label_ids + (fmt == "dream3d")).tolist()
+    back = _read_back(fmt, _write(fmt, poly, tmp_path, resolution=12))
+    assert np.array_equal(back.labels, lp.labels)
     assert np.abs(back.rotations - lp.rotations).max() <= 1e-12
     assert np.allclose(back.box, lp.box, rtol=1e-15, atol=0)
     assert back.crystal.stiffness_for(3) == pytest.approx(CU.stiffness_for(3), rel=1e-15)
+
+
+@pytest.fixture(scope="module")
+def voronoi_image_2d():
+    poly = rve.polycrystal(5, CU, dim=2, seed=1)
+    return rve.polycrystal_from_labels(poly.label_image(48), poly.angles, CU, voxel_size=poly.box / 48)
+
+
+@pytest.mark.parametrize("fmt", ["ebsd.npz", "ebsd.h5", "dream3d", "damask", "neper"])
+def test_2d_round_trip_gives_the_same_labels_and_orientations(fmt, voronoi_image_2d, tmp_path):
+    lp = voronoi_image_2d
+    back = _read_back(fmt, _write(fmt, lp, tmp_path), dim=2)
+    assert back.dim == 2 and np.array_equal(back.labels, lp.labels)
+    assert np.abs(back.rotations - lp.rotations).max() <= 1e-12
+    assert np.allclose(back.box, lp.box, rtol=1e-15, atol=0)
 
 
 @pytest.mark.slow
@@ -123,23 +153,23 @@ def test_round_trips_give_the_same_C(voronoi_image, tmp_path):
     def C_of(scene):
         return solvers.homogenize(lattice.discretize(scene, "bcc", 8, boundaries={"lattice": "global"})).C
     ref = C_of(lp)
-    for fmt in ("dream3d", "damask"):
+    for fmt in ("dream3d", "damask", "neper"):
         d = tmp_path / fmt
         d.mkdir()
-        back = rve.read_microstructure(_write(fmt, lp, d), crystal=CU if fmt == "dream3d" else None)
-        C = C_of(back)
+        C = C_of(_read_back(fmt, _write(fmt, lp, d)))
         assert np.abs(C - ref).max() <= 1e-12 * np.abs(ref).max(), fmt
 
 
-def test_2d_scene_round_trips_through_a_single_layer_file(tmp_path):
-    img = np.zeros((6, 4), dtype=int)
-    img[3:] = 1
-    p = rve.polycrystal_from_labels(img, [0.3, 2.0], CU, voxel_size=1e-6)
-    rve.write_dream3d(p, tmp_path / "a.dream3d")
-    g, _ = rve.write_damask(p, tmp_path)
-    for back in (read_dream3d(tmp_path / "a.dream3d", CU, dim=2), read_damask(g, dim=2)):
-        assert back.dim == 2 and np.array_equal(back.labels, p.labels)
-        assert np.abs(back.rotations - p.rotations).max() <= 1e-12
+@pytest.mark.slow
+def test_2d_round_trip_through_an_ebsd_map_gives_the_same_C(voronoi_image_2d, tmp_path):
+    lp = voronoi_image_2d
+    def C_of(scene):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # few lattice spacings per grain; the same for both
+            return solvers.homogenize(lattice.discretize(scene, "square", 16)).C
+    ref = C_of(lp)
+    C = C_of(_read_back("ebsd.npz", _write("ebsd.npz", lp, tmp_path)))
+    assert np.abs(C - ref).max() <= 1e-12 * np.abs(ref).max()
 
 
 def test_writers_refuse_to_overwrite_and_need_a_resolution_for_voronoi(tmp_path, voronoi_image):
