@@ -196,7 +196,10 @@ def _h5_get(f, key: str, path: Path):
 
 
 def _data_container(f, name, path: Path) -> str:
-    root = _h5_get(f, "DataContainers", path)
+    if "DataContainers" not in f:
+        raise MicrostructureFileError(f"{path}: missing dataset 'DataContainers' (vcpm reads the SIMPL layout of "
+                                      "DREAM.3D 6.x, not DREAM3D-NX).")
+    root = f["DataContainers"]
     names = sorted(root.keys())
     if name is not None:
         if name not in root:
