@@ -144,6 +144,10 @@ def _resolve(scene: Scene, structure, shells, interface, boundaries) -> tuple:
 def _grain_mode(scene: Polycrystal, structure, shells, opts: GrainBoundaries) -> tuple:
     """('rotated' or 'global', the options with that lattice) of a polycrystal."""
     mode = resolve_grain_lattice(opts, scene, structure, shells)
+    if mode == "rotated" and scene.crystal is None:
+        raise InputError("a polycrystal of several crystals is built on the global lattice only (its grains' "
+                         "springs are each grain's own rotated crystal): use a 3D scene of cubic or isotropic crystals "
+                         "on 'bcc' (4 shells) or 'fcc' (3 shells) with boundaries={'lattice': 'global'}.")
     return mode, replace(opts, lattice=mode)
 
 

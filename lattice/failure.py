@@ -626,7 +626,7 @@ def _global_grain_threshold(c: TensileStrength, g: int, scene, model: ParticleMo
     bond (the calibration of :func:`calibrate_threshold`, with the rotated crystal on the unrotated
     lattice)."""
     rotations = getattr(scene, "rotations", None)
-    if rotations is None or getattr(scene, "crystal", None) is None:
+    if rotations is None or not getattr(scene, "phases", None):
         raise InputError("a TensileStrength on a global-lattice polycrystal is calibrated per grain on the grain's "
                          "rotated crystal: pass the polycrystal scene as `materials`.")
     if c.ratios is not None:
@@ -634,9 +634,10 @@ def _global_grain_threshold(c: TensileStrength, g: int, scene, model: ParticleMo
                          f"global-lattice polycrystal does not have (its groups are the sample frame's); got {c!r}. "
                          "Drop `ratios`, or build with boundaries={'lattice': 'rotated'}.")
     R = np.asarray(rotations[g], float)
-    key = ("global", np.round(R, 12).tobytes(), c)
+    material = scene.phases[g].material  # the grain's own crystal (several crystals: rve.polycrystal_from_labels)
+    key = ("global", id(material), np.round(R, 12).tobytes(), c)
     if key not in cache:
-        C = rotate_stiffness(scene.crystal.stiffness_for(3, scene.plane), R)
+        C = rotate_stiffness(material.stiffness_for(3, scene.plane), R)
         params = calibrate_directions(C, st.name, shells=st.n_shells, spacing=model.spacing, check_stability=False)
         n = np.eye(3)[0] if c.direction is None else np.asarray(c.direction, float)
         if n.size != 3:

@@ -79,18 +79,28 @@ __all__ = ["build_global_grains", "grain_direction_springs", "BOUNDARY_SAMPLES"]
 
 
 def grain_direction_springs(scene, st, spacing: float, check_stability: bool = True) -> tuple:
-    """(crystal-frame parameters, springs (n_grains, G), volumetric weights (n_grains, G)) of every grain."""
-    C = _target_for(scene.crystal, 3, scene.plane)
+    """(crystal-frame parameters, springs (n_grains, G), volumetric weights (n_grains, G)) of every grain.
+
+    Each grain's own crystal (its phase's material) is rotated: a polycrystal of several crystals
+    (``scene.crystal`` None, e.g. ``rve.polycrystal_from_labels`` with ``phases``) takes the same
+    route; the crystal-frame parameters returned are then those of the first grain's crystal.
+    """
+    targets: dict = {}
     cache: dict = {}
     K = np.zeros((scene.n_grains, st.n_groups))
     T = np.zeros_like(K)
-    for g, R in enumerate(scene.rotations):
-        key = np.round(R, 12).tobytes()
+    for g, (phase, R) in enumerate(zip(scene.phases, scene.rotations)):
+        mat = phase.material
+        if id(mat) not in targets:
+            targets[id(mat)] = _target_for(mat, 3, scene.plane)
+        key = (id(mat), np.round(R, 12).tobytes())
         if key not in cache:
-            cache[key] = calibrate_directions(rotate_stiffness(C, R), st.name, shells=st.n_shells, spacing=spacing,
-                                              check_stability=check_stability)
+            cache[key] = calibrate_directions(rotate_stiffness(targets[id(mat)], R), st.name, shells=st.n_shells,
+                                              spacing=spacing, check_stability=check_stability)
         K[g], T[g] = cache[key].k, cache[key].tau
-    crystal = calibrate_directions(C, st.name, shells=st.n_shells, spacing=spacing, check_stability=False)
+    first = scene.crystal if scene.crystal is not None else scene.phases[0].material
+    crystal = calibrate_directions(_target_for(first, 3, scene.plane), st.name, shells=st.n_shells, spacing=spacing,
+                                   check_stability=False)
     return crystal, K, T
 
 
@@ -207,8 +217,12 @@ def build_global_grains(scene, structure, cells, shells, opts: GrainBoundaries, 
     counts = check_grains(graph.phase, scene.n_grains)
     C = crystal.target
     compensation = opts.compensation
+    if scene.crystal is None and compensation not in ("auto", "none"):
+        raise InputError(f"compensation={compensation!r} balances the boundaries of one crystal's grains; a "
+                         "polycrystal of several crystals takes compensation='auto' or 'none'.")
     if compensation == "auto":
-        compensation = "balance" if is_hydrostatically_isotropic(C) and gb_mask.any() else "none"
+        one = scene.crystal is not None  # grains of different crystals share no hydrostatic state to balance
+        compensation = "balance" if one and is_hydrostatically_isotropic(C) and gb_mask.any() else "none"
     graph.rotation = np.eye(3)
     weights = counts / counts.sum()
     reference = BondParameters(st, weights @ Kg, weights @ Tg, a, 1.0, "reference")

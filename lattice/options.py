@@ -149,8 +149,9 @@ def resolve_grain_lattice(opts: GrainBoundaries, scene, structure, shells) -> st
                         and opts.compensation in ("auto", "balance", "none"))
     need = DIRECTION_SHELLS.get(structure) if isinstance(structure, str) else None
     crystal = getattr(scene, "crystal", None)
+    crystals = [crystal] if crystal is not None else [p.material for p in scene.phases]
     if (scene.dim != 3 or need is None or shells not in (None, need) or not overlap_defaults
-            or getattr(crystal, "symmetry", None) not in ("cubic", "isotropic")):
+            or any(getattr(c, "symmetry", None) not in ("cubic", "isotropic") for c in crystals)):
         return "rotated"
     return "global"
 

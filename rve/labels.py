@@ -20,6 +20,9 @@ Conventions
   image takes one in-plane angle per label, or Bunge angles of rotations about z
   (``Phi = 0``: the angle is ``phi1 + phi2``); other rotations have no 2D counterpart and are
   refused (extrude the map into a 3D columnar image instead).
+* Crystals: one crystal, or one per phase (``phases``: the phase of each label id). Several
+  different crystals make ``crystal`` None; each grain's ``Phase`` carries its own, and
+  ``lattice.discretize`` builds such a scene on the global lattice only.
 * Connectivity: two voxels of one label belong to one grain when a chain of face neighbours
   (4 in 2D, 6 in 3D, across the periodic faces too) of that label joins them.
   ``disconnected='split'`` (default) makes each connected piece its own grain with its label's
@@ -114,6 +117,14 @@ class LabelPolycrystal(Polycrystal):
         """Per-grain volume, centroid, neighbours measured on ``labels`` (or on a resampled image)."""
         img = self.labels if resolution is None else self.label_image(resolution)
         return _statistics_from_image(img, np.asarray(self.box, float), self.n_grains)
+
+    def extra_bounds(self, fractions=None) -> dict:
+        """The polycrystal references (``Polycrystal.extra_bounds``); with several crystals only the grain
+        count, since Voigt/Reuss/Hill over the grains' rotated crystals are already the base bounds and the
+        exact K and HS/SC of one cubic crystal do not apply."""
+        if self.crystal is not None:
+            return Polycrystal.extra_bounds(self, fractions)
+        return {"n_grains": self.n_grains, "texture_fraction": 0.0}
 
     def boundary_depth(self, points, grain: int, others) -> np.ndarray:
         """Distance of ``points`` (outside ``grain``) to the voxels of ``grain``, less half a voxel [m].
@@ -210,7 +221,7 @@ def _in_plane_angles(a: np.ndarray) -> np.ndarray:
 
 
 def _as_crystals(crystal, phases, dim: int, n_labels: int) -> tuple[Material, np.ndarray]:
-    """(the one crystal, phase of every label id); refuses several different crystals."""
+    """(the crystal of each phase, phase of every label id)."""
     if isinstance(crystal, (list, tuple)) and crystal and all(isinstance(c, Material) for c in crystal):
         mats = list(crystal)
     else:
@@ -234,18 +245,12 @@ def _as_crystals(crystal, phases, dim: int, n_labels: int) -> tuple[Material, np
     return mats, ph
 
 
-def _one_crystal(mats, used: np.ndarray, dim: int, plane: str) -> Material:
-    """The crystal of the used phases; the grain builders carry one crystal, so several are refused."""
+def _one_crystal(mats, used: np.ndarray, dim: int, plane: str) -> Material | None:
+    """The crystal of the used phases, or None when they differ (a polycrystal of several crystals)."""
     first = mats[int(used[0])]
     C0 = first.stiffness_for(dim, plane)
-    for u in used[1:]:
-        if not np.array_equal(mats[int(u)].stiffness_for(dim, plane), C0):
-            raise InputError(
-                f"the image uses phases {used.tolist()} with different crystals; a polycrystal scene carries one "
-                "crystal (both grain builders of lattice calibrate one stiffness), so a multiphase polycrystal is "
-                "not supported yet. Give the labels of one phase the same crystal, or split the image by phase."
-            )
-    return first
+    same = all(np.array_equal(mats[int(u)].stiffness_for(dim, plane), C0) for u in used[1:])
+    return first if same else None
 
 
 def _periodic_components(lab: np.ndarray) -> np.ndarray:
@@ -321,8 +326,11 @@ def polycrystal_from_labels(labels, orientations, crystal, *, voxel_size=1.0, ph
     voxel_size : float or (dim,) array_like
         Voxel edges [m]; the box is ``labels.shape * voxel_size``.
     phases : (n_labels,) int array_like, optional
-        Phase of each label id (index into ``crystal``); default all 0. The grain builders carry
-        one crystal, so the labels used must all map to equal crystals.
+        Phase of each label id (index into ``crystal``); default all 0. When the labels used map
+        to different crystals, ``crystal`` of the scene is None and each grain's phase carries its
+        own: such a polycrystal is built on the global lattice only (3D, cubic or isotropic
+        crystals, bcc with 4 shells or fcc with 3), without the hydrostatic boundary balance, and
+        its bounds are Voigt/Reuss/Hill over the grains.
     disconnected : {'split', 'keep', 'raise'}
         Treatment of a label whose voxels form several periodic face-connected pieces (module
         docstring); 'split' makes one grain per piece.
@@ -344,7 +352,7 @@ def polycrystal_from_labels(labels, orientations, crystal, *, voxel_size=1.0, ph
         A non-integer image, non-real orientations, a non-material crystal.
     InputError (ValueError)
         Wrong shapes, negative labels, label ids without orientation rows, non-finite angles,
-        bad voxel sizes, several crystals, a disconnected label with ``disconnected='raise'``;
+        bad voxel sizes, a disconnected label with ``disconnected='raise'``;
         ``rve._memory.ImageTooLargeError`` for an image beyond ``max_memory``.
     """
     lab = _as_labels(labels, max_memory)
@@ -362,13 +370,15 @@ def polycrystal_from_labels(labels, orientations, crystal, *, voxel_size=1.0, ph
     if n > MAX_GRAINS:
         raise InputError(f"`labels` has {n} grains, more than {MAX_GRAINS} (rve.polycrystal.MAX_GRAINS).")
     mat = _one_crystal(mats, np.unique(label_phase[ids]), dim, plane)
+    grain_mats = [mat if mat is not None else mats[int(label_phase[i])] for i in ids]
     points = _seed_points(grain, lab.shape, np.asarray(box, float), n)
     angles = wrap_bunge(ang[ids]) if dim == 3 else np.mod(ang[ids], 2.0 * math.pi)
     Rs = tensors.rotation_matrix(angles).reshape(n, 3, 3) if dim == 3 else \
         np.array([tensors.rotation_matrix_2d(t) for t in angles])
     counts = np.bincount(grain, minlength=n)
     return LabelPolycrystal(
-        dim=dim, box=box, phases=tuple(Phase(mat, R, name=f"grain{g}") for g, R in enumerate(Rs)), plane=plane,
+        dim=dim, box=box, phases=tuple(Phase(m, R, name=f"grain{g}") for g, (m, R) in enumerate(zip(grain_mats, Rs))),
+        plane=plane,
         crystal=mat, seeds=Seeds(points=points, box=box), angles=readonly_copy(angles, float),
         volumes=readonly_copy(counts * float(np.prod(vs)), float), textured=readonly_copy(np.zeros(n, bool)),
         resolution=tuple(lab.shape), labels=readonly_copy(grain.reshape(lab.shape), np.int64),

@@ -189,13 +189,50 @@ def test_angles_are_stored_wrapped_with_the_same_rotations():
         assert np.abs(p.rotations[g] - R).max() <= 1e-12
 
 
-def test_phases_select_one_crystal_and_several_crystals_are_refused():
+def test_phases_select_crystals():
     img = np.array([[0, 1]]).repeat(4, 0).repeat(2, 1)  # two stripes
     al = rve.material("Al")
     p = polycrystal_from_labels(img, [0.0, 1.0], [al, CU], phases=[1, 1])
     assert p.crystal is CU and p.grain_phases.tolist() == [1, 1]
-    with pytest.raises(InputError, match="different crystals"):
-        polycrystal_from_labels(img, [0.0, 1.0], [al, CU], phases=[0, 1])
+    two = polycrystal_from_labels(img, [0.0, 1.0], [al, CU], phases=[0, 1])
+    assert two.crystal is None and [ph.material for ph in two.phases] == [al, CU]
+
+
+AL = rve.material("Al")
+LAM_ANGLES = np.array([[0.3, 0.5, 0.2], [1.1, 0.4, 2.0]])
+
+
+def two_crystal_laminate(cells_per_layer):
+    """Cu | Al layers normal to z, each rotated, on a box of 5 x 5 x 2k lattice cells (an image of 1 x 1 x 2)."""
+    return polycrystal_from_labels(np.array([0, 1]).reshape(1, 1, 2), LAM_ANGLES, [CU, AL], phases=[0, 1],
+                                   voxel_size=[5.0, 5.0, float(cells_per_layer)])
+
+
+@pytest.mark.slow
+def test_a_laminate_of_two_rotated_crystals_converges_at_first_order_to_its_exact_C():
+    """Independent route: the exact laminate C (rve.estimates.laminate_exact) of the two crystals rotated
+    by hand-built Bunge matrices. The global lattice's boundary error falls as 1 / cells per layer."""
+    Cs = [rotated_by_hand(m.stiffness_for(3, "strain"), a) for m, a in zip((CU, AL), LAM_ANGLES)]
+    C_ex = rve.estimates.laminate_exact(Cs, [0.5, 0.5], normal=2)
+    C = {k: solvers.homogenize(lattice.discretize(two_crystal_laminate(k), "bcc", 5)).C for k in (8, 16)}
+    err = {k: np.abs(C[k] - C_ex).max() / np.abs(C_ex).max() for k in C}
+    assert 1.7 < err[8] / err[16] < 2.3            # first order
+    assert err[16] < 1e-3
+    richardson = np.abs(2 * C[16] - C[8] - C_ex).max() / np.abs(C_ex).max()
+    assert richardson < 0.3 * err[16]              # the first-order term is most of the error
+
+
+def test_several_crystals_build_on_the_global_lattice_only():
+    p = two_crystal_laminate(4)
+    b = rve.bounds(p)
+    Cs = [rotated_by_hand(m.stiffness_for(3, "strain"), a) for m, a in zip((CU, AL), LAM_ANGLES)]
+    assert np.allclose(b["C_voigt"], 0.5 * (Cs[0] + Cs[1]), rtol=1e-12, atol=0) and "K_exact_cubic" not in b
+    with pytest.raises(InputError, match="global lattice only"):
+        lattice.discretize(p, "bcc", 5, boundaries={"lattice": "rotated"})
+    with pytest.raises(InputError, match="compensation='auto' or 'none'"):
+        lattice.discretize(p, "bcc", 5, boundaries={"lattice": "global", "compensation": "balance"})
+    m = lattice.discretize(p, "bcc", 5)
+    assert m.report.compensation == "none" and m.embedding is not None
 
 
 def test_resampled_label_image_and_type():

@@ -422,8 +422,8 @@ def test_dream3d_phases_map_to_crystals(tmp_path):
     al = rve.material("Al")
     scene = read_dream3d(tmp_path / "p.dream3d", {1: CU, 2: CU})
     assert scene.grain_phases.tolist() == [0, 1] and scene.crystal is CU
-    with pytest.raises(InputError, match="different crystals"):
-        read_dream3d(tmp_path / "p.dream3d", {1: CU, 2: al})
+    two = read_dream3d(tmp_path / "p.dream3d", {1: CU, 2: al})
+    assert two.crystal is None and [ph.material for ph in two.phases] == [CU, al]
     with pytest.raises(InputError, match="no entry for phase 2"):
         read_dream3d(tmp_path / "p.dream3d", {1: CU})
 
