@@ -600,8 +600,8 @@ def read_neper(path, crystal, *, length_scale=1.0, max_memory=None, disconnected
 
 
 def _as_scene(scene, resolution, orientations, crystal, voxel_size) -> tuple:
-    """(grain image (nx, ny, nz), crystal -> sample R (n, 3, 3), Bunge angles (n, 3), crystal, spacing (3,),
-    the scene's dimension)."""
+    """(grain image (nx, ny, nz), crystal -> sample R (n, 3, 3), Bunge angles (n, 3), (distinct crystals,
+    crystal index of every grain), spacing (3,), the scene's dimension)."""
     if isinstance(scene, Polycrystal):
         given = [k for k, v in (("orientations", orientations), ("crystal", crystal), ("voxel_size", voxel_size))
                  if v is not None]
@@ -626,7 +626,13 @@ def _as_scene(scene, resolution, orientations, crystal, voxel_size) -> tuple:
         angles = np.column_stack([scene.angles, np.zeros(n), np.zeros(n)])
     else:
         angles = np.asarray(scene.angles, float)
-    return labels, Rotation.from_euler("ZXZ", angles).as_matrix(), angles, scene.crystal, spacing, scene.dim
+    crystals, index = [], np.zeros(n, dtype=np.int64)
+    for g, ph in enumerate(scene.phases):
+        found = [i for i, c in enumerate(crystals) if c is ph.material]
+        if not found:
+            crystals.append(ph.material)
+        index[g] = found[0] if found else len(crystals) - 1
+    return labels, Rotation.from_euler("ZXZ", angles).as_matrix(), angles, (crystals, index), spacing, scene.dim
 
 
 def _fresh(path: Path, overwrite: bool) -> Path:
@@ -666,27 +672,30 @@ def write_damask(scene, directory, *, resolution=None, orientations=None, crysta
     Notes
     -----
     Cell array ``material`` = grain index; material ``g`` has one constituent of phase
-    ``crystal`` with ``O`` = the DAMASK quaternion of grain ``g`` (``damask_quaternions``:
-    passive, P = -1, ``q0 >= 0``). The phase holds the cubic ``Hooke`` constants [Pa] (cubic and
-    isotropic crystals only). 2D scenes are written as one layer (``nz = 1``).
+    ``crystal`` (``crystal0``, ``crystal1``, ... for several crystals) with ``O`` = the DAMASK
+    quaternion of grain ``g`` (``damask_quaternions``: passive, P = -1, ``q0 >= 0``). Each phase
+    holds its cubic ``Hooke`` constants [Pa] (cubic and isotropic crystals only). 2D scenes are
+    written as one layer (``nz = 1``).
     """
     import yaml
 
     from ._vti import write_vti
 
-    labels, R, _, cryst, spacing, _ = _as_scene(scene, resolution, orientations, crystal, voxel_size)
+    labels, R, _, (crystals, index), spacing, _ = _as_scene(scene, resolution, orientations, crystal, voxel_size)
     if lattice not in ("cF", "cI"):
         raise InputError(f"`lattice` must be 'cF' or 'cI'; got {lattice!r}.")
-    hooke = _cubic_hooke(cryst)
+    names = ["crystal"] if len(crystals) == 1 else [f"crystal{i}" for i in range(len(crystals))]
+    phases = {name: {"lattice": lattice, "mechanical": {"output": ["F", "P"], "elastic": _cubic_hooke(c)}}
+              for name, c in zip(names, crystals)}
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)
     g_path, m_path = _fresh(d / geometry, overwrite), _fresh(d / "material.yaml", overwrite)
     write_vti(g_path, {"material": labels.astype(np.int32 if labels.max() < 2**31 else np.int64)}, spacing)
     doc = {
         "homogenization": {"SX": {"N_constituents": 1, "mechanical": {"type": "pass"}}},
-        "phase": {"crystal": {"lattice": lattice, "mechanical": {"output": ["F", "P"], "elastic": hooke}}},
-        "material": [{"homogenization": "SX", "constituents": [{"phase": "crystal", "v": 1.0, "O": q.tolist()}]}
-                     for q in damask_quaternions(R)],
+        "phase": phases,
+        "material": [{"homogenization": "SX", "constituents": [{"phase": names[i], "v": 1.0, "O": q.tolist()}]}
+                     for q, i in zip(damask_quaternions(R), index)],
     }
     m_path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None))
     return g_path, m_path
@@ -718,14 +727,15 @@ def write_dream3d(scene, path, *, resolution=None, orientations=None, crystal=No
 
     ``scene`` as for :func:`write_damask`. Written: ``_SIMPL_GEOMETRY`` (DIMENSIONS, ORIGIN,
     SPACING in metres), ``CellData`` (FeatureIds = grain index + 1, EulerAngles per cell,
-    Phases = 1), ``CellFeatureData`` (AvgEulerAngles and Phases, row 0 = feature 0) and
-    ``CellEnsembleData`` (CrystalStructures: 1 = cubic m-3m, 999 otherwise). Angles are Bunge
+    Phases = the grain's crystal index + 1), ``CellFeatureData`` (AvgEulerAngles and Phases,
+    row 0 = feature 0) and ``CellEnsembleData`` (CrystalStructures per phase: 1 = cubic m-3m, 999
+    otherwise). Angles are Bunge
     radians. ``float_dtype='float64'`` keeps them (and SPACING) exact; DREAM.3D's own files use
     'float32', which rounds them to about 1e-7.
     """
     import h5py
 
-    labels, _, angles, cryst, spacing, _ = _as_scene(scene, resolution, orientations, crystal, voxel_size)
+    labels, _, angles, (crystals, index), spacing, _ = _as_scene(scene, resolution, orientations, crystal, voxel_size)
     fdt = np.dtype(float_dtype)
     if fdt not in (np.dtype("float32"), np.dtype("float64")):
         raise InputError(f"`float_dtype` must be 'float32' or 'float64'; got {float_dtype!r}.")
@@ -734,7 +744,8 @@ def write_dream3d(scene, path, *, resolution=None, orientations=None, crystal=No
     zyx = np.ascontiguousarray(np.moveaxis(labels, (0, 1, 2), (2, 1, 0)))
     n = angles.shape[0]
     feat_angles = np.vstack([np.zeros((1, 3)), angles]).astype(fdt)
-    cubic = cryst.symmetry in ("cubic", "isotropic")
+    structures = [1 if c.symmetry in ("cubic", "isotropic") else 999 for c in crystals]  # 1: Cubic_High m-3m
+    feat_phase = np.r_[0, index + 1].astype(np.int32)
     with h5py.File(p, "w") as f:
         f.attrs["FileVersion"] = np.bytes_("7.0")
         f.attrs["DREAM3D Version"] = np.bytes_("6.5 (written by vcpm)")
@@ -750,13 +761,14 @@ def write_dream3d(scene, path, *, resolution=None, orientations=None, crystal=No
         cells = _d3d_group(dc, "CellData", 3, dims)
         _d3d_array(cells, "FeatureIds", (zyx + 1).astype(np.int32)[..., None], dims, True)
         _d3d_array(cells, "EulerAngles", feat_angles[zyx + 1], dims, True)
-        _d3d_array(cells, "Phases", np.ones(zyx.shape + (1,), dtype=np.int32), dims, True)
+        _d3d_array(cells, "Phases", feat_phase[zyx + 1][..., None], dims, True)
         feats = _d3d_group(dc, "CellFeatureData", 7, [n + 1])
         _d3d_array(feats, "AvgEulerAngles", feat_angles, dims, False)
-        _d3d_array(feats, "Phases", np.r_[0, np.ones(n, dtype=np.int32)].astype(np.int32)[:, None], dims, False)
-        ens = _d3d_group(dc, "CellEnsembleData", 11, [2])
-        _d3d_array(ens, "CrystalStructures", np.array([[999], [1 if cubic else 999]], dtype=np.uint32), dims, False)
-        _d3d_array(ens, "PhaseTypes", np.array([[999], [0]], dtype=np.uint32), dims, False)
+        _d3d_array(feats, "Phases", feat_phase[:, None], dims, False)
+        ens = _d3d_group(dc, "CellEnsembleData", 11, [len(crystals) + 1])
+        _d3d_array(ens, "CrystalStructures", np.array([[999]] + [[v] for v in structures], dtype=np.uint32), dims,
+                    False)
+        _d3d_array(ens, "PhaseTypes", np.array([[999]] + [[0]] * len(crystals), dtype=np.uint32), dims, False)
     return p
 
 
@@ -764,24 +776,28 @@ def write_ebsd(scene, path, *, orientations=None, crystal=None, voxel_size=None,
     """Write a 2D polycrystal as an EBSD grain map in vcpm's format (``.npz``, or HDF5 for ``.h5``/``.hdf5``).
 
     ``scene`` as for :func:`write_damask` (2D). ``grain_ids`` = grain index, ``euler`` = Bunge
-    ``(theta, 0, 0)`` in radians with ``unit = 'rad'``, ``step`` = the pixel edges [m].
+    ``(theta, 0, 0)`` in radians with ``unit = 'rad'``, ``step`` = the pixel edges [m]; with
+    several crystals ``phases`` = each grain's crystal index (0, 1, ...).
     """
-    labels, _, angles, _, spacing, dim = _as_scene(scene, None, orientations, crystal, voxel_size)
+    labels, _, angles, (crystals, index), spacing, dim = _as_scene(scene, None, orientations, crystal, voxel_size)
     if dim != 2:
         raise InputError("an EBSD grain map is 2D; this is a 3D scene.")
     p = _fresh(Path(path), overwrite)
-    ids, step = labels[:, :, 0].astype(np.int64), spacing[:2]
+    fields = {"grain_ids": labels[:, :, 0].astype(np.int64), "euler": angles, "step": spacing[:2]}
+    if len(crystals) > 1:
+        fields["phases"] = index  # the index into read_ebsd's `crystal` mapping {0: ..., 1: ...}
     if p.suffix == ".npz":
         with open(p, "wb") as fh:
-            np.savez(fh, grain_ids=ids, euler=angles, unit="rad", step=step)
+            np.savez(fh, unit="rad", **fields)
         return p
     import h5py
 
     with h5py.File(p, "w") as f:
-        f["grain_ids"] = ids
-        f["euler"] = angles
+        for k in ("grain_ids", "euler", "phases"):
+            if k in fields:
+                f[k] = fields[k]
         f["euler"].attrs["unit"] = "rad"
-        f.attrs["step"] = step
+        f.attrs["step"] = fields["step"]
     return p
 
 
@@ -793,7 +809,11 @@ def write_neper(scene, path, *, resolution=None, orientations=None, crystal=None
     ``euler-bunge:passive`` angles in degrees (17 significant digits) and ``*crysym`` is 'cubic'
     for a cubic (or isotropic) crystal, else 'triclinic'. Voxel sizes in metres.
     """
-    labels, _, angles, cryst, spacing, dim = _as_scene(scene, resolution, orientations, crystal, voxel_size)
+    labels, _, angles, (crystals, _), spacing, dim = _as_scene(scene, resolution, orientations, crystal, voxel_size)
+    if len(crystals) > 1:
+        raise InputError(f"a .tesr carries no phases; this scene has {len(crystals)} crystals (write it to DREAM.3D or "
+                         "DAMASK instead).")
+    cryst = crystals[0]
     p = _fresh(Path(path), overwrite)
     img = labels[:, :, 0] if dim == 2 else labels
     n = angles.shape[0]

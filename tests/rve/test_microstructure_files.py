@@ -452,3 +452,23 @@ def test_damask_numbers_written_as_yaml_strings_are_read(tmp_path):
                                                                                               "[1, 0, true, 0]"))
     with pytest.raises(MicrostructureFileError, match=r"constituents\[0\]\.O must be 4 numbers"):
         read_damask(tmp_path / "g.vti")
+
+
+def test_several_crystals_round_trip_through_dream3d_damask_and_ebsd(tmp_path):
+    al = rve.material("Al")
+    ang = np.array([[0.3, 0.5, 0.2], [1.1, 0.4, 2.0]])
+    lam = rve.polycrystal_from_labels(np.array([0, 1]).reshape(1, 1, 2), ang, [CU, al], phases=[0, 1],
+                                      voxel_size=[5.0, 5.0, 8.0])
+    backs = [read_dream3d(rve.write_dream3d(lam, tmp_path / "l.dream3d"), {1: CU, 2: al}),
+             read_damask(rve.write_damask(lam, tmp_path / "d")[0])]
+    for back in backs:
+        assert back.crystal is None and np.array_equal(back.labels, lam.labels)
+        assert np.abs(back.rotations - lam.rotations).max() <= 1e-12
+        for a, b in zip(back.phases, lam.phases):
+            assert a.material.stiffness_for(3) == pytest.approx(b.material.stiffness_for(3), rel=1e-15)
+    flat = rve.polycrystal_from_labels(np.array([[0, 1]]).repeat(4, 0).repeat(2, 1), [0.2, 0.7], [CU, al],
+                                       phases=[0, 1], voxel_size=1e-6)
+    back = read_ebsd(write_ebsd(flat, tmp_path / "m.npz"), {0: CU, 1: al})
+    assert [p.material for p in back.phases] == [CU, al] and np.abs(back.rotations - flat.rotations).max() <= 1e-12
+    with pytest.raises(InputError, match="a .tesr carries no phases"):
+        write_neper(lam, tmp_path / "l.tesr")
