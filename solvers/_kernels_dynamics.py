@@ -19,13 +19,19 @@ thread count:
 
 Packed arguments (one tuple per concept):
 
-* ``topo = (bonds (m, 2), nvec (m, d), inc_ptr (n+1,), inc_bond, inc_end (2m,), vcell (m,))``
+* ``topo = (bonds (m, 2), nvec (m, d), vcell (m,), inc_ptr (n+1,), cell_ptr (n G + 1,), inc_bond,
+  inc_w, inc_tau (2m,), inc_n (2m, d))``: the incidence lists sorted by particle, then by
+  volumetric cell (particle ``p``, cell ``c``: entries ``cell_ptr[p G + c] .. cell_ptr[p G + c + 1]``),
+  with each entry's weights and signed half direction ``+-n_b / 2`` stored along the list, so
+  that the per-particle passes gather only ``dl`` and ``g`` and sum in registers (the gathers
+  cost more than the arithmetic)
 * ``params = (k (m,), tau (m, 2), w (m, 2), crit (m,), minv (n,))``; ``measure`` -1 none, 0 stretch, 1 force
 * ``state = (u, v, acc, fint (n, d), broken_at (m,) int64, -1 intact)``, all updated
 * ``bc = (dof_bc (n, d) int64 index of the DOF's condition or -1, kind (nb,) int64, val_mid, val_end
   (nsteps, nb))``: kind 0 velocity (``val_mid`` at the mid-step, ``val_end`` at its end), 1
   displacement (``val_mid`` the displacement at the step's end), 2 force per particle (``val_end``)
-* ``buf = (dl (m,), S, P (n, G), g (m,))``, overwritten
+* ``buf = (dl (m,), SP (n, G, 2), g (m,))``, overwritten; ``SP[..., 0] = S``, ``SP[..., 1] = P``
+  side by side (one cache line per gather in the gradient pass)
 """
 
 from numba import njit, prange
@@ -76,22 +82,22 @@ def _elongations(u, bonds, nvec, crit, broken_at, dl, check, stamp):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _cell_sums(dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, S, P):
-    n = inc_ptr.shape[0] - 1
-    G = S.shape[1]
+def _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP):
+    n, G = SP.shape[0], SP.shape[1]
     for p in prange(n):
         for c in range(G):
-            S[p, c] = 0.0
-            P[p, c] = 0.0
-        for t in range(inc_ptr[p], inc_ptr[p + 1]):
-            b = inc_bond[t]
-            c = vcell[b]
-            S[p, c] += w[b, inc_end[t]] * dl[b]
-            P[p, c] += tau[b, inc_end[t]] * dl[b]
+            s0 = 0.0
+            s1 = 0.0
+            for t in range(cell_ptr[p * G + c], cell_ptr[p * G + c + 1]):
+                x = dl[inc_bond[t]]
+                s0 += inc_w[t] * x
+                s1 += inc_tau[t] * x
+            SP[p, c, 0] = s0
+            SP[p, c, 1] = s1
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _gradients(dl, k, tau, w, vcell, bonds, S, P, crit, broken_at, g, check, stamp):
+def _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, check, stamp):
     m = bonds.shape[0]
     nb = 0
     for b in prange(m):
@@ -101,8 +107,8 @@ def _gradients(dl, k, tau, w, vcell, bonds, S, P, crit, broken_at, g, check, sta
         i = bonds[b, 0]
         j = bonds[b, 1]
         c = vcell[b]
-        x = (2.0 * k[b] * dl[b] + 0.5 * (tau[b, 0] * S[i, c] + w[b, 0] * P[i, c])
-             + 0.5 * (tau[b, 1] * S[j, c] + w[b, 1] * P[j, c]))
+        x = (2.0 * k[b] * dl[b] + 0.5 * (tau[b, 0] * SP[i, c, 0] + w[b, 0] * SP[i, c, 1])
+             + 0.5 * (tau[b, 1] * SP[j, c, 0] + w[b, 1] * SP[j, c, 1]))
         if broken_at[b] == stamp:  # broken by stretch in this step's elongation pass
             g[b] = 0.0
         elif check and x >= crit[b]:
@@ -114,17 +120,33 @@ def _gradients(dl, k, tau, w, vcell, bonds, S, P, crit, broken_at, g, check, sta
     return nb
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p):
+    """``fint[p] = sum_t g[inc_bond[t]] inc_n[t]`` over the incidence of ``p`` (accumulated in registers)."""
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
+    if inc_n.shape[1] == 3:
+        for t in range(inc_ptr[p], inc_ptr[p + 1]):
+            x = g[inc_bond[t]]
+            f0 += x * inc_n[t, 0]
+            f1 += x * inc_n[t, 1]
+            f2 += x * inc_n[t, 2]
+        fint[p, 2] = f2
+    else:
+        for t in range(inc_ptr[p], inc_ptr[p + 1]):
+            x = g[inc_bond[t]]
+            f0 += x * inc_n[t, 0]
+            f1 += x * inc_n[t, 1]
+    fint[p, 0] = f0
+    fint[p, 1] = f1
+
+
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _kick(g, nvec, inc_ptr, inc_bond, inc_end, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping):
+def _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping):
     n, d = v.shape
     for p in prange(n):
-        for a in range(d):
-            fint[p, a] = 0.0
-        for t in range(inc_ptr[p], inc_ptr[p + 1]):
-            b = inc_bond[t]
-            sgn = 0.5 if inc_end[t] == 0 else -0.5
-            for a in range(d):
-                fint[p, a] += sgn * g[b] * nvec[b, a]
+        _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p)
         for a in range(d):
             c = dof_bc[p, a]
             f = fint[p, a]
@@ -140,49 +162,42 @@ def _kick(g, nvec, inc_ptr, inc_bond, inc_end, minv, v, acc, fint, dof_bc, kind,
 @njit(cache=True, fastmath=FASTMATH)
 def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nsteps):
     """Advance ``nsteps`` steps from step ``step0`` (module docstring); returns the bonds broken."""
-    bonds, nvec, inc_ptr, inc_bond, inc_end, vcell = topo
+    bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
     k, tau, w, crit, minv = params
     u, v, acc, fint, broken_at = state
     dof_bc, kind, val_mid, val_end = bc
-    dl, S, P, g = buf
+    dl, SP, g = buf
     total = 0
     for s in range(nsteps):
         stamp = step0 + s + 1
         _drift(u, v, acc, dof_bc, kind, val_mid, s, dt)
         total += _elongations(u, bonds, nvec, crit, broken_at, dl, measure == 0, stamp)
-        _cell_sums(dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, S, P)
-        total += _gradients(dl, k, tau, w, vcell, bonds, S, P, crit, broken_at, g, measure == 1, stamp)
-        _kick(g, nvec, inc_ptr, inc_bond, inc_end, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping)
+        _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
+        total += _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, measure == 1, stamp)
+        _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping)
     return total
 
 
 @njit(cache=True, fastmath=FASTMATH)
 def forces(topo, params, u, broken_at, fint, buf):
-    """Internal forces ``fint`` (n, d) at ``u`` without breaking; ``buf`` holds dl, S, P, g after it."""
-    bonds, nvec, inc_ptr, inc_bond, inc_end, vcell = topo
+    """Internal forces ``fint`` (n, d) at ``u`` without breaking; ``buf`` holds dl, SP, g after it."""
+    bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
     k, tau, w, crit, minv = params
-    dl, S, P, g = buf
+    dl, SP, g = buf
     _elongations(u, bonds, nvec, crit, broken_at, dl, False, -2)
-    _cell_sums(dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, S, P)
-    _gradients(dl, k, tau, w, vcell, bonds, S, P, crit, broken_at, g, False, -2)
-    n, d = u.shape
-    for p in range(n):
-        for a in range(d):
-            fint[p, a] = 0.0
-        for t in range(inc_ptr[p], inc_ptr[p + 1]):
-            b = inc_bond[t]
-            sgn = 0.5 if inc_end[t] == 0 else -0.5
-            for a in range(d):
-                fint[p, a] += sgn * g[b] * nvec[b, a]
+    _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
+    _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, False, -2)
+    for p in range(u.shape[0]):
+        _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p)
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def strain_energy(k, dl, S, P):
+def strain_energy(k, dl, SP):
     """``U = sum_b k_b dl_b^2 + 1/2 sum_pc P S`` [J] of the buffers of the last evaluation."""
     e = 0.0
     for b in range(dl.shape[0]):
         e += k[b] * dl[b] * dl[b]
-    for p in range(S.shape[0]):
-        for c in range(S.shape[1]):
-            e += 0.5 * P[p, c] * S[p, c]
+    for p in range(SP.shape[0]):
+        for c in range(SP.shape[1]):
+            e += 0.5 * SP[p, c, 0] * SP[p, c, 1]
     return e

@@ -234,18 +234,33 @@ def _load_table(model, loads) -> tuple[list, np.ndarray, np.ndarray]:
     return sets, dof, kind
 
 
+def _topology(model) -> tuple:
+    """The ``topo`` tuple of ``solvers._kernels_dynamics``: incidence sorted by particle and cell."""
+    inc_ptr, inc_bond, inc_end = incidence(model)
+    n, G = model.n_particles, max(int(model.n_vcells), 1)
+    owner = np.repeat(np.arange(n), np.diff(inc_ptr))
+    key = owner * G + model.vcell[inc_bond]
+    order = np.argsort(key, kind="stable")
+    inc_bond, inc_end, key = inc_bond[order], inc_end[order], key[order]
+    cell_ptr = np.zeros(n * G + 1, dtype=np.int64)
+    np.cumsum(np.bincount(key, minlength=n * G), out=cell_ptr[1:])
+    nvec = np.ascontiguousarray(model.unit_vectors)
+    sgn = np.where(inc_end == 0, 0.5, -0.5)
+    along = (inc_bond, model.w[inc_bond, inc_end], model.tau[inc_bond, inc_end], sgn[:, None] * nvec[inc_bond])
+    return (model.bonds, nvec, model.vcell, inc_ptr, cell_ptr, *(np.ascontiguousarray(a) for a in along))
+
+
 class _Engine:
     """The model's arrays in kernel form, the load tables and the work buffers of one driver."""
 
     def __init__(self, model, m, dt, damping, sets, dof, kind, crit, measure):
-        inc_ptr, inc_bond, inc_end = incidence(model)
-        self.topo = (model.bonds, np.ascontiguousarray(model.unit_vectors), inc_ptr, inc_bond, inc_end, model.vcell)
+        self.topo = _topology(model)
         self.params = (model.k, model.tau, model.w, crit, np.ascontiguousarray(1.0 / m))
         self.m, self.dt, self.damping, self.measure = m, dt, damping, measure
         self.sets, self.dof, self.kind = sets, dof, kind
         G = max(int(model.n_vcells), 1)
         n, nb = model.n_particles, model.n_bonds
-        self.buf = (np.zeros(nb), np.zeros((n, G)), np.zeros((n, G)), np.zeros(nb))
+        self.buf = (np.zeros(nb), np.zeros((n, G, 2)), np.zeros(nb))
         self.shape = (n, model.dim)
 
     def tables(self, step0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -276,8 +291,8 @@ class _Engine:
     def energies(self, v, f) -> tuple[float, float, float]:
         """(kinetic, strain, invariant) [J]; the strain energy of the buffers' last evaluation."""
         ke = 0.5 * float(np.sum(self.m[:, None] * v * v))
-        dl, S, P, _ = self.buf
-        U = float(_kd.strain_energy(self.params[0], dl, S, P))
+        dl, SP, _ = self.buf
+        U = float(_kd.strain_energy(self.params[0], dl, SP))
         return ke, U, ke + U - self.dt**2 / 8.0 * float(np.sum(f * f / self.m[:, None]))
 
 
