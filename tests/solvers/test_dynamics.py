@@ -249,3 +249,41 @@ def test_bad_loads_and_states_are_refused():
         init()
     with pytest.raises(InputError, match="`masses` must be given"):
         run(sp.model, dt, 10)
+
+
+@pytest.mark.slow
+def test_a_slowly_pulled_bar_breaks_at_the_quasi_static_strength():
+    """A bar periodic across (uniaxial strain), its ends pulled apart over 400 us (about 120 wave
+    transits), breaks at the peak stress solvers.fracture finds for the periodic cell under
+    uniaxial strain, within 2 % (measured +0.1 %; +0.7 % over 200 us, +11 % over 100 us). The grips
+    hold one cell at each end; six cells at each end get a ten times larger critical stretch so
+    that the bar breaks in its uniform gauge section, not at the grips' edges, where the rigid grip
+    concentrates the stress (like the shoulders of a dog-bone specimen)."""
+    st = get_structure("hex", 1)
+    a = 0.5e-3
+    edge = np.diag(st.cell) * a
+    size = np.array([40, 2]) * edge
+    labels = np.zeros((40, 1), dtype=np.int64)
+    labels[:6] = labels[-6:] = 1
+    sp = specimen(rve.voxels(labels, [MAT, MAT], voxel_size=(edge[0], 2 * edge[1])), "hex", size, a,
+                  periodic=(False, True))
+    criteria = FailureCriteria((CriticalStretch(1e-3), CriticalStretch(1e-2)), interface="weaker")
+    T, ramp, L = 400e-6, 20e-6, size[0]
+    rate = 1.5e-3 * L / T
+
+    def pull(t):  # the grip's velocity ramps up smoothly over `ramp`
+        return rate * (t - ramp / 2) if t > ramp else rate * t * t / (2 * ramp)
+
+    loads = [Load("left", Box((-1, -1), (1.2 * edge[0], 1)), "displacement", 0, 0.0),
+             Load("right", Box((L - 1.2 * edge[0], -1), (1, 1)), "displacement", 0, pull)]
+    m = specimen_masses(sp)
+    c = 1e5  # damps the start-up waves (decay time 2 / c = 20 us); its drag is 0.2 % of the stress
+    dt = 0.9 * stable_time_step(sp.model, m, damping=c)
+    res = run(sp, dt, int(T / dt), every=5, loads=loads, criteria=criteria, damping=c)
+    h = res.history
+    peak = h["reaction_right_N"].max() / (size[1] * sp.model.thickness)
+    assert h["broken_bonds"].iloc[-1] > 0
+    cell = lattice.discretize(rve.homogeneous(MAT, dim=2), "hex", cells=4)
+    quasi_static = solvers.fracture.run(cell, FailureCriteria(CriticalStretch(1e-3)),
+                                        solvers.uniaxial_strain([1, 0], dim=2)).strength
+    assert peak == pytest.approx(quasi_static, rel=0.02)
