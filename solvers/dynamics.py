@@ -463,8 +463,9 @@ def _run_args(model, masses, materials, steps, every):
 
 
 def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=(), criteria=None, materials=None,
-        damping: float = 0.0, u0=None, v0=None, crack_direction=None, crack_region=None, vtk_dir=None,
-        vtk_every: int | None = None, threads="auto", progress: bool = False) -> DynamicsResult:
+        damping: float = 0.0, u0=None, v0=None, start: DynamicsState | None = None, crack_direction=None,
+        crack_region=None, vtk_dir=None, vtk_every: int | None = None, threads="auto",
+        progress: bool = False) -> DynamicsResult:
     """Run ``steps`` steps of :func:`dynamics`, recording every ``every`` steps (module docstring).
 
     Parameters
@@ -473,6 +474,8 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
         ``materials``) or a ``ParticleModel`` (then ``masses`` is required).
     dt, loads, criteria, materials, damping, threads : as :func:`dynamics`.
     u0, v0 : initial displacement and velocity (n, d), default zero.
+    start : a ``DynamicsState`` to continue from (the ``state`` of an earlier result with the same
+        arguments, e.g. kept as a checkpoint) instead of ``u0``, ``v0``; ``steps`` counts from its step.
     crack_direction : (d,) the direction along which the crack tip is tracked (None: no tip columns);
         crack_region : a Box / Ball: only bonds whose midpoints lie inside count for the tip.
     vtk_dir : an existing directory for VTK frames ``frame_00000.vtp``, ... (point data u, v,
@@ -497,11 +500,14 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
 
         bar = tqdm(total=int(steps), desc="dynamics", leave=False)
     t0 = time.perf_counter()
-    state = init(u0, v0)
+    if start is not None and (u0 is not None or v0 is not None):
+        raise SolverInputError("give either `start` (a state to continue from) or `u0` / `v0`, not both.")
+    state = init(u0, v0) if start is None else start
+    first, last = state.step, state.step + int(steps)
     rec.record(state)
     try:
-        while state.step < steps:
-            n = min(int(every), int(steps) - state.step)
+        while state.step < last:
+            n = min(int(every), last - state.step)
             state = step(state, n)
             rec.record(state)
             if bar is not None:
@@ -510,5 +516,5 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
-    rate = model.n_particles * int(steps) / wall if wall > 0 else math.inf
+    rate = model.n_particles * (last - first) / wall if wall > 0 else math.inf
     return DynamicsResult(pd.DataFrame(rec.rows), state, tuple(rec.frames), wall, rate)

@@ -287,3 +287,16 @@ def test_a_slowly_pulled_bar_breaks_at_the_quasi_static_strength():
     quasi_static = solvers.fracture.run(cell, FailureCriteria(CriticalStretch(1e-3)),
                                         solvers.uniaxial_strain([1, 0], dim=2)).strength
     assert peak == pytest.approx(quasi_static, rel=0.02)
+
+
+def test_a_run_continued_from_its_state_equals_one_run():
+    sp, loads = _double_notched_bar(v=2.0, ramp=1e-6)
+    dt = 0.9 * stable_time_step(sp.model, specimen_masses(sp))
+    kw = dict(every=25, loads=loads, criteria=FailureCriteria(CriticalStretch(1e-3)))
+    whole = run(sp, dt, 100, **kw)
+    half = run(sp, dt, 50, **kw)
+    rest = run(sp, dt, 50, start=half.state, **kw)
+    assert whole.state.n_broken > 0
+    np.testing.assert_array_equal(rest.state.u, whole.state.u)
+    np.testing.assert_array_equal(rest.state.broken_at, whole.state.broken_at)
+    assert rest.history["step"].tolist() == [50, 75, 100]
