@@ -82,6 +82,25 @@ def test_forces_equal_the_evaluator_and_breaking_follows_the_criterion_on_the_sa
     np.testing.assert_allclose(s1.force, after, rtol=1e-10, atol=1e-9 * np.abs(after).max())
 
 
+def test_force_breaking_follows_the_bond_force_of_the_same_displacement():
+    """A critical force from a calibrated tensile strength (lattice.failure, on the specimen's scene):
+    after one step the broken bonds are those whose bond force g / 2 (lattice.Evaluator) reached it."""
+    from lattice import TensileStrength
+
+    sp, m = _plate(size=(12 * A, 10 * A))
+    model = sp.model
+    u0 = 2e-6 * np.random.default_rng(4).standard_normal((model.n_particles, 2))
+    criteria = FailureCriteria(TensileStrength(100e6, measure="force"))
+    init, step = dynamics(model, m, 0.5 * stable_time_step(model, m), criteria=criteria, materials=sp.scene)
+    s1 = step(init(u0))
+    ev = Evaluator(model)
+    force = 0.5 * ev.bond_gradient(ev.half_elongations(s1.u[None]))[0]
+    F_c = lattice.failure.bond_thresholds(model, criteria, sp.scene)
+    expected = force >= F_c
+    assert 0 < expected.sum() < model.n_bonds
+    np.testing.assert_array_equal(s1.broken_at >= 0, expected)
+
+
 @pytest.mark.parametrize("criterion", [CriticalStretch(1e-6), CriticalForce(1e-3)])
 def test_only_bonds_in_tension_break(criterion):
     sp, m = _plate()
