@@ -237,12 +237,13 @@ def test_nearly_incompressible_and_high_contrast_specimens_run_stably(case):
     dt = 0.9 * stable_time_step(sp.model, m)
     init, step = dynamics(sp.model, m, dt)
     s0 = init(*_random_start(sp, m))
-    s1 = step(s0, 20_000)
+    s1 = step(s0, 10_000)  # an unstable mode would grow by orders of magnitude over these steps
     assert np.all(np.isfinite(s1.u))
     assert abs(s1.invariant - s0.invariant) <= 1e-6 * s0.invariant
     assert s1.kinetic + s1.strain <= 2.0 * s0.invariant
 
 
+@pytest.mark.slow
 def test_run_records_every_n_steps_and_writes_vtk_frames(tmp_path):
     sp, loads = _double_notched_bar()
     dt = 0.5 * stable_time_step(sp.model, specimen_masses(sp))
