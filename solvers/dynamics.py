@@ -194,7 +194,7 @@ def specimen_masses(spec: Specimen) -> np.ndarray:
     """(n,) particle masses [kg] of a specimen from its materials' densities (``solvers.explicit.particle_masses``)."""
     if not isinstance(spec, Specimen):
         raise TypeError(f"`spec` must be a lattice.specimen.Specimen; got {type(spec).__name__}.")
-    rho = spec.densities()
+    rho = spec.densities()[: int(spec.model.phase.max()) + 1]  # phases past the last present have no particle
     return particle_masses(spec.model, rho if rho.size > 1 else rho[0])
 
 
