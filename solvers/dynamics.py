@@ -43,7 +43,9 @@ relative displacement along ``n_b``, so after a crack has opened, a chain of two
 whose relative displacement turned perpendicular to them can span the opening without stretching
 (nor breaking): pieces that have separated in the displacement field may stay connected in the
 graph of intact bonds. They carry no load across (the energy of such a chain is zero); the tests
-check separation by the pieces' motion, energy and reactions. Rigid rotations are not free of
+check separation by the pieces' motion, energy and reactions. ``stretch='finite'`` measures a
+stretch criterion on the current bond length ``|d + u_j - u_i|`` instead (the same to first
+order), which breaks such chains, so the pieces part in the graph too. Rigid rotations are not free of
 strain either, so runs are meant for small rotations (fragments flying apart without spinning).
 There is no contact: crack faces may interpenetrate, and a rigid impactor is a prescribed
 velocity on a particle set.
@@ -78,9 +80,13 @@ from .explicit import (
     stable_time_step,
 )
 
-__all__ = ["Load", "LOAD_KINDS", "DynamicsState", "DynamicsResult", "specimen_masses", "dynamics", "run"]
+__all__ = ["Load", "LOAD_KINDS", "STRETCH_MEASURES", "DynamicsState", "DynamicsResult", "specimen_masses", "dynamics",
+           "run"]
 
 LOAD_KINDS = ("velocity", "displacement", "force")
+#: How a stretch criterion measures a bond: 'linear' (the lattice model's ``2 dl / L``, as
+#: ``lattice.failure``) or 'finite' (``|d + u_j - u_i| / |d| - 1``, the same to first order).
+STRETCH_MEASURES = ("linear", "finite")
 _KIND_CODE = {"velocity": _kd.VELOCITY, "displacement": _kd.DISPLACEMENT, "force": _kd.FORCE}
 
 
@@ -198,15 +204,23 @@ def specimen_masses(spec: Specimen) -> np.ndarray:
     return particle_masses(spec.model, rho if rho.size > 1 else rho[0])
 
 
-def _thresholds(model, criteria, materials) -> tuple[np.ndarray, int]:
-    """(crit, measure): per-bond thresholds in kernel units (``dl`` for stretch, ``g`` for force)."""
+def _thresholds(model, criteria, materials, stretch: str) -> tuple[np.ndarray, int]:
+    """(crit, measure code): per-bond thresholds in kernel units (``solvers._kernels_dynamics``)."""
+    if not isinstance(stretch, str) or stretch not in STRETCH_MEASURES:
+        raise SolverInputError(f"`stretch` must be one of {', '.join(map(repr, STRETCH_MEASURES))}; got {stretch!r}.")
     if criteria is None:
         return np.full(model.n_bonds, np.inf), -1
     if not isinstance(criteria, FailureCriteria):
         raise TypeError(f"`criteria` must be None or a lattice.FailureCriteria; got {type(criteria).__name__}.")
+    if stretch == "finite" and criteria.measure != "stretch":
+        raise SolverInputError("`stretch='finite'` applies to stretch criteria (CriticalStretch, TensileStrength with "
+                               "measure='stretch'); these criteria use bond forces. Drop `stretch`.")
     t = np.asarray(bond_thresholds(model, criteria, materials), dtype=np.float64)
+    L = np.linalg.norm(model.vectors, axis=1)
+    if criteria.measure == "stretch" and stretch == "finite":  # |d + du| >= (1 + alpha) L
+        return np.ascontiguousarray(((1.0 + t) ** 2 - 1.0) * L * L), 2
     if criteria.measure == "stretch":  # 2 dl / L >= alpha  <=>  dl >= alpha L / 2
-        return np.ascontiguousarray(0.5 * t * np.linalg.norm(model.vectors, axis=1)), 0
+        return np.ascontiguousarray(0.5 * t * L), 0
     return np.ascontiguousarray(2.0 * t), 1  # f = g / 2 >= F_c
 
 
@@ -255,7 +269,8 @@ class _Engine:
 
     def __init__(self, model, m, dt, damping, sets, dof, kind, crit, measure):
         self.topo = _topology(model)
-        self.params = (model.k, model.tau, model.w, crit, np.ascontiguousarray(1.0 / m))
+        blen = np.ascontiguousarray(np.linalg.norm(model.vectors, axis=1))
+        self.params = (model.k, model.tau, model.w, crit, blen, np.ascontiguousarray(1.0 / m))
         self.m, self.dt, self.damping, self.measure = m, dt, damping, measure
         self.sets, self.dof, self.kind = sets, dof, kind
         G = max(int(model.n_vcells), 1)
@@ -296,7 +311,7 @@ class _Engine:
         return ke, U, ke + U - self.dt**2 / 8.0 * float(np.sum(f * f / self.m[:, None]))
 
 
-def _engine(model, masses, dt, loads, criteria, materials, damping) -> _Engine:
+def _engine(model, masses, dt, loads, criteria, materials, damping, stretch) -> _Engine:
     """Validated engine of :func:`dynamics`; refuses a ``dt`` above the stable time step."""
     _check_model(model)
     m = _as_masses(model, masses)
@@ -305,7 +320,7 @@ def _engine(model, masses, dt, loads, criteria, materials, damping) -> _Engine:
         raise SolverInputError(f"`dt` must be > 0 [s]; got {dt!r}.")
     c = _as_damping(damping)
     sets, dof, kind = _load_table(model, loads)
-    crit, measure = _thresholds(model, criteria, materials)
+    crit, measure = _thresholds(model, criteria, materials, stretch)
     dt_stable = stable_time_step(model, m, damping=c)
     if dt > dt_stable:
         raise SolverInputError(f"`dt` = {dt:.6g} s is above the stable time step {dt_stable:.6g} s "
@@ -352,7 +367,7 @@ def _advance(eng: _Engine, state: DynamicsState, n: int) -> DynamicsState:
 
 
 def dynamics(model: ParticleModel, masses, dt: float, *, loads=(), criteria: FailureCriteria | None = None,
-             materials=None, damping: float = 0.0, threads="auto"):
+             materials=None, damping: float = 0.0, stretch: str = "linear", threads="auto"):
     """Velocity Verlet with loads and bond breaking (module docstring). Returns ``(init, step)``.
 
     ``init(u=None, v=None) -> DynamicsState`` (the loads' values at t = 0 applied);
@@ -369,6 +384,10 @@ def dynamics(model: ParticleModel, masses, dt: float, *, loads=(), criteria: Fai
     criteria, materials : ``lattice.FailureCriteria`` and what ``bond_thresholds`` calibrates a
         ``TensileStrength`` on (the specimen's ``scene``); None: no breaking.
     damping : mass-proportional damping ``c`` [1/s], >= 0.
+    stretch : a stretch criterion's measure, 'linear' (``2 dl / L``, as ``lattice.failure``) or
+        'finite' (``|d + u_j - u_i| / |d| - 1``, equal to first order; it also sees the relative
+        motion across a bond, so chains of bonds cannot span a wide opening unstretched: module
+        docstring). The forces are the linear model's either way.
     threads : numba threads during each call, as ``solvers.explicit.verlet`` ('auto', None or an integer).
 
     Raises
@@ -378,7 +397,7 @@ def dynamics(model: ParticleModel, masses, dt: float, *, loads=(), criteria: Fai
     ConvergenceError
         From ``step``: the state became non-finite.
     """
-    eng = _engine(model, masses, dt, loads, criteria, materials, damping)
+    eng = _engine(model, masses, dt, loads, criteria, materials, damping, stretch)
     nthreads = _as_threads(model, threads)
 
     def init(u=None, v=None) -> DynamicsState:
@@ -463,8 +482,8 @@ def _run_args(model, masses, materials, steps, every):
 
 
 def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=(), criteria=None, materials=None,
-        damping: float = 0.0, u0=None, v0=None, start: DynamicsState | None = None, crack_direction=None,
-        crack_region=None, vtk_dir=None, vtk_every: int | None = None, threads="auto",
+        damping: float = 0.0, stretch: str = "linear", u0=None, v0=None, start: DynamicsState | None = None,
+        crack_direction=None, crack_region=None, vtk_dir=None, vtk_every: int | None = None, threads="auto",
         progress: bool = False) -> DynamicsResult:
     """Run ``steps`` steps of :func:`dynamics`, recording every ``every`` steps (module docstring).
 
@@ -472,7 +491,7 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
     ----------
     model : a ``lattice.specimen.Specimen`` (its densities give ``masses`` and its scene
         ``materials``) or a ``ParticleModel`` (then ``masses`` is required).
-    dt, loads, criteria, materials, damping, threads : as :func:`dynamics`.
+    dt, loads, criteria, materials, damping, stretch, threads : as :func:`dynamics`.
     u0, v0 : initial displacement and velocity (n, d), default zero.
     start : a ``DynamicsState`` to continue from (the ``state`` of an earlier result with the same
         arguments, e.g. kept as a checkpoint) instead of ``u0``, ``v0``; ``steps`` counts from its step.
@@ -492,7 +511,7 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
 
     model, masses, materials = _run_args(model, masses, materials, steps, every)
     init, step = dynamics(model, masses, dt, loads=loads, criteria=criteria, materials=materials, damping=damping,
-                          threads=threads)
+                          stretch=stretch, threads=threads)
     rec = _Recorder(model, step.engine, crack_direction, crack_region, vtk_dir, vtk_every)
     bar = None
     if progress:

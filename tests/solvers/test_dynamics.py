@@ -14,7 +14,7 @@ import rve
 import solvers
 from lattice import CriticalForce, CriticalStretch, Evaluator, FailureCriteria
 from lattice.specimen import Box, Crack, specimen
-from lattice.state import BondState
+from lattice.state import BondState, connectivity
 from lattice.structures import get_structure
 from rve.errors import InputError
 from solvers.dynamics import Load, dynamics, run, specimen_masses
@@ -221,6 +221,39 @@ def test_a_specimen_that_breaks_in_two_keeps_both_pieces():
         r = h[f"reaction_{side}_N"]
         assert abs(r.iloc[-1]) < 0.05 * r.abs().max()
     assert h["broken_bonds"].is_monotonic_increasing and h["broken_bonds"].iloc[-1] == s.n_broken
+
+
+@pytest.mark.slow
+def test_with_the_finite_stretch_the_two_pieces_part_in_the_bond_graph_too():
+    sp, loads = _double_notched_bar(0.5)
+    m = specimen_masses(sp)
+    c = 3e4
+    dt = 0.9 * stable_time_step(sp.model, m, damping=c)
+    res = run(sp, dt, 4000, every=1000, loads=loads, damping=c, stretch="finite",
+              criteria=FailureCriteria(CriticalStretch(2e-3)))
+    sizes = np.bincount(connectivity(sp.model, res.state.bonds).component)
+    assert np.count_nonzero(sizes > 0.3 * sp.model.n_particles) == 2, sizes
+    assert np.all(np.isfinite(res.state.u))
+
+
+def test_finite_stretch_breaks_the_bonds_whose_current_length_reached_the_threshold():
+    sp, m = _plate(size=(12 * A, 10 * A))
+    model = sp.model
+    u0 = 2e-6 * np.random.default_rng(5).standard_normal((model.n_particles, 2))
+    alpha = 1.5e-3
+    init, step = dynamics(model, m, 0.5 * stable_time_step(model, m), stretch="finite",
+                          criteria=FailureCriteria(CriticalStretch(alpha)))
+    s1 = step(init(u0))
+    i, j = model.bonds.T
+    L = np.linalg.norm(model.vectors, axis=1)
+    current = np.linalg.norm(model.vectors + s1.u[j] - s1.u[i], axis=1)
+    expected = current / L - 1 >= alpha
+    assert 0 < expected.sum() < model.n_bonds
+    np.testing.assert_array_equal(s1.broken_at >= 0, expected)
+    with pytest.raises(InputError, match="applies to stretch criteria"):
+        dynamics(model, m, 1e-9, stretch="finite", criteria=FailureCriteria(CriticalForce(1.0)))
+    with pytest.raises(InputError, match="`stretch` must be one of"):
+        dynamics(model, m, 1e-9, stretch="exact")
 
 
 @pytest.mark.parametrize("case", ["nu045", "contrast1e3"])
