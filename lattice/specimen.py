@@ -439,6 +439,8 @@ def specimen(material, structure: str, size, spacing: float, *, shells: int | No
     voids, fractions, n_holed, n_cut = _defects(graph, scene, holes, cracks)
     n_isolated = _drop_isolated(graph)
     iface = _parameters(graph, scene, st, a, R, voids, rule, check_stability)
+    if st.dim == 2 and thickness != 1.0:  # springs per unit thickness (calibrate_phases uses 1 m); the rules are linear
+        graph.k, graph.tau = graph.k * thickness, graph.tau * thickness
     grid = tuple(int(math.ceil(s / (e * a) - 1e-9)) for s, e in zip(size, np.diag(st.cell)))
     model = _model(graph, st, a, scene.plane, thickness,
                    dict(cells=grid[0], sites=n_sites, memory_estimate_bytes=0, schemes=(), grid=grid,

@@ -46,6 +46,17 @@ def test_fully_periodic_specimen_has_the_stiffness_of_the_periodic_rve():
     np.testing.assert_allclose(C, C_ref, rtol=1e-8, atol=1e-8 * np.abs(C_ref).max())
 
 
+def test_thickness_scales_the_springs_not_the_moduli():
+    st = get_structure("hex", 2)
+    size = np.array([4, 3]) * np.diag(st.cell) * A
+    labels = np.zeros((2, 2), dtype=np.int64)
+    labels[0, 0] = 1
+    scene = rve.voxels(labels, [MAT, rve.Isotropic(E=300e9, nu=0.2)], voxel_size=size / 2, plane="stress")
+    C1, Ct = (solvers.homogenize(specimen(scene, "hex", size, A, shells=2, periodic=(True, True),
+                                          thickness=t).model).C for t in (1.0, 5e-3))
+    np.testing.assert_allclose(Ct, C1, rtol=1e-8)
+
+
 def test_rotation_turns_every_bond_and_keeps_the_interior_complete():
     theta = 0.3
     sp = specimen(MAT, "hex", (20 * A, 12 * A), A, orientation=theta)
