@@ -25,13 +25,15 @@ Packed arguments (one tuple per concept):
   with each entry's weights and signed half direction ``+-n_b / 2`` stored along the list, so
   that the per-particle passes gather only ``dl`` and ``g`` and sum in registers (the gathers
   cost more than the arithmetic)
-* ``params = (k (m,), tau (m, 2), w (m, 2), crit (m,), blen (m,) bond lengths, minv (n,))``;
+* ``params = (k (m,), tau (m, 2), w (m, 2), crit (m,), blen (m,) bond lengths, A (m, nv) affine rows
+  of a macroscopic strain (nv = 0 without one), minv (n,))``;
   ``measure`` -1 none, 0 stretch (linear, ``crit`` in units of ``dl``), 1 force (``crit`` in
   units of ``g``), 2 finite stretch (``crit = ((1 + alpha)^2 - 1) L^2``, pass 2)
 * ``state = (u, v, acc, fint (n, d), broken_at (m,) int64, -1 intact)``, all updated
 * ``bc = (dof_bc (n, d) int64 index of the DOF's condition or -1, kind (nb,) int64, val_mid, val_end
-  (nsteps, nb))``: kind 0 velocity (``val_mid`` at the mid-step, ``val_end`` at its end), 1
-  displacement (``val_mid`` the displacement at the step's end), 2 force per particle (``val_end``)
+  (nsteps, nb), e_end (nsteps, nv) the macroscopic strain at each step's end)``: kind 0 velocity
+  (``val_mid`` at the mid-step, ``val_end`` at its end), 1 displacement (``val_mid`` the
+  displacement at the step's end), 2 force per particle (``val_end``)
 * ``buf = (dl (m,), SP (n, G, 2), g (m,))``, overwritten; ``SP[..., 0] = S``, ``SP[..., 1] = P``
   side by side (one cache line per gather in the gradient pass)
 """
@@ -60,11 +62,13 @@ def _drift(u, v, acc, dof_bc, kind, val_mid, s, dt):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _elongations(u, bonds, nvec, crit, blen, broken_at, dl, check, stamp):
-    """Half elongations; ``check`` 1 breaks at ``dl >= crit``, 2 at the finite stretch
-    ``|d + du| / |d| - 1 >= alpha``, i.e. ``4 dl L + |du|^2 >= crit = ((1 + alpha)^2 - 1) L^2``."""
+def _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, check, stamp):
+    """Half elongations ``1/2 n.(u_j - u_i) + A_b . e`` (``A`` (m, nv): affine rows of a macroscopic
+    strain ``e`` (nv,); nv = 0 without one); ``check`` 1 breaks at ``dl >= crit``, 2 at the finite
+    stretch ``|d + du| / |d| - 1 >= alpha``, i.e. ``4 dl L + |du|^2 >= crit = ((1 + alpha)^2 - 1) L^2``."""
     m = bonds.shape[0]
     d = u.shape[1]
+    nv = e.shape[0]
     nb = 0
     for b in prange(m):
         if broken_at[b] >= 0:
@@ -79,6 +83,8 @@ def _elongations(u, bonds, nvec, crit, blen, broken_at, dl, check, stamp):
             x += nvec[b, a] * du
             q += du * du
         x *= 0.5
+        for k in range(nv):
+            x += A[b, k] * e[k]
         if (check == 1 and x >= crit[b]) or (check == 2 and 4.0 * x * blen[b] + q >= crit[b]):
             broken_at[b] = stamp
             dl[b] = 0.0
@@ -170,16 +176,16 @@ def _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end
 def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nsteps):
     """Advance ``nsteps`` steps from step ``step0`` (module docstring); returns the bonds broken."""
     bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
-    k, tau, w, crit, blen, minv = params
+    k, tau, w, crit, blen, A, minv = params
     u, v, acc, fint, broken_at = state
-    dof_bc, kind, val_mid, val_end = bc
+    dof_bc, kind, val_mid, val_end, e_end = bc
     dl, SP, g = buf
     check = 1 if measure == 0 else (2 if measure == 2 else 0)
     total = 0
     for s in range(nsteps):
         stamp = step0 + s + 1
         _drift(u, v, acc, dof_bc, kind, val_mid, s, dt)
-        total += _elongations(u, bonds, nvec, crit, blen, broken_at, dl, check, stamp)
+        total += _elongations(u, bonds, nvec, A, e_end[s], crit, blen, broken_at, dl, check, stamp)
         _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
         total += _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, measure == 1, stamp)
         _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping)
@@ -187,12 +193,12 @@ def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nste
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def forces(topo, params, u, broken_at, fint, buf):
-    """Internal forces ``fint`` (n, d) at ``u`` without breaking; ``buf`` holds dl, SP, g after it."""
+def forces(topo, params, u, e, broken_at, fint, buf):
+    """Internal forces ``fint`` (n, d) at ``u`` and strain ``e`` without breaking; ``buf`` holds dl, SP, g after it."""
     bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
-    k, tau, w, crit, blen, minv = params
+    k, tau, w, crit, blen, A, minv = params
     dl, SP, g = buf
-    _elongations(u, bonds, nvec, crit, blen, broken_at, dl, 0, -2)
+    _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, 0, -2)
     _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
     _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, False, -2)
     for p in range(u.shape[0]):

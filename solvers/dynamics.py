@@ -59,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lattice.energy import incidence
+from lattice.energy import affine_matrix, incidence, voigt_size
 from lattice.failure import FailureCriteria, bond_thresholds
 from lattice.model import ParticleModel
 from lattice.specimen import REGIONS, Specimen, select
@@ -84,6 +84,7 @@ __all__ = ["Load", "LOAD_KINDS", "STRETCH_MEASURES", "DynamicsState", "DynamicsR
            "run"]
 
 LOAD_KINDS = ("velocity", "displacement", "force")
+_VOIGT = {2: ("11", "22", "12"), 3: ("11", "22", "33", "23", "13", "12")}
 #: How a stretch criterion measures a bond: 'linear' (the lattice model's ``2 dl / L``, as
 #: ``lattice.failure``) or 'finite' (``|d + u_j - u_i| / |d| - 1``, the same to first order).
 STRETCH_MEASURES = ("linear", "finite")
@@ -156,7 +157,9 @@ class DynamicsState:
     ``u``, ``v``, ``accel``, ``force`` are (n, d) float64 (``force`` the internal force ``-dU/du``);
     ``broken_at`` (m,) int64 is the step at which each bond broke (-1: intact). All read-only copies.
     ``kinetic`` and ``strain`` are the energies [J] at ``time``; ``invariant`` the modified energy
-    (module docstring).
+    (module docstring). With a macroscopic strain history (:func:`dynamics` ``strain=``),
+    ``macro_strain`` (nv,) is the applied Voigt strain and ``macro_stress`` (nv,) the virial stress
+    ``A^T g / V`` [Pa] at ``time`` (``lattice.energy``); None otherwise.
     """
 
     u: np.ndarray
@@ -169,10 +172,13 @@ class DynamicsState:
     kinetic: float
     strain: float
     invariant: float
+    macro_strain: np.ndarray | None = None
+    macro_stress: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        for name in ("u", "v", "accel", "force"):
-            object.__setattr__(self, name, readonly_copy(getattr(self, name), np.float64))
+        for name in ("u", "v", "accel", "force", "macro_strain", "macro_stress"):
+            if getattr(self, name) is not None:
+                object.__setattr__(self, name, readonly_copy(getattr(self, name), np.float64))
         object.__setattr__(self, "broken_at", readonly_copy(self.broken_at, np.int64))
 
     @property
@@ -267,16 +273,28 @@ def _topology(model) -> tuple:
 class _Engine:
     """The model's arrays in kernel form, the load tables and the work buffers of one driver."""
 
-    def __init__(self, model, m, dt, damping, sets, dof, kind, crit, measure):
+    def __init__(self, model, m, dt, damping, sets, dof, kind, crit, measure, macro):
         self.topo = _topology(model)
         blen = np.ascontiguousarray(np.linalg.norm(model.vectors, axis=1))
-        self.params = (model.k, model.tau, model.w, crit, blen, np.ascontiguousarray(1.0 / m))
+        self.macro, self.volume = macro, model.volume
+        self.A = np.ascontiguousarray(affine_matrix(model)) if macro is not None else np.zeros((model.n_bonds, 0))
+        self.params = (model.k, model.tau, model.w, crit, blen, self.A, np.ascontiguousarray(1.0 / m))
         self.m, self.dt, self.damping, self.measure = m, dt, damping, measure
         self.sets, self.dof, self.kind = sets, dof, kind
         G = max(int(model.n_vcells), 1)
         n, nb = model.n_particles, model.n_bonds
         self.buf = (np.zeros(nb), np.zeros((n, G, 2)), np.zeros(nb))
         self.shape = (n, model.dim)
+
+    def strains(self, times: np.ndarray) -> np.ndarray:
+        """(len(times), nv) macroscopic strains (nv = 0 without a strain history)."""
+        if self.macro is None:
+            return np.zeros((times.size, 0))
+        return np.array([self.macro(float(t)) for t in times], dtype=np.float64).reshape(times.size, -1)
+
+    def stress(self) -> np.ndarray | None:
+        """Virial stress [Pa] of the buffers' last evaluation (None without a strain history)."""
+        return None if self.macro is None else self.buf[2] @ self.A / self.volume
 
     def tables(self, step0: int, n: int) -> tuple[np.ndarray, np.ndarray]:
         """(val_mid, val_end) (n, loads) of steps ``step0 + 1 .. step0 + n`` (kernel docstring)."""
@@ -291,9 +309,9 @@ class _Engine:
                 end[:, c] = ld.values(t_end) / idx.size
         return mid, end
 
-    def forces(self, u, broken_at) -> np.ndarray:
+    def forces(self, u, broken_at, e) -> np.ndarray:
         f = np.empty(self.shape)
-        _kd.forces(self.topo, self.params, u, broken_at, f, self.buf)
+        _kd.forces(self.topo, self.params, u, e, broken_at, f, self.buf)
         return f
 
     def external(self, t: float) -> np.ndarray:
@@ -311,7 +329,26 @@ class _Engine:
         return ke, U, ke + U - self.dt**2 / 8.0 * float(np.sum(f * f / self.m[:, None]))
 
 
-def _engine(model, masses, dt, loads, criteria, materials, damping, stretch) -> _Engine:
+def _as_macro(model, strain, stretch: str):
+    """None, or a function of time returning the (nv,) macroscopic Voigt strain (checked at t = 0)."""
+    if strain is None:
+        return None
+    if not np.any(model.shifts != 0):
+        raise SolverInputError("a macroscopic `strain` needs a periodic model (bonds that wrap around the cell, e.g. "
+                               "lattice.discretize or a specimen with periodic axes); this model has none.")
+    if stretch != "linear":
+        raise SolverInputError("`stretch='finite'` does not take a macroscopic `strain`; use stretch='linear'.")
+    nv = voigt_size(model.dim)
+    if not callable(strain):
+        e = _finite_array(strain, "strain", (nv,), " (Voigt, engineering shear)")
+        return lambda t: e
+    e0 = np.asarray(strain(0.0), dtype=np.float64)
+    if e0.shape != (nv,) or not np.all(np.isfinite(e0)):
+        raise SolverInputError(f"`strain` must return a finite Voigt strain of shape ({nv},); got {e0!r} at t = 0.")
+    return strain
+
+
+def _engine(model, masses, dt, loads, criteria, materials, damping, stretch, strain) -> _Engine:
     """Validated engine of :func:`dynamics`; refuses a ``dt`` above the stable time step."""
     _check_model(model)
     m = _as_masses(model, masses)
@@ -321,11 +358,12 @@ def _engine(model, masses, dt, loads, criteria, materials, damping, stretch) -> 
     c = _as_damping(damping)
     sets, dof, kind = _load_table(model, loads)
     crit, measure = _thresholds(model, criteria, materials, stretch)
+    macro = _as_macro(model, strain, stretch)
     dt_stable = stable_time_step(model, m, damping=c)
     if dt > dt_stable:
         raise SolverInputError(f"`dt` = {dt:.6g} s is above the stable time step {dt_stable:.6g} s "
                                f"(solvers.explicit.stable_time_step{f', damping={c:g}' if c else ''}); lower `dt`.")
-    return _Engine(model, m, dt, c, sets, dof, kind, crit, measure)
+    return _Engine(model, m, dt, c, sets, dof, kind, crit, measure, macro)
 
 
 def _initial(eng: _Engine, u, v) -> DynamicsState:
@@ -339,9 +377,11 @@ def _initial(eng: _Engine, u, v) -> DynamicsState:
             u[idx, ld.component] = ld.values(np.zeros(1))[0]
             v[idx, ld.component] = (ld.values(np.array([eng.dt]))[0] - u[idx, ld.component]) / eng.dt
     broken_at = -np.ones(eng.buf[0].size, dtype=np.int64)
-    f = eng.forces(u, broken_at)
+    e0 = eng.strains(np.zeros(1))[0]
+    f = eng.forces(u, broken_at, e0)
     a = (f + eng.external(0.0)) / eng.m[:, None] - eng.damping * v
-    return DynamicsState(u, v, a, f, broken_at, 0, 0.0, *eng.energies(v, f))
+    return DynamicsState(u, v, a, f, broken_at, 0, 0.0, *eng.energies(v, f),
+                         *((e0, eng.stress()) if eng.macro is not None else ()))
 
 
 def _advance(eng: _Engine, state: DynamicsState, n: int) -> DynamicsState:
@@ -353,21 +393,24 @@ def _advance(eng: _Engine, state: DynamicsState, n: int) -> DynamicsState:
     n = as_int(n, "n", 0)
     u, v, a, f, br = (np.array(x) for x in (state.u, state.v, state.accel, state.force, state.broken_at))
     mid, end = eng.tables(state.step, n)
+    e = eng.strains((state.step + 1 + np.arange(n)) * eng.dt)
+    e_last = e[-1] if n else (state.macro_strain if eng.macro is not None else np.zeros(0))
     with np.errstate(over="ignore", invalid="ignore"):
-        new = _kd.verlet_steps(eng.topo, eng.params, (u, v, a, f, br), (eng.dof, eng.kind, mid, end), eng.buf,
+        new = _kd.verlet_steps(eng.topo, eng.params, (u, v, a, f, br), (eng.dof, eng.kind, mid, end, e), eng.buf,
                                eng.measure, eng.dt, eng.damping, state.step, n)
-        if eng.measure == 1 and new:  # a bond broken by force kept its elongation in the last volumetric sums
-            eng.forces(u, br)
+        if (eng.measure == 1 and new) or n == 0:  # refresh the buffers (force breaks kept their elongation in S, P)
+            eng.forces(u, br, e_last)
         energies = eng.energies(v, f)
     if not math.isfinite(energies[0] + energies[1]):
         raise ConvergenceError(f"dynamics blew up between steps {state.step} and {state.step + n}: the state is no "
                                f"longer finite. Lower `dt` (now {eng.dt:.6g} s) or check the loads.")
     step = state.step + n
-    return DynamicsState(u, v, a, f, br, step, step * eng.dt, *energies)
+    return DynamicsState(u, v, a, f, br, step, step * eng.dt, *energies,
+                         *((e_last, eng.stress()) if eng.macro is not None else ()))
 
 
 def dynamics(model: ParticleModel, masses, dt: float, *, loads=(), criteria: FailureCriteria | None = None,
-             materials=None, damping: float = 0.0, stretch: str = "linear", threads="auto"):
+             materials=None, damping: float = 0.0, stretch: str = "linear", strain=None, threads="auto"):
     """Velocity Verlet with loads and bond breaking (module docstring). Returns ``(init, step)``.
 
     ``init(u=None, v=None) -> DynamicsState`` (the loads' values at t = 0 applied);
@@ -388,6 +431,10 @@ def dynamics(model: ParticleModel, masses, dt: float, *, loads=(), criteria: Fai
         'finite' (``|d + u_j - u_i| / |d| - 1``, equal to first order; it also sees the relative
         motion across a bond, so chains of bonds cannot span a wide opening unstretched: module
         docstring). The forces are the linear model's either way.
+    strain : a macroscopic Voigt strain (engineering shear) on a periodic model: a constant (nv,)
+        array or a function of time ``t`` [s] returning one; ``u`` is then the fluctuation, every
+        bond elongates by ``A_b . e(t)`` too (``lattice.energy``), and states carry the applied
+        strain and the virial stress. None: no macroscopic strain.
     threads : numba threads during each call, as ``solvers.explicit.verlet`` ('auto', None or an integer).
 
     Raises
@@ -397,7 +444,7 @@ def dynamics(model: ParticleModel, masses, dt: float, *, loads=(), criteria: Fai
     ConvergenceError
         From ``step``: the state became non-finite.
     """
-    eng = _engine(model, masses, dt, loads, criteria, materials, damping, stretch)
+    eng = _engine(model, masses, dt, loads, criteria, materials, damping, stretch, strain)
     nthreads = _as_threads(model, threads)
 
     def init(u=None, v=None) -> DynamicsState:
@@ -447,6 +494,10 @@ class _Recorder:
         for ld, idx in self.eng.sets:
             if ld.kind != "force":
                 row[f"reaction_{ld.name}_N"] = -float(state.force[idx, ld.component].sum())
+        if state.macro_strain is not None:
+            labels = _VOIGT[self.model.dim]
+            row.update({f"strain_{k}": float(x) for k, x in zip(labels, state.macro_strain)})
+            row.update({f"stress_{k}_Pa": float(x) for k, x in zip(labels, state.macro_stress)})
         if self.dir is not None:
             tip = self._tip(state)
             prev = self.rows[-1] if self.rows else None
@@ -482,7 +533,8 @@ def _run_args(model, masses, materials, steps, every):
 
 
 def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=(), criteria=None, materials=None,
-        damping: float = 0.0, stretch: str = "linear", u0=None, v0=None, start: DynamicsState | None = None,
+        damping: float = 0.0, stretch: str = "linear", strain=None, u0=None, v0=None,
+        start: DynamicsState | None = None,
         crack_direction=None, crack_region=None, vtk_dir=None, vtk_every: int | None = None, threads="auto",
         progress: bool = False) -> DynamicsResult:
     """Run ``steps`` steps of :func:`dynamics`, recording every ``every`` steps (module docstring).
@@ -491,7 +543,7 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
     ----------
     model : a ``lattice.specimen.Specimen`` (its densities give ``masses`` and its scene
         ``materials``) or a ``ParticleModel`` (then ``masses`` is required).
-    dt, loads, criteria, materials, damping, stretch, threads : as :func:`dynamics`.
+    dt, loads, criteria, materials, damping, stretch, strain, threads : as :func:`dynamics`.
     u0, v0 : initial displacement and velocity (n, d), default zero.
     start : a ``DynamicsState`` to continue from (the ``state`` of an earlier result with the same
         arguments, e.g. kept as a checkpoint) instead of ``u0``, ``v0``; ``steps`` counts from its step.
@@ -503,7 +555,8 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
 
     Returns a :class:`DynamicsResult`; its ``history`` has the columns ``step``, ``time_s``,
     ``kinetic_J``, ``strain_J``, ``energy_J``, ``invariant_J``, ``broken_bonds``,
-    ``reaction_<name>_N`` per kinematic load and ``crack_tip_m``, ``crack_speed_m_s``.
+    ``reaction_<name>_N`` per kinematic load, ``crack_tip_m``, ``crack_speed_m_s`` and, with a
+    macroscopic ``strain``, ``strain_<ij>`` and ``stress_<ij>_Pa`` (Voigt: 11, 22, 33, 23, 13, 12; 2D 11, 22, 12).
     """
     import time
 
@@ -511,7 +564,7 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
 
     model, masses, materials = _run_args(model, masses, materials, steps, every)
     init, step = dynamics(model, masses, dt, loads=loads, criteria=criteria, materials=materials, damping=damping,
-                          stretch=stretch, threads=threads)
+                          stretch=stretch, strain=strain, threads=threads)
     rec = _Recorder(model, step.engine, crack_direction, crack_region, vtk_dir, vtk_every)
     bar = None
     if progress:

@@ -353,3 +353,53 @@ def test_a_run_continued_from_its_state_equals_one_run():
     np.testing.assert_array_equal(rest.state.u, whole.state.u)
     np.testing.assert_array_equal(rest.state.broken_at, whole.state.broken_at)
     assert rest.history["step"].tolist() == [50, 75, 100]
+
+
+def test_a_macroscopic_strain_on_a_periodic_lattice_gives_the_affine_state_and_its_stress():
+    """A perfect periodic lattice under a constant macroscopic strain is in equilibrium at zero
+    fluctuation (a Bravais lattice deforms affinely): nothing moves and the virial stress is C e
+    with C from solvers.homogenize."""
+    model = lattice.discretize(rve.homogeneous(MAT, dim=2), "hex", cells=4)
+    from solvers.explicit import particle_masses
+
+    m = particle_masses(model, 2700.0)
+    e = np.array([1e-4, -3e-5, 2e-5])
+    init, step = dynamics(model, m, 0.5 * stable_time_step(model, m), strain=e)
+    s = step(init(), 100)
+    assert np.abs(s.u).max() < 1e-12 * A
+    C = solvers.homogenize(model).C
+    np.testing.assert_allclose(s.macro_stress, C @ e, rtol=1e-9, atol=1e-9 * np.abs(C @ e).max())
+    with pytest.raises(InputError, match="needs a periodic model"):
+        sp, ms = _plate()
+        dynamics(sp.model, ms, 1e-9, strain=e)
+
+
+@pytest.mark.slow
+def test_rate_dependent_rve_strength_approaches_the_quasi_static_one():
+    """A two-phase periodic RVE under uniaxial strain applied at rates over three decades (the
+    strain reaches three times the quasi-static peak strain in 1 us .. 1 ms, about 0.75 to 750
+    wave transits): the peak stress approaches the strength of solvers.fracture under the same
+    path (measured +8.6, +3.5, -0.14 and -0.03 %). The peak is read off records at least every
+    1/4000 of the run (coarser records miss it: -0.5 % at 1 ms with every 1/400)."""
+    from solvers.explicit import particle_masses
+
+    labels = (np.random.default_rng(0).random((8, 5)) < 0.3).astype(np.int64)
+    scene = rve.voxels(labels, [MAT, rve.Isotropic(E=400e9, nu=0.2, density=4000.0)],
+                       voxel_size=(A, np.sqrt(3) * A))
+    model = lattice.discretize(scene, "hex", cells=8)
+    criteria = FailureCriteria((CriticalStretch(1e-3), CriticalStretch(2e-3)))
+    qs = solvers.fracture.run(model, criteria, solvers.uniaxial_strain([1, 0], dim=2))
+    m = particle_masses(model, [2700.0, 4000.0])
+    dt = 0.9 * stable_time_step(model, m)
+    errors = []
+    for T in (1e-6, 1e-5, 1e-4, 1e-3):
+        rate, ramp = 3 * qs.strain_at_peak / T, 0.05 * T
+
+        def e(t, rate=rate, ramp=ramp):
+            return np.array([rate * (t - ramp / 2) if t > ramp else rate * t * t / (2 * ramp), 0.0, 0.0])
+
+        steps = int(T / dt)
+        h = run(model, dt, steps, masses=m, every=max(1, steps // 4000), criteria=criteria, strain=e).history
+        errors.append(h["stress_11_Pa"].max() / qs.strength - 1)
+    assert all(abs(a) >= abs(b) for a, b in zip(errors, errors[1:])), errors
+    assert abs(errors[-1]) < 0.005, errors
