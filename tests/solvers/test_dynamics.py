@@ -376,30 +376,28 @@ def test_a_macroscopic_strain_on_a_periodic_lattice_gives_the_affine_state_and_i
 
 @pytest.mark.slow
 def test_rate_dependent_rve_strength_approaches_the_quasi_static_one():
-    """A two-phase periodic RVE under uniaxial strain applied at rates over three decades (the
-    strain reaches three times the quasi-static peak strain in 1 us .. 1 ms, about 0.75 to 750
-    wave transits): the peak stress approaches the strength of solvers.fracture under the same
-    path (measured +8.6, +3.5, -0.14 and -0.03 %). The peak is read off records at least every
-    1/4000 of the run (coarser records miss it: -0.5 % at 1 ms with every 1/400)."""
+    """solvers.rate_strength on a two-phase periodic RVE under uniaxial strain at rates over three
+    decades: the peak path stress approaches the strength of solvers.fracture.run on the same
+    model and path (measured -12.7, +1.8, -0.01, -0.01 %), through the same FractureResult."""
     from solvers.explicit import particle_masses
+    from solvers.rate_strength import rate_strength
 
     labels = (np.random.default_rng(0).random((8, 5)) < 0.3).astype(np.int64)
     scene = rve.voxels(labels, [MAT, rve.Isotropic(E=400e9, nu=0.2, density=4000.0)],
                        voxel_size=(A, np.sqrt(3) * A))
     model = lattice.discretize(scene, "hex", cells=8)
     criteria = FailureCriteria((CriticalStretch(1e-3), CriticalStretch(2e-3)))
-    qs = solvers.fracture.run(model, criteria, solvers.uniaxial_strain([1, 0], dim=2))
+    path = solvers.uniaxial_strain([1, 0], dim=2)
+    qs = solvers.fracture.run(model, criteria, path).to_record()
     m = particle_masses(model, [2700.0, 4000.0])
-    dt = 0.9 * stable_time_step(model, m)
     errors = []
-    for T in (1e-6, 1e-5, 1e-4, 1e-3):
-        rate, ramp = 3 * qs.strain_at_peak / T, 0.05 * T
-
-        def e(t, rate=rate, ramp=ramp):
-            return np.array([rate * (t - ramp / 2) if t > ramp else rate * t * t / (2 * ramp), 0.0, 0.0])
-
-        steps = int(T / dt)
-        h = run(model, dt, steps, masses=m, every=max(1, steps // 4000), criteria=criteria, strain=e).history
-        errors.append(h["stress_11_Pa"].max() / qs.strength - 1)
-    assert all(abs(a) >= abs(b) for a, b in zip(errors, errors[1:])), errors
-    assert abs(errors[-1]) < 0.005, errors
+    for rate in (2e3, 2e2, 2e1, 2e0):  # 1/s; the RVE fails after about 20, 85, 680, 6,400 steps
+        res = rate_strength(model, criteria, path, rate, masses=m, ramp=1e-4 / rate, every=5)
+        rec = res.to_record()
+        assert set(rec) == set(qs) and rec["status"] == "failed" and "strength (peak stress)" in res.summary()
+        errors.append(rec["strength_Pa"] / qs["strength_Pa"] - 1)
+    assert all(abs(b) <= abs(a) + 1e-4 for a, b in zip(errors, errors[1:])), errors
+    assert abs(errors[0]) > 0.05 and abs(errors[-1]) < 0.002, errors
+    assert rec["initial_stiffness_Pa"] == pytest.approx(qs["initial_stiffness_Pa"], rel=1e-3)
+    with pytest.raises(InputError, match="pure strain path"):
+        rate_strength(model, criteria, solvers.uniaxial_stress([1, 0], dim=2), 1.0, masses=m)
