@@ -401,3 +401,23 @@ def test_rate_dependent_rve_strength_approaches_the_quasi_static_one():
     assert rec["initial_stiffness_Pa"] == pytest.approx(qs["initial_stiffness_Pa"], rel=1e-3)
     with pytest.raises(InputError, match="pure strain path"):
         rate_strength(model, criteria, solvers.uniaxial_stress([1, 0], dim=2), 1.0, masses=m)
+
+
+def test_a_checkpoint_file_resumes_the_run_bit_for_bit(tmp_path):
+    from solvers.dynamics_checkpoints import CheckpointError, load_state, save_state
+
+    sp, loads = _double_notched_bar(v=2.0, ramp=1e-6)
+    dt = 0.9 * stable_time_step(sp.model, specimen_masses(sp))
+    kw = dict(every=25, loads=loads, criteria=FailureCriteria(CriticalStretch(1e-3)))
+    whole = run(sp, dt, 100, **kw)
+    half = run(sp, dt, 50, **kw)
+    path = save_state(half.state, sp.model, tmp_path / "state.npz")
+    rest = run(sp, dt, 50, start=load_state(path, sp.model), **kw)
+    np.testing.assert_array_equal(rest.state.u, whole.state.u)
+    np.testing.assert_array_equal(rest.state.broken_at, whole.state.broken_at)
+    other, _ = _plate()
+    with pytest.raises(CheckpointError, match="another model"):
+        load_state(path, other.model)
+    (tmp_path / "bad.npz").write_bytes(b"not a file")
+    with pytest.raises(CheckpointError, match="not a state file"):
+        load_state(tmp_path / "bad.npz", sp.model)
