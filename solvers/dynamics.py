@@ -23,6 +23,11 @@ volumetric sums, gradients with the force check, forces and the second kick) is 
 over plain arrays (``solvers._kernels_dynamics``), and ``step(state, n)`` runs ``n`` steps in one
 call: no Python per particle, nor per step.
 
+On a periodic model a macroscopic strain history ``e(t)`` (``strain=``, Voigt, engineering
+shear) adds the affine half elongations ``A_b . e(t)`` (``lattice.energy``) to every bond, so that
+``u`` is the periodic fluctuation, and the states carry the virial stress ``A^T g / V``: the
+rate-dependent strength of an RVE (``solvers.rate_strength``).
+
 For a linear force ``f = -K u`` (no loads, no damping, no breaking) velocity Verlet conserves
 exactly the modified energy
 
@@ -45,8 +50,9 @@ whose relative displacement turned perpendicular to them can span the opening wi
 graph of intact bonds. They carry no load across (the energy of such a chain is zero); the tests
 check separation by the pieces' motion, energy and reactions. ``stretch='finite'`` measures a
 stretch criterion on the current bond length ``|d + u_j - u_i|`` instead (the same to first
-order), which breaks such chains, so the pieces part in the graph too. Rigid rotations are not free of
-strain either, so runs are meant for small rotations (fragments flying apart without spinning).
+order), which breaks such chains, so the pieces part in the graph too. Rigid rotations are not
+free of strain either, so runs are meant for small rotations (fragments flying apart without
+spinning).
 There is no contact: crack faces may interpenetrate, and a rigid impactor is a prescribed
 velocity on a particle set.
 """
