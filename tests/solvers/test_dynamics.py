@@ -421,3 +421,25 @@ def test_a_checkpoint_file_resumes_the_run_bit_for_bit(tmp_path):
     (tmp_path / "bad.npz").write_bytes(b"not a file")
     with pytest.raises(CheckpointError, match="not a state file"):
         load_state(tmp_path / "bad.npz", sp.model)
+
+
+@pytest.mark.slow
+def test_results_do_not_depend_on_the_thread_count():
+    """Every pass gathers per bond or per particle in a fixed order, so one and two numba threads
+    give the same bits, breaking included."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("numba has one thread")
+    sp = specimen(MAT, "hex", (20 * A, 10 * A), 0.5 * A, cracks=[Crack((0.0, 5 * A), (5 * A, 0.0))])
+    m = specimen_masses(sp)
+    loads = [Load("top", Box((-1, 9.5 * A), (1, 1)), "velocity", 1, 2.0),
+             Load("bottom", Box((-1, -1), (1, 0.5 * A)), "velocity", 1, -2.0)]
+    states = []
+    for threads in (1, 2):
+        init, step = dynamics(sp.model, m, 0.9 * stable_time_step(sp.model, m), loads=loads,
+                              criteria=FailureCriteria(CriticalStretch(1e-3)), threads=threads)
+        states.append(step(init(), 100))
+    assert states[0].n_broken > 0
+    np.testing.assert_array_equal(states[0].u, states[1].u)
+    np.testing.assert_array_equal(states[0].broken_at, states[1].broken_at)
