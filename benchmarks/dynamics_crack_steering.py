@@ -7,7 +7,9 @@ crack at mid-height is pulled apart by its top and bottom strips (0.4 m/s each, 
 for 60 us; a critical stretch of 1.5e-3 on every bond. Prints, per shell count and lattice
 rotation, the broken bonds ahead of the pre-crack, the angle of a straight-line fit through their
 midpoints (0 = the mode-I plane), their spread across it, and the mean speed of the tip (the
-extreme broken-bond midpoint along x, ``solvers.dynamics.run``) against the Rayleigh speed.
+farthest broken-bond midpoint along x joined to the pre-crack tip by broken bonds,
+``solvers.dynamics.run(crack_origin=...)``; ``--farthest``: of any broken bond) against the
+Rayleigh speed.
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ def rayleigh_speed(E: float, nu: float, rho: float) -> float:
     return float(cs * np.sqrt(x))
 
 
-def case(shells: int, degrees: float, spacing: float) -> dict:
+def case(shells: int, degrees: float, spacing: float, connected: bool) -> dict:
     pull = lambda t: 0.4 * min(t / 10e-6, 1.0)  # noqa: E731
     loads = [Load("top", Box((-1, H - 1e-3), (1, 1)), "velocity", 1, pull),
              Load("bottom", Box((-1, -1), (1, 1e-3)), "velocity", 1, lambda t: -pull(t))]
@@ -45,7 +47,8 @@ def case(shells: int, degrees: float, spacing: float) -> dict:
     dt = 0.9 * stable_time_step(plate.model, specimen_masses(plate))
     region = Box((10.5e-3, 2e-3), (L - 1e-3, H - 2e-3))
     r = run(plate, dt, int(60e-6 / dt), every=int(2e-6 / dt), loads=loads,
-            criteria=FailureCriteria(CriticalStretch(1.5e-3)), crack_direction=(1.0, 0.0), crack_region=region)
+            criteria=FailureCriteria(CriticalStretch(1.5e-3)), crack_direction=(1.0, 0.0), crack_region=region,
+            crack_origin=(10e-3, H / 2) if connected else None)
     m = plate.model
     mid = m.positions[m.bonds[:, 0]] + 0.5 * m.vectors
     sel = (r.state.broken_at >= 0) & region.contains(mid)
@@ -63,6 +66,8 @@ def main(argv=None) -> None:
     ap.add_argument("--spacing", type=float, default=0.4e-3)
     ap.add_argument("--shells", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--degrees", type=float, nargs="+", default=[0.0, 15.0, 30.0])
+    ap.add_argument("--farthest", action="store_true", help="tip = farthest broken bond (default: the crack grown "
+                    "from the pre-crack tip, crack_origin)")
     args = ap.parse_args(argv)
     cR = rayleigh_speed(GLASS.E, GLASS.nu, GLASS.density)
     print(f"Rayleigh speed (plane stress) {cR:.0f} m/s")
@@ -70,7 +75,7 @@ def main(argv=None) -> None:
           f"{'tip m/s':>8} {'/ cR':>5}")
     for shells in args.shells:
         for deg in args.degrees:
-            c = case(shells, deg, args.spacing)
+            c = case(shells, deg, args.spacing, not args.farthest)
             print(f"{shells:6d} {deg:8.1f} {c['particles']:9d} {c['broken']:6d} {c['angle']:9.1f} "
                   f"{c['spread'] * 1e3:9.2f} {c['speed']:8.0f} {c['speed'] / cR:5.2f}", flush=True)
 

@@ -465,12 +465,31 @@ def dynamics(model: ParticleModel, masses, dt: float, *, loads=(), criteria: Fai
     return init, step
 
 
+def _connected_to(pts: np.ndarray, origin: np.ndarray, link: float) -> np.ndarray:
+    """(k,) bool: the points joined to ``origin`` by chains of steps no longer than ``link``
+    (broken-bond midpoints: the crack grown from the pre-crack tip, not damage that nucleated apart)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pts)
+    pairs = tree.query_pairs(link, output_type="ndarray")
+    n = len(pts)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    seeds = tree.query_ball_point(origin, link)
+    return np.isin(label, label[seeds]) if seeds else np.zeros(n, dtype=bool)
+
+
 class _Recorder:
     """Rows of the time series of :func:`run` (module docstring) and the VTK frames."""
 
-    def __init__(self, model, eng, crack_direction, crack_region, vtk_dir, vtk_every):
+    def __init__(self, model, eng, crack, vtk_dir, vtk_every):
+        crack_direction, crack_region, crack_origin = crack
         self.model, self.eng = model, eng
         self.mid = model.positions[model.bonds[:, 0]] + 0.5 * model.vectors
+        self.origin = None if crack_origin is None else _finite_array(crack_origin, "crack_origin", (model.dim,))
+        self.link = 1.01 * float(np.linalg.norm(model.vectors, axis=1).max()) if model.n_bonds else 0.0
         self.dir = None
         if crack_direction is not None:
             d = _finite_array(crack_direction, "crack_direction", (model.dim,))
@@ -490,8 +509,11 @@ class _Recorder:
         self.rows, self.frames = [], []
 
     def _tip(self, state) -> float:
-        hit = (state.broken_at >= 0) & self.in_region
-        return float((self.mid[hit] @ self.dir).max()) if hit.any() else math.nan
+        broken = np.flatnonzero(state.broken_at >= 0)
+        if self.origin is not None and broken.size:
+            broken = broken[_connected_to(self.mid[broken], self.origin, self.link)]
+        hit = broken[self.in_region[broken]]
+        return float((self.mid[hit] @ self.dir).max()) if hit.size else math.nan
 
     def record(self, state: DynamicsState) -> None:
         row = {"step": state.step, "time_s": state.time, "kinetic_J": state.kinetic, "strain_J": state.strain,
@@ -541,8 +563,8 @@ def _run_args(model, masses, materials, steps, every):
 def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=(), criteria=None, materials=None,
         damping: float = 0.0, stretch: str = "linear", strain=None, u0=None, v0=None,
         start: DynamicsState | None = None,
-        crack_direction=None, crack_region=None, vtk_dir=None, vtk_every: int | None = None, threads="auto",
-        progress: bool = False) -> DynamicsResult:
+        crack_direction=None, crack_region=None, crack_origin=None, vtk_dir=None, vtk_every: int | None = None,
+        threads="auto", progress: bool = False) -> DynamicsResult:
     """Run ``steps`` steps of :func:`dynamics`, recording every ``every`` steps (module docstring).
 
     Parameters
@@ -555,6 +577,8 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
         arguments, e.g. kept as a checkpoint) instead of ``u0``, ``v0``; ``steps`` counts from its step.
     crack_direction : (d,) the direction along which the crack tip is tracked (None: no tip columns);
         crack_region : a Box / Ball: only bonds whose midpoints lie inside count for the tip.
+        crack_origin : (d,) a point at the pre-crack's tip [m]: only broken bonds joined to it by
+        chains of broken bonds (midpoints a bond length apart) count, not damage ahead of the crack.
     vtk_dir : an existing directory for VTK frames ``frame_00000.vtp``, ... (point data u, v,
         damage) at every ``vtk_every``-th record (default every record).
     progress : show a tqdm bar.
@@ -571,7 +595,7 @@ def run(model, dt: float, steps: int, *, masses=None, every: int = 100, loads=()
     model, masses, materials = _run_args(model, masses, materials, steps, every)
     init, step = dynamics(model, masses, dt, loads=loads, criteria=criteria, materials=materials, damping=damping,
                           stretch=stretch, strain=strain, threads=threads)
-    rec = _Recorder(model, step.engine, crack_direction, crack_region, vtk_dir, vtk_every)
+    rec = _Recorder(model, step.engine, (crack_direction, crack_region, crack_origin), vtk_dir, vtk_every)
     bar = None
     if progress:
         from tqdm.auto import tqdm

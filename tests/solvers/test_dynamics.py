@@ -277,6 +277,17 @@ def test_nearly_incompressible_and_high_contrast_specimens_run_stably(case):
 
 
 @pytest.mark.slow
+def test_the_crack_tip_can_follow_only_the_crack_grown_from_the_pre_crack():
+    sp, loads = _double_notched_bar(v=2.0, ramp=1e-6)
+    dt = 0.9 * stable_time_step(sp.model, specimen_masses(sp))
+    kw = dict(every=100, loads=loads, criteria=FailureCriteria(CriticalStretch(1e-3)), crack_direction=(0.0, 1.0))
+    tips = [run(sp, dt, 300, crack_origin=o, **kw).history["crack_tip_m"].iloc[-1]
+            for o in (None, (15 * A, 3 * A), (2 * A, 6 * A))]
+    assert np.isfinite(tips[0]) and np.isfinite(tips[1]) and 3 * A < tips[1] <= tips[0]
+    assert np.isnan(tips[2])  # nothing broke near that point
+
+
+@pytest.mark.slow
 def test_run_records_every_n_steps_and_writes_vtk_frames(tmp_path):
     sp, loads = _double_notched_bar()
     dt = 0.5 * stable_time_step(sp.model, specimen_masses(sp))
