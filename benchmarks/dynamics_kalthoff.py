@@ -52,17 +52,39 @@ def crack_angle(sp, state, tip, link):
     return float(np.degrees(np.arctan2(u[1], u[0]))), float(np.max(d @ u))
 
 
+def save_figure(panels, path) -> None:
+    """One panel per case: the broken bonds' midpoints, the notches and the impact edge."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(2.4 * len(panels), 4.4), squeeze=False)
+    for ax, (title, pts) in zip(axes[0], panels):
+        ax.plot(pts[:, 0] * 1e3, pts[:, 1] * 1e3, ",", color="k")
+        for y in (75.0, 125.0):
+            ax.fill_between([0, NOTCH * 1e3], y - 0.75, y + 0.75, color="tab:red")
+        ax.plot([0, 0], [76.5, 123.5], color="tab:blue", lw=3)
+        ax.set(xlim=(0, W * 1e3), ylim=(0, H * 1e3), aspect="equal", title=title, xlabel="x [mm]")
+        ax.title.set_fontsize(8)
+    axes[0][0].set_ylabel("y [mm]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--spacing", type=float, default=1e-3)
     ap.add_argument("--shells", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--degrees", type=float, nargs="+", default=[0.0, 15.0])
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--figure", help="write the broken bonds of every case to this image (matplotlib)")
     args = ap.parse_args(argv)
     criteria = FailureCriteria(TensileStrength(2.02e9))
     tip = (NOTCH, 125e-3 + GAP / 2)
     print(f"{'shells':>6} {'rotation':>8} {'particles':>9} {'steps':>6} {'broken':>7} {'angle deg':>9} "
           f"{'length mm':>9} {'wall s':>7}")
+    panels = []
     for shells in args.shells:
         for deg in args.degrees:
             sp = plate(args.spacing, shells, deg)
@@ -75,6 +97,11 @@ def main(argv=None) -> None:
             angle, length = crack_angle(sp, r.state, tip, link)
             print(f"{shells:6d} {deg:8.1f} {sp.model.n_particles:9d} {r.state.step:6d} {r.state.n_broken:7d} "
                   f"{angle:9.1f} {length * 1e3:9.1f} {time.perf_counter() - t0:7.1f}", flush=True)
+            m = sp.model
+            mid = m.positions[m.bonds[:, 0]] + 0.5 * m.vectors
+            panels.append((f"{shells} shell(s), {deg:g} deg: {angle:.1f} deg", mid[r.state.broken_at >= 0]))
+    if args.figure:
+        save_figure(panels, args.figure)
 
 
 if __name__ == "__main__":
