@@ -405,8 +405,7 @@ def specimen(material, structure: str, size, spacing: float, *, shells: int | No
     cracks : :class:`Crack` objects; holes : :class:`Box` / :class:`Ball` regions removed.
     plane, thickness : 2D assumptions of a ``Material`` (a scene brings its own plane); thickness [m].
     interface : the interface rule of bonds between phases (``lattice.interfaces``).
-    max_memory : refuse covering lattices estimated above this many bytes (default: available memory).
-    check_stability : passed to ``lattice.calibrate``.
+    max_memory, check_stability : as ``lattice.discretize`` (the memory of the covering lattice).
 
     Raises
     ------
