@@ -1,0 +1,217 @@
+"""Numba kernels of explicit dynamics with bond breaking (``solvers.dynamics``): plain arrays, written in place.
+
+:func:`verlet_steps` advances ``nsteps`` velocity Verlet steps in one call. Each step is five
+parallel passes; each pass writes only its own slot (bond or particle) and per-particle sums are
+gathers through the incidence lists, as in ``lattice._kernels``, so results do not depend on the
+thread count:
+
+1. particles: half kick and drift ``v += dt/2 a``, ``u += dt v`` (a kinematic DOF takes its
+   prescribed velocity, or the velocity that reaches its prescribed displacement);
+2. bonds: half elongations ``dl_b = 1/2 n_b . (u_j - u_i)``; a bond at or past its stretch
+   threshold (``crit`` in units of ``dl``, > 0, so only bonds in tension) breaks here
+   (``broken_at[b]`` = the step) and carries nothing from this step on;
+3. particles: volumetric sums ``S[p, c] = sum w dl``, ``P[p, c] = sum tau dl``;
+4. bonds: gradients ``g_b = 2 k dl + 1/2 sum_ends (tau S + w P)``; a bond at or past its force
+   threshold (``crit`` in units of ``g`` = twice the bond force) breaks here: its force is dropped
+   from this step on (its elongation stayed in this step's volumetric sums);
+5. particles: forces ``f = -dU/du``, acceleration ``a = (f + f_ext) / m - c v``, second half
+   kick; a velocity DOF takes its prescribed end-of-step velocity.
+
+Packed arguments (one tuple per concept):
+
+* ``topo = (bonds (m, 2), nvec (m, d), vcell (m,), inc_ptr (n+1,), cell_ptr (n G + 1,), inc_bond,
+  inc_w, inc_tau (2m,), inc_n (2m, d))``: the incidence lists sorted by particle, then by
+  volumetric cell (particle ``p``, cell ``c``: entries ``cell_ptr[p G + c] .. cell_ptr[p G + c + 1]``),
+  with each entry's weights and signed half direction ``+-n_b / 2`` stored along the list, so
+  that the per-particle passes gather only ``dl`` and ``g`` and sum in registers (the gathers
+  cost more than the arithmetic)
+* ``params = (k (m,), tau (m, 2), w (m, 2), crit (m,), blen (m,) bond lengths, A (m, nv) affine rows
+  of a macroscopic strain (nv = 0 without one), minv (n,))``;
+  ``measure`` -1 none, 0 stretch (linear, ``crit`` in units of ``dl``), 1 force (``crit`` in
+  units of ``g``), 2 finite stretch (``crit = ((1 + alpha)^2 - 1) L^2``, pass 2)
+* ``state = (u, v, acc, fint (n, d), broken_at (m,) int64, -1 intact)``, all updated
+* ``bc = (dof_bc (n, d) int64 index of the DOF's condition or -1, kind (nb,) int64, val_mid, val_end
+  (nsteps, nb), e_end (nsteps, nv) the macroscopic strain at each step's end)``: kind 0 velocity
+  (``val_mid`` at the mid-step, ``val_end`` at its end), 1 displacement (``val_mid`` the
+  displacement at the step's end), 2 force per particle (``val_end``)
+* ``buf = (dl (m,), SP (n, G, 2), g (m,))``, overwritten; ``SP[..., 0] = S``, ``SP[..., 1] = P``
+  side by side (one cache line per gather in the gradient pass)
+"""
+
+from numba import njit, prange
+
+from lattice._config import FASTMATH, PARALLEL
+
+VELOCITY, DISPLACEMENT, FORCE = 0, 1, 2
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def _drift(u, v, acc, dof_bc, kind, val_mid, s, dt):
+    n, d = u.shape
+    for p in prange(n):
+        for a in range(d):
+            c = dof_bc[p, a]
+            if c >= 0 and kind[c] == VELOCITY:
+                vh = val_mid[s, c]
+            elif c >= 0 and kind[c] == DISPLACEMENT:
+                vh = (val_mid[s, c] - u[p, a]) / dt
+            else:
+                vh = v[p, a] + 0.5 * dt * acc[p, a]
+            v[p, a] = vh
+            u[p, a] += dt * vh
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, check, stamp):
+    """Half elongations ``1/2 n.(u_j - u_i) + A_b . e`` (``A`` (m, nv): affine rows of a macroscopic
+    strain ``e`` (nv,); nv = 0 without one); ``check`` 1 breaks at ``dl >= crit``, 2 at the finite
+    stretch ``|d + du| / |d| - 1 >= alpha``, i.e. ``4 dl L + |du|^2 >= crit = ((1 + alpha)^2 - 1) L^2``."""
+    m = bonds.shape[0]
+    d = u.shape[1]
+    nv = e.shape[0]
+    nb = 0
+    for b in prange(m):
+        if broken_at[b] >= 0:
+            dl[b] = 0.0
+            continue
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        x = 0.0
+        q = 0.0
+        for a in range(d):
+            du = u[j, a] - u[i, a]
+            x += nvec[b, a] * du
+            q += du * du
+        x *= 0.5
+        for k in range(nv):
+            x += A[b, k] * e[k]
+        if (check == 1 and x >= crit[b]) or (check == 2 and 4.0 * x * blen[b] + q >= crit[b]):
+            broken_at[b] = stamp
+            dl[b] = 0.0
+            nb += 1
+        else:
+            dl[b] = x
+    return nb
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP):
+    n, G = SP.shape[0], SP.shape[1]
+    for p in prange(n):
+        for c in range(G):
+            s0 = 0.0
+            s1 = 0.0
+            for t in range(cell_ptr[p * G + c], cell_ptr[p * G + c + 1]):
+                x = dl[inc_bond[t]]
+                s0 += inc_w[t] * x
+                s1 += inc_tau[t] * x
+            SP[p, c, 0] = s0
+            SP[p, c, 1] = s1
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, check, stamp):
+    m = bonds.shape[0]
+    nb = 0
+    for b in prange(m):
+        if broken_at[b] >= 0 and broken_at[b] != stamp:
+            g[b] = 0.0
+            continue
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        c = vcell[b]
+        x = (2.0 * k[b] * dl[b] + 0.5 * (tau[b, 0] * SP[i, c, 0] + w[b, 0] * SP[i, c, 1])
+             + 0.5 * (tau[b, 1] * SP[j, c, 0] + w[b, 1] * SP[j, c, 1]))
+        if broken_at[b] == stamp:  # broken by stretch in this step's elongation pass
+            g[b] = 0.0
+        elif check and x >= crit[b]:
+            broken_at[b] = stamp
+            g[b] = 0.0
+            nb += 1
+        else:
+            g[b] = x
+    return nb
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p):
+    """``fint[p] = sum_t g[inc_bond[t]] inc_n[t]`` over the incidence of ``p`` (accumulated in registers)."""
+    f0 = 0.0
+    f1 = 0.0
+    f2 = 0.0
+    if inc_n.shape[1] == 3:
+        for t in range(inc_ptr[p], inc_ptr[p + 1]):
+            x = g[inc_bond[t]]
+            f0 += x * inc_n[t, 0]
+            f1 += x * inc_n[t, 1]
+            f2 += x * inc_n[t, 2]
+        fint[p, 2] = f2
+    else:
+        for t in range(inc_ptr[p], inc_ptr[p + 1]):
+            x = g[inc_bond[t]]
+            f0 += x * inc_n[t, 0]
+            f1 += x * inc_n[t, 1]
+    fint[p, 0] = f0
+    fint[p, 1] = f1
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping):
+    n, d = v.shape
+    for p in prange(n):
+        _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p)
+        for a in range(d):
+            c = dof_bc[p, a]
+            f = fint[p, a]
+            if c >= 0 and kind[c] == FORCE:
+                f += val_end[s, c]
+            acc[p, a] = f * minv[p] - damping * v[p, a]
+            if c >= 0 and kind[c] == VELOCITY:
+                v[p, a] = val_end[s, c]
+            elif c < 0 or kind[c] == FORCE:
+                v[p, a] += 0.5 * dt * acc[p, a]
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nsteps):
+    """Advance ``nsteps`` steps from step ``step0`` (module docstring); returns the bonds broken."""
+    bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
+    k, tau, w, crit, blen, A, minv = params
+    u, v, acc, fint, broken_at = state
+    dof_bc, kind, val_mid, val_end, e_end = bc
+    dl, SP, g = buf
+    check = 1 if measure == 0 else (2 if measure == 2 else 0)
+    total = 0
+    for s in range(nsteps):
+        stamp = step0 + s + 1
+        _drift(u, v, acc, dof_bc, kind, val_mid, s, dt)
+        total += _elongations(u, bonds, nvec, A, e_end[s], crit, blen, broken_at, dl, check, stamp)
+        _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
+        total += _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, measure == 1, stamp)
+        _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping)
+    return total
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def forces(topo, params, u, e, broken_at, fint, buf):
+    """Internal forces ``fint`` (n, d) at ``u`` and strain ``e`` without breaking; ``buf`` holds dl, SP, g after it."""
+    bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
+    k, tau, w, crit, blen, A, minv = params
+    dl, SP, g = buf
+    _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, 0, -2)
+    _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
+    _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, False, -2)
+    for p in range(u.shape[0]):
+        _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def strain_energy(k, dl, SP):
+    """``U = sum_b k_b dl_b^2 + 1/2 sum_pc P S`` [J] of the buffers of the last evaluation."""
+    e = 0.0
+    for b in range(dl.shape[0]):
+        e += k[b] * dl[b] * dl[b]
+    for p in range(SP.shape[0]):
+        for c in range(SP.shape[1]):
+            e += 0.5 * SP[p, c, 0] * SP[p, c, 1]
+    return e
