@@ -55,6 +55,27 @@ from .constraints import as_fixed
 
 __all__ = ["GrainAMGPreconditioner", "auxiliary_matrix", "SMOOTHERS"]
 
+#: A coarsest level above this many rows is solved by a Cholesky factor instead of a pseudo-inverse
+#: (pyamg stops coarsening at ``max_coarse`` *block* rows, so a small model's whole 3D matrix can be
+#: the coarsest level: a 1,293-row pseudo-inverse took 4.6 s, the factor 0.05 s).
+COARSE_PINV_MAX = 600
+
+
+def _coarse_solver(Ac: np.ndarray):
+    """``B -> Ac^+ B`` for the coarsest level: the pseudo-inverse of a small level (exact on a singular
+    one), a Cholesky factor of a larger one (a pseudo-inverse when it is not positive definite)."""
+    if Ac.shape[0] > COARSE_PINV_MAX:
+        import scipy.linalg as sla
+
+        try:
+            factor = sla.cho_factor(Ac)
+            return lambda B: sla.cho_solve(factor, B)
+        except np.linalg.LinAlgError:
+            Ac_inv = np.linalg.pinv(Ac, hermitian=True)
+            return lambda B: Ac_inv @ B
+    Ac_inv = np.linalg.pinv(Ac) if Ac.size else Ac
+    return lambda B: Ac_inv @ B
+
 SMOOTHERS = ("gauss_seidel_fb", "gauss_seidel", "chebyshev")
 
 
@@ -158,7 +179,7 @@ class GrainAMGPreconditioner:
                                                     max_coarse=max_coarse, improve_candidates=None)
         self._levels = [(lv.A.tocsr(), getattr(lv, "P", None), getattr(lv, "R", None)) for lv in self.ml.levels]
         Ac = self.ml.levels[-1].A.toarray()
-        self._coarse_inv = np.linalg.pinv(Ac) if Ac.size else Ac
+        self._coarse_inv = _coarse_solver(Ac)
         if smoother == "chebyshev":
             from pyamg.util.linalg import approximate_spectral_radius
 
@@ -206,7 +227,7 @@ class GrainAMGPreconditioner:
 
     def _vcycle(self, lvl: int, B: np.ndarray) -> np.ndarray:
         if lvl == len(self._levels) - 1:
-            return np.ascontiguousarray(self._coarse_inv @ B)
+            return np.ascontiguousarray(self._coarse_inv(B))
         A_l, P_l, R_l = self._levels[lvl]
         X = np.zeros_like(B, order="C")
         self._smooth(lvl, X, B, True)
@@ -219,7 +240,7 @@ class GrainAMGPreconditioner:
         """One block V-cycle on the free-DOF block ``B`` (N, nr); returns ``Z`` (N, nr)."""
         B = np.ascontiguousarray(B, dtype=np.float64)
         if len(self._levels) == 1:
-            return np.ascontiguousarray(self._coarse_inv @ B)
+            return np.ascontiguousarray(self._coarse_inv(B))
         return self._vcycle(0, B)
 
     def __call__(self, R: np.ndarray) -> np.ndarray:

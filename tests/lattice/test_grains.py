@@ -348,7 +348,7 @@ def _reference_v_cycle(M, b, smoother):
 
     def cycle(lvl, b):
         if lvl == len(levels) - 1:
-            return M._coarse_inv @ b
+            return M._coarse_inv(b)
         A = sp.csr_matrix(levels[lvl].A)
         x = np.zeros_like(b)
         gauss_seidel(A, x, b, iterations=1, sweep=pre)

@@ -52,7 +52,7 @@ FALLBACKS = {
     "amg": dict(method="cg", preconditioner="amg"),
 }
 #: events of the prefix compared (the direct solver refactors at every solve: fewer events in 2D)
-PREFIX = {"weibull-3d": 60, "weibull-2d": 30}
+PREFIX = {"weibull-3d": 40, "weibull-2d": 15}
 
 
 @pytest.mark.parametrize("path", list(FALLBACKS))

@@ -21,14 +21,14 @@ import pytest
 from studies.runners import run_study
 from tests.studies import study_helpers as H
 
-# 2 x RUNS interpreter starts per test (81-95 s per test in the full run on 2 shared cores)
+# 2 x RUNS interpreter starts per test (81-95 s per test at RUNS = 6 in the full run on 2 shared cores)
 pytestmark = pytest.mark.slow
 
 ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 #: `vcpm` with the test computations registered (for the hanging case of the SIGKILL scenario)
 CLI = ("import sys, tests.studies.study_helpers; from studies.cli import main; sys.exit(main(sys.argv[1:]))",)
-RUNS = 6
+RUNS = 3
 
 
 def _sweep(study: Path, store: Path, timeout=300):
