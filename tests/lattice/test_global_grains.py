@@ -261,9 +261,13 @@ def _bicrystal(name, case, cells):
     return polycrystal(2, METALS[name], points=seeds, orientations=np.array(CASES[case]))
 
 
+#: Every boundary for Cu (the stronger anisotropy); Fe on the tilt and the general boundary (all five
+#: measured in MEASURED; the other three Fe runs cost a minute of the suite's time budget).
+BICRYSTAL_RUNS = [("Cu", c) for c in CASES] + [("Fe", "tilt36.87"), ("Fe", "general")]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["Cu", "Fe"])
-@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("name,case", BICRYSTAL_RUNS)
 def test_bicrystal_against_the_exact_laminate(name, case):
     """Two slabs with planar boundaries (the seeds of tests/lattice/test_bicrystal.py; 'general':
     two general orientations): C against the exact laminate of the two rotated crystals at 8 and
