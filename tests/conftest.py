@@ -17,6 +17,15 @@ def pytest_configure(config):
         numba.set_num_threads(1)
 
 
+def pytest_collection_modifyitems(config, items):
+    """Files with slow tests first (a stable sort; each file's tests stay together for its module
+    fixtures): pytest-xdist hands out tests in this order, so the long physics runs start early on
+    both workers and the many short tests fill the end, instead of one long test running alone at
+    the end of the suite."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow") is not None}
+    items.sort(key=lambda item: item.path not in slow_files)
+
+
 # Single-crystal constants [Pa] of the dissertation's Table 3.5.3 crystals (rve.library, sources there).
 METALS = {name: material(name) for name in ("Al", "Cu", "W", "Fe")}
 

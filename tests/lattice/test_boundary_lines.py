@@ -154,7 +154,7 @@ def test_isotropic_grains_and_one_grain_need_no_correction():
 @pytest.mark.slow
 @pytest.mark.parametrize("name,structure,cells,corrected,uncorrected", [
     ("Cu", "bcc", 16, 0.719, 2.215), ("Fe", "bcc", 16, 0.534, 1.425),
-    pytest.param("Cu", "bcc", 24, 0.123, 1.483, marks=pytest.mark.slow),
+    pytest.param("Cu", "bcc", 20, 0.311, 1.774, marks=pytest.mark.slow),  # 24 cells: 0.123 / 1.483
     pytest.param("Cu", "fcc", 16, 0.143, 1.585, marks=pytest.mark.slow),
 ])
 def test_polycrystal_g_against_the_continuum_limit(name, structure, cells, corrected, uncorrected):

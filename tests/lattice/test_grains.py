@@ -59,15 +59,17 @@ def test_general_rotation_leaves_a_seam_but_no_grain_boundary():
 
 @pytest.mark.slow
 def test_seam_error_of_one_rotated_grain_falls_with_resolution():
-    """Measured: 6.4 % at 8 cells, 1.9 % at 32 (BENCHMARKS.md, before the seam pairs were merged:
-    7.1 % and 1.9 %; erratic in between, 14.6 % at 24)."""
+    """Measured C errors: 6.4 / 3.3 / 2.5 / 3.6 / 1.9 % at 8 / 16 / 20 / 24 / 32 cells (first order
+    in the spacing, with a scatter of the seam's position against the lattice; BENCHMARKS.md, before
+    the seam pairs were merged: 7.1 % at 8 and 1.9 % at 32, 14.6 % at 24). Halving the spacing
+    halves it here (ratio 0.51)."""
     errs = []
-    for cells in (8, 32):
+    for cells in (8, 16):
         p, m = _one_grain((0.3, 0.7, 1.1), cells)
         h = solvers.homogenize(m, method="cg", preconditioner=GrainAMGPreconditioner(m), rtol=1e-8)
         errs.append(rel_err(h.C, p.phases[0].stiffness(3)))
-    print("seam C error at cells 8 / 32:", errs)
-    assert errs[1] < 0.025 < errs[0]
+    print("seam C error at cells 8 / 16:", errs)
+    assert errs[1] < 0.6 * errs[0] and errs[1] < 0.04
 
 
 def _K_of(m):

@@ -10,14 +10,14 @@ import lattice
 import rve.tensors
 import solvers
 from rve.errors import InputError
-from rve.polycrystal import polycrystal
 from tests.conftest import METALS
+from tests.solvers import continuum_fe10
 
 GLOBAL = {"shells": 4, "boundaries": {"lattice": "global"}}
 
 
 def _scene():
-    return polycrystal(10, METALS["Fe"], seed=3, hard_core=0.3)
+    return continuum_fe10.scene()
 
 
 @pytest.mark.slow
@@ -41,13 +41,18 @@ def test_the_limit_is_the_richardson_limit_of_the_two_runs():
 @pytest.mark.slow
 def test_extrapolated_g_is_closer_to_the_continuum_than_either_run():
     """Fe, 10 grains, global lattice at 8 and 16 cells against the continuum limit of the same grains
-    (FFT-Galerkin at 48^3 and 64^3, Richardson). Measured: 16 cells +0.82 % (the lattice's own
-    energy), 8 -> 16 limit of those +0.063 %; the boundary-corrected 16-cell run +0.065 %."""
+    (FFT-Galerkin at 48^3 and 64^3, Richardson; stored by tests/solvers/continuum_fe10.py, whose
+    scene fingerprint is checked here). Measured: 16 cells +0.82 % (the lattice's own energy),
+    8 -> 16 limit of those +0.063 %; the boundary-corrected 16-cell run +0.065 %."""
     scene = _scene()
+    stored = continuum_fe10.load()
+    fp = continuum_fe10.fingerprint(scene)
+    assert np.allclose(fp["seeds"], stored["seeds"], rtol=0, atol=1e-15), "the scene changed: rerun continuum_fe10 save"
+    assert np.allclose(fp["angles"], stored["angles"], rtol=0, atol=1e-15), "the scene changed: rerun continuum_fe10 save"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         x = solvers.homogenize_extrapolated(scene, cells=16, discretize=GLOBAL, rtol=1e-8)
-    G48, G64 = (solvers.spectral_homogenize_scene(scene, n, rtol=1e-8).G for n in (48, 64))
+    G48, G64 = (stored["G"][str(n)] for n in (48, 64))
     Gc = solvers.richardson(G48, G64, 48, 64)[0]
     e_fine, e_lim, e_corr = x.fine.info["G_lattice"] / Gc - 1, x.G / Gc - 1, x.fine.G / Gc - 1
     print(f"16 cells {100 * e_fine:+.3f} %, 8 -> 16 limit {100 * e_lim:+.3f} %, corrected {100 * e_corr:+.3f} %")
