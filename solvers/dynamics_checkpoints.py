@@ -39,8 +39,11 @@ def _fingerprint(model: ParticleModel) -> str:
     return f"{model.n_particles}:{model.n_bonds}:{model.dim}:{h.hexdigest()}"
 
 
-def save_state(state: DynamicsState, model: ParticleModel, path) -> Path:
-    """Write ``state`` (of ``model``) to ``path`` (.npz; the directory must exist). Returns the path."""
+def save_state(state: DynamicsState, model: ParticleModel, path, extra: dict | None = None) -> Path:
+    """Write ``state`` (of ``model``) to ``path`` (.npz; the directory must exist). Returns the path.
+
+    ``extra``: more arrays to store beside the state (``{name: array}``, no pickles; e.g. the time
+    series of a driver), read back with ``numpy.load``; their names must differ from the state's."""
     if not isinstance(state, DynamicsState):
         raise TypeError(f"`state` must be a solvers.dynamics.DynamicsState; got {type(state).__name__}.")
     if not isinstance(model, ParticleModel):
@@ -51,6 +54,10 @@ def save_state(state: DynamicsState, model: ParticleModel, path) -> Path:
     data = {k: getattr(state, k) for k in _ARRAYS if getattr(state, k) is not None}
     data.update({k: np.asarray(getattr(state, k)) for k in _SCALARS})
     data.update(format=np.asarray(STATE_FORMAT), model=np.asarray(_fingerprint(model)))
+    for name, value in (extra or {}).items():
+        if name in data or name in _ARRAYS:
+            raise CheckpointError(f"`extra` must not use the name {name!r} of a state entry; rename it.")
+        data[name] = np.asarray(value)
     return _write_atomically(path, lambda tmp: np.savez(tmp, **data))
 
 

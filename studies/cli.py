@@ -108,6 +108,7 @@ from pathlib import Path
 import numpy as np
 
 from ._cli_common import EXIT_FAILED, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, make_parser, run_main
+from .cli_dynamics import register as register_dynamics
 from .cli_strength import register as register_strength
 from .cli_studies import register as register_studies
 from .outputs import add_output_argument, atomic_output, write_text
@@ -462,7 +463,7 @@ def register(subparsers) -> None:
 
 
 #: Functions that add subcommands (``register(subparsers)``); other modules append theirs.
-REGISTRARS = [register, register_studies, register_strength]
+REGISTRARS = [register, register_studies, register_strength, register_dynamics]
 
 
 # ----------------------------------------------------------------------------------------------
