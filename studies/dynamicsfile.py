@@ -64,7 +64,7 @@ from pathlib import Path
 from rve.errors import InputError
 
 from .scenefile import SceneFileError, _materials, _read, _unknown
-from .strengthfile import _choice, _fail, _integer, _real, _reals, _shown
+from .strengthfile import StrengthFileError, _choice, _fail, _integer, _real, _reals, _shown
 
 __all__ = ["DynamicsFileError", "DynamicsSpec", "read_dynamics_file", "dynamics_from_dict", "SECTIONS",
            "SPECIMEN_KEYS", "FAILURE_KEYS", "LOAD_KEYS", "RUN_KEYS", "run_plan"]
@@ -351,7 +351,14 @@ def _loads(value, dim: int) -> tuple:
 
 
 def dynamics_from_dict(data: dict) -> DynamicsSpec:
-    """Parse the already-read dynamics file ``data`` (module docstring)."""
+    """Parse the already-read dynamics file ``data`` (module docstring); raises DynamicsFileError."""
+    try:
+        return _parse(data)
+    except StrengthFileError as exc:  # the value checks shared with studies.strengthfile
+        raise DynamicsFileError(str(exc)) from None
+
+
+def _parse(data: dict) -> DynamicsSpec:
     if not isinstance(data, dict):
         raise DynamicsFileError(f"a dynamics file must hold a table of sections; got {_shown(data)}.")
     try:
