@@ -4,8 +4,9 @@
                                             [--figure docs/figures/branching_crack_paths.png]
 
 A 100 x 40 mm plate (x along, y across; plane stress; E = 32 GPa, nu = 0.2, rho = 2450) with a
-pre-notch from the left edge to x = 50 mm at mid-height (one row of particles removed, as the
-dissertation inserts notches), pulled by a total force of 1e5 N on each of its top and bottom
+pre-crack from the left edge to x = 50 mm at mid-height (every bond across it cut: a notch of
+removed particles would have to be wider than the longest bond, 2.65 a with 4 shells, or the
+farther shells bridge it), pulled by a total force of 1e5 N on each of its top and bottom
 edges (1 MPa on the unit thickness: the dissertation's F = 1e5 N) from t = 0; bonds break at the
 critical stretch that makes the perfect lattice fail at sigma = 12 MPa in uniaxial tension
 (``TensileStrength``); 60 us (the dissertation's 60,000 steps of 1 ns). The dissertation's
@@ -28,7 +29,7 @@ from dynamics_paths import branch_point, crack_points, rayleigh_speed, tip_speed
 
 import rve
 from lattice import FailureCriteria, TensileStrength
-from lattice.specimen import Box, specimen
+from lattice.specimen import Box, Crack, specimen
 from solvers.dynamics import Load, run, specimen_masses
 from solvers.explicit import stable_time_step
 
@@ -37,8 +38,8 @@ W, H, NOTCH, FORCE, T, SIGMA = 100e-3, 40e-3, 50e-3, 1e5, 60e-6, 12e6
 
 
 def plate(spacing: float, shells: int, degrees: float):
-    notch = Box((-1.0, H / 2 - 0.5 * spacing), (NOTCH, H / 2 + 0.5 * spacing))
-    return specimen(GLASS, "hex", (W, H), spacing, shells=shells, orientation=np.radians(degrees), holes=[notch],
+    crack = Crack((0.0, H / 2), (NOTCH, 0.0))
+    return specimen(GLASS, "hex", (W, H), spacing, shells=shells, orientation=np.radians(degrees), cracks=[crack],
                     plane="stress")
 
 
