@@ -25,8 +25,14 @@ def _is_study(path) -> bool:
     return bool({"study", "axes", "compute"} & set(data))
 
 
+def _is_dynamics(path) -> bool:  # dynamics files (vcpm dynamics): tests/studies/test_cli_dynamics.py
+    import tomllib
+
+    return path.suffix == ".toml" and "specimen" in tomllib.loads(path.read_text())
+
+
 #: scene files (run through homogenize and converge); study files are checked by test_study_examples_load
-EXAMPLES = [p for p in ALL_EXAMPLES if not _is_study(p)]
+EXAMPLES = [p for p in ALL_EXAMPLES if not _is_study(p) and not _is_dynamics(p)]
 STUDIES = [p for p in ALL_EXAMPLES if _is_study(p)]
 RECORD_KEYS = ["vcpm_version", "scene", "scene_type", "dim", "structure", "cells", "shells", "spacing_m",
                "particles", "bonds", "dof", "bc", "only", "K_Pa", "G_Pa", "E_Pa", "nu", "bounds_violation", "bounds_excess",
