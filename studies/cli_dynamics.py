@@ -35,7 +35,7 @@ import sys
 import time
 from pathlib import Path
 
-from .cli_strength import _check_inputs_against_outputs, _image_suffixes, _integer_at_least
+from .cli_strength import _image_suffixes, _integer_at_least
 
 __all__ = ["register", "run_dynamics", "main", "dynamics_checkpoint_meta", "CHECKPOINT_FORMAT"]
 
@@ -334,7 +334,6 @@ def run_dynamics(args) -> int:
         raise OutputError("`vcpm dynamics` needs `-o history.csv` (the time series).")
     path, out = Path(args.spec), Path(args.output)
     spec = read_dynamics_file(path)
-    _check_inputs_against_outputs(args, ())
     ck, meta = _check_checkpoint(args, out, (path,), spec.fingerprint)
     t0 = time.perf_counter()
     sp = spec.build()
