@@ -125,6 +125,7 @@ def test_history_is_that_of_solvers_dynamics_run(tmp_path, capsys):
     assert not (tmp_path / "h.csv.ckpt.npz").exists()  # a completed run removes its checkpoint
 
 
+@pytest.mark.slow  # pyvista and the 3D kernels (about 4 s on the loaded machine)
 def test_3d_block_writes_vtk_with_damage(tmp_path):
     import pyvista as pv
 
