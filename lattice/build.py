@@ -144,10 +144,6 @@ def _resolve(scene: Scene, structure, shells, interface, boundaries) -> tuple:
 def _grain_mode(scene: Polycrystal, structure, shells, opts: GrainBoundaries) -> tuple:
     """('rotated' or 'global', the options with that lattice) of a polycrystal."""
     mode = resolve_grain_lattice(opts, scene, structure, shells)
-    if mode == "rotated" and scene.crystal is None:
-        raise InputError("a polycrystal of several crystals is built on the global lattice only (its grains' "
-                         "springs are each grain's own rotated crystal): use a 3D scene of cubic or isotropic crystals "
-                         "on 'bcc' (4 shells) or 'fcc' (3 shells) with boundaries={'lattice': 'global'}.")
     return mode, replace(opts, lattice=mode)
 
 
@@ -167,7 +163,8 @@ def discretize_grains(scene, structure: str = "bcc", cells: int | None = None, *
     Parameters
     ----------
     scene : rve.polycrystal.Polycrystal
-        The polycrystal (one phase per grain, all of the same crystal).
+        The polycrystal (one phase per grain; one crystal, or several when ``scene.crystal`` is
+        None, each grain then calibrated to its own phase's crystal).
     structure : {'sc', 'bcc', 'fcc', 'hex', 'square'}
         Lattice of every grain; its dimension must match the scene's.
     cells : int, optional

@@ -8,7 +8,9 @@
 replacement in 2D, optionally refilling gaps); finds every bond shorter than the cutoff with a
 periodic neighbour search, each in the shell of its length (:func:`bond_cutoffs`); gives each bond
 end the crystal's spring and volumetric weight for the direction group it sees in its own grain's
-frame (``rule`` combines the two ends' springs across a boundary); and compensates the soft
+frame (``rule`` combines the two ends' springs across a boundary; a polycrystal of several
+crystals, ``scene.crystal`` None, calibrates each grain to its own phase's crystal,
+:func:`grain_calibrations`, and is not compensated); and compensates the soft
 boundaries (``compensation``: the hydrostatic or affine balance of ``lattice.gb_balance``, or one
 energy factor). Floating clusters are removed as in every build. The report is a
 ``lattice.report.RotatedGrainsReport`` (``gb_mask``: particles with a bond to another grain;
@@ -44,7 +46,8 @@ from .report import RotatedGrainsReport
 from .steps import boundary_particles, check_grains, check_relaxation, grain_sizes, report_counts
 from .structures import get_structure
 
-__all__ = ["build_rotated_grains", "AFFINE_GAP", "AFFINE_MAX_POISSON", "FILL_MIN_DISTANCE_3D", "bond_cutoffs"]
+__all__ = ["build_rotated_grains", "AFFINE_GAP", "AFFINE_MAX_POISSON", "FILL_MIN_DISTANCE_3D", "bond_cutoffs",
+           "grain_calibrations"]
 
 _ETA = 0.01  # window shift in cells: keeps exact lattice sites off the periodic window edges
 _MAX_REPLACE_ROUNDS = 100
@@ -334,7 +337,7 @@ def _auto_compensation(C) -> str:
 def build_rotated_grains(scene, structure, cells, shells, opts: GrainBoundaries, max_memory,
                          check_stability) -> ParticleModel:
     """Builder of a polycrystal with one rotated lattice per grain (the steps of the module docstring)."""
-    st, ncell, a = _grain_plan(scene, structure, shells, cells)
+    st, ncell, a = _grain_plan(scene, structure, shells, cells, opts.compensation)
     box = np.asarray(scene.box, float)
     R_particle = 0.5 * st.nn_distance * a
     mids = bond_cutoffs(st.name, st.n_shells) * a
@@ -346,20 +349,23 @@ def build_rotated_grains(scene, structure, cells, shells, opts: GrainBoundaries,
     est = estimate_grain_memory(st.name, box, a, st.n_shells)
     check_memory(est, max_memory, f"a {st.name} polycrystal model with {ncell} cells per edge")
     size = grain_sizes(scene, st, a)
-    bp = calibrate(scene.crystal, st.name, shells=st.n_shells, spacing=a, plane=scene.plane,
-                   check_stability=check_stability)
+    bps, crystal_of = grain_calibrations(scene, st, a, check_stability)
+    bp = bps[crystal_of[0]]  # the (first grain's) crystal: the report's calibration, the balance's target
     X, grain, sites = _grain_sites(scene, st, a, opts.threshold * R_particle, opts.fill_gaps)
     graph = _neighbour_graph(X, grain, box, mids)
-    _grain_parameters(graph, st, bp, scene, opts.rule)
+    _grain_parameters(graph, st, (bps, crystal_of), scene, opts.rule)
     component, pinned = remove_floating(graph, stacklevel=4)
     gb_mask, irregular = _boundary_masks(graph, st, a)
     counts = check_grains(graph.phase, scene.n_grains)
-    compensation = _auto_compensation(bp.stiffness) if opts.compensation == "auto" else opts.compensation
+    compensation = opts.compensation
+    if compensation == "auto":  # grains of different crystals share no hydrostatic state to balance
+        compensation = _auto_compensation(bp.stiffness) if len(bps) == 1 else "none"
     factor = 1.0
     if compensation == "energy":
         factor = _apply_energy_compensation(graph, scene, irregular, st.n_shells)
     report = RotatedGrainsReport(
-        **report_counts(st, ncell, a, sites["candidates"], graph, est["bytes"], (bp.scheme,)),
+        **report_counts(st, ncell, a, sites["candidates"], graph, est["bytes"],
+                        tuple(dict.fromkeys(b.scheme for b in bps))),
         particle_radius=R_particle, threshold_R=opts.threshold, rule=opts.rule,
         boundary_method="overlap deletion" if st.dim == 3 else "cluster replacement",
         bond_cutoffs=tuple((mids / a).tolist()), candidates=sites["candidates"], filled=sites["filled"],
@@ -384,8 +390,30 @@ def build_rotated_grains(scene, structure, cells, shells, opts: GrainBoundaries,
 # -- the steps ------------------------------------------------------------------------------------------
 
 
-def _grain_plan(scene, structure, shells, cells):
+def grain_calibrations(scene, st, a: float, check_stability: bool) -> tuple[list, np.ndarray]:
+    """(bond parameters of each distinct crystal in its own frame, index of every grain's crystal).
+
+    One crystal (``scene.crystal``) gives one calibration; a polycrystal of several crystals
+    (``scene.crystal`` None, e.g. ``rve.polycrystal_from_labels`` with ``phases``) calibrates each
+    grain's phase material once, on the same spacing ``a``, so every grain's lattice has the same
+    sites and only the springs and volumetric weights differ.
+    """
+    mats = [scene.crystal] if scene.crystal is not None else [p.material for p in scene.phases]
+    first: dict = {}
+    for m in mats:
+        first.setdefault(id(m), m)
+    order = {key: i for i, key in enumerate(first)}
+    bps = [calibrate(m, st.name, shells=st.n_shells, spacing=a, plane=scene.plane, check_stability=check_stability)
+           for m in first.values()]
+    index = np.array([order[id(m)] for m in mats] if scene.crystal is None else [0] * scene.n_grains, dtype=np.int64)
+    return bps, index
+
+
+def _grain_plan(scene, structure, shells, cells, compensation: str = "auto"):
     """Structure (dimension and volumetric cells checked), resolution and cell edge ``a``."""
+    if scene.crystal is None and compensation not in ("auto", "none"):
+        raise InputError(f"compensation={compensation!r} balances the boundaries of one crystal's grains; a "
+                         "polycrystal of several crystals takes compensation='auto' or 'none'.")
     st = check_dimension(structure, shells, scene)
     if not np.array_equal(st.vcell, st.shell):
         raise InputError(
@@ -437,20 +465,24 @@ def _neighbour_graph(X, grain, box, mids) -> BondGraph:
                      group=np.zeros(bi.size, dtype=np.int64), vcell=shell)
 
 
-def _grain_parameters(graph: BondGraph, st, bp, scene, rule: str) -> None:
+def _grain_parameters(graph: BondGraph, st, calibrations, scene, rule: str) -> None:
     """Parameters and grain-boundary steps (item 4): per-end direction groups in each grain's
-    crystal frame, the crystal's springs and weights, ``rule`` across boundaries."""
+    crystal frame, the springs and weights of each end's own crystal (``calibrations``: the bond
+    parameters of each crystal and the crystal of every grain), ``rule`` across boundaries."""
+    bps, crystal_of = calibrations
+    Kg = np.stack([bps[c].k for c in crystal_of])  # (n_grains, groups): each grain's crystal-frame springs
+    Tg = np.stack([bps[c].tau for c in crystal_of])
     d = st.dim
     nvec = graph.vectors / np.linalg.norm(graph.vectors, axis=1)[:, None]
     Rs = np.array([p.rotation if p.rotation.shape[0] == d else p.rotation[:d, :d] for p in scene.phases])
     gi, gj = graph.phase[graph.i], graph.phase[graph.j]
     grp_i = _groups_per_end(st, nvec, Rs[gi], graph.vcell)
     grp_j = _groups_per_end(st, nvec, Rs[gj], graph.vcell)
-    ki, kj = bp.k[grp_i], bp.k[grp_j]
+    ki, kj = Kg[gi, grp_i], Kg[gj, grp_j]
     cross = gi != gj
     combine = {"mean": lambda: 0.5 * (ki + kj), "min": lambda: np.minimum(ki, kj), "max": lambda: np.maximum(ki, kj)}
     graph.k = np.where(cross, combine[rule](), ki)
-    graph.tau = np.stack([bp.tau[grp_i], bp.tau[grp_j]], axis=1)
+    graph.tau = np.stack([Tg[gi, grp_i], Tg[gj, grp_j]], axis=1)
     graph.w = np.ones_like(graph.tau)
     graph.group = grp_i
     graph.end_groups = np.stack([grp_i, grp_j], axis=1)

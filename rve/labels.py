@@ -22,7 +22,8 @@ Conventions
   refused (extrude the map into a 3D columnar image instead).
 * Crystals: one crystal, or one per phase (``phases``: the phase of each label id). Several
   different crystals make ``crystal`` None; each grain's ``Phase`` carries its own, and
-  ``lattice.discretize`` builds such a scene on the global lattice only.
+  ``lattice.discretize`` builds such a scene in both grain modes (each grain's springs are its
+  own crystal's; no boundary balance).
 * Connectivity: two voxels of one label belong to one grain when a chain of face neighbours
   (4 in 2D, 6 in 3D, across the periodic faces too) of that label joins them.
   ``disconnected='split'`` (default) makes each connected piece its own grain with its label's
@@ -328,9 +329,11 @@ def polycrystal_from_labels(labels, orientations, crystal, *, voxel_size=1.0, ph
     phases : (n_labels,) int array_like, optional
         Phase of each label id (index into ``crystal``); default all 0. When the labels used map
         to different crystals, ``crystal`` of the scene is None and each grain's phase carries its
-        own: such a polycrystal is built on the global lattice only (3D, cubic or isotropic
-        crystals, bcc with 4 shells or fcc with 3), without the hydrostatic boundary balance, and
-        its bounds are Voigt/Reuss/Hill over the grains.
+        own: such a polycrystal is built on rotated lattices (2D and 3D; each grain calibrated to
+        its own crystal, a boundary bond the ``rule`` of its two ends' springs) or on the 3D global
+        lattice (the default for cubic or isotropic crystals on bcc with 4 shells or fcc with 3),
+        without the hydrostatic boundary balance, and its bounds are Voigt/Reuss/Hill over the
+        grains.
     disconnected : {'split', 'keep', 'raise'}
         Treatment of a label whose voxels form several periodic face-connected pieces (module
         docstring); 'split' makes one grain per piece.

@@ -222,13 +222,13 @@ def test_a_laminate_of_two_rotated_crystals_converges_at_first_order_to_its_exac
     assert richardson < 0.3 * err[16]              # the first-order term is most of the error
 
 
-def test_several_crystals_build_on_the_global_lattice_only():
+def test_several_crystals_take_the_global_lattice_by_default_and_build_on_rotated_lattices_too():
     p = two_crystal_laminate(4)
     b = rve.bounds(p)
     Cs = [rotated_by_hand(m.stiffness_for(3, "strain"), a) for m, a in zip((CU, AL), LAM_ANGLES)]
     assert np.allclose(b["C_voigt"], 0.5 * (Cs[0] + Cs[1]), rtol=1e-12, atol=0) and "K_exact_cubic" not in b
-    with pytest.raises(InputError, match="global lattice only"):
-        lattice.discretize(p, "bcc", 5, boundaries={"lattice": "rotated"})
+    rot = lattice.discretize(p, "bcc", 5, boundaries={"lattice": "rotated"})  # tests/lattice/test_several_crystals.py
+    assert rot.embedding is None and rot.report.compensation == "none"
     with pytest.raises(InputError, match="compensation='auto' or 'none'"):
         lattice.discretize(p, "bcc", 5, boundaries={"lattice": "global", "compensation": "balance"})
     m = lattice.discretize(p, "bcc", 5)
