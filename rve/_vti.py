@@ -1,15 +1,18 @@
 """VTK XML image data (``.vti``) cell arrays, read and written without VTK.
 
 Supported as VTK writes them: ``format="ascii"``, ``"binary"`` (inline base64) and ``"appended"``
-(``encoding="raw"`` or ``"base64"``), uncompressed or with ``compressor="vtkZLibDataCompressor"``
-or ``"vtkLZMADataCompressor"``, ``header_type`` UInt32 or UInt64, either byte order. Base64 blocks
+(``encoding="raw"`` or ``"base64"``), uncompressed or with ``compressor="vtkZLibDataCompressor"``,
+``"vtkLZMADataCompressor"`` or ``"vtkLZ4DataCompressor"`` (raw LZ4 blocks, through the ``lz4``
+package, a dependency of vcpm), ``header_type`` UInt32 or UInt64, either byte order. Base64 blocks
 are decoded as VTK encodes them: the header and the data as two base64 streams (one stream for
 uncompressed inline data is accepted too).
 
 A binary block is ``[header][data]``: uncompressed, the header is one integer (the byte count);
 compressed, it is ``[n_blocks, block_size, last_block_size, compressed sizes...]`` followed by the
-zlib (or xz) streams of the blocks. Cells are ordered x fastest (VTK order): cell ``(i, j, k)`` is
-number ``i + nx (j + ny k)``; :func:`read_cell_arrays` returns arrays indexed ``[i, j, k]``.
+zlib (xz, LZ4) streams of the blocks; each block holds ``block_size`` bytes uncompressed, the last
+``last_block_size`` (0: a full block), which LZ4's raw blocks need to be decoded. Cells are
+ordered x fastest (VTK order): cell ``(i, j, k)`` is number ``i + nx (j + ny k)``;
+``VtiImage.read`` returns arrays indexed ``[i, j, k]``.
 """
 
 from __future__ import annotations
@@ -140,21 +143,54 @@ def _b64_block(text: str, header: np.dtype, compressor) -> bytes:
     return base64.b64decode(text[:cut]) + base64.b64decode(text[cut:])
 
 
+def _lz4_block(path: str):
+    """``decompress(block, n)`` of raw LZ4 blocks (the ``lz4`` package, a dependency of vcpm), or a one-line
+    error naming it when it is not installed."""
+    try:
+        import lz4.block
+    except ImportError:
+        raise MicrostructureFileError(f"{path}: compressor 'vtkLZ4DataCompressor' needs the Python package 'lz4' "
+                                      "(pip install lz4), or re-save the file with zlib compression or none.") from None
+
+    def decompress(block: bytes, n: int) -> bytes:
+        try:
+            return lz4.block.decompress(block, uncompressed_size=n)
+        except lz4.block.LZ4BlockError as exc:
+            raise ValueError(str(exc)) from None
+
+    return decompress
+
+
+def _codec(compressor, path: str):
+    """``decompress(block, uncompressed_size)`` of a VTK compressor."""
+    if compressor == "vtkZLibDataCompressor":
+        return lambda b, n: zlib.decompress(b)
+    if compressor == "vtkLZMADataCompressor":
+        return lambda b, n: lzma.decompress(b)
+    if compressor == "vtkLZ4DataCompressor":  # raw LZ4 blocks (no frame): their sizes come from the header
+        return _lz4_block(path)
+    raise MicrostructureFileError(f"{path}: compressor {compressor!r} is not supported (zlib, LZMA and LZ4 are); "
+                                  "re-save the file with zlib compression or none.")
+
+
 def _inflate(raw: bytes, header: np.dtype, compressor, path: str) -> bytes:
     hs = header.itemsize
     if compressor is None:
         n = int(np.frombuffer(raw[:hs], dtype=header)[0])
         return raw[hs:hs + n]
-    codecs = {"vtkZLibDataCompressor": zlib.decompress, "vtkLZMADataCompressor": lzma.decompress}
-    if compressor not in codecs:
-        raise MicrostructureFileError(f"{path}: compressor {compressor!r} is not supported (zlib and LZMA are); "
-                                      "re-save the file with zlib compression or none.")
-    nb = int(np.frombuffer(raw[:hs], dtype=header)[0])
+    decompress = _codec(compressor, path)
+    nb, block, last = (int(v) for v in np.frombuffer(raw[:3 * hs], dtype=header))
     sizes = np.frombuffer(raw[3 * hs:(3 + nb) * hs], dtype=header).astype(np.int64)
+    full = [block] * nb
+    if nb and last:  # a last block of 0 bytes means a full one
+        full[-1] = last
     pos = (3 + nb) * hs
     out = []
-    for s in sizes:
-        out.append(codecs[compressor](raw[pos:pos + int(s)]))
+    for s, n in zip(sizes, full):
+        try:
+            out.append(decompress(raw[pos:pos + int(s)], n))
+        except (zlib.error, lzma.LZMAError, ValueError) as exc:
+            raise MicrostructureFileError(f"{path}: a {compressor} block does not decompress ({exc}).") from None
         pos += int(s)
     return b"".join(out)
 

@@ -197,8 +197,8 @@ def _h5_get(f, key: str, path: Path):
 
 def _data_container(f, name, path: Path) -> str:
     if "DataContainers" not in f:
-        raise MicrostructureFileError(f"{path}: missing dataset 'DataContainers' (vcpm reads the SIMPL layout of "
-                                      "DREAM.3D 6.x, not DREAM3D-NX).")
+        raise MicrostructureFileError(f"{path}: missing dataset 'DataContainers' (DREAM.3D 6.x, SIMPL) or "
+                                      "'DataStructure' (DREAM3D-NX).")
     root = f["DataContainers"]
     names = sorted(root.keys())
     if name is not None:
@@ -290,9 +290,20 @@ def _d3d_phases(f, dc, ids, dims, path, max_memory, feature_data, cell_data) -> 
     return ph
 
 
-def read_dream3d(path, crystal, *, data_container=None, cell_data="CellData", feature_data="CellFeatureData",
+def _d3d_layout(f, p: Path, data_container, cell_data, feature_data, scale: float) -> tuple:
+    """(container path, cell matrix, feature matrix, dims (x, y, z), spacing [m]) of either layout."""
+    from ._dream3d_nx import is_nx, nx_image
+
+    if is_nx(f):
+        return nx_image(f, data_container, cell_data, feature_data, p, scale)
+    dc = _data_container(f, data_container, p)
+    dims, spacing = _d3d_geometry(f, dc, p, scale)
+    return dc, cell_data or "CellData", feature_data or "CellFeatureData", dims, spacing
+
+
+def read_dream3d(path, crystal, *, data_container=None, cell_data=None, feature_data=None,
                  angle_unit=None, length_scale=1.0, dim=3, max_memory=None, disconnected="split") -> LabelPolycrystal:
-    """A polycrystal from a DREAM.3D (SIMPL) ``.dream3d`` file (conventions: module docstring).
+    """A polycrystal from a DREAM.3D ``.dream3d`` file, SIMPL or DREAM3D-NX layout (module docstring).
 
     Parameters
     ----------
@@ -300,10 +311,13 @@ def read_dream3d(path, crystal, *, data_container=None, cell_data="CellData", fe
     crystal : Material or mapping {phase id: Material}
         The crystal (DREAM.3D phase ids start at 1).
     data_container : str, optional
-        Name under ``DataContainers`` (default: the only image geometry).
-    cell_data, feature_data : str
+        SIMPL: the name under ``DataContainers``; NX: the name of the image geometry under
+        ``DataStructure`` (default: the only image geometry).
+    cell_data, feature_data : str, optional
         Attribute matrices holding ``FeatureIds`` (and ``EulerAngles``, ``Phases``) and
-        ``AvgEulerAngles`` (and ``Phases``).
+        ``AvgEulerAngles`` (and ``Phases``). Defaults: SIMPL ``CellData`` and
+        ``CellFeatureData``; NX the geometry's ``Cell Data ID`` matrix and the other matrix of
+        the geometry holding ``AvgEulerAngles`` (else ``Cell Feature Data``; ``rve._dream3d_nx``).
     angle_unit : {None, 'rad', 'deg'}
         None: radians (DREAM.3D's unit), angles beyond 2 pi refused as probable degrees.
     length_scale : float
@@ -328,8 +342,7 @@ def read_dream3d(path, crystal, *, data_container=None, cell_data="CellData", fe
     except OSError as exc:
         raise MicrostructureFileError(f"{p}: not a readable HDF5 file ({exc}).") from None
     with f:
-        dc = _data_container(f, data_container, p)
-        dims, spacing = _d3d_geometry(f, dc, p, scale)
+        dc, cell_data, feature_data, dims, spacing = _d3d_layout(f, p, data_container, cell_data, feature_data, scale)
         ids = _d3d_cells(f, f"{dc}/{cell_data}/FeatureIds", dims, p, max_memory, 1)
         if ids.dtype.kind not in "iu":
             raise MicrostructureFileError(f"{p}: dataset '{dc}/{cell_data}/FeatureIds' must hold integers; got "
