@@ -58,8 +58,10 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import hashlib
 import inspect
 import json
+import os
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,7 +74,8 @@ from rve.errors import GenerationError, InputError
 
 __all__ = ["load_scene_file", "read_scene_file", "read_scene_data", "SceneFile", "scene_from_data", "check_scene_data",
            "material_from_dict", "SceneFileError", "SECTIONS", "SCENE_TYPES", "MATERIAL_TYPES", "LABEL_SUFFIXES",
-           "scene_keys", "lattice_keys", "solve_keys", "input_files"]
+           "scene_keys", "lattice_keys", "solve_keys", "input_files", "FILE_SCENE", "FILE_FORMATS", "file_scene_keys",
+           "input_digests", "rebase_inputs"]
 
 
 class SceneFileError(InputError):
@@ -300,10 +303,13 @@ def _scene_spec(spec) -> tuple[str, dict]:
     if not isinstance(spec, dict):
         raise SceneFileError(f"[scene] must be a table; got {type(spec).__name__} {spec!r}.")
     kind = spec.get("type")
+    if kind == FILE_SCENE:
+        return kind, _file_spec(spec)
     if not isinstance(kind, str) or kind not in SCENE_TYPES:
-        close = difflib.get_close_matches(kind, list(SCENE_TYPES), n=1) if isinstance(kind, str) else []
+        types = [*SCENE_TYPES, FILE_SCENE]
+        close = difflib.get_close_matches(kind, types, n=1) if isinstance(kind, str) else []
         hint = f" Did you mean {close[0]!r}?" if close else ""
-        raise SceneFileError(f"[scene]: `type` must be one of {', '.join(map(repr, SCENE_TYPES))}; got {kind!r}.{hint}")
+        raise SceneFileError(f"[scene]: `type` must be one of {', '.join(map(repr, types))}; got {kind!r}.{hint}")
     params = scene_keys(kind)
     args = {k: v for k, v in spec.items() if k != "type"}
     _unknown(f"[scene] ({kind})", args, params)
@@ -317,6 +323,8 @@ def _scene_spec(spec) -> tuple[str, dict]:
 
 def _scene(spec, materials: dict, base: Path):
     kind, args = _scene_spec(spec)
+    if kind == FILE_SCENE:
+        return _file_scene(args, materials, base)
     if kind == "homogeneous":
         args["material"] = _material(materials, args["material"], "material")
     elif kind == "laminate":
@@ -340,6 +348,164 @@ def _scene(spec, materials: dict, base: Path):
 
 
 # ----------------------------------------------------------------------------------------------
+# microstructure files: [scene] type = "file" (rve.read_microstructure)
+
+#: The [scene] type of a microstructure file another tool wrote (DREAM.3D, DAMASK, EBSD map, Neper).
+FILE_SCENE = "file"
+#: [scene] `format` of a file scene -> its reader in ``rve.io`` (default: by the suffix of `path`).
+FILE_FORMATS = {"dream3d": "read_dream3d", "damask": "read_damask", "ebsd": "read_ebsd", "neper": "read_neper"}
+#: Keys of every file scene; the rest are the keyword options of the format's reader.
+_FILE_KEYS = ("path", "format", "crystal")
+
+
+def _file_format(spec: dict) -> str:
+    """The format of a file scene: `format`, or the one of the suffix of `path` (``rve.io.READERS``)."""
+    import rve.io
+
+    path = spec.get("path")
+    if "path" not in spec:
+        raise SceneFileError(f"[scene] ({FILE_SCENE}) needs the key `path` (the microstructure file, relative to the "
+                             "scene file).")
+    if not isinstance(path, str) or not path:
+        raise SceneFileError(f"[scene] ({FILE_SCENE}): `path` must be the path of a microstructure file; got {path!r}.")
+    fmt = spec.get("format")
+    if fmt is None:
+        reader = rve.io.READERS.get(Path(path).suffix.lower())
+        names = {v: k for k, v in FILE_FORMATS.items()}
+        if reader is None:
+            raise SceneFileError(f"[scene] ({FILE_SCENE}): the suffix of `path` {path!r} names no format; give "
+                                 f"`format` ({', '.join(map(repr, FILE_FORMATS))}).")
+        return names[reader.__name__]
+    if not isinstance(fmt, str) or fmt not in FILE_FORMATS:
+        close = difflib.get_close_matches(fmt, list(FILE_FORMATS), n=1) if isinstance(fmt, str) else []
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise SceneFileError(f"[scene] ({FILE_SCENE}): `format` must be one of {', '.join(map(repr, FILE_FORMATS))}; "
+                             f"got {fmt!r}.{hint}")
+    return fmt
+
+
+def file_scene_keys(fmt: str) -> list[str]:
+    """The valid keys of a file scene of format ``fmt`` besides ``type``: path, format, crystal and the
+    keyword options of its reader (e.g. ``dim``, ``length_scale``, ``disconnected``)."""
+    import rve.io
+
+    reader = getattr(rve.io, FILE_FORMATS[fmt])
+    return [*_FILE_KEYS, *(k for k in _keywords(reader, ("path", "crystal")))]
+
+
+def _file_spec(spec: dict) -> dict:
+    """The arguments of a file scene, its keys checked (no file is opened)."""
+    fmt = _file_format(spec)
+    args = {k: v for k, v in spec.items() if k != "type"}
+    where = f"[scene] ({FILE_SCENE}, {fmt})"
+    _unknown(where, args, file_scene_keys(fmt))
+    _no_nulls(where, args)
+    if "crystal" not in args and fmt != "damask":
+        raise SceneFileError(f"{where} needs the key `crystal`: a material of [materials], or a table of one per "
+                             "phase id (DAMASK files carry their own cubic constants).")
+    return {**args, "format": fmt}
+
+
+def _file_inputs(spec: dict, base: Path) -> list[tuple[str, Path, str]]:
+    """(name as written, path, what it is) of every file a file scene reads: `path`, and the material
+    configuration of a DAMASK geometry (`material`, default material.yaml beside it)."""
+    path = spec.get("path")
+    if not isinstance(path, str) or not path:
+        return []
+    out = [(path, base / path, "`path`")]
+    material = spec.get("material")
+    is_damask = spec.get("format", "damask" if Path(path).suffix.lower() == ".vti" else None) == "damask"
+    if isinstance(material, str) and material:
+        out.append((material, base / material, "`material`"))
+    elif is_damask and material is None:
+        out.append((str(Path(path).with_name("material.yaml")), (base / path).with_name("material.yaml"),
+                    "the DAMASK material configuration (`material`, default: material.yaml beside `path`)"))
+    return out
+
+
+def _existing(path: Path, what: str) -> Path:
+    path = path.resolve()
+    if not path.is_file():
+        state = "is a directory" if path.is_dir() else "does not exist"
+        raise SceneFileError(f"[scene] ({FILE_SCENE}): {what} file {str(path)!r} {state} (relative paths start at "
+                             "the scene file).")
+    return path
+
+
+def _file_crystal(materials: dict, value, fmt: str):
+    """A material, or {phase id: material} (integer ids for DREAM.3D and EBSD maps, names for DAMASK)."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        return _material(materials, value, "crystal")
+    out = {}
+    for k, name in value.items():
+        key = k
+        if fmt != "damask":
+            try:
+                key = int(k)
+            except ValueError:
+                raise SceneFileError(f"[scene] ({FILE_SCENE}): `crystal` keys are the file's integer phase ids; got "
+                                     f"{k!r}.") from None
+        out[key] = _material(materials, name, f"crystal.{k}")
+    return out
+
+
+def _file_scene(args: dict, materials: dict, base: Path):
+    """The polycrystal of a file scene (``rve.io`` reader of its format), every input checked to exist first."""
+    import rve.io
+
+    fmt = args["format"]
+    found = [_existing(p, what) for _, p, what in _file_inputs(args, base)]
+    options = {k: v for k, v in args.items() if k not in _FILE_KEYS}
+    if "material" in options:
+        options["material"] = found[1]
+    crystal = _file_crystal(materials, args.get("crystal"), fmt)
+    try:
+        return getattr(rve.io, FILE_FORMATS[fmt])(found[0], crystal, **options)
+    except (ValueError, TypeError) as exc:
+        raise SceneFileError(f"[scene] ({FILE_SCENE}, {fmt}): {exc}") from None
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def input_digests(spec, base_dir=".") -> dict:
+    """{name as written: SHA-256 of its content} of the files a file scene reads (empty for other scenes).
+
+    A study puts them into the case key, so an edited microstructure file is never served from a
+    stored result of the old one.
+
+    Raises
+    ------
+    SceneFileError
+        A file that does not exist (one line naming it).
+    """
+    if not isinstance(spec, dict) or spec.get("type") != FILE_SCENE:
+        return {}
+    return {name: _sha256(_existing(p, what)) for name, p, what in _file_inputs(spec, Path(base_dir))}
+
+
+def rebase_inputs(data: dict, from_dir, to_dir) -> dict:
+    """``data`` with the relative input paths of a file scene read from ``from_dir`` rewritten relative to
+    ``to_dir`` (a study reading its template from a scene file elsewhere resolves them at the study)."""
+    spec = data.get("scene")
+    if not isinstance(spec, dict) or spec.get("type") != FILE_SCENE:
+        return data
+    spec = dict(spec)
+    for key in ("path", "material"):
+        v = spec.get(key)
+        if isinstance(v, str) and v and not Path(v).is_absolute():
+            spec[key] = os.path.relpath(Path(from_dir).resolve() / v, Path(to_dir).resolve())
+    return {**data, "scene": spec}
+
+
+# ----------------------------------------------------------------------------------------------
 # the file
 
 
@@ -354,6 +520,8 @@ def input_files(path) -> tuple:
     spec = data.get("scene")
     if isinstance(spec, dict) and spec.get("type") == "voxels" and isinstance(spec.get("labels"), str):
         return (path.parent / spec["labels"],)
+    if isinstance(spec, dict) and spec.get("type") == FILE_SCENE:
+        return tuple(p for _, p, _ in _file_inputs(spec, path.parent))
     return ()
 
 

@@ -102,7 +102,7 @@ from ._scenecheck import check_scene_values
 from .computations import EXCLUSIVE, RESULT_NAMES, computations
 from .migrations import migrate
 from .provenance import vcpm_version
-from .scenefile import SECTIONS, _read, check_scene_data
+from .scenefile import SECTIONS, _read, check_scene_data, input_digests, rebase_inputs
 from .store import STORE_FORMAT_VERSION
 from .strengthfile import strength_from_dict
 from .units import si_name
@@ -285,6 +285,7 @@ class Case:
     compute: tuple  # ((name, version, options_json), ...)
     base_dir: str = "."
     study: str = ""
+    inputs: tuple = ()  # ((file name, SHA-256 of its content), ...) of a file scene
 
     def value(self, column: str):
         for c, v in self.values:
@@ -298,8 +299,11 @@ class Case:
 
     def params(self) -> dict:
         """Canonical parameters (what the key hashes, without the code version)."""
-        return {"scene": self.scene_data(), "lattice": self.lattice.canonical(), "solve": self.solve.canonical(),
-                "compute": [list(c) for c in self.compute]}
+        params = {"scene": self.scene_data(), "lattice": self.lattice.canonical(), "solve": self.solve.canonical(),
+                  "compute": [list(c) for c in self.compute]}
+        if self.inputs:  # only file scenes: the keys of every other case stay as they were
+            params["inputs"] = dict(self.inputs)
+        return params
 
 
 _ALIASES = {"seeds": "scene.seed", "resolutions": "lattice.cells"}
@@ -459,7 +463,7 @@ class Study:
             sf = (base / head["scene_file"]).resolve()
             if not sf.exists():
                 raise StudyError(f"[study] `scene_file` {str(sf)!r} does not exist.")
-            template = {**_read(sf), **template}
+            template = {**rebase_inputs(_read(sf), sf.parent, base), **template}
         for sec in ("materials", "scene"):
             if sec not in template:
                 raise StudyError(f"study needs a scene template: a [{sec}] section (or [study] `scene_file`).")
@@ -605,6 +609,7 @@ class Study:
         scene_part = {k: data[k] for k in ("materials", "scene", "strength") if k in data}
         try:
             lat, sol = self._check_case(data, vals)
+            inputs = tuple(sorted(input_digests(data["scene"], self.base_dir).items()))
         except (ValueError, TypeError) as exc:  # InputError, and what the option classes raise
             raise StudyError(_case_error(where, vals, exc)) from None
         if lat.cells is None:
@@ -617,9 +622,11 @@ class Study:
         scene_json = canonical_json(scene_part)  # [strength] only when given: other keys stay as they were
         params = {"scene": json.loads(scene_json), "lattice": lat.params(), "solve": sol.kwargs(),
                   "compute": [list(c) for c in comp]}
+        if inputs:  # the content of a file scene's files: an edited file is a new case
+            params["inputs"] = dict(inputs)
         return Case(index=i, key=case_key(params, code), values=tuple((ax.column, v) for ax, v in vals),
                     template_json=scene_json, lattice=lat, solve=sol, compute=comp, base_dir=self.base_dir,
-                    study=self.name)
+                    study=self.name, inputs=inputs)
 
     def _check_case(self, data: dict, vals) -> tuple:
         """Every value of one resolved case, as a scene file would be checked, without generating
