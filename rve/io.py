@@ -7,7 +7,7 @@ are the connected labels of the file's image; ``disconnected=`` passes through):
 ==========================  ===================  ==========================================
 suffix                      reader               contents
 ==========================  ===================  ==========================================
-``.dream3d``                :func:`read_dream3d`  DREAM.3D (SIMPL) HDF5 image geometry
+``.dream3d``                :func:`read_dream3d`  DREAM.3D image geometry (SIMPL or NX)
 ``.vti``                    :func:`read_damask`   DAMASK geometry + ``material.yaml``
 ``.npz``, ``.h5``, ``.hdf5``  :func:`read_ebsd`     a 2D EBSD grain map (format below)
 ``.tesr``                   :func:`read_neper`    a Neper raster tessellation
@@ -18,7 +18,8 @@ Orientation conventions (every conversion goes through ``scipy.spatial.transform
 vcpm: Bunge ZXZ angles in radians; ``R = Rotation.from_euler("ZXZ", angles).as_matrix()`` maps
 crystal -> sample (active); the Bunge orientation matrix ``g = R.T`` maps sample -> crystal.
 
-* **DREAM.3D** stores Bunge ``(phi1, Phi, phi2)`` in radians (``EulerAngles`` per cell,
+* **DREAM.3D** (DREAM.3D 6.x ``DataContainers``, and DREAM3D-NX ``DataStructure``:
+  ``rve._dream3d_nx``) stores Bunge ``(phi1, Phi, phi2)`` in radians (``EulerAngles`` per cell,
   ``AvgEulerAngles`` per feature), passive: the same angles as vcpm's. Angles beyond
   ``2 pi`` are refused as probable degrees unless ``angle_unit`` says what they are.
 * **DAMASK** (``material.yaml``, key ``O`` of each constituent) stores unit quaternions

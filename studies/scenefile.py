@@ -9,7 +9,7 @@ Format (TOML shown; JSON has the same structure)::
     #       { type = "anisotropic", C = [[...6 rows...]] }
 
     [scene]
-    type = "spheres"            # homogeneous | laminate | voxels | spheres | polycrystal
+    type = "spheres"            # homogeneous | laminate | voxels | spheres | polycrystal | file
     volume_fraction = 0.3
     n = 30
     matrix = "matrix"
@@ -40,7 +40,11 @@ back to a default:
   [names or "void"]`` indexed by label and ``labels`` = path to a ``.npy``, ``.tif``/``.tiff`` or
   ``.png`` label image (relative to the scene file); spheres ``matrix`` and ``inclusion`` (a name,
   a list of names, or ``"void"`` for pores: ``inclusion`` is required, so a forgotten key never
-  turns a composite porous); polycrystal ``crystal``.
+  turns a composite porous); polycrystal ``crystal``. ``type = "file"`` reads a microstructure
+  file (``rve.read_microstructure``): ``path`` (relative to the scene file), optional ``format``
+  (``FILE_FORMATS``; default by the suffix), ``crystal`` (a material name, or a table of one per
+  phase id) and the keyword options of the format's reader (:func:`file_scene_keys`); a study keys
+  its cases by the SHA-256 of the files it reads (:func:`input_digests`).
 * ``[lattice]``: the keyword arguments of ``lattice.discretize`` (structure, cells, shells,
   interface, max_memory, check_stability, and for polycrystals the table ``boundaries`` with the
   fields of ``lattice.GrainBoundaries``: threshold, rule, compensation, fill_gaps, lattice).
@@ -58,6 +62,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import hashlib
 import inspect
 import json
@@ -468,6 +473,13 @@ def _file_scene(args: dict, materials: dict, base: Path):
 
 
 def _sha256(path: Path) -> str:
+    st = path.stat()
+    return _sha256_of(str(path), st.st_size, st.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=32)
+def _sha256_of(path: str, size: int, mtime_ns: int) -> str:
+    """The digest of a file, once per (size, modification time): every case of a study hashes the same file."""
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
