@@ -102,7 +102,7 @@ from ._scenecheck import check_scene_values
 from .computations import EXCLUSIVE, RESULT_NAMES, computations
 from .migrations import migrate
 from .provenance import vcpm_version
-from .scenefile import SECTIONS, _read, check_scene_data, input_digests, rebase_inputs
+from .scenefile import FILE_SCENE, SECTIONS, _read, check_scene_data, input_digests, rebase_inputs
 from .store import STORE_FORMAT_VERSION
 from .strengthfile import strength_from_dict
 from .units import si_name
@@ -617,7 +617,7 @@ class Study:
         if any(name == "strength" for name, _, _ in comp):  # the strength lattice (lattice.structures)
             shells = lattice.structures.strength_shells(
                 lat.structure, lat.shells, dim=2 if lat.structure in ("hex", "square") else 3,
-                polycrystal=data["scene"].get("type") == "polycrystal")
+                polycrystal=data["scene"].get("type") in ("polycrystal", FILE_SCENE))
             lat = dataclasses.replace(lat, shells=shells)
         scene_json = canonical_json(scene_part)  # [strength] only when given: other keys stay as they were
         params = {"scene": json.loads(scene_json), "lattice": lat.params(), "solve": sol.kwargs(),

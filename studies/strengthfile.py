@@ -314,6 +314,8 @@ def _check_path_keys(load: str, sources: dict, load_source: str | None = None) -
 
 def _check_scene_kind(kind: str, given) -> None:
     """Refuse ``grain_boundary`` / ``interface`` for a scene that has no such bonds (``given``: the keys given)."""
+    if kind == "file":  # a microstructure file (studies.scenefile.FILE_SCENE) is a polycrystal
+        kind = "polycrystal"
     if "grain_boundary" in given and kind != "polycrystal":
         raise StrengthFileError(f"{_SECTION}: `grain_boundary` applies to polycrystals only; a {kind} scene has no "
                                 "grain boundaries, so it would be ignored. Remove it.")

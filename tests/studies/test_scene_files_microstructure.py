@@ -155,3 +155,11 @@ def test_a_study_sweeps_the_cells_of_a_file_scene_and_recomputes_an_edited_file(
     again = run_study(_study(tmp_path, cells=(5,)), store, progress=False)
     assert not np.allclose(again["G_Pa"], df["G_Pa"][:1], rtol=1e-6, atol=0)  # not served from the old result
     assert np.allclose(again["K_Pa"], K_CU, rtol=1e-4, atol=0)
+
+
+def test_a_file_scene_is_a_polycrystal_for_the_strength_section(tmp_path):
+    rve.write_dream3d(three_grains(), tmp_path / "cu.dream3d")
+    data = scene_data({"path": "cu.dream3d", "crystal": "cu"})
+    data["strength"] = {"grain_boundary": 1e-4, "materials": {"cu": {"alpha": 5e-4}}}
+    f = read_scene_file(write_scene(tmp_path, data))
+    assert f.strength is not None and f.scene.n_grains == 3
