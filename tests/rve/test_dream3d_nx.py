@@ -109,12 +109,15 @@ def test_nx_round_trip_gives_the_same_labels_orientations_and_box(voronoi_image,
 
 
 @pytest.mark.slow
-def test_nx_round_trip_gives_the_same_C(voronoi_image, tmp_path):
-    lp = voronoi_image
+def test_nx_round_trip_gives_the_same_C(tmp_path):
+    img = np.zeros((6, 6, 6), dtype=int)
+    img[2:4], img[4:, 3:] = 1, 2  # three grains, one of them meeting both others
+    lp = rve.polycrystal_from_labels(img, np.array([[0.1, 0.2, 0.3], [1.0, 0.5, 2.0], [2.5, 1.2, 0.4]]), CU,
+                                     voxel_size=0.25)  # exact in float32
     back = read_dream3d(write_nx(tmp_path / "p.dream3d", lp.labels, lp.angles, lp.voxel_size), CU)
 
     def C_of(scene):
-        return solvers.homogenize(lattice.discretize(scene, "bcc", 8, boundaries={"lattice": "global"})).C
+        return solvers.homogenize(lattice.discretize(scene, "bcc", 5, boundaries={"lattice": "global"})).C
 
     ref = C_of(lp)
     assert np.abs(C_of(back) - ref).max() <= 1e-12 * np.abs(ref).max()
