@@ -398,8 +398,32 @@ def file_scene_keys(fmt: str) -> list[str]:
     return [*_FILE_KEYS, *(k for k in _keywords(reader, ("path", "crystal")))]
 
 
+def _positive(name, v) -> None:
+    from rve._validation import as_real
+
+    if not as_real(v, name) > 0:
+        raise ValueError(f"`{name}` must be > 0; got {v!r}.")
+
+
+def _one_of(options):
+    def check(name, v) -> None:
+        if not isinstance(v, str) or v not in options:
+            raise ValueError(f"`{name}` must be one of {', '.join(map(repr, options))}; got {v!r}.")
+    return check
+
+
+def _file_option_checks() -> dict:
+    """Cheap checks of the reader options a study may sweep, run on every case before any file is read."""
+    from rve._validation import as_dim, as_int
+    from rve.labels import DISCONNECTED
+
+    return {"dim": lambda n, v: as_dim(v), "length_scale": _positive, "max_memory": _positive,
+            "layers": lambda n, v: as_int(v, n, 1), "disconnected": _one_of(DISCONNECTED),
+            "angle_unit": _one_of(("rad", "deg"))}
+
+
 def _file_spec(spec: dict) -> dict:
-    """The arguments of a file scene, its keys checked (no file is opened)."""
+    """The arguments of a file scene, its keys and cheap option values checked (no file is opened)."""
     fmt = _file_format(spec)
     args = {k: v for k, v in spec.items() if k != "type"}
     where = f"[scene] ({FILE_SCENE}, {fmt})"
@@ -408,6 +432,12 @@ def _file_spec(spec: dict) -> dict:
     if "crystal" not in args and fmt != "damask":
         raise SceneFileError(f"{where} needs the key `crystal`: a material of [materials], or a table of one per "
                              "phase id (DAMASK files carry their own cubic constants).")
+    checks = _file_option_checks()
+    for key in (k for k in args if k in checks):
+        try:
+            checks[key](key, args[key])
+        except (TypeError, ValueError) as exc:
+            raise SceneFileError(f"{where}: {exc}") from None
     return {**args, "format": fmt}
 
 

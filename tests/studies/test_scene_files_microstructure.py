@@ -82,6 +82,9 @@ def test_crystals_per_phase_and_damask_files_with_their_own_constants(tmp_path):
     ({"path": "cu.dream3d", "crystal": "iron"}, r"`crystal` names material 'iron'"),
     ({"path": "cu.dream3d", "crystal": {"one": "cu"}}, r"`crystal` keys are the file's integer phase ids"),
     ({"path": "cu.dream3d", "crystal": "cu", "dim": 4}, r"\[scene\] \(file, dream3d\): `dim` must be 2 or 3"),
+    ({"path": "cu.dream3d", "crystal": "cu", "length_scale": -1.0}, r"`length_scale` must be > 0; got -1.0"),
+    ({"path": "cu.dream3d", "crystal": "cu", "disconnected": "merge"}, r"`disconnected` must be one of 'split'"),
+    ({"path": "cu.dream3d", "crystal": "cu", "angle_unit": "grad"}, r"`angle_unit` must be one of 'rad', 'deg'"),
 ])
 def test_bad_file_scenes_are_one_line_naming_the_key(tmp_path, scene, match):
     rve.write_dream3d(three_grains(), tmp_path / "cu.dream3d")
@@ -163,3 +166,12 @@ def test_a_file_scene_is_a_polycrystal_for_the_strength_section(tmp_path):
     data["strength"] = {"grain_boundary": 1e-4, "materials": {"cu": {"alpha": 5e-4}}}
     f = read_scene_file(write_scene(tmp_path, data))
     assert f.strength is not None and f.scene.n_grains == 3
+
+
+def test_a_study_checks_the_reader_options_of_every_case_before_reading_the_file(tmp_path):
+    rve.write_dream3d(three_grains(), tmp_path / "cu.dream3d")
+    data = json.loads(_study(tmp_path).read_text())
+    data["axes"]["grid"] = {"scene.length_scale": [1e-6, 0.0]}
+    (tmp_path / "study.json").write_text(json.dumps(data))
+    with pytest.raises(StudyError, match=r"axis `scene.length_scale` value 0.0 in case 1 .*`length_scale` must be > 0"):
+        load_study(tmp_path / "study.json")
