@@ -64,7 +64,9 @@ Case keys
 A case's key is the SHA-256 (first 20 hex digits) of the canonical JSON of the resolved scene
 (materials and scene sections), the lattice and solver options with every default filled in
 (so spelling out a default does not change the key), the computations with their versions and
-options, the vcpm version and the store format. The git commit is recorded in every row but is
+options, the vcpm version and the store format; for a microstructure-file scene (``[scene] type =
+"file"``) also the SHA-256 of every file it reads (``inputs``), so an edited file is a new case.
+The git commit is recorded in every row but is
 not part of the key, so editing code between runs of a study does not recompute finished cases
 (bump the package version or a computation's ``version`` to do so). Options and behaviours added
 after the first stores keep or change the keys of stored cases through the versioned table of
