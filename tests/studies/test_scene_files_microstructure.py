@@ -38,11 +38,12 @@ def scene_data(scene: dict, cells: int = 5) -> dict:
             "lattice": {"structure": "bcc", "cells": cells}, "solve": {"only": "KG"}}
 
 
-def test_a_dream3d_file_scene_reads_the_file_relative_to_the_scene_file(tmp_path, monkeypatch):
+@pytest.mark.parametrize("fmt", ["toml", "json"])
+def test_a_dream3d_file_scene_reads_the_file_relative_to_the_scene_file(tmp_path, monkeypatch, fmt):
     p = three_grains()
     (tmp_path / "data").mkdir()
     rve.write_dream3d(p, tmp_path / "data" / "cu.dream3d")
-    path = write_scene(tmp_path, scene_data({"path": "data/cu.dream3d", "crystal": "cu"}))
+    path = write_scene(tmp_path, scene_data({"path": "data/cu.dream3d", "crystal": "cu"}), fmt=fmt)
     monkeypatch.chdir(tmp_path / "data")  # not the scene file's directory
     f = read_scene_file(path)
     assert np.array_equal(f.scene.labels, p.labels) and np.abs(f.scene.rotations - p.rotations).max() <= 1e-12
