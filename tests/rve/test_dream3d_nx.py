@@ -25,12 +25,13 @@ _TYPES = {"i4": "int32", "u4": "uint32", "f4": "float32", "f8": "float64"}
 
 
 class _Ids:
-    def __init__(self):
+    def __init__(self, fixed_strings: bool = False):
         self.next = 1
+        self.fixed = fixed_strings
 
     def __call__(self, node, object_type: str) -> int:
         oid, self.next = self.next, self.next + 1
-        node.attrs["ObjectType"] = object_type
+        node.attrs["ObjectType"] = np.bytes_(object_type) if self.fixed else object_type  # simplnx: fixed, null-terminated
         node.attrs["ObjectId"] = np.uint64(oid)
         node.attrs["Importable"] = np.uint64(1)
         return oid
@@ -51,7 +52,7 @@ def _matrix(parent, name, tuple_dims, ids):
 
 
 def write_nx(path, grains, angles, spacing, *, phases=None, geometry="DataContainer", cell="Cell Data",
-             feature="Cell Feature Data", float_dtype=np.float64, features=True):
+             feature="Cell Feature Data", float_dtype=np.float64, features=True, fixed_strings=False):
     """A DREAM3D-NX image geometry: ``grains`` (nx, ny, nz) grain index 0.. (FeatureIds = grain + 1),
     ``angles`` (n, 3) Bunge radians per grain, ``phases`` (n,) DREAM.3D phase (default all 1)."""
     n = angles.shape[0]
@@ -59,7 +60,7 @@ def write_nx(path, grains, angles, spacing, *, phases=None, geometry="DataContai
     zyx = np.moveaxis(grains, (0, 1, 2), (2, 1, 0)) + 1
     feat_angles = np.vstack([np.zeros((1, 3)), angles]).astype(float_dtype)
     feat_phase = np.r_[0, phases].astype(np.int32)
-    ids = _Ids()
+    ids = _Ids(fixed_strings)
     with h5py.File(path, "w") as f:
         f.attrs["FileVersion"] = "8.0"
         ds = f.create_group("DataStructure")
@@ -128,7 +129,7 @@ def test_nx_phases_map_to_crystals_and_names_are_found_by_object_id(tmp_path):
     grains = np.zeros((4, 2, 2), dtype=int)
     grains[2:] = 1
     path = write_nx(tmp_path / "two.dream3d", grains, np.array([[0.1, 0.2, 0.3], [0.4, 0.5, 0.6]]), [1.0] * 3,
-                    phases=[1, 2], geometry="Image", cell="Voxels", feature="Grains")
+                    phases=[1, 2], geometry="Image", cell="Voxels", feature="Grains", fixed_strings=True)
     p = read_dream3d(path, {1: CU, 2: al})
     assert p.crystal is None and [ph.material for ph in p.phases] == [CU, al]
     assert p.grain_phases.tolist() == [0, 1]
@@ -154,3 +155,11 @@ def test_bad_nx_files_are_one_line_naming_the_file_and_what_is_missing(tmp_path)
         read_dream3d(tmp_path / "c.dream3d", CU)
     with pytest.raises(MicrostructureFileError, match="no image geometry 'Other'"):
         read_dream3d(path, CU, data_container="Other")
+
+
+def test_float32_angles_as_dream3d_nx_writes_them_round_to_about_1e_7(voronoi_image, tmp_path):
+    lp = voronoi_image
+    path = write_nx(tmp_path / "f.dream3d", lp.labels, lp.angles, lp.voxel_size, float_dtype=np.float32)
+    back = read_dream3d(path, CU)
+    err = np.abs(back.rotations - lp.rotations).max()
+    assert 0 < err <= 1e-6 and np.array_equal(back.labels, lp.labels)
