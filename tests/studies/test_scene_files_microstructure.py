@@ -176,3 +176,14 @@ def test_a_study_checks_the_reader_options_of_every_case_before_reading_the_file
     (tmp_path / "study.json").write_text(json.dumps(data))
     with pytest.raises(StudyError, match=r"axis `scene.length_scale` value 0.0 in case 1 .*`length_scale` must be > 0"):
         load_study(tmp_path / "study.json")
+
+
+def test_a_study_sweeps_microstructure_files(tmp_path):
+    rve.write_dream3d(three_grains(), tmp_path / "cu.dream3d")
+    rve.write_dream3d(three_grains(np.zeros((3, 3))), tmp_path / "flat.dream3d")
+    data = json.loads(_study(tmp_path).read_text())
+    data["axes"]["grid"] = {"scene.path": ["cu.dream3d", "flat.dream3d"]}
+    (tmp_path / "study.json").write_text(json.dumps(data))
+    cases = load_study(tmp_path / "study.json").cases()
+    assert [c.value("path") for c in cases] == ["cu.dream3d", "flat.dream3d"]
+    assert [list(dict(c.inputs)) for c in cases] == [["cu.dream3d"], ["flat.dream3d"]]
