@@ -1,4 +1,4 @@
-"""Scene generators: homogeneous blocks, laminates, voxel images, polycrystals, sphere composites.
+"""Scene generators: homogeneous blocks, laminates, voxel images, polycrystals, sphere and ellipsoid composites.
 
 Scenes describe geometry, phases and orientations only; ``lattice.discretize`` turns them into
 particle models. Every function here is pure and deterministic for a given seed.
@@ -15,6 +15,7 @@ from . import errors, estimates, orientations, tensors
 from .bounds import bounds
 from .composite import spheres, two_point_correlation
 from .correlation import rve_size_criterion
+from .ellipsoids import ellipsoids
 from .io import read_microstructure, write_damask, write_dream3d
 from .labels import polycrystal_from_labels
 from .library import material
@@ -25,7 +26,7 @@ from .scene import homogeneous, laminate, voxels
 __all__ = [
     "errors", "tensors", "estimates", "orientations",
     "Material", "Isotropic", "Cubic", "Orthotropic", "Anisotropic", "material",
-    "homogeneous", "laminate", "voxels", "spheres", "polycrystal", "polycrystal_from_labels",
+    "homogeneous", "laminate", "voxels", "spheres", "ellipsoids", "polycrystal", "polycrystal_from_labels",
     "bounds", "two_point_correlation", "rve_size_criterion",
     "read_microstructure", "write_damask", "write_dream3d",
 ]

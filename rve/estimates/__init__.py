@@ -65,7 +65,9 @@ One private module per family, all names re-exported here:
 ``_common`` (input checks, constraint moduli, ``stiffness_from_bulk_shear``, the isotropic
 projections), ``_bounds`` (Voigt / Reuss / Hill, Hashin-Shtrikman of isotropic phases),
 ``_polycrystal`` (cubic polycrystal HS bounds and self-consistent estimate), ``_inclusions``
-(dilute, Mori-Tanaka and self-consistent spheres) and ``_laminate`` (exact laminate).
+(dilute, Mori-Tanaka and self-consistent spheres), ``_laminate`` (exact laminate) and
+``_mori_tanaka`` (Eshelby tensors of spheroids and ellipsoids, Mori-Tanaka of aligned, oriented
+or random ellipsoids, Hashin-Shtrikman-Willis bounds of spheroidal statistics).
 
 Examples
 --------
@@ -83,6 +85,15 @@ from ._bounds import hashin_shtrikman_isotropic, polycrystal_voigt_reuss_hill, v
 from ._common import SelfConsistentError, isotropic_moduli_reuss, stiffness_from_bulk_shear
 from ._inclusions import dilute_spheres, mori_tanaka_spheres, self_consistent_spheres
 from ._laminate import laminate_exact
+from ._mori_tanaka import (
+    EstimateError,
+    anisotropy_index,
+    eshelby_ellipsoid,
+    eshelby_spheroid,
+    hashin_shtrikman_spheroids,
+    mori_tanaka,
+    transversely_isotropic_constants,
+)
 from ._polycrystal import hashin_shtrikman_cubic_polycrystal, self_consistent_cubic_polycrystal
 
 __all__ = [
@@ -98,4 +109,11 @@ __all__ = [
     "dilute_spheres",
     "mori_tanaka_spheres",
     "self_consistent_spheres",
+    "EstimateError",
+    "eshelby_spheroid",
+    "eshelby_ellipsoid",
+    "mori_tanaka",
+    "hashin_shtrikman_spheroids",
+    "transversely_isotropic_constants",
+    "anisotropy_index",
 ]
