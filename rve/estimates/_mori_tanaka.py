@@ -47,8 +47,9 @@ The independent route is the surface integral over unit wave vectors ``xi``
     P_ijkl = a1 a2 a3 / (4 pi) int_{|xi| = 1} [ N_ik(xi) xi_j xi_l ]_sym / |diag(a) xi|^3 dS,
     N = (C0_ijkl xi_j xi_l)^-1   (inverse acoustic tensor),      S = P : C0,
 
-evaluated with Gauss-Legendre points in ``cos(theta)`` and the trapezoid rule in ``phi`` (both
-converge exponentially for a smooth integrand; ``n`` of 64 gives 1e-10 at aspect ratio 5).
+evaluated after the substitution ``xi = normalize(diag(a)^-1 eta)`` (which absorbs the weight,
+:func:`polarization_tensor`) with Gauss-Legendre points in ``cos(theta)`` and the trapezoid rule
+in ``phi`` over ``eta`` (both converge exponentially for a smooth integrand).
 
 Mori-Tanaka (Benveniste 1987)
 -----------------------------
@@ -240,7 +241,7 @@ def eshelby_spheroid(nu: float, aspect_ratio: float) -> np.ndarray:
     Examples
     --------
     >>> S = eshelby_spheroid(0.3, 1.0)
-    >>> round(S[0, 0, 0, 0], 6), round((7 - 5 * 0.3) / (15 * 0.7), 6)
+    >>> round(float(S[0, 0, 0, 0]), 6), round((7 - 5 * 0.3) / (15 * 0.7), 6)
     (0.52381, 0.52381)
     """
     nu = _check_nu(nu)
@@ -269,13 +270,20 @@ def _sphere_quadrature(n: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def polarization_tensor(C0, semi_axes, n: int = 64) -> np.ndarray:
-    """Hill's polarisation tensor P (3, 3, 3, 3) of an ellipsoid in a matrix C0 (Voigt), numerically."""
+    """Hill's polarisation tensor P (3, 3, 3, 3) of an ellipsoid in a matrix C0 (Voigt), numerically.
+
+    The quadrature runs over ``eta`` on the unit sphere with ``xi = normalize(diag(a)^-1 eta)``,
+    the substitution that turns the weight ``a1 a2 a3 / |diag(a) xi|^3 dS(xi)`` into ``dS(eta)``
+    (the Jacobian of that radial projection is ``det(a^-1) / |a^-1 eta|^3``), so that the points
+    gather where the integrand of a slender or flat body peaks.
+    """
     T0 = tensors.tensor_from_voigt(_as_stiffness(C0, "C0"))
     ax = _check_axes(semi_axes)
-    xi, w = _sphere_quadrature(int(n))
+    eta, w = _sphere_quadrature(int(n))
+    xi = eta / ax
+    xi /= np.linalg.norm(xi, axis=1)[:, None]
     N = np.linalg.inv(np.einsum("ijkl,mj,ml->mik", T0, xi, xi))
-    g = w * np.prod(ax) / (4 * math.pi) / np.linalg.norm(xi * ax, axis=1) ** 3
-    P = np.einsum("m,mik,mj,ml->ijkl", g, N, xi, xi)
+    P = np.einsum("m,mik,mj,ml->ijkl", w / (4 * math.pi), N, xi, xi)
     P = 0.5 * (P + P.transpose(1, 0, 2, 3))
     return 0.5 * (P + P.transpose(0, 1, 3, 2))
 
