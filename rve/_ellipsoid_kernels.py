@@ -114,7 +114,7 @@ def pw_contact(r, Ea, Eb, stop_above):
             lo, f_lo, d_lo = lam, f, df
         else:
             hi = lam
-        if d_lo < np.inf and f_lo + d_lo * (hi - lo) < stop_above:
+        if stop_above < np.inf and d_lo < np.inf and f_lo + d_lo * (hi - lo) < stop_above:
             return f_lo + d_lo * (hi - lo)
     return best
 
