@@ -9,7 +9,7 @@ Format (TOML shown; JSON has the same structure)::
     #       { type = "anisotropic", C = [[...6 rows...]] }
 
     [scene]
-    type = "spheres"            # homogeneous | laminate | voxels | spheres | polycrystal
+    type = "spheres"            # homogeneous | laminate | voxels | spheres | polycrystal | ellipsoids
     volume_fraction = 0.3
     n = 30
     matrix = "matrix"
@@ -40,7 +40,9 @@ back to a default:
   [names or "void"]`` indexed by label and ``labels`` = path to a ``.npy``, ``.tif``/``.tiff`` or
   ``.png`` label image (relative to the scene file); spheres ``matrix`` and ``inclusion`` (a name,
   a list of names, or ``"void"`` for pores: ``inclusion`` is required, so a forgotten key never
-  turns a composite porous); polycrystal ``crystal``.
+  turns a composite porous); polycrystal ``crystal``; ellipsoids ``matrix`` and ``inclusion`` (one
+  name or ``"void"``), with ``aspect_ratio``, ``shape`` and ``orientation`` ("random", "aligned", a
+  direction ``[x, y, z]`` or an orientation tensor ``[[...], [...], [...]]``) among its keys.
 * ``[lattice]``: the keyword arguments of ``lattice.discretize`` (structure, cells, shells,
   interface, max_memory, check_stability, and for polycrystals the table ``boundaries`` with the
   fields of ``lattice.GrainBoundaries``: threshold, rule, compensation, fill_gaps, lattice).
@@ -82,7 +84,7 @@ class SceneFileError(InputError):
 SECTIONS = ("materials", "scene", "lattice", "solve", "strength")
 #: [scene] types and the rve constructor each one calls.
 SCENE_TYPES = {"homogeneous": rve.homogeneous, "laminate": rve.laminate, "voxels": rve.voxels,
-               "spheres": rve.spheres, "polycrystal": rve.polycrystal}
+               "spheres": rve.spheres, "polycrystal": rve.polycrystal, "ellipsoids": rve.ellipsoids}
 MATERIAL_TYPES = {"isotropic": rve.Isotropic, "cubic": rve.Cubic, "orthotropic": rve.Orthotropic,
                   "anisotropic": rve.Anisotropic}
 LABEL_SUFFIXES = (".npy", ".tif", ".tiff", ".png")
@@ -324,6 +326,9 @@ def _scene(spec, materials: dict, base: Path):
     elif kind == "voxels":
         args["labels"] = _labels(base, args["labels"])
         args["materials"] = _material_list(materials, args["materials"], "materials")
+    elif kind == "ellipsoids":
+        args["matrix"] = _material(materials, args["matrix"], "matrix")
+        args["inclusion"] = _material(materials, args["inclusion"], "inclusion")
     elif kind == "spheres":
         args["matrix"] = _material(materials, args["matrix"], "matrix")
         inc = args["inclusion"]
