@@ -117,7 +117,7 @@ def orientation_tensor(axes) -> np.ndarray:
 
 
 def _check_tensor(A) -> np.ndarray:
-    a = as_real_array(A, "orientation")
+    a = _as_error(as_real_array, A, "orientation")
     if a.shape != (3, 3) or np.abs(a - a.T).max() > 1e-9 or abs(np.trace(a) - 1.0) > 1e-9 or (
             np.linalg.eigvalsh(0.5 * (a + a.T)).min() < -1e-9):
         raise EllipsoidError(
@@ -166,7 +166,7 @@ def _rotations(n: int, orientation, spin: bool, rng) -> np.ndarray:
             raise EllipsoidError(f"`orientation` must be 'random', 'aligned', a direction (3,) or an orientation "
                                  f"tensor (3, 3); got {orientation!r}.")
         orientation = np.eye(3) / 3.0
-    o = as_real_array(orientation, "orientation")
+    o = _as_error(as_real_array, orientation, "orientation")
     if o.shape == (3,):
         if not np.linalg.norm(o) > 0:
             raise EllipsoidError("an `orientation` direction must be a nonzero vector (3,); got zeros.")
@@ -258,7 +258,7 @@ def _unit_axes(shape: str, aspect_ratio, semi_axes) -> np.ndarray:
             raise EllipsoidError("`semi_axes` applies to shape='ellipsoid'; a capped cylinder takes `aspect_ratio`.")
         if aspect_ratio is not None:
             raise EllipsoidError("give the shape once: `aspect_ratio` (spheroid) or `semi_axes` (any ellipsoid).")
-        ax = as_real_array(semi_axes, "semi_axes")
+        ax = _as_error(as_real_array, semi_axes, "semi_axes")
         if ax.shape != (3,) or np.any(ax <= 0):
             raise EllipsoidError(f"`semi_axes` must be three positive lengths (a1, a2, a3); got {semi_axes!r}.")
         return ax / ax.max()
@@ -282,7 +282,7 @@ def _relative_sizes(polydispersity, n: int, rng) -> tuple[np.ndarray, str]:
             raise EllipsoidError(f"`polydispersity` as a relative standard deviation must be in (0, 1]; got {cv}.")
         sig = math.sqrt(math.log1p(cv * cv))
         return rng.lognormal(-0.5 * sig * sig, sig, n), f"lognormal cv={cv:g}"
-    rel = as_real_array(polydispersity, "polydispersity")
+    rel = _as_error(as_real_array, polydispersity, "polydispersity")
     if rel.shape != (n,) or np.any(rel <= 0):
         raise EllipsoidError(f"`polydispersity` as relative sizes must be {n} positive numbers (one per inclusion); "
                              f"got shape {rel.shape}.")
@@ -446,10 +446,10 @@ def pack_ellipsoids(volume_fraction, n, aspect_ratio=None, *, shape="ellipsoid",
     if not 0.0 < phi < MAX_VOLUME_FRACTION:
         raise EllipsoidError(f"`volume_fraction` must be in (0, {MAX_VOLUME_FRACTION}); got {phi}. Ellipsoid and "
                              "cylinder packings do not reach beyond this (random ones jam lower).")
-    n = as_int(n, "n", minimum=1)
+    n = _as_error(as_int, n, "n", minimum=1)
     if not isinstance(shape, str) or shape not in SHAPES:
         raise EllipsoidError(f"`shape` must be one of {SHAPES}; got {shape!r}.")
-    b3 = as_box(box, 3)
+    b3 = _as_error(as_box, box, 3)
     gap = as_real(min_gap, "min_gap", EllipsoidError)
     if gap < 0:
         raise EllipsoidError(f"`min_gap` must be >= 0 (a length in m); got {gap}.")
@@ -462,8 +462,8 @@ def pack_ellipsoids(volume_fraction, n, aspect_ratio=None, *, shape="ellipsoid",
     bodies = _bodies(shape, rot, axes, gap, b3)
     _check_fits(bodies, n)
     x = rng.random((n, 3)) * b3
-    sc, info = _grow(x, bodies, rng, as_int(max_cycles, "max_cycles", 1),
-                     as_int(sweeps_per_cycle, "sweeps_per_cycle", 1))
+    sc, info = _grow(x, bodies, rng, _as_error(as_int, max_cycles, "max_cycles", 1),
+                     _as_error(as_int, sweeps_per_cycle, "sweeps_per_cycle", 1))
     if sc.min() < 1.0:
         v = shape_volumes(shape, axes)
         reached = phi * float(np.sum(v * sc**3) / v.sum())
@@ -471,12 +471,25 @@ def pack_ellipsoids(volume_fraction, n, aspect_ratio=None, *, shape="ellipsoid",
             f"packing {n} {shape}s (aspect {unit[2] / unit[0]:.3g}) stalled at volume fraction {reached:.4f} of the "
             f"target {phi:.4f} after {info['cycles']} cycles; lower `volume_fraction`, raise `max_cycles`, or use a "
             "smaller aspect ratio / aligned orientations (which pack denser).", reached=reached)
-    _shake(x, sc, np.zeros(n), bodies, as_int(mc_sweeps, "mc_sweeps", 0), 0.1 * float(bodies.inner.min()), rng)
+    _shake(x, sc, np.zeros(n), bodies, _as_error(as_int, mc_sweeps, "mc_sweeps", 0), 0.1 * float(bodies.inner.min()),
+           rng)
     info.update(min_contact=_final_room(x, bodies), polydispersity=kind, wall_time=time.perf_counter() - t0)
     if info["min_contact"] < 1.0 - 1e-9:
         raise RuntimeError(f"internal error: overlapping inclusions after packing (room {info['min_contact']})")
     achieved = float(shape_volumes(shape, axes).sum() / np.prod(b3))
     return EllipsoidPacking(shape, _wrap(x, b3), rot, axes, b3, achieved, gap, seed, info)
+
+
+def _as_error(check, *args, **kw):
+    """``check(*args)`` with its plain ValueError re-raised as an EllipsoidError (same message)."""
+    try:
+        return check(*args, **kw)
+    except EllipsoidError:
+        raise
+    except ValueError as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise EllipsoidError(str(exc)) from None
 
 
 def _physical_axes(shape: str, unit: np.ndarray, rel: np.ndarray, volume: float) -> np.ndarray:
@@ -548,7 +561,7 @@ class Ellipsoids(Scene):
 
     def inclusion_at(self, points) -> np.ndarray:
         """Index of the inclusion containing each point (periodic, closed bodies), ``-1`` in the matrix."""
-        x = as_real_array(points, "points")
+        x = _as_error(as_real_array, points, "points")
         if x.ndim != 2 or x.shape[1] != 3:
             raise EllipsoidError(f"`points` must have shape (N, 3); got {x.shape}.")
         out = -np.ones(len(x), dtype=np.int64)
