@@ -6,7 +6,8 @@ resolutions of the lattice sections). Reported:
 
 1. packing time of :func:`rve.ellipsoids.pack_ellipsoids` at phi = 0.3, aspect ratio 5 (random,
    aligned, tensor-drawn spheroids, capped cylinders, oblate platelets; 200 and 500 inclusions;
-   goal: under a minute), second call timed (the first compiles or loads the numba kernels), with
+   goal: under a minute), second call timed (the first compiles or loads the numba kernels; wall
+   and CPU time of the process: the kernels are serial, so CPU time is the wall time of an idle core), with
    the achieved fraction, the smallest pair contact room (>= 1: no overlap), the largest deviation
    of the sample's orientation tensor from the target;
 2. aligned prolate spheroids (aspect ratio 5, ``composite_matrix`` / ``composite_particle``) at
@@ -50,17 +51,18 @@ PACKING_CASES = [
 
 def bench_packing(seed: int = 0) -> None:
     print("Packing at phi = 0.3 (second call timed)")
-    print(f"{'case':>26} {'n':>5} {'time [s]':>9} {'cycles':>7} {'achieved phi':>13} {'min room':>9} {'|A - A0|':>9}")
+    print(f"{'case':>26} {'n':>5} {'wall [s]':>9} {'CPU [s]':>8} {'cycles':>7} {'achieved phi':>13} {'min room':>9} "
+          f"{'|A - A0|':>9}")
     for name, n, kw in PACKING_CASES:
         pack_ellipsoids(0.3, n, seed=seed + 1, **kw)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         pk = pack_ellipsoids(0.3, n, seed=seed, **kw)
-        dt = time.perf_counter() - t0
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
         o = kw.get("orientation", "random")
         target = np.eye(3) / 3 if isinstance(o, str) and o == "random" else (
             np.diag([0.0, 0.0, 1.0]) if isinstance(o, str) else o)
         dev = float(np.abs(orientation_tensor(pk.axes) - target).max())
-        print(f"{name:>26} {n:>5} {dt:>9.2f} {pk.info['cycles']:>7} {pk.volume_fraction:>13.10f} "
+        print(f"{name:>26} {n:>5} {dt:>9.2f} {cpu:>8.2f} {pk.info['cycles']:>7} {pk.volume_fraction:>13.10f} "
               f"{pk.info['min_contact']:>9.4f} {dev:>9.1e}")
 
 

@@ -92,6 +92,7 @@ SHAPES = ("ellipsoid", "cylinder")
 _KIND = {"ellipsoid": 0, "cylinder": 1}
 _TENSOR_TOL = 1e-12
 _MC_TARGET = (0.2, 0.5)
+_SKIN = 0.5  # Verlet skin in bounding radii
 _STALL_CYCLES = 200  # cycles without growth of the mean scale before the packer gives up
 
 
@@ -333,7 +334,7 @@ def _neighbours(x: np.ndarray, box: np.ndarray, cutoff: float) -> tuple:
 def _skin(b: _Bodies) -> float:
     """Verlet skin: the list cutoff is ``2 bound_max + skin``, below half the smallest box edge."""
     bmax = float(b.bound.max())
-    return min(0.5 * bmax, 0.5 * float(b.box.min()) * (1.0 - 1e-9) - 2.0 * bmax)
+    return min(_SKIN * bmax, 0.5 * float(b.box.min()) * (1.0 - 1e-9) - 2.0 * bmax)
 
 
 def _shake(x, sc, grow, b: _Bodies, sweeps: int, step: float, rng) -> tuple[int, float]:
