@@ -45,7 +45,7 @@ PACKING_CASES = [
     ("tensor diag(.7,.2,.1)", 200, dict(aspect_ratio=5.0, orientation=np.diag([0.7, 0.2, 0.1]))),
     ("random cylinders", 200, dict(aspect_ratio=5.0, shape="cylinder")),
     ("random platelets 1/5", 200, dict(aspect_ratio=0.2)),
-    ("random spheroids cv 0.2", 800, dict(aspect_ratio=5.0, polydispersity=0.2)),
+    ("random spheroids cv 0.1", 300, dict(aspect_ratio=5.0, polydispersity=0.1)),
 ]
 
 

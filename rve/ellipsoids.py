@@ -320,9 +320,13 @@ def _bodies(shape: str, rotations: np.ndarray, semi_axes: np.ndarray, gap: float
                    srt[:, 0].copy(), box)
 
 
-def _neighbours(x: np.ndarray, box: np.ndarray, cutoff: float) -> tuple:
-    """Candidate pairs (m, 2) within ``cutoff`` (periodic cKDTree) and their CSR lists (both ways)."""
-    pairs = cKDTree(x, boxsize=box).query_pairs(cutoff, output_type="ndarray").astype(np.int64)
+def _neighbours(x: np.ndarray, b: _Bodies, skin: float) -> tuple:
+    """Candidate pairs (m, 2) whose bounding spheres come within ``skin`` (periodic cKDTree within
+    ``2 bound_max + skin``, then each pair's own ``bound_i + bound_j + skin``) and their CSR lists."""
+    pairs = cKDTree(x, boxsize=b.box).query_pairs(2.0 * float(b.bound.max()) + skin,
+                                                   output_type="ndarray").astype(np.int64)
+    d = np.linalg.norm(_min_image(x[pairs[:, 1]] - x[pairs[:, 0]], b.box), axis=1)
+    pairs = pairs[d < b.bound[pairs[:, 0]] + b.bound[pairs[:, 1]] + skin]
     i = np.concatenate([pairs[:, 0], pairs[:, 1]])
     j = np.concatenate([pairs[:, 1], pairs[:, 0]])
     order = np.argsort(i, kind="stable")
@@ -341,7 +345,7 @@ def _shake(x, sc, grow, b: _Bodies, sweeps: int, step: float, rng) -> tuple[int,
     """``sweeps`` Monte Carlo sweeps with growth on one neighbour list; returns accepted moves and the step."""
     n = len(x)
     skin = _skin(b)
-    nb = _neighbours(x, b.box, 2.0 * float(b.bound.max()) + skin)
+    nb = _neighbours(x, b, skin)
     x_ref = x.copy()  # the list stays valid while every shape stays within skin / 2 of here
     accepted = 0
     for _ in range(sweeps):
