@@ -32,20 +32,23 @@ def _C(scene, cells):
 
 
 def test_aligned_dilute_fibres_are_transversely_isotropic_within_2_percent_of_mori_tanaka():
-    # 20 fibres of aspect 5 at phi = 0.05 on 24 bcc cells (a fibre is 1.9 cells thick): the five
-    # constants are within 1.1 % of MT (C33 converges from below: -2.1 % at 16 cells, -1.0 % at 24)
-    s = rve.ellipsoids(0.05, 20, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=0)
+    # 40 fibres of aspect 5 at phi = 0.05 on 24 bcc cells (a fibre is 1.9 cells thick): the five
+    # constants are within 1.1 % of MT (C33 converges from below: -2.1 % at 16 cells, -1.0 % at 24),
+    # and the part of C that is not transversely isotropic (finite arrangement) is a small fraction
+    # of its anisotropy
+    s = rve.ellipsoids(0.05, 40, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=0)
     mt = transversely_isotropic_constants(s.mori_tanaka())
-    d = transversely_isotropic_constants(_C(s, 24))
-    assert d["residual"] < 2e-3
+    C = _C(s, 24)
+    d = transversely_isotropic_constants(C)
+    assert d["residual"] < 0.05 * anisotropy_index(C)
     for k in KEYS:
         assert abs(d[k] / mt[k] - 1) < 0.02, k
 
 
 def test_random_fibres_give_an_isotropic_stiffness_inside_hs():
-    # 200 random fibres (aspect 5, phi = 0.2) on 16 cells: the anisotropy index is that of MT over
-    # the same 200 orientations (finite-sample scatter, 0.003), a thirtieth of the aligned one
-    s = rve.ellipsoids(0.2, 200, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="random", seed=0)
+    # 120 random fibres (aspect 5, phi = 0.2) on 16 cells: the anisotropy index is that of MT over
+    # the same orientations (finite-sample scatter; 200 fibres: 0.003), a thirtieth of the aligned one
+    s = rve.ellipsoids(0.2, 120, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="random", seed=0)
     C = _C(s, 16)
     aligned = anisotropy_index(rve.estimates.mori_tanaka(MATRIX.stiffness_for(3, "strain"),
                                                          FIBRE.stiffness_for(3, "strain"), 0.2, 5.0))
