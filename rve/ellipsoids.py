@@ -38,22 +38,32 @@ axis by a uniform random angle (for 'aligned' and a direction: 0).
 
 Packing (no overlap, exact)
 ---------------------------
-Random centres and small shapes, then cycles of (i) growth of every shape by one common factor,
-by half of the room the closest pair leaves, and (ii) hard-body Monte Carlo translation sweeps
-(orientations are kept, so the orientation tensor is the sampled one), until the target sizes are
-reached. Contact tests are exact (``rve._ellipsoid_kernels``): the Perram-Wertheim contact
-function for ellipsoids (which also gives the exact growth room, ``sqrt(F)``), the distance of
-the core segments for capped cylinders (growth room by a conservative bound). Candidate pairs come
-from ``scipy.spatial.cKDTree(..., boxsize=box).query_pairs`` within the bounding spheres plus a
-skin, minimum image; this needs every bounding-sphere diameter below half the smallest box edge
-(refused otherwise, with the number of inclusions that fits).
+Random centres, each body at a scale small enough that the bounding spheres are apart (0.49 of
+its nearest-centre distance over the largest bounding radius), then cycles of hard-body Monte Carlo
+sweeps (:func:`rve._ellipsoid_kernels.mc_sweep`) in which every body that has not reached its final
+size tries to grow in place (by a factor ``1 + g_i`` that doubles on success, up to 1.5, and halves
+on failure) and then to move (a uniform trial displacement whose width is adapted to an
+acceptance of 0.2-0.5). Each body grows as soon as its own neighbours leave room, so no single
+close pair holds the others back. Orientations never change, so the orientation tensor is the
+sampled one. The packing ends when every body has its final size, followed by ``mc_sweeps``
+sweeps at the final sizes; ``info['min_contact']``, the smallest pair growth room recomputed over
+all pairs at the end (Perram-Wertheim ``sqrt(F)`` for ellipsoids), is >= 1.
+
+Contact tests are exact (``rve._ellipsoid_kernels``): the Perram-Wertheim contact function for
+ellipsoids, the distance of the core segments for capped cylinders. Candidate pairs come from
+``scipy.spatial.cKDTree(..., boxsize=box).query_pairs`` within the bounding spheres plus a skin
+(half the largest bounding radius), minimum image; a list stays valid while no body moves more than
+half the skin from where it was built. This needs every bounding-sphere diameter below half the
+smallest box edge (refused otherwise, with the number of inclusions that fits; the skin shrinks so
+that the list cutoff stays below half the box edge).
 
 ``min_gap`` (a length) keeps surfaces apart: capped cylinders exactly (segment distance
 ``>= r_i + r_j + min_gap``); ellipsoids by the conservative rule that the ellipsoids scaled about
 their centres by ``1 + min_gap / (2 a_min)`` (``a_min`` the smallest semi-axis) do not overlap,
 which contains the ``min_gap / 2`` neighbourhood of each body.
 
-A target that the packer cannot reach within ``max_cycles`` (or that stalls) raises
+A target that the packer cannot reach within ``max_cycles`` (or that stalls: 200 cycles without
+growth of the mean scale) raises
 :class:`rve.packing.PackingError` with the fraction reached; fractions at or above 0.74 are
 refused up front (no ellipsoid packing reaches much beyond this; random ones jam lower, and the
 more so the more elongated).
