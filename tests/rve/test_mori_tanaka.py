@@ -186,3 +186,27 @@ def test_bad_input_gives_one_clear_error(call, match):
         call()
     assert isinstance(info.value, errors.InputError) and isinstance(info.value, ValueError)
     assert "\n" not in str(info.value)
+
+
+def test_triaxial_quadrature_equals_mura_integrals():
+    # any three semi-axes: Mura's formulas with I_i, I_ij by 1D quadrature of their definitions
+    # (a real-space route) against the Fourier-space quadrature of Hill's tensor
+    from scipy.integrate import quad
+
+    from rve.estimates._mori_tanaka import _eshelby_from_integrals
+
+    ax = np.array([1.0, 2.0, 4.0])
+    pre = 2 * math.pi * np.prod(ax)
+
+    def delta(u):
+        return np.sqrt(np.prod(ax**2 + u))
+
+    def integral(f):  # u = t / (1 - t) maps [0, inf) to [0, 1)
+        return pre * quad(lambda t: f(t / (1 - t)) / (1 - t) ** 2, 0, 1, epsabs=0, epsrel=1e-13, limit=200)[0]
+
+    Ii = np.array([integral(lambda u, a=a: 1 / ((a * a + u) * delta(u))) for a in ax])
+    Iij = np.array([[integral(lambda u, a=a, b=b: 1 / ((a * a + u) * (b * b + u) * delta(u))) for b in ax]
+                    for a in ax])
+    assert Ii.sum() == pytest.approx(4 * math.pi, rel=1e-11)
+    S = _eshelby_from_integrals(ax, Ii, Iij, _nu(KM, GM))
+    assert np.abs(S - eshelby_ellipsoid(CM, ax, n=96)).max() < 1e-9
