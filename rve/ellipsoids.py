@@ -639,6 +639,22 @@ class Ellipsoids(Scene):
         o = self.packing.rotations if orientation is None else orientation
         return _mt.mori_tanaka(Cm, Ci, f, orientation=o, **self._shape_args())
 
+    def hashin_shtrikman(self) -> dict:
+        """``C_hs_lower``, ``C_hs_upper`` (6, 6) [Pa] (:func:`rve.estimates.hashin_shtrikman_spheroids`).
+
+        Aligned inclusions (one common axis): the HS-Willis bounds of spheroidal statistics of their
+        aspect ratio along that axis (capped cylinders: the spheroid of the same aspect ratio).
+        Otherwise the isotropic HS bounds, which hold for statistically isotropic (random) ones
+        only. The isotropic ``K_hs_*`` and ``G_hs_*`` of :func:`rve.bounds` likewise apply to random
+        orientations, not to aligned fibres.
+        """
+        Cm, Ci = self._stiffnesses()
+        p = self.packing.axes
+        aligned = bool(np.all(np.abs(np.abs(p @ p[0]) - 1.0) < 1e-12))
+        if aligned and "aspect_ratio" in self._shape_args():
+            return _mt.hashin_shtrikman_spheroids(Cm, Ci, self.volume_fraction, self.aspect_ratio, orientation=p[0])
+        return _mt.hashin_shtrikman_spheroids(Cm, Ci, self.volume_fraction, orientation="random")
+
     def extra_bounds(self, fractions=None) -> dict:
         """``phi`` and, for isotropic phases, ``K_mt``, ``G_mt``: the Voigt projections of :meth:`mori_tanaka`."""
         out = {"phi": self.volume_fraction}

@@ -275,6 +275,9 @@ def test_scene_estimates_agree_with_the_estimate_functions():
     s = rve.ellipsoids(0.2, 100, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=0)
     C = rve.estimates.mori_tanaka(MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain"), 0.2, 5.0)
     assert np.abs(s.mori_tanaka() - C).max() < 1e-9 * C.max()
+    hs = s.hashin_shtrikman()
+    assert np.abs(hs["C_hs_lower"] - C).max() < 1e-9 * C.max()  # aligned: MT is the lower HS-Willis bound
+    assert np.linalg.eigvalsh(hs["C_hs_upper"] - C).min() > 0
     b = rve.bounds(s)
     assert b["K_mt"] == pytest.approx(rve.tensors.bulk_shear_from_stiffness(C)[0], rel=1e-12)
     assert b["K_hs_lower"] <= b["K_mt"] <= b["K_hs_upper"]
