@@ -9,7 +9,7 @@ Format (TOML shown; JSON has the same structure)::
     #       { type = "anisotropic", C = [[...6 rows...]] }
 
     [scene]
-    type = "spheres"            # homogeneous | laminate | voxels | spheres | polycrystal | file
+    type = "spheres"            # homogeneous | laminate | voxels | spheres | polycrystal | file | ellipsoids
     volume_fraction = 0.3
     n = 30
     matrix = "matrix"
@@ -44,7 +44,10 @@ back to a default:
   file (``rve.read_microstructure``): ``path`` (relative to the scene file), optional ``format``
   (``FILE_FORMATS``; default by the suffix), ``crystal`` (a material name, or a table of one per
   phase id) and the keyword options of the format's reader (:func:`file_scene_keys`); a study keys
-  its cases by the SHA-256 of the files it reads (:func:`input_digests`).
+  its cases by the SHA-256 of the files it reads (:func:`input_digests`). Ellipsoids: ``matrix``
+  and ``inclusion`` (one name or ``"void"``), with ``aspect_ratio``, ``shape`` and
+  ``orientation`` ("random", "aligned", a direction ``[x, y, z]`` or an orientation tensor
+  ``[[...], [...], [...]]``) among its keys.
 * ``[lattice]``: the keyword arguments of ``lattice.discretize`` (structure, cells, shells,
   interface, max_memory, check_stability, and for polycrystals the table ``boundaries`` with the
   fields of ``lattice.GrainBoundaries``: threshold, rule, compensation, fill_gaps, lattice).
@@ -90,7 +93,7 @@ class SceneFileError(InputError):
 SECTIONS = ("materials", "scene", "lattice", "solve", "strength")
 #: [scene] types and the rve constructor each one calls.
 SCENE_TYPES = {"homogeneous": rve.homogeneous, "laminate": rve.laminate, "voxels": rve.voxels,
-               "spheres": rve.spheres, "polycrystal": rve.polycrystal}
+               "spheres": rve.spheres, "polycrystal": rve.polycrystal, "ellipsoids": rve.ellipsoids}
 MATERIAL_TYPES = {"isotropic": rve.Isotropic, "cubic": rve.Cubic, "orthotropic": rve.Orthotropic,
                   "anisotropic": rve.Anisotropic}
 LABEL_SUFFIXES = (".npy", ".tif", ".tiff", ".png")
@@ -337,6 +340,9 @@ def _scene(spec, materials: dict, base: Path):
     elif kind == "voxels":
         args["labels"] = _labels(base, args["labels"])
         args["materials"] = _material_list(materials, args["materials"], "materials")
+    elif kind == "ellipsoids":
+        args["matrix"] = _material(materials, args["matrix"], "matrix")
+        args["inclusion"] = _material(materials, args["inclusion"], "inclusion")
     elif kind == "spheres":
         args["matrix"] = _material(materials, args["matrix"], "matrix")
         inc = args["inclusion"]
