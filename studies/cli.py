@@ -141,12 +141,20 @@ def format_report(title: str, result, bounds: dict, exact_C=None) -> str:
     """Human-readable block: C, K, G and where they sit between the bounds."""
     lines = [f"== {title} ==", result.summary()]
     rows = [("K", result.K, "K"), ("G", result.G, "G")]
+    # the isotropic HS bounds hold for statistically isotropic composites only: shown where the
+    # homogenization's own bound check took them (lattice.references), n/a for laminates, aligned
+    # inclusions, few or textured grains
+    check = result.info.get("bounds")
+    hs_hidden = check is not None and not getattr(check, "hs", "") and "K_hs_lower" in bounds
+    hs = {} if hs_hidden else bounds
     lines.append(f"{'':4}{'lattice':>10}{'Reuss':>10}{'HS low':>10}{'HS up':>10}{'Voigt':>10}  [GPa]")
     for name, val, key in rows:
         lines.append(
-            f"{name:4}{_gpa(val):>10}{_gpa(bounds.get(f'{key}_reuss')):>10}{_gpa(bounds.get(f'{key}_hs_lower')):>10}"
-            f"{_gpa(bounds.get(f'{key}_hs_upper')):>10}{_gpa(bounds.get(f'{key}_voigt')):>10}"
+            f"{name:4}{_gpa(val):>10}{_gpa(bounds.get(f'{key}_reuss')):>10}{_gpa(hs.get(f'{key}_hs_lower')):>10}"
+            f"{_gpa(hs.get(f'{key}_hs_upper')):>10}{_gpa(bounds.get(f'{key}_voigt')):>10}"
         )
+    if hs_hidden:
+        lines.append("    HS n/a: the isotropic Hashin-Shtrikman bounds hold for statistically isotropic scenes only")
     extra = [k for k in ("K_mt", "G_mt", "K_sc", "G_sc", "K_exact_cubic") if k in bounds]
     if extra:
         lines.append("    estimates: " + ", ".join(f"{k} = {bounds[k] / 1e9:.3f} GPa" for k in extra))
