@@ -20,6 +20,7 @@ import lattice
 import solvers
 from lattice.energy import Evaluator, boundary_line_form
 from lattice.model import BoundaryLines
+from lattice.references import BoundsWarning
 from lattice.state import BondState
 from rve.estimates import laminate_exact
 from rve.polycrystal import polycrystal
@@ -160,12 +161,18 @@ def test_isotropic_grains_and_one_grain_need_no_correction():
 def test_polycrystal_g_against_the_continuum_limit(name, structure, cells, corrected, uncorrected):
     """40 grains (the benchmark's seed 0) against the continuum limit of the same grains: measured
     G errors [%] with and without the correction (BENCHMARKS.md "Global lattice": 32 bcc cells Cu
-    -0.05 %, Fe +0.00 %). K stays exact."""
+    -0.05 %, Fe +0.00 %). K stays exact. Built with the defaults, which are the global lattice for a
+    3D cubic polycrystal, and inside its bounds with no warning (issue 18: Fe had G below the HS
+    lower bound up to 48 cells on rotated lattices; tests/lattice/test_references.py has that
+    side)."""
     scene = polycrystal(40, METALS[name], seed=0, hard_core=0.3)
     with warnings.catch_warnings():
         warnings.simplefilter("error", lattice.BoundaryBalanceWarning)
-        model = lattice.discretize(scene, structure, cells, boundaries={"lattice": "global"})
-    h = solvers.homogenize(model, rtol=1e-8)
+        warnings.simplefilter("error", BoundsWarning)
+        model = lattice.discretize(scene, structure, cells)
+        assert model.boundary_lines is not None  # the default: one global lattice
+        h = solvers.homogenize(model, rtol=1e-8)
+    assert h.info["bounds_violation"] == ""
     ref = LIMITS[f"{name}/0"]
     dG, dG0 = (100 * (G / (1e9 * ref["G"]) - 1) for G in (h.G, h.info["G_lattice"]))
     print(f"{name} {structure} {cells}: G {dG:+.3f} % (uncorrected {dG0:+.3f} %)")

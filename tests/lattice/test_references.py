@@ -207,18 +207,14 @@ def test_other_polycrystals_stay_on_rotated_lattices():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("metal", ["Cu", "Fe"])
-def test_default_3d_cubic_polycrystal_stays_inside_the_bounds_and_rotated_lattices_do_not(metal):
+def test_rotated_lattices_of_a_3d_cubic_polycrystal_fall_below_the_bounds_and_say_so():
     """Issue 18: with defaults, Fe (40 grains) had G below the HS lower bound up to 48 cells (rotated
-    lattices); the default is now the global lattice, inside HS from 16 cells (BENCHMARKS.md)."""
-    p = rve.polycrystal(40, METALS[metal], seed=0, hard_core=0.3)
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", BoundsWarning)
-        h = solvers.homogenize(lattice.discretize(p, "bcc", 16))
-    assert h.info["bounds_violation"] == ""
-    if metal == "Fe":
-        with pytest.warns(BoundsWarning, match="G below HS lower.*global lattice"):
-            solvers.homogenize(lattice.discretize(p, "bcc", 16, boundaries={"lattice": "rotated"}), only="KG")
+    lattices); the default is now the global lattice, inside HS from 16 cells (BENCHMARKS.md; the
+    defaults of Cu and Fe at 16 cells are checked against their bounds by
+    tests/lattice/test_boundary_lines.py::test_polycrystal_g_against_the_continuum_limit)."""
+    p = rve.polycrystal(40, METALS["Fe"], seed=0, hard_core=0.3)
+    with pytest.warns(BoundsWarning, match="G below HS lower.*global lattice"):
+        solvers.homogenize(lattice.discretize(p, "bcc", 16, boundaries={"lattice": "rotated"}), only="KG")
 
 
 @pytest.mark.parametrize("dim, structure, cells", [(3, "bcc", 8), (2, "hex", 12)])
