@@ -25,7 +25,7 @@ import argparse
 import time
 
 import numpy as np
-from dynamics_paths import branch_point, crack_points, rayleigh_speed, tip_speed
+from dynamics_paths import branch_point, crack_points, rayleigh_speed, save_crack_figure, tip_speed
 
 import rve
 from lattice import FailureCriteria, TensileStrength
@@ -63,25 +63,7 @@ def case(spacing: float, shells: int, degrees: float, threads: int) -> tuple[dic
 
 
 def save_figure(panels, path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    cols = min(2, len(panels))
-    rows = -(-len(panels) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(5.2 * cols, 2.4 * rows), squeeze=False)
-    for ax, (title, pts, bx) in zip(axes.ravel(), panels):
-        ax.plot(pts[:, 0] * 1e3, pts[:, 1] * 1e3, ",", color="k")
-        ax.plot([0, NOTCH * 1e3], [H / 2 * 1e3] * 2, color="tab:red", lw=1.5)
-        if np.isfinite(bx):
-            ax.axvline(bx * 1e3, color="tab:blue", lw=0.8, ls="--")
-        ax.set(xlim=(0, W * 1e3), ylim=(0, H * 1e3), aspect="equal", title=title)
-        ax.title.set_fontsize(8)
-    for ax in axes.ravel()[len(panels):]:
-        ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    save_crack_figure(panels, path, columns=2, panel_size=(5.2, 2.4), plate=(W, H), notch=NOTCH, fontsize=8)
 
 
 def main(argv=None) -> None:

@@ -25,7 +25,7 @@ import argparse
 import time
 
 import numpy as np
-from dynamics_paths import branch_point, crack_points, line_angle, rayleigh_speed, tip_speed
+from dynamics_paths import branch_point, crack_points, line_angle, rayleigh_speed, save_crack_figure, tip_speed
 
 import rve
 from lattice import FailureCriteria, TensileStrength
@@ -66,23 +66,8 @@ def case(spacing: float, shells: int, degrees: float, velocity: float, threads: 
 
 
 def save_figure(panels, path, columns: int) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = -(-len(panels) // columns)
-    fig, axes = plt.subplots(rows, columns, figsize=(3.3 * columns, 1.9 * rows), squeeze=False)
-    for ax, (title, pts) in zip(axes.ravel(), panels):
-        ax.plot(pts[:, 0] * 1e3, pts[:, 1] * 1e3, ",", color="k")
-        ax.plot([0, NOTCH * 1e3], [H / 2 * 1e3] * 2, color="tab:red", lw=1.5)
-        ax.set(xlim=(0, W * 1e3), ylim=(0, H * 1e3), aspect="equal", title=title)
-        ax.title.set_fontsize(7)
-        ax.tick_params(labelsize=6)
-    for ax in axes.ravel()[len(panels):]:
-        ax.axis("off")
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
+    save_crack_figure(panels, path, columns=columns, panel_size=(3.3, 1.9), plate=(W, H), notch=NOTCH,
+                      fontsize=7)
 
 
 def main(argv=None) -> None:

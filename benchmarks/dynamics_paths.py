@@ -95,3 +95,34 @@ def tip_speed(history, start: float, stop: float) -> float:
     if last - first < 2:
         return np.nan
     return float(np.polyfit(t[first: last + 1], tip[first: last + 1], 1)[0])
+
+
+def save_crack_figure(panels, path, *, columns: int, panel_size: tuple[float, float], plate: tuple[float, float],
+                      notch: float, fontsize: int = 8) -> None:
+    """The broken-bond midpoints of every case, one panel each, beside the pre-crack (red).
+
+    ``panels``: ``(title, points)`` or ``(title, points, branch_x)`` (a dashed line where the crack
+    splits, if finite); ``plate``: (width, height) [m], the pre-crack along ``y = height / 2`` from
+    ``x = 0`` to ``notch``; ``panel_size``: inches per panel.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    W, H = plate
+    columns = min(columns, len(panels))
+    rows = -(-len(panels) // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(panel_size[0] * columns, panel_size[1] * rows), squeeze=False)
+    for ax, (title, pts, *branch) in zip(axes.ravel(), panels):
+        ax.plot(pts[:, 0] * 1e3, pts[:, 1] * 1e3, ",", color="k")
+        ax.plot([0, notch * 1e3], [H / 2 * 1e3] * 2, color="tab:red", lw=1.5)
+        if branch and np.isfinite(branch[0]):
+            ax.axvline(branch[0] * 1e3, color="tab:blue", lw=0.8, ls="--")
+        ax.set(xlim=(0, W * 1e3), ylim=(0, H * 1e3), aspect="equal", title=title)
+        ax.title.set_fontsize(fontsize)
+        ax.tick_params(labelsize=fontsize - 1)
+    for ax in axes.ravel()[len(panels):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
