@@ -18,25 +18,9 @@ import rve
 import solvers
 from rve.errors import InputError
 from rve.labels import polycrystal_from_labels
+from tests.rve.test_labels import rotated_by_hand  # the rotation written out by hand
 
 CU, AL = rve.material("Cu"), rve.material("Al")
-
-
-def _rz(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _rx(t):
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
-def rotated_by_hand(C, angles):
-    """C'_ijkl = R_ip R_jq R_kr R_ls C_pqrs, R = Rz(phi1) Rx(Phi) Rz(phi2) (crystal -> sample)."""
-    R = _rz(angles[0]) @ _rx(angles[1]) @ _rz(angles[2])
-    T = rve.tensors.tensor_from_voigt(C)
-    return rve.tensors.voigt_from_tensor(np.einsum("ip,jq,kr,ls,pqrs->ijkl", R, R, R, R, T))
 
 
 def laminate(dim, cells_per_layer, width):
