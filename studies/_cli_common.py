@@ -93,3 +93,14 @@ def run_main(parser: argparse.ArgumentParser, argv) -> int:
     with warnings.catch_warnings():
         warnings.showwarning = _show_warning
         return _run(args)
+
+
+def remove_checkpoint(ck, meta_of) -> None:
+    """Delete the checkpoint ``ck`` of a completed run, if the file there is (still) a vcpm checkpoint
+    (``meta_of(ck)`` is not None); a file that cannot be removed is a warning, not an error."""
+    try:
+        if ck.exists() and meta_of(ck) is not None:
+            ck.unlink()
+    except OSError as exc:
+        print(f"warning: the checkpoint {ck} of the completed run could not be removed ({exc.strerror})",
+              file=sys.stderr)

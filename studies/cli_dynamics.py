@@ -159,15 +159,6 @@ def _load_checkpoint(ck: Path, model):
     return load_state(ck, model), history
 
 
-def _remove_checkpoint(ck: Path) -> None:
-    try:
-        if ck.exists() and dynamics_checkpoint_meta(ck) is not None:
-            ck.unlink()
-    except OSError as exc:
-        print(f"warning: the checkpoint {ck} of the completed run could not be removed ({exc.strerror})",
-              file=sys.stderr)
-
-
 # -- the run --------------------------------------------------------------------------------------------
 
 def _with_speeds(history):
@@ -350,7 +341,9 @@ def run_dynamics(args) -> int:
         print(f"stopped at step {state.step:,} of {plan[1]:,} (--max-steps); the checkpoint {ck} is kept: continue "
               "with --resume (and --force to replace these outputs)")
     else:
-        _remove_checkpoint(ck)
+        from ._cli_common import remove_checkpoint
+
+        remove_checkpoint(ck, dynamics_checkpoint_meta)
     return 0
 
 

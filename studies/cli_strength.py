@@ -186,16 +186,6 @@ def _check_checkpoint(args, out: Path, inputs: tuple) -> tuple[Path, dict | None
     return ck, meta
 
 
-def _remove_checkpoint(ck: Path) -> None:
-    """Delete the checkpoint of a completed run, if the file there is (still) a vcpm checkpoint."""
-    try:
-        if ck.exists() and checkpoint_meta(ck) is not None:
-            ck.unlink()
-    except OSError as exc:
-        print(f"warning: the checkpoint {ck} of the completed run could not be removed ({exc.strerror})",
-              file=sys.stderr)
-
-
 def _check_inputs_against_outputs(args, inputs: tuple) -> None:
     """No declared output may be an input (the label image of a voxels scene too)."""
     from .outputs import OutputError, claimed_files, file_key
@@ -282,7 +272,9 @@ def run_strength(args) -> int:
         print(f"stopped at a limit after {n} event{'' if n == 1 else 's'}; the checkpoint {ck} is kept: continue with "
               "--resume and a larger --max-events (or [strength] max_load), with --force to replace these outputs")
     else:
-        _remove_checkpoint(ck)  # the run is complete: its outputs replace the checkpoint
+        from ._cli_common import remove_checkpoint
+
+        remove_checkpoint(ck, checkpoint_meta)  # the run is complete: its outputs replace the checkpoint
     return 0
 
 
