@@ -601,6 +601,9 @@ def _sections(data) -> None:
     if "compute" in data or "axes" in data or "study" in data:
         raise SceneFileError("is a study file (it has `compute`, [study] or [axes]), not a scene file; run it with "
                              "`vcpm sweep FILE --store DIR`.")
+    if "specimen" in data or "loads" in data:
+        raise SceneFileError("is a dynamics file (it has [specimen] or [[loads]]), not a scene file; run it with "
+                             "`vcpm dynamics FILE -o OUT.csv`.")
     for k, v in data.items():
         if k not in SECTIONS and not isinstance(v, dict):
             home = [f"[{n}]" for n, keys in (("lattice", lattice_keys()), ("solve", solve_keys())) if k in keys]

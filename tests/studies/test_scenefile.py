@@ -283,3 +283,11 @@ def test_a_study_file_given_as_a_scene_says_to_run_vcpm_sweep():
 
     with pytest.raises(SceneFileError, match="is a study file.*vcpm sweep"):
         load_scene_file("examples/strength_study.toml")
+
+
+@pytest.mark.parametrize("name", ["dynamics_kalthoff", "dynamics_notched_plate", "dynamics_branching"])
+def test_a_dynamics_file_given_as_a_scene_says_to_run_vcpm_dynamics(name):
+    from studies.scenefile import SceneFileError, load_scene_file
+
+    with pytest.raises(SceneFileError, match=r"is a dynamics file.*vcpm dynamics FILE"):
+        load_scene_file(f"examples/{name}.toml")
