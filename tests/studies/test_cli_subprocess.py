@@ -1,9 +1,16 @@
-"""Every CLI failure through the real entry point: one stderr line, non-zero exit, no traceback, no file.
+"""Every CLI failure: one stderr line, non-zero exit, no traceback, no file.
 
-Each test starts ``python -m studies.cli`` (and once the installed ``vcpm`` script) with
-``PYTHONPATH`` set to this checkout, so the code under test is the one in this tree.
+The many input cases run ``studies.cli.main`` in this process with stdout and stderr captured and the
+working directory changed (``vcpm``): the same code path as the entry point after interpreter start.
+The entry point itself is run as a fresh interpreter (``vcpm_process``: ``python -m studies.cli``
+with ``PYTHONPATH`` set to this checkout, and once the installed ``vcpm`` script) for one case of each
+kind: a file error, a strength error, a convergence error (exit 1), output paths, Ctrl-C (exit 130),
+and the study commands. A fresh interpreter costs 3-6 s of imports, so running all 23 cases that
+way cost minutes of the suite.
 """
 
+import contextlib
+import io
 import os
 import shutil
 import signal
@@ -23,9 +30,31 @@ ROOT = Path(__file__).resolve().parents[2]
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
-def vcpm(*args, cwd, timeout=300):
+def vcpm_process(*args, cwd, timeout=300):
     return subprocess.run([sys.executable, "-m", "studies.cli", *map(str, args)], cwd=cwd, env=ENV,
                           capture_output=True, text=True, timeout=timeout)
+
+
+def vcpm(*args, cwd):
+    """``studies.cli.main`` in this process, in ``cwd``: a CompletedProcess with its code and output."""
+    from studies.cli import main
+
+    out, err, here = io.StringIO(), io.StringIO(), os.getcwd()
+    try:
+        os.chdir(cwd)
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main([str(a) for a in args])
+    finally:
+        os.chdir(here)
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+#: the cases also run through a fresh interpreter
+PROCESS_CASES = {"missing-plies", "missing-dir", "checkpoint-is-scene"}
+
+
+def run_case(case, *args, cwd):
+    return (vcpm_process if case in PROCESS_CASES else vcpm)(*args, cwd=cwd)
 
 
 def assert_one_line_error(proc, code: int, text: str) -> None:
@@ -70,7 +99,7 @@ def test_scene_file_errors(case, tmp_path):
     kind, edit, text = FILE_ERRORS[case]
     labels_file(tmp_path)
     scene = _scene(tmp_path, kind, edit)
-    proc = vcpm("homogenize", scene, "-o", tmp_path / "r.json", cwd=tmp_path)
+    proc = run_case(case, "homogenize", scene, "-o", tmp_path / "r.json", cwd=tmp_path)
     assert_one_line_error(proc, 2, text)
     assert proc.stdout == "" and not (tmp_path / "r.json").exists()
 
@@ -85,7 +114,7 @@ def test_convergence_error_exits_1_and_writes_nothing(tmp_path):
         d["solve"].update(method="cg", preconditioner="none", maxiter=1, rtol=1e-12)
 
     scene = _scene(tmp_path, "laminate", cg)
-    proc = vcpm("homogenize", scene, "-o", tmp_path / "r.json", "--vtk", tmp_path / "m.vtp", cwd=tmp_path)
+    proc = vcpm_process("homogenize", scene, "-o", tmp_path / "r.json", "--vtk", tmp_path / "m.vtp", cwd=tmp_path)
     assert_one_line_error(proc, 1, "error: ")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]
 
@@ -102,7 +131,7 @@ def test_output_paths_fail_before_the_solve(case, tmp_path):
         "figure-exists": ("converge", ["--cells", 8, 12, "--figure", tmp_path / "old.png"], "exists; pass --force"),
     }[case]
     t0 = time.perf_counter()
-    proc = vcpm(cmd, scene, *args, cwd=tmp_path)
+    proc = run_case(case, cmd, scene, *args, cwd=tmp_path)
     elapsed = time.perf_counter() - t0
     assert_one_line_error(proc, 2, text)
     assert proc.stdout == ""  # no report: nothing was solved (elapsed is shown on failure only)
@@ -157,7 +186,7 @@ def test_voxels_labels_file_loads_through_the_cli(tmp_path):
 
 def test_study_commands_are_part_of_vcpm(tmp_path):
     """`vcpm sweep` and `vcpm report` go through the same entry point: one-line errors, exit 2."""
-    proc = vcpm("sweep", tmp_path / "missing.toml", "--store", tmp_path / "st", cwd=tmp_path)
+    proc = vcpm_process("sweep", tmp_path / "missing.toml", "--store", tmp_path / "st", cwd=tmp_path)
     assert_one_line_error(proc, 2, "missing.toml")
     proc = vcpm("report", tmp_path / "no-store", "-o", tmp_path / "nowhere" / "deeper", cwd=tmp_path)
     assert_one_line_error(proc, 2, "does not exist")
@@ -189,7 +218,7 @@ def test_strength_input_errors_are_one_line_exit_2_and_touch_nothing(case, tmp_p
     strength, args, text = STRENGTH_ERRORS[case]
     scene = _strength_scene(tmp_path, **strength)
     before = scene.read_text()
-    proc = vcpm("strength", scene, "-o", tmp_path / "c.csv", *args, cwd=tmp_path)
+    proc = run_case(case, "strength", scene, "-o", tmp_path / "c.csv", *args, cwd=tmp_path)
     assert_one_line_error(proc, 2, text)
     assert proc.stdout == "" and scene.read_text() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["scene.toml"]

@@ -144,8 +144,17 @@ def test_missing_material_entry_is_reported():
         spec.criteria_for(scene)
 
 
+def _main(argv, capsys) -> subprocess.CompletedProcess:
+    from studies.cli import main
+
+    capsys.readouterr()
+    code = main(argv)
+    out, err = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, code, out, err)
+
+
 @pytest.mark.slow
-def test_cli_writes_curve_figure_vtk_and_png(tmp_path):
+def test_cli_writes_curve_figure_vtk_and_png(tmp_path, capsys):
     scene = tmp_path / "comp.toml"
     scene.write_text(SCENE)
     out = tmp_path / "curve.csv"
@@ -166,12 +175,12 @@ def test_cli_writes_curve_figure_vtk_and_png(tmp_path):
     assert mesh.point_data["damage"].max() > 0
     # the finished run removed its checkpoint; outputs are not overwritten without --force
     assert not (tmp_path / "curve.csv.ckpt.npz").exists()
-    p2 = subprocess.run(cmd[:7] + ["--resume"], env=env, cwd=ROOT, capture_output=True, text=True)
+    # the refusals, through `main` in this process (the entry point above, a fresh interpreter, is the same code)
+    p2 = _main(cmd[3:7] + ["--resume"], capsys)
     assert p2.returncode == 2 and p2.stderr.count("\n") == 1 and "exists" in p2.stderr, p2.stderr
-    p3 = subprocess.run(cmd[:7] + ["--resume", "--force"], env=env, cwd=ROOT, capture_output=True, text=True)
+    p3 = _main(cmd[3:7] + ["--resume", "--force"], capsys)
     assert p3.returncode == 2 and "no checkpoint" in p3.stderr, p3.stderr
-    bad = subprocess.run([sys.executable, "-m", "studies.cli", "strength", str(scene), "-o", str(tmp_path / "x.txt")],
-                         env=env, cwd=ROOT, capture_output=True, text=True)
+    bad = _main(["strength", str(scene), "-o", str(tmp_path / "x.txt")], capsys)
     assert bad.returncode == 2 and ".csv" in bad.stderr and bad.stderr.count("\n") == 1, bad.stderr
 
 

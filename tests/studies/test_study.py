@@ -345,15 +345,15 @@ def test_values_only_generation_can_refuse_still_fail_the_case_not_the_study(tmp
     assert len(s.cases()) == 1
 
 
-@pytest.mark.slow
-def test_a_scene_file_given_as_a_study_says_so(tmp_path):
+def test_a_scene_file_given_as_a_study_says_so(tmp_path, capsys):
+    from studies.cli import main
+
     for name in ("composite.toml", "laminate.toml", "strength.toml"):
         with pytest.raises(StudyError, match=r"is a scene file .*`vcpm homogenize FILE` and `vcpm strength FILE` "
                                              r"run scene files; `vcpm sweep` needs a study file"):
             load_study(ROOT / "examples" / name)
-    proc = subprocess.run([sys.executable, "-m", "studies.cli", "sweep", str(ROOT / "examples" / "composite.toml"),
-                           "--store", str(tmp_path / "st")], env={**os.environ, "PYTHONPATH": str(ROOT)},
-                          capture_output=True, text=True, timeout=300)
+    code = main(["sweep", str(ROOT / "examples" / "composite.toml"), "--store", str(tmp_path / "st")])
+    proc = subprocess.CompletedProcess([], code, *capsys.readouterr())
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "is a scene file" in proc.stderr, proc.stderr
     assert "[solve] only" not in proc.stderr and "`only`" not in proc.stderr
     assert not (tmp_path / "st").exists()
