@@ -4,11 +4,12 @@ A study checks every case before the first one runs (``studies.spec.Study.cases`
 constructors of ``rve`` validate their arguments and then generate the geometry; for a laminate
 or a homogeneous block that is instant, so those scenes are built through
 ``studies.scenefile.read_scene_data`` (the very validation of a single scene file). Packing
-spheres and tessellating a polycrystal take from milliseconds to minutes per case, so for them,
-and for label images (which may be large files), the arguments are checked here with the
-validators and limits of ``rve`` itself (``rve._validation``, ``rve.packing.MAX_VOLUME_FRACTION``,
-``MAX_SPHERES``, ``rve.polycrystal.MAX_GRAINS``, ``rve.voronoi.DENSEST_PACKING``), without
-generating anything. What only generation can tell (a jammed packing, an unreachable hard-core
+spheres or ellipsoids and tessellating a polycrystal take from milliseconds to minutes per case,
+so for them, and for label images (which may be large files), the arguments are checked here with
+the validators and limits of ``rve`` itself (``rve._validation``, ``rve.packing.MAX_VOLUME_FRACTION``,
+``MAX_SPHERES``, ``rve.polycrystal.MAX_GRAINS``, ``rve.voronoi.DENSEST_PACKING``, and for
+ellipsoids the shape, size and orientation checks of ``rve.ellipsoids``), without generating
+anything. What only generation can tell (a jammed packing, an unreachable hard-core
 fraction) still fails the case when it runs, and is recorded in the store.
 """
 
@@ -17,8 +18,13 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
+
 from lattice.structures import STRUCTURES
 from rve._validation import as_box, as_dim, as_int, as_real, as_real_array
+from rve.ellipsoids import MAX_VOLUME_FRACTION as ELLIPSOID_MAX_FRACTION
+from rve.ellipsoids import SHAPES as ELLIPSOID_SHAPES
+from rve.ellipsoids import _bodies, _check_fits, _check_tensor, _physical_axes, _relative_sizes, _unit_axes
 from rve.packing import MAX_SPHERES, MAX_VOLUME_FRACTION
 from rve.polycrystal import MAX_GRAINS
 from rve.voronoi import DENSEST_PACKING
@@ -37,6 +43,11 @@ def _real(name, v, *, above=None, at_least=None) -> None:
         raise ValueError(f"`{name}` must be > {above}; got {x}.")
     if at_least is not None and not x >= at_least:
         raise ValueError(f"`{name}` must be >= {at_least}; got {x}.")
+
+
+def _real_below(name, v, limit) -> None:
+    if not as_real(v, name) < limit:
+        raise ValueError(f"`{name}` must be < {limit}; got {v}.")
 
 
 def _int(name, v, minimum: int, maximum: int | None = None) -> None:
@@ -104,6 +115,41 @@ def _labels(name, v, base: Path) -> None:
         raise ValueError(f"`{name}` file {str(path)!r} does not exist (relative paths start at the study file).")
 
 
+def _ellipsoid_orientation(name, v) -> None:
+    if isinstance(v, str):
+        if v not in ("random", "aligned"):
+            raise ValueError(f"`{name}` must be 'random', 'aligned', a direction (3,) or an orientation tensor "
+                             f"(3, 3); got {v!r}.")
+        return
+    o = as_real_array(v, name)
+    if o.shape == (3,):
+        if not float(np.linalg.norm(o)) > 0:
+            raise ValueError(f"an `{name}` direction must be a nonzero vector (3,); got zeros.")
+    elif o.shape == (3, 3):
+        _check_tensor(o)
+    else:
+        raise ValueError(f"`{name}` must be 'random', 'aligned', a direction (3,) or an orientation tensor (3, 3); "
+                         f"got an array of shape {o.shape}.")
+
+
+def _ellipsoid_shape(spec: dict) -> None:
+    """The coupled arguments (``shape``, ``aspect_ratio``, ``semi_axes``, sizes, and whether the largest
+    inclusion fits the box), with ``rve.ellipsoids``' own checks in the order and with the random
+    stream of ``pack_ellipsoids`` (O(n); no inclusion is placed)."""
+    shape = spec.get("shape", "ellipsoid")
+    _choice("shape", shape, ELLIPSOID_SHAPES)
+    unit = _unit_axes(shape, spec.get("aspect_ratio"), spec.get("semi_axes"))
+    if spec.get("n") is None or spec.get("volume_fraction") is None:
+        return  # the scene file's own check names what is missing
+    n = as_int(spec["n"], "n", 1)
+    box = as_box(spec.get("box", 1.0), 3)
+    rng = np.random.default_rng(spec.get("seed", 0))
+    rel, _ = _relative_sizes(spec.get("polydispersity"), n, rng)
+    axes = _physical_axes(shape, unit, rel, as_real(spec["volume_fraction"], "volume_fraction") * float(np.prod(box)))
+    _check_fits(_bodies(shape, np.repeat(np.eye(3)[None], n, axis=0), axes, as_real(spec.get("min_gap", 0.0),
+                                                                                        "min_gap"), box), n)
+
+
 def _with_dim(check):
     return lambda name, v, ctx: check(name, v, ctx["dim"])
 
@@ -137,6 +183,15 @@ _CHECKS: dict[str, dict[str, Callable]] = {
         "structure": _plain(lambda n, v: _choice(n, v, STRUCTURES)),
         "mc_sweeps": _plain(lambda n, v: _int(n, v, 0)),
         "plane": _PLANE,
+    },
+    "ellipsoids": {
+        "volume_fraction": _plain(lambda n, v: (_real(n, v, above=0), _real_below(n, v, ELLIPSOID_MAX_FRACTION))),
+        "n": _plain(lambda n, v: _int(n, v, 1)),
+        "orientation": _plain(_ellipsoid_orientation),
+        "seed": _plain(_seed),
+        "box": _box,
+        "min_gap": _plain(lambda n, v: _real(n, v, at_least=0)),
+        "mc_sweeps": _plain(lambda n, v: _int(n, v, 0)),
     },
     "polycrystal": {
         "n_grains": _plain(lambda n, v: _int(n, v, 1, MAX_GRAINS)),
@@ -184,3 +239,8 @@ def check_scene_values(data: dict, base_dir=".") -> None:
             raise SceneFileError(f"[scene] ({kind}): {exc}") from None
         if key == "dim":
             ctx["dim"] = int(args[key])
+    if kind == "ellipsoids":
+        try:
+            _ellipsoid_shape(args)
+        except (TypeError, ValueError) as exc:
+            raise SceneFileError(f"[scene] ({kind}): {exc}") from None

@@ -46,7 +46,7 @@ Checks before any case runs
 Every case is resolved and checked when the study is loaded, before the store is touched: the
 keys of every section, the materials, the ``[lattice]``, ``[solve]`` and ``[strength]`` values,
 and the ``[scene]`` values (types and ranges; laminates and homogeneous blocks are built in full,
-sphere packings, polycrystals and label images are checked without generating them, see
+sphere and ellipsoid packings, polycrystals and label images are checked without generating them, see
 ``studies._scenecheck``). A scalar axis value must also be of the kind (bool, number, string) of
 the template value it replaces. The one error names the axis, the value and the case::
 
