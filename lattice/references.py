@@ -43,6 +43,7 @@ import numpy as np
 from rve._validation import as_real_array
 from rve.bounds import bounds as scene_bounds
 from rve.composite import Spheres
+from rve.ellipsoids import Ellipsoids
 from rve.polycrystal import Polycrystal
 from rve.scene import Homogeneous, Scene
 
@@ -136,6 +137,8 @@ class ModelBounds:
         do not apply
     hs : why the Hashin-Shtrikman bounds apply ('' where they do not)
     model_fractions : (p,) particle fraction of each scene phase over the model's lattice sites
+    C_hs_lower, C_hs_upper : (nv, nv) tensor Hashin-Shtrikman(-Willis) bounds [Pa] where they apply
+        (aligned spheroids), else None: C is checked against them in the quadratic-form sense
     """
 
     fractions: np.ndarray
@@ -151,11 +154,14 @@ class ModelBounds:
     G_hs_upper: float = math.nan
     hs: str = ""
     model_fractions: np.ndarray | None = None
+    C_hs_lower: np.ndarray | None = None
+    C_hs_upper: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.model_fractions is None:
             object.__setattr__(self, "model_fractions", self.fractions)
-        for name in ("fractions", "C_voigt", "C_reuss", "model_fractions"):
+        hs_tensors = [n for n in ("C_hs_lower", "C_hs_upper") if getattr(self, n) is not None]
+        for name in ("fractions", "C_voigt", "C_reuss", "model_fractions", *hs_tensors):
             a = as_real_array(getattr(self, name), name)  # finite reals only
             a.setflags(write=False)
             object.__setattr__(self, name, a)
@@ -164,7 +170,7 @@ class ModelBounds:
             raise ValueError(f"`fractions` and `model_fractions` must be equal-length lists of non-negative phase "
                              f"fractions summing to at most 1; got {f.tolist()} and {self.model_fractions.tolist()}.")
         nv = self.C_voigt.shape[0] if self.C_voigt.ndim == 2 else 0
-        for name in ("C_voigt", "C_reuss"):
+        for name in ("C_voigt", "C_reuss", *hs_tensors):
             if nv not in (3, 6) or getattr(self, name).shape != (nv, nv):
                 raise ValueError(f"`{name}` must be a (6, 6) or (3, 3) Voigt matrix like `C_voigt`; got shape "
                                  f"{getattr(self, name).shape}.")
@@ -201,6 +207,11 @@ class ModelBounds:
                 pairs.append((f"C{_voigt_label(a, nv)}", float(C[a, a]), float(self.C_reuss[a, a]),
                               float(self.C_voigt[a, a]), "Reuss", "Voigt"))
                 checked.append(f"C{_voigt_label(a, nv)}")
+        tensor = C is not None and self.hs and hs and self.C_hs_lower is not None
+        if tensor:  # the diagonal of C between those of the tensor bounds (quadratic form on unit strains)
+            for a in range(self.C_voigt.shape[0]):
+                pairs.append((f"C{_voigt_label(a, nv)}", float(C[a, a]), float(self.C_hs_lower[a, a]),
+                              float(self.C_hs_upper[a, a]), "HS lower", "HS upper"))
         out = []
         for q, value, lo, hi, lo_name, hi_name in pairs:
             for limit, name, outside in ((hi, hi_name, value > hi), (lo, lo_name, value < lo)):
@@ -210,12 +221,44 @@ class ModelBounds:
                 approximate = name.startswith("HS") or (q == "G" and not g_projection)
                 if excess > (hs_rtol if approximate else rtol):
                     out.append(Violation(q, name, float(value), float(limit), float(excess)))
+        if tensor:
+            out += _tensor_violations(np.asarray(C, float), self.C_hs_lower, self.C_hs_upper, hs_rtol)
+            checked.append("C (HS quadratic form)")
         return BoundsCheck(tuple(out), tuple(checked), self.hs if hs else "")
 
 
 def _voigt_label(a: int, nv: int) -> str:
     labels = ("11", "22", "33", "44", "55", "66") if nv == 6 else ("11", "22", "66")
     return labels[a]
+
+
+def _mandel(C: np.ndarray) -> np.ndarray:
+    nv = C.shape[0]
+    w = np.ones(nv)
+    w[nv // 2:] = math.sqrt(2.0)  # shear rows and columns (3D: 3 of 6, 2D: 1 of 3)
+    return C * np.outer(w, w)
+
+
+def quadratic_form_excess(C: np.ndarray, C_lower: np.ndarray) -> float:
+    """``-lambda_min(C - C_lower) / |C_lower|`` (Mandel form, spectral norm): by how much ``C >= C_lower``
+    fails as a quadratic form, relative to the bound (<= 0 when it holds; 0 for a zero bound)."""
+    scale = np.linalg.norm(_mandel(C_lower), 2)
+    if scale == 0.0:
+        return 0.0
+    D = _mandel(np.asarray(C, float) - C_lower)
+    return float(-np.linalg.eigvalsh(0.5 * (D + D.T)).min() / scale)
+
+
+def _tensor_violations(C: np.ndarray, lower: np.ndarray, upper: np.ndarray, rtol: float) -> list:
+    """``C >= lower`` and ``upper >= C`` as quadratic forms (relative to the bound), as Violations."""
+    out = []
+    low = quadratic_form_excess(C, lower)
+    if low > rtol:
+        out.append(Violation("C (quadratic form)", "HS lower", -low, 0.0, low))
+    up = quadratic_form_excess(-np.asarray(C, float), -upper)  # upper - C >= 0, relative to |upper|
+    if up > rtol:
+        out.append(Violation("C (quadratic form)", "HS upper", up, 0.0, up))
+    return out
 
 
 def model_fractions(scene: Scene, model) -> np.ndarray:
@@ -236,6 +279,8 @@ def _hs_reason(scene: Scene, b: dict) -> str:
         return "random spheres of isotropic phases"
     if isinstance(scene, Homogeneous):
         return "homogeneous isotropic"
+    if isinstance(scene, Ellipsoids) and "C_hs_lower" in b:
+        return "aligned spheroids of isotropic phases (HS-Willis: ellipsoidal two-point statistics of their shape)"
     return ""
 
 
@@ -250,6 +295,7 @@ def model_bounds(scene: Scene, model) -> ModelBounds:
         C_voigt=b["C_voigt"], C_reuss=b["C_reuss"],
         K_hs_lower=b["K_hs_lower"] if hs else nan, K_hs_upper=b["K_hs_upper"] if hs else nan,
         G_hs_lower=b["G_hs_lower"] if hs else nan, G_hs_upper=b["G_hs_upper"] if hs else nan, hs=hs,
+        C_hs_lower=b.get("C_hs_lower") if hs else None, C_hs_upper=b.get("C_hs_upper") if hs else None,
     )
 
 

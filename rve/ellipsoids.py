@@ -90,6 +90,7 @@ from .packing import PackingError
 from .periodic import min_image as _min_image
 from .periodic import wrap as _wrap
 from .scene import Phase, Scene, _check_material_dim
+from .tensors import bulk_shear_from_stiffness
 
 __all__ = [
     "Ellipsoids", "EllipsoidPacking", "EllipsoidError", "ellipsoids", "pack_ellipsoids",
@@ -639,30 +640,73 @@ class Ellipsoids(Scene):
         o = self.packing.rotations if orientation is None else orientation
         return _mt.mori_tanaka(Cm, Ci, f, orientation=o, **self._shape_args())
 
-    def hashin_shtrikman(self) -> dict:
+    def _aligned(self) -> bool:
+        """Every inclusion axis along the first one."""
+        p = self.packing.axes
+        return bool(np.all(np.abs(np.abs(p @ p[0]) - 1.0) < 1e-12))
+
+    def _aligned_spheroids(self) -> bool:
+        """Ellipsoids with one common axis, spheroids (a1 = a2) of one aspect ratio (any sizes)."""
+        return self._aligned() and self.shape == "ellipsoid" and "aspect_ratio" in self._shape_args()
+
+    def hs_willis_applies(self) -> bool:
+        """Whether the Hashin-Shtrikman-Willis tensor bounds of :meth:`hashin_shtrikman` apply.
+
+        They do for aligned spheroids (one axis, one aspect ratio, any sizes) of isotropic,
+        well-ordered phases (or voids), under the assumption of HS-Willis: the two-point statistics
+        of the inclusions are ellipsoidal with their shape (an affine image of statistically
+        isotropic sphere centres). A finite periodic sample meets it approximately (BENCHMARKS.md:
+        100 fibres of aspect 5 at phi = 0.2, the sample's own HS lower bound is up to 0.6 % off).
+        """
+        if not self._aligned_spheroids():
+            return False
+        if any(p is not None and p.material.symmetry != "isotropic" for p in self.phases):
+            return False
+        if self.phases[1] is None:
+            return True
+        (Km, Gm), (Ki, Gi) = (bulk_shear_from_stiffness(C) for C in self._stiffnesses())
+        return (Km - Ki) * (Gm - Gi) >= 0
+
+    def hashin_shtrikman(self, fraction=None) -> dict:
         """``C_hs_lower``, ``C_hs_upper`` (6, 6) [Pa] (:func:`rve.estimates.hashin_shtrikman_spheroids`).
 
         Aligned inclusions (one common axis): the HS-Willis bounds of spheroidal statistics of their
-        aspect ratio along that axis (capped cylinders: the spheroid of the same aspect ratio).
-        Otherwise the isotropic HS bounds, which hold for statistically isotropic (random) ones
-        only. The isotropic ``K_hs_*`` and ``G_hs_*`` of :func:`rve.bounds` likewise apply to random
-        orientations, not to aligned fibres.
+        aspect ratio along that axis (capped cylinders: the spheroid of the same aspect ratio, an
+        approximation; aligned spheroidal voids: zero and the Mori-Tanaka estimate). Otherwise the isotropic HS bounds,
+        which hold for statistically isotropic (random) ones only. ``fraction`` replaces the scene's
+        inclusion fraction. The isotropic ``K_hs_*`` and ``G_hs_*`` of :func:`rve.bounds` are the
+        Voigt projections of these tensors for aligned spheroids (:meth:`extra_bounds`).
         """
         Cm, Ci = self._stiffnesses()
-        p = self.packing.axes
-        aligned = bool(np.all(np.abs(np.abs(p @ p[0]) - 1.0) < 1e-12))
-        if aligned and "aspect_ratio" in self._shape_args():
-            return _mt.hashin_shtrikman_spheroids(Cm, Ci, self.volume_fraction, self.aspect_ratio, orientation=p[0])
-        return _mt.hashin_shtrikman_spheroids(Cm, Ci, self.volume_fraction, orientation="random")
+        f = self.volume_fraction if fraction is None else fraction
+        if self.phases[1] is None and self._aligned_spheroids():
+            return {"C_hs_lower": np.zeros((6, 6)), "C_hs_upper": self.mori_tanaka(fraction=f)}
+        if self._aligned() and "aspect_ratio" in self._shape_args():
+            return _mt.hashin_shtrikman_spheroids(Cm, Ci, f, self.aspect_ratio, orientation=self.packing.axes[0])
+        return _mt.hashin_shtrikman_spheroids(Cm, Ci, f, orientation="random")
 
     def extra_bounds(self, fractions=None) -> dict:
-        """``phi`` and, for isotropic phases, ``K_mt``, ``G_mt``: the Voigt projections of :meth:`mori_tanaka`."""
+        """``phi``; for isotropic phases ``K_mt``, ``G_mt`` (the Voigt projections of :meth:`mori_tanaka`);
+        for aligned spheroids (:meth:`hs_willis_applies`) the HS-Willis tensors ``C_hs_lower``,
+        ``C_hs_upper`` and, in place of the isotropic HS moduli, their Voigt projections ``K_hs_*``,
+        ``G_hs_*`` (the projections are monotone in the quadratic-form order, so they bound the
+        projections of C)."""
         out = {"phi": self.volume_fraction}
         if any(p is not None and p.material.symmetry != "isotropic" for p in self.phases):
             return out
         f = None if fractions is None else float(1.0 - np.asarray(fractions, dtype=float)[0])
-        K, G = _voigt_moduli(self.mori_tanaka(fraction=f))
+        C_mt = self.mori_tanaka(fraction=f)
+        K, G = _voigt_moduli(C_mt)
         out.update({"K_mt": float(K), "G_mt": float(G)})
+        if self.hs_willis_applies():
+            hs = self.hashin_shtrikman(fraction=f)
+            (Km, Gm), (Ki, Gi) = (bulk_shear_from_stiffness(C) for C in self._stiffnesses())
+            if self.phases[1] is not None and Km + Gm <= Ki + Gi:
+                hs["C_hs_lower"] = C_mt  # the same tensor (soft matrix: HS lower = MT), one value for both
+            out.update(hs)
+            for side in ("lower", "upper"):
+                Kb, Gb = _voigt_moduli(hs[f"C_hs_{side}"])
+                out.update({f"K_hs_{side}": float(Kb), f"G_hs_{side}": float(Gb)})
         return out
 
 
