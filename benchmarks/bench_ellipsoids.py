@@ -16,7 +16,28 @@ resolutions of the lattice sections). Reported:
    of aligned spheroidal statistics), their relative deviation, and whether each lies between the
    HS-Willis bounds; the distance of C from transverse isotropy;
 3. random spheroids (aspect 5, phi = 0.2, 200 fibres): the anisotropy index of the lattice C next
-   to that of Mori-Tanaka over the same 200 orientations, K and G against the isotropic HS bounds.
+   to that of Mori-Tanaka over the same 200 orientations, K and G against the isotropic HS bounds;
+4. ``--convergence`` (instead of 2 and 3): the aligned composites for ``--seeds`` at every
+   ``--cells``: the deviation of the five constants from MT at the model's particle fraction, the
+   quadratic-form excess of C below the lower HS-Willis bound (``lattice.references``), the
+   first-order Richardson limit of the two finest resolutions (``solvers.convergence.richardson``)
+   and, per seed, the sample's own Hashin-Shtrikman bounds (:func:`sample_hs_bounds`: rigorous for
+   that periodic sample, without the assumption of ellipsoidal statistics).
+
+The sample's own bounds: with a homogeneous reference ``C0`` below (above) both phases and a
+polarisation constant in each phase, the HS variational principle bounds the effective stiffness
+of one periodic microstructure by ``C0 + phi [(C_i - C0)^-1 + (1 - phi) P_s]^-1`` (two phases; the
+upper bound likewise with the stiff phase as reference), where ``phi (1 - phi) P_s = sum_{k != 0}
+Gamma0(k / |k|) |chi(k)|^2`` over the box's wave vectors, ``chi(k)`` the Fourier coefficient of
+the inclusion indicator. For identical aligned spheroids ``chi(k) = (v / V) F(|A k|) sum_i
+exp(-i k x_i)`` with ``F(q) = 3 (sin q - q cos q) / q^3`` and ``A`` the semi-axes. Ellipsoidal
+statistics give ``P_s = P`` of the spheroid (the HS-Willis bounds, the lower one MT); a finite sample
+does not. The sum splits into the self part (``n F^2``, summed to ``|k_i| <= 2 pi 80 / L``; its
+rest by Parseval, ``sum_k |chi_1(k)|^2 = v / V``, spread over directions by the asymptotic weight)
+and the cross part (to ``|k_i| <= 2 pi N / L``; N = 16 and 24 agree to 0.02 %, the self part to
+80 and 160 to 1e-5). Checked against the
+same sum from the FFT of the voxelized sample (96, 128, 160 voxels: first order in the voxel size,
+its Richardson limit within 0.15 % of the analytic value in C33).
 """
 
 from __future__ import annotations
@@ -30,10 +51,13 @@ import numpy as np
 import lattice
 import rve
 import solvers
+from lattice.references import quadratic_form_excess
 from rve.ellipsoids import orientation_tensor, pack_ellipsoids
-from rve.estimates import anisotropy_index, hashin_shtrikman_spheroids
+from rve.estimates import _mori_tanaka as _mt
+from rve.estimates import anisotropy_index, hashin_shtrikman_spheroids, mori_tanaka
 from rve.estimates import transversely_isotropic_constants as ti
 from rve.tensors import bulk_shear_from_stiffness
+from solvers.convergence import richardson
 
 MATRIX = rve.material("composite_matrix")
 FIBRE = rve.material("composite_particle")
@@ -110,11 +134,109 @@ def bench_random(cells_list, seed: int = 0) -> None:
               f"G {G / 1e9:.3f} GPa ({dt:.0f} s)")
 
 
+def _gamma_sum(C0, n, w) -> np.ndarray:
+    """``sum_m w_m Gamma0(n_m)`` (3, 3, 3, 3) over unit vectors ``n`` (m, 3), isotropic ``C0`` (Voigt),
+    from the second and fourth moments of the directions."""
+    K0, G0 = bulk_shear_from_stiffness(C0)
+    lam, mu = K0 - 2 * G0 / 3, G0
+    M2 = (n * w[:, None]).T @ n
+    A = np.stack([n[:, i] * n[:, j] for i in range(3) for j in range(3)], 1)
+    M4 = ((A * w[:, None]).T @ A).reshape(3, 3, 3, 3)
+    d = np.eye(3)
+    sym = sum(np.einsum(f"{a},{b}->ijkl", d, M2) for a, b in (("ik", "jl"), ("il", "jk"), ("jk", "il"), ("jl", "ik")))
+    return sym / (4 * mu) - (lam + mu) / (mu * (lam + 2 * mu)) * M4
+
+
+def _form(q: np.ndarray) -> np.ndarray:
+    q = np.maximum(q, 1e-12)
+    return np.where(q < 1e-3, 1 - q * q / 10, 3 * (np.sin(q) - q * np.cos(q)) / q**3)
+
+
+def _waves(r: np.ndarray, r3, L: float) -> np.ndarray:
+    I = np.stack(np.meshgrid(r, r, r3, indexing="ij"), -1).reshape(-1, 3)
+    return 2 * np.pi * I[np.any(I != 0, axis=1)] / L
+
+
+def sample_polarization(pk, C0, n_cross: int = 16, n_self: int = 80) -> np.ndarray:
+    """``P_s`` (3, 3, 3, 3) of a packing of identical aligned spheroids in a cubic box (module docstring)."""
+    L, ax, R = float(np.asarray(pk.box).ravel()[0]), pk.semi_axes[0], pk.rotations[0]
+    v, n = 4 * np.pi * ax.prod() / 3 / L**3, pk.n
+    phi = n * v
+    k = _waves(np.arange(-n_cross, n_cross + 1), np.arange(-n_cross, n_cross + 1), L)
+    S = np.concatenate([np.abs(np.exp(-1j * (kc @ pk.centers.T)).sum(1)) ** 2 - n for kc in np.array_split(k, 40)])
+    w = v**2 * _form(np.linalg.norm((k @ R) * ax, axis=1)) ** 2 * S
+    P = _gamma_sum(C0, k / np.linalg.norm(k, axis=1)[:, None], w)
+    r, mass = np.arange(-n_self, n_self + 1), 0.0
+    for i3 in r:
+        k = _waves(r, [i3], L)
+        w = n * v**2 * _form(np.linalg.norm((k @ R) * ax, axis=1)) ** 2
+        mass += w.sum()
+        P += _gamma_sum(C0, k / np.linalg.norm(k, axis=1)[:, None], w)
+    eta, wq = _mt._sphere_quadrature(96)  # the rest (Parseval), weighted as F^2 ~ |A k|^-4 outside a cube
+    dw = wq * np.linalg.norm((eta @ R) * ax, axis=1) ** -4 * np.abs(eta).max(1)
+    P += (n * (v - v * v) - mass) * _gamma_sum(C0, eta, dw / dw.sum())
+    return P / (phi * (1 - phi))
+
+
+def sample_hs_bounds(scene, n_cross: int = 16) -> dict:
+    """The Hashin-Shtrikman bounds of one aligned-spheroid sample (module docstring), Voigt (6, 6) [Pa]."""
+    Cm, Ci = MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain")
+    phi, out = scene.volume_fraction, {}
+    for key, C0 in (("C_hs_lower", Cm), ("C_hs_upper", Ci)):
+        S0 = _mt._mandel_from_tensor(sample_polarization(scene.packing, C0, n_cross)) @ _mt._mandel_from_voigt(C0)
+        M = _mt._reference_estimate(_mt._mandel_from_voigt(C0), _mt._mandel_from_voigt(Cm),
+                                    _mt._mandel_from_voigt(Ci), phi, S0, np.eye(3)[None])
+        out[key] = _mt._voigt_from_mandel(M)
+    return out
+
+
+def _convergence_rows(s, cells_list):
+    """Per resolution: C, the inclusion particle fraction, wall time."""
+    rows = []
+    for cells in cells_list:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            t0 = time.perf_counter()
+            m = lattice.discretize(s, "bcc", cells=cells)
+            C = solvers.homogenize(m).C
+        rows.append((cells, C, float(m.bounds.model_fractions[1]), time.perf_counter() - t0))
+    return rows
+
+
+def bench_convergence(phi: float, n: int, cells_list, seeds) -> None:
+    Cm, Ci = MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain")
+    mt = mori_tanaka(Cm, Ci, phi, 5.0)
+    print(f"\nAligned spheroids, aspect 5, phi = {phi}, {n} fibres: % from MT (at the model's particle fraction f, "
+          "limit: at phi); qf: quadratic-form excess below MT = HS-Willis lower, % of |MT|")
+    print(f"{'seed':>4} {'cells':>5} {'f':>7}" + "".join(f"{k:>8}" for k in KEYS) + f"{'qf %':>8}{'wall s':>8}")
+    for seed in seeds:
+        s = rve.ellipsoids(phi, n, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=seed)
+        rows = _convergence_rows(s, cells_list)
+        for cells, C, f, dt in rows:
+            d, r = ti(C), ti(mori_tanaka(Cm, Ci, f, 5.0))
+            print(f"{seed:>4} {cells:>5} {f:>7.4f}" + "".join(f"{100 * (d[k] / r[k] - 1):>8.2f}" for k in KEYS)
+                  + f"{100 * max(quadratic_form_excess(C, mt), 0):>8.2f}{dt:>8.0f}")
+        (c1, C1, _, _), (c2, C2, _, _) = rows[-2], rows[-1]
+        lim, _ = richardson(C1, C2, c1, c2)
+        d, r = ti(lim), ti(mt)
+        print(f"{seed:>4} {f'{c1}>{c2}':>5} {'limit':>7}" + "".join(f"{100 * (d[k] / r[k] - 1):>8.2f}" for k in KEYS)
+              + f"{100 * max(quadratic_form_excess(lim, mt), 0):>8.2f}")
+        low = ti(sample_hs_bounds(s)["C_hs_lower"])
+        print(f"{seed:>4} {'':>5} {'own HS':>7}" + "".join(f"{100 * (low[k] / r[k] - 1):>8.2f}" for k in KEYS)
+              + "   the sample's own HS lower bound")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="packing only")
     ap.add_argument("--cells", type=int, nargs="+", default=[16, 24, 32])
+    ap.add_argument("--convergence", action="store_true", help="aligned fibres: seeds, limits, the samples' own HS")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     args = ap.parse_args()
+    if args.convergence:
+        bench_convergence(0.05, 20, args.cells, args.seeds)
+        bench_convergence(0.2, 100, args.cells, args.seeds)
+        return
     bench_packing()
     if args.quick:
         return
