@@ -9,7 +9,11 @@ see ``rve.estimates``):
   ``G_hs_upper`` (multiphase Hashin-Shtrikman-Walpole);
 * laminates: ``C_exact``, the exact effective stiffness; homogeneous scenes: ``C_exact`` too.
 
-Scene types from other modules add their own entries (polycrystals, sphere composites).
+Scene types from other modules add their own entries (polycrystals, sphere composites). Aligned
+spheroids (``rve.ellipsoids``, isotropic phases) add the Hashin-Shtrikman-Willis tensor bounds
+``C_hs_lower``, ``C_hs_upper`` (ellipsoidal two-point statistics of the inclusions' shape) and
+replace the isotropic ``K_hs_*``, ``G_hs_*``, which do not hold for them, by the Voigt projections
+of those tensors (``Ellipsoids.extra_bounds``).
 """
 
 from __future__ import annotations
