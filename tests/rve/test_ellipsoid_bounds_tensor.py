@@ -173,3 +173,18 @@ def test_homogenize_checks_an_aligned_fibre_model_against_the_tensor_bounds():
     excess = quadratic_form_excess(h.C, m.bounds.C_hs_lower)
     below = [v for v in h.info["bounds"].violations if v.quantity == "C (quadratic form)"]
     assert (excess > 1e-3) == bool(below)  # 8 cells: fibres a cell thick, below MT at this resolution
+
+
+def test_voids_and_soft_fibres_take_mori_tanaka_as_the_upper_bound():
+    pores = rve.ellipsoids(0.05, 20, 5.0, matrix=MATRIX, inclusion=None, orientation="aligned", seed=0)
+    b = rve.bounds(pores)
+    assert pores.hs_willis_applies() and not np.any(b["C_hs_lower"])
+    assert np.abs(b["C_hs_upper"] - pores.mori_tanaka()).max() < 1e-12 * np.abs(b["C_hs_upper"]).max()
+    assert b["K_hs_lower"] == 0.0 and b["K_hs_upper"] < b["K_voigt"]
+    assert quadratic_form_excess(b["C_hs_upper"], b["C_hs_lower"]) == 0.0  # zero bound: nothing to fail
+    soft = rve.ellipsoids(0.05, 20, 5.0, matrix=FIBRE, inclusion=MATRIX, orientation="aligned", seed=0)
+    b = rve.bounds(soft)
+    hs = hashin_shtrikman_spheroids(FIBRE.stiffness_for(3, "strain"), MATRIX.stiffness_for(3, "strain"), 0.05, 5.0)
+    assert np.abs(b["C_hs_upper"] - soft.mori_tanaka()).max() < 1e-9 * np.abs(b["C_hs_upper"]).max()
+    assert np.abs(b["C_hs_lower"] - hs["C_hs_lower"]).max() < 1e-9 * np.abs(b["C_hs_upper"]).max()
+    assert _min_eig(b["C_hs_upper"] - b["C_hs_lower"]) > 0
