@@ -7,6 +7,7 @@ quadrature, and eigenvalues computed here for the quadratic-form check.
 
 from __future__ import annotations
 
+import functools
 import math
 import warnings
 
@@ -86,8 +87,9 @@ def test_dilute_slope_of_the_lower_bound_is_the_eshelby_dilute_estimate_by_quadr
     assert np.abs(num - 0.5 * (slope + slope.T)).max() < 1e-5 * np.abs(slope).max()
 
 
-def _aligned(phi=0.05, n=20, **kw):
-    return rve.ellipsoids(phi, n, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=0, **kw)
+@functools.lru_cache(maxsize=1)
+def _aligned():
+    return rve.ellipsoids(0.05, 20, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=0)
 
 
 def test_bounds_of_an_aligned_scene_are_the_hs_willis_tensors_and_their_projections():
