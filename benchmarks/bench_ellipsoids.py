@@ -22,7 +22,9 @@ resolutions of the lattice sections). Reported:
    quadratic-form excess of C below the lower HS-Willis bound (``lattice.references``), the
    first-order Richardson limit of the two finest resolutions (``solvers.convergence.richardson``)
    and, per seed, the sample's own Hashin-Shtrikman bounds (:func:`sample_hs_bounds`: rigorous for
-   that periodic sample, without the assumption of ellipsoidal statistics).
+   that periodic sample, without the assumption of ellipsoidal statistics);
+5. ``--own-hs 100 200 400``: only those own bounds at phi = 0.2 for more fibres in the same box
+   (the cross part to ``N = 16 (n / 100)^(1/3)``).
 
 The sample's own bounds: with a homogeneous reference ``C0`` below (above) both phases and a
 polarisation constant in each phase, the HS variational principle bounds the effective stiffness
@@ -226,13 +228,30 @@ def bench_convergence(phi: float, n: int, cells_list, seeds) -> None:
               + "   the sample's own HS lower bound")
 
 
+def bench_own_hs(ns, seeds, phi: float = 0.2) -> None:
+    """The samples' own HS lower bound against MT for more fibres in the same box (no lattice)."""
+    mt = ti(mori_tanaka(MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain"), phi, 5.0))
+    print(f"\nThe samples' own HS lower bound, aligned spheroids of aspect 5 at phi = {phi}: % from MT")
+    print(f"{'n':>5} {'seed':>4}" + "".join(f"{k:>8}" for k in KEYS))
+    for n in ns:
+        for seed in seeds:
+            s = rve.ellipsoids(phi, n, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=seed)
+            d = ti(sample_hs_bounds(s, n_cross=int(round(16 * (n / 100) ** (1 / 3))))["C_hs_lower"])
+            print(f"{n:>5} {seed:>4}" + "".join(f"{100 * (d[k] / mt[k] - 1):>8.2f}" for k in KEYS))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="packing only")
     ap.add_argument("--cells", type=int, nargs="+", default=[16, 24, 32])
     ap.add_argument("--convergence", action="store_true", help="aligned fibres: seeds, limits, the samples' own HS")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--own-hs", type=int, nargs="+", metavar="N",
+                    help="only the samples' own HS bounds for these numbers of fibres (phi = 0.2)")
     args = ap.parse_args()
+    if args.own_hs:
+        bench_own_hs(args.own_hs, args.seeds)
+        return
     if args.convergence:
         bench_convergence(0.05, 20, args.cells, args.seeds)
         bench_convergence(0.2, 100, args.cells, args.seeds)
