@@ -656,7 +656,8 @@ class Ellipsoids(Scene):
         well-ordered phases (or voids), under the assumption of HS-Willis: the two-point statistics
         of the inclusions are ellipsoidal with their shape (an affine image of statistically
         isotropic sphere centres). A finite periodic sample meets it approximately (BENCHMARKS.md:
-        100 fibres of aspect 5 at phi = 0.2, the sample's own HS lower bound is up to 0.6 % off).
+        100 fibres of aspect 5 at phi = 0.2, the sample's own HS lower bound is 0.4-1.1 % below MT
+        in C33; 200 and 400 fibres: within 0.3 %).
         """
         if not self._aligned_spheroids():
             return False
@@ -672,9 +673,9 @@ class Ellipsoids(Scene):
 
         Aligned inclusions (one common axis): the HS-Willis bounds of spheroidal statistics of their
         aspect ratio along that axis (capped cylinders: the spheroid of the same aspect ratio, an
-        approximation; aligned spheroidal voids: zero and the Mori-Tanaka estimate). Otherwise the isotropic HS bounds,
-        which hold for statistically isotropic (random) ones only. ``fraction`` replaces the scene's
-        inclusion fraction. The isotropic ``K_hs_*`` and ``G_hs_*`` of :func:`rve.bounds` are the
+        approximation; aligned spheroidal voids: zero and the Mori-Tanaka estimate). Otherwise the
+        isotropic HS bounds, which hold for statistically isotropic (random) ones only. ``fraction``
+        replaces the scene's inclusion fraction. The isotropic ``K_hs_*`` and ``G_hs_*`` of :func:`rve.bounds` are the
         Voigt projections of these tensors for aligned spheroids (:meth:`extra_bounds`).
         """
         Cm, Ci = self._stiffnesses()
