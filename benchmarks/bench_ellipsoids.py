@@ -24,7 +24,9 @@ resolutions of the lattice sections). Reported:
    and, per seed, the sample's own Hashin-Shtrikman bounds (:func:`sample_hs_bounds`: rigorous for
    that periodic sample, without the assumption of ellipsoidal statistics);
 5. ``--own-hs 100 200 400``: only those own bounds at phi = 0.2 for more fibres in the same box
-   (the cross part to ``N = 16 (n / 100)^(1/3)``).
+   (the cross part to ``N = 16 (n / 100)^(1/3)``);
+6. ``--voxel-check 96 128 160``: only the check of the own bound (seed 2) against the same sum from
+   FFTs of the voxelized sample, with the first-order limit of the two finest.
 
 The sample's own bounds: with a homogeneous reference ``C0`` below (above) both phases and a
 polarisation constant in each phase, the HS variational principle bounds the effective stiffness
@@ -180,16 +182,52 @@ def sample_polarization(pk, C0, n_cross: int = 16, n_self: int = 80) -> np.ndarr
     return P / (phi * (1 - phi))
 
 
+def voxel_polarization(scene, C0, voxels: int):
+    """``P_s`` from the FFT of the voxelized inclusion indicator (the check of :func:`sample_polarization`),
+    and the voxel image's inclusion fraction."""
+    chi = (scene.voxelize(voxels) == 1).astype(float)
+    phi = float(chi.mean())
+    w = (np.abs(np.fft.fftn(chi) / chi.size) ** 2).ravel()
+    f = np.fft.fftfreq(voxels, 1.0 / voxels)
+    k = np.stack(np.meshgrid(f, f, f, indexing="ij"), -1).reshape(-1, 3)
+    keep = np.any(k != 0, axis=1)
+    k, w = k[keep], w[keep]
+    return _gamma_sum(C0, k / np.linalg.norm(k, axis=1)[:, None], w) / (phi * (1 - phi)), phi
+
+
+def _hs_from_polarization(P, C0, phi: float) -> np.ndarray:
+    """Two-phase HS with the reference ``C0`` and the polarisation tensor ``P`` (Voigt (6, 6))."""
+    Cm, Ci = MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain")
+    S0 = _mt._mandel_from_tensor(P) @ _mt._mandel_from_voigt(C0)
+    M = _mt._reference_estimate(_mt._mandel_from_voigt(C0), _mt._mandel_from_voigt(Cm), _mt._mandel_from_voigt(Ci),
+                                phi, S0, np.eye(3)[None])
+    return _mt._voigt_from_mandel(M)
+
+
+def bench_voxel_check(voxels, seed: int = 2) -> None:
+    """C33 of the own HS lower bound (phi 0.2, 100 fibres) from the analytic sum and from voxel FFTs."""
+    Cm = MATRIX.stiffness_for(3, "strain")
+    s = rve.ellipsoids(0.2, 100, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=seed)
+    exact = ti(sample_hs_bounds(s)["C_hs_lower"])["C33"]
+    print(f"\nOwn HS lower bound, phi 0.2, 100 fibres, seed {seed}: C33 analytic {exact / 1e9:.3f} GPa")
+    rows = []
+    for n in voxels:
+        P, phi = voxel_polarization(s, Cm, n)
+        d = ti(_hs_from_polarization(P, Cm, phi))["C33"] / ti(mori_tanaka(Cm, FIBRE.stiffness_for(3, "strain"),
+                                                                          phi, 5.0))["C33"]
+        rows.append((n, d))
+        print(f"  {n:>4} voxels: phi {phi:.4f}, C33 / MT(phi) - 1 = {100 * (d - 1):.2f} %")
+    (n1, d1), (n2, d2) = rows[-2], rows[-1]
+    print(f"  first-order limit {100 * (richardson(d1, d2, n1, n2)[0] - 1):.2f} %; analytic "
+          f"{100 * (exact / ti(mori_tanaka(Cm, FIBRE.stiffness_for(3, 'strain'), 0.2, 5.0))['C33'] - 1):.2f} %")
+
+
 def sample_hs_bounds(scene, n_cross: int = 16) -> dict:
     """The Hashin-Shtrikman bounds of one aligned-spheroid sample (module docstring), Voigt (6, 6) [Pa]."""
     Cm, Ci = MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain")
-    phi, out = scene.volume_fraction, {}
-    for key, C0 in (("C_hs_lower", Cm), ("C_hs_upper", Ci)):
-        S0 = _mt._mandel_from_tensor(sample_polarization(scene.packing, C0, n_cross)) @ _mt._mandel_from_voigt(C0)
-        M = _mt._reference_estimate(_mt._mandel_from_voigt(C0), _mt._mandel_from_voigt(Cm),
-                                    _mt._mandel_from_voigt(Ci), phi, S0, np.eye(3)[None])
-        out[key] = _mt._voigt_from_mandel(M)
-    return out
+    phi = scene.volume_fraction
+    return {key: _hs_from_polarization(sample_polarization(scene.packing, C0, n_cross), C0, phi)
+            for key, C0 in (("C_hs_lower", Cm), ("C_hs_upper", Ci))}
 
 
 def _convergence_rows(s, cells_list):
@@ -248,7 +286,12 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--own-hs", type=int, nargs="+", metavar="N",
                     help="only the samples' own HS bounds for these numbers of fibres (phi = 0.2)")
+    ap.add_argument("--voxel-check", type=int, nargs="+", metavar="VOXELS",
+                    help="only the check of the own HS bound against voxel FFTs (e.g. 96 128 160)")
     args = ap.parse_args()
+    if args.voxel_check:
+        bench_voxel_check(args.voxel_check)
+        return
     if args.own_hs:
         bench_own_hs(args.own_hs, args.seeds)
         return
