@@ -14,6 +14,7 @@ from .._validation import as_choice
 from ..implicit import check_direct_size
 from ..loading import LoadPath, _complement
 from ..preconditioners import PreconditionerCache
+from .caches import AffineForces, Mechanics
 from .settings import AMG_MAX_COARSE, AMG_SMOOTHER, DIRECT_MAX_DOF, FractureSettings
 
 __all__ = ["FractureProblem", "make_problem"]
@@ -67,6 +68,10 @@ class FractureProblem:
         #: the run's preconditioner and its rebuild rule (None for the direct solver)
         self.preconditioners = _preconditioners(self.method, self.preconditioner_name, model, settings)
         self.fingerprint = _fingerprint(model, t, path)
+        #: caches of the last bond state solved (``caches``): constraints, unit affine forces, the path response
+        self.mechanics = Mechanics(model)
+        self.affine_forces = AffineForces(self.affine_dl)
+        self.response_memo = None
 
     @property
     def damage_dependent_preconditioner(self) -> bool:

@@ -17,7 +17,6 @@ from lattice.failure import bond_measure
 from lattice.state import BondState
 from rve.errors import ConvergenceError
 
-from .. import constraints
 from ..implicit import solve
 from ..krylov import pcg
 from .problem import FractureProblem
@@ -54,15 +53,26 @@ class Solution:
     along_path: bool = False
 
     def path_response(self, problem: FractureProblem):
-        """``(mu, dl, g, sigma, s)`` per unit load along the path, or None."""
+        """``(mu, dl, g, sigma, s)`` per unit load along the path (read-only arrays), or None.
+
+        The last one computed is kept in ``problem.response_memo``: an event reads the response of
+        its relaxed state twice more (the relaxed stress and the next critical load).
+        """
         if self.e_hat is None:
             return None
+        memo = problem.response_memo
+        if memo is not None and memo[0] is self:
+            return memo[1]
         coef = np.ones(1) if self.along_path else self.e_hat
         dl = coef @ self.dl
         g = coef @ self.g
         mu = bond_measure(problem.measure, dl, g, problem.length)
         sigma = (g @ problem.evaluator.A) / problem.model.volume
-        return mu, dl, g, sigma, float(self.e_hat @ sigma)
+        for a in (mu, dl, g, sigma):
+            a.setflags(write=False)
+        out = (mu, dl, g, sigma, float(self.e_hat @ sigma))
+        problem.response_memo = (self, out)
+        return out
 
     def freeze(self) -> Solution:
         for a in (self.responses, self.dl, self.g, self.C, self.e_hat, self.floating, self.beta):
@@ -72,10 +82,10 @@ class Solution:
 
 
 def _mechanics(problem: FractureProblem, bonds: BondState):
-    """Bonds that carry load (intact and not in a floating cluster), held particles, floating mask."""
-    c = constraints.periodic(problem.model, bonds)
-    active = c.active if c.active is not None else bonds
-    return active, np.array(c.fixed), np.array(c.floating)
+    """Bonds that carry load (intact and not in a floating cluster), held particles, floating mask
+    (``constraints.periodic``, kept from the last state when no newly broken bond can change the
+    clusters: ``caches.Mechanics``)."""
+    return problem.mechanics(bonds)
 
 
 def solve_state(problem: FractureProblem, bonds: BondState, prev, pc_built_on, pc_base_iters, unit: bool = False):
@@ -158,8 +168,10 @@ class PathOperator:
     def __init__(self, problem: FractureProblem, ev: Evaluator, fixed: np.ndarray):
         model = problem.model
         n, d = model.n_particles, model.dim
-        g = ev.bond_gradient(problem.affine_dl)  # H A e_a (the affine half elongations do not depend on the damage)
-        F = ev.forces_from_gradient(g)
+        # H A e_a and -B^T H A e_a, updated from the last state's (the affine half elongations do not
+        # depend on the damage; caches.AffineForces, equal to the full computation bit for bit)
+        g, F = problem.affine_forces(ev)
+        F = F.copy()
         F[:, fixed] = 0.0
         D = g @ ev.A
         D = 0.5 * (D + D.T)
