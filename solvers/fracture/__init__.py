@@ -86,6 +86,12 @@ The CG stopping rule of the unit responses is ``||f - K w|| <= rtol max(||f||, f
 ``f_scale`` the undamaged affine force norm, i.e. an absolute accuracy fixed for the whole run
 (default rtol 1e-10). The break sequence is tested to be the same with PCG at ``rtol`` 1e-8 and
 1e-10, with one or ``nv`` right-hand sides and with the direct solver.
+
+Outside the solves, what depends on the bond state is carried from one state to the next
+(:mod:`solvers.fracture.caches`): the clusters are searched again only when a newly broken bond's
+ends lose their last two-bond detour, the unit affine forces of the bordered system are updated at
+the broken bonds' neighbourhood (equal bit for bit to a full evaluation), and the bond ratios of a
+solution are computed once.
 """
 
 from __future__ import annotations
