@@ -11,8 +11,8 @@ candidate search over the bonds, the unit-response solves, the checkpoint writes
 * ``readme``: ``examples/strength_3d.toml`` as ``vcpm strength`` builds it (bcc with the default
   ``lattice.structures.STRENGTH_SHELLS`` unless ``--shells``, arithmetic interface on the springs,
   the volumetric parameters and the critical stretch);
-* ``bench``: the composite of ``benchmarks/bench_strength.py`` (bcc, one shell unless ``--shells``,
-  the default elastic interface).
+* ``bench``: the composite of ``benchmarks/bench_strength.py`` (bcc with the default 2 shells
+  unless ``--shells``, the default elastic interface).
 
 Both are 30 spheres at phi = 0.3, alpha 4e-4 / 8e-4, uniaxial stress along x. A 2-event run on 8
 cells compiles the kernels first (not timed). ``--save`` writes the break sequence to compare runs.
