@@ -38,6 +38,7 @@ Packed arguments (one tuple per concept):
   side by side (one cache line per gather in the gradient pass)
 """
 
+import numpy as np
 from numba import njit, prange
 
 from lattice._config import FASTMATH, PARALLEL
@@ -70,17 +71,23 @@ def _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, check, stamp):
     d = u.shape[1]
     nv = e.shape[0]
     nb = 0
-    for b in prange(m):
+    for bs in prange(m):
+        b = np.uint64(bs)  # unsigned indices: no wraparound test
         if broken_at[b] >= 0:
             dl[b] = 0.0
             continue
         i = bonds[b, 0]
         j = bonds[b, 1]
+        du = u[j, 0] - u[i, 0]
         x = 0.0
-        q = 0.0
-        for a in range(d):
-            du = u[j, a] - u[i, a]
-            x += nvec[b, a] * du
+        x += nvec[b, 0] * du
+        q = du * du
+        du = u[j, 1] - u[i, 1]
+        x += nvec[b, 1] * du
+        q += du * du
+        if d == 3:
+            du = u[j, 2] - u[i, 2]
+            x += nvec[b, 2] * du
             q += du * du
         x *= 0.5
         for k in range(nv):
@@ -101,7 +108,7 @@ def _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP):
         for c in range(G):
             s0 = 0.0
             s1 = 0.0
-            for t in range(cell_ptr[p * G + c], cell_ptr[p * G + c + 1]):
+            for t in range(np.uint64(cell_ptr[p * G + c]), np.uint64(cell_ptr[p * G + c + 1])):
                 x = dl[inc_bond[t]]
                 s0 += inc_w[t] * x
                 s1 += inc_tau[t] * x
@@ -113,7 +120,8 @@ def _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP):
 def _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, check, stamp):
     m = bonds.shape[0]
     nb = 0
-    for b in prange(m):
+    for bs in prange(m):
+        b = np.uint64(bs)
         if broken_at[b] >= 0 and broken_at[b] != stamp:
             g[b] = 0.0
             continue
@@ -155,21 +163,61 @@ def _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p):
     fint[p, 1] = f1
 
 
+@njit(cache=True, fastmath=FASTMATH)
+def _kick_dof(f, fext, minv, v, c, kc, dt, damping):
+    """(velocity at the step's end, acceleration) of one DOF under condition ``c`` (-1 none) of
+    kind ``kc``; ``fext`` the condition's end value (a force, or a velocity)."""
+    if c >= 0 and kc == FORCE:
+        f += fext
+    a = f * minv - damping * v
+    if c >= 0 and kc == VELOCITY:
+        v = fext
+    elif c < 0 or kc == FORCE:
+        v += 0.5 * dt * a
+    return v, a
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def _drift_velocity(v, a, u, c, kc, vmid, dt):
+    """The drift velocity of one DOF (as ``_drift``)."""
+    if c >= 0 and kc == VELOCITY:
+        return vmid
+    if c >= 0 and kc == DISPLACEMENT:
+        return (vmid - u) / dt
+    return v + 0.5 * dt * a
+
+
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping):
+def _kick_drift(g, inc_ptr, inc_bond, inc_n, minv, st, bc, s, dt, damping, drift):
+    """Pass 5 (forces ``fint`` gathered in registers, second half kick) fused with the next step's
+    pass 1 (half kick and drift) when ``drift``: a particle's drift reads only its own state."""
+    u, v, acc, fint = st
+    dof_bc, kind, val_mid, val_end = bc
     n, d = v.shape
     for p in prange(n):
-        _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p)
+        f0 = 0.0
+        f1 = 0.0
+        f2 = 0.0
+        for t in range(np.uint64(inc_ptr[p]), np.uint64(inc_ptr[p + 1])):  # unsigned: no wraparound test
+            x = g[inc_bond[t]]
+            f0 += x * inc_n[t, 0]
+            f1 += x * inc_n[t, 1]
+            if d == 3:
+                f2 += x * inc_n[t, 2]
+        fint[p, 0] = f0
+        fint[p, 1] = f1
+        if d == 3:
+            fint[p, 2] = f2
         for a in range(d):
             c = dof_bc[p, a]
-            f = fint[p, a]
-            if c >= 0 and kind[c] == FORCE:
-                f += val_end[s, c]
-            acc[p, a] = f * minv[p] - damping * v[p, a]
-            if c >= 0 and kind[c] == VELOCITY:
-                v[p, a] = val_end[s, c]
-            elif c < 0 or kind[c] == FORCE:
-                v[p, a] += 0.5 * dt * acc[p, a]
+            kc = kind[c] if c >= 0 else -1
+            fa = f0 if a == 0 else (f1 if a == 1 else f2)
+            vv, aa = _kick_dof(fa, val_end[s, c] if c >= 0 else 0.0, minv[p], v[p, a], c, kc, dt, damping)
+            acc[p, a] = aa
+            if drift:
+                vv = _drift_velocity(vv, aa, u[p, a], c, kc, val_mid[s + 1, c] if c >= 0 else 0.0, dt)
+                u[p, a] += dt * vv
+            v[p, a] = vv
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -182,13 +230,15 @@ def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nste
     dl, SP, g = buf
     check = 1 if measure == 0 else (2 if measure == 2 else 0)
     total = 0
+    if nsteps > 0:
+        _drift(u, v, acc, dof_bc, kind, val_mid, 0, dt)
     for s in range(nsteps):
         stamp = step0 + s + 1
-        _drift(u, v, acc, dof_bc, kind, val_mid, s, dt)
         total += _elongations(u, bonds, nvec, A, e_end[s], crit, blen, broken_at, dl, check, stamp)
         _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
         total += _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, measure == 1, stamp)
-        _kick(g, inc_ptr, inc_bond, inc_n, minv, v, acc, fint, dof_bc, kind, val_end, s, dt, damping)
+        _kick_drift(g, inc_ptr, inc_bond, inc_n, minv, (u, v, acc, fint), (dof_bc, kind, val_mid, val_end), s, dt,
+                    damping, s < nsteps - 1)
     return total
 
 

@@ -273,7 +273,10 @@ def _topology(model) -> tuple:
     nvec = np.ascontiguousarray(model.unit_vectors)
     sgn = np.where(inc_end == 0, 0.5, -0.5)
     along = (inc_bond, model.w[inc_bond, inc_end], model.tau[inc_bond, inc_end], sgn[:, None] * nvec[inc_bond])
-    return (model.bonds, nvec, model.vcell, inc_ptr, cell_ptr, *(np.ascontiguousarray(a) for a in along))
+    index = np.uint32 if max(n, model.n_bonds) < 2**32 else np.uint64  # unsigned: the kernels skip wraparound tests
+    along = (inc_bond.astype(index), *along[1:])
+    return (model.bonds.astype(index), nvec, model.vcell.astype(np.uint8 if G < 256 else index), inc_ptr, cell_ptr,
+            *(np.ascontiguousarray(a) for a in along))
 
 
 class _Engine:
