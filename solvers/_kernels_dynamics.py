@@ -19,14 +19,16 @@ thread count:
 
 Packed arguments (one tuple per concept):
 
-* ``topo = (bonds (m, 2), nvec (m, d), vcell (m,), inc_ptr (n+1,), cell_ptr (n G + 1,), inc_bond,
-  inc_w, inc_tau (2m,), inc_n (2m, d))``: the incidence lists sorted by particle, then by
-  volumetric cell (particle ``p``, cell ``c``: entries ``cell_ptr[p G + c] .. cell_ptr[p G + c + 1]``),
-  with each entry's weights and signed half direction ``+-n_b / 2`` stored along the list, so
-  that the per-particle passes gather only ``dl`` and ``g`` and sum in registers (the gathers
-  cost more than the arithmetic)
-* ``params = (k (m,), tau (m, 2), w (m, 2), crit (m,), blen (m,) bond lengths, A (m, nv) affine rows
-  of a macroscopic strain (nv = 0 without one), minv (n,))``;
+* ``topo = (bonds (m, 2), btype (m,), btab (Tb, 10), vcell (m,), inc_ptr (n+1,), cell_ptr (n G + 1,),
+  inc_bond, inc_type (2m,), etab (Te, 5))``: the bonds' constants by type, one row per distinct
+  set (a lattice has a few: one per bond direction and shell), ``btab[r] = (n (3, 0 in 2D), 2k,
+  tau_0, w_0, tau_1, w_1, crit, L)`` with ``crit`` the threshold in kernel units and ``L`` the
+  bond length; the incidence lists sorted by particle, then by volumetric cell (particle ``p``,
+  cell ``c``: entries ``cell_ptr[p G + c] .. cell_ptr[p G + c + 1]``), each entry's constants by
+  type, ``etab[r] = (+-n / 2 (3), w, tau of the entry's end)``. Indices are unsigned (numba then
+  skips its negative-index tests) and the type tables small, so that a step streams a few bytes
+  per bond besides the gathers; the values are the model's, bit for bit.
+* ``params = (k (m,), A (m, nv) affine rows of a macroscopic strain (nv = 0 without one), minv (n,))``;
   ``measure`` -1 none, 0 stretch (linear, ``crit`` in units of ``dl``), 1 force (``crit`` in
   units of ``g``), 2 finite stretch (``crit = ((1 + alpha)^2 - 1) L^2``, pass 2)
 * ``state = (u, v, acc, fint (n, d), broken_at (m,) int64, -1 intact)``, all updated
@@ -44,6 +46,8 @@ from numba import njit, prange
 from lattice._config import FASTMATH, PARALLEL
 
 VELOCITY, DISPLACEMENT, FORCE = 0, 1, 2
+#: Columns of ``btab`` after the direction (0..2): 2k, tau_0, w_0, tau_1, w_1, threshold, length.
+_B_K2, _B_T0, _B_W0, _B_T1, _B_W1, _B_CRIT, _B_L = range(3, 10)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
@@ -63,7 +67,7 @@ def _drift(u, v, acc, dof_bc, kind, val_mid, s, dt):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, check, stamp):
+def _elongations(u, bonds, btype, btab, A, e, broken_at, dl, check, stamp):
     """Half elongations ``1/2 n.(u_j - u_i) + A_b . e`` (``A`` (m, nv): affine rows of a macroscopic
     strain ``e`` (nv,); nv = 0 without one); ``check`` 1 breaks at ``dl >= crit``, 2 at the finite
     stretch ``|d + du| / |d| - 1 >= alpha``, i.e. ``4 dl L + |du|^2 >= crit = ((1 + alpha)^2 - 1) L^2``."""
@@ -78,21 +82,23 @@ def _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, check, stamp):
             continue
         i = bonds[b, 0]
         j = bonds[b, 1]
+        r = btype[b]
         du = u[j, 0] - u[i, 0]
         x = 0.0
-        x += nvec[b, 0] * du
+        x += btab[r, 0] * du
         q = du * du
         du = u[j, 1] - u[i, 1]
-        x += nvec[b, 1] * du
+        x += btab[r, 1] * du
         q += du * du
         if d == 3:
             du = u[j, 2] - u[i, 2]
-            x += nvec[b, 2] * du
+            x += btab[r, 2] * du
             q += du * du
         x *= 0.5
         for k in range(nv):
             x += A[b, k] * e[k]
-        if (check == 1 and x >= crit[b]) or (check == 2 and 4.0 * x * blen[b] + q >= crit[b]):
+        crit = btab[r, _B_CRIT]
+        if (check == 1 and x >= crit) or (check == 2 and 4.0 * x * btab[r, _B_L] + q >= crit):
             broken_at[b] = stamp
             dl[b] = 0.0
             nb += 1
@@ -102,7 +108,7 @@ def _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, check, stamp):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP):
+def _cell_sums(dl, cell_ptr, inc_bond, inc_type, etab, SP):
     n, G = SP.shape[0], SP.shape[1]
     for p in prange(n):
         for c in range(G):
@@ -110,14 +116,15 @@ def _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP):
             s1 = 0.0
             for t in range(np.uint64(cell_ptr[p * G + c]), np.uint64(cell_ptr[p * G + c + 1])):
                 x = dl[inc_bond[t]]
-                s0 += inc_w[t] * x
-                s1 += inc_tau[t] * x
+                r = inc_type[t]
+                s0 += etab[r, 3] * x
+                s1 += etab[r, 4] * x
             SP[p, c, 0] = s0
             SP[p, c, 1] = s1
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, check, stamp):
+def _gradients(dl, btype, btab, vcell, bonds, SP, broken_at, g, check, stamp):
     m = bonds.shape[0]
     nb = 0
     for bs in prange(m):
@@ -128,11 +135,12 @@ def _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, check, stamp
         i = bonds[b, 0]
         j = bonds[b, 1]
         c = vcell[b]
-        x = (2.0 * k[b] * dl[b] + 0.5 * (tau[b, 0] * SP[i, c, 0] + w[b, 0] * SP[i, c, 1])
-             + 0.5 * (tau[b, 1] * SP[j, c, 0] + w[b, 1] * SP[j, c, 1]))
+        r = btype[b]
+        x = (btab[r, _B_K2] * dl[b] + 0.5 * (btab[r, _B_T0] * SP[i, c, 0] + btab[r, _B_W0] * SP[i, c, 1])
+             + 0.5 * (btab[r, _B_T1] * SP[j, c, 0] + btab[r, _B_W1] * SP[j, c, 1]))
         if broken_at[b] == stamp:  # broken by stretch in this step's elongation pass
             g[b] = 0.0
-        elif check and x >= crit[b]:
+        elif check and x >= btab[r, _B_CRIT]:
             broken_at[b] = stamp
             g[b] = 0.0
             nb += 1
@@ -142,23 +150,23 @@ def _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, check, stamp
 
 
 @njit(cache=True, fastmath=FASTMATH)
-def _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p):
+def _gather_force(g, inc_ptr, inc_bond, inc_type, etab, fint, p):
     """``fint[p] = sum_t g[inc_bond[t]] inc_n[t]`` over the incidence of ``p`` (accumulated in registers)."""
     f0 = 0.0
     f1 = 0.0
     f2 = 0.0
-    if inc_n.shape[1] == 3:
+    if fint.shape[1] == 3:
         for t in range(inc_ptr[p], inc_ptr[p + 1]):
             x = g[inc_bond[t]]
-            f0 += x * inc_n[t, 0]
-            f1 += x * inc_n[t, 1]
-            f2 += x * inc_n[t, 2]
+            f0 += x * etab[inc_type[t], 0]
+            f1 += x * etab[inc_type[t], 1]
+            f2 += x * etab[inc_type[t], 2]
         fint[p, 2] = f2
     else:
         for t in range(inc_ptr[p], inc_ptr[p + 1]):
             x = g[inc_bond[t]]
-            f0 += x * inc_n[t, 0]
-            f1 += x * inc_n[t, 1]
+            f0 += x * etab[inc_type[t], 0]
+            f1 += x * etab[inc_type[t], 1]
     fint[p, 0] = f0
     fint[p, 1] = f1
 
@@ -188,7 +196,7 @@ def _drift_velocity(v, a, u, c, kc, vmid, dt):
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def _kick_drift(g, inc_ptr, inc_bond, inc_n, minv, st, bc, s, dt, damping, drift):
+def _kick_drift(g, inc_ptr, inc_bond, inc_type, etab, minv, st, bc, s, dt, damping, drift):
     """Pass 5 (forces ``fint`` gathered in registers, second half kick) fused with the next step's
     pass 1 (half kick and drift) when ``drift``: a particle's drift reads only its own state."""
     u, v, acc, fint = st
@@ -200,10 +208,11 @@ def _kick_drift(g, inc_ptr, inc_bond, inc_n, minv, st, bc, s, dt, damping, drift
         f2 = 0.0
         for t in range(np.uint64(inc_ptr[p]), np.uint64(inc_ptr[p + 1])):  # unsigned: no wraparound test
             x = g[inc_bond[t]]
-            f0 += x * inc_n[t, 0]
-            f1 += x * inc_n[t, 1]
+            r = inc_type[t]
+            f0 += x * etab[r, 0]
+            f1 += x * etab[r, 1]
             if d == 3:
-                f2 += x * inc_n[t, 2]
+                f2 += x * etab[r, 2]
         fint[p, 0] = f0
         fint[p, 1] = f1
         if d == 3:
@@ -223,8 +232,8 @@ def _kick_drift(g, inc_ptr, inc_bond, inc_n, minv, st, bc, s, dt, damping, drift
 @njit(cache=True, fastmath=FASTMATH)
 def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nsteps):
     """Advance ``nsteps`` steps from step ``step0`` (module docstring); returns the bonds broken."""
-    bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
-    k, tau, w, crit, blen, A, minv = params
+    bonds, btype, btab, vcell, inc_ptr, cell_ptr, inc_bond, inc_type, etab = topo
+    k, A, minv = params
     u, v, acc, fint, broken_at = state
     dof_bc, kind, val_mid, val_end, e_end = bc
     dl, SP, g = buf
@@ -234,10 +243,10 @@ def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nste
         _drift(u, v, acc, dof_bc, kind, val_mid, 0, dt)
     for s in range(nsteps):
         stamp = step0 + s + 1
-        total += _elongations(u, bonds, nvec, A, e_end[s], crit, blen, broken_at, dl, check, stamp)
-        _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
-        total += _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, measure == 1, stamp)
-        _kick_drift(g, inc_ptr, inc_bond, inc_n, minv, (u, v, acc, fint), (dof_bc, kind, val_mid, val_end), s, dt,
+        total += _elongations(u, bonds, btype, btab, A, e_end[s], broken_at, dl, check, stamp)
+        _cell_sums(dl, cell_ptr, inc_bond, inc_type, etab, SP)
+        total += _gradients(dl, btype, btab, vcell, bonds, SP, broken_at, g, measure == 1, stamp)
+        _kick_drift(g, inc_ptr, inc_bond, inc_type, etab, minv, (u, v, acc, fint), (dof_bc, kind, val_mid, val_end), s, dt,
                     damping, s < nsteps - 1)
     return total
 
@@ -245,14 +254,14 @@ def verlet_steps(topo, params, state, bc, buf, measure, dt, damping, step0, nste
 @njit(cache=True, fastmath=FASTMATH)
 def forces(topo, params, u, e, broken_at, fint, buf):
     """Internal forces ``fint`` (n, d) at ``u`` and strain ``e`` without breaking; ``buf`` holds dl, SP, g after it."""
-    bonds, nvec, vcell, inc_ptr, cell_ptr, inc_bond, inc_w, inc_tau, inc_n = topo
-    k, tau, w, crit, blen, A, minv = params
+    bonds, btype, btab, vcell, inc_ptr, cell_ptr, inc_bond, inc_type, etab = topo
+    k, A, minv = params
     dl, SP, g = buf
-    _elongations(u, bonds, nvec, A, e, crit, blen, broken_at, dl, 0, -2)
-    _cell_sums(dl, cell_ptr, inc_bond, inc_w, inc_tau, SP)
-    _gradients(dl, k, tau, w, vcell, bonds, SP, crit, broken_at, g, False, -2)
+    _elongations(u, bonds, btype, btab, A, e, broken_at, dl, 0, -2)
+    _cell_sums(dl, cell_ptr, inc_bond, inc_type, etab, SP)
+    _gradients(dl, btype, btab, vcell, bonds, SP, broken_at, g, False, -2)
     for p in range(u.shape[0]):
-        _gather_force(g, inc_ptr, inc_bond, inc_n, fint, p)
+        _gather_force(g, inc_ptr, inc_bond, inc_type, etab, fint, p)
 
 
 @njit(cache=True, fastmath=FASTMATH)

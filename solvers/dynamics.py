@@ -260,8 +260,31 @@ def _load_table(model, loads) -> tuple[list, np.ndarray, np.ndarray]:
     return sets, dof, kind
 
 
-def _topology(model) -> tuple:
-    """The ``topo`` tuple of ``solvers._kernels_dynamics``: incidence sorted by particle and cell."""
+def _types(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(type (k,), table): the distinct rows of ``rows`` (k, c) bit for bit, numbered by first use."""
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    if not rows.size:
+        return np.zeros(rows.shape[0], dtype=np.uint16), np.zeros((1, rows.shape[1]))
+    bits = rows.view(np.uint64)
+    h = np.zeros(rows.shape[0], dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        for col in bits.T:  # a hash of the bits, checked below
+            h = (h ^ col) * np.uint64(0x100000001B3) + (h >> np.uint64(29))
+    _, first, back = np.unique(h, return_index=True, return_inverse=True)
+    back = back.ravel()
+    if not np.array_equal(bits, bits[first[back]]):  # a collision: sort the rows themselves
+        key = rows.view(np.dtype((np.void, 8 * rows.shape[1]))).ravel()
+        _, first, back = np.unique(key, return_index=True, return_inverse=True)
+        back = back.ravel()
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    kind = np.uint16 if order.size < 2**16 else np.uint32
+    return rank[back].astype(kind), rows[first[order]]
+
+
+def _topology(model, crit: np.ndarray) -> tuple:
+    """The ``topo`` tuple of ``solvers._kernels_dynamics``: type tables, incidence sorted by particle and cell."""
     inc_ptr, inc_bond, inc_end = incidence(model)
     n, G = model.n_particles, max(int(model.n_vcells), 1)
     owner = np.repeat(np.arange(n), np.diff(inc_ptr))
@@ -270,24 +293,27 @@ def _topology(model) -> tuple:
     inc_bond, inc_end, key = inc_bond[order], inc_end[order], key[order]
     cell_ptr = np.zeros(n * G + 1, dtype=np.int64)
     np.cumsum(np.bincount(key, minlength=n * G), out=cell_ptr[1:])
-    nvec = np.ascontiguousarray(model.unit_vectors)
+    nvec = np.zeros((model.n_bonds, 3))
+    nvec[:, : model.dim] = model.unit_vectors
+    blen = np.linalg.norm(model.vectors, axis=1)
+    btype, btab = _types(np.column_stack([nvec, 2.0 * model.k, model.tau[:, 0], model.w[:, 0], model.tau[:, 1],
+                                          model.w[:, 1], crit, blen]))
     sgn = np.where(inc_end == 0, 0.5, -0.5)
-    along = (inc_bond, model.w[inc_bond, inc_end], model.tau[inc_bond, inc_end], sgn[:, None] * nvec[inc_bond])
+    etype, etab = _types(np.column_stack([sgn[:, None] * nvec[inc_bond], model.w[inc_bond, inc_end],
+                                          model.tau[inc_bond, inc_end]]))
     index = np.uint32 if max(n, model.n_bonds) < 2**32 else np.uint64  # unsigned: the kernels skip wraparound tests
-    along = (inc_bond.astype(index), *along[1:])
-    return (model.bonds.astype(index), nvec, model.vcell.astype(np.uint8 if G < 256 else index), inc_ptr, cell_ptr,
-            *(np.ascontiguousarray(a) for a in along))
+    return (model.bonds.astype(index), btype, btab, model.vcell.astype(np.uint8 if G < 256 else index), inc_ptr,
+            cell_ptr, inc_bond.astype(index), etype, etab)
 
 
 class _Engine:
     """The model's arrays in kernel form, the load tables and the work buffers of one driver."""
 
     def __init__(self, model, m, dt, damping, sets, dof, kind, crit, measure, macro):
-        self.topo = _topology(model)
-        blen = np.ascontiguousarray(np.linalg.norm(model.vectors, axis=1))
+        self.topo = _topology(model, crit)
         self.macro, self.volume = macro, model.volume
         self.A = np.ascontiguousarray(affine_matrix(model)) if macro is not None else np.zeros((model.n_bonds, 0))
-        self.params = (model.k, model.tau, model.w, crit, blen, self.A, np.ascontiguousarray(1.0 / m))
+        self.params = (model.k, self.A, np.ascontiguousarray(1.0 / m))
         self.m, self.dt, self.damping, self.measure = m, dt, damping, measure
         self.sets, self.dof, self.kind = sets, dof, kind
         G = max(int(model.n_vcells), 1)
