@@ -12,9 +12,11 @@ step. Printed per case and thread count: particles, bonds, seconds per step, par
 second, ns per particle-step, and two memory-bandwidth figures over the copy bandwidth of numpy
 measured at the start (``2 x bytes / time`` of a 256 MB array copy): ``floor``, the bond data
 (ends, directions, k, tau, w, threshold, state) read once and the particle state (u, v, a, mass)
-read and written once per step, the least any step must move; and ``stream``, what the five
+read and written once per step; and ``stream``, what the four
 passes of ``solvers._kernels_dynamics`` touch (every array each pass reads or writes, gathers
-included, counted once per pass: an upper figure, since gathers hit cache).
+included, counted once per pass: an upper figure, since gathers hit cache). ``floor`` keeps the
+per-bond constants as the model stores them (the figure of the first version of this table); the
+kernels read them from tables of a few rows per bond type instead, so ``stream`` can fall below it.
 """
 
 from __future__ import annotations
@@ -56,15 +58,15 @@ def floor_bytes(model) -> int:
 
 
 def step_bytes(model) -> int:
-    """Bytes the five passes of one dynamics step stream (solvers._kernels_dynamics)."""
+    """Bytes the four passes of one dynamics step stream (solvers._kernels_dynamics: constants by
+    type in small tables, uint32 indices, uint16 types, the kick fused with the next drift)."""
     n, m, d = model.n_particles, model.n_bonds, model.dim
     G = model.n_vcells
-    drift = n * d * 8 * 5 + n * d * 8  # u r/w, v r/w, acc r; dof_bc
-    elong = m * (16 + 8 * d + 8 + 8 + 8) + 2 * m * d * 8  # bonds, nvec, crit, broken_at, dl; u[i], u[j]
-    cells = 2 * m * 16 + 2 * m * (8 + 16 + 16) + n * G * 16  # incidence, vcell/dl/tau/w gathers; S, P
-    grad = m * (16 + 8 + 8 + 32 + 8 + 8 + 8) + 2 * m * 16  # bonds, k, dl, tau+w, vcell, broken_at, g; S, P gathers
-    kick = 2 * m * 16 + 2 * m * (8 + 8 * d) + n * d * 8 * 5 + n * 8  # incidence, g/nvec gathers; f, acc, v, dof_bc
-    return int(drift + elong + cells + grad + kick)
+    elong = m * (8 + 2 + 8 + 8) + 2 * m * d * 8  # bonds, btype, broken_at, dl; u[i], u[j]
+    cells = 2 * m * (4 + 2 + 8) + n * G * (8 + 16)  # inc_bond, inc_type, dl gathers; cell_ptr, S, P
+    grad = m * (8 + 2 + 1 + 8 + 8 + 8) + 2 * m * 16  # bonds, btype, vcell, dl, broken_at, g; S, P gathers
+    kick = 2 * m * (4 + 2 + 8) + n * (8 + 8 + d * 8 * 7)  # incidence, g gathers; inc_ptr, minv, u/v r/w, a, f, dof_bc
+    return int(elong + cells + grad + kick)
 
 
 def plate(structure: str, n_target: float):

@@ -17,6 +17,13 @@ thread count:
 5. particles: forces ``f = -dU/du``, acceleration ``a = (f + f_ext) / m - c v``, second half
    kick; a velocity DOF takes its prescribed end-of-step velocity.
 
+Pass 1 of the next step runs inside pass 5 (a particle's drift reads only its own state), so a
+call of ``n`` steps makes ``4 n + 1`` passes. Measured on the bcc block of 500,094 particles, 2
+shells, one thread (``benchmarks/bench_dynamics.py``, BENCHMARKS.md): the passes cost 3-4.5 ns
+per incidence entry each; a particle-centric variant (each particle computing its entries'
+elongations and gradients from the displacements, two passes per step, particles along a Morton
+curve) did more arithmetic per bond and was slower (1.3x), as was folding pass 2 into pass 3.
+
 Packed arguments (one tuple per concept):
 
 * ``topo = (bonds (m, 2), btype (m,), btab (Tb, 10), vcell (m,), inc_ptr (n+1,), cell_ptr (n G + 1,),
