@@ -10,7 +10,11 @@ sigma = 2.02 GPa in uniaxial tension (``TensileStrength``); 90 us. Printed per s
 lattice rotation: particles, steps, broken bonds, and the angle of the crack that grows from the
 upper notch tip (a straight-line fit through the midpoints of the broken bonds joined to the tip,
 ``solvers.dynamics.run(crack_origin=...)``, measured from the notch direction x; the dissertation
-and the experiment give about 70 degrees) and its length, and the wall time.
+and the experiment give about 70 degrees), its length, the speed of its tip and the wall time. The
+tip is the highest broken bond joined to the notch tip (recorded 90 times); its speed is the slope
+of a line fit of the tip's height against time from 2 mm above the notch tip to 90 % of the crack's
+final height, divided by the sine of the crack angle (the speed along the crack), and is given
+beside the plane-strain Rayleigh speed c_R of the continuum.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ import argparse
 import time
 
 import numpy as np
+from dynamics_paths import rayleigh_speed, tip_speed
 
 import rve
 from lattice import FailureCriteria, TensileStrength
@@ -52,6 +57,14 @@ def crack_angle(sp, state, tip, link):
     return float(np.degrees(np.arctan2(u[1], u[0]))), float(np.max(d @ u))
 
 
+def crack_speed(history, y0: float, angle: float, length: float) -> float:
+    """Speed [m/s] along the crack: the tip's rise from ``y0 + 2 mm`` to 90 % of its final rise, over sin(angle)."""
+    if not np.isfinite(angle) or length <= 0:
+        return np.nan
+    rise = length * np.sin(np.radians(angle))
+    return tip_speed(history, y0 + 2e-3, y0 + 0.9 * rise) / np.sin(np.radians(angle))
+
+
 def save_figure(panels, path) -> None:
     """One panel per case: the broken bonds' midpoints, the notches and the impact edge."""
     import matplotlib
@@ -83,7 +96,8 @@ def main(argv=None) -> None:
     criteria = FailureCriteria(TensileStrength(2.02e9))
     tip = (NOTCH, 125e-3 + GAP / 2)
     print(f"{'shells':>6} {'rotation':>8} {'particles':>9} {'steps':>6} {'broken':>7} {'angle deg':>9} "
-          f"{'length mm':>9} {'wall s':>7}")
+          f"{'length mm':>9} {'tip m/s':>8} {'/ c_R':>6} {'wall s':>7}")
+    c_r = rayleigh_speed(STEEL.E, STEEL.nu, STEEL.density, "strain")
     panels = []
     for shells in args.shells:
         for deg in args.degrees:
@@ -91,12 +105,14 @@ def main(argv=None) -> None:
             dt = 0.9 * stable_time_step(sp.model, specimen_masses(sp))
             impact = Load("impact", Box((-1.0, 75e-3 + GAP), (2 * args.spacing, 125e-3 - GAP)), "velocity", 0, V0)
             t0 = time.perf_counter()
-            r = run(sp, dt, int(T / dt), every=int(T / dt) // 30, loads=[impact], criteria=criteria,
+            r = run(sp, dt, int(T / dt), every=max(1, int(T / dt) // 90), loads=[impact], criteria=criteria,
                     crack_direction=(0.0, 1.0), crack_origin=tip, threads=args.threads)
             link = 1.01 * float(np.linalg.norm(sp.model.vectors, axis=1).max())
             angle, length = crack_angle(sp, r.state, tip, link)
+            speed = crack_speed(r.history, tip[1], angle, length)
             print(f"{shells:6d} {deg:8.1f} {sp.model.n_particles:9d} {r.state.step:6d} {r.state.n_broken:7d} "
-                  f"{angle:9.1f} {length * 1e3:9.1f} {time.perf_counter() - t0:7.1f}", flush=True)
+                  f"{angle:9.1f} {length * 1e3:9.1f} {speed:8.0f} {speed / c_r:6.2f} {time.perf_counter() - t0:7.1f}",
+                  flush=True)
             m = sp.model
             mid = m.positions[m.bonds[:, 0]] + 0.5 * m.vectors
             panels.append((f"{shells} shell(s), {deg:g} deg: {angle:.1f} deg", mid[r.state.broken_at >= 0]))
