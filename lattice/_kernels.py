@@ -10,6 +10,47 @@ from numba import njit, prange
 
 from ._config import FASTMATH, PARALLEL
 
+# One particle's or bond's entry of the kernels below, inlined into them and into the fracture
+# driver's updates of a few entries (``solvers.fracture._kernels``): one loop body and summation
+# order, so a recomputed entry equals the full kernel's bit for bit.
+
+
+@njit(inline="always")
+def cell_sums_row(p, dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, out_S, out_P):
+    for r in range(dl.shape[0]):
+        for c in range(out_S.shape[2]):
+            out_S[r, p, c] = 0.0
+            out_P[r, p, c] = 0.0
+        for t in range(inc_ptr[p], inc_ptr[p + 1]):
+            b = inc_bond[t]
+            c = vcell[b]
+            out_S[r, p, c] += w[b, inc_end[t]] * dl[r, b]
+            out_P[r, p, c] += tau[b, inc_end[t]] * dl[r, b]
+
+
+@njit(inline="always")
+def bond_gradient_row(b, dl, k, tau, w, vcell, bonds, S, P, out_g):
+    i = bonds[b, 0]
+    j = bonds[b, 1]
+    c = vcell[b]
+    for r in range(dl.shape[0]):
+        out_g[r, b] = (2.0 * k[b] * dl[r, b]
+                       + 0.5 * (tau[b, 0] * S[r, i, c] + w[b, 0] * P[r, i, c])
+                       + 0.5 * (tau[b, 1] * S[r, j, c] + w[b, 1] * P[r, j, c]))
+
+
+@njit(inline="always")
+def particle_forces_row(p, g, nvec, inc_ptr, inc_bond, inc_end, out_f):
+    d = nvec.shape[1]
+    for r in range(g.shape[0]):
+        for a in range(d):
+            out_f[r, p, a] = 0.0
+        for t in range(inc_ptr[p], inc_ptr[p + 1]):
+            b = inc_bond[t]
+            sgn = 0.5 if inc_end[t] == 0 else -0.5
+            for a in range(d):
+                out_f[r, p, a] += sgn * g[r, b] * nvec[b, a]
+
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def bond_dl(u, bonds, nvec, dl_aff, out_dl):
@@ -36,34 +77,17 @@ def cell_sums(dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, out_S, out_P):
 
     dl (nr, m); tau, w (m, 2); vcell (m,); out_S, out_P (nr, n, G) overwritten.
     """
-    nr = dl.shape[0]
     n = inc_ptr.shape[0] - 1
-    G = out_S.shape[2]
     for p in prange(n):
-        for r in range(nr):
-            for c in range(G):
-                out_S[r, p, c] = 0.0
-                out_P[r, p, c] = 0.0
-            for t in range(inc_ptr[p], inc_ptr[p + 1]):
-                b = inc_bond[t]
-                c = vcell[b]
-                out_S[r, p, c] += w[b, inc_end[t]] * dl[r, b]
-                out_P[r, p, c] += tau[b, inc_end[t]] * dl[r, b]
+        cell_sums_row(p, dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, out_S, out_P)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def bond_gradient(dl, k, tau, w, vcell, bonds, S, P, out_g):
     """``out_g[r, b] = dU/d(dl_b) = 2 k_b dl_b + sum_ends 1/2 (tau_end S_end + w_end P_end)``."""
-    nr = dl.shape[0]
     m = bonds.shape[0]
     for b in prange(m):
-        i = bonds[b, 0]
-        j = bonds[b, 1]
-        c = vcell[b]
-        for r in range(nr):
-            out_g[r, b] = (2.0 * k[b] * dl[r, b]
-                           + 0.5 * (tau[b, 0] * S[r, i, c] + w[b, 0] * P[r, i, c])
-                           + 0.5 * (tau[b, 1] * S[r, j, c] + w[b, 1] * P[r, j, c]))
+        bond_gradient_row(b, dl, k, tau, w, vcell, bonds, S, P, out_g)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
@@ -72,18 +96,9 @@ def particle_forces(g, nvec, inc_ptr, inc_bond, inc_end, out_f):
 
     ``d(dl_b)/du_j = +n_b/2`` and ``d(dl_b)/du_i = -n_b/2``.
     """
-    nr = g.shape[0]
     n = inc_ptr.shape[0] - 1
-    d = nvec.shape[1]
     for p in prange(n):
-        for r in range(nr):
-            for a in range(d):
-                out_f[r, p, a] = 0.0
-            for t in range(inc_ptr[p], inc_ptr[p + 1]):
-                b = inc_bond[t]
-                sgn = 0.5 if inc_end[t] == 0 else -0.5
-                for a in range(d):
-                    out_f[r, p, a] += sgn * g[r, b] * nvec[b, a]
+        particle_forces_row(p, g, nvec, inc_ptr, inc_bond, inc_end, out_f)
 
 
 @njit(cache=True, fastmath=FASTMATH)

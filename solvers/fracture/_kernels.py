@@ -1,61 +1,35 @@
 """Numba kernels of the fracture driver's incremental updates (``solvers.fracture.caches``).
 
 The ``*_at`` kernels recompute the entries of ``lattice._kernels.cell_sums`` / ``bond_gradient`` /
-``particle_forces`` for a list of particles or bonds only, with the same loop body and summation
-order, so an entry they write equals the one the full kernel writes, bit for bit (tested).
+``particle_forces`` for a list of particles or bonds only, through the same inlined loop body
+(``lattice._kernels.*_row``), so an entry they write equals the one the full kernel writes, bit for
+bit (tested).
 """
 
 from numba import njit
+
+from lattice._kernels import bond_gradient_row, cell_sums_row, particle_forces_row
 
 
 @njit(cache=True)
 def cell_sums_at(particles, dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, out_S, out_P):
     """``lattice._kernels.cell_sums`` on the rows ``particles`` of ``out_S`` / ``out_P`` only."""
-    nr = dl.shape[0]
-    G = out_S.shape[2]
     for i in range(particles.shape[0]):
-        p = particles[i]
-        for r in range(nr):
-            for c in range(G):
-                out_S[r, p, c] = 0.0
-                out_P[r, p, c] = 0.0
-            for t in range(inc_ptr[p], inc_ptr[p + 1]):
-                b = inc_bond[t]
-                c = vcell[b]
-                out_S[r, p, c] += w[b, inc_end[t]] * dl[r, b]
-                out_P[r, p, c] += tau[b, inc_end[t]] * dl[r, b]
+        cell_sums_row(particles[i], dl, tau, w, vcell, inc_ptr, inc_bond, inc_end, out_S, out_P)
 
 
 @njit(cache=True)
 def bond_gradient_at(blist, dl, k, tau, w, vcell, bonds, S, P, out_g):
     """``lattice._kernels.bond_gradient`` on the bonds ``blist`` only."""
-    nr = dl.shape[0]
     for i in range(blist.shape[0]):
-        b = blist[i]
-        p = bonds[b, 0]
-        q = bonds[b, 1]
-        c = vcell[b]
-        for r in range(nr):
-            out_g[r, b] = (2.0 * k[b] * dl[r, b]
-                           + 0.5 * (tau[b, 0] * S[r, p, c] + w[b, 0] * P[r, p, c])
-                           + 0.5 * (tau[b, 1] * S[r, q, c] + w[b, 1] * P[r, q, c]))
+        bond_gradient_row(blist[i], dl, k, tau, w, vcell, bonds, S, P, out_g)
 
 
 @njit(cache=True)
 def particle_forces_at(particles, g, nvec, inc_ptr, inc_bond, inc_end, out_f):
     """``lattice._kernels.particle_forces`` on the rows ``particles`` of ``out_f`` only."""
-    nr = g.shape[0]
-    d = nvec.shape[1]
     for i in range(particles.shape[0]):
-        p = particles[i]
-        for r in range(nr):
-            for a in range(d):
-                out_f[r, p, a] = 0.0
-            for t in range(inc_ptr[p], inc_ptr[p + 1]):
-                b = inc_bond[t]
-                sgn = 0.5 if inc_end[t] == 0 else -0.5
-                for a in range(d):
-                    out_f[r, p, a] += sgn * g[r, b] * nvec[b, a]
+        particle_forces_row(particles[i], g, nvec, inc_ptr, inc_bond, inc_end, out_f)
 
 
 @njit(cache=True)
