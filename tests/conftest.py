@@ -15,6 +15,59 @@ def pytest_configure(config):
         import numba
 
         numba.set_num_threads(1)
+    elif (_workers(config) >= 2 and os.environ.get("VCPM_TEST_WARMUP", "1") != "0"
+          and not _cache_is_warm(config.rootpath)):
+        _warm_up(config)
+
+
+def _workers(config) -> int:
+    n = getattr(config.option, "numprocesses", None)
+    return n if isinstance(n, int) else 0
+
+
+_WARMUP = pytest.StashKey[str]()
+
+#: (source, kernel) of the kernels that take longest to compile: the warm-up runs unless each has a
+#: numba cache index newer than its source (a warm cache costs the warm-up's 10-15 CPU-s for nothing)
+_SLOW_TO_COMPILE = (("solvers/_kernels_dynamics.py", "verlet_steps"), ("solvers/_kernels.py", "pair_block_counts"),
+                    ("rve/_ellipsoid_kernels.py", "mc_sweep"), ("rve/_hardsphere_kernels.py", "fire_relax"))
+
+
+def _cache_is_warm(root) -> bool:
+    from pathlib import Path
+
+    cache = os.environ.get("NUMBA_CACHE_DIR")
+    for source, kernel in _SLOW_TO_COMPILE:
+        src = Path(root) / source
+        if not src.exists():
+            return False
+        name = f"{src.stem}.{kernel}-*.nbi"
+        where = Path(cache).glob(f"{src.parent.name}_*/{name}") if cache else (src.parent / "__pycache__").glob(name)
+        found = list(where)
+        if not any(f.stat().st_mtime >= src.stat().st_mtime for f in found):
+            return False
+    return True
+
+
+def _warm_up(config) -> None:
+    """Compile the numba kernels once, in two processes, before the xdist workers start
+    (``tests/_warmup.py``): on a cold cache both workers would otherwise compile most kernels at
+    the same time. ``VCPM_TEST_WARMUP=0`` skips it; a failed part only costs its time."""
+    import subprocess
+    import sys
+    import time
+
+    t0 = time.monotonic()
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    procs = [subprocess.Popen([sys.executable, "-m", "tests._warmup", str(k)], cwd=config.rootpath, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for k in (0, 1)]
+    notes = [p.communicate()[1].strip() for p in procs]
+    config.stash[_WARMUP] = f"numba warm-up: {time.monotonic() - t0:.0f} s" + "".join(f"; {n}" for n in notes if n)
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    if _WARMUP in config.stash:
+        terminalreporter.write_line(config.stash[_WARMUP])
 
 
 def pytest_collection_modifyitems(config, items):
