@@ -94,7 +94,7 @@ from .tensors import bulk_shear_from_stiffness
 
 __all__ = [
     "Ellipsoids", "EllipsoidPacking", "EllipsoidError", "ellipsoids", "pack_ellipsoids",
-    "sample_axes", "orientation_tensor", "MAX_VOLUME_FRACTION", "SHAPES",
+    "check_packing", "PackingPlan", "sample_axes", "orientation_tensor", "MAX_VOLUME_FRACTION", "SHAPES",
 ]
 
 #: Fractions refused up front (random packings of ellipsoids jam lower, the more elongated the lower).
@@ -408,6 +408,61 @@ def _check_fits(b: _Bodies, n: int) -> None:
             f"(n >= {need}) or a larger box.")
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class PackingPlan:
+    """The checked size arguments of :func:`pack_ellipsoids` (:func:`check_packing`).
+
+    ``axes`` (n, 3) are the physical semi-axes [m]; ``rng`` is the seeded generator after the
+    relative sizes were drawn (``pack_ellipsoids`` goes on drawing from it).
+    """
+
+    phi: float
+    n: int
+    box: np.ndarray
+    gap: float
+    seed: int
+    unit: np.ndarray
+    axes: np.ndarray
+    polydispersity: str
+    rng: np.random.Generator
+
+
+def check_packing(volume_fraction, n, aspect_ratio=None, *, shape="ellipsoid", semi_axes=None, polydispersity=None,
+                  box=1.0, min_gap=0.0, seed=0) -> PackingPlan:
+    """Check :func:`pack_ellipsoids`' size arguments (all but the orientation and the packing
+    budget) and whether the largest inclusion fits the box, in O(n) and before anything is placed.
+
+    ``pack_ellipsoids`` runs it first; study files run it when they are loaded. Raises
+    ``EllipsoidError`` (a ValueError) naming the argument, or the ``n`` that fits.
+
+    >>> plan = check_packing(0.3, 200, 5.0, seed=1)
+    >>> plan.n, plan.axes.shape
+    (200, (200, 3))
+    >>> check_packing(0.3, 40, 5.0)
+    Traceback (most recent call last):
+    ...
+    rve.ellipsoids.EllipsoidError: the largest inclusion's bounding sphere ... (n >= 122) or a larger box.
+    """
+    phi = as_real(volume_fraction, "volume_fraction", EllipsoidError)
+    if not 0.0 < phi < MAX_VOLUME_FRACTION:
+        raise EllipsoidError(f"`volume_fraction` must be in (0, {MAX_VOLUME_FRACTION}); got {phi}. Ellipsoid and "
+                             "cylinder packings do not reach beyond this (random ones jam lower).")
+    n = _as_error(as_int, n, "n", minimum=1)
+    if not isinstance(shape, str) or shape not in SHAPES:
+        raise EllipsoidError(f"`shape` must be one of {SHAPES}; got {shape!r}.")
+    b3 = _as_error(as_box, box, 3)
+    gap = as_real(min_gap, "min_gap", EllipsoidError)
+    if gap < 0:
+        raise EllipsoidError(f"`min_gap` must be >= 0 (a length in m); got {gap}.")
+    seed = as_seed(seed)
+    rng = np.random.default_rng(seed)
+    unit = _unit_axes(shape, aspect_ratio, semi_axes)
+    rel, kind = _relative_sizes(polydispersity, n, rng)
+    axes = _physical_axes(shape, unit, rel, phi * float(np.prod(b3)))
+    _check_fits(_bodies(shape, np.repeat(np.eye(3)[None], n, axis=0), axes, gap, b3), n)  # rotation-free bound
+    return PackingPlan(phi, n, b3, gap, seed, unit, axes, kind, rng)
+
+
 def pack_ellipsoids(volume_fraction, n, aspect_ratio=None, *, shape="ellipsoid", semi_axes=None,
                     orientation="random", polydispersity=None, box=1.0, min_gap=0.0, seed=0,
                     mc_sweeps=20, max_cycles=5000, sweeps_per_cycle=2) -> EllipsoidPacking:
@@ -458,25 +513,12 @@ def pack_ellipsoids(volume_fraction, n, aspect_ratio=None, *, shape="ellipsoid",
     (40, 0.2, True)
     """
     t0 = time.perf_counter()
-    phi = as_real(volume_fraction, "volume_fraction", EllipsoidError)
-    if not 0.0 < phi < MAX_VOLUME_FRACTION:
-        raise EllipsoidError(f"`volume_fraction` must be in (0, {MAX_VOLUME_FRACTION}); got {phi}. Ellipsoid and "
-                             "cylinder packings do not reach beyond this (random ones jam lower).")
-    n = _as_error(as_int, n, "n", minimum=1)
-    if not isinstance(shape, str) or shape not in SHAPES:
-        raise EllipsoidError(f"`shape` must be one of {SHAPES}; got {shape!r}.")
-    b3 = _as_error(as_box, box, 3)
-    gap = as_real(min_gap, "min_gap", EllipsoidError)
-    if gap < 0:
-        raise EllipsoidError(f"`min_gap` must be >= 0 (a length in m); got {gap}.")
-    seed = as_seed(seed)
-    rng = np.random.default_rng(seed)
-    unit = _unit_axes(shape, aspect_ratio, semi_axes)
-    rel, kind = _relative_sizes(polydispersity, n, rng)
+    plan = check_packing(volume_fraction, n, aspect_ratio, shape=shape, semi_axes=semi_axes,
+                         polydispersity=polydispersity, box=box, min_gap=min_gap, seed=seed)
+    phi, n, b3, gap, seed, unit, axes, kind, rng = (plan.phi, plan.n, plan.box, plan.gap, plan.seed, plan.unit,
+                                                    plan.axes, plan.polydispersity, plan.rng)
     rot = _rotations(n, orientation, spin=shape == "ellipsoid", rng=rng)
-    axes = _physical_axes(shape, unit, rel, phi * float(np.prod(b3)))
     bodies = _bodies(shape, rot, axes, gap, b3)
-    _check_fits(bodies, n)
     x = rng.random((n, 3)) * b3
     sc, info = _grow(x, bodies, rng, _as_error(as_int, max_cycles, "max_cycles", 1),
                      _as_error(as_int, sweeps_per_cycle, "sweeps_per_cycle", 1))

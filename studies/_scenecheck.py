@@ -24,7 +24,7 @@ from lattice.structures import STRUCTURES
 from rve._validation import as_box, as_dim, as_int, as_real, as_real_array
 from rve.ellipsoids import MAX_VOLUME_FRACTION as ELLIPSOID_MAX_FRACTION
 from rve.ellipsoids import SHAPES as ELLIPSOID_SHAPES
-from rve.ellipsoids import _bodies, _check_fits, _check_tensor, _physical_axes, _relative_sizes, _unit_axes
+from rve.ellipsoids import _check_tensor, _unit_axes, check_packing
 from rve.packing import MAX_SPHERES, MAX_VOLUME_FRACTION
 from rve.polycrystal import MAX_GRAINS
 from rve.voronoi import DENSEST_PACKING
@@ -134,20 +134,16 @@ def _ellipsoid_orientation(name, v) -> None:
 
 def _ellipsoid_shape(spec: dict) -> None:
     """The coupled arguments (``shape``, ``aspect_ratio``, ``semi_axes``, sizes, and whether the largest
-    inclusion fits the box), with ``rve.ellipsoids``' own checks in the order and with the random
-    stream of ``pack_ellipsoids`` (O(n); no inclusion is placed)."""
+    inclusion fits the box): ``rve.ellipsoids.check_packing``, which ``pack_ellipsoids`` runs first
+    (O(n); no inclusion is placed)."""
     shape = spec.get("shape", "ellipsoid")
     _choice("shape", shape, ELLIPSOID_SHAPES)
-    unit = _unit_axes(shape, spec.get("aspect_ratio"), spec.get("semi_axes"))
     if spec.get("n") is None or spec.get("volume_fraction") is None:
+        _unit_axes(shape, spec.get("aspect_ratio"), spec.get("semi_axes"))
         return  # the scene file's own check names what is missing
-    n = as_int(spec["n"], "n", 1)
-    box = as_box(spec.get("box", 1.0), 3)
-    rng = np.random.default_rng(spec.get("seed", 0))
-    rel, _ = _relative_sizes(spec.get("polydispersity"), n, rng)
-    axes = _physical_axes(shape, unit, rel, as_real(spec["volume_fraction"], "volume_fraction") * float(np.prod(box)))
-    _check_fits(_bodies(shape, np.repeat(np.eye(3)[None], n, axis=0), axes, as_real(spec.get("min_gap", 0.0),
-                                                                                        "min_gap"), box), n)
+    check_packing(spec["volume_fraction"], spec["n"], spec.get("aspect_ratio"), shape=shape,
+                  semi_axes=spec.get("semi_axes"), polydispersity=spec.get("polydispersity"),
+                  box=spec.get("box", 1.0), min_gap=spec.get("min_gap", 0.0), seed=spec.get("seed", 0))
 
 
 def _with_dim(check):
