@@ -55,6 +55,7 @@ import numpy as np
 import lattice
 import rve
 import solvers
+from lattice.options import INTERFACE_RULES
 from lattice.references import quadratic_form_excess
 from rve.ellipsoids import orientation_tensor, pack_ellipsoids
 from rve.estimates import _mori_tanaka as _mt
@@ -278,6 +279,28 @@ def bench_own_hs(ns, seeds, phi: float = 0.2) -> None:
             print(f"{n:>5} {seed:>4}" + "".join(f"{100 * (d[k] / mt[k] - 1):>8.2f}" for k in KEYS))
 
 
+def bench_rules(phi: float, n: int, cells_list, seed: int = 0) -> None:
+    """The five TI constants of aligned spheroids under each interface rule, against MT (= HS-Willis
+    lower) and the HS-Willis upper bound as quadratic forms."""
+    Cm, Ci = MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain")
+    s = rve.ellipsoids(phi, n, 5.0, matrix=MATRIX, inclusion=FIBRE, orientation="aligned", seed=seed)
+    hs = hashin_shtrikman_spheroids(Cm, Ci, phi, 5.0)
+    lo, up = hs["C_hs_lower"], hs["C_hs_upper"]
+    print(f"\nAligned spheroids, aspect 5, phi = {phi}, {n} fibres, seed {seed}: % from MT at phi; qf_lo / qf_up: "
+          "quadratic-form excess below MT / above the HS-Willis upper bound, % of the bound")
+    print(f"{'rule':>10} {'cells':>5}" + "".join(f"{k:>8}" for k in KEYS) + f"{'qf_lo':>8}{'qf_up':>8}{'wall s':>8}")
+    for rule in INTERFACE_RULES:
+        for cells in cells_list:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                t0 = time.perf_counter()
+                C = solvers.homogenize(lattice.discretize(s, "bcc", cells=cells, interface=rule)).C
+            d, r = ti(C), ti(lo)
+            print(f"{rule:>10} {cells:>5}" + "".join(f"{100 * (d[k] / r[k] - 1):>8.2f}" for k in KEYS)
+                  + "".join(f"{100 * max(quadratic_form_excess(a, b), 0):>8.3f}" for a, b in ((C, lo), (up, C)))
+                  + f"{time.perf_counter() - t0:>8.0f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="packing only")
@@ -288,7 +311,13 @@ def main() -> None:
                     help="only the samples' own HS bounds for these numbers of fibres (phi = 0.2)")
     ap.add_argument("--voxel-check", type=int, nargs="+", metavar="VOXELS",
                     help="only the check of the own HS bound against voxel FFTs (e.g. 96 128 160)")
+    ap.add_argument("--rules", action="store_true",
+                    help="aligned fibres under each interface rule (seed: the first of --seeds)")
     args = ap.parse_args()
+    if args.rules:
+        bench_rules(0.05, 20, args.cells, args.seeds[0])
+        bench_rules(0.2, 100, args.cells, args.seeds[0])
+        return
     if args.voxel_check:
         bench_voxel_check(args.voxel_check)
         return
