@@ -241,14 +241,26 @@ def test_energy_balance_and_saw_tooth():
     assert rel.stress.iloc[-1] <= 0.01 * r.strength
 
 
+#: the model, criteria and path of the runs below: source for a fresh interpreter, and built in this process
+_CASE = ("import warnings, numpy as np, rve, lattice\nwarnings.simplefilter('ignore')\n"
+         "from lattice.failure import *\nfrom solvers import loading, fracture\nfrom rve.composite import spheres\n"
+         "AL = rve.Isotropic(E=70e9, nu=0.3); INCL = rve.Isotropic(E=450e9, nu=0.17)\n"
+         "s = spheres(0.3, n=5, matrix=AL, inclusion=INCL, seed=4, dim=2, box=1e-3)\n"
+         "m = lattice.discretize(s, 'hex', cells=16)\n"
+         "crit = FailureCriteria((CriticalStretch(4e-4), CriticalStretch(8e-4)), disorder=Weibull(5.0, seed=3))\n"
+         "path = loading.uniaxial_stress([1, 0], 2)\n")
+
+
 def _script(body: str) -> str:
-    return ("import warnings, numpy as np, rve, lattice\nwarnings.simplefilter('ignore')\n"
-            "from lattice.failure import *\nfrom solvers import loading, fracture\nfrom rve.composite import spheres\n"
-            "AL = rve.Isotropic(E=70e9, nu=0.3); INCL = rve.Isotropic(E=450e9, nu=0.17)\n"
-            "s = spheres(0.3, n=5, matrix=AL, inclusion=INCL, seed=4, dim=2, box=1e-3)\n"
-            "m = lattice.discretize(s, 'hex', cells=16)\n"
-            "crit = FailureCriteria((CriticalStretch(4e-4), CriticalStretch(8e-4)), disorder=Weibull(5.0, seed=3))\n"
-            "path = loading.uniaxial_stress([1, 0], 2)\n" + body)
+    return _CASE + body
+
+
+def _case_here():
+    """``m, crit, path`` of ``_CASE``, run in this process (the very same source)."""
+    ns = {}
+    with warnings.catch_warnings():
+        exec(compile(_CASE, "<_CASE>", "exec"), ns)
+    return ns["m"], ns["crit"], ns["path"]
 
 
 def _run_py(code, env_extra=None, **kw):
@@ -258,6 +270,28 @@ def _run_py(code, env_extra=None, **kw):
 
 @pytest.mark.slow
 def test_same_seed_same_curve_with_one_or_two_threads(tmp_path):
+    """One run with numba set to one thread, one with two (``threads=None`` leaves numba's setting),
+    in this process: the thread count is what is compared, not the interpreter, so the runs need no
+    interpreter start of their own (two of them cost about 10 CPU-s). Each run gets a model built afresh."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:  # the pool is sized at import; then run in two fresh interpreters
+        return _same_curve_with_one_or_two_threads_in_subprocesses(tmp_path)
+    st = fracture.FractureSettings(method="cg", rtol=1e-8, threads=None)
+    before, curves = numba.get_num_threads(), []
+    try:
+        for threads in (1, 2):
+            m, crit, path = _case_here()
+            numba.set_num_threads(threads)
+            curves.append(fracture.run(m, crit, path, settings=st).curve)
+            assert numba.get_num_threads() == threads
+    finally:
+        numba.set_num_threads(before)
+    assert len(curves[0]) > 20
+    pd.testing.assert_frame_equal(curves[0], curves[1], check_exact=True)
+
+
+def _same_curve_with_one_or_two_threads_in_subprocesses(tmp_path):
     body = ("r = fracture.run(m, crit, path, settings=fracture.FractureSettings(method='cg', rtol=1e-8, threads=None))\n"
             "r.curve.to_csv(OUT, index=False)\n")
     curves = []
@@ -270,20 +304,30 @@ def test_same_seed_same_curve_with_one_or_two_threads(tmp_path):
     pd.testing.assert_frame_equal(curves[0], curves[1], check_exact=True)
 
 
+SOLVERS = {"cg-path": dict(method="cg", rtol=1e-8), "direct": dict(method="direct"),
+           "cg-unit": dict(method="cg", rhs="unit")}
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("solver", ["method='cg', rtol=1e-8", "method='direct'", "method='cg', rhs='unit'"],
-                         ids=["cg-path", "direct", "cg-unit"])
+@pytest.mark.parametrize("solver", list(SOLVERS))
 def test_killed_run_resumes_from_its_checkpoint_with_the_same_curve(tmp_path, solver):
-    """SIGKILL in the middle of a run, resume from the checkpoint: the same curve, on every solver path."""
+    """SIGKILL in the middle of a run, resume from the checkpoint: the same curve, on every solver path.
+
+    The uninterrupted reference runs in this process (with a checkpoint written along the way, as the
+    killed run); the killed run and the resumed one are fresh interpreters, so that the resumed run
+    knows only what the checkpoint file holds."""
     ck = tmp_path / "run.npz"
     full = tmp_path / "full.csv"
-    body = (f"import sys\nr = fracture.run(m, crit, path, settings=fracture.FractureSettings({solver}),"
-            " checkpoint=CK, checkpoint_every=2, resume=RESUME)\nr.curve.to_csv(OUT, index=False)\n")
-    p = _run_py(_script(f"CK = {str(tmp_path / 'ref.npz')!r}; RESUME = False; OUT = {str(full)!r}\n" + body))
-    assert p.returncode == 0, p.stderr
+    kw = SOLVERS[solver]
+    m, crit, path = _case_here()
+    fracture.run(m, crit, path, settings=fracture.FractureSettings(**kw), checkpoint=tmp_path / "ref.npz",
+                 checkpoint_every=2).curve.to_csv(full, index=False)
     ref = pd.read_csv(full)
     n_events = int(ref.event.max())
     assert n_events > 10
+    settings = ", ".join(f"{k}={v!r}" for k, v in kw.items())
+    body = (f"import sys\nr = fracture.run(m, crit, path, settings=fracture.FractureSettings({settings}),"
+            " checkpoint=CK, checkpoint_every=2, resume=RESUME)\nr.curve.to_csv(OUT, index=False)\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     code = _script(f"CK = {str(ck)!r}; RESUME = False; OUT = {str(tmp_path / 'never.csv')!r}\n" + body)
     proc = subprocess.Popen([sys.executable, "-c", code], env=env, cwd=ROOT, stdout=subprocess.DEVNULL,
