@@ -33,15 +33,26 @@ SPHERE = Isotropic(E=450e9, nu=0.17)
 pytestmark = pytest.mark.slow
 
 
-@functools.cache
 def scene(phi, n, seed, inclusion="sphere", gap=None):
+    return _scene(phi, n, seed, inclusion, gap)
+
+
+@functools.cache
+def _scene(phi, n, seed, inclusion, gap):
     inc = {"sphere": SPHERE, "void": None, "rigid": Isotropic(E=70e12, nu=0.3)}[inclusion]
     kw = dict(min_gap_spacings=gap, cells=32) if gap else {}
     return spheres(phi, n=n, matrix=MATRIX, inclusion=inc, seed=seed, **kw)
 
 
-@functools.cache
 def run(phi, n, seed, cells, rule="series", inclusion="sphere", gap=None):
+    """The homogenization and model of one case, computed once per process for all its tests."""
+    # one cache key per case, however the call spells it (functools.cache keys on the arguments as
+    # passed: run(..., 24) and run(..., 24, "series") were two keys and two solves of one model)
+    return _run(phi, n, seed, cells, rule, inclusion, gap)
+
+
+@functools.cache
+def _run(phi, n, seed, cells, rule, inclusion, gap):
     s = scene(phi, n, seed, inclusion, gap)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
