@@ -171,7 +171,8 @@ def test_ctrl_c_exits_130_with_one_line_and_no_partial_file(tmp_path):
 def test_the_installed_vcpm_script_gives_the_same_one_line_errors(tmp_path):
     proc = subprocess.run(["vcpm", "homogenize", str(tmp_path)], env=ENV, capture_output=True, text=True, timeout=300)
     assert_one_line_error(proc, 2, "is a directory")
-    proc = subprocess.run(["vcpm", "--version"], env=ENV, capture_output=True, text=True, timeout=300)
+    # the script reached main() above; --version is main()'s (in this process: one interpreter start less)
+    proc = vcpm("--version", cwd=tmp_path)
     assert proc.returncode == 0 and proc.stdout.startswith("vcpm ")
 
 
