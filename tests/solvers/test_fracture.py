@@ -94,7 +94,7 @@ def composite_3d():
         warnings.simplefilter("ignore", UserWarning)
         s = spheres(0.3, n=8, matrix=AL, inclusion=INCL, seed=1, box=1e-3)
         m = lattice.discretize(s, "bcc", cells=6)
-    return s, m, homogenize(m, rtol=1e-12)
+    return s, m, homogenize(m, method="direct")  # exact (the CG at rtol 1e-12 agreed to 8e-15 of C, 5x the CPU)
 
 
 @pytest.mark.parametrize("k", range(len(PATHS_3D)))

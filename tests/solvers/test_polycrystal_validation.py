@@ -12,6 +12,7 @@ first-order Richardson limit from 12 and 24 cells is within the issue's 0.5 %. T
 0.5 % stays a strict xfail so that a better boundary model shows up.
 """
 
+import functools
 import warnings
 
 import numpy as np
@@ -39,6 +40,18 @@ def _kg(scene, cells, **kw):
     return m, h
 
 
+@functools.cache
+def _grains8(name, seed):
+    """The 8-grain random polycrystal of ``METALS[name]`` the tests below share."""
+    return polycrystal(8, METALS[name], seed=seed, hard_core=0.3)
+
+
+@functools.cache
+def _kg8(name, seed, cells):
+    """``_kg`` of ``_grains8(name, seed)``, once per process: W seed 1 at 12 cells serves two tests."""
+    return _kg(_grains8(name, seed), cells)
+
+
 @pytest.mark.parametrize("name", ["Cu", "W"])
 def test_fully_textured_polycrystal_is_the_rotated_crystal(name):
     o = np.radians([0.0, 0.0, 90.0])  # a lattice symmetry: no seam
@@ -52,16 +65,16 @@ def test_fully_textured_polycrystal_is_the_rotated_crystal(name):
 def test_random_polycrystal_K_is_exact_and_G_near_the_hs_bounds(name):
     """K within the issue's 1 % (measured <= 0.13 %); G below the HS upper bound and at most 6 %
     under the lower one at 12 cells (measured: Cu inside, Al -1.0 %, Fe -3.1 %, W -5.5 %)."""
-    p = polycrystal(8, METALS[name], seed=1, hard_core=0.3)
-    m, h = _kg(p, 12)
+    p = _grains8(name, 1)
+    m, h = _kg8(name, 1, 12)
     b = rve.bounds(p)
     assert h.K == pytest.approx(b["K_exact_cubic"], rel=0.01)
     assert 0.94 * b["G_hs_lower"] < h.G < b["G_hs_upper"] * (1 + 1e-3)
 
 
 def test_copper_G_is_inside_the_hs_bounds():
-    p = polycrystal(8, METALS["Cu"], seed=1, hard_core=0.3)
-    _, h = _kg(p, 16)
+    p = _grains8("Cu", 1)
+    _, h = _kg8("Cu", 1, 16)
     b = rve.bounds(p)
     assert b["G_hs_lower"] < h.G < b["G_hs_upper"]
 
@@ -69,9 +82,9 @@ def test_copper_G_is_inside_the_hs_bounds():
 def test_tungsten_G_converges_from_below():
     """Isotropic grains: the whole G deficit is the boundary's, and it shrinks with resolution
     (measured 5.37 / 3.73 / 2.52 % at 8 / 12 / 16 cells: first order, deficit x cells 43-45)."""
-    p = polycrystal(8, METALS["W"], seed=1, hard_core=0.3)
+    p = _grains8("W", 1)
     G_iso = rve.bounds(p)["G_hill"]
-    errs = [1 - _kg(p, c)[1].G / G_iso for c in (8, 12, 16)]
+    errs = [1 - _kg8("W", 1, c)[1].G / G_iso for c in (8, 12, 16)]
     print("W G deficit at cells 8 / 12 / 16 [%]:", np.round(100 * np.array(errs), 3))
     assert errs[0] > errs[1] > errs[2] > 0
 
