@@ -10,7 +10,8 @@ intact bonds) and the bordered system of that state (``solvers.fracture.system.P
 then times ``--repeat`` calls of each part (wall seconds, median and min) and prints one JSON line:
 the iterations of the solve, its solution's hash and the per-call times. Run it under two trees
 (``PYTHONPATH=<tree>``) on the same state file to compare them; the numba threads are numba's
-setting (``NUMBA_NUM_THREADS``).
+setting (``NUMBA_NUM_THREADS``). The packages come from ``PYTHONPATH`` (this script puts nothing
+on the path), so the same script times any tree.
 """
 
 from __future__ import annotations
@@ -22,13 +23,28 @@ import sys
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+
+
+def build(cells: int):
+    """(model, criteria, path, materials) of ``examples/strength_3d.toml`` at ``cells`` (the ``readme``
+    case of ``benchmarks/fracture_profile.py``)."""
+    import warnings
+
+    import lattice
+    from lattice.structures import strength_shells
+    from studies.scenefile import read_scene_file
+
+    warnings.simplefilter("ignore", UserWarning)
+    f = read_scene_file(os.path.join(ROOT, "examples", "strength_3d.toml"))
+    disc = dict(f.lattice)
+    disc["cells"] = cells
+    disc["shells"] = strength_shells(disc.get("structure", "bcc"), None, dim=3)
+    return lattice.discretize(f.scene, **disc), f.strength.criteria_for(f.scene), f.strength.path(3), f.scene
 
 
 def record_state(path: str, cells: int, events: int) -> None:
     """Run ``events`` events of the readme case and save the last path solve's state and warm start."""
     import numpy as np
-    from fracture_profile import build
 
     from solvers import fracture
     from solvers.fracture import system
@@ -42,7 +58,7 @@ def record_state(path: str, cells: int, events: int) -> None:
 
     system.PathOperator.solve = spy
     try:
-        m, crit, spec, mats = build("readme", cells, None)
+        m, crit, spec, mats = build(cells)
         fracture.run(m, crit, spec, materials=mats, settings=fracture.FractureSettings(max_events=events))
     finally:
         system.PathOperator.solve = original
@@ -53,7 +69,6 @@ def record_state(path: str, cells: int, events: int) -> None:
 def setup(state: str):
     """(problem, system, preconditioner, x0) of the recorded state (the driver's own objects)."""
     import numpy as np
-    from fracture_profile import build
 
     from lattice.state import BondState
     from solvers import fracture
@@ -61,7 +76,7 @@ def setup(state: str):
     from solvers.fracture.system import PathOperator
 
     z = np.load(state)
-    m, crit, spec, mats = build("readme", int(z["cells"]), None)
+    m, crit, spec, mats = build(int(z["cells"]))
     problem = make_problem(m, crit, spec, mats, fracture.FractureSettings(), None)
     active, fixed, _ = problem.mechanics(BondState(z["intact"]))
     ev = problem.evaluator.with_bonds(active)
@@ -96,13 +111,16 @@ def main(argv=None) -> int:
     import numba
     import numpy as np
 
+    import solvers
+
     state = a.state or f"/tmp/path_state_{a.cells}.npz"
     if not os.path.exists(state):
         record_state(state, a.cells, a.events)
     t0 = time.perf_counter()
     problem, system, M, x0 = setup(state)
     st = problem.settings
-    out = {"setup_s": round(time.perf_counter() - t0, 2), "threads": numba.get_num_threads(),
+    tree = os.path.dirname(os.path.dirname(os.path.abspath(solvers.__file__)))
+    out = {"tree": tree, "setup_s": round(time.perf_counter() - t0, 2), "threads": numba.get_num_threads(),
            "load": round(os.getloadavg()[0], 2)}
     v = np.random.default_rng(0).standard_normal(system.shape)
     solve = lambda: system.solve(M, x0, st.rtol, problem.f_scale, problem.beta_scale, 1000)  # noqa: E731

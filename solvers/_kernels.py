@@ -19,37 +19,76 @@ def block_apply(Kinv, F, out):
                 out[r, q, i] = s
 
 
+# Row bodies of the CG vector kernels, inlined into a parallel kernel (one thread per row, for
+# batches) and a serial one (one row: a parallel region per call costs more than the row itself,
+# 12-16 ms each on the loaded 2-core machine against 0.03 ms for the row); same bits either way.
+
+
+@njit(inline="always")
+def _dot_row(A, B, r):
+    s = 0.0
+    for i in range(A.shape[1]):
+        s += A[r, i] * B[r, i]
+    return s
+
+
+@njit(inline="always")
+def _cg_step_row(U, R, P, AP, a, r):
+    s = 0.0
+    for i in range(U.shape[1]):
+        U[r, i] += a * P[r, i]
+        v = R[r, i] - a * AP[r, i]
+        R[r, i] = v
+        s += v * v
+    return s
+
+
+@njit(inline="always")
+def _direction_row(P, Z, b, r):
+    for i in range(P.shape[1]):
+        P[r, i] = Z[r, i] + b * P[r, i]
+
+
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def dot_rows(A, B, out):
     """``out[r] = sum_i A[r, i] B[r, i]`` for (nr, N) arrays; one thread per row (deterministic)."""
     for r in prange(A.shape[0]):
-        s = 0.0
-        for i in range(A.shape[1]):
-            s += A[r, i] * B[r, i]
-        out[r] = s
+        out[r] = _dot_row(A, B, r)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def dot_rows_serial(A, B, out):
+    """:func:`dot_rows` on one thread (the same bits)."""
+    for r in range(A.shape[0]):
+        out[r] = _dot_row(A, B, r)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def cg_step(U, R, P, AP, alpha, out_res2):
     """``U += alpha P``, ``R -= alpha AP`` and ``out_res2[r] = |R[r]|^2``, row-wise in place."""
     for r in prange(U.shape[0]):
-        a = alpha[r]
-        s = 0.0
-        for i in range(U.shape[1]):
-            U[r, i] += a * P[r, i]
-            v = R[r, i] - a * AP[r, i]
-            R[r, i] = v
-            s += v * v
-        out_res2[r] = s
+        out_res2[r] = _cg_step_row(U, R, P, AP, alpha[r], r)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def cg_step_serial(U, R, P, AP, alpha, out_res2):
+    """:func:`cg_step` on one thread (the same bits)."""
+    for r in range(U.shape[0]):
+        out_res2[r] = _cg_step_row(U, R, P, AP, alpha[r], r)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def direction_update(P, Z, beta):
     """``P = Z + beta P`` row-wise in place."""
     for r in prange(P.shape[0]):
-        b = beta[r]
-        for i in range(P.shape[1]):
-            P[r, i] = Z[r, i] + b * P[r, i]
+        _direction_row(P, Z, beta[r], r)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def direction_update_serial(P, Z, beta):
+    """:func:`direction_update` on one thread (the same bits)."""
+    for r in range(P.shape[0]):
+        _direction_row(P, Z, beta[r], r)
 
 
 @njit(cache=True, fastmath=FASTMATH)

@@ -14,7 +14,8 @@ stops iterating once every one of its blocks meets its tolerance. A direction wi
 operator is not positive definite on the free unknowns, and CG has no meaningful next step.
 
 Vector updates and dot products run in numba kernels over whole rows (one thread per column), so
-the result does not depend on the thread count.
+the result does not depend on the thread count; a single right-hand side runs them on one thread
+(the same bits without a parallel region per call).
 """
 
 from __future__ import annotations
@@ -52,12 +53,17 @@ class PCGResult:
         return self.breakdown is None and bool(np.all(self.residuals <= self.tolerances))
 
 
+#: (dot_rows, cg_step, direction_update) of a batch (one thread per row) and of one row (no threads)
+_PARALLEL = (_kernels.dot_rows, _kernels.cg_step, _kernels.direction_update)
+_SERIAL = (_kernels.dot_rows_serial, _kernels.cg_step_serial, _kernels.direction_update_serial)
+
+
 def _norms(R: np.ndarray, blocks, out_res2: np.ndarray | None = None) -> np.ndarray:
     """(nr, k) norms of the blocks of the rows of ``R`` (``out_res2``: the kernel's whole-row squares)."""
     if blocks is None:
         if out_res2 is None:
             out_res2 = np.empty(R.shape[0])
-            _kernels.dot_rows(R, R, out_res2)
+            (_SERIAL if R.shape[0] == 1 else _PARALLEL)[0](R, R, out_res2)
         return np.sqrt(out_res2)[:, None]
     return np.stack([np.linalg.norm(R[:, s], axis=1) for s in blocks], axis=1)
 
@@ -84,6 +90,7 @@ def pcg(A, M, B: np.ndarray, tol: np.ndarray, *, x0: np.ndarray | None = None, m
     PCGResult
     """
     nr = B.shape[0]
+    dot_rows, cg_step, direction_update = _SERIAL if nr == 1 else _PARALLEL
     tol = np.asarray(tol, dtype=np.float64).reshape(nr, -1)
     fixed = np.zeros(0, dtype=np.int64) if fixed is None else np.asarray(fixed, dtype=np.int64)
 
@@ -101,16 +108,16 @@ def pcg(A, M, B: np.ndarray, tol: np.ndarray, *, x0: np.ndarray | None = None, m
     Z = zero_fixed(np.ascontiguousarray(M(R)))
     P = Z.copy()
     rz, res2, pAp = np.empty(nr), np.empty(nr), np.empty(nr)
-    _kernels.dot_rows(R, Z, rz)
+    dot_rows(R, Z, rz)
     while np.any(active) and it < maxiter:
         it += 1
         AP = zero_fixed(np.ascontiguousarray(A.apply(P)))
-        _kernels.dot_rows(P, AP, pAp)
+        dot_rows(P, AP, pAp)
         bad = active & ~(pAp > 0)
         if np.any(bad):
             return PCGResult(X, it, res, tol, _breakdown(int(np.flatnonzero(bad)[0]), P, AP, pAp))
         alpha = np.where(active, rz / np.where(pAp > 0, pAp, 1.0), 0.0)
-        _kernels.cg_step(X, R, P, AP, alpha, res2)
+        cg_step(X, R, P, AP, alpha, res2)
         res = _norms(R, blocks, res2)
         active = np.any(res > tol, axis=1)
         if progress is not None:
@@ -120,9 +127,9 @@ def pcg(A, M, B: np.ndarray, tol: np.ndarray, *, x0: np.ndarray | None = None, m
             break
         Z = zero_fixed(np.ascontiguousarray(M(R)))
         rz_new = np.empty(nr)
-        _kernels.dot_rows(R, Z, rz_new)
+        dot_rows(R, Z, rz_new)
         beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
-        _kernels.direction_update(P, Z, beta)
+        direction_update(P, Z, beta)
         rz = rz_new
     return PCGResult(X, it, res, tol)
 

@@ -1,0 +1,73 @@
+"""The cheaper path-solve iteration (issue 20): serial CG row kernels, the OpenMP wait policy."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from solvers import _kernels
+from solvers.krylov import pcg
+
+
+def _rows(nr, n=1000, seed=0):
+    rng = np.random.default_rng(seed)
+    return [rng.standard_normal((nr, n)) for _ in range(4)]
+
+
+def test_serial_row_kernels_equal_the_parallel_ones_bit_for_bit():
+    for nr in (1, 3):
+        U, R, P, AP = _rows(nr)
+        alpha, beta = np.linspace(0.3, 0.7, nr), np.linspace(-0.2, 0.9, nr)
+        a, b = np.empty(nr), np.empty(nr)
+        _kernels.dot_rows(R, P, a)
+        _kernels.dot_rows_serial(R, P, b)
+        assert np.array_equal(a, b)
+        assert np.allclose(a, np.einsum("ri,ri->r", R, P), rtol=1e-13)
+        U2, R2, P2 = U.copy(), R.copy(), P.copy()
+        _kernels.cg_step(U, R, P, AP, alpha, a)
+        _kernels.cg_step_serial(U2, R2, P2, AP, alpha, b)
+        assert np.array_equal(U, U2) and np.array_equal(R, R2) and np.array_equal(a, b)
+        assert np.allclose(a, np.einsum("ri,ri->r", R, R), rtol=1e-13)
+        _kernels.direction_update(P, AP, beta)
+        _kernels.direction_update_serial(P2, AP, beta)
+        assert np.array_equal(P, P2)
+
+
+class _Dense:
+    def __init__(self, A):
+        self.A = A
+
+    def apply(self, X):  # row by row: the same BLAS call for every row
+        return np.stack([self.A @ x for x in X])
+
+
+def test_one_column_pcg_equals_the_same_column_in_a_batch():
+    """A single right-hand side (serial kernels) gives the bits of that column solved in a batch
+    (parallel kernels), and solves the system (against numpy's dense solve)."""
+    rng = np.random.default_rng(1)
+    Q = rng.standard_normal((60, 60))
+    A = Q @ Q.T + 60 * np.eye(60)
+    B = rng.standard_normal((3, 60))
+    M = lambda R: R / np.diag(A)  # noqa: E731
+    tol = np.full((3, 1), 1e-12)
+    batch = pcg(_Dense(A), M, B, tol)
+    one = pcg(_Dense(A), M, B[1:2], tol[1:2])
+    assert one.converged and batch.converged
+    assert np.allclose(one.x[0], np.linalg.solve(A, B[1]), rtol=1e-9, atol=1e-12)
+    ref = pcg(_Dense(A), M, B[1:2].repeat(2, axis=0), tol[1:2].repeat(2, axis=0))  # parallel kernels
+    assert np.array_equal(one.x[0], ref.x[0]) and one.iterations == ref.iterations
+
+
+def _policy(env_value):
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    if env_value is not None:
+        env["OMP_WAIT_POLICY"] = env_value
+    code = "import os, lattice; print(os.environ.get('OMP_WAIT_POLICY'))"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+def test_openmp_threads_sleep_between_regions_unless_the_user_says_otherwise():
+    assert _policy(None) == "PASSIVE"
+    assert _policy("active") == "active"
