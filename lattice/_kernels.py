@@ -101,6 +101,45 @@ def particle_forces(g, nvec, inc_ptr, inc_bond, inc_end, out_f):
         particle_forces_row(p, g, nvec, inc_ptr, inc_bond, inc_end, out_f)
 
 
+# The Hessian product's two particle passes over per-incidence copies of the bond data (``x_inc[t] =
+# x[inc_bond[t], inc_end[t]]``, read in order instead of gathered through ``inc_bond``): the same
+# arithmetic in the same order as ``cell_sums`` and ``particle_forces`` (the same bits), 1.6-2.6
+# times faster on bcc with 3 shells (``lattice.energy.Evaluator.hessian_apply``).
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def cell_sums_incident(dl, w_inc, tau_inc, cell_inc, inc_ptr, inc_bond, out_S, out_P):
+    """:func:`cell_sums` from per-incidence ``w_inc``, ``tau_inc``, ``cell_inc`` (2 m,); out_S, out_P
+    (nr, n, G) overwritten."""
+    n = inc_ptr.shape[0] - 1
+    for p in prange(n):
+        for r in range(dl.shape[0]):
+            for c in range(out_S.shape[2]):
+                out_S[r, p, c] = 0.0
+                out_P[r, p, c] = 0.0
+            for t in range(inc_ptr[p], inc_ptr[p + 1]):
+                x = dl[r, inc_bond[t]]
+                c = cell_inc[t]
+                out_S[r, p, c] += w_inc[t] * x
+                out_P[r, p, c] += tau_inc[t] * x
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def particle_forces_incident(g, nvec_inc, inc_ptr, inc_bond, inc_end, out_f):
+    """:func:`particle_forces` from per-incidence unit vectors ``nvec_inc`` (2 m, d); out_f (nr, n, d)
+    overwritten."""
+    n = inc_ptr.shape[0] - 1
+    d = nvec_inc.shape[1]
+    for p in prange(n):
+        for r in range(g.shape[0]):
+            for a in range(d):
+                out_f[r, p, a] = 0.0
+            for t in range(inc_ptr[p], inc_ptr[p + 1]):
+                sg = (0.5 if inc_end[t] == 0 else -0.5) * g[r, inc_bond[t]]
+                for a in range(d):
+                    out_f[r, p, a] += sg * nvec_inc[t, a]
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def energies(dl, k, S, P, out_e):
     """Total energy of each load case: ``out_e[r] = sum_b k_b dl_b^2 + 1/2 sum_pc P S``."""

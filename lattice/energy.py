@@ -99,6 +99,8 @@ class Evaluator:
         self.A = np.ascontiguousarray(affine_matrix(model))
         self.G = max(int(model.n_vcells), 1)
         self._buf = None
+        self._inc = None
+        self._inc_geometry = {}  # per-incidence cells and unit vectors, shared with ``with_bonds``
 
     def with_bonds(self, bonds: BondState | None) -> Evaluator:
         """An evaluator of the same model with another bond state, sharing the incidence lists and ``A``.
@@ -113,7 +115,21 @@ class Evaluator:
         new.inc_ptr, new.inc_bond, new.inc_end = self.inc_ptr, self.inc_bond, self.inc_end
         new.nvec, new.A, new.G = self.nvec, self.A, self.G
         new._buf = None
+        new._inc = None
+        new._inc_geometry = self._inc_geometry
         return new
+
+    def _incident(self) -> tuple:
+        """``(w_inc, tau_inc, cell_inc, nvec_inc)``: the bond data per incidence ``t`` (bond
+        ``inc_bond[t]`` at its end ``inc_end[t]``), in the order the particle passes read them."""
+        if self._inc is None:
+            geo = self._inc_geometry
+            if not geo:
+                geo["cell"] = np.ascontiguousarray(self.model.vcell[self.inc_bond])
+                geo["nvec"] = np.ascontiguousarray(self.nvec[self.inc_bond])
+            self._inc = (np.ascontiguousarray(self.w[self.inc_bond, self.inc_end]),
+                         np.ascontiguousarray(self.tau[self.inc_bond, self.inc_end]), geo["cell"], geo["nvec"])
+        return self._inc
 
     # -- building blocks -------------------------------------------------------------------
     def half_elongations(self, u: np.ndarray, e: np.ndarray | None = None) -> np.ndarray:
@@ -163,7 +179,9 @@ class Evaluator:
 
         The four energy kernels (elongations per bond, volumetric sums per particle, bond gradients
         per bond, forces per particle) on buffers kept between calls: each elongation is computed
-        once, half the time of a two-pass kernel that recomputes them (docs/design/solvers.md).
+        once, half the time of a two-pass kernel that recomputes them (docs/design/solvers.md). The
+        two particle passes read the bond data per incidence (``_incident``, built at the first
+        call): the same bits as :meth:`hessian_apply_reference`, 1.6 times less time (issue 20).
         """
         v = np.ascontiguousarray(v, dtype=np.float64)
         nr, n, d = v.shape
@@ -172,11 +190,12 @@ class Evaluator:
             self._buf = (np.zeros((nr, m.n_bonds)), np.empty((nr, m.n_bonds)), np.empty((nr, m.n_bonds)),
                          np.empty((nr, n, self.G)), np.empty((nr, n, self.G)))
         zero, dl, g, S, P = self._buf
+        w_inc, tau_inc, cell_inc, nvec_inc = self._incident()
         out = np.empty((nr, n, d))
         _kernels.bond_dl(v, m.bonds, self.nvec, zero, dl)
-        _kernels.cell_sums(dl, self.tau, self.w, m.vcell, self.inc_ptr, self.inc_bond, self.inc_end, S, P)
+        _kernels.cell_sums_incident(dl, w_inc, tau_inc, cell_inc, self.inc_ptr, self.inc_bond, S, P)
         _kernels.bond_gradient(dl, self.k, self.tau, self.w, m.vcell, m.bonds, S, P, g)
-        _kernels.particle_forces(g, self.nvec, self.inc_ptr, self.inc_bond, self.inc_end, out)
+        _kernels.particle_forces_incident(g, nvec_inc, self.inc_ptr, self.inc_bond, self.inc_end, out)
         return np.negative(out, out=out)
 
     def hessian_apply_reference(self, v: np.ndarray) -> np.ndarray:

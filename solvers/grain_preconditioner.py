@@ -77,6 +77,12 @@ def _coarse_solver(Ac: np.ndarray):
     return lambda B: Ac_inv @ B
 
 SMOOTHERS = ("gauss_seidel_fb", "gauss_seidel", "chebyshev")
+#: The Chebyshev smoother damps the eigenvalues of ``D^-1 A`` in ``[hi / CHEBYSHEV_RATIO, hi]``,
+#: ``hi = 1.1 rho``. pyamg's chebyshev relaxation takes 30; 10 leaves slightly smoother errors to the
+#: coarse level and needs fewer CG iterations at the same cost per V-cycle: 17 -> 15 per path solve on
+#: the 16-cell strength example (bcc, 3 shells), 19 -> 17 at 8 cells, 22 both on the 2-shell benchmark
+#: composite at 12 cells (8 and 12 gave the same, 5 and 20 one more, BENCHMARKS.md, issue 20).
+CHEBYSHEV_RATIO = 10.0
 
 
 def lumped_bond_diagonal(model: ParticleModel, eps: float = 0.05, bonds: BondState | None = None) -> np.ndarray:
@@ -207,11 +213,11 @@ class GrainAMGPreconditioner:
             else:
                 _kernels.gauss_seidel_block(A_l.indptr, A_l.indices, A_l.data, X, B, n - 1, -1, -1)
             return
-        # Chebyshev polynomial of degree 2 on [rho/30, 1.1 rho] of D^-1 A (the interval of pyamg's
-        # chebyshev relaxation), written as a three-term recurrence on the block
+        # Chebyshev polynomial of degree 2 on [1.1 rho / CHEBYSHEV_RATIO, 1.1 rho] of D^-1 A, written as a
+        # three-term recurrence on the block
         dinv = self._dinv[lvl][:, None]
         hi = 1.1 * self._rho[lvl]
-        lo = hi / 30.0
+        lo = hi / CHEBYSHEV_RATIO
         theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
         sigma = theta / delta
         rho_k = 1.0 / sigma

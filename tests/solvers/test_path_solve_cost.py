@@ -1,13 +1,22 @@
-"""The cheaper path-solve iteration (issue 20): serial CG row kernels, the OpenMP wait policy."""
+"""The cheaper path-solve iteration (issue 20): serial CG row kernels, the OpenMP wait policy, the
+Hessian product's per-incidence particle passes."""
 
 import os
 import subprocess
 import sys
 
 import numpy as np
+import pytest
 
+import lattice
+from lattice import Evaluator
+from lattice import _kernels as lk
+from lattice.state import BondState
+from rve import Isotropic, scene
 from solvers import _kernels
 from solvers.krylov import pcg
+from tests.conftest import two_phase_labels
+from tests.reference import bond_quantities_naive
 
 
 def _rows(nr, n=1000, seed=0):
@@ -71,3 +80,45 @@ def _policy(env_value):
 def test_openmp_threads_sleep_between_regions_unless_the_user_says_otherwise():
     assert _policy(None) == "PASSIVE"
     assert _policy("active") == "active"
+
+
+def _model(dim):
+    mats = [Isotropic(E=70e9, nu=0.3), Isotropic(E=450e9, nu=0.17)]
+    if dim == 3:
+        return lattice.discretize(scene.voxels(two_phase_labels((4, 4, 4), seed=3), mats), "bcc", cells=4, shells=3)
+    return lattice.discretize(scene.voxels(two_phase_labels((8, 8), seed=5), mats, plane="stress"), "hex", cells=8,
+                              shells=2)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_hessian_product_equals_the_composed_kernels_bit_for_bit_and_the_naive_loops(dim, rng):
+    m = _model(dim)
+    broken = np.zeros(m.n_bonds, dtype=bool)
+    broken[rng.choice(m.n_bonds, m.n_bonds // 10, replace=False)] = True
+    bonds = BondState(~broken)
+    base = Evaluator(m)
+    for ev in (Evaluator(m, bonds), base.with_bonds(bonds), base):
+        for nr in (1, 3):
+            v = rng.standard_normal((nr, m.n_particles, m.dim))
+            got = ev.hessian_apply(v)
+            assert np.array_equal(got, ev.hessian_apply_reference(v))
+            assert np.array_equal(ev.hessian_apply(v), got)  # buffers and incidence data reused
+    v = rng.standard_normal((2, m.n_particles, m.dim))
+    ref = -np.stack([bond_quantities_naive(m, v[r])[4] for r in range(2)])  # intact bonds, explicit loops
+    np.testing.assert_allclose(base.hessian_apply(v), ref, rtol=1e-11, atol=1e-12 * np.abs(ref).max())
+    assert base.with_bonds(bonds)._inc_geometry is base._inc_geometry  # built once per model
+
+
+def test_incidence_kernels_python_twins(rng):
+    m = _model(2)
+    ev = Evaluator(m)
+    dl = rng.standard_normal((2, m.n_bonds))
+    w_inc, tau_inc, cell_inc, nvec_inc = ev._incident()
+    S, P = ev.sums(dl)
+    S2, P2 = np.empty_like(S), np.empty_like(P)
+    lk.cell_sums_incident.py_func(dl, w_inc, tau_inc, cell_inc, ev.inc_ptr, ev.inc_bond, S2, P2)
+    assert np.array_equal(S, S2) and np.array_equal(P, P2)
+    f = ev.forces_from_gradient(dl)
+    f2 = np.empty_like(f)
+    lk.particle_forces_incident.py_func(dl, nvec_inc, ev.inc_ptr, ev.inc_bond, ev.inc_end, f2)
+    assert np.array_equal(f, f2)
