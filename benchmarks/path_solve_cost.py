@@ -88,16 +88,19 @@ def setup(state: str):
 
 
 def timed(f, repeat: int) -> dict:
-    """Median and min wall milliseconds of ``repeat`` calls of ``f`` (after one untimed call)."""
+    """Median and min wall milliseconds of ``repeat`` calls of ``f`` (after one untimed call), and the
+    median process CPU milliseconds (all threads)."""
     import numpy as np
 
     f()
-    ts = []
+    ts, cs = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         f()
         ts.append(time.perf_counter() - t0)
-    return {"median_ms": round(1e3 * float(np.median(ts)), 3), "min_ms": round(1e3 * min(ts), 3)}
+        cs.append(time.process_time() - c0)
+    return {"median_ms": round(1e3 * float(np.median(ts)), 3), "min_ms": round(1e3 * min(ts), 3),
+            "cpu_ms": round(1e3 * float(np.median(cs)), 3)}
 
 
 def main(argv=None) -> int:
