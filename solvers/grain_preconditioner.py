@@ -131,6 +131,18 @@ def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt
     return A
 
 
+def _pair_data(model: ParticleModel, fixed: np.ndarray, h: np.ndarray) -> tuple:
+    """The arguments of ``_kernels.pair_matvec`` after ``X``: the finest level of the hierarchy
+    (``auxiliary_matrix`` on the particles not ``fixed``, lumped bond diagonal ``h``) per incidence."""
+    inc_ptr, inc_bond, inc_end = incidence(model)
+    keep = np.flatnonzero(~fixed).astype(np.int64)
+    keep_id = -np.ones(model.n_particles, dtype=np.int64)
+    keep_id[keep] = np.arange(keep.size)
+    other = np.ascontiguousarray(model.bonds[inc_bond, 1 - inc_end])
+    return (np.ascontiguousarray(h[inc_bond]), np.ascontiguousarray(model.unit_vectors[inc_bond]), other, inc_ptr,
+            keep, keep_id)
+
+
 class GrainAMGPreconditioner:
     """One smoothed-aggregation V-cycle on the auxiliary matrix ``A`` (module docstring).
 
@@ -194,9 +206,19 @@ class GrainAMGPreconditioner:
                 dinv = 1.0 / A_l.diagonal()
                 self._dinv.append(dinv)
                 self._rho.append(float(approximate_spectral_radius(sp.csr_matrix(sp.diags(dinv) @ A_l))))
+        self._pair = _pair_data(model, fixed, lumped_bond_diagonal(model, eps, bonds))
         self.memory_bytes = int(sum(lv.A.data.nbytes + lv.A.indices.nbytes + lv.A.indptr.nbytes
                                     for lv in self.ml.levels))
         self.setup_time = time.perf_counter() - t0
+
+    def _product(self, lvl: int, X: np.ndarray) -> np.ndarray:
+        """``A_l X``; on the finest level matrix-free from the bonds (``_kernels.pair_matvec``, equal
+        to the assembled product to round-off and 1.5 times faster on bcc with 3 shells, issue 20)."""
+        if lvl:
+            return self._levels[lvl][0] @ X
+        out = np.empty(X.shape)
+        _kernels.pair_matvec(np.ascontiguousarray(X), *self._pair, out)
+        return out
 
     def _smooth(self, lvl: int, X: np.ndarray, B: np.ndarray, forward: bool) -> None:
         """One smoothing step on level ``lvl`` for the C-ordered (N_l, nr) block, in place (the
@@ -221,12 +243,12 @@ class GrainAMGPreconditioner:
         theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
         sigma = theta / delta
         rho_k = 1.0 / sigma
-        Rk = dinv * B if forward else dinv * (B - A_l @ X)  # the pre-smoothing starts from X = 0
+        Rk = dinv * B if forward else dinv * (B - self._product(lvl, X))  # the pre-smoothing starts from X = 0
         D = Rk / theta
         X += D
         for _ in range(1):
             rho_new = 1.0 / (2.0 * sigma - rho_k)
-            Rk = Rk - dinv * (A_l @ D)
+            Rk = Rk - dinv * self._product(lvl, D)
             D = rho_new * rho_k * D + 2.0 * rho_new / delta * Rk
             rho_k = rho_new
             X += D
@@ -234,10 +256,10 @@ class GrainAMGPreconditioner:
     def _vcycle(self, lvl: int, B: np.ndarray) -> np.ndarray:
         if lvl == len(self._levels) - 1:
             return np.ascontiguousarray(self._coarse_inv(B))
-        A_l, P_l, R_l = self._levels[lvl]
+        _, P_l, R_l = self._levels[lvl]
         X = np.zeros_like(B, order="C")
         self._smooth(lvl, X, B, True)
-        Bc = np.ascontiguousarray(R_l @ (B - A_l @ X))
+        Bc = np.ascontiguousarray(R_l @ (B - self._product(lvl, X)))
         X += P_l @ self._vcycle(lvl + 1, Bc)
         self._smooth(lvl, X, B, False)
         return X

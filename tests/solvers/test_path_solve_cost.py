@@ -122,3 +122,25 @@ def test_incidence_kernels_python_twins(rng):
     f2 = np.empty_like(f)
     lk.particle_forces_incident.py_func(dl, nvec_inc, ev.inc_ptr, ev.inc_bond, ev.inc_end, f2)
     assert np.array_equal(f, f2)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_matrix_free_fine_level_product_equals_the_assembled_auxiliary_matrix(dim, rng):
+    from solvers.grain_preconditioner import GrainAMGPreconditioner, auxiliary_matrix
+
+    m = _model(dim)
+    intact = np.ones(m.n_bonds, dtype=bool)
+    intact[rng.choice(m.n_bonds, m.n_bonds // 10, replace=False)] = False
+    bonds = BondState(intact)
+    fixed = np.zeros(m.n_particles, dtype=bool)
+    fixed[rng.choice(m.n_particles, 3, replace=False)] = True
+    pc = GrainAMGPreconditioner(m, fixed, bonds=bonds, max_coarse=8, smoother="chebyshev")
+    A = auxiliary_matrix(m, fixed=fixed, bonds=bonds)  # assembled block by block (an independent route)
+    for nr in (1, 3):
+        X = rng.standard_normal((A.shape[0], nr))
+        ref = A @ X
+        got = pc._product(0, X)
+        np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
+        twin = np.empty_like(X)
+        _kernels.pair_matvec.py_func(X, *pc._pair, twin)
+        np.testing.assert_allclose(twin, ref, rtol=1e-12, atol=1e-13 * np.abs(ref).max())
