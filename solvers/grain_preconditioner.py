@@ -33,7 +33,9 @@ Jacobi-scaled matrix. The Gauss-Seidel cycles equal, column by column, the same 
 written with pyamg's single-vector pointwise sweeps on the hierarchy (tested to 1e-10; pyamg's
 own ``aspreconditioner`` would relax the block levels with block Gauss-Seidel instead, which
 measured 20 iterations instead of 19 and slower sweeps at 48 cells). The hierarchy is built
-from the block (BSR) form of ``A``.
+from the block (BSR) form of ``A``. The finest level's products are matrix-free from the bonds
+(``_kernels.pair_matvec``: the same ``B^T diag(h) B``, one pass over the bond incidences, 1.5
+times faster than the assembled product on bcc with 3 shells).
 
 Use it with ``solvers.solve(..., method="cg", preconditioner=GrainAMGPreconditioner(model,
 fixed))`` or ``homogenize(model, method="cg", preconditioner=GrainAMGPreconditioner(model))``.
