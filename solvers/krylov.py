@@ -107,7 +107,7 @@ def pcg(A, M, B: np.ndarray, tol: np.ndarray, *, x0: np.ndarray | None = None, m
         return PCGResult(X, it, res, tol)
     Z = zero_fixed(np.ascontiguousarray(M(R)))
     P = Z.copy()
-    rz, res2, pAp = np.empty(nr), np.empty(nr), np.empty(nr)
+    rz, rz_new, res2, pAp = (np.empty(nr) for _ in range(4))
     dot_rows(R, Z, rz)
     while np.any(active) and it < maxiter:
         it += 1
@@ -126,11 +126,10 @@ def pcg(A, M, B: np.ndarray, tol: np.ndarray, *, x0: np.ndarray | None = None, m
         if not np.any(active):
             break
         Z = zero_fixed(np.ascontiguousarray(M(R)))
-        rz_new = np.empty(nr)
         dot_rows(R, Z, rz_new)
         beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
         direction_update(P, Z, beta)
-        rz = rz_new
+        rz, rz_new = rz_new, rz
     return PCGResult(X, it, res, tol)
 
 
