@@ -19,37 +19,76 @@ def block_apply(Kinv, F, out):
                 out[r, q, i] = s
 
 
+# Row bodies of the CG vector kernels, inlined into a parallel kernel (one thread per row, for
+# batches) and a serial one (one row: a parallel region per call costs more than the row itself,
+# 12-16 ms each on the loaded 2-core machine against 0.03 ms for the row); same bits either way.
+
+
+@njit(inline="always")
+def _dot_row(A, B, r):
+    s = 0.0
+    for i in range(A.shape[1]):
+        s += A[r, i] * B[r, i]
+    return s
+
+
+@njit(inline="always")
+def _cg_step_row(U, R, P, AP, a, r):
+    s = 0.0
+    for i in range(U.shape[1]):
+        U[r, i] += a * P[r, i]
+        v = R[r, i] - a * AP[r, i]
+        R[r, i] = v
+        s += v * v
+    return s
+
+
+@njit(inline="always")
+def _direction_row(P, Z, b, r):
+    for i in range(P.shape[1]):
+        P[r, i] = Z[r, i] + b * P[r, i]
+
+
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def dot_rows(A, B, out):
     """``out[r] = sum_i A[r, i] B[r, i]`` for (nr, N) arrays; one thread per row (deterministic)."""
     for r in prange(A.shape[0]):
-        s = 0.0
-        for i in range(A.shape[1]):
-            s += A[r, i] * B[r, i]
-        out[r] = s
+        out[r] = _dot_row(A, B, r)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def dot_rows_serial(A, B, out):
+    """:func:`dot_rows` on one thread (the same bits)."""
+    for r in range(A.shape[0]):
+        out[r] = _dot_row(A, B, r)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def cg_step(U, R, P, AP, alpha, out_res2):
     """``U += alpha P``, ``R -= alpha AP`` and ``out_res2[r] = |R[r]|^2``, row-wise in place."""
     for r in prange(U.shape[0]):
-        a = alpha[r]
-        s = 0.0
-        for i in range(U.shape[1]):
-            U[r, i] += a * P[r, i]
-            v = R[r, i] - a * AP[r, i]
-            R[r, i] = v
-            s += v * v
-        out_res2[r] = s
+        out_res2[r] = _cg_step_row(U, R, P, AP, alpha[r], r)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def cg_step_serial(U, R, P, AP, alpha, out_res2):
+    """:func:`cg_step` on one thread (the same bits)."""
+    for r in range(U.shape[0]):
+        out_res2[r] = _cg_step_row(U, R, P, AP, alpha[r], r)
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
 def direction_update(P, Z, beta):
     """``P = Z + beta P`` row-wise in place."""
     for r in prange(P.shape[0]):
-        b = beta[r]
-        for i in range(P.shape[1]):
-            P[r, i] = Z[r, i] + b * P[r, i]
+        _direction_row(P, Z, beta[r], r)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def direction_update_serial(P, Z, beta):
+    """:func:`direction_update` on one thread (the same bits)."""
+    for r in range(P.shape[0]):
+        _direction_row(P, Z, beta[r], r)
 
 
 @njit(cache=True, fastmath=FASTMATH)
@@ -147,3 +186,44 @@ def pair_block_fill(inc_ptr, inc_bond, inc_end, bonds, nvec, h, keep, keep_id, m
                     for y in range(d):
                         data[s + col, x, y] -= c * (nvec[b, x] * nvec[b, y])
 
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def pair_matvec(X, h_inc, nvec_inc, other_inc, inc_ptr, keep, keep_id, out):
+    """``out = A X`` for the auxiliary matrix ``A = B^T diag(h) B`` on the kept particles' DOFs
+    (``solvers.grain_preconditioner.auxiliary_matrix``), matrix-free, one pass over the incidences.
+
+    X, out (N, nr) C-ordered, N = keep.size * d, d = 2 or 3 (out overwritten); per incidence ``t`` of
+    particle ``p``: ``h_inc[t]`` the lumped bond diagonal, ``nvec_inc[t]`` the bond's unit vector,
+    ``other_inc[t]`` the bond's other end (``keep_id`` -1 for a held particle: zero displacement).
+    Each bond adds ``-h/4 n (n . (x_other - x_p))`` to its ends, the block rows of ``A``.
+    """
+    d = nvec_inc.shape[1]
+    for k in prange(keep.shape[0]):
+        p = keep[k]
+        for r in range(X.shape[1]):
+            x0 = X[d * k, r]
+            x1 = X[d * k + 1, r]
+            x2 = X[d * k + 2, r] if d == 3 else 0.0
+            f0 = 0.0
+            f1 = 0.0
+            f2 = 0.0
+            for t in range(inc_ptr[p], inc_ptr[p + 1]):
+                q = keep_id[other_inc[t]]
+                y0, y1, y2 = -x0, -x1, -x2
+                if q >= 0:
+                    y0 += X[d * q, r]
+                    y1 += X[d * q + 1, r]
+                    if d == 3:
+                        y2 += X[d * q + 2, r]
+                n0 = nvec_inc[t, 0]
+                n1 = nvec_inc[t, 1]
+                n2 = nvec_inc[t, 2] if d == 3 else 0.0
+                c = h_inc[t] * (n0 * y0 + n1 * y1 + n2 * y2)
+                f0 += c * n0
+                f1 += c * n1
+                f2 += c * n2
+            out[d * k, r] = -0.25 * f0
+            out[d * k + 1, r] = -0.25 * f1
+            if d == 3:
+                out[d * k + 2, r] = -0.25 * f2

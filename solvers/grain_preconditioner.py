@@ -33,7 +33,9 @@ Jacobi-scaled matrix. The Gauss-Seidel cycles equal, column by column, the same 
 written with pyamg's single-vector pointwise sweeps on the hierarchy (tested to 1e-10; pyamg's
 own ``aspreconditioner`` would relax the block levels with block Gauss-Seidel instead, which
 measured 20 iterations instead of 19 and slower sweeps at 48 cells). The hierarchy is built
-from the block (BSR) form of ``A``.
+from the block (BSR) form of ``A``. The finest level's products are matrix-free from the bonds
+(``_kernels.pair_matvec``: the same ``B^T diag(h) B``, one pass over the bond incidences, 1.5
+times faster than the assembled product on bcc with 3 shells).
 
 Use it with ``solvers.solve(..., method="cg", preconditioner=GrainAMGPreconditioner(model,
 fixed))`` or ``homogenize(model, method="cg", preconditioner=GrainAMGPreconditioner(model))``.
@@ -77,6 +79,12 @@ def _coarse_solver(Ac: np.ndarray):
     return lambda B: Ac_inv @ B
 
 SMOOTHERS = ("gauss_seidel_fb", "gauss_seidel", "chebyshev")
+#: The Chebyshev smoother damps the eigenvalues of ``D^-1 A`` in ``[hi / CHEBYSHEV_RATIO, hi]``,
+#: ``hi = 1.1 rho``. pyamg's chebyshev relaxation takes 30; 10 leaves slightly smoother errors to the
+#: coarse level and needs fewer CG iterations at the same cost per V-cycle: 17 -> 15 per path solve on
+#: the 16-cell strength example (bcc, 3 shells), 19 -> 17 at 8 cells, 22 both on the 2-shell benchmark
+#: composite at 12 cells (8 and 12 gave the same, 5 and 20 one more, BENCHMARKS.md, issue 20).
+CHEBYSHEV_RATIO = 10.0
 
 
 def lumped_bond_diagonal(model: ParticleModel, eps: float = 0.05, bonds: BondState | None = None) -> np.ndarray:
@@ -123,6 +131,18 @@ def auxiliary_matrix(model: ParticleModel, *, eps: float = 0.05, fixed=None, fmt
     A = A.tocsr()
     A.sort_indices()
     return A
+
+
+def _pair_data(model: ParticleModel, fixed: np.ndarray, h: np.ndarray) -> tuple:
+    """The arguments of ``_kernels.pair_matvec`` after ``X``: the finest level of the hierarchy
+    (``auxiliary_matrix`` on the particles not ``fixed``, lumped bond diagonal ``h``) per incidence."""
+    inc_ptr, inc_bond, inc_end = incidence(model)
+    keep = np.flatnonzero(~fixed).astype(np.int64)
+    keep_id = -np.ones(model.n_particles, dtype=np.int64)
+    keep_id[keep] = np.arange(keep.size)
+    other = np.ascontiguousarray(model.bonds[inc_bond, 1 - inc_end])
+    return (np.ascontiguousarray(h[inc_bond]), np.ascontiguousarray(model.unit_vectors[inc_bond]), other, inc_ptr,
+            keep, keep_id)
 
 
 class GrainAMGPreconditioner:
@@ -188,9 +208,19 @@ class GrainAMGPreconditioner:
                 dinv = 1.0 / A_l.diagonal()
                 self._dinv.append(dinv)
                 self._rho.append(float(approximate_spectral_radius(sp.csr_matrix(sp.diags(dinv) @ A_l))))
+        self._pair = _pair_data(model, fixed, lumped_bond_diagonal(model, eps, bonds))
         self.memory_bytes = int(sum(lv.A.data.nbytes + lv.A.indices.nbytes + lv.A.indptr.nbytes
                                     for lv in self.ml.levels))
         self.setup_time = time.perf_counter() - t0
+
+    def _product(self, lvl: int, X: np.ndarray) -> np.ndarray:
+        """``A_l X``; on the finest level matrix-free from the bonds (``_kernels.pair_matvec``, equal
+        to the assembled product to round-off and 1.5 times faster on bcc with 3 shells, issue 20)."""
+        if lvl:
+            return self._levels[lvl][0] @ X
+        out = np.empty(X.shape)
+        _kernels.pair_matvec(np.ascontiguousarray(X), *self._pair, out)
+        return out
 
     def _smooth(self, lvl: int, X: np.ndarray, B: np.ndarray, forward: bool) -> None:
         """One smoothing step on level ``lvl`` for the C-ordered (N_l, nr) block, in place (the
@@ -207,20 +237,20 @@ class GrainAMGPreconditioner:
             else:
                 _kernels.gauss_seidel_block(A_l.indptr, A_l.indices, A_l.data, X, B, n - 1, -1, -1)
             return
-        # Chebyshev polynomial of degree 2 on [rho/30, 1.1 rho] of D^-1 A (the interval of pyamg's
-        # chebyshev relaxation), written as a three-term recurrence on the block
+        # Chebyshev polynomial of degree 2 on [1.1 rho / CHEBYSHEV_RATIO, 1.1 rho] of D^-1 A, written as a
+        # three-term recurrence on the block
         dinv = self._dinv[lvl][:, None]
         hi = 1.1 * self._rho[lvl]
-        lo = hi / 30.0
+        lo = hi / CHEBYSHEV_RATIO
         theta, delta = 0.5 * (hi + lo), 0.5 * (hi - lo)
         sigma = theta / delta
         rho_k = 1.0 / sigma
-        Rk = dinv * B if forward else dinv * (B - A_l @ X)  # the pre-smoothing starts from X = 0
+        Rk = dinv * B if forward else dinv * (B - self._product(lvl, X))  # the pre-smoothing starts from X = 0
         D = Rk / theta
         X += D
         for _ in range(1):
             rho_new = 1.0 / (2.0 * sigma - rho_k)
-            Rk = Rk - dinv * (A_l @ D)
+            Rk = Rk - dinv * self._product(lvl, D)
             D = rho_new * rho_k * D + 2.0 * rho_new / delta * Rk
             rho_k = rho_new
             X += D
@@ -228,10 +258,10 @@ class GrainAMGPreconditioner:
     def _vcycle(self, lvl: int, B: np.ndarray) -> np.ndarray:
         if lvl == len(self._levels) - 1:
             return np.ascontiguousarray(self._coarse_inv(B))
-        A_l, P_l, R_l = self._levels[lvl]
+        _, P_l, R_l = self._levels[lvl]
         X = np.zeros_like(B, order="C")
         self._smooth(lvl, X, B, True)
-        Bc = np.ascontiguousarray(R_l @ (B - A_l @ X))
+        Bc = np.ascontiguousarray(R_l @ (B - self._product(lvl, X)))
         X += P_l @ self._vcycle(lvl + 1, Bc)
         self._smooth(lvl, X, B, False)
         return X
