@@ -49,10 +49,18 @@ CASES = {
 MEASURED = {"tilt36.87": (4.29, 2.27), "twist36.87": (3.39, 1.77), "tilt73.74": (5.72, 3.11), "mixed": (3.93, 2.09)}
 
 
-def _bicrystal(case, cells):
+#: In-plane cells of the convergence test's box: 5 cells are an in-plane period of both grains' lattices
+#: (the construction above), so a column of THIN x THIN x cells cells is the full box's laminate per cell
+#: and gives its C (the recorded MEASURED, which are the full box's, to their tolerance).
+THIN = 5
+
+
+def _bicrystal(case, cells, width=None):
+    """The bicrystal at ``cells`` cells along z; ``width`` cells in x and y (default: the cube)."""
     s = SHIFT / cells
-    seeds = np.array([[0.5, 0.5, 0.25 + s], [0.5, 0.5, 0.75 + s]])
-    return polycrystal(2, CU, points=seeds, orientations=np.array(CASES[case]))
+    w = 1.0 if width is None else width / cells
+    seeds = np.array([[0.5 * w, 0.5 * w, 0.25 + s], [0.5 * w, 0.5 * w, 0.75 + s]])
+    return polycrystal(2, CU, points=seeds, orientations=np.array(CASES[case]), box=(w, w, 1.0))
 
 
 def _laminate(p):
@@ -99,17 +107,17 @@ def test_bicrystal_is_two_slabs_with_planar_boundaries():
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_bicrystal_converges_to_the_exact_laminate(case):
-    """Same boundaries, slabs twice as thick: the error halves (measured ratio 0.52 to 0.54, the
+    """Same boundaries, slabs twice as thick (in a column of THIN cells): the error halves (measured ratio 0.52 to 0.54, the
     rest is the interaction of the two boundaries across a 5-cell slab; asserted in [0.45, 0.6]).
     The largest part is the shear on the boundary plane, C55: -10.7 / -15.9 / -8.6 / -11.1 % at
     10 cells. The raw boundaries ('none') are 3.7 to 19 % off at 10 cells."""
     err = []
     for cells in (10, 20):
-        p = _bicrystal(case, cells)
+        p = _bicrystal(case, cells, THIN)
         C_lam = _laminate(p)
-        m = _build(p, cells)
+        m = _build(p, THIN)  # THIN cells along x; a = 1 / cells
         assert m.info["gb_compensation"] == "balance"
-        err.append(float(np.abs(_C(m) - C_lam).max() / np.abs(C_lam).max()))
+        err.append(float(np.abs(_C(m, direct=True) - C_lam).max() / np.abs(C_lam).max()))
     print(f"{case}: max C error against the exact laminate at 10 / 20 cells: {100 * err[0]:.2f} / {100 * err[1]:.2f} %")
     assert np.allclose(100 * np.array(err), MEASURED[case], atol=0.05)  # deterministic: the recorded numbers
     assert 0.45 * err[0] < err[1] < 0.6 * err[0]

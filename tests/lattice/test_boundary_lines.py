@@ -26,7 +26,7 @@ from rve.estimates import laminate_exact
 from rve.polycrystal import polycrystal
 from rve.tensors import rotate_stiffness, strain_tensor_from_voigt, tensor_from_voigt
 from tests.conftest import METALS
-from tests.lattice.test_global_grains import _bicrystal
+from tests.lattice.test_global_grains import EXACT, THIN, _bicrystal
 
 LIMITS = json.loads((Path(__file__).parents[2] / "benchmarks/results/polycrystal_continuum.json").read_text())["limits"]
 
@@ -83,7 +83,7 @@ def test_the_exact_laminate_field_gets_the_continuum_energy(name, case):
     p = _bicrystal(name, case, cells)
     Cs = [rotate_stiffness(METALS[name].stiffness, R) for R in p.rotations]
     C_lam = laminate_exact(Cs, [0.5, 0.5], normal=2)
-    m = _global(p, cells, compensation="none")
+    m = _global(p, THIN, compensation="none")  # a column of THIN x THIN x cells cells (the laminate's period)
     u, e = _laminate_fields(m, p, cells, Cs)
     dl = Evaluator(m).half_elongations(u, e)
     C_lat, C_corr = _stiffness_of(m, dl, boundary_line_form(m, dl))
@@ -106,8 +106,8 @@ def test_uniform_strains_get_no_correction():
 @pytest.mark.slow
 def test_homogenize_reports_the_correction_and_leaves_it_out_on_request():
     m = _global(polycrystal(8, METALS["Fe"], seed=1, hard_core=0.3), 8)
-    h = solvers.homogenize(m, method="direct")
-    h0 = solvers.homogenize(m, method="direct", boundary_correction=False)
+    h = solvers.homogenize(m, **EXACT)
+    h0 = solvers.homogenize(m, **EXACT, boundary_correction=False)
     assert np.allclose(h.C_lattice, h0.C, rtol=0, atol=1e-9 * np.abs(h0.C).max())
     assert np.allclose(h0.C_lattice, h0.C) and "boundary_correction" not in h0.info
     assert h.info["boundary_lines"] == m.boundary_lines.n_lines
@@ -119,7 +119,7 @@ def test_homogenize_reports_the_correction_and_leaves_it_out_on_request():
     assert h.K == pytest.approx(h0.K, rel=1e-6)
     assert h.info["virial_mismatch"] < 1e-6  # the virial route is compared with the lattice's own C
     # the two loadings of eq. 4.5.4 see the same correction as the full C
-    kg = solvers.homogenize(m, only="KG", method="direct")
+    kg = solvers.homogenize(m, only="KG", **EXACT)
     e1, e2 = np.array([1.0, 1, 1, 0, 0, 0]), np.array([-1.0, 1, 1, 0, 0, 0])
     assert kg.K == pytest.approx(e1 @ h.C @ e1 / 9, rel=1e-8)
     assert kg.G == pytest.approx((9 * e2 @ h.C @ e2 - e1 @ h.C @ e1) / 48, rel=1e-8)
@@ -132,7 +132,7 @@ def test_broken_bonds_drop_their_lines():
     lines = m.boundary_lines.bonds
     cut = np.unique(lines[:5].ravel())
     bonds = BondState.intact_all(m).with_broken(cut)
-    h = solvers.homogenize(m, method="direct", bonds=bonds)
+    h = solvers.homogenize(m, **EXACT, bonds=bonds)
     expected = int(np.sum(~np.isin(lines, cut).any(axis=1)))
     assert expected < m.boundary_lines.n_lines
     dl = Evaluator(m, bonds).half_elongations(np.zeros((1, m.n_particles, 3)), np.eye(6)[:1] * 1e-3)
@@ -147,7 +147,7 @@ def test_isotropic_grains_and_one_grain_need_no_correction():
 
     iso = polycrystal(6, Isotropic(200e9, 0.3), seed=2)
     m = _global(iso, 8)
-    h = solvers.homogenize(m, method="direct")
+    h = solvers.homogenize(m, **EXACT)
     assert np.abs(m.boundary_lines.c).max() < 1e-9 * np.abs(m.k).max()
     assert np.abs(h.C - h.C_lattice).max() < 1e-9 * np.abs(h.C).max()
 

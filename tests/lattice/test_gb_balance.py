@@ -25,6 +25,9 @@ from tests.conftest import METALS, discretize_rotated
 
 AL_2D = np.array([[108.24, 62.16, 0.0], [62.16, 108.24, 0.0], [0.0, 0.0, 28.41]]) * 1e9
 ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
+#: C to solver precision (measured within 1e-14 of method='direct' on the 3D models here) in a fraction
+#: of the sparse factorization's time (16 s against 3 s on the 10-cell W model)
+EXACT = {"method": "cg", "rtol": 1e-12}
 
 
 def _build(scene, structure, cells, **kw):
@@ -216,7 +219,7 @@ def _relaxation(m):
     """Fraction of the affine energy of each Voigt unit strain that the relaxed solution releases."""
     ev = Evaluator(m)
     U_aff = ev.energy_of(np.eye(6) @ affine_matrix(m).T)
-    U_rel = 0.5 * np.diag(solvers.homogenize(m, method="direct").C) * m.volume
+    U_rel = 0.5 * np.diag(solvers.homogenize(m, **EXACT).C) * m.volume
     return 1.0 - U_rel / U_aff
 
 
@@ -385,7 +388,10 @@ def _permuted_pair(crystal, n, seed):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("crystal, comp", [("W", "none"), ("W", "auto"), ("W", "affine"), ("W", "balance"),
+# ("W", "auto") is not run: 'auto' is 'affine' for W (test_auto_compensation_follows_the_crystal_anisotropy,
+# and the W build of test_homogenized_K_is_the_exact_polycrystal_value), the same models as ("W", "affine");
+# ("Cu", "auto") is the one 'balance' run.
+@pytest.mark.parametrize("crystal, comp", [("W", "none"), ("W", "affine"), ("W", "balance"),
                                            ("W", "energy"), ("Cu", "auto"), ("Cu", "affine")])
 def test_polycrystal_with_permuted_axes_gives_the_permuted_stiffness(crystal, comp):
     """Issue 12: C of the permuted polycrystal is P C P^T for every compensation. 'none' checks
@@ -398,7 +404,7 @@ def test_polycrystal_with_permuted_axes_gives_the_permuted_stiffness(crystal, co
     C = []
     for scene in (a, b):
         m = _build(scene, "bcc", 8, boundaries={"compensation": comp})
-        C.append(solvers.homogenize(m, method="direct").C)
+        C.append(solvers.homogenize(m, **EXACT).C)
     if comp == "auto":
         assert m.info["gb_compensation"] == ("affine" if crystal == "W" else "balance")
     err = np.abs(rotate_stiffness(C[0], P_CYCLIC) - C[1]).max() / np.abs(C[1]).max()

@@ -28,6 +28,9 @@ from tests.conftest import METALS
 
 GLOBAL = {"lattice": "global"}
 ROTATIONS = Rotation.random(12, random_state=7).as_matrix()
+#: C to solver precision (measured within 3e-14 of method='direct' on the 8-cell models here) at a
+#: fraction of the sparse factorization's time (the 4-shell stiffness fills in: 4 s at 8 cells)
+EXACT = {"method": "cg", "rtol": 1e-12}
 
 
 def _rel(C, ref):
@@ -165,7 +168,7 @@ def test_isotropic_grains_are_the_homogeneous_solid():
     iso = Isotropic(E=200e9, nu=0.28)
     m = _build(polycrystal(12, iso, seed=3), 8)
     assert m.info["gb_bonds"] > 0
-    assert _rel(solvers.homogenize(m, method="direct").C, iso.stiffness) < 1e-9
+    assert _rel(solvers.homogenize(m, **EXACT).C, iso.stiffness) < 1e-9
 
 
 @pytest.mark.slow
@@ -195,7 +198,7 @@ def test_cu_with_negative_springs_is_balanced_around_them_and_stays_stable():
     C = METALS["Cu"].stiffness
     m = _build(polycrystal(6, METALS["Cu"], seed=0), 8)
     assert m.k.min() < 0 and m.info["gb_compensation"] == "balance"
-    h = solvers.homogenize(m, method="direct")
+    h = solvers.homogenize(m, **EXACT)
     assert abs(h.K / ((C[0, 0] + 2 * C[0, 1]) / 3) - 1) < 1e-5
     assert np.linalg.eigvalsh(h.C).min() > 0
 
@@ -216,7 +219,7 @@ def test_polycrystal_with_permuted_axes_gives_the_permuted_stiffness(crystal, co
     onto themselves, so C must be the permuted C (the issue asks 1e-3; asserted to 1e-6)."""
     from tests.lattice.test_gb_balance import P_CYCLIC, _permuted_pair
 
-    C = [solvers.homogenize(_build(s, 8, compensation=compensation), method="direct").C
+    C = [solvers.homogenize(_build(s, 8, compensation=compensation), **EXACT).C
          for s in _permuted_pair(METALS[crystal], 8, 1)]
     err = _rel(C[1], rotate_stiffness(C[0], P_CYCLIC))
     print(f"{crystal} {compensation}: permuted C mismatch {err:.2e}")
@@ -255,10 +258,33 @@ MEASURED_CORRECTED = {
 ROTATED = {"tilt36.87": (4.29, 2.27), "twist36.87": (3.39, 1.77), "tilt73.74": (5.72, 3.11), "mixed": (3.93, 2.09)}
 
 
-def _bicrystal(name, case, cells):
+#: In-plane cells of a bicrystal's box. The two slabs and the one global lattice are invariant under the
+#: lattice's in-plane translations, so a column of THIN x THIN x cells cells (the fewest the 4 shells allow)
+#: has the sites, springs and boundary lines of the full box per cell, and its C (to the balance's Newton
+#: tolerance; to 1e-10 without it: test_a_bicrystal_column_has_the_stiffness_of_the_full_box).
+THIN = 5
+
+
+def _bicrystal(name, case, cells, width=THIN):
+    """The bicrystal at ``cells`` cells along z in a box (width, width, cells) / cells: discretize it with
+    ``width`` cells (along x)."""
     s = 0.13 / cells
-    seeds = np.array([[0.5, 0.5, 0.25 + s], [0.5, 0.5, 0.75 + s]])
-    return polycrystal(2, METALS[name], points=seeds, orientations=np.array(CASES[case]))
+    w = width / cells
+    seeds = np.array([[0.5 * w, 0.5 * w, 0.25 + s], [0.5 * w, 0.5 * w, 0.75 + s]])
+    return polycrystal(2, METALS[name], points=seeds, orientations=np.array(CASES[case]), box=(w, w, 1.0))
+
+
+def test_a_bicrystal_column_has_the_stiffness_of_the_full_box():
+    """The thin box of the laminate tests: at 8 cells the 5 x 5 x 8 column and the 8 x 8 x 8 box
+    give the same C and C_lattice (unbalanced boundaries: the construction alone, no Newton)."""
+    C = []
+    for width in (8, THIN):
+        m = _build(_bicrystal("Cu", "general", 8, width), width, compensation="none")
+        assert m.n_particles == 2 * 8 * width**2
+        h = solvers.homogenize(m, **EXACT)
+        C.append((h.C, h.C_lattice))
+    assert _rel(C[1][0], C[0][0]) < 1e-10 and _rel(C[1][1], C[0][1]) < 1e-10
+    assert _rel(C[0][0], C[0][1]) > 1e-3  # the boundary lines are in both
 
 
 #: Every boundary for Cu (the stronger anisotropy); Fe on the tilt and the general boundary (all five
@@ -271,14 +297,14 @@ BICRYSTAL_RUNS = [("Cu", c) for c in CASES] + [("Fe", "tilt36.87"), ("Fe", "gene
 def test_bicrystal_against_the_exact_laminate(name, case):
     """Two slabs with planar boundaries (the seeds of tests/lattice/test_bicrystal.py; 'general':
     two general orientations): C against the exact laminate of the two rotated crystals at 8 and
-    16 cells. The error falls about as 1 / cells (ratio 0.32 to 0.58) and is 4 to 100 times
+    16 cells across the slabs (in a column of THIN cells: the full box's C, MEASURED there). The error falls about as 1 / cells (ratio 0.32 to 0.58) and is 4 to 100 times
     below the rotated-lattice build's (which is at 10 / 20 cells: ROTATED)."""
     err, dG = [], []
     for cells in (8, 16):
         p = _bicrystal(name, case, cells)
         C_lam = laminate_exact([rotate_stiffness(METALS[name].stiffness, R) for R in p.rotations], [0.5, 0.5],
                                normal=2)
-        h = solvers.homogenize(_build(p, cells), method="cg", rtol=1e-10)
+        h = solvers.homogenize(_build(p, THIN), method="cg", rtol=1e-10)
         err.append(_rel(h.C_lattice, C_lam))
         G_lam = rve.tensors.bulk_shear_from_stiffness(C_lam)[1]
         dG.append((100 * (h.G / G_lam - 1), 100 * (h.info["G_lattice"] / G_lam - 1), 100 * _rel(h.C, C_lam)))
@@ -366,7 +392,7 @@ def test_global_model_round_trips_through_hdf5(tmp_path):
     assert m.boundary_lines.n_lines > 0
     for name in ("bonds", "c", "q"):
         assert np.array_equal(getattr(m2.boundary_lines, name), getattr(m.boundary_lines, name))
-    C1, C2 = (solvers.homogenize(x, method="direct").C for x in (m, m2))
+    C1, C2 = (solvers.homogenize(x, **EXACT).C for x in (m, m2))
     assert _rel(C2, C1) < 1e-12
 
 

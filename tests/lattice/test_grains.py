@@ -137,6 +137,12 @@ def poly_model():
     return p, m
 
 
+@pytest.fixture(scope="module")
+def poly_kg_direct(poly_model):
+    """K and G of poly_model from the sparse direct solve: the reference of the CG runs below."""
+    return solvers.homogenize(poly_model[1], only="KG", method="direct")
+
+
 def test_no_overlap_is_left_and_bonds_are_actual_distances(poly_model):
     p, m = poly_model
     thr = m.info["gb_threshold_R"] * m.info["particle_radius"]
@@ -263,7 +269,7 @@ def test_grain_boundary_options_are_rejected_for_global_lattice_scenes():
 
 
 @pytest.mark.slow
-def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
+def test_auxiliary_matrix_is_spd_and_preconditions(poly_model, poly_kg_direct):
     _, m = poly_model
     A = auxiliary_matrix(m)
     K = assemble_stiffness(m)
@@ -271,11 +277,12 @@ def test_auxiliary_matrix_is_spd_and_preconditions(poly_model):
     fixed = np.zeros(m.n_particles, bool)
     fixed[m.pinned] = True
     free = np.flatnonzero(np.repeat(~fixed, 3))
-    w = np.linalg.eigvalsh(A[free][:, free].toarray())
-    assert w.min() > 0
+    Af = A[free][:, free].toarray()
+    assert np.array_equal(Af, Af.T)
+    np.linalg.cholesky(Af)  # raises LinAlgError unless positive definite (an eigvalsh at a tenth of its time)
     M = GrainAMGPreconditioner(m)
     h1 = solvers.homogenize(m, only="KG", method="cg", preconditioner=M)
-    h0 = solvers.homogenize(m, only="KG", method="direct")
+    h0 = poly_kg_direct
     assert h1.K == pytest.approx(h0.K, rel=1e-6) and h1.G == pytest.approx(h0.G, rel=1e-6)
     assert h1.solve_info.preconditioner == "grain-amg"
 
@@ -363,7 +370,7 @@ def _reference_v_cycle(M, b, smoother):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("smoother", ["gauss_seidel_fb", "gauss_seidel", "chebyshev"])
-def test_block_v_cycle_matches_the_column_v_cycle(poly_model, smoother):
+def test_block_v_cycle_matches_the_column_v_cycle(poly_model, poly_kg_direct, smoother):
     _, m = poly_model
     M = GrainAMGPreconditioner(m, smoother=smoother)
     R = np.random.default_rng(1234).standard_normal((6, m.n_particles, m.dim))
@@ -376,7 +383,7 @@ def test_block_v_cycle_matches_the_column_v_cycle(poly_model, smoother):
     # symmetric positive preconditioner on the free DOFs: r . M r > 0
     assert np.all(np.einsum("ri,ri->r", R.reshape(6, -1), Z) > 0)
     h = solvers.homogenize(m, only="KG", method="cg", preconditioner=M, rtol=1e-8)
-    h0 = solvers.homogenize(m, only="KG", method="direct")
+    h0 = poly_kg_direct
     assert h.K == pytest.approx(h0.K, rel=1e-6)
 
 
