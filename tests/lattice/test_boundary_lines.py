@@ -103,9 +103,15 @@ def test_uniform_strains_get_no_correction():
     assert np.abs(Q).max() < 1e-12 * ev.energy_of(dl).max()
 
 
+@pytest.fixture(scope="module")
+def fe8():
+    """The 8-grain Fe model the two tests below read (neither changes it)."""
+    return _global(polycrystal(8, METALS["Fe"], seed=1, hard_core=0.3), 8)
+
+
 @pytest.mark.slow
-def test_homogenize_reports_the_correction_and_leaves_it_out_on_request():
-    m = _global(polycrystal(8, METALS["Fe"], seed=1, hard_core=0.3), 8)
+def test_homogenize_reports_the_correction_and_leaves_it_out_on_request(fe8):
+    m = fe8
     h = solvers.homogenize(m, **EXACT)
     h0 = solvers.homogenize(m, **EXACT, boundary_correction=False)
     assert np.allclose(h.C_lattice, h0.C, rtol=0, atol=1e-9 * np.abs(h0.C).max())
@@ -127,8 +133,8 @@ def test_homogenize_reports_the_correction_and_leaves_it_out_on_request():
 
 
 @pytest.mark.slow
-def test_broken_bonds_drop_their_lines():
-    m = _global(polycrystal(8, METALS["Fe"], seed=1, hard_core=0.3), 8)
+def test_broken_bonds_drop_their_lines(fe8):
+    m = fe8
     lines = m.boundary_lines.bonds
     cut = np.unique(lines[:5].ravel())
     bonds = BondState.intact_all(m).with_broken(cut)

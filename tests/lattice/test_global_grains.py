@@ -363,15 +363,21 @@ def test_balanced_global_lattice_passes_the_hydrostatic_patch_test():
         assert hydrostatic_relaxation(m) < 1e-5
 
 
+@pytest.fixture(scope="module")
+def fe6():
+    """A 6-grain Fe polycrystal and its model at 8 cells (read, not changed, by the two tests below)."""
+    p = polycrystal(6, METALS["Fe"], seed=0)
+    return p, _build(p, 8)
+
+
 @pytest.mark.slow
-def test_strength_thresholds_on_the_global_lattice_are_scalar_or_calibrated_per_grain():
+def test_strength_thresholds_on_the_global_lattice_are_scalar_or_calibrated_per_grain(fe6):
     """Grain-boundary bonds are identifiable (alpha_GB applies); per-direction values would be assigned
     in the wrong frame: refused. A TensileStrength is calibrated per grain (tests/lattice/test_failure.py)."""
     from lattice import CriticalStretch, FailureCriteria, TensileStrength
     from lattice.failure import bond_thresholds
 
-    p = polycrystal(6, METALS["Fe"], seed=0)
-    m = _build(p, 8)
+    p, m = fe6
     t = bond_thresholds(m, FailureCriteria(CriticalStretch(1e-3), grain_boundary=CriticalStretch(4e-4)))
     gb = m.kind == lattice.model.BOND_GRAIN_BOUNDARY
     assert np.all(t[gb] == 4e-4) and np.all(t[~gb] == 1e-3)
@@ -382,10 +388,10 @@ def test_strength_thresholds_on_the_global_lattice_are_scalar_or_calibrated_per_
 
 
 @pytest.mark.slow
-def test_global_model_round_trips_through_hdf5(tmp_path):
+def test_global_model_round_trips_through_hdf5(tmp_path, fe6):
     from lattice.io import load_h5, save_h5
 
-    m = _build(polycrystal(6, METALS["Fe"], seed=0), 8)
+    m = fe6[1]
     save_h5(m, tmp_path / "m.h5")
     m2 = load_h5(tmp_path / "m.h5")
     assert m2.info["gb_method"] == "global lattice" and m2.on_lattice
