@@ -304,7 +304,7 @@ def test_bicrystal_against_the_exact_laminate(name, case):
         p = _bicrystal(name, case, cells)
         C_lam = laminate_exact([rotate_stiffness(METALS[name].stiffness, R) for R in p.rotations], [0.5, 0.5],
                                normal=2)
-        h = solvers.homogenize(_build(p, THIN), method="cg", rtol=1e-10)
+        h = solvers.homogenize(_build(p, THIN), method="direct")  # 400 / 800 particles: cheaper than CG
         err.append(_rel(h.C_lattice, C_lam))
         G_lam = rve.tensors.bulk_shear_from_stiffness(C_lam)[1]
         dG.append((100 * (h.G / G_lam - 1), 100 * (h.info["G_lattice"] / G_lam - 1), 100 * _rel(h.C, C_lam)))
