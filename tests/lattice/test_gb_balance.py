@@ -25,8 +25,8 @@ from tests.conftest import METALS, discretize_rotated
 
 AL_2D = np.array([[108.24, 62.16, 0.0], [62.16, 108.24, 0.0], [0.0, 0.0, 28.41]]) * 1e9
 ZENER8 = Cubic(C11=100e9, C12=80e9, C44=80e9)
-#: C to solver precision (measured within 1e-14 of method='direct' on the 3D models here) in a fraction
-#: of the sparse factorization's time (16 s against 3 s on the 10-cell W model)
+#: C to solver precision (measured 4e-15 to 9e-15 from method='direct' on the 8-cell permuted models) in a
+#: fraction of the sparse factorization's time (3 s against 16 s on the 10-cell W model, loaded machine)
 EXACT = {"method": "cg", "rtol": 1e-12}
 
 
