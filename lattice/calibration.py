@@ -256,17 +256,19 @@ def _applicable(structure: Structure, scheme: str) -> bool:
 
 
 def bloch_eigenvalues(structure: Structure, k, tau, n_q: int | None = None, spacing: float = 1.0) -> np.ndarray:
-    """Eigenvalues (n_q**dim, dim) of the Bloch-wave matrix D(q) over a grid covering the zone.
+    """Eigenvalues (n_q**dim - 1, dim) of the Bloch-wave matrix D(q) over a grid covering the zone.
 
     For a plane wave ``u_p = U exp(i q.x_p)`` the half elongation of bond ``b`` is ``a_b . U`` with
-    ``a_b = 1/2 n_b (exp(i q.r_b) - 1)``, and the energy per particle is ``1/2 U^H D(q) U`` with
+    ``a_b = c_b n_b``, ``c_b = 1/2 (exp(i q.r_b) - 1)``, and the energy per particle is
+    ``1/2 U^H D(q) U`` with
 
-        D(q) = sum_b k_b conj(a_b) a_b^T + sum_c herm( conj(sum_{b in c} a_b) (sum_{b in c} tau_b a_b)^T ).
+        D(q) = sum_b k_b |c_b|^2 n_b n_b^T + sum_c herm( conj(sum_{b in c} a_b) (sum_{b in c} tau_b a_b)^T ),
 
-    The lattice is stable iff D(q) is positive semi-definite for every q. The grid spans
-    ``[0, 2)`` times each conventional reciprocal vector (``n_q`` points per axis, 24 in 3D and
-    96 in 2D by default, zone-boundary points included), a full period of the reciprocal lattice
-    for all five structures.
+    ``|c_b|^2 = (1 - cos q.r_b) / 2``. The lattice is stable iff D(q) is positive semi-definite for
+    every q. The grid spans ``[0, 2)`` times each conventional reciprocal vector (``n_q`` points per
+    axis, 24 in 3D and 96 in 2D by default, zone-boundary points included; q = 0 left out), a full
+    period of the reciprocal lattice for all five structures. ``D(-q) = conj(D(q))`` has the same
+    eigenvalues, so they are computed on half the grid and copied to the mirrored points.
     """
     k, tau = _group_values(structure, k, tau)
     spacing = _positive_length(spacing, "spacing")
@@ -275,21 +277,26 @@ def bloch_eigenvalues(structure: Structure, k, tau, n_q: int | None = None, spac
     d = structure.dim
     recip = 2 * np.pi * np.linalg.inv(structure.cell * spacing).T  # rows b_j
     n_q = (24 if d == 3 else 96) if n_q is None else as_int(n_q, "n_q", 2)
-    f = np.arange(n_q) * (2.0 / n_q)  # includes the zone-boundary points f = 1/2, 1
-    F = np.stack(np.meshgrid(*([f] * d), indexing="ij"), axis=-1).reshape(-1, d)[1:]  # drop q = 0
-    q = F @ recip
-    phase = np.exp(1j * (q @ v.T))  # (nq, z)
-    a = 0.5 * (phase - 1.0)[:, :, None] * n[None, :, :]  # (nq, z, d)
-    kb = k[structure.group]
-    tb = tau[structure.group]
-    D = np.einsum("b,qbi,qbj->qij", kb, a.conj(), a)
+    idx = np.stack(np.meshgrid(*([np.arange(n_q)] * d), indexing="ij"), axis=-1).reshape(-1, d)[1:]  # q = 0 out
+    lin = np.ravel_multi_index(idx.T, (n_q,) * d)
+    mirror = np.ravel_multi_index(((-idx) % n_q).T, (n_q,) * d)  # the grid point of -q (period 2 in f)
+    half = lin <= mirror
+    theta = (idx[half] * (2.0 / n_q)) @ recip @ v.T  # (nq, z): q . r_b
+    cos = np.cos(theta)
+    c = 0.5 * (cos - 1.0) + 0.5j * np.sin(theta)
+    kb, tb = k[structure.group], tau[structure.group]
+    nn = (n[:, :, None] * n[:, None, :]).reshape(-1, d * d)
+    D = ((0.5 * (1.0 - cos) * kb) @ nn).reshape(-1, d, d).astype(complex)
     for cell in range(structure.n_vcells):
         inc = structure.vcell == cell
-        beta = a[:, inc, :].sum(axis=1)
-        alpha = (a[:, inc, :] * tb[inc][None, :, None]).sum(axis=1)
-        X = np.einsum("qi,qj->qij", beta.conj(), alpha)
+        beta = c[:, inc] @ n[inc]
+        alpha = (c[:, inc] * tb[inc]) @ n[inc]
+        X = beta.conj()[:, :, None] * alpha[:, None, :]
         D += 0.5 * (X + np.conj(np.swapaxes(X, 1, 2)))
-    return np.linalg.eigvalsh(D)
+    w_half = np.linalg.eigvalsh(D)
+    pos = -np.ones(n_q ** d, dtype=np.int64)
+    pos[lin[half]] = np.arange(w_half.shape[0])
+    return w_half[pos[np.where(half, lin, mirror)]]
 
 
 def _is_stable(structure, k, tau, spacing) -> tuple[bool, float]:
