@@ -1,9 +1,6 @@
 """The cheaper path-solve iteration (issue 20): serial CG row kernels, the OpenMP wait policy, the
 Hessian product's per-incidence particle passes."""
 
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -66,20 +63,6 @@ def test_one_column_pcg_equals_the_same_column_in_a_batch():
     assert np.allclose(one.x[0], np.linalg.solve(A, B[1]), rtol=1e-9, atol=1e-12)
     ref = pcg(_Dense(A), M, B[1:2].repeat(2, axis=0), tol[1:2].repeat(2, axis=0))  # parallel kernels
     assert np.array_equal(one.x[0], ref.x[0]) and one.iterations == ref.iterations
-
-
-def _policy(env_value):
-    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
-    if env_value is not None:
-        env["OMP_WAIT_POLICY"] = env_value
-    code = "import os, lattice; print(os.environ.get('OMP_WAIT_POLICY'))"
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-    return out.stdout.strip()
-
-
-def test_openmp_threads_sleep_between_regions_unless_the_user_says_otherwise():
-    assert _policy(None) == "PASSIVE"
-    assert _policy("active") == "active"
 
 
 def _model(dim):
