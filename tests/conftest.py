@@ -26,6 +26,8 @@ def _workers(config) -> int:
 
 
 _WARMUP = pytest.StashKey[str]()
+#: Seconds a warm-up part may take (48 s cold on the idle 2-core machine, about 5 minutes at load 10).
+WARMUP_TIMEOUT = 900
 
 #: (source, kernel) of the kernels that take longest to compile: the warm-up runs unless each has a
 #: numba cache index newer than its source (a warm cache costs the warm-up's 10-15 CPU-s for nothing)
@@ -61,7 +63,13 @@ def _warm_up(config) -> None:
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     procs = [subprocess.Popen([sys.executable, "-m", "tests._warmup", str(k)], cwd=config.rootpath, env=env,
                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True) for k in (0, 1)]
-    notes = [p.communicate()[1].strip() for p in procs]
+    notes = []
+    for p in procs:
+        try:
+            notes.append(p.communicate(timeout=WARMUP_TIMEOUT)[1].strip())
+        except subprocess.TimeoutExpired:  # never hold the suite: the tests compile what is left
+            p.kill()
+            notes.append(f"part stopped after {WARMUP_TIMEOUT} s")
     config.stash[_WARMUP] = f"numba warm-up: {time.monotonic() - t0:.0f} s" + "".join(f"; {n}" for n in notes if n)
 
 
