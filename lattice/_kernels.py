@@ -101,43 +101,76 @@ def particle_forces(g, nvec, inc_ptr, inc_bond, inc_end, out_f):
         particle_forces_row(p, g, nvec, inc_ptr, inc_bond, inc_end, out_f)
 
 
-# The Hessian product's two particle passes over per-incidence copies of the bond data (``x_inc[t] =
-# x[inc_bond[t], inc_end[t]]``, read in order instead of gathered through ``inc_bond``): the same
-# arithmetic in the same order as ``cell_sums`` and ``particle_forces`` (the same bits), 1.6-2.6
-# times faster on bcc with 3 shells (``lattice.energy.Evaluator.hessian_apply``).
+# The same four passes reading the constants through type tables (``lattice.tables``: ``tab[type[t]]``
+# equals the per-bond value bit for bit) and unsigned indices (numba then skips its wraparound test):
+# the Hessian product's kernels (``lattice.energy.Evaluator.hessian_apply``), the same arithmetic in the
+# same order as the kernels above.
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def cell_sums_incident(dl, w_inc, tau_inc, cell_inc, inc_ptr, inc_bond, out_S, out_P):
-    """:func:`cell_sums` from per-incidence ``w_inc``, ``tau_inc``, ``cell_inc`` (2 m,); out_S, out_P
-    (nr, n, G) overwritten."""
-    n = inc_ptr.shape[0] - 1
+def bond_dl_typed(u, bonds, ntype, ntab, out_dl):
+    """:func:`bond_dl` without an affine part: ``out_dl[r, b] = 1/2 ntab[ntype[b]] . (u[r, j] - u[r, i])``."""
+    d = u.shape[2]
+    for b in prange(bonds.shape[0]):
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        t = ntype[b]
+        for r in range(u.shape[0]):
+            s = 0.0
+            for a in range(d):
+                s += ntab[t, a] * (u[r, j, a] - u[r, i, a])
+            out_dl[r, b] = 0.5 * s
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def cell_sums_typed(dl, ctype, ctab, cell_ptr, inc_bond, out_S, out_P):
+    """:func:`cell_sums` with ``(w, tau) = ctab[ctype[t]]``, the incidences sorted by particle and
+    cell (stable: each sum adds its terms in :func:`cell_sums`' order): cell ``c`` of particle ``p``
+    is ``t`` in ``cell_ptr[p G + c] : cell_ptr[p G + c + 1]``, summed in registers."""
+    n = out_S.shape[1]
+    G = out_S.shape[2]
     for p in prange(n):
         for r in range(dl.shape[0]):
-            for c in range(out_S.shape[2]):
-                out_S[r, p, c] = 0.0
-                out_P[r, p, c] = 0.0
-            for t in range(inc_ptr[p], inc_ptr[p + 1]):
-                x = dl[r, inc_bond[t]]
-                c = cell_inc[t]
-                out_S[r, p, c] += w_inc[t] * x
-                out_P[r, p, c] += tau_inc[t] * x
+            for c in range(G):
+                s = 0.0
+                q = 0.0
+                for t in range(cell_ptr[p * G + c], cell_ptr[p * G + c + 1]):
+                    x = dl[r, inc_bond[t]]
+                    k = ctype[t]
+                    s += ctab[k, 0] * x
+                    q += ctab[k, 1] * x
+                out_S[r, p, c] = s
+                out_P[r, p, c] = q
 
 
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def particle_forces_incident(g, nvec_inc, inc_ptr, inc_bond, inc_end, out_f):
-    """:func:`particle_forces` from per-incidence unit vectors ``nvec_inc`` (2 m, d); out_f (nr, n, d)
-    overwritten."""
+def bond_gradient_typed(dl, ptype, ptab, pcell, bonds, S, P, out_g):
+    """:func:`bond_gradient` with ``(k, tau_0, tau_1, w_0, w_1) = ptab[ptype[b]]``, cell ``pcell[ptype[b]]``."""
+    for b in prange(bonds.shape[0]):
+        i = bonds[b, 0]
+        j = bonds[b, 1]
+        t = ptype[b]
+        c = pcell[t]
+        for r in range(dl.shape[0]):
+            out_g[r, b] = (2.0 * ptab[t, 0] * dl[r, b]
+                           + 0.5 * (ptab[t, 1] * S[r, i, c] + ptab[t, 3] * P[r, i, c])
+                           + 0.5 * (ptab[t, 2] * S[r, j, c] + ptab[t, 4] * P[r, j, c]))
+
+
+@njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
+def particle_forces_typed(g, ftype, ntab, inc_ptr, inc_bond, inc_end, out_f):
+    """:func:`particle_forces` with the unit vector ``ntab[ftype[t]]`` of incidence ``t``."""
     n = inc_ptr.shape[0] - 1
-    d = nvec_inc.shape[1]
+    d = ntab.shape[1]
     for p in prange(n):
         for r in range(g.shape[0]):
             for a in range(d):
                 out_f[r, p, a] = 0.0
             for t in range(inc_ptr[p], inc_ptr[p + 1]):
                 sg = (0.5 if inc_end[t] == 0 else -0.5) * g[r, inc_bond[t]]
+                k = ftype[t]
                 for a in range(d):
-                    out_f[r, p, a] += sg * nvec_inc[t, a]
+                    out_f[r, p, a] += sg * ntab[k, a]
 
 
 @njit(cache=True, fastmath=FASTMATH)

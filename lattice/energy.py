@@ -19,6 +19,7 @@ from . import _kernels
 from .calibration import bond_strain_rows
 from .model import ParticleModel
 from .state import BondState, effective_parameters
+from .tables import distinct_rows, index_dtype
 
 __all__ = ["Evaluator", "affine_matrix", "boundary_line_form", "elongation_matrix", "incidence", "voigt_size"]
 
@@ -81,6 +82,38 @@ def boundary_line_form(model: ParticleModel, dl: np.ndarray, bonds: BondState | 
     return XcY + XcY.T + (Y * q) @ Y.T
 
 
+def _static_tables(model: ParticleModel, inc_ptr: np.ndarray, inc_bond: np.ndarray, inc_end: np.ndarray) -> dict:
+    """The intact model's type tables of :meth:`Evaluator._tables`: unit vectors, parameters per bond
+    ``(k, tau_0, tau_1, w_0, w_1 | cell)``, and per incidence ``(w_end, tau_end)`` with the incidences
+    sorted by particle and cell (stable) for the volumetric sums (``cell_ptr``)."""
+    n, G = model.n_particles, max(int(model.n_vcells), 1)
+    index = index_dtype(max(n, model.n_bonds, 2**16))
+    ntype, ntab = distinct_rows(model.unit_vectors)
+    ptype, prow = distinct_rows(np.column_stack([model.k, model.tau[:, 0], model.tau[:, 1], model.w[:, 0],
+                                                 model.w[:, 1], model.vcell.astype(np.float64)]))
+    key = np.repeat(np.arange(n), np.diff(inc_ptr)) * G + model.vcell[inc_bond]
+    order = np.argsort(key, kind="stable")
+    cell_ptr = np.zeros(n * G + 1, dtype=np.int64)
+    np.cumsum(np.bincount(key, minlength=n * G), out=cell_ptr[1:])
+    cb, ce = inc_bond[order], inc_end[order]
+    ctype, ctab = distinct_rows(np.column_stack([model.w[cb, ce], model.tau[cb, ce]]))
+    return {"ntype": ntype, "ntab": ntab, "ftype": np.ascontiguousarray(ntype[inc_bond]),
+            "ptype": ptype, "ptab": prow[:, :5].copy(), "pcell": prow[:, 5].astype(np.int64),
+            "ctype": ctype, "ctab": ctab, "cell_ptr": cell_ptr, "cell_bond": cb.astype(index),
+            "bonds": model.bonds.astype(index), "inc_bond": inc_bond.astype(index),
+            "inc_end": inc_end.astype(np.uint8)}
+
+
+def _state_types(types: np.ndarray, tab: np.ndarray, intact: np.ndarray | None) -> tuple:
+    """``(types, table)`` of a bond state: broken entries (``~intact``) read the second half of the
+    table, ``tab * 0.0`` (the effective parameters of a broken bond bit for bit)."""
+    if intact is None:
+        return types, tab
+    T = tab.shape[0]
+    t = np.where(intact, types, types.astype(np.int64) + T).astype(index_dtype(2 * T))
+    return t, np.concatenate([tab, tab * 0.0])
+
+
 class Evaluator:
     """Shared setup (incidence lists, unit vectors, buffers) for repeated evaluations of one model.
 
@@ -100,7 +133,7 @@ class Evaluator:
         self.G = max(int(model.n_vcells), 1)
         self._buf = None
         self._inc = None
-        self._inc_geometry = {}  # per-incidence cells and unit vectors, shared with ``with_bonds``
+        self._inc_geometry = {}  # the intact model's type tables (``_tables``), shared with ``with_bonds``
 
     def with_bonds(self, bonds: BondState | None) -> Evaluator:
         """An evaluator of the same model with another bond state, sharing the incidence lists and ``A``.
@@ -119,16 +152,26 @@ class Evaluator:
         new._inc_geometry = self._inc_geometry
         return new
 
-    def _incident(self) -> tuple:
-        """``(w_inc, tau_inc, cell_inc, nvec_inc)``: the bond data per incidence ``t`` (bond
-        ``inc_bond[t]`` at its end ``inc_end[t]``), in the order the particle passes read them."""
+    def _tables(self) -> tuple:
+        """The Hessian product's arguments besides the buffers (``lattice.tables``): unsigned copies of
+        the bonds and incidence lists, the unit vectors by type (per bond and per incidence), and the
+        parameters by type of this bond state: ``(ntype, ntab, ftype, ptype, ptab, pcell, ctype, ctab,
+        ccell, bonds, inc_bond, inc_end)``.
+
+        The types of the intact model are built once per model (shared with ``with_bonds``); a broken
+        bond takes the type ``T + t`` of a second table ``tab * 0.0``, exactly the effective
+        parameters ``s x`` of ``lattice.state.effective_parameters``, signed zeros included.
+        """
         if self._inc is None:
             geo = self._inc_geometry
             if not geo:
-                geo["cell"] = np.ascontiguousarray(self.model.vcell[self.inc_bond])
-                geo["nvec"] = np.ascontiguousarray(self.nvec[self.inc_bond])
-            self._inc = (np.ascontiguousarray(self.w[self.inc_bond, self.inc_end]),
-                         np.ascontiguousarray(self.tau[self.inc_bond, self.inc_end]), geo["cell"], geo["nvec"])
+                geo.update(_static_tables(self.model, self.inc_ptr, self.inc_bond, self.inc_end))
+            intact = None if self.bonds is None or self.bonds.n_broken == 0 else self.bonds.intact
+            ptype, ptab = _state_types(geo["ptype"], geo["ptab"], intact)
+            pcell = geo["pcell"] if intact is None else np.concatenate([geo["pcell"], geo["pcell"]])
+            ctype, ctab = _state_types(geo["ctype"], geo["ctab"], None if intact is None else intact[geo["cell_bond"]])
+            self._inc = (geo["ntype"], geo["ntab"], geo["ftype"], ptype, ptab, pcell, ctype, ctab,
+                         geo["cell_ptr"], geo["cell_bond"], geo["bonds"], geo["inc_bond"], geo["inc_end"])
         return self._inc
 
     # -- building blocks -------------------------------------------------------------------
@@ -179,23 +222,25 @@ class Evaluator:
 
         The four energy kernels (elongations per bond, volumetric sums per particle, bond gradients
         per bond, forces per particle) on buffers kept between calls: each elongation is computed
-        once, half the time of a two-pass kernel that recomputes them (docs/design/solvers.md). The
-        two particle passes read the bond data per incidence (``_incident``, built at the first
-        call): the same bits as :meth:`hessian_apply_reference`, 1.6 times less time (issue 20).
+        once, half the time of a two-pass kernel that recomputes them (docs/design/solvers.md). They
+        read the constants through type tables and unsigned indices (``_tables``, built at the first
+        call): the same values as :meth:`hessian_apply_reference` (equal arrays; only the sign of a
+        zero may differ), in less time (issue 20, BENCHMARKS.md).
         """
         v = np.ascontiguousarray(v, dtype=np.float64)
         nr, n, d = v.shape
         m = self.model
         if self._buf is None or self._buf[0].shape[0] != nr:
-            self._buf = (np.zeros((nr, m.n_bonds)), np.empty((nr, m.n_bonds)), np.empty((nr, m.n_bonds)),
-                         np.empty((nr, n, self.G)), np.empty((nr, n, self.G)))
-        zero, dl, g, S, P = self._buf
-        w_inc, tau_inc, cell_inc, nvec_inc = self._incident()
+            self._buf = (np.empty((nr, m.n_bonds)), np.empty((nr, m.n_bonds)), np.empty((nr, n, self.G)),
+                         np.empty((nr, n, self.G)))
+        dl, g, S, P = self._buf
+        ntype, ntab, ftype, ptype, ptab, pcell, ctype, ctab, cell_ptr, cell_bond, bonds, inc_bond, inc_end = \
+            self._tables()
         out = np.empty((nr, n, d))
-        _kernels.bond_dl(v, m.bonds, self.nvec, zero, dl)
-        _kernels.cell_sums_incident(dl, w_inc, tau_inc, cell_inc, self.inc_ptr, self.inc_bond, S, P)
-        _kernels.bond_gradient(dl, self.k, self.tau, self.w, m.vcell, m.bonds, S, P, g)
-        _kernels.particle_forces_incident(g, nvec_inc, self.inc_ptr, self.inc_bond, self.inc_end, out)
+        _kernels.bond_dl_typed(v, bonds, ntype, ntab, dl)
+        _kernels.cell_sums_typed(dl, ctype, ctab, cell_ptr, cell_bond, S, P)
+        _kernels.bond_gradient_typed(dl, ptype, ptab, pcell, bonds, S, P, g)
+        _kernels.particle_forces_typed(g, ftype, ntab, self.inc_ptr, inc_bond, inc_end, out)
         return np.negative(out, out=out)
 
     def hessian_apply_reference(self, v: np.ndarray) -> np.ndarray:

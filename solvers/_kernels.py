@@ -188,17 +188,22 @@ def pair_block_fill(inc_ptr, inc_bond, inc_end, bonds, nvec, h, keep, keep_id, m
 
 
 
+#: ``pair_matvec``'s other end of an incidence whose particle is held (zero displacement).
+HELD = 2**32 - 1
+
+
 @njit(cache=True, fastmath=FASTMATH, parallel=PARALLEL)
-def pair_matvec(X, h_inc, nvec_inc, other_inc, inc_ptr, keep, keep_id, out):
+def pair_matvec(X, tab, ty, q_inc, inc_ptr, keep, out):
     """``out = A X`` for the auxiliary matrix ``A = B^T diag(h) B`` on the kept particles' DOFs
     (``solvers.grain_preconditioner.auxiliary_matrix``), matrix-free, one pass over the incidences.
 
     X, out (N, nr) C-ordered, N = keep.size * d, d = 2 or 3 (out overwritten); per incidence ``t`` of
-    particle ``p``: ``h_inc[t]`` the lumped bond diagonal, ``nvec_inc[t]`` the bond's unit vector,
-    ``other_inc[t]`` the bond's other end (``keep_id`` -1 for a held particle: zero displacement).
-    Each bond adds ``-h/4 n (n . (x_other - x_p))`` to its ends, the block rows of ``A``.
+    particle ``keep[k]``: ``(h, n) = tab[ty[t]]`` the lumped bond diagonal and the bond's unit vector
+    (``lattice.tables``), ``q_inc[t]`` (uint32) the kept index of the bond's other end, ``HELD`` for a
+    held particle (zero displacement). Each bond adds ``-h/4 n (n . (x_other - x_p))`` to its ends,
+    the block rows of ``A``.
     """
-    d = nvec_inc.shape[1]
+    d = tab.shape[1] - 1
     for k in prange(keep.shape[0]):
         p = keep[k]
         for r in range(X.shape[1]):
@@ -209,17 +214,18 @@ def pair_matvec(X, h_inc, nvec_inc, other_inc, inc_ptr, keep, keep_id, out):
             f1 = 0.0
             f2 = 0.0
             for t in range(inc_ptr[p], inc_ptr[p + 1]):
-                q = keep_id[other_inc[t]]
+                q = q_inc[t]
                 y0, y1, y2 = -x0, -x1, -x2
-                if q >= 0:
+                if q != HELD:
                     y0 += X[d * q, r]
                     y1 += X[d * q + 1, r]
                     if d == 3:
                         y2 += X[d * q + 2, r]
-                n0 = nvec_inc[t, 0]
-                n1 = nvec_inc[t, 1]
-                n2 = nvec_inc[t, 2] if d == 3 else 0.0
-                c = h_inc[t] * (n0 * y0 + n1 * y1 + n2 * y2)
+                s = ty[t]
+                n0 = tab[s, 1]
+                n1 = tab[s, 2]
+                n2 = tab[s, 3] if d == 3 else 0.0
+                c = tab[s, 0] * (n0 * y0 + n1 * y1 + n2 * y2)
                 f0 += c * n0
                 f1 += c * n1
                 f2 += c * n2

@@ -70,6 +70,7 @@ from lattice.failure import FailureCriteria, bond_thresholds
 from lattice.model import ParticleModel
 from lattice.specimen import REGIONS, Specimen, select
 from lattice.state import BondState
+from lattice.tables import distinct_rows
 from rve._validation import as_int, as_real, readonly_copy
 from rve.errors import ConvergenceError
 
@@ -260,29 +261,6 @@ def _load_table(model, loads) -> tuple[list, np.ndarray, np.ndarray]:
     return sets, dof, kind
 
 
-def _types(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(type (k,), table): the distinct rows of ``rows`` (k, c) bit for bit, numbered by first use."""
-    rows = np.ascontiguousarray(rows, dtype=np.float64)
-    if not rows.size:
-        return np.zeros(rows.shape[0], dtype=np.uint16), np.zeros((1, rows.shape[1]))
-    bits = rows.view(np.uint64)
-    h = np.zeros(rows.shape[0], dtype=np.uint64)
-    with np.errstate(over="ignore"):
-        for col in bits.T:  # a hash of the bits, checked below
-            h = (h ^ col) * np.uint64(0x100000001B3) + (h >> np.uint64(29))
-    _, first, back = np.unique(h, return_index=True, return_inverse=True)
-    back = back.ravel()
-    if not np.array_equal(bits, bits[first[back]]):  # a collision: sort the rows themselves
-        key = rows.view(np.dtype((np.void, 8 * rows.shape[1]))).ravel()
-        _, first, back = np.unique(key, return_index=True, return_inverse=True)
-        back = back.ravel()
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    kind = np.uint16 if order.size < 2**16 else np.uint32
-    return rank[back].astype(kind), rows[first[order]]
-
-
 def _topology(model, crit: np.ndarray) -> tuple:
     """The ``topo`` tuple of ``solvers._kernels_dynamics``: type tables, incidence sorted by particle and cell."""
     inc_ptr, inc_bond, inc_end = incidence(model)
@@ -296,11 +274,11 @@ def _topology(model, crit: np.ndarray) -> tuple:
     nvec = np.zeros((model.n_bonds, 3))
     nvec[:, : model.dim] = model.unit_vectors
     blen = np.linalg.norm(model.vectors, axis=1)
-    btype, btab = _types(np.column_stack([nvec, 2.0 * model.k, model.tau[:, 0], model.w[:, 0], model.tau[:, 1],
-                                          model.w[:, 1], crit, blen]))
+    btype, btab = distinct_rows(np.column_stack([nvec, 2.0 * model.k, model.tau[:, 0], model.w[:, 0], model.tau[:, 1],
+                                                 model.w[:, 1], crit, blen]))
     sgn = np.where(inc_end == 0, 0.5, -0.5)
-    etype, etab = _types(np.column_stack([sgn[:, None] * nvec[inc_bond], model.w[inc_bond, inc_end],
-                                          model.tau[inc_bond, inc_end]]))
+    etype, etab = distinct_rows(np.column_stack([sgn[:, None] * nvec[inc_bond], model.w[inc_bond, inc_end],
+                                                 model.tau[inc_bond, inc_end]]))
     index = np.uint32 if max(n, model.n_bonds) < 2**32 else np.uint64  # unsigned: the kernels skip wraparound tests
     return (model.bonds.astype(index), btype, btab, model.vcell.astype(np.uint8 if G < 256 else index), inc_ptr,
             cell_ptr, inc_bond.astype(index), etype, etab)

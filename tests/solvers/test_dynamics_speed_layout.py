@@ -12,7 +12,8 @@ import pytest
 import rve
 from lattice import CriticalStretch, FailureCriteria
 from lattice.specimen import specimen
-from solvers.dynamics import _topology, _types, dynamics, specimen_masses
+from lattice.tables import distinct_rows
+from solvers.dynamics import _topology, dynamics, specimen_masses
 from solvers.explicit import stable_time_step
 
 MAT = rve.Isotropic(E=70e9, nu=0.3, density=2700.0)
@@ -32,7 +33,7 @@ def _setup(structure, size, shells, alpha=1.2e-3):
 
 def test_types_keep_every_row_bit_for_bit_numbered_by_first_use():
     rows = np.array([[1.0, 2.0], [0.0, 1.0], [1.0, 2.0], [-0.0, 1.0], [0.0, 1.0]])
-    kind, table = _types(rows)
+    kind, table = distinct_rows(rows)
     np.testing.assert_array_equal(table[kind].view(np.uint64), rows.view(np.uint64))  # -0.0 kept apart from 0.0
     assert kind.tolist() == [0, 1, 0, 2, 1]
 

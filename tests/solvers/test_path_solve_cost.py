@@ -92,19 +92,35 @@ def test_hessian_product_equals_the_composed_kernels_bit_for_bit_and_the_naive_l
     assert base.with_bonds(bonds)._inc_geometry is base._inc_geometry  # built once per model
 
 
-def test_incidence_kernels_python_twins(rng):
+@pytest.mark.parametrize("broken", [False, True])
+def test_typed_kernels_python_twins_equal_the_per_bond_kernels(broken, rng):
+    """The type-table kernels (run as plain Python) against the per-bond-array kernels, bit for bit
+    (signed zeros included), on a damaged state: a broken bond reads the zeroed half of the tables."""
     m = _model(2)
-    ev = Evaluator(m)
-    dl = rng.standard_normal((2, m.n_bonds))
-    w_inc, tau_inc, cell_inc, nvec_inc = ev._incident()
+    intact = np.ones(m.n_bonds, dtype=bool)
+    if broken:
+        intact[rng.choice(m.n_bonds, m.n_bonds // 7, replace=False)] = False
+    ev = Evaluator(m, BondState(intact))
+    ntype, ntab, ftype, ptype, ptab, pcell, ctype, ctab, cell_ptr, cell_bond, bonds, inc_bond, inc_end = \
+        ev._tables()
+    u = rng.standard_normal((2, m.n_particles, m.dim))
+    dl = ev.half_elongations(u)
+    dl2 = np.empty_like(dl)
+    lk.bond_dl_typed.py_func(u, bonds, ntype, ntab, dl2)
+    assert np.array_equal(dl, dl2)
     S, P = ev.sums(dl)
     S2, P2 = np.empty_like(S), np.empty_like(P)
-    lk.cell_sums_incident.py_func(dl, w_inc, tau_inc, cell_inc, ev.inc_ptr, ev.inc_bond, S2, P2)
-    assert np.array_equal(S, S2) and np.array_equal(P, P2)
-    f = ev.forces_from_gradient(dl)
+    lk.cell_sums_typed.py_func(dl, ctype, ctab, cell_ptr, cell_bond, S2, P2)
+    assert np.array_equal(S.view(np.uint64), S2.view(np.uint64)) and np.array_equal(P.view(np.uint64),
+                                                                                   P2.view(np.uint64))
+    g = ev.bond_gradient(dl)
+    g2 = np.empty_like(g)
+    lk.bond_gradient_typed.py_func(dl, ptype, ptab, pcell, bonds, S, P, g2)
+    assert np.array_equal(g.view(np.uint64), g2.view(np.uint64))
+    f = ev.forces_from_gradient(g)
     f2 = np.empty_like(f)
-    lk.particle_forces_incident.py_func(dl, nvec_inc, ev.inc_ptr, ev.inc_bond, ev.inc_end, f2)
-    assert np.array_equal(f, f2)
+    lk.particle_forces_typed.py_func(g, ftype, ntab, ev.inc_ptr, inc_bond, inc_end, f2)
+    assert np.array_equal(f.view(np.uint64), f2.view(np.uint64))
 
 
 @pytest.mark.parametrize("dim", [2, 3])
