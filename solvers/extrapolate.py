@@ -17,20 +17,28 @@ Cu, Fe, W, Al, 3 seeds, the 16 -> 32 limit of G is within 0.085 % of the continu
 same grains in all 12 cases (the 32-cell run alone: +0.04 to +1.16 %), with K exact. On the
 rotated-lattice polycrystal the error is less regular (16 -> 32: within 0.6 %, 32 -> 48: within
 0.26 %).
+
+The limit is checked against the bounds of the microstructure as each run is (``solvers.homogenize``:
+Voigt/Reuss, and Hashin-Shtrikman where they apply, for aligned spheroids the HS-Willis tensors as
+quadratic forms), with the finer model's bounds; ``Extrapolation.bounds`` holds the check and a
+``BoundsWarning`` says when the limit is outside. A single run of aligned fibres is below the lower
+bound at every practical resolution while the limit is inside (BENCHMARKS.md "Ellipsoid and fibre
+composites"), so the limit's check is the one that tells whether the value respects the bounds.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from lattice.references import BoundsCheck
 from rve.errors import InputError
 from rve.tensors import bulk_shear_from_stiffness
 
 from .convergence import richardson
-from .homogenize import Homogenization, homogenize
+from .homogenize import Homogenization, _check_bounds, homogenize
 
 __all__ = ["Extrapolation", "homogenize_extrapolated", "extrapolate", "lattice_moduli"]
 
@@ -48,6 +56,9 @@ class Extrapolation:
     cells : (coarse, fine) cells per box edge
     coarse, fine : the two ``Homogenization`` results
     times : (coarse, fine) wall time of build + solve [s]
+    bounds : ``lattice.references.BoundsCheck`` of the limit against the finer model's bounds (its
+        ``inside``, ``violations``, ``text()``), or None when not checked (``extrapolate`` without
+        ``model``, a model without bounds)
     """
 
     C: np.ndarray | None
@@ -59,6 +70,7 @@ class Extrapolation:
     coarse: Homogenization
     fine: Homogenization
     times: tuple
+    bounds: BoundsCheck | None = None
 
     @property
     def cost_ratio(self) -> float:
@@ -104,9 +116,12 @@ def homogenize_extrapolated(scene, structure: str = "bcc", cells: int = 32, *, c
     runs, times = [], []
     for c in (coarse, int(cells)):
         t0 = time.perf_counter()
-        runs.append(homogenize(lattice.discretize(scene, structure, c, **kw), **homogenize_kw))
+        model = lattice.discretize(scene, structure, c, **kw)
+        runs.append(homogenize(model, **homogenize_kw))
         times.append(time.perf_counter() - t0)
-    return extrapolate(runs[0], runs[1], coarse, int(cells), tuple(times))
+    x = extrapolate(runs[0], runs[1], coarse, int(cells), tuple(times))
+    check = _check_bounds(model, x.fine.bc, None, x.K, x.G, x.C, what=_what(x))  # warns at the caller's line
+    return replace(x, bounds=check.get("bounds"))
 
 
 def lattice_moduli(h: Homogenization) -> tuple:
@@ -116,13 +131,19 @@ def lattice_moduli(h: Homogenization) -> tuple:
     return C, h.info.get("K_lattice", h.K), h.info.get("G_lattice", h.G)
 
 
+def _what(x: Extrapolation) -> str:
+    return f"the first-order limit of {x.cells[0]} and {x.cells[1]} cells is "
+
+
 def extrapolate(coarse: Homogenization, fine: Homogenization, cells_coarse: int, cells_fine: int,
-                times: tuple = (float("nan"), float("nan"))) -> Extrapolation:
+                times: tuple = (float("nan"), float("nan")), *, model=None) -> Extrapolation:
     """The first-order limit of two homogenizations of one scene at ``cells_coarse < cells_fine``.
 
     It extrapolates the lattice's own values (``C_lattice``, ``info["K_lattice"]``, ...): the
     boundary correction of global-lattice polycrystals removes the first-order error that the
     limit assumes, so corrected values are not extrapolated (``Extrapolation.fine`` keeps them).
+    ``model`` (the finer run's ``ParticleModel``): check the limit against its bounds as
+    ``solvers.homogenize`` checks its C (``Extrapolation.bounds``, a ``BoundsWarning`` when outside).
     """
     (Cc, Kc, Gc), (Cf, Kf, Gf) = lattice_moduli(coarse), lattice_moduli(fine)
     K, K_err = richardson(Kc, Kf, cells_coarse, cells_fine)
@@ -132,5 +153,9 @@ def extrapolate(coarse: Homogenization, fine: Homogenization, cells_coarse: int,
         C, _ = richardson(Cc, Cf, cells_coarse, cells_fine)
         C = 0.5 * (C + C.T)
         K, G = bulk_shear_from_stiffness(C)
-    return Extrapolation(C=C, K=float(K), G=float(G), K_err=float(K_err), G_err=float(G_err),
-                         cells=(int(cells_coarse), int(cells_fine)), coarse=coarse, fine=fine, times=tuple(times))
+    x = Extrapolation(C=C, K=float(K), G=float(G), K_err=float(K_err), G_err=float(G_err),
+                      cells=(int(cells_coarse), int(cells_fine)), coarse=coarse, fine=fine, times=tuple(times))
+    if model is None:
+        return x
+    check = _check_bounds(model, fine.bc, None, x.K, x.G, x.C, what=_what(x))  # warns at the caller's line
+    return replace(x, bounds=check.get("bounds"))

@@ -168,8 +168,9 @@ def _load_cases(dim: int, only) -> np.ndarray:
     raise SolverInputError(f"`only` must be None (full C) or 'KG'; got {only!r}.")
 
 
-def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -> dict:
-    """The bound self-check (``lattice.references``): record entries, and a warning when outside.
+def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C, what: str = "") -> dict:
+    """The bound self-check (``lattice.references``): record entries, and a warning when outside
+    (``what`` begins its text: whose value it is, e.g. an extrapolation's limit).
 
     Not run on a damaged model (the bounds are the intact microstructure's) or a model without
     bounds (built by hand). ``kubc`` gives an apparent stiffness above the effective one, so only
@@ -181,7 +182,7 @@ def _check_bounds(model: ParticleModel, bc: str, bonds, K: float, G: float, C) -
     check = mb.check(K, G, C, hs=(bc == "periodic"), g_projection=C is not None)
     if not check.inside:
         hint = bounds_hint(model, check, g_projection=C is not None)
-        warnings.warn(f"outside the bounds of this microstructure (the scene's): {check.text()}. "
+        warnings.warn(f"{what}outside the bounds of this microstructure (the scene's): {check.text()}. "
                       f"{hint[0].upper()}{hint[1:]}.", BoundsWarning, stacklevel=3)
     return {**check.record(), "bounds": check}
 
