@@ -1,7 +1,8 @@
 """The first-order limit of two resolutions for aligned fibres, against Mori-Tanaka and the HS-Willis bounds.
 
 Run ``python benchmarks/bench_fibre_extrapolation.py`` (``--cells 12 16 24``, ``--seeds 0 1 2``,
-``--save runs.npz`` keeps every run's C for later pairs). Aligned prolate spheroids of aspect 5
+``--pairs 12:16 16:24`` the pairs to print (default: all of ``--cells``), ``--save runs.npz`` keeps
+every run's C for later pairs). Aligned prolate spheroids of aspect 5
 (``composite_matrix`` / ``composite_particle``) at phi = 0.05 (20 fibres) and 0.2 (100 fibres),
 bcc, default 'series' interface rule, full C; every resolution of ``--cells`` once per seed, then
 every pair of them through ``solvers.extrapolate`` with the finer model (so the limit gets the
@@ -59,7 +60,7 @@ def _row(label: str, C, lo, up, cpu: float, verdict: str = "") -> str:
             + f"{d['residual']:>8.4f}{ti(C, axis=0)['residual']:>8.4f}{cpu:>7.1f}  {verdict}")
 
 
-def bench(phi: float, n: int, cells_list, seeds, saved: dict) -> None:
+def bench(phi: float, n: int, cells_list, seeds, saved: dict, pairs=None) -> None:
     print(f"\nAligned spheroids, aspect 5, phi = {phi}, {n} fibres, bcc, series rule: % from MT (= HS-Willis lower) "
           "at phi; qf_lo / qf_up % of the bound; TI residual about z (fibres) and x; CPU s")
     print(f"{'seed cells':>12}" + "".join(f"{k:>8}" for k in KEYS) + f"{'qf_lo':>8}{'qf_up':>8}{'TI z':>8}"
@@ -72,7 +73,7 @@ def bench(phi: float, n: int, cells_list, seeds, saved: dict) -> None:
         for c, (_m, h, cpu) in runs.items():
             saved[f"C_{phi}_{seed}_{c}"], saved[f"cpu_{phi}_{seed}_{c}"] = h.C, cpu
             print(_row(f"{seed} {c}", h.C, lo, up, cpu))
-        for c1, c2 in itertools.combinations(sorted(cells_list), 2):
+        for c1, c2 in pairs or itertools.combinations(sorted(cells_list), 2):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 x = extrapolate(runs[c1][1], runs[c2][1], c1, c2, model=runs[c2][0])
@@ -87,12 +88,16 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--phi", type=float, nargs="+", default=[phi for phi, _ in CASES],
                     help="fractions among 0.05 (20 fibres) and 0.2 (100 fibres)")
+    ap.add_argument("--pairs", nargs="+", metavar="COARSE:FINE", help="pairs of --cells to extrapolate")
     ap.add_argument("--save", help="write every run's C and CPU time to this .npz")
     args = ap.parse_args()
+    pairs = [tuple(int(c) for c in p.split(":")) for p in args.pairs] if args.pairs else None
+    if pairs and any(c1 >= c2 or {c1, c2} - set(args.cells) for c1, c2 in pairs):
+        ap.error(f"each of --pairs must be COARSE:FINE, both in --cells, COARSE < FINE; got {args.pairs}")
     saved: dict = {}
     for phi, n in CASES:
         if any(abs(phi - p) < 1e-12 for p in args.phi):
-            bench(phi, n, args.cells, args.seeds, saved)
+            bench(phi, n, args.cells, args.seeds, saved, pairs)
     if args.save:
         np.savez(args.save, **saved)
 

@@ -76,24 +76,25 @@ def _assert_transversely_isotropic(C, mt) -> None:
 
 
 def test_the_limit_is_checked_against_the_scene_bounds_like_each_run():
-    """phi 0.05, 8 -> 10 cells (seconds): both runs are below the HS-Willis lower bound and warn,
-    their limit is inside and does not; the same run twice (a no-op extrapolation) is flagged as the
-    run itself is, so the check is made on the limit's C."""
+    """phi 0.05, 8 -> 12 cells (seconds): both runs are below the HS-Willis lower bound (by 2.0 and
+    1.2 % as quadratic forms) and warn, their limit is inside and does not; the same run twice (a
+    no-op extrapolation) is flagged as the run itself is, so the check is made on the limit's C."""
     s = _scene(0.05, 0)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        x = solvers.homogenize_extrapolated(s, "bcc", cells=10, coarse=8)
+        x = solvers.homogenize_extrapolated(s, "bcc", cells=12, coarse=8)
     texts = [str(w.message) for w in caught if issubclass(w.category, BoundsWarning)]
     assert len(texts) == 2 and all(t.startswith("outside the bounds") for t in texts)
     assert x.fine.info["bounds"].violations and x.coarse.info["bounds"].violations
     assert x.bounds is not None and x.bounds.inside and "C (HS quadratic form)" in x.bounds.checked
-    model = lattice.discretize(s, "bcc", 10)
-    with pytest.warns(BoundsWarning, match="the first-order limit of 8 and 10 cells is outside the bounds"):
-        same = extrapolate(x.fine, x.fine, 8, 10, model=model)
+    print(f"limit: C - C_lower min eigenvalue {-100 * _below(x.C, rve.bounds(s)['C_hs_lower']):+.3f} %")
+    model = lattice.discretize(s, "bcc", 12)
+    with pytest.warns(BoundsWarning, match="the first-order limit of 8 and 12 cells is outside the bounds"):
+        same = extrapolate(x.fine, x.fine, 8, 12, model=model)
     np.testing.assert_allclose(same.C, x.fine.C, rtol=0, atol=1e-12 * np.abs(x.fine.C).max())
     assert [(v.quantity, v.bound) for v in same.bounds.violations] == \
         [(v.quantity, v.bound) for v in x.fine.info["bounds"].violations]
-    assert extrapolate(x.coarse, x.fine, 8, 10).bounds is None  # no model: not checked
+    assert extrapolate(x.coarse, x.fine, 8, 12).bounds is None  # no model: not checked
 
 
 @pytest.mark.slow
@@ -101,7 +102,10 @@ def test_the_limit_is_checked_against_the_scene_bounds_like_each_run():
 def test_dilute_fibres_limit_is_within_2_percent_of_mori_tanaka(seed):
     """phi = 0.05 (20 fibres), 12 -> 16 cells: the five TI constants of the limit within 2 % of MT
     (measured: within 0.60 %, seeds 0-2), the limit TI; the 16-cell run alone is below MT in C33
-    (measured -1.37 to -1.54 %) and fails C >= MT as a quadratic form (by 0.81-0.93 %)."""
+    (measured -1.37 to -1.54 %) and fails C >= MT as a quadratic form (by 0.81-0.93 %). The cheapest
+    pair whose neighbours agree (12 -> 24, 16 -> 24: within 0.56 %); of the cheaper ones 8 -> 12 and
+    8 -> 16 hold too (within 1.45 %, 0.91 %) but 8 -> 10 and 10 -> 12 do not (C33 +5.2 %, -2.8 %):
+    below 12 cells (fibres 1.2 cells thick) the error is not first order yet."""
     s = _scene(0.05, seed)
     mt = mori_tanaka(MATRIX.stiffness_for(3, "strain"), FIBRE.stiffness_for(3, "strain"), 0.05, 5.0)
     x = _extrapolated(s, 12, 16)
