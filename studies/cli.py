@@ -323,7 +323,8 @@ def _homogenize(args) -> int:
     print(format_report(f"{args.scene}", res, b, b.get("C_exact")))
     record = homogenization_record(args.scene, scene, model, res, b, _cells_used(disc, model), wall)
     if args.extrapolate:
-        record["extrapolation"] = _extrapolate(scene, disc, solve, _cells_used(disc, model), args.coarse, res, wall)
+        record["extrapolation"] = _extrapolate(scene, disc, solve, _cells_used(disc, model), args.coarse, res, wall,
+                                               model)
     if args.vtk:
         from lattice.io import save_vtk
 
@@ -342,8 +343,9 @@ def _homogenize(args) -> int:
     return 0
 
 
-def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_fine: float) -> dict:
-    """``--extrapolate``: the coarser run and the first-order limit of K, G (and C) with the finer run."""
+def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_fine: float, model) -> dict:
+    """``--extrapolate``: the coarser run and the first-order limit of K, G (and C) with the finer run
+    (``model``), checked against the finer model's bounds."""
     import lattice
     import solvers
     from solvers.extrapolate import extrapolate, lattice_moduli
@@ -355,7 +357,7 @@ def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_
     t0 = time.perf_counter()
     lo = solvers.homogenize(lattice.discretize(scene, **{**disc, "cells": coarse}), **solve)
     wall = time.perf_counter() - t0
-    x = extrapolate(lo, fine, coarse, cells, (wall, wall_fine))
+    x = extrapolate(lo, fine, coarse, cells, (wall, wall_fine), model=model)
     K, G, K_err, G_err = x.K, x.G, x.K_err, x.G_err
     _, K_lo, G_lo = lattice_moduli(lo)
     _, K_hi, G_hi = lattice_moduli(fine)
@@ -364,6 +366,9 @@ def _extrapolate(scene, disc: dict, solve: dict, cells: int, coarse, fine, wall_
            "wall_time_coarse_s": wall}
     if x.C is not None:
         out["C_limit_Pa"] = x.C
+    if x.bounds is not None:
+        out["limit_inside_bounds"] = bool(x.bounds.inside)
+        out["limit_bounds_check"] = x.bounds.text()
     own = " (its lattice value, without the boundary correction)" if "G_lattice" in fine.info else ""
     print(f"    first-order limit from {coarse} and {cells} cells: K {K / 1e9:.3f} GPa, G {G / 1e9:.3f} GPa; "
           f"the {cells}-cell run{own} is off by about {K_err / 1e9:.3f} / {G_err / 1e9:.3f} GPa "

@@ -87,6 +87,7 @@ def test_cli_extrapolate_writes_the_limit_and_refuses_what_does_not_fit(tmp_path
     G = ex["G_fine_Pa"] + (ex["G_fine_Pa"] - ex["G_coarse_Pa"]) * (1 / 8) / (1 / 6 - 1 / 8)
     assert ex["G_limit_Pa"] == pytest.approx(G, rel=1e-12)
     assert np.array(ex["C_limit_Pa"]).shape == (6, 6)
+    assert ex["limit_inside_bounds"] is True and ex["limit_bounds_check"] == ""  # the limit checked, and inside
     csv = tmp_path / "r.csv"
     assert main(["homogenize", example, "--cells", "8", "--extrapolate", "--coarse", "6", "-o", str(csv)]) == 0
     import pandas as pd
