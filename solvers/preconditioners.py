@@ -231,6 +231,14 @@ def build_preconditioner(name: str, model: ParticleModel, fixed: np.ndarray, bon
     raise ValueError(f"unknown preconditioner {name!r}")  # pragma: no cover - names are checked by the callers
 
 
+#: A converged solve with a preconditioner of older damage that needed more than this fraction of
+#: ``rebuild_factor`` times the base iterations schedules a build on the damage of the next solve
+#: (``PreconditionerCache``; 1.5 times the base at the default factor 3). Measured on the 8-cell
+#: benchmark to failure (``benchmarks/bench_strength.py``, the same sequence at every value):
+#: iterations 10,365 (never) / 9,838 (2/3) / 9,388 (1/2) / 9,027 (0.4) with 2 / 3 / 5 / 11 builds.
+REBUILD_SCHEDULE = 0.5
+
+
 class PreconditionerCache:
     """One preconditioner of a model kept across solves, and the rule that rebuilds it.
 
@@ -241,11 +249,17 @@ class PreconditionerCache:
 
     Rebuild rule (:meth:`solve`): a solve with a preconditioner of older damage that fails, or needs
     more than ``rebuild_factor`` times the base (at least 5), is repeated with a preconditioner built
-    on the current damage. The base is the fewest iterations any solve with the current
-    preconditioner needed (solves that needed none do not count): the first solve after a build is
-    often a cold start, and an intact homogeneous block needs no iterations at all, so a base taken
-    from it would disable the rule (measured: a bcc Weibull block ran 520 events on the intact
-    block's preconditioner with 36 iterations per solve; 29 with this base, the same sequence).
+    on the current damage. A solve that converges in more than ``REBUILD_SCHEDULE * rebuild_factor``
+    times the base is kept, and the next solve gets a preconditioner built on its damage (``built_on``
+    None): after the peak of the 16-cell README composite a preconditioner built 1,500 broken bonds
+    earlier needed 40-43 iterations per solve (base 25), one built on the damage 28 (the same
+    sequence), which the repeat rule at 3 times the base never reached (BENCHMARKS.md, issue 20).
+
+    The base is the fewest iterations any solve with the current preconditioner needed (solves that
+    needed none do not count): the first solve after a build is often a cold start, and an intact
+    homogeneous block needs no iterations at all, so a base taken from it would disable the rule
+    (measured: a bcc Weibull block ran 520 events on the intact block's preconditioner with 36
+    iterations per solve; 29 with this base, the same sequence).
     """
 
     def __init__(self, name: str, model: ParticleModel, *, rebuild_factor: float = 3.0, **options):
@@ -268,9 +282,10 @@ class PreconditionerCache:
             self._key = key
         return self._pc
 
-    def too_many(self, iterations: int | None, base_iters: int) -> bool:
-        """The rebuild rule: a failed solve (None) or more than ``rebuild_factor`` times the base."""
-        return iterations is None or bool(base_iters and iterations > self.rebuild_factor * max(base_iters, 5))
+    def too_many(self, iterations: int | None, base_iters: int, fraction: float = 1.0) -> bool:
+        """The rebuild rule: a failed solve (None) or more than ``fraction * rebuild_factor`` times the base."""
+        return iterations is None or bool(base_iters and iterations > fraction * self.rebuild_factor
+                                          * max(base_iters, 5))
 
     def solve(self, attempt, built_on, base_iters: int, current: np.ndarray, fixed: np.ndarray, bonds):
         """Run ``attempt(M) -> (result, iterations)`` under the rebuild rule.
@@ -293,6 +308,8 @@ class PreconditionerCache:
         if self.damage_dependent and self.too_many(it, base_iters):
             built_on, rebuilt = _frozen(current), True
             out, it = attempt(self.get(built_on, fixed, bonds))
+        elif self.damage_dependent and not rebuilt and self.too_many(it, base_iters, REBUILD_SCHEDULE):
+            return out, None, 0, False  # kept; the next solve builds on its own damage
         base = 0 if rebuilt else base_iters
         if it and (not base or it < base):
             base = int(it)

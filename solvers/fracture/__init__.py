@@ -79,9 +79,11 @@ that was never stopped (the same curve and broken bonds, tested).
 Linear solver per round (measured in BENCHMARKS.md and benchmarks/results/strength_perf.md):
 sparse direct (``splu``, a new factorization per round, the unit responses) for 2D models up to
 ``solvers.fracture.settings.DIRECT_MAX_DOF`` (1,200) DOFs, else PCG (path solves, above) warm-started from the
-previous state with the grain-AMG preconditioner (built on the current damage and rebuilt when a
-solve needs more than ``rebuild_factor`` times the fewest iterations a solve with it needed;
-'fft', the reference medium, never needs a rebuild but needs five times more iterations).
+previous state with the grain-AMG preconditioner (built on the current damage; a solve that needs
+more than ``rebuild_factor`` times the fewest iterations a solve with it needed is repeated with a
+new one, and one that needs more than half of that keeps its result and has the next solve
+build anew: ``solvers.preconditioners.PreconditionerCache``; 'fft', the reference medium, never
+needs a rebuild but needs five times more iterations).
 The CG stopping rule of the unit responses is ``||f - K w|| <= rtol max(||f||, f_scale)`` with
 ``f_scale`` the undamaged affine force norm, i.e. an absolute accuracy fixed for the whole run
 (default rtol 1e-10). The break sequence is tested to be the same with PCG at ``rtol`` 1e-8 and
