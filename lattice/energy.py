@@ -156,7 +156,8 @@ class Evaluator:
         """The Hessian product's arguments besides the buffers (``lattice.tables``): unsigned copies of
         the bonds and incidence lists, the unit vectors by type (per bond and per incidence), and the
         parameters by type of this bond state: ``(ntype, ntab, ftype, ptype, ptab, pcell, ctype, ctab,
-        ccell, bonds, inc_bond, inc_end)``.
+        cell_ptr, cell_bond, bonds, inc_bond, inc_end)`` (``ctype`` and ``cell_bond`` in the order of
+        ``cell_ptr``: the incidences by particle and cell).
 
         The types of the intact model are built once per model (shared with ``with_bonds``); a broken
         bond takes the type ``T + t`` of a second table ``tab * 0.0``, exactly the effective
