@@ -292,8 +292,9 @@ class PreconditionerCache:
 
         ``built_on`` is the mask of the current preconditioner (None: build on ``current``, the intact
         mask of the state solved, whose held particles and bonds are ``fixed`` and ``bonds``). Returns
-        ``(result, built_on, base_iters, rebuilt)``; an attempt raising ``ConvergenceError`` with a
-        fresh (or damage-independent) preconditioner propagates.
+        ``(result, built_on, base_iters, rebuilt)`` (``built_on`` None: a build is scheduled for the next
+        solve); an attempt raising ``ConvergenceError`` with a fresh (or damage-independent)
+        preconditioner propagates.
         """
         rebuilt = built_on is None
         if rebuilt:
